@@ -68,3 +68,480 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
         bnd[iname] = (lambda yi: lambda p: np.abs(p[1] - yi) < tol)(yi)
     mesh = mesh.with_subdomains(sub)
     return mesh.with_boundaries(bnd, boundaries_only=False)
+
+
+# ---------------------------------------------------------------------------------------
+# Unstructured meshes: gmsh inclusion geometry, file reader, validation
+# ---------------------------------------------------------------------------------------
+
+def _build_tagged_mesh(points, tri, subdomains, lines, source):
+    """Assemble a tagged skfem mesh from raw node/connectivity arrays.
+
+    Parameters
+    ----------
+    points : (N, 2) float array
+        Node coordinates (may contain nodes not used by any triangle).
+    tri : (nt, 3) or (nt, 6) int array
+        Triangle connectivity into ``points``; six columns = quadratic triangles in the
+        gmsh/meshio order (v0, v1, v2, m01, m12, m20).
+    subdomains : dict name -> element indices (rows of ``tri``)
+    lines : dict name -> (nl, 2) int array of segment end nodes (indices into ``points``)
+    source : str
+        Used in error messages (file name or "gmsh").
+
+    Returns
+    -------
+    MeshTri or MeshTri2, all elements counter-clockwise (positive Jacobian at the vertices).
+    """
+    from skfem import MeshTri2
+
+    points = np.asarray(points, dtype=float)
+    tri = np.asarray(tri, dtype=np.int64).copy()
+    if tri.ndim != 2 or tri.shape[1] not in (3, 6) or tri.shape[0] == 0:
+        raise ValueError(f"{source}: no triangles (connectivity shape {tri.shape})")
+    quadratic = tri.shape[1] == 6
+
+    # renumber: vertices first (sorted), then the mid-edge nodes; unused nodes dropped.
+    # With this ordering MeshTri2.__post_init__ keeps vertex indices unchanged.
+    verts = np.unique(tri[:, :3])
+    mids = np.unique(tri[:, 3:]) if quadratic else np.zeros(0, dtype=np.int64)
+    if quadratic and np.intersect1d(verts, mids).size:
+        raise ValueError(f"{source}: a node is both a triangle vertex and a mid-edge node")
+    new = np.full(points.shape[0], -1, dtype=np.int64)
+    new[verts] = np.arange(verts.size)
+    new[mids] = verts.size + np.arange(mids.size)
+    p = np.ascontiguousarray(points[np.concatenate([verts, mids])].T)
+    tri = new[tri]
+
+    # counter-clockwise orientation (swap v0 <-> v1, and then m12 <-> m20)
+    a, b, c = (p[:, tri[:, k]] for k in range(3))
+    det = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    flip = det < 0
+    tri[flip, 0], tri[flip, 1] = tri[flip, 1], tri[flip, 0].copy()
+    if quadratic:
+        tri[flip, 4], tri[flip, 5] = tri[flip, 5], tri[flip, 4].copy()
+
+    if quadratic:
+        mesh = MeshTri2(p, np.ascontiguousarray(tri.T))
+        if mesh.nfacets != mids.size:
+            raise ValueError(
+                f"{source}: {mids.size} mid-edge nodes for {mesh.nfacets} edges; the "
+                "quadratic mesh is not conforming (duplicated mid-edge nodes?)")
+    else:
+        mesh = MeshTri(p, np.ascontiguousarray(tri.T), sort_t=False)
+
+    sub = {name: np.unique(np.asarray(ix, dtype=np.int64)).astype(np.int32)
+           for name, ix in subdomains.items()}
+    if sub:
+        mesh = mesh.with_subdomains(sub)
+
+    if lines:
+        nv = mesh.t.max() + 1
+        fkey = np.sort(mesh.facets, axis=0).astype(np.int64)
+        fkey = fkey[0] * nv + fkey[1]
+        order = np.argsort(fkey)
+        fsorted = fkey[order]
+        bnd = {}
+        for name, seg in lines.items():
+            seg = new[np.asarray(seg, dtype=np.int64).reshape(-1, 2)]
+            bad = np.any(seg < 0, axis=1)
+            ok = ~bad
+            seg_s = np.sort(seg, axis=1)
+            key = seg_s[:, 0] * nv + seg_s[:, 1]
+            pos = np.minimum(np.searchsorted(fsorted, key), fsorted.size - 1)
+            ok &= fsorted[pos] == key
+            if not np.all(ok):
+                i = np.nonzero(~ok)[0]
+                raise ValueError(
+                    f"{source}: {i.size} line cell(s) of tag {name!r} match no triangle "
+                    f"edge (first: line {i[0]} with end points "
+                    f"{points[np.asarray(lines[name]).reshape(-1, 2)[i[0]]].tolist()})")
+            bnd[name] = np.unique(order[pos]).astype(np.int32)
+        mesh = mesh.with_boundaries(bnd, boundaries_only=False)
+    return mesh
+
+
+def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle=None,
+                   save=None, msh_version=4.1):
+    """Square ``[0, L]^2`` with a circular inclusion, meshed with gmsh.
+
+    The geometry is built with gmsh's built-in kernel: four circle arcs (exact circle)
+    bound both the disk surface and the hole of the matrix surface, so the two surfaces
+    share their mesh along the circle (conforming interface, no duplicated nodes).
+    Meshing is deterministic: one thread, Frontal-Delaunay (``Mesh.Algorithm = 6``),
+    user configuration files are not read.
+
+    Parameters
+    ----------
+    L : float
+        Side of the square [m].
+    radius : float, optional
+        Radius R of the inclusion centered at (L/2, L/2) [m]; default ``L / 4``.
+        Must satisfy ``0 < R < L / 2``.
+    h : float, optional
+        Target mesh size [m]; default ``L / 16``.
+    order : {1, 2}
+        1: straight triangles (:class:`skfem.MeshTri`); the circle is then a polygon
+        whose chord error (sagitta) is about ``h**2 / (8 R)``, area error ~ h^2.
+        2: isoparametric quadratic triangles (:class:`skfem.MeshTri2`); the mid-edge nodes
+        of the facets on the circle lie on the circle (area error ~ h^4).
+    quiet : bool
+        Silence gmsh (``General.Terminal = 0``).
+    h_circle : float, optional
+        Optional local refinement: target size on the circle. If smaller than ``h`` the
+        size grows linearly from ``h_circle`` on the circle to ``h`` at a distance
+        ``R / 2`` from it (gmsh Distance + Threshold fields). Default: ``h`` (uniform).
+    save : str or path, optional
+        Also write gmsh's mesh to this file (format from the extension, e.g. ``.msh``)
+        before converting; useful to inspect it or to test :func:`read_mesh`.
+    msh_version : float
+        ``Mesh.MshFileVersion`` used by ``save`` for ``.msh`` files (4.1 or 2.2).
+
+    Returns
+    -------
+    MeshTri or MeshTri2
+        Subdomains ``"A"`` (square minus disk) and ``"B"`` (disk); boundaries
+        ``"bottom"``, ``"top"``, ``"left"``, ``"right"`` and the interface ``"S"`` (circle,
+        interior facets). All triangles counter-clockwise.
+
+    Notes
+    -----
+    gmsh is initialized here only if it is not already; in that case it is finalized on
+    exit (also on error). If the caller already initialized gmsh, its session is left
+    alive: the model created here is removed and the options changed here are restored.
+    """
+    import gmsh
+
+    L = float(L)
+    R = L / 4 if radius is None else float(radius)
+    h = L / 16 if h is None else float(h)
+    hc = h if h_circle is None else float(h_circle)
+    if not L > 0:
+        raise ValueError(f"inclusion_mesh: L = {L} must be positive")
+    if not 0 < R < L / 2:
+        raise ValueError(f"inclusion_mesh: radius = {R} must lie in (0, L/2 = {L / 2})")
+    if not (h > 0 and hc > 0):
+        raise ValueError(f"inclusion_mesh: mesh sizes h = {h}, h_circle = {hc} must be > 0")
+    if order not in (1, 2):
+        raise ValueError(f"inclusion_mesh: order = {order} must be 1 or 2")
+
+    own = not gmsh.isInitialized()
+    if own:
+        gmsh.initialize(readConfigFiles=False, interruptible=False)
+    options = {
+        "General.Terminal": 0 if quiet else 1,
+        "General.NumThreads": 1,
+        "Mesh.Algorithm": 6,
+        "Mesh.RandomFactor": 1e-9,
+        "Mesh.MeshSizeFromCurvature": 0,
+        "Mesh.MeshSizeFromPoints": 1,
+        "Mesh.MeshSizeExtendFromBoundary": 1,
+        "Mesh.MeshSizeMin": min(h, hc),
+        "Mesh.MeshSizeMax": max(h, hc),
+        "Mesh.ElementOrder": 1,
+        "Mesh.SecondOrderLinear": 0,
+        "Mesh.HighOrderOptimize": 0,
+        "Mesh.SaveAll": 0,
+        "Mesh.MshFileVersion": float(msh_version),
+    }
+    saved = {}
+    previous_model = None
+    try:
+        if not own:
+            try:
+                previous_model = gmsh.model.getCurrent()
+            except Exception:
+                previous_model = None
+        for key, val in options.items():
+            saved[key] = gmsh.option.getNumber(key)
+            gmsh.option.setNumber(key, val)
+        gmsh.model.add("skporo_inclusion")
+        geo = gmsh.model.geo
+        c = L / 2
+        sq = [geo.addPoint(x, y, 0.0, h) for x, y in ((0, 0), (L, 0), (L, L), (0, L))]
+        bottom, right, top, left = (geo.addLine(sq[i], sq[(i + 1) % 4]) for i in range(4))
+        center = geo.addPoint(c, c, 0.0, hc)
+        cp = [geo.addPoint(c + R, c, 0.0, hc), geo.addPoint(c, c + R, 0.0, hc),
+              geo.addPoint(c - R, c, 0.0, hc), geo.addPoint(c, c - R, 0.0, hc)]
+        arcs = [geo.addCircleArc(cp[i], center, cp[(i + 1) % 4]) for i in range(4)]
+        outer = geo.addCurveLoop([bottom, right, top, left])
+        circle = geo.addCurveLoop(arcs)
+        surf_a = geo.addPlaneSurface([outer, circle])
+        surf_b = geo.addPlaneSurface([circle])
+        geo.synchronize()
+        # the center point is only used to define the arcs; it is not meshed (not embedded)
+        groups = {
+            (2, "A"): [surf_a], (2, "B"): [surf_b],
+            (1, "bottom"): [bottom], (1, "top"): [top], (1, "left"): [left],
+            (1, "right"): [right], (1, "S"): arcs,
+        }
+        for (dim, name), ents in groups.items():
+            tag = gmsh.model.addPhysicalGroup(dim, ents)
+            gmsh.model.setPhysicalName(dim, tag, name)
+        if hc < h:
+            f = gmsh.model.mesh.field
+            fd = f.add("Distance")
+            f.setNumbers(fd, "CurvesList", arcs)
+            f.setNumber(fd, "Sampling", max(100, int(8 * np.pi * R / hc)))
+            ft = f.add("Threshold")
+            f.setNumber(ft, "InField", fd)
+            f.setNumber(ft, "SizeMin", hc)
+            f.setNumber(ft, "SizeMax", h)
+            f.setNumber(ft, "DistMin", 0.0)
+            f.setNumber(ft, "DistMax", R / 2)
+            f.setAsBackgroundMesh(ft)
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+        gmsh.model.mesh.generate(2)
+        if order == 2:
+            gmsh.model.mesh.setOrder(2)
+        if save is not None:
+            gmsh.write(str(save))
+
+        node_tags, coords, _ = gmsh.model.mesh.getNodes()
+        node_tags = np.asarray(node_tags, dtype=np.int64)
+        index = np.full(node_tags.max() + 1, -1, dtype=np.int64)
+        index[node_tags] = np.arange(node_tags.size)
+        points = np.asarray(coords, dtype=float).reshape(-1, 3)[:, :2]
+        tri_type = 2 if order == 1 else 9      # 3-node / 6-node triangle
+        line_type = 1 if order == 1 else 8     # 2-node / 3-node line
+        nper = 3 if order == 1 else 6
+
+        tris, sub, lines = [], {}, {}
+        ntri = 0
+        for (dim, name), ents in groups.items():
+            etype = tri_type if dim == 2 else line_type
+            conn = []
+            for e in ents:
+                nodes = gmsh.model.mesh.getElementsByType(etype, e)[1]
+                conn.append(index[np.asarray(nodes, dtype=np.int64)])
+            conn = np.concatenate(conn)
+            if dim == 2:
+                conn = conn.reshape(-1, nper)
+                sub[name] = ntri + np.arange(conn.shape[0])
+                ntri += conn.shape[0]
+                tris.append(conn)
+            else:
+                lines[name] = conn.reshape(-1, 2 if order == 1 else 3)[:, :2]
+    finally:
+        try:
+            if gmsh.isInitialized():
+                if own:
+                    gmsh.finalize()
+                else:
+                    try:
+                        gmsh.model.setCurrent("skporo_inclusion")
+                        gmsh.model.remove()
+                    except Exception:
+                        pass
+                    for key, val in saved.items():
+                        gmsh.option.setNumber(key, val)
+                    if previous_model:
+                        try:
+                            gmsh.model.setCurrent(previous_model)
+                        except Exception:
+                            pass
+        except Exception:
+            pass
+    mesh = _build_tagged_mesh(points, np.concatenate(tris), sub, lines, "inclusion_mesh")
+    check_mesh(mesh, require_ccw=True)
+    return mesh
+
+
+def read_mesh(path):
+    """Read a triangle mesh with physical tags (any meshio-readable file).
+
+    Triangle cells (``triangle`` or ``triangle6`` -> quadratic :class:`skfem.MeshTri2`)
+    become the elements; their integer tag becomes a subdomain and line cells (``line``
+    / ``line3``) with a tag become a boundary or interface (matched to the mesh facets by
+    their end nodes, so interior facets can be tagged). Tags are read from the cell data
+    ``gmsh:physical`` (gmsh ``.msh`` v2 and v4), else ``medit:ref``; the tag name is the
+    gmsh physical name when the file has one (``$PhysicalNames``), else ``"tag<N>"``.
+    Tag 0 means untagged (such cells are ignored). Points, vertex cells and untagged lines
+    are ignored; all triangles are made counter-clockwise.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        (message naming the file) if meshio cannot read it, it contains no triangles,
+        it contains unsupported cells (quads, 3D cells, ...), it is not planar, or a
+        tagged line matches no triangle edge.
+    """
+    import os
+
+    import meshio
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"read_mesh: no such file: {path!r}")
+    try:
+        m = meshio.read(path)
+    except (Exception, SystemExit) as err:  # meshio raises many types, even SystemExit
+        raise ValueError(f"read_mesh: meshio cannot read {path!r}: "
+                         f"{type(err).__name__}: {err}") from err
+
+    types = [blk.type for blk in m.cells]
+    tri_types = {"triangle", "triangle6"} & set(types)
+    unsupported = sorted(set(types) - {"vertex", "line", "line3", "triangle", "triangle6"})
+    if not tri_types:
+        raise ValueError(
+            f"read_mesh: no triangle cells in {path!r} (cell types found: "
+            f"{sorted(set(types)) or 'none'}; only triangle/triangle6 meshes are supported)")
+    if unsupported:
+        raise ValueError(f"read_mesh: unsupported cell types {unsupported} in {path!r} "
+                         "(only triangle/triangle6 with line boundary cells)")
+    if len(tri_types) > 1:
+        raise ValueError(f"read_mesh: {path!r} mixes linear and quadratic triangles")
+    tri_type = tri_types.pop()
+
+    points = np.asarray(m.points, dtype=float)
+    if points.shape[1] == 3:
+        z = points[:, 2]
+        scale = max(float(np.ptp(points[:, :2])), 1e-300)
+        if np.ptp(z) > 1e-12 * scale:
+            raise ValueError(f"read_mesh: {path!r} is not planar (z varies by {np.ptp(z)})")
+    points = points[:, :2]
+
+    tag_key = None
+    for key in ("gmsh:physical", "medit:ref"):
+        if key in m.cell_data:
+            tag_key = key
+            break
+    names = {}
+    for name, data in (m.field_data or {}).items():
+        data = np.atleast_1d(data)
+        if data.size >= 2:
+            names[(int(data[0]), int(data[1]))] = name
+
+    def tag_name(tag, dim):
+        return names.get((tag, dim), f"tag{tag}")
+
+    tris, tri_tags, lines = [], [], {}
+    for i, blk in enumerate(m.cells):
+        tags = (np.asarray(m.cell_data[tag_key][i], dtype=np.int64).ravel()
+                if tag_key is not None else np.zeros(len(blk.data), dtype=np.int64))
+        if blk.type == tri_type:
+            tris.append(np.asarray(blk.data, dtype=np.int64))
+            tri_tags.append(tags)
+        elif blk.type in ("line", "line3"):
+            seg = np.asarray(blk.data, dtype=np.int64)[:, :2]
+            for tag in np.unique(tags[tags != 0]):
+                name = tag_name(int(tag), 1)
+                lines[name] = np.concatenate([lines.get(name, np.zeros((0, 2), np.int64)),
+                                              seg[tags == tag]])
+    tri = np.concatenate(tris)
+    tri_tags = np.concatenate(tri_tags)
+    sub = {}
+    for tag in np.unique(tri_tags[tri_tags != 0]):
+        name = tag_name(int(tag), 2)
+        sub[name] = np.concatenate([sub.get(name, np.zeros(0, np.int64)),
+                                    np.nonzero(tri_tags == tag)[0]])
+    return _build_tagged_mesh(points, tri, sub, lines, f"read_mesh({path!r})")
+
+
+def check_mesh(mesh, require_ccw=False):
+    """Validate a tagged mesh; raise :class:`ValueError` naming the first problem found.
+
+    Checks
+    ------
+    * degenerate elements: ``|det J| <= 1e-10 * (longest edge)**2`` at the vertices;
+    * inverted (folded) elements: the two elements sharing an interior facet lie on the
+      same side of it; for curved (quadratic) elements also a Jacobian determinant that
+      changes sign inside the element;
+    * with ``require_ccw=True``: any clockwise element (negative Jacobian). Off by default
+      because skfem's ``MeshTri`` sorts vertex indices by default (``sort_t=True``, e.g.
+      :func:`stacked_rectangles`), which gives valid but clockwise elements;
+    * duplicated vertices (same coordinates: non-conforming mesh);
+    * subdomains: none defined, index out of range, an element in no subdomain or in two;
+    * boundaries: a tag with zero facets, or a facet index out of range.
+
+    Returns the mesh (so ``mesh = check_mesh(make())`` works).
+    """
+    from skfem.quadrature import get_quadrature
+
+    name = type(mesh).__name__
+    nt = mesh.nelements
+    t = mesh.t
+    p = mesh.p
+    # Jacobian at vertices (and, for curved elements, at interior quadrature points)
+    X = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    curved = not getattr(mesh, "affine", True) or p.shape[1] > t.max() + 1
+    if curved:
+        X = np.hstack([X, get_quadrature(mesh.refdom, 4)[0]])
+    if curved:
+        with np.errstate(all="ignore"):
+            det = mesh.mapping().detDF(X)  # (nt, npoints)
+    else:
+        a, b, c = (p[:, t[k]] for k in range(3))
+        det = ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))[:, None]
+    edges = p[:, t[[1, 2, 0]]] - p[:, t]  # (2, 3, nt)
+    hmax2 = np.max(np.sum(edges ** 2, axis=0), axis=0)
+    degenerate = np.nonzero(np.min(np.abs(det), axis=1) <= 1e-10 * hmax2)[0]
+    if degenerate.size:
+        raise ValueError(f"check_mesh: {degenerate.size} degenerate element(s) (zero area) "
+                         f"in {name}; first: {degenerate[:5].tolist()}")
+    if curved:
+        mixed = np.nonzero(np.any(np.sign(det) != np.sign(det[:, :1]), axis=1))[0]
+        if mixed.size:
+            raise ValueError(f"check_mesh: {mixed.size} inverted curved element(s) (Jacobian "
+                             f"changes sign) in {name}; first: {mixed[:5].tolist()}")
+    f2t = mesh.f2t
+    interior = np.nonzero(f2t[1] >= 0)[0]
+    fa, fb = mesh.facets[:, interior]
+    d = p[:, fb] - p[:, fa]
+
+    def side(e):
+        opp = np.sum(t[:, e], axis=0) - fa - fb  # vertex of e not on the facet
+        w = p[:, opp] - p[:, fa]
+        return np.sign(d[0] * w[1] - d[1] * w[0])
+
+    folded = interior[side(f2t[0, interior]) * side(f2t[1, interior]) >= 0]
+    if folded.size:
+        elems = np.unique(f2t[:, folded])
+        raise ValueError(f"check_mesh: {elems.size} inverted (folded) element(s) in {name}: "
+                         f"neighbours on the same side of {folded.size} facet(s); first "
+                         f"elements: {elems[:5].tolist()}")
+    if require_ccw:
+        cw = np.nonzero(np.any(det < 0, axis=1))[0]
+        if cw.size:
+            raise ValueError(f"check_mesh: {cw.size} negatively oriented (clockwise) "
+                             f"element(s) in {name}; first: {cw[:5].tolist()}")
+    nv = t.max() + 1
+    pv = p[:, :nv]
+    scale = max(float(np.ptp(pv)), 1e-300)
+    keys = np.round(pv / (1e-10 * scale)).astype(np.int64)
+    _, inv, counts = np.unique(keys.T, axis=0, return_inverse=True, return_counts=True)
+    dup = np.nonzero(counts[inv.ravel()] > 1)[0]
+    if dup.size:
+        raise ValueError(f"check_mesh: {dup.size} vertices share coordinates with another "
+                         f"(non-conforming mesh); first: {dup[:5].tolist()}")
+
+    subs = mesh.subdomains
+    if not subs:
+        raise ValueError(f"check_mesh: {name} has no subdomains")
+    count = np.zeros(nt, dtype=np.int64)
+    for sname, ix in subs.items():
+        ix = np.asarray(ix)
+        if ix.size and (ix.min() < 0 or ix.max() >= nt):
+            raise ValueError(f"check_mesh: subdomain {sname!r} has element indices outside "
+                             f"[0, {nt})")
+        if ix.size == 0:
+            raise ValueError(f"check_mesh: subdomain {sname!r} has zero elements")
+        np.add.at(count, np.unique(ix), 1)
+    none = np.nonzero(count == 0)[0]
+    if none.size:
+        raise ValueError(f"check_mesh: {none.size} element(s) belong to no subdomain; "
+                         f"first: {none[:5].tolist()}")
+    many = np.nonzero(count > 1)[0]
+    if many.size:
+        raise ValueError(f"check_mesh: {many.size} element(s) belong to two or more "
+                         f"subdomains; first: {many[:5].tolist()}")
+    for bname, ix in (mesh.boundaries or {}).items():
+        ix = np.asarray(ix)
+        if ix.size == 0:
+            raise ValueError(f"check_mesh: boundary tag {bname!r} has zero facets")
+        if ix.min() < 0 or ix.max() >= mesh.nfacets:
+            raise ValueError(f"check_mesh: boundary tag {bname!r} has facet indices outside "
+                             f"[0, {mesh.nfacets})")
+    return mesh
