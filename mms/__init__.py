@@ -1,0 +1,20 @@
+"""mms: manufactured solutions for the poroelastic interface model, derived in sympy.
+
+>>> import mms
+>>> mms.cases()                      # built-in case names
+>>> case = mms.load("cjg-two-squares")   # or a path to your own TOML file
+>>> case.source("mixture_momentum", X, Y, t, "A")   # (2, n), per unit current volume
+>>> case.exact("p", X, Y, t, "B")
+"""
+
+from __future__ import annotations
+
+from .case import CaseError, builtin_cases
+from .evaluate import Case, load
+
+__all__ = ["Case", "CaseError", "cases", "load"]
+
+
+def cases() -> list[str]:
+    """Names of the built-in cases."""
+    return builtin_cases()

@@ -1,0 +1,124 @@
+"""The ``mms`` command line: list, show and generate manufactured-solution cases."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .case import CaseError, builtin_cases, case_path, read_case
+from .evaluate import build_module_text, generated_path
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def cmd_list(args) -> int:
+    for name in builtin_cases():
+        spec, _ = read_case(name)
+        print(f"{name:28s} {spec.description}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    import sympy as sp
+
+    from .derive import Derivation
+
+    spec, _ = read_case(args.case)
+    fmt = sp.latex if args.latex else (lambda e: sp.pretty(e, use_unicode=True))
+    print(f"case {spec.name}: {spec.description}\n")
+    print("parameters:", ", ".join(f"{k} = {v:g}" for k, v in spec.parameters.items()))
+    for s, m in spec.materials.items():
+        print(f"material {s}:", ", ".join(f"{k} = {v:g}" for k, v in vars(m).items()))
+    print("\nu_X =", fmt(spec.u[0]))
+    print("u_Y =", fmt(spec.u[1]))
+    for s, f in spec.subdomains.items():
+        print(f"p [{s}] =", fmt(f.p))
+        if f.v_f is None:
+            print(f"v_f [{s}] = v_s - kappa/(mu_D phi_f) grad_x p   (darcy, kappa = "
+                  f"{f.darcy_kappa if f.darcy_kappa is not None else spec.materials[s].kappa_s:g})")
+        else:
+            print(f"v_f [{s}] =", fmt(sp.Matrix(f.v_f)))
+    for i in spec.interfaces:
+        print(f"interface {i.name} ({i.minus} -> {i.plus}): level set {i.level_set}, "
+              f"mu_S = {i.mu_S:g}; iota =", fmt(spec.iota[i.name]))
+    if args.sources:
+        der = Derivation(spec)
+        for (key, where), e in list(der.volume.items()) + list(der.interface.items()):
+            if key in args.sources:
+                print(f"\n{key} [{where}] (in jets f__abc = d^(a+b+c) f / dX^a dY^b dt^c):")
+                print(fmt(e))
+    return 0
+
+
+def cmd_generate(args) -> int:
+    targets = args.case or builtin_cases()
+    stale = 0
+    for case in targets:
+        path = case_path(case)
+        t0 = time.perf_counter()
+        text, der = build_module_text(path)
+        out = Path(args.out) if args.out and len(targets) == 1 else generated_path(der.spec.name)
+        dt = time.perf_counter() - t0
+        if args.check:
+            old = out.read_text() if out.is_file() else None
+            if old != text:
+                stale += 1
+                print(f"STALE  {out} (regenerate with `mms generate {case}`)")
+            else:
+                print(f"ok     {out} ({dt:.1f} s)")
+        else:
+            _atomic_write(out, text)
+            print(f"wrote  {out} ({len(text.splitlines())} lines, {dt:.1f} s)")
+    return 1 if stale else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mms", description="Manufactured solutions for poroelastic "
+                                "flow across permeable interfaces: derive sources from the "
+                                "strong equations and generate numpy code.")
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("list", help="list built-in cases", description="List built-in cases.")
+    s.set_defaults(func=cmd_list)
+    s = sub.add_parser("show", help="show a case's fields (and sources)",
+                       description="Show the fields, parameters and, optionally, sources.")
+    s.add_argument("case", help="built-in case name or path to a TOML file")
+    s.add_argument("--latex", action="store_true", help="print LaTeX instead of pretty text")
+    s.add_argument("--sources", nargs="*", default=[], metavar="KEY",
+                   help="also print these sources (e.g. mass interface_mass)")
+    s.set_defaults(func=cmd_show)
+    s = sub.add_parser("generate", help="generate numpy modules",
+                       description="Write the generated numpy module of each case (all "
+                       "built-in cases by default); --check only compares.")
+    s.add_argument("case", nargs="*", help="built-in case names or TOML paths")
+    s.add_argument("--out", help="output path (single case only)")
+    s.add_argument("--check", action="store_true",
+                   help="exit non-zero if a committed module differs from a fresh generation")
+    s.set_defaults(func=cmd_generate)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except CaseError as exc:
+        print(f"mms: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
