@@ -50,7 +50,7 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
         k = max(1, int(round(n * (b - a) / L)))
         ys.append(np.linspace(a, b, k + 1)[1:])
     ys = np.concatenate(ys)
-    mesh = MeshTri.init_tensor(xs, ys)
+    mesh = MeshTri.init_tensor(xs, ys).oriented()  # counter-clockwise triangles
     if interface_names is None:
         interface_names = ["S"] if len(names) == 2 else [f"S{i + 1}" for i in range(len(names) - 1)]
     mid = mesh.p[:, mesh.t].mean(axis=1)

@@ -1,0 +1,288 @@
+"""Finite element spaces, block layout and integration domains (`remark: FEM implementation`).
+
+P2 displacement ``u`` continuous over all subdomains; per subdomain ``k`` a P2 fluid
+velocity ``v:k`` and a P1 pressure ``p:k`` (discontinuous at interfaces); per interface a
+P1 multiplier ``iota:S``. All bases live on the one reference mesh (it never moves) and
+are built once. Fields defined on part of the mesh get a compact dof numbering;
+:class:`Layout` is the one place that knows the block layout of the global vector.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from skfem import (Basis, ElementTriP1, ElementTriP2, ElementVector, FacetBasis,
+                   InteriorFacetBasis)
+
+
+@dataclass
+class Field:
+    """One block of unknowns: ``compact[d]`` is the block-local index of full-mesh dof ``d``
+    of ``element`` (``-1`` if the dof is not part of this field)."""
+
+    name: str
+    element: object
+    compact: np.ndarray
+    offset: int = 0
+
+    @property
+    def n(self) -> int:
+        return int(self.compact.max()) + 1 if self.compact.size else 0
+
+    @property
+    def ncomp(self) -> int:
+        return 2 if isinstance(self.element, ElementVector) else 1
+
+
+class Layout:
+    """Block layout ``[u, v:A, p:A, v:B, p:B, ..., iota:S, ...]`` of the global vector."""
+
+    def __init__(self, fields: list[Field]):
+        self.fields = {f.name: f for f in fields}
+        off = 0
+        for f in fields:
+            f.offset = off
+            off += f.n
+        self.size = off
+
+    def slice(self, name: str) -> slice:
+        f = self.fields[name]
+        return slice(f.offset, f.offset + f.n)
+
+    def global_dofs(self, name: str, full_dofs) -> np.ndarray:
+        """Global indices of full-mesh dofs of field ``name`` (``-1`` where absent)."""
+        f = self.fields[name]
+        c = f.compact[np.asarray(full_dofs)]
+        return np.where(c >= 0, c + f.offset, -1)
+
+    def split(self, x) -> dict[str, np.ndarray]:
+        return {n: x[self.slice(n)] for n in self.fields}
+
+
+@dataclass
+class Trace:
+    """A field's values on an integration domain: the skfem basis whose quadrature points
+    are the domain's, and the field it belongs to. Arrays ``val (nloc, ncomp, ne, nq)``,
+    ``grad (nloc, ncomp, 2, ne, nq)``, global dofs ``dofs (nloc, ne)``."""
+
+    field: str
+    val: np.ndarray
+    grad: np.ndarray
+    dofs: np.ndarray
+
+    @classmethod
+    def from_basis(cls, basis, fld: Field, layout: Layout) -> "Trace":
+        val = np.array([b[0].value if fld.ncomp == 2 else b[0].value[None]
+                        for b in basis.basis])
+        grad = np.array([b[0].grad if fld.ncomp == 2 else b[0].grad[None]
+                         for b in basis.basis])
+        return cls(fld.name, val, grad, layout.global_dofs(fld.name, basis.element_dofs))
+
+    def evaluate(self, x):
+        """Value ``(ncomp, ne, nq)`` and reference gradient ``(ncomp, 2, ne, nq)`` of the
+        global vector ``x`` (real or complex)."""
+        xl = np.where(self.dofs >= 0, x[np.maximum(self.dofs, 0)], 0.0)
+        return (np.einsum("je,jceq->ceq", xl, self.val),
+                np.einsum("je,jcdeq->cdeq", xl, self.grad))
+
+
+@dataclass
+class Domain:
+    """An integration domain: quadrature weights ``dx (ne, nq)`` (reference measure),
+    physical quadrature points ``x (2, ne, nq)``, traces of inputs and tests by role name
+    (``u``, ``v``, ``p`` in a volume; ``u-``, ``v+``, ``iota``, ... on an interface), and
+    extra per-point data (``normals``) for the integrand."""
+
+    kind: str
+    name: str
+    dx: np.ndarray
+    x: np.ndarray
+    traces: dict[str, Trace]
+    data: dict = field(default_factory=dict)
+
+
+P2V = ElementVector(ElementTriP2())
+P1 = ElementTriP1()
+
+
+def _compact(all_dofs, used):
+    c = -np.ones(all_dofs, dtype=np.int64)
+    used = np.unique(used)
+    c[used] = np.arange(used.size)
+    return c
+
+
+class Discretization:
+    """Spaces, layout and integration domains for a tagged mesh.
+
+    Parameters
+    ----------
+    mesh : skfem.MeshTri
+        With ``mesh.subdomains`` (name -> elements) and ``mesh.boundaries``
+        (tag -> facets); interface tags are facet tags shared by two subdomains.
+    interfaces : dict
+        ``name -> (minus, plus)`` subdomain names; ``m`` points from minus into plus.
+    intorder : int
+        Volume quadrature order (>= 4: the integrands are rational in ``J``).
+    """
+
+    def __init__(self, mesh, interfaces: dict[str, tuple[str, str]] | None = None,
+                 intorder: int = 4, facet_intorder: int = 5):
+        self.mesh = mesh
+        self.interfaces = dict(interfaces or {})
+        subs = mesh.subdomains or {}
+        if not subs:
+            raise ValueError("mesh has no subdomains (mesh.subdomains is empty)")
+        self.subdomains = list(subs)
+        self._check_tags()
+        self.intorder, self.facet_intorder = intorder, facet_intorder
+        full_u = Basis(mesh, P2V, intorder=intorder)
+        self.u_basis = full_u
+        self.vol_basis = {k: Basis(mesh, P2V, elements=subs[k], intorder=intorder)
+                          for k in self.subdomains}
+        self.p_basis = {k: Basis(mesh, P1, elements=subs[k], intorder=intorder)
+                        for k in self.subdomains}
+        fields = [Field("u", P2V, np.arange(full_u.N))]
+        for k in self.subdomains:
+            fields.append(Field(f"v:{k}", P2V, _compact(full_u.N, self.vol_basis[k].element_dofs)))
+            fields.append(Field(f"p:{k}", P1, _compact(self.p_basis[k].N,
+                                                       self.p_basis[k].element_dofs)))
+        p1_full = Basis(mesh, P1, intorder=1)
+        self._p1_N = p1_full.N
+        for s in self.interfaces:
+            nodes = np.unique(mesh.facets[:, mesh.boundaries[s]])
+            fields.append(Field(f"iota:{s}", P1, _compact(p1_full.N, nodes)))
+        self.layout = Layout(fields)
+        self.domains: list[Domain] = []
+        for k in self.subdomains:
+            self.domains.append(self._volume_domain(k))
+        for s, (a, b) in self.interfaces.items():
+            self.domains.extend(self._interface_domains(s, a, b))
+
+    # -- checks -------------------------------------------------------------------------
+    def _check_tags(self):
+        mesh = self.mesh
+        owner = -np.ones(mesh.nelements, dtype=int)
+        for i, (k, els) in enumerate(mesh.subdomains.items()):
+            if len(els) == 0:
+                raise ValueError(f"subdomain {k!r} has no elements")
+            if np.any(owner[els] >= 0):
+                raise ValueError(f"subdomain {k!r} overlaps another subdomain")
+            owner[els] = i
+        if np.any(owner < 0):
+            raise ValueError(f"{np.sum(owner < 0)} elements belong to no subdomain")
+        self.owner = owner
+        for s, pair in self.interfaces.items():
+            if s not in (mesh.boundaries or {}):
+                raise ValueError(f"interface {s!r}: no facet tag {s!r} in the mesh "
+                                 f"(tags: {', '.join(mesh.boundaries or {})})")
+            if len(mesh.boundaries[s]) == 0:
+                raise ValueError(f"interface {s!r} has no facets")
+            for k in pair:
+                if k not in mesh.subdomains:
+                    raise ValueError(f"interface {s!r}: unknown subdomain {k!r}")
+            f2t = mesh.f2t[:, mesh.boundaries[s]]
+            if np.any(f2t[1] < 0):
+                raise ValueError(f"interface {s!r}: some facets lie on the outer boundary")
+            names = np.array(list(mesh.subdomains))
+            sides = {frozenset(x) for x in zip(names[owner[f2t[0]]], names[owner[f2t[1]]])}
+            if sides != {frozenset(pair)}:
+                raise ValueError(f"interface {s!r}: facets are not all shared by "
+                                 f"{pair[0]!r} and {pair[1]!r}")
+        dets = self._orientation()
+        if np.any(dets <= 0):
+            bad = np.nonzero(dets <= 0)[0]
+            raise ValueError(f"mesh has {bad.size} inverted or degenerate elements "
+                             f"(first: {bad[:5].tolist()})")
+
+    def _orientation(self):
+        p, t = self.mesh.p, self.mesh.t
+        a, b, c = p[:, t[0]], p[:, t[1]], p[:, t[2]]
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+    # -- domains ------------------------------------------------------------------------
+    def _volume_domain(self, k):
+        L = self.layout
+        vb, pb = self.vol_basis[k], self.p_basis[k]
+        traces = {"u": Trace.from_basis(vb, L.fields["u"], L),
+                  "v": Trace.from_basis(vb, L.fields[f"v:{k}"], L),
+                  "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
+        return Domain("volume", k, vb.dx, vb.global_coordinates().value, traces)
+
+    def _interface_domains(self, s, a, b):
+        mesh, L = self.mesh, self.layout
+        facets = mesh.boundaries[s]
+        in_a = self.owner[mesh.f2t[0, facets]] == self.subdomains.index(a)
+        out = []
+        for group, minus_side in ((facets[in_a], 0), (facets[~in_a], 1)):
+            if group.size == 0:
+                continue
+            plus_side = 1 - minus_side
+            fb = {sd: InteriorFacetBasis(mesh, P2V, facets=group, side=sd,
+                                         intorder=self.facet_intorder) for sd in (0, 1)}
+            pb = {sd: InteriorFacetBasis(mesh, P1, facets=group, side=sd,
+                                         intorder=self.facet_intorder) for sd in (0, 1)}
+            traces = {
+                "u-": Trace.from_basis(fb[minus_side], L.fields["u"], L),
+                "u+": Trace.from_basis(fb[plus_side], L.fields["u"], L),
+                "v-": Trace.from_basis(fb[minus_side], L.fields[f"v:{a}"], L),
+                "v+": Trace.from_basis(fb[plus_side], L.fields[f"v:{b}"], L),
+                "p-": Trace.from_basis(pb[minus_side], L.fields[f"p:{a}"], L),
+                "p+": Trace.from_basis(pb[plus_side], L.fields[f"p:{b}"], L),
+                "iota": Trace.from_basis(pb[minus_side], L.fields[f"iota:{s}"], L),
+            }
+            # reference normal from minus (A) into plus (B)
+            n = fb[0].normals * (1.0 if minus_side == 0 else -1.0)
+            x = fb[0].global_coordinates().value
+            ca = mesh.p[:, mesh.t[:, fb[minus_side].tind]].mean(axis=1)
+            assert np.all(np.einsum("ie,ie->e", n[:, :, 0], x[:, :, 0] - ca) > 0), \
+                "interface normal does not point out of the minus side"
+            out.append(Domain("interface", s, fb[0].dx, x, traces,
+                              {"m_s": n, "minus": a, "plus": b}))
+        return out
+
+    def boundary_domain(self, tag: str, k: str) -> Domain | None:
+        """Facets of external tag ``tag`` adjacent to subdomain ``k`` (None if none)."""
+        mesh, L = self.mesh, self.layout
+        if tag not in (mesh.boundaries or {}):
+            raise ValueError(f"unknown boundary tag {tag!r} (tags: {', '.join(mesh.boundaries)})")
+        facets = mesh.boundaries[tag]
+        if np.any(mesh.f2t[1, facets] >= 0):
+            raise ValueError(f"boundary tag {tag!r} contains interior facets")
+        facets = facets[self.owner[mesh.f2t[0, facets]] == self.subdomains.index(k)]
+        if facets.size == 0:
+            return None
+        fb = FacetBasis(mesh, P2V, facets=facets, intorder=self.facet_intorder)
+        pb = FacetBasis(mesh, P1, facets=facets, intorder=self.facet_intorder)
+        traces = {"u": Trace.from_basis(fb, L.fields["u"], L),
+                  "v": Trace.from_basis(fb, L.fields[f"v:{k}"], L),
+                  "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
+        return Domain("boundary", f"{tag}:{k}", fb.dx, fb.global_coordinates().value, traces,
+                      {"n_s": fb.normals, "tag": tag, "subdomain": k})
+
+    def external_facets(self) -> np.ndarray:
+        return self.mesh.boundary_facets()
+
+    # -- dofs ---------------------------------------------------------------------------
+    def dirichlet_dofs(self, field: str, facets, component: int | None = None) -> np.ndarray:
+        """Global indices of the dofs of ``field`` on ``facets`` (a vector component or all)."""
+        base = self.u_basis if field.startswith(("u", "v")) else Basis(self.mesh, P1)
+        d = base.get_dofs(np.asarray(facets))
+        if component is None:
+            full = d.all()
+        else:
+            full = d.all([f"u^{component + 1}"])
+        g = self.layout.global_dofs(field, full)
+        return g[g >= 0]
+
+    def doflocs(self, field: str):
+        """Coordinates of every dof of ``field`` and its component (global indices)."""
+        f = self.layout.fields[field]
+        base = self.u_basis if f.ncomp == 2 else Basis(self.mesh, P1)
+        full = np.nonzero(f.compact >= 0)[0]
+        comp = np.zeros(base.N, dtype=int)
+        if f.ncomp == 2:
+            for c, idx in enumerate(base.split_indices()):
+                comp[idx] = c
+        return f.offset + f.compact[full], base.doflocs[:, full], comp[full]
