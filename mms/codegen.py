@@ -2,20 +2,31 @@
 
 The printer is separate from the derivation: :func:`generate_module` takes a
 :class:`mms.derive.Derivation` and returns the text of a Python module with one function
-per ``(key, where)``, each evaluating first the jets it needs (primitive fields and their
-derivatives as functions of ``X, Y, t``) and then the expression, with common
-subexpressions eliminated (``sympy.cse``). Functions broadcast over array arguments and
-return arrays of shape ``(n,)``, ``(2, n)`` or ``(2, 2, n)``.
+per ``(key, where)``. Each function evaluates, in dependency order, the primitive jets it
+needs (as functions of ``X, Y, t``, or of the current coordinates ``x = X + u_X``,
+``y = Y + u_Y`` and ``t``), the intermediates (``J``, ``Finv01``, ``Te_A_00__100``, ...)
+and the expression, with common subexpressions eliminated over all of them
+(``sympy.cse``). The work is done in chunks of :data:`CHUNK` points so that the
+temporaries stay in cache. Functions broadcast over their array arguments and return
+arrays of shape ``(n,)``, ``(2, n)`` or ``(2, 2, n)`` (``n`` standing for the broadcast
+shape of ``X, Y, t``).
 """
 
 from __future__ import annotations
 
+import heapq
+
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from .derive import Derivation
+from .derive import Derivation, X, Y, x, y
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
+
+#: Points per chunk in the generated functions (temporaries of 2^14 doubles = 128 kB).
+CHUNK = 1 << 14
+
+_cbrt = sp.Function("cbrt")
 
 
 class _Printer(NumPyPrinter):
@@ -25,6 +36,36 @@ class _Printer(NumPyPrinter):
     def _print_Float(self, expr):
         return repr(float(expr))
 
+    def _print_Pow(self, expr, rational=False):
+        b, e = expr.as_base_exp()
+        if e.is_Integer and 2 <= abs(int(e)) <= 4:
+            base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"], strict=True)
+            prod = "*".join([base] * abs(int(e)))
+            return prod if e > 0 else f"1/({prod})"
+        if e == -1:
+            return f"1/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'], strict=True)}"
+        return super()._print_Pow(expr, rational=rational)
+
+    def _print_Function(self, expr):
+        if expr.func == _cbrt:
+            return f"cbrt({self._print(expr.args[0])})"
+        return super()._print_Function(expr)
+
+
+def _cube_roots(e):
+    """Write ``b**(p/3)`` as ``cbrt(b)**p`` (integer powers print as products)."""
+    def repl(p):
+        b, ex = p.as_base_exp()
+        q, r = divmod(int(ex.p), 3)    # p/3 = q + r/3, r in {1, 2}
+        return b ** q * _cbrt(b) ** r
+    return e.replace(lambda a: a.is_Pow and a.exp.is_Rational and a.exp.q == 3, repl)
+
+
+def _integer_exponents(e):
+    """``b**2.0`` -> ``b**2`` (float exponents that are integers)."""
+    return e.replace(lambda a: a.is_Pow and a.exp.is_Float and a.exp == int(a.exp),
+                     lambda a: a.base ** sp.Integer(int(a.exp)))
+
 
 def _shape(obj):
     if isinstance(obj, sp.MatrixBase):
@@ -33,39 +74,82 @@ def _shape(obj):
 
 
 def _flat(obj):
-    return list(obj) if isinstance(obj, sp.MatrixBase) else [obj]
+    return list(obj) if isinstance(obj, sp.MatrixBase) else [sp.sympify(obj)]
 
 
 def function_name(key: str, where: str) -> str:
     return f"{key}__{where}"
 
 
+def _toposort(nodes):
+    """Order ``[(lhs, rhs), ...]`` so that every lhs comes before its uses; among the
+    ready ones, the one listed first goes first (deterministic)."""
+    index = {lhs: i for i, (lhs, _) in enumerate(nodes)}
+    deps = [{index[s] for s in rhs.free_symbols if s in index} for _, rhs in nodes]
+    users = [[] for _ in nodes]
+    for i, ds in enumerate(deps):
+        for j in ds:
+            users[j].append(i)
+    count = [len(ds) for ds in deps]
+    ready = [i for i, c in enumerate(count) if c == 0]
+    heapq.heapify(ready)
+    out = []
+    while ready:
+        i = heapq.heappop(ready)
+        out.append(nodes[i])
+        for u in users[i]:
+            count[u] -= 1
+            if count[u] == 0:
+                heapq.heappush(ready, u)
+    if len(out) != len(nodes):
+        raise RuntimeError("cyclic definitions in generated code")
+    return out
+
+
+def _assignments(der: Derivation, comps):
+    """Jets and intermediates needed by ``comps``, as ``(symbol, expression)`` pairs."""
+    jets = der.jets
+    inters = jets.intermediates(comps)
+    prims = jets.used(comps)
+    uX, uY = jets.motion
+    current = any(jets.is_current(s) for s in prims)
+    if current:
+        prims = sorted(set(prims) | {uX, uY}, key=lambda s: s.name)
+    nodes = [(s, jets.code_value(s)) for s in prims]
+    if current:
+        nodes += [(x, X + uX), (y, Y + uY)]
+    nodes += [(s, jets.definition(s)) for s in inters]
+    return nodes
+
+
 def _function(der: Derivation, key: str, where: str, printer) -> str:
     obj = der.expressions(key, where)
     comps = _flat(obj)
-    jets = der.jets.used(comps)
-    jet_exprs = [der.jets.value(s) for s in jets]
-    lines = [f"def {function_name(key, where)}(X, Y, t):",
-             f'    """{key} on {where}; shape {_shape(obj) + ("n",)}."""',
-             "    X, Y, t = _args(X, Y, t)"]
-    sub_j, red_j = sp.cse(jet_exprs, symbols=sp.numbered_symbols("j"), optimizations=None)
-    for s, e in sub_j:
-        lines.append(f"    {s} = {printer.doprint(e)}")
-    for s, e in zip(jets, red_j):
-        lines.append(f"    {s.name} = {printer.doprint(e)}")
-    sub, red = sp.cse(comps, symbols=sp.numbered_symbols("x"), optimizations=None)
-    for s, e in sub:
-        lines.append(f"    {s} = {printer.doprint(e)}")
-    outs = [f"_full({printer.doprint(e)}, X)" for e in red]
     shape = _shape(obj)
+    name = function_name(key, where)
+    nodes = _assignments(der, comps)
+    comps_nodes = [(None, e) for e in comps]
+    exprs = [_integer_exponents(_cube_roots(sp.sympify(e))) for _, e in nodes + comps_nodes]
+    sub, red = sp.cse(exprs, symbols=sp.numbered_symbols("r"), optimizations="basic",
+                      order="none")
+    lhs = [s for s, _ in nodes]
+    nodes = _toposort(list(sub) + list(zip(lhs, red[:len(lhs)])))
+    outs = red[len(lhs):]
+    lines = [f"def {name}(X, Y, t):",
+             f'    """{key} on {where}; shape {shape + ("n",)}."""',
+             f"    return _evaluate(_{name}, {shape!r}, X, Y, t)",
+             "",
+             "",
+             f"def _{name}(X, Y, t, out):"]
+    for s, e in nodes:
+        lines.append(f"    {printer.doprint(s)} = {printer.doprint(e)}")
     if shape == ():
-        lines.append(f"    return {outs[0]}")
-    elif len(shape) == 1:
-        lines.append(f"    return np.stack([{', '.join(outs)}])")
+        lines.append(f"    out[...] = {printer.doprint(outs[0])}")
     else:
-        rows = [f"np.stack([{', '.join(outs[i * shape[1]:(i + 1) * shape[1]])}])"
-                for i in range(shape[0])]
-        lines.append(f"    return np.stack([{', '.join(rows)}])")
+        idx = [(i,) for i in range(shape[0])] if len(shape) == 1 else \
+            [(i, j) for i in range(shape[0]) for j in range(shape[1])]
+        for ij, e in zip(idx, outs):
+            lines.append(f"    out[{', '.join(map(str, ij))}] = {printer.doprint(e)}")
     return "\n".join(lines)
 
 
@@ -78,22 +162,28 @@ the reference coordinates X, Y [m] and time t [s]. Regenerate with
 """
 
 import numpy as np
-from numpy import pi, sin, cos, tan, exp, log, sqrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
+from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = {name!r}
 HASH = {hash!r}
+GENERATOR_VERSION = {version!r}
 SUBDOMAINS = {subdomains!r}
 INTERFACES = {interfaces!r}
+#: points per chunk: the temporaries of a chunk stay in cache
+CHUNK = {chunk}
 
 
-def _args(X, Y, t):
+def _evaluate(kernel, shape, X, Y, t):
     X, Y, t = np.broadcast_arrays(np.asarray(X, dtype=float), np.asarray(Y, dtype=float),
                                   np.asarray(t, dtype=float))
-    return X, Y, t
-
-
-def _full(value, like):
-    return np.broadcast_to(np.asarray(value, dtype=float), like.shape)
+    points = X.shape
+    X, Y, t = X.reshape(-1), Y.reshape(-1), t.reshape(-1)
+    n = X.size
+    out = np.empty(shape + (n,))
+    for i in range(0, n, CHUNK):
+        s = slice(i, min(i + CHUNK, n))
+        kernel(X[s], Y[s], t[s], out[..., s])
+    return out.reshape(shape + points)
 
 '''
 
@@ -102,8 +192,8 @@ def generate_module(der: Derivation, case_hash: str) -> str:
     """Text of the numpy module for all sources and exact fields of ``der``."""
     printer = _Printer()
     spec = der.spec
-    parts = [HEADER.format(name=spec.name, hash=case_hash,
-                           subdomains=list(spec.subdomains),
+    parts = [HEADER.format(name=spec.name, hash=case_hash, version=GENERATOR_VERSION,
+                           subdomains=list(spec.subdomains), chunk=CHUNK,
                            interfaces={i.name: (i.minus, i.plus) for i in spec.interfaces})]
     table = []
     for key, where in list(der.volume) + list(der.interface):

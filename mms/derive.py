@@ -1,7 +1,6 @@
 """The strong equations of the model on manufactured fields, in sympy.
 
-Everything here is a function of the reference coordinates ``X, Y`` and time ``t``:
-fields given in current coordinates are composed with ``x = X + u_X``, ``y = Y + u_Y``;
+Everything here is a function of the reference coordinates ``X, Y`` and time ``t``;
 spatial derivatives in the current configuration follow from the chain rule,
 ``grad_x q = Grad q F^{-1}``; the fluid acceleration is the ALE one,
 ``a_f = d_t v|_X + (Grad v F^{-1})(v - v_s)``. See ``DESIGN.md`` §1 for the equations.
@@ -12,6 +11,12 @@ Sign conventions (written down once, used by the solver too):
 * Sources are the *left-hand sides* of the strong equations with the body forces
   omitted, per unit current volume (per unit current area on the interface). A solver
   adds them as body forces: ``b_s + b_f = mixture_momentum``, ``b_f = fluid_momentum``.
+
+Representation (see :class:`Jets`): the expressions are written in *jets* -- symbols for
+the primitive fields and their partial derivatives -- and in named *intermediates*
+(``J``, ``Finv01``, ``Te_A_00``, ...) whose derivatives are themselves intermediates, so
+that nothing is ever expanded into one huge expression. The generated code evaluates the
+jets, then the intermediates in dependency order, then the source.
 """
 
 from __future__ import annotations
@@ -26,34 +31,132 @@ X, Y, t = sp.symbols("X Y t", real=True)
 x, y = sp.symbols("x y", real=True)
 
 
-class Jets:
-    """Primitive fields and their derivatives ("jets") as plain symbols.
+def _bump(order, k):
+    o = list(order)
+    o[k] += 1
+    return tuple(o)
 
-    Differentiating the composed, fully substituted expressions makes them explode
-    (10^5 operations per source component). Instead every primitive field ``f(X, Y, t)``
-    (the displacement components, the pulled-back pressures, velocities, multipliers) is
-    represented by symbols ``f__abc`` for ``d^(a+b+c) f / dX^a dY^b dt^c`` and
-    derivatives of composite expressions follow from the chain rule (:meth:`D`).
-    :meth:`values` turns the jets back into expressions of ``X, Y, t``.
+
+class Jets:
+    """Primitive fields, their derivatives ("jets") and named intermediates, as symbols.
+
+    * A *reference* field ``f(X, Y, t)`` (the displacement components, and fields that
+      depend explicitly on ``X, Y``) has jets ``f__abc`` for
+      ``d^(a+b+c) f / dX^a dY^b dt^c``.
+    * A *current* field ``P(x, y, t)`` (pressure, multiplier, explicit fluid velocity,
+      given in current coordinates) has jets ``P__cabc`` for the partial derivatives
+      ``d^(a+b+c) P / dx^a dy^b dt^c`` evaluated at ``x = X + u_X(X, Y, t)``,
+      ``y = Y + u_Y``. Their total derivatives follow from the chain rule,
+      ``D_X P_abc = P_(a+1)bc (1 + uX_X) + P_a(b+1)c uY_X`` (and likewise for ``Y``),
+      ``D_t P_abc = P_ab(c+1) + P_(a+1)bc uX_t + P_a(b+1)c uY_t``; composing first and
+      differentiating afterwards would make the third derivatives explode.
+    * An *intermediate* ``q = define(name, expr)`` stands for ``expr`` (in jets, other
+      intermediates and ``X, Y, t``); its derivatives are intermediates ``name__abc``
+      defined (on first use) from the canonical predecessor (reduce the last non-zero
+      index of ``abc``), so every definition is independent of the order of requests.
+
+    :meth:`D` is the total derivative with respect to ``X``, ``Y`` or ``t``;
+    :meth:`used` and :meth:`intermediates` list what an expression needs; :meth:`value`
+    gives a primitive jet as an expression of ``X, Y, t`` and :meth:`definition` an
+    intermediate's defining expression.
     """
 
     VARS = (X, Y, t)
 
     def __init__(self):
         self.base: dict[str, sp.Expr] = {}
+        self.kind: dict[str, str] = {}
         self._info: dict[sp.Symbol, tuple[str, tuple[int, int, int]]] = {}
+        self._defs: dict[sp.Symbol, sp.Expr] = {}
+        self._inter: dict[sp.Symbol, tuple[str, tuple[int, int, int]]] = {}
+        self._known: dict[tuple[str, tuple[int, int, int]], sp.Expr] = {}
+        self.motion: tuple[sp.Symbol, sp.Symbol] | None = None
+
+    # -- registration ------------------------------------------------------------------
+    def _new_name(self, name):
+        if name in self.base or (name, (0, 0, 0)) in self._known:
+            raise ValueError(f"jet {name!r} registered twice")
 
     def field(self, name: str, expr) -> sp.Symbol:
-        """Register primitive field ``name`` with expression ``expr(X, Y, t)``."""
-        if name in self.base:
-            raise ValueError(f"jet {name!r} registered twice")
+        """Register reference field ``name`` with expression ``expr(X, Y, t)``."""
+        self._new_name(name)
         self.base[name] = sp.sympify(expr)
+        self.kind[name] = "reference"
+        return self.symbol(name, (0, 0, 0))
+
+    def current_field(self, name: str, expr) -> sp.Symbol:
+        """Register field ``name`` given as ``expr(x, y, t)`` in current coordinates."""
+        if self.motion is None:
+            raise ValueError("current-coordinate fields need the motion (set Jets.motion)")
+        self._new_name(name)
+        self.base[name] = sp.sympify(expr)
+        self.kind[name] = "current"
         return self.symbol(name, (0, 0, 0))
 
     def symbol(self, name, order) -> sp.Symbol:
-        s = sp.Symbol(f"{name}__{order[0]}{order[1]}{order[2]}", real=True)
-        self._info[s] = (name, tuple(order))
+        order = tuple(order)
+        s = self._known.get((name, order))
+        if s is None:
+            c = "c" if self.kind[name] == "current" else ""
+            s = sp.Symbol(f"{name}__{c}{order[0]}{order[1]}{order[2]}", real=True)
+            self._info[s] = (name, order)
+            self._known[(name, order)] = s
         return s
+
+    def define(self, name: str, expr):
+        """Intermediate ``name`` standing for ``expr``; numbers are returned as they are."""
+        expr = sp.sympify(expr)
+        if expr.is_Number:
+            return expr
+        self._new_name(name)
+        return self._intermediate(name, (0, 0, 0), expr)
+
+    def _intermediate(self, name, order, expr):
+        if expr.is_Number:
+            self._known[(name, order)] = expr
+            return expr
+        s = sp.Symbol(f"{name}__{order[0]}{order[1]}{order[2]}" if any(order) else name,
+                      real=True)
+        self._defs[s] = expr
+        self._inter[s] = (name, order)
+        self._known[(name, order)] = s
+        return s
+
+    def _derived(self, name, order):
+        """Intermediate ``name`` differentiated to ``order`` (created on first use)."""
+        got = self._known.get((name, order))
+        if got is not None:
+            return got
+        k = max(i for i in range(3) if order[i])
+        prev = list(order)
+        prev[k] -= 1
+        base = self._derived(name, tuple(prev))
+        expr = self.D(self._defs[base], self.VARS[k]) if base in self._defs else sp.Integer(0)
+        return self._intermediate(name, order, expr)
+
+    # -- differentiation ---------------------------------------------------------------
+    def is_current(self, s) -> bool:
+        return s in self._info and self.kind[self._info[s][0]] == "current"
+
+    def partial_x(self, s, i):
+        """``d s / dx_i`` (current-coordinate partial) of a current jet ``s``."""
+        name, o = self._info[s]
+        return self.symbol(name, _bump(o, i))
+
+    def _D_symbol(self, s, k):
+        if s in self._inter:
+            name, o = self._inter[s]
+            return self._derived(name, _bump(o, k))
+        name, o = self._info[s]
+        if self.kind[name] == "reference":
+            return self.symbol(name, _bump(o, k))
+        uX, uY = self.motion
+        dx = (1 if k == 0 else 0) + self._D_symbol(uX, k)
+        dy = (1 if k == 1 else 0) + self._D_symbol(uY, k)
+        out = self.symbol(name, _bump(o, 0)) * dx + self.symbol(name, _bump(o, 1)) * dy
+        if k == 2:
+            out += self.symbol(name, _bump(o, 2))
+        return out
 
     def D(self, expr, var):
         """Total derivative of ``expr`` (scalar or matrix) with respect to X, Y or t."""
@@ -62,28 +165,64 @@ class Jets:
         expr = sp.sympify(expr)
         k = self.VARS.index(var)
         out = sp.diff(expr, var)
-        for s in expr.free_symbols:
-            if s in self._info:
-                name, o = self._info[s]
-                o2 = list(o)
-                o2[k] += 1
-                out += sp.diff(expr, s) * self.symbol(name, o2)
+        syms = [s for s in expr.free_symbols if s in self._info or s in self._inter]
+        for s in sorted(syms, key=lambda s: s.name):
+            ds = self._D_symbol(s, k)
+            if ds != 0:
+                out += sp.diff(expr, s) * ds
         return out
 
+    # -- inspection --------------------------------------------------------------------
+    def intermediates(self, exprs) -> list[sp.Symbol]:
+        """Intermediates that ``exprs`` need, each after the ones its definition uses."""
+        order, seen = [], set()
+
+        def visit(s):
+            if s in seen:
+                return
+            seen.add(s)
+            for r in sorted(self._defs[s].free_symbols & self._defs.keys(), key=lambda r: r.name):
+                visit(r)
+            order.append(s)
+
+        for e in exprs:
+            for s in sorted(sp.sympify(e).free_symbols & self._defs.keys(), key=lambda s: s.name):
+                visit(s)
+        return order
+
     def used(self, exprs) -> list[sp.Symbol]:
-        """Jet symbols appearing in ``exprs``, in a deterministic order."""
+        """Primitive jet symbols that ``exprs`` need (also through intermediates), sorted."""
+        exprs = [sp.sympify(e) for e in exprs]
+        exprs += [self._defs[s] for s in self.intermediates(exprs)]
         syms = set()
         for e in exprs:
-            syms |= {s for s in sp.sympify(e).free_symbols if s in self._info}
+            syms |= {s for s in e.free_symbols if s in self._info}
         return sorted(syms, key=lambda s: s.name)
 
-    def value(self, s: sp.Symbol) -> sp.Expr:
-        """The jet symbol ``s`` as an expression of ``X, Y, t``."""
+    def definition(self, s: sp.Symbol) -> sp.Expr:
+        """The defining expression of intermediate ``s``."""
+        return self._defs[s]
+
+    def is_intermediate(self, s) -> bool:
+        return s in self._defs
+
+    def code_value(self, s: sp.Symbol) -> sp.Expr:
+        """A primitive jet as an expression of ``X, Y, t`` (reference) or ``x, y, t``
+        (current fields, before composition with the motion)."""
         name, (a, b, c) = self._info[s]
         e = self.base[name]
-        for var, n in zip(self.VARS, (a, b, c)):
+        vars_ = (X, Y, t) if self.kind[name] == "reference" else (x, y, t)
+        for var, n in zip(vars_, (a, b, c)):
             if n:
                 e = sp.diff(e, var, n)
+        return e
+
+    def value(self, s: sp.Symbol) -> sp.Expr:
+        """The primitive jet ``s`` as an expression of ``X, Y, t``."""
+        e = self.code_value(s)
+        if self.kind[self._info[s][0]] == "current":
+            uX, uY = (self.base[self._info[m][0]] for m in self.motion)
+            e = e.subs({x: X + uX, y: Y + uY}, simultaneous=True)
         return e
 
 #: Keys of volume sources (per subdomain) and of interface sources.
@@ -176,14 +315,19 @@ class Kinematics:
     """Kinematics of the solid motion ``x = X + u(X, t)`` (`sec: Basics`), on jets."""
 
     def __init__(self, jets: Jets, u):
-        self.jets = jets
+        self.jets = J_ = jets
         self.u_expr = tuple(sp.sympify(c) for c in u)
-        self.u = sp.Matrix([jets.field("uX", u[0]), jets.field("uY", u[1])])
+        self.u = sp.Matrix([J_.field("uX", u[0]), J_.field("uY", u[1])])
+        J_.motion = (self.u[0], self.u[1])
         self.F = sp.eye(2) + self.grad_vec(self.u)
-        self.J = self.F.det()
-        self.Finv = self.F.adjugate() / self.J
+        self.J = J_.define("J", self.F.det())
+        self.Jinv = J_.define("Jinv", 1 / self.J)
+        adj = self.F.adjugate()
+        self.Finv = sp.Matrix(2, 2, lambda i, j: J_.define(f"Finv{i}{j}", adj[i, j] * self.Jinv))
         self.v_s = self.dt(self.u)
         self.a_s = self.dt(self.v_s)
+        G = self.grad_vec(self.v_s) * self.Finv
+        self.L_s = sp.Matrix(2, 2, lambda i, j: J_.define(f"Ls{i}{j}", G[i, j]))
 
     def dt(self, q):
         """Time derivative at fixed reference point X."""
@@ -199,11 +343,16 @@ class Kinematics:
         return sp.Matrix([self.jets.D(f, X), self.jets.D(f, Y)])
 
     def grad_x(self, f) -> sp.Matrix:
-        """Current-configuration gradient of a scalar: ``F^{-T} Grad f``."""
+        """Current-configuration gradient of a scalar: ``F^{-T} Grad f`` (for a current
+        field, directly its ``x, y`` partials)."""
+        if self.jets.is_current(f):
+            return sp.Matrix([self.jets.partial_x(f, 0), self.jets.partial_x(f, 1)])
         return self.Finv.T * self.grad(f)
 
     def grad_x_vec(self, q) -> sp.Matrix:
         """Current-configuration gradient of a vector: ``Grad q F^{-1}``."""
+        if all(self.jets.is_current(c) for c in q):
+            return sp.Matrix(2, 2, lambda i, j: self.jets.partial_x(q[i], j))
         return self.grad_vec(q) * self.Finv
 
     def div_x_vec(self, q):
@@ -220,9 +369,26 @@ class Kinematics:
         """``J F^{-T} m_s``: current area vector per unit reference area (Nanson)."""
         return self.J * self.Finv.T * m_s
 
-    def pull_back(self, name: str, expr) -> sp.Symbol:
-        """Register a field given in current coordinates (``x, y``) as a primitive jet."""
-        return self.jets.field(name, compose(expr, self.u_expr))
+    def current_field(self, name: str, expr) -> sp.Symbol:
+        """Register a field given in current coordinates (``x, y``, ``t``) as a jet;
+        one that also depends explicitly on ``X, Y`` is composed with the motion and
+        registered as a reference field."""
+        expr = sp.sympify(expr)
+        if expr.free_symbols & {X, Y}:
+            return self.jets.field(name, compose(expr, self.u_expr))
+        return self.jets.current_field(name, expr)
+
+    pull_back = current_field
+
+    def define_matrix(self, name: str, M: sp.Matrix, symmetric=False) -> sp.Matrix:
+        """Intermediates ``name_ij`` for the entries of ``M`` (``M_10 := M_01`` if
+        ``symmetric``)."""
+        d = self.jets.define
+        if symmetric:
+            m00, m01, m11 = (d(f"{name}_{ij}", M[int(ij[0]), int(ij[1])])
+                             for ij in ("00", "01", "11"))
+            return sp.Matrix([[m00, m01], [m01, m11]])
+        return sp.Matrix(2, 2, lambda i, j: d(f"{name}_{i}{j}", M[i, j]))
 
 
 class Subdomain:
@@ -231,41 +397,52 @@ class Subdomain:
     def __init__(self, name: str, kin: Kinematics, fields: SubdomainFields, mat: Material):
         self.kin, self.mat = kin, mat
         k = kin
-        self.phi_s = mat.phi_Rs / k.J
-        self.phi_f = 1 - self.phi_s
-        self.p = k.pull_back(f"p_{name}", fields.p)
+        d = k.jets.define
+        self.phi_s = d(f"phis_{name}", mat.phi_Rs * k.Jinv)
+        self.phi_f = d(f"phif_{name}", 1 - self.phi_s)
+        self.p = k.current_field(f"p_{name}", fields.p)
         self.grad_x_p = k.grad_x(self.p)
         if fields.v_f is None:
             kappa = fields.darcy_kappa if fields.darcy_kappa is not None else mat.kappa_s
             if mat.mu_D == 0:
                 raise ValueError(f"subdomain {name!r}: darcy fluid velocity needs mu_D > 0")
             # `eq: mms vfe`: v_f = v_s - (phi_f / gamma) grad p, gamma = mu_D phi_f^2 / kappa
-            self.v = k.v_s - kappa / (mat.mu_D * self.phi_f) * self.grad_x_p
+            c = d(f"kd_{name}", kappa / (mat.mu_D * self.phi_f))
+            v = k.v_s - c * self.grad_x_p
+            self.v = sp.Matrix([d(f"v{i}_{name}", v[i]) for i in range(2)])
         else:
-            self.v = sp.Matrix([k.pull_back(f"v{c}_{name}", e) for c, e in zip("xy", fields.v_f)])
+            self.v = sp.Matrix([k.current_field(f"v{c}_{name}", e)
+                                for c, e in zip("xy", fields.v_f)])
         self.w = self.v - k.v_s
-        self.v_flt = self.phi_f * self.w
+        self.v_flt = sp.Matrix([d(f"vflt{i}_{name}", self.phi_f * self.w[i]) for i in range(2)])
         self.rho_s = mat.rho_s * self.phi_s
         self.rho_f = mat.rho_f * self.phi_f
-        D_s = sym(k.grad_x_vec(k.v_s))
-        D_f = sym(k.grad_x_vec(self.v))
-        mu_f = laws.fluid_viscosity(self.phi_f, mat.mu_f_bar)
-        mu_B = laws.brinkman_viscosity(self.phi_f, mat.mu_B_bar)
-        self.T_e = laws.neo_hookean_plane_strain(k.F, mat.phi_Rs, mat.mu_Re)
-        self.T_sv = 2 * mu_B * (D_s - D_f)
-        self.T_fv = 2 * mu_f * D_f + 2 * mu_B * (D_f - D_s)
-        self.f_f = -laws.darcy_coefficient(self.phi_f, mat.mu_D, mat.kappa_s) * self.w
-        self.a_f = k.dt(self.v) + k.grad_x_vec(self.v) * self.w
+        self.L_f = k.define_matrix(f"Lf_{name}", k.grad_x_vec(self.v))
+        D_s = sym(k.L_s)
+        D_f = sym(self.L_f)
+        mu_f = d(f"muf_{name}", laws.fluid_viscosity(self.phi_f, mat.mu_f_bar))
+        mu_B = d(f"muB_{name}", laws.brinkman_viscosity(self.phi_f, mat.mu_B_bar))
+        self.T_e = k.define_matrix(
+            f"Te_{name}", laws.neo_hookean_plane_strain(k.F, mat.phi_Rs, mat.mu_Re, J=k.J),
+            symmetric=True)
+        self.T_sv = k.define_matrix(f"Tsv_{name}", 2 * mu_B * (D_s - D_f), symmetric=True)
+        self.T_fv = k.define_matrix(f"Tfv_{name}", 2 * mu_f * D_f + 2 * mu_B * (D_f - D_s),
+                                    symmetric=True)
+        gamma = d(f"gam_{name}", laws.darcy_coefficient(self.phi_f, mat.mu_D, mat.kappa_s))
+        self.f_f = -gamma * self.w
+        self.a_f = k.dt(self.v) + self.L_f * self.w
         I = sp.eye(2)
         self.T_s = -self.phi_s * self.p * I + self.T_e + self.T_sv
         self.T_f = -self.phi_f * self.p * I + self.T_fv
+        self.T_extra = k.define_matrix(f"Tx_{name}", self.T_e + self.T_sv + self.T_fv,
+                                       symmetric=True)
 
     # -- strong equations -------------------------------------------------------------
     def mixture_momentum(self) -> sp.Matrix:
         """`eq: balance of momentum mixture from variation`, with T_s + T_f = -p I + extra."""
         k = self.kin
         return (self.rho_s * k.a_s + self.rho_f * self.a_f + self.grad_x_p
-                - k.div_x_tensor(self.T_e + self.T_sv + self.T_fv))
+                - k.div_x_tensor(self.T_extra))
 
     def fluid_momentum(self) -> sp.Matrix:
         """`eq: balance of momentum fluid from variation` with `eq: pf and ff full form`."""
@@ -274,15 +451,16 @@ class Subdomain:
 
     def mass(self):
         """`eq: div vvavg constraint expanded`: ``div(v_s + v_flt)``."""
-        return self.kin.div_x_vec(self.kin.v_s + self.v_flt)
+        return self.kin.L_s.trace() + self.kin.div_x_vec(self.v_flt)
 
 
 class Derivation:
-    """Sources and exact fields of a case, as sympy expressions in jets (see :class:`Jets`).
+    """Sources and exact fields of a case, as sympy expressions in jets and intermediates
+    (see :class:`Jets`).
 
     ``volume[(key, subdomain)]`` and ``interface[(key, interface)]`` hold sympy matrices
-    (vectors as 2x1, tensors as 2x2) or scalars; ``jets.value`` turns the jet symbols into
-    expressions of ``X, Y, t``.
+    (vectors as 2x1, tensors as 2x2) or scalars; ``jets.value`` turns the primitive jets
+    into expressions of ``X, Y, t`` and ``jets.definition`` gives the intermediates.
     """
 
     def __init__(self, spec: CaseSpec):
@@ -310,11 +488,15 @@ class Derivation:
 
     def _interface(self, itf: Interface):
         k = self.kin
+        d = self.jets.define
+        n = itf.name
         g = sp.Matrix([sp.diff(itf.level_set, X), sp.diff(itf.level_set, Y)])
         m_s = g / sp.sqrt(g.dot(g))
         N = k.nanson(m_s)
-        m = N / sp.sqrt(N.dot(N))
-        iota = k.pull_back(f"iota_{itf.name}", self.spec.iota[itf.name])
+        N = sp.Matrix([d(f"N{i}_{n}", N[i]) for i in range(2)])
+        inv_norm = d(f"Ninv_{n}", 1 / sp.sqrt(N.dot(N)))
+        m = sp.Matrix([d(f"m{i}_{n}", N[i] * inv_norm) for i in range(2)])
+        iota = k.current_field(f"iota_{n}", self.spec.iota[n])
         A, B = self.sub[itf.minus], self.sub[itf.plus]
         jump_vflt = B.v_flt - A.v_flt
 
@@ -325,11 +507,10 @@ class Derivation:
         def fluid_condition(s):
             # `eq: final abstract form of the jump condition of the fluid momentum`
             k_f = s.rho_f * s.v.dot(s.v) / 2
-            d = s.rho_f * s.w.dot(m)
-            return (k_f * m - d * s.v + s.phi_f * iota * m + s.T_f * m
+            dd = s.rho_f * s.w.dot(m)
+            return (k_f * m - dd * s.v + s.phi_f * iota * m + s.T_f * m
                     - s.phi_f * itf.mu_S * jump_vflt / 2)
 
-        n = itf.name
         return {
             ("interface_mass", n): jump_vflt.dot(m),
             ("interface_mixture", n): mixture_flux(B) - mixture_flux(A),

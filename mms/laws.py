@@ -13,26 +13,51 @@ from __future__ import annotations
 import sympy as sp
 
 
-def neo_hookean_plane_strain(F: sp.Matrix, phi_Rs, mu_Re) -> sp.Matrix:
+def neo_hookean_energy(I1, J, mu_Re):
+    r"""Neo-Hookean energy of the pure solid, :math:`\hat\Psi = \tfrac12 \mu_{Re} (\bar I_1 - 3)`,
+    :math:`\bar I_1 = J^{-2/3} I_1` [Pa], as a function of the invariants."""
+    return sp.Rational(1, 2) * mu_Re * (J ** sp.Rational(-2, 3) * I1 - 3)
+
+
+def isotropic_cauchy_stress(energy, F: sp.Matrix, phi_Rs, J=None) -> sp.Matrix:
+    r"""Elastic Cauchy stress of the solid in the mixture for an energy
+    :math:`\hat\Psi(I_1, J)` of the invariants (`eq: 1PK and Cauchy stress`), plane strain.
+
+    With :math:`\partial I_1/\partial C = I` and :math:`\partial J/\partial C = \tfrac12 J C^{-1}`,
+
+    .. math::
+        T_s^e = 2 \phi_{Rs} J^{-1} F \frac{\partial \hat\Psi}{\partial C} F^T
+              = 2 \phi_{Rs} J^{-1} \hat\Psi_{,I_1} B + \phi_{Rs} \hat\Psi_{,J} I,
+        \qquad B = F F^T,\ I_1 = \operatorname{tr} B + 1
+
+    (the out-of-plane stretch is one, ``C33 = 1``). ``energy(I1, J)`` returns the sympy
+    energy; ``J`` may be passed as a symbol standing for ``det F``.
+    """
+    i1, j = sp.symbols("I1_ j_", positive=True)
+    psi = energy(i1, j)
+    B = F * F.T
+    J = F.det() if J is None else J
+    sub = {i1: B.trace() + 1, j: J}
+    psi_1 = sp.diff(psi, i1).subs(sub)
+    psi_J = sp.diff(psi, j).subs(sub)
+    return 2 * phi_Rs * psi_1 / J * B + phi_Rs * psi_J * sp.eye(F.rows)
+
+
+def neo_hookean_plane_strain(F: sp.Matrix, phi_Rs, mu_Re, J=None) -> sp.Matrix:
     r"""Elastic Cauchy stress of the solid in the mixture, plane strain (`eq: 1PK and Cauchy stress`).
 
     .. math::
         \hat\Psi = \tfrac12 \mu_{Re} (\bar I_1 - 3), \quad \bar I_1 = J^{-2/3} I_1,\quad
         T_s^e = 2 \phi_{Rs} J^{-1} F \frac{\partial \hat\Psi}{\partial C} F^T
+              = \phi_{Rs} \mu_{Re} J^{-5/3} \bigl(B - \tfrac13 (\operatorname{tr} B + 1) I\bigr)
 
-    with the out-of-plane stretch equal to one (``C33 = 1``). The derivative is taken
-    symbolically with respect to the entries of ``C``; no volumetric term (the mixture is
-    incompressible through the pore pressure).
+    with the out-of-plane stretch equal to one (``C33 = 1``, so ``I1 = tr B + 1``); no
+    volumetric term (the mixture is incompressible through the pore pressure).
+    ``J`` may be a symbol standing for ``det F``.
     """
-    c = sp.Matrix(2, 2, sp.symbols("c11 c12 c21 c22"))
-    I1 = c.trace() + 1
-    J = sp.sqrt(c.det())
-    psi = sp.Rational(1, 2) * mu_Re * (J ** sp.Rational(-2, 3) * I1 - 3)
-    dpsi = sp.Matrix(2, 2, lambda i, j: sp.diff(psi, c[i, j]))
-    C = F.T * F
-    dpsi = dpsi.subs({c[i, j]: C[i, j] for i in range(2) for j in range(2)}, simultaneous=True)
-    JF = F.det()
-    return 2 * phi_Rs / JF * F * dpsi * F.T
+    if phi_Rs == 0:
+        return sp.zeros(F.rows, F.cols)
+    return isotropic_cauchy_stress(lambda I1, j: neo_hookean_energy(I1, j, mu_Re), F, phi_Rs, J)
 
 
 def fluid_viscosity(phi_f, mu_f_bar):

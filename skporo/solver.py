@@ -31,9 +31,12 @@ class NewtonError(RuntimeError):
 class SolverOptions:
     """Time and Newton settings.
 
-    dt [s], t_end [s], order (BDF 1 or 2; the first step is BDF1), rtol (per-block
-    residual reduction), max_iter, linear solver name, progress (print per step),
-    output_times (store the solution there; default only the final time).
+    dt [s], t_end [s], order (BDF 1 or 2; the first step is BDF1 unless the problem
+    gives an exact history), rtol (per-block scaled residual), xtol (per-block relative
+    increment), max_iter, linear solver name (``auto``, ``superlu``, ``pardiso``),
+    progress (a progress line per step), output_times (store the solution there; the
+    final time always), lag (keep the Jacobian's factorization while Newton contracts by
+    at least ``refresh_ratio`` per iteration).
     """
 
     dt: float = 1e-3
@@ -45,7 +48,8 @@ class SolverOptions:
     linear_solver: str = "auto"
     progress: bool = False
     output_times: tuple = ()
-    retries: int = 1
+    lag: bool = True
+    refresh_ratio: float = 0.1
 
 
 @dataclass
@@ -320,39 +324,60 @@ class Solver:
         return {n: np.abs(r[self.layout.slice(n)]).max(initial=0.0) for n in self.layout.fields}
 
     def newton(self, x, t, opts, solver):
-        """Solve the nonlinear system at time ``t``; returns (x, iterations)."""
+        """Solve the nonlinear system at time ``t``; returns ``(x, linear solves)``.
+
+        Newton with a consistent Jacobian whose factorization is kept across iterations
+        and steps while the iteration contracts fast (``opts.lag``); it is rebuilt when the
+        scaled residual falls by less than ``opts.refresh_ratio`` per iteration. Converged
+        when every block's residual is below ``rtol`` times that block's reference
+        magnitude (its largest predictor residual so far in the run) or every block's
+        increment is below ``xtol`` relative to the block's size.
+        """
         x = self.dirichlet_values(x.copy(), t)
-        free = np.ones(x.size, dtype=bool)
-        free[self.fixed] = False
-        history = []
-        ref = None
-        for it in range(1, opts.max_iter + 1):
+        fixed = self.fixed
+        history, ref = [], None
+        fresh = not opts.lag or getattr(self, "_factored", False) is False
+        nsolve = 0
+        for it in range(opts.max_iter + 1):
             t0 = time.perf_counter()
-            R, K = self.assembler.jacobian(x, self._state)
-            R[~free] = 0.0
-            K = self._condense(K)
+            if fresh:
+                R, K = self.assembler.jacobian(x, self._state)
+                K = self._condense(K)
+            else:
+                R = self.assembler.residual(x, self._state)
+            R[fixed] = 0.0
             t1 = time.perf_counter()
+            self.stats.assembly_s += t1 - t0
             norms = self._block_norms(R)
             if ref is None:
-                ref = {n: max(v, self._rscale.get(n, 0.0)) for n, v in norms.items()}
                 for n, v in norms.items():
                     self._rscale[n] = max(self._rscale.get(n, 0.0), v)
-            history.append(max(norms[n] / ref[n] if ref[n] > 0 else 0.0 for n in norms))
-            solver.factor(K)
+                ref = dict(self._rscale)
+            history.append(max(norms[n] / ref[n] for n in norms if ref[n] > 0)
+                           if any(ref.values()) else 0.0)
+            if history[-1] <= opts.rtol or (nsolve and inc <= opts.xtol):
+                return x, nsolve
+            if it == opts.max_iter:
+                break
+            if not fresh and len(history) > 1 and history[-1] > opts.refresh_ratio * history[-2]:
+                fresh = True          # contraction too slow: rebuild the Jacobian, redo
+                continue
+            if fresh:
+                solver.factor(K)
+                self._factored = True
+                self.stats.factorizations += 1
+                self.stats.factor_s += time.perf_counter() - t1
+                fresh = False
             t2 = time.perf_counter()
             dx = solver.solve(-R)
-            t3 = time.perf_counter()
-            self.stats.assembly_s += t1 - t0
-            self.stats.factor_s += t2 - t1
-            self.stats.solve_s += t3 - t2
-            self.stats.factorizations += 1
+            self.stats.solve_s += time.perf_counter() - t2
+            nsolve += 1
             x = x + dx
             self._check_J(x, t)
-            inc = max(np.abs(dx[self.layout.slice(n)]).max(initial=0.0)
-                      / max(np.abs(x[self.layout.slice(n)]).max(initial=0.0), 1e-300)
-                      for n in self.layout.fields if self.layout.fields[n].n)
-            if history[-1] <= opts.rtol or inc <= opts.xtol:
-                return x, it
+            L = self.layout
+            inc = max(np.abs(dx[L.slice(n)]).max(initial=0.0)
+                      / max(np.abs(x[L.slice(n)]).max(initial=0.0), 1e-300)
+                      for n in L.fields if L.fields[n].n)
         raise NewtonError(f"Newton did not converge at t = {t:.6g} s after {opts.max_iter} "
                           f"iterations; scaled residual history: "
                           + ", ".join(f"{h:.2e}" for h in history))

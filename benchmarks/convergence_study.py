@@ -1,0 +1,50 @@
+"""The paper's manufactured-solution study at full size (`subsec: Verification`).
+
+    python benchmarks/convergence_study.py --levels 8 16 32 64 128 --dt 1e-3 \
+        --json benchmarks/results/mms_paper.json --plot benchmarks/results/mms_paper.png
+
+Prints the error/rate table and the timing split (assembly / factorization / solve),
+Newton iterations per step and peak memory per level; writes JSON (and a PNG).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import mms
+from skporo.io import write_json
+from skporo.study import format_table, plot_study, run_study
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--case", default="cjg-two-squares")
+    p.add_argument("--levels", type=int, nargs="+", default=[8, 16, 32, 64])
+    p.add_argument("--dt", type=float, default=1e-3)
+    p.add_argument("--t-end", type=float, default=0.1)
+    p.add_argument("--solver", default="auto")
+    p.add_argument("--json", default="benchmarks/results/mms_paper.json")
+    p.add_argument("--plot", default=None)
+    a = p.parse_args(argv)
+    t0 = time.perf_counter()
+    res = run_study(mms.load(a.case), levels=a.levels, dt=a.dt, t_end=a.t_end,
+                    linear_solver=a.solver, progress=False)
+    print(format_table(res))
+    for lv in res.levels:
+        print(f"n={lv.n:4d} dofs={lv.dofs:8d} wall={lv.wall_s:7.1f} s asm={lv.assembly_s:6.1f} "
+              f"fact={lv.factor_s:6.1f} ({lv.factorizations}x) solve={lv.solve_s:6.1f} "
+              f"newton/step={sum(lv.newton_iterations) / len(lv.newton_iterations):.2f} "
+              f"peak_rss={lv.peak_rss_mb:.0f} MB")
+    out = res.to_json()
+    out["machine"] = {"python": platform.python_version(), "cpu": platform.processor(),
+                      "total_wall_s": time.perf_counter() - t0, "solver": a.solver}
+    write_json(a.json, out)
+    if a.plot:
+        plot_study(res, a.plot)
+    print(f"wrote {a.json}")
+
+
+if __name__ == "__main__":
+    main()

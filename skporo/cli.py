@@ -1,0 +1,61 @@
+"""The ``skporo`` command line: the paper's studies."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def cmd_mms(args) -> int:
+    import mms
+
+    from .io import write_json
+    from .study import format_table, plot_study, run_study
+
+    case = mms.load(args.case)   # errors name the case before any long work
+    if any(n < 1 for n in args.levels):
+        raise ValueError(f"--levels must be positive integers, got {args.levels}")
+    res = run_study(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
+                    linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu)
+    print(format_table(res))
+    if args.json:
+        write_json(args.json, res.to_json())
+        print(f"wrote {args.json}")
+    if args.plot:
+        plot_study(res, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="skporo", description="Large-deformation poroelastic flow "
+                                "across permeable interfaces (Costanzo, Jannesari, Ghitti).")
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("mms", help="manufactured-solution convergence study",
+                       description="Convergence study on an mms case (the paper's by default): "
+                       "relative L2 and H1-semi errors at t_end and observed rates.")
+    s.add_argument("--case", default="cjg-two-squares", help="mms case name or TOML file")
+    s.add_argument("--levels", type=int, nargs="+", default=[8, 16, 32],
+                   help="divisions per L (default: 8 16 32; the paper: 8 16 32 64 128)")
+    s.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
+    s.add_argument("--t-end", type=float, default=0.1, help="final time [s] (default 0.1)")
+    s.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, superlu")
+    s.add_argument("--json", help="write levels, errors, rates and timings as JSON")
+    s.add_argument("--plot", help="write the convergence figure (PNG)")
+    s.add_argument("--vtu", help="directory for VTU output of the final state per level")
+    s.add_argument("--quiet", action="store_true", help="no progress output")
+    s.set_defaults(func=cmd_mms)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError) as exc:
+        print(f"skporo: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

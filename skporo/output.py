@@ -1,0 +1,58 @@
+"""VTU output with meshio (vertex values of the P2/P1 fields, one file per snapshot)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .io import atomic_write_bytes
+
+
+def vertex_values(solver, x, name):
+    """Vertex values of block ``name`` (P2 and P1 dofs at vertices); NaN off its support."""
+    f = solver.layout.fields[name]
+    nv = solver.problem.mesh.nvertices
+    g, locs, comps = solver.disc.doflocs(name)
+    out = np.full((f.ncomp, nv), np.nan)
+    full = np.nonzero(f.compact >= 0)[0]
+    if f.ncomp == 2:
+        node = full // 2   # skfem interleaves vector dofs: 2*i + component at node i
+        sel = node < nv
+        out[comps[sel], node[sel]] = x[g[sel]]
+    else:
+        sel = full < nv
+        out[0, full[sel]] = x[g[sel]]
+    return out
+
+
+def write_vtu(solver, result, directory, prefix="skporo"):
+    """Write ``prefix_<i>.vtu`` for every stored snapshot of ``result``; returns paths."""
+    import meshio
+
+    mesh = solver.problem.mesh
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    cells = [("triangle", mesh.t.T)]
+    sub = np.zeros(mesh.nelements, dtype=int)
+    for i, els in enumerate(mesh.subdomains.values()):
+        sub[els] = i
+    paths = []
+    for i, (t, x) in enumerate(zip(result.times, result.states)):
+        pdata = {}
+        for name in solver.layout.fields:
+            if name.startswith("iota"):
+                continue
+            val = vertex_values(solver, x, name)
+            key = name.replace(":", "_")
+            pdata[key] = np.vstack([val, np.zeros((1, val.shape[1]))]).T if val.shape[0] == 2 \
+                else val[0]
+        m = meshio.Mesh(np.vstack([mesh.p, np.zeros((1, mesh.nvertices))]).T, cells,
+                        point_data=pdata, cell_data={"subdomain": [sub]})
+        path = d / f"{prefix}_{i:04d}.vtu"
+        tmp = d / f".{path.name}.tmp.vtu"
+        meshio.write(tmp, m)
+        atomic_write_bytes(path, tmp.read_bytes())
+        tmp.unlink()
+        paths.append(path)
+    return paths
