@@ -41,9 +41,9 @@ class _Printer(NumPyPrinter):
         if e.is_Integer and 2 <= abs(int(e)) <= 4:
             base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"], strict=True)
             prod = "*".join([base] * abs(int(e)))
-            return prod if e > 0 else f"1/({prod})"
+            return f"({prod})" if e > 0 else f"(1/({prod}))"
         if e == -1:
-            return f"1/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'], strict=True)}"
+            return f"(1/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'], strict=True)})"
         return super()._print_Pow(expr, rational=rational)
 
     def _print_Function(self, expr):

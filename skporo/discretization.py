@@ -73,7 +73,7 @@ class Trace:
 
     @classmethod
     def from_basis(cls, basis, fld: Field, layout: Layout) -> "Trace":
-        val = np.array([b[0].value if fld.ncomp == 2 else b[0].value[None]
+        val = np.array([np.asarray(b[0]) if fld.ncomp == 2 else np.asarray(b[0])[None]
                         for b in basis.basis])
         grad = np.array([b[0].grad if fld.ncomp == 2 else b[0].grad[None]
                          for b in basis.basis])
@@ -208,7 +208,7 @@ class Discretization:
         traces = {"u": Trace.from_basis(vb, L.fields["u"], L),
                   "v": Trace.from_basis(vb, L.fields[f"v:{k}"], L),
                   "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
-        return Domain("volume", k, vb.dx, vb.global_coordinates().value, traces)
+        return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()), traces)
 
     def _interface_domains(self, s, a, b):
         mesh, L = self.mesh, self.layout
@@ -234,7 +234,7 @@ class Discretization:
             }
             # reference normal from minus (A) into plus (B)
             n = fb[0].normals * (1.0 if minus_side == 0 else -1.0)
-            x = fb[0].global_coordinates().value
+            x = np.asarray(fb[0].global_coordinates())
             ca = mesh.p[:, mesh.t[:, fb[minus_side].tind]].mean(axis=1)
             assert np.all(np.einsum("ie,ie->e", n[:, :, 0], x[:, :, 0] - ca) > 0), \
                 "interface normal does not point out of the minus side"
@@ -258,7 +258,7 @@ class Discretization:
         traces = {"u": Trace.from_basis(fb, L.fields["u"], L),
                   "v": Trace.from_basis(fb, L.fields[f"v:{k}"], L),
                   "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
-        return Domain("boundary", f"{tag}:{k}", fb.dx, fb.global_coordinates().value, traces,
+        return Domain("boundary", f"{tag}:{k}", fb.dx, np.asarray(fb.global_coordinates()), traces,
                       {"n_s": fb.normals, "tag": tag, "subdomain": k})
 
     def external_facets(self) -> np.ndarray:

@@ -1,0 +1,60 @@
+"""Convergence rates of the manufactured-solution study on three coarse levels.
+
+Short horizon (10 BDF2 steps of 1e-3 s from the exact history), levels 8, 16, 32 per L.
+Rates are least-squares slopes of log(error) against log(h) (``np.polyfit``).
+"""
+
+import numpy as np
+import pytest
+
+from skporo.study import run_study
+
+LEVELS = (8, 16, 32)
+
+
+def fitted(res, field, norm):
+    h = np.array([lv.h for lv in res.levels])
+    e = np.array([lv.errors[field][norm] for lv in res.levels])
+    return np.polyfit(np.log(h), np.log(e), 1)[0]
+
+
+@pytest.fixture(scope="module")
+def paper(paper_case):
+    return run_study(paper_case, LEVELS, dt=1e-3, t_end=0.01, progress=False)
+
+
+@pytest.fixture(scope="module")
+def viscous(viscous_case):
+    return run_study(viscous_case, LEVELS, dt=1e-3, t_end=0.01, progress=False)
+
+
+@pytest.mark.parametrize("field,norm,optimal", [
+    ("u_s", "L2", 3), ("u_s", "H1", 2),
+    ("p_A", "L2", 2), ("p_A", "H1", 1), ("p_B", "L2", 2), ("p_B", "H1", 1),
+    ("iota", "L2", 2),
+])
+def test_paper_case_optimal_fields(paper, field, norm, optimal):
+    assert fitted(paper, field, norm) >= optimal - 0.2
+
+
+@pytest.mark.parametrize("field", ["v_f_A", "v_f_B"])
+def test_paper_case_darcy_dominated_velocity(paper, field):
+    """The paper's fluid is Darcy-dominated: the Brinkman length (3e-5 m in A, 3e-6 m in
+    B) is below every mesh size, so v_f = v_s - kappa/(mu_D phi_f) grad p_h + a boundary
+    layer that the mesh cannot resolve. The layer limits the rates to h^{3/2} in L2 and
+    h^{1/2} in the H1 semi-norm (resolved layers would give the P2 optimum, as the
+    viscous case shows); we assert those bounds."""
+    assert fitted(paper, field, "L2") >= 1.5 - 0.1
+    assert fitted(paper, field, "H1") >= 0.5 - 0.1
+
+
+@pytest.mark.parametrize("field,norm,optimal", [
+    ("u_s", "L2", 3), ("u_s", "H1", 2),
+    ("v_f_A", "L2", 3), ("v_f_A", "H1", 2), ("v_f_B", "L2", 3), ("v_f_B", "H1", 2),
+    ("p_A", "L2", 2), ("p_A", "H1", 1), ("p_B", "L2", 2), ("p_B", "H1", 1),
+    ("iota", "L2", 2),
+])
+def test_viscous_case_all_fields_optimal(viscous, field, norm, optimal):
+    """Brinkman length > domain: the Brinkman and interface-viscous terms are resolved
+    and every field converges at the P2/P1 optimum."""
+    assert fitted(viscous, field, norm) >= optimal - 0.2

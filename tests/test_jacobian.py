@@ -1,0 +1,57 @@
+"""Taylor test of the consistent Jacobian, block by block, at a non-trivial state.
+
+For every (test block, trial block) pair, with a direction ``d`` supported on the trial
+block, the remainder ``|R_b(x + e d) - R_b(x) - e (K d)_b|`` must decay as ``e^2``.
+"""
+
+import numpy as np
+import pytest
+
+from skporo.mms_problem import mms_problem
+from skporo.solver import Solver
+
+
+@pytest.fixture(scope="module")
+def setup(paper_case):
+    case = paper_case
+    solver = Solver(mms_problem(case, 3))
+    dt, t = 1e-3, 0.08
+    hist = [(solver.initial_state(t - dt), solver._initial_vs(t - dt)),
+            (solver.initial_state(t - 2 * dt), solver._initial_vs(t - 2 * dt))]
+    solver._set_step(t, dt, 2, hist)
+    rng = np.random.default_rng(1)
+    x = solver.initial_state(t)
+    L = solver.layout
+    for name in L.fields:   # perturb so the state is not the exact one
+        s = L.slice(name)
+        x[s] *= 1 + 0.05 * rng.standard_normal(x[s].size)
+    return solver, x, rng
+
+
+def test_taylor_every_block(setup):
+    solver, x, rng = setup
+    L = solver.layout
+    R0, K = solver.assembler.jacobian(x, solver._state)
+    eps = np.logspace(-1, -3, 5)
+    checked = 0
+    for trial in L.fields:
+        st = L.slice(trial)
+        d = np.zeros_like(x)
+        scale = max(np.abs(x[st]).max(), 1e-12)
+        d[st] = scale * rng.standard_normal(st.stop - st.start)
+        Kd = K @ d
+        Rs = [solver.assembler.residual(x + e * d, solver._state) for e in eps]
+        for test in L.fields:
+            sr = L.slice(test)
+            lin = np.abs(Kd[sr]).max()
+            if lin == 0:
+                continue   # structurally uncoupled
+            rem = np.array([np.abs(R[sr] - R0[sr] - e * Kd[sr]).max() for e, R in zip(eps, Rs)])
+            # a block that is linear in the trial field has a remainder at round-off level
+            if rem.max() < 1e-9 * lin * eps.max():
+                checked += 1
+                continue
+            slope = np.polyfit(np.log(eps), np.log(rem), 1)[0]
+            assert slope == pytest.approx(2.0, abs=0.1), (test, trial, slope, rem)
+            checked += 1
+    assert checked >= 15
