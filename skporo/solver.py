@@ -395,7 +395,10 @@ class Solver:
                                   "solid motion is no longer invertible")
 
     def run(self, opts: SolverOptions, callback=None):
-        """Time-step from 0 to ``opts.t_end``; returns a :class:`skporo.results.Result`."""
+        """Time-step from 0 to ``opts.t_end``; returns a :class:`skporo.results.Result`.
+
+        ``callback(n, t, x, vs)`` is called after every step with the state and the nodal
+        solid velocity (``vs``, u block)."""
         from .results import Result
 
         if opts.order not in BDF:
@@ -435,7 +438,7 @@ class Solver:
                 print(f"\r  [{bar:<30s}] step {n}/{nsteps} t = {t:.4g} s, Newton {its}, "
                       f"{el:.0f} s", end="" if n < nsteps else "\n", flush=True)
             if callback is not None:
-                callback(n, t, xnew)
+                callback(n, t, xnew, vsnew)
             self._cache.clear()
         result.stats = self.stats
         return result

@@ -10,7 +10,7 @@ import numpy as np
 from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-small'
-HASH = '08abbe1837f0c1d0'
+HASH = 'de2c3065d77122ae'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}
@@ -19,15 +19,16 @@ CHUNK = 16384
 
 
 def _evaluate(kernel, shape, X, Y, t):
-    X, Y, t = np.broadcast_arrays(np.asarray(X, dtype=float), np.asarray(Y, dtype=float),
-                                  np.asarray(t, dtype=float))
-    points = X.shape
-    X, Y, t = X.reshape(-1), Y.reshape(-1), t.reshape(-1)
-    n = X.size
+    # A scalar argument (typically t) stays a scalar, so that subexpressions in it alone
+    # are computed once; array arguments are broadcast and cut into chunks.
+    args = [np.asarray(a, dtype=float) for a in (X, Y, t)]
+    points = np.broadcast_shapes(*(a.shape for a in args))
+    n = int(np.prod(points))
+    args = [np.float64(a) if a.ndim == 0 else np.broadcast_to(a, points).reshape(-1) for a in args]
     out = np.empty(shape + (n,))
     for i in range(0, n, CHUNK):
         s = slice(i, min(i + CHUNK, n))
-        kernel(X[s], Y[s], t[s], out[..., s])
+        kernel(*[a if a.ndim == 0 else a[s] for a in args], out[..., s])
     return out.reshape(shape + points)
 
 

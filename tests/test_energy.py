@@ -1,0 +1,62 @@
+"""Energy balance (`prop: formal energy estimate`): zero body forces and boundary data,
+a non-zero initial (stretched, quiescent) state. The total energy decays and the balance
+``E(t_n) - E(0) + int_0^t D dt`` vanishes at the order of the time scheme."""
+
+import numpy as np
+import pytest
+
+from skporo.energy import energy_and_dissipation
+from skporo.geometry import stacked_rectangles
+from skporo.materials import Material
+from skporo.problem import Dirichlet, InterfaceSpec, Problem
+from skporo.solver import Solver, SolverOptions
+
+L = 1e-2
+
+
+def _problem():
+    mesh = stacked_rectangles(x=(0, L), y=(0, L, 2 * L), n=4)
+    mats = {"A": Material(phi_Rs=0.4, kappa_s=1e-9, mu_Re=1e3),
+            "B": Material(phi_Rs=0.8, kappa_s=1e-11, mu_Re=1e4)}
+    walls = ("left", "right", "bottom", "top")
+
+    def initial(key, X, Y, where):
+        if key == "u_s":   # a bubble that vanishes on the outer boundary
+            b = 2e-4 * np.sin(np.pi * X / L) * np.sin(np.pi * Y / (2 * L))
+            return np.array([b, 0.5 * b])
+        return np.zeros((2, np.size(X))) if key in ("v_f", "v_s") else np.zeros(np.size(X))
+
+    return Problem(mesh, mats, {"S": InterfaceSpec("A", "B", mu_S=1e3)},
+                   dirichlet=[Dirichlet("u", walls, 0.0), Dirichlet("v", walls, 0.0)],
+                   initial=initial)
+
+
+def _balance(order, dt, t_end=2e-3):
+    solver = Solver(_problem())
+    x0 = solver.initial_state()
+    E0, _ = energy_and_dissipation(solver, x0, np.zeros_like(x0))
+    Es, Ds = [E0], [0.0]
+
+    def cb(n, t, x, vs):
+        E, D = energy_and_dissipation(solver, x, vs)
+        Es.append(E)
+        Ds.append(D)
+
+    solver.run(SolverOptions(dt=dt, t_end=t_end, order=order), callback=cb)
+    Es, Ds = np.array(Es), np.array(Ds)
+    work = np.sum(0.5 * (Ds[1:] + Ds[:-1])) * dt
+    return Es, (Es[-1] - Es[0] + work) / Es[0]
+
+
+@pytest.mark.parametrize("order,expected", [(1, 1.0), (2, 2.0)])
+def test_energy_balance_order(order, expected):
+    # dt well below the period of the elastic waves (~1e-2 s): asymptotic regime
+    dts = [1e-4, 5e-5, 2.5e-5]
+    mismatch = []
+    for dt in dts:
+        Es, m = _balance(order, dt)
+        assert np.all(np.diff(Es) < 0), "total energy must decay"
+        mismatch.append(abs(m))
+    rate = np.polyfit(np.log(dts), np.log(mismatch), 1)[0]
+    print(f"BDF{order}: relative energy mismatch {mismatch}, observed order {rate:.2f}")
+    assert rate == pytest.approx(expected, abs=0.3)
