@@ -239,7 +239,7 @@ class Discretization:
             assert np.all(np.einsum("ie,ie->e", n[:, :, 0], x[:, :, 0] - ca) > 0), \
                 "interface normal does not point out of the minus side"
             out.append(Domain("interface", s, fb[0].dx, x, traces,
-                              {"m_s": n, "minus": a, "plus": b}))
+                              {"m_s": n, "minus": a, "plus": b, "facets": group}))
         return out
 
     def boundary_domain(self, tag: str, k: str) -> Domain | None:

@@ -14,11 +14,17 @@ class Result:
         self.solver = solver
         self.times: list[float] = []
         self.states: list[np.ndarray] = []
+        self.solid_velocities: list[np.ndarray] = []
         self.stats = None
 
-    def add(self, t, x):
+    def add(self, t, x, vs=None):
         self.times.append(float(t))
         self.states.append(np.array(x))
+        self.solid_velocities.append(np.zeros_like(x) if vs is None else np.array(vs))
+
+    def jumps(self, interface, i=-1):
+        """Interface jumps of snapshot ``i`` (see :func:`interface_jumps`)."""
+        return interface_jumps(self.solver, self.states[i], self.solid_velocities[i], interface)
 
     def field(self, name, i=-1):
         """Block ``name`` (``u``, ``v:A``, ``p:A``, ``iota:S``) of snapshot ``i``."""
@@ -75,3 +81,85 @@ class Result:
             if not f.startswith("iota"):
                 out[f]["H1"] = float(np.sqrt(e1 / n1)) if n1 > 0 else float(np.sqrt(e1))
         return out
+
+
+def _arc_order(mesh, facets):
+    """Facets of a curve in walking order with their starting node (open or closed)."""
+    nodes = mesh.facets[:, facets]
+    adj: dict[int, list] = {}
+    for j, (a, b) in enumerate(nodes.T):
+        adj.setdefault(a, []).append(j)
+        adj.setdefault(b, []).append(j)
+    ends = [n for n, js in adj.items() if len(js) == 1]
+    start = min(ends) if ends else int(nodes.min())
+    order, first, used, node = [], [], set(), start
+    while len(order) < len(facets):
+        nxt = [j for j in adj[node] if j not in used]
+        if not nxt:   # several components: restart at the next unused end
+            rest = [j for j in range(len(facets)) if j not in used]
+            node = int(nodes[0, rest[0]])
+            continue
+        j = nxt[0]
+        used.add(j)
+        order.append(j)
+        first.append(node)
+        node = int(nodes[1, j] if nodes[0, j] == node else nodes[0, j])
+    return np.array(order), np.array(first)
+
+
+def interface_jumps(solver, x, vs, interface):
+    """Jumps across ``interface`` at its quadrature points, ordered by arc length.
+
+    Returns a dict with ``s`` (reference arc length [m]), ``x`` (2, n) reference points,
+    ``da`` (current area weights [m]), ``vflt_n`` and ``vflt_t`` (jumps of the normal and
+    tangential filtration velocity [m/s], ``m`` from minus into plus, ``tau`` = ``m``
+    rotated by +90 degrees) and ``p`` (pressure jump [Pa]); ``[[q]] = q+ - q-``.
+    """
+    pb, mesh = solver.problem, solver.problem.mesh
+    cols = {k: [] for k in ("x", "da", "vflt_n", "vflt_t", "p")}
+    for dom in solver.disc.domains:
+        if dom.kind != "interface" or dom.name != interface:
+            continue
+        vf, pp = {}, {}
+        for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
+            u, Gu = dom.traces["u" + sgn].evaluate(x)
+            v_s = dom.traces["u" + sgn].evaluate(vs)[0]
+            F = physics.eye_like(Gu[0, 0]) + Gu
+            phi_f = 1.0 - pb.materials[k].phi_Rs / physics.det2(F)
+            vf[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
+            pp[sgn] = dom.traces["p" + sgn].evaluate(x)[0][0]
+            if sgn == "-":
+                N = physics.nanson(F, dom.data["m_s"])
+        absN = np.sqrt(physics.dot(N, N))
+        m = N / absN
+        tau = np.array([-m[1], m[0]])
+        jump = vf["+"] - vf["-"]
+        cols["x"].append(dom.x)
+        cols["da"].append(absN * dom.dx)
+        cols["vflt_n"].append(physics.dot(jump, m))
+        cols["vflt_t"].append(physics.dot(jump, tau))
+        cols["p"].append(pp["+"] - pp["-"])
+    if not cols["x"]:
+        raise ValueError(f"no interface named {interface!r}")
+    X = np.concatenate(cols["x"], axis=1)          # (2, nf, nq)
+    data = {k: np.concatenate(cols[k], axis=0) for k in ("da", "vflt_n", "vflt_t", "p")}
+    # facets of the interface in the same order as the domains' quadrature rows
+    facets = np.concatenate([d.data["facets"] for d in solver.disc.domains
+                             if d.kind == "interface" and d.name == interface])
+    order, first = _arc_order(mesh, facets)
+    lengths = np.linalg.norm(mesh.p[:, mesh.facets[1, facets]] - mesh.p[:, mesh.facets[0, facets]],
+                             axis=0)
+    s0 = np.concatenate([[0.0], np.cumsum(lengths[order])[:-1]])
+    s = np.empty(X.shape[1:])
+    for k, j in enumerate(order):
+        s[j] = s0[k] + np.linalg.norm(X[:, j, :] - mesh.p[:, first[k], None], axis=0)
+    idx = np.argsort(s.ravel(), kind="stable")
+    out = {"s": s.ravel()[idx], "x": X.reshape(2, -1)[:, idx]}
+    out.update({k: v.ravel()[idx] for k, v in data.items()})
+    return out
+
+
+def jump_norms(jumps):
+    """L2 norms over the (current) interface of the jumps: ``{vflt_n, vflt_t, p}``."""
+    return {k: float(np.sqrt(np.sum(jumps["da"] * jumps[k] ** 2)))
+            for k in ("vflt_n", "vflt_t", "p")}

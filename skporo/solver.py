@@ -414,7 +414,8 @@ class Solver:
         nsteps = int(round(opts.t_end / opts.dt))
         out_steps = {int(round(tt / opts.dt)) for tt in opts.output_times}
         result = Result(self)
-        result.add(0.0, x) if 0 in out_steps else None
+        if 0 in out_steps:
+            result.add(0.0, *hist[0])
         t = 0.0
         wall0 = time.perf_counter()
         for n in range(1, nsteps + 1):
@@ -431,7 +432,7 @@ class Solver:
             self.stats.steps += 1
             self.stats.newton_iterations.append(its)
             if n in out_steps or n == nsteps:
-                result.add(t, xnew)
+                result.add(t, xnew, vsnew)
             if opts.progress:
                 el = time.perf_counter() - wall0
                 bar = "#" * int(30 * n / nsteps)
