@@ -356,7 +356,8 @@ def dimensional_profile(*, model: str = "paper", **params: float) -> Dimensional
 # ---------------------------------------------------------------------------------------
 # figure
 # ---------------------------------------------------------------------------------------
-def channel_figure(H_list, eta_list, delta_list, gamma: float, path, n_markers: int = 13):
+def channel_figure(H_list, eta_list, delta_list, gamma: float, path, n_markers: int = 13,
+                   fem=None):
     """Paper-like comparison figure: one panel per (eta, H), one colour per delta.
 
     Lines are the paper's formulation at ``gamma``, hollow circles Hou et al.'s solution.
@@ -373,6 +374,8 @@ def channel_figure(H_list, eta_list, delta_list, gamma: float, path, n_markers: 
         Output file (format from the suffix).
     n_markers : int
         Hollow circles per layer.
+    fem : dict, optional
+        ``(H, eta, delta) -> (Z, V)`` finite element flux profiles, drawn as crosses.
 
     Returns
     -------
@@ -397,12 +400,19 @@ def channel_figure(H_list, eta_list, delta_list, gamma: float, path, n_markers: 
                     ax.plot(P["V_" + lay], P["Z_" + lay], "-", color=col,
                             label=rf"$\delta={delta:g}$" if lay == "upper" else None)
                     ax.plot(Q["V_" + lay], Q["Z_" + lay], "o", mfc="none", color=col, ms=5)
+                if fem is not None and (H, eta, delta) in fem:
+                    Zf, Vf = fem[(H, eta, delta)]
+                    step = max(1, len(Zf) // 25)
+                    ax.plot(Vf[::step], Zf[::step], "x", color=col, ms=4,
+                            label="FE" if k == 0 else None)
             ax.axhline(0.0, color="k", lw=0.6, ls=":")
             ax.set(xlabel="$V$", ylabel="$Z$", ylim=(-1, H),
                    title=rf"$\eta={eta:g}$, $H={H:g}$, $\gamma={gamma:g}$")
             ax.set_xlim(left=0.0)
             ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    from .io import save_figure
+
+    save_figure(fig, path)
     plt.close(fig)
     return fig

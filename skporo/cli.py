@@ -27,6 +27,29 @@ def cmd_mms(args) -> int:
     return 0
 
 
+def cmd_channel(args) -> int:
+    from .channel import channel_figure
+    from .channel_fem import channel_study
+    from .io import write_json
+
+    for name in ("H", "eta", "delta"):
+        if any(v <= 0 for v in getattr(args, name)):
+            raise ValueError(f"--{name} values must be positive")
+    if args.gamma <= 0:
+        raise ValueError("--gamma must be positive")
+    out = channel_study(args.H, args.eta, args.delta, args.gamma, n=args.n,
+                        progress=not args.quiet)
+    if args.json:
+        write_json(args.json, out)
+        print(f"wrote {args.json}")
+    if args.plot:
+        fem = {(c["H"], c["eta"], c["delta"]): (c["fem"]["Z"], c["fem"]["V"])
+               for c in out["cases"]}
+        channel_figure(args.H, args.eta, args.delta, args.gamma, args.plot, fem=fem)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="skporo", description="Large-deformation poroelastic flow "
                                 "across permeable interfaces (Costanzo, Jannesari, Ghitti).")
@@ -45,6 +68,18 @@ def build_parser():
     s.add_argument("--vtu", help="directory for VTU output of the final state per level")
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_mms)
+    s = sub.add_parser("channel", help="Poiseuille flow over a rigid porous layer",
+                       description="The classic problem: analytic profiles (paper, Hou et "
+                       "al.) and the finite element solution.")
+    s.add_argument("--H", type=float, nargs="+", default=[1.0, 0.25], help="h1/h2")
+    s.add_argument("--eta", type=float, nargs="+", default=[1.0, 2.0])
+    s.add_argument("--delta", type=float, nargs="+", default=[0.1, 0.5])
+    s.add_argument("--gamma", type=float, default=1000.0)
+    s.add_argument("--n", type=int, default=8, help="FE cells across Lx = h2/4 (4n across h2)")
+    s.add_argument("--json", help="write the sampled profiles and differences as JSON")
+    s.add_argument("--plot", help="write the paper-like figure (PNG)")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_channel)
     return p
 
 

@@ -75,6 +75,10 @@ class Problem:
     iota_value : callable, optional
         ``(X, Y, t, interface) -> (n,)`` data for the multiplier dofs that are condensed
         (interface end points on a Dirichlet boundary of ``v``); default zero.
+    rigid_skeleton : bool
+        Prescribe ``u_s = 0`` everywhere (a rigid porous skeleton; `subsec: A classic
+        problem`). Required when a subdomain is a pure fluid (``phi_Rs = 0``), whose
+        displacement has no stiffness of its own.
     """
 
     mesh: object
@@ -88,6 +92,7 @@ class Problem:
     initial: Callable | None = None
     history: Callable | None = None
     iota_value: Callable | None = None
+    rigid_skeleton: bool = False
 
     def check(self) -> None:
         """Validate names, tags and parameters before any long computation."""
@@ -101,6 +106,9 @@ class Problem:
                 raise ValueError(f"material given for unknown subdomain {k!r} "
                                  f"(subdomains: {', '.join(subs)})")
             m.check(k)
+            if m.phi_Rs == 0 and not self.rigid_skeleton:
+                raise ValueError(f"subdomain {k!r} is a pure fluid (phi_Rs = 0): its solid "
+                                 "displacement has no stiffness; use rigid_skeleton=True")
         for s, itf in self.interfaces.items():
             if itf.mu_S < 0:
                 raise ValueError(f"interface {s!r}: mu_S = {itf.mu_S} must be >= 0")

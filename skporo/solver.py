@@ -18,6 +18,7 @@ from . import physics
 from .assembly import Assembler, Term
 from .discretization import Discretization
 from .linsolve import make_solver
+from .problem import Dirichlet
 
 #: BDF coefficients ``a`` with ``dq/dt ~ (a[0] q^{n+1} + a[1] q^n + a[2] q^{n-1}) / dt``.
 BDF = {1: (1.0, -1.0, 0.0), 2: (1.5, -2.0, 0.5)}
@@ -212,11 +213,14 @@ class Solver:
                     C = dict(self._cached(("bnd", id(dom)), data))
                     return self._history(dom, C, roles=("u", None))
 
-                def integrand(U, C, mat=mat, fluid=bool(fluid), mix=bool(mix)):
-                    return physics.boundary(U, C, mat, self._state["c"], fluid_traction=fluid,
-                                            mixture_traction=mix)
+                # Every outer boundary carries the natural terms of both momentum
+                # equations (zero traction unless prescribed); on Dirichlet parts their
+                # rows are condensed away.
+                def integrand(U, C, mat=mat):
+                    return physics.boundary(U, C, mat, self._state["c"], fluid_traction=True,
+                                            mixture_traction=True)
 
-                tests = ["p"] + (["v"] if fluid else []) + (["u"] if mix else [])
+                tests = ["p", "v", "u"]
                 terms.append(Term(dom, integrand, coeffs, ["u", "v", "p"], tests))
         return terms
 
@@ -253,6 +257,9 @@ class Solver:
                 nodes = vnodes[f.compact[vnodes] >= 0]
                 if nodes.size:
                     self._iota_fixed.append((f.offset + f.compact[nodes], mesh.p[:, nodes], s))
+        if pb.rigid_skeleton:
+            g, locs, comps = d.doflocs("u")
+            self._bcs.append((g, locs, comps, Dirichlet("u", (), 0.0), None))
         alld = [b[0] for b in self._bcs] + [i[0] for i in self._iota_fixed]
         self.fixed = np.unique(np.concatenate(alld)) if alld else np.zeros(0, dtype=int)
 
