@@ -50,6 +50,29 @@ def cmd_channel(args) -> int:
     return 0
 
 
+def cmd_inclusion(args) -> int:
+    from .inclusion import L, plot_sweep, sweep
+    from .io import write_json
+
+    if any(m < 0 for m in args.mu_s):
+        raise ValueError("--mu-s values must be >= 0")
+    h = args.h if args.h is not None else L / 16
+    out = sweep(args.mu_s, h=h, dt=args.dt, t_end=args.t_end, linear_solver=args.solver,
+                progress=not args.quiet, vtu_dir=args.vtu)
+    print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} {'||[[v_flt.n]]||':>16}")
+    for r in out["runs"]:
+        n = r["norms"]
+        print(f"{r['mu_S']:14.3g} {n['vflt_t']:16.4e} {n['p']:12.4e} {n['vflt_n']:16.4e}")
+    print(f"sweep: {out['wall_s']:.1f} s")
+    if args.json:
+        write_json(args.json, out)
+        print(f"wrote {args.json}")
+    if args.plot:
+        plot_sweep(out, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="skporo", description="Large-deformation poroelastic flow "
                                 "across permeable interfaces (Costanzo, Jannesari, Ghitti).")
@@ -80,6 +103,21 @@ def build_parser():
     s.add_argument("--plot", help="write the paper-like figure (PNG)")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_channel)
+    s = sub.add_parser("inclusion", help="role of interface viscosity: circular inclusion",
+                       description="Square with a circular inclusion: jumps of the "
+                       "tangential filtration velocity and of the pressure along the "
+                       "interface, and their L2 norms, for each mu_S.")
+    s.add_argument("--mu-s", type=float, nargs="+", default=[1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6],
+                   help="interface viscosities [Pa s/m]")
+    s.add_argument("--h", type=float, help="mesh size [m] (default L/16)")
+    s.add_argument("--dt", type=float, default=1e-3)
+    s.add_argument("--t-end", type=float, default=0.1)
+    s.add_argument("--solver", default="auto")
+    s.add_argument("--json", help="write jumps along the arc length and norms as JSON")
+    s.add_argument("--plot", help="write the paper's two figures (PNG)")
+    s.add_argument("--vtu", help="directory for VTU output of the final state per mu_S")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_inclusion)
     return p
 
 

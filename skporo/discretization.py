@@ -190,16 +190,9 @@ class Discretization:
             if sides != {frozenset(pair)}:
                 raise ValueError(f"interface {s!r}: facets are not all shared by "
                                  f"{pair[0]!r} and {pair[1]!r}")
-        dets = self._orientation()
-        if np.any(dets <= 0):
-            bad = np.nonzero(dets <= 0)[0]
-            raise ValueError(f"mesh has {bad.size} inverted or degenerate elements "
-                             f"(first: {bad[:5].tolist()})")
+        from .geometry import check_mesh
 
-    def _orientation(self):
-        p, t = self.mesh.p, self.mesh.t
-        a, b, c = p[:, t[0]], p[:, t[1]], p[:, t[2]]
-        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        check_mesh(mesh)   # degenerate or folded (inverted) elements, tag sanity
 
     # -- domains ------------------------------------------------------------------------
     def _volume_domain(self, k):
@@ -242,14 +235,10 @@ class Discretization:
                               {"m_s": n, "minus": a, "plus": b, "facets": group}))
         return out
 
-    def boundary_domain(self, tag: str, k: str) -> Domain | None:
-        """Facets of external tag ``tag`` adjacent to subdomain ``k`` (None if none)."""
+    def boundary_domain(self, facets, k: str) -> Domain | None:
+        """Outer ``facets`` adjacent to subdomain ``k`` as a domain (None if none)."""
         mesh, L = self.mesh, self.layout
-        if tag not in (mesh.boundaries or {}):
-            raise ValueError(f"unknown boundary tag {tag!r} (tags: {', '.join(mesh.boundaries)})")
-        facets = mesh.boundaries[tag]
-        if np.any(mesh.f2t[1, facets] >= 0):
-            raise ValueError(f"boundary tag {tag!r} contains interior facets")
+        facets = np.asarray(facets)
         facets = facets[self.owner[mesh.f2t[0, facets]] == self.subdomains.index(k)]
         if facets.size == 0:
             return None
@@ -258,8 +247,8 @@ class Discretization:
         traces = {"u": Trace.from_basis(fb, L.fields["u"], L),
                   "v": Trace.from_basis(fb, L.fields[f"v:{k}"], L),
                   "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
-        return Domain("boundary", f"{tag}:{k}", fb.dx, np.asarray(fb.global_coordinates()), traces,
-                      {"n_s": fb.normals, "tag": tag, "subdomain": k})
+        return Domain("boundary", k, fb.dx, np.asarray(fb.global_coordinates()), traces,
+                      {"n_s": fb.normals, "subdomain": k, "facets": facets})
 
     def external_facets(self) -> np.ndarray:
         return self.mesh.boundary_facets()

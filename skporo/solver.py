@@ -37,7 +37,8 @@ class SolverOptions:
     increment), max_iter, linear solver name (``auto``, ``superlu``, ``pardiso``),
     progress (a progress line per step), output_times (store the solution there; the
     final time always), lag (keep the Jacobian's factorization while Newton contracts by
-    at least ``refresh_ratio`` per iteration).
+    at least ``refresh_ratio`` per iteration), floor_tol (a scaled residual below it that
+    stops decreasing with a fresh Jacobian is the round-off floor: accepted).
     """
 
     dt: float = 1e-3
@@ -51,6 +52,7 @@ class SolverOptions:
     output_times: tuple = ()
     lag: bool = True
     refresh_ratio: float = 0.1
+    floor_tol: float = 1e-6
 
 
 @dataclass
@@ -168,44 +170,49 @@ class Solver:
         return terms
 
     def _boundary_terms(self):
+        """Outer-boundary terms: the mass flux and the natural terms of both momentum
+        equations on every outer facet (zero traction unless a :class:`Traction` gives
+        data; on Dirichlet parts the rows are condensed away)."""
         pb, d, mesh = self.problem, self.disc, self.problem.mesh
-        natural = {}
-        for bc in pb.tractions:
-            for tag in bc.tags:
-                natural.setdefault(tag, []).append(bc)
+        ext = mesh.boundary_facets()
+        groups = []   # (facets, fluid bc or None, mixture bc or None)
+        for kind in ("fluid", "mixture"):
+            for bc in (b for b in pb.tractions if b.kind == kind):
+                for tag in bc.tags:
+                    f = np.asarray(mesh.boundaries[tag])
+                    if np.any(mesh.f2t[1, f] >= 0):
+                        raise ValueError(f"Traction on {tag!r}: tag contains interior facets")
+        # split the outer boundary by the (fluid, mixture) traction data that applies
+        key = {f: [None, None] for f in ext.tolist()}
+        for slot, kind in enumerate(("fluid", "mixture")):
+            for bc in (b for b in pb.tractions if b.kind == kind):
+                for tag in bc.tags:
+                    for f in np.asarray(mesh.boundaries[tag]).tolist():
+                        if key[f][slot] is not None and key[f][slot] is not bc:
+                            raise ValueError(f"two {kind} tractions on the facets of {tag!r}")
+                        key[f][slot] = bc
+        combos = {}
+        for f, (a, b) in key.items():
+            combos.setdefault((id(a), id(b)), (a, b, []))[2].append(f)
+        for a, b, facets in combos.values():
+            groups.append((np.array(sorted(facets)), a, b))
         terms = []
-        ext = set(mesh.boundary_facets().tolist())
-        tags = [tag for tag, f in mesh.boundaries.items() if set(np.asarray(f).tolist()) <= ext]
-        covered = np.zeros(mesh.facets.shape[1], dtype=bool)
-        for tag in tags:
-            covered[mesh.boundaries[tag]] = True
-        missing = [f for f in ext if not covered[f]]
-        if missing:
-            raise ValueError(f"{len(missing)} outer boundary facets carry no tag; tag the "
-                             "whole outer boundary (the mass flux term lives there)")
-        seen = np.zeros(mesh.facets.shape[1], dtype=bool)
-        for tag in tags:
-            if np.any(seen[mesh.boundaries[tag]]):
-                raise ValueError(f"boundary tag {tag!r} overlaps another outer tag")
-            seen[mesh.boundaries[tag]] = True
+        for facets, fluid, mix in groups:
             for k in d.subdomains:
-                dom = d.boundary_domain(tag, k)
+                dom = d.boundary_domain(facets, k)
                 if dom is None:
                     continue
                 mat = pb.materials[k]
-                bcs = natural.get(tag, [])
-                fluid = [b for b in bcs if b.kind == "fluid"]
-                mix = [b for b in bcs if b.kind == "mixture"]
 
                 def coeffs(state, dom=dom, k=k, fluid=fluid, mix=mix):
                     t = state["t"]
 
                     def data():
                         C = {"n_s": dom.data["n_s"]}
-                        for name, lst in (("t_f", fluid), ("t", mix)):
-                            if lst and lst[0].value is not None:
+                        for name, bc in (("t_f", fluid), ("t", mix)):
+                            if bc is not None and bc.value is not None:
                                 X = dom.x
-                                val = np.asarray(lst[0].value(X[0].ravel(), X[1].ravel(), t, k))
+                                val = np.asarray(bc.value(X[0].ravel(), X[1].ravel(), t, k))
                                 C[name] = val.reshape(val.shape[:-1] + X.shape[1:])
                             else:
                                 C[name] = np.zeros((2,) + dom.dx.shape)
@@ -213,15 +220,11 @@ class Solver:
                     C = dict(self._cached(("bnd", id(dom)), data))
                     return self._history(dom, C, roles=("u", None))
 
-                # Every outer boundary carries the natural terms of both momentum
-                # equations (zero traction unless prescribed); on Dirichlet parts their
-                # rows are condensed away.
                 def integrand(U, C, mat=mat):
                     return physics.boundary(U, C, mat, self._state["c"], fluid_traction=True,
                                             mixture_traction=True)
 
-                tests = ["p", "v", "u"]
-                terms.append(Term(dom, integrand, coeffs, ["u", "v", "p"], tests))
+                terms.append(Term(dom, integrand, coeffs, ["u", "v", "p"], ["p", "v", "u"]))
         return terms
 
     # -- Dirichlet ----------------------------------------------------------------------
@@ -345,6 +348,7 @@ class Solver:
         history, ref = [], None
         fresh = not opts.lag or getattr(self, "_factored", False) is False
         nsolve = 0
+        just_fresh = False
         for it in range(opts.max_iter + 1):
             t0 = time.perf_counter()
             if fresh:
@@ -364,11 +368,15 @@ class Solver:
                            if any(ref.values()) else 0.0)
             if history[-1] <= opts.rtol or (nsolve and inc <= opts.xtol):
                 return x, nsolve
+            if (len(history) > 2 and history[-1] <= opts.floor_tol
+                    and history[-1] > 0.5 * min(history[-3:-1]) and just_fresh):
+                return x, nsolve      # round-off floor reached with a fresh Jacobian
             if it == opts.max_iter:
                 break
             if not fresh and len(history) > 1 and history[-1] > opts.refresh_ratio * history[-2]:
                 fresh = True          # contraction too slow: rebuild the Jacobian, redo
                 continue
+            just_fresh = fresh
             if fresh:
                 solver.factor(K)
                 self._factored = True

@@ -51,11 +51,13 @@ def test_interface_with_no_facets():
 
 
 def test_inverted_elements():
+    """Moving an interior vertex across its neighbours folds (inverts) elements."""
     m = mesh()
-    t = m.t.copy()
-    t[[1, 2], 0] = t[[2, 1], 0]
-    m2 = type(m)(m.p, t, _boundaries=m.boundaries, _subdomains=m.subdomains)
-    with pytest.raises(ValueError, match="inverted or degenerate elements"):
+    p = m.p.copy()
+    interior = np.setdiff1d(np.arange(m.nvertices), m.boundary_nodes())[0]
+    p[:, interior] += np.array([0.6e-2, 0.0])
+    m2 = type(m)(p, m.t, _boundaries=m.boundaries, _subdomains=m.subdomains)
+    with pytest.raises(ValueError, match="folded|degenerate"):
         Solver(Problem(m2, mats(), {"S": InterfaceSpec("A", "B")}))
 
 

@@ -1,0 +1,128 @@
+"""Role of interface viscosity (`subsec: Role of interface viscosity`).
+
+Square A = [0, L]^2 with a circular inclusion B of radius L/4 at its centre; parameters of
+`tab:mms-properties` with both permeabilities x100. Boundary conditions:
+
+* bottom: ``u_Y = 0``; top: ``u_Y = u_o (t/t_o)^2``; both free horizontally (zero
+  tangential mixture traction);
+* top and bottom impermeable: ``v_flt . n = 0``, i.e. ``v_Y = d u_Y/dt`` (the skeleton's
+  vertical velocity) with zero tangential fluid traction;
+* lateral sides permeable and traction-free (zero mixture and fluid traction);
+* rigid motions of A suppressed: with ``u_Y`` given on top and bottom only the horizontal
+  translation remains, removed by ``u_X = 0`` on the bottom facet nearest ``X = L/2``;
+* quiescent start, BDF2 (first step BDF1) to ``t = 0.1 s``.
+
+The circle is represented by straight facets (chord error ``h^2 / (8 R)``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .geometry import inclusion_mesh
+from .materials import Material
+from .problem import Dirichlet, InterfaceSpec, Problem
+from .results import jump_norms
+from .solver import Solver, SolverOptions
+
+L = 1e-2      # [m]
+U_O = 1e-3    # [m]
+T_O = 1.0     # [s]
+
+
+def inclusion_problem(mu_S: float, h: float = L / 16, permeability_factor: float = 100.0,
+                      mesh=None) -> Problem:
+    """The inclusion problem for interface viscosity ``mu_S`` [Pa s/m], mesh size ``h`` [m]."""
+    if not mu_S >= 0:
+        raise ValueError(f"mu_S = {mu_S} must be >= 0")
+    if mesh is None:
+        mesh = inclusion_mesh(L=L, h=h)
+    # pin: the bottom facet nearest the bottom midpoint
+    bottom = mesh.boundaries["bottom"]
+    mid = mesh.p[:, mesh.facets[:, bottom]].mean(axis=1)
+    pin = bottom[[np.argmin(np.abs(mid[0] - L / 2))]]
+    mesh = mesh.with_boundaries({"pin": pin})
+    mats = {"A": Material(phi_Rs=0.4, kappa_s=1e-9 * permeability_factor, mu_Re=1e3),
+            "B": Material(phi_Rs=0.8, kappa_s=1e-11 * permeability_factor, mu_Re=1e4)}
+
+    def top_u(X, Y, t, k):
+        return np.full(np.size(X), U_O * (t / T_O) ** 2)
+
+    def top_v(X, Y, t, k):
+        return np.full(np.size(X), 2 * U_O * t / T_O**2)
+
+    return Problem(
+        mesh, mats, {"S": InterfaceSpec("A", "B", mu_S)},
+        dirichlet=[Dirichlet("u", ("bottom",), 0.0, component=1),
+                   Dirichlet("u", ("top",), top_u, component=1),
+                   Dirichlet("u", ("pin",), 0.0, component=0),
+                   Dirichlet("v", ("bottom",), 0.0, component=1),
+                   Dirichlet("v", ("top",), top_v, component=1)],
+    )
+
+
+def run_inclusion(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
+                  linear_solver: str = "auto", progress: bool = False, mesh=None):
+    """Solve for one ``mu_S``; returns ``(solver, result, jumps, norms)`` at ``t_end``."""
+    solver = Solver(inclusion_problem(mu_S, h, mesh=mesh))
+    res = solver.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
+                                   progress=progress))
+    jumps = res.jumps("S")
+    return solver, res, jumps, jump_norms(jumps)
+
+
+def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
+          linear_solver: str = "auto", progress: bool = True, vtu_dir=None) -> dict:
+    """Run the sweep over ``mu_S_list``; JSON-ready dict with jumps along the arc length and
+    their L2 norms per ``mu_S``."""
+    mesh = inclusion_mesh(L=L, h=h)
+    out = {"h": h, "dt": dt, "t_end": t_end, "runs": []}
+    t0 = time.perf_counter()
+    for i, mu in enumerate(mu_S_list):
+        if progress:
+            print(f"[{i + 1}/{len(mu_S_list)}] mu_S = {mu:g} Pa s/m "
+                  f"({time.perf_counter() - t0:.0f} s elapsed)")
+        solver, res, j, norms = run_inclusion(mu, h, dt, t_end, linear_solver, progress, mesh)
+        if vtu_dir is not None:
+            from .output import write_vtu
+            write_vtu(solver, res, vtu_dir, prefix=f"inclusion_muS_{mu:g}")
+        out["runs"].append({"mu_S": mu, "dofs": solver.layout.size,
+                            "norms": norms, "s": j["s"].tolist(),
+                            "jump_vflt_t": j["vflt_t"].tolist(), "jump_p": j["p"].tolist(),
+                            "jump_vflt_n": j["vflt_n"].tolist(),
+                            "newton_per_step": float(np.mean(res.stats.newton_iterations))})
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def plot_sweep(out, path) -> None:
+    """The paper's two figures: jumps along the arc length and their norms versus mu_S."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .io import save_figure
+
+    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+    for r in out["runs"]:
+        lab = rf"$\mu_S$ = {r['mu_S']:g}"
+        ax[0, 0].plot(np.array(r["s"]) * 1e3, r["jump_vflt_t"], label=lab)
+        ax[0, 1].plot(np.array(r["s"]) * 1e3, r["jump_p"], label=lab)
+    mus = np.array([r["mu_S"] for r in out["runs"]])
+    nt = np.array([r["norms"]["vflt_t"] for r in out["runs"]])
+    npj = np.array([r["norms"]["p"] for r in out["runs"]])
+    ax[1, 0].loglog(mus, nt, "o-")
+    ax[1, 1].semilogx(mus, npj, "o-")
+    ax[0, 0].set(xlabel="arc length [mm]", ylabel=r"$[[v_{flt} \cdot \tau]]$ [m/s]")
+    ax[0, 1].set(xlabel="arc length [mm]", ylabel=r"$[[p]]$ [Pa]")
+    ax[1, 0].set(xlabel=r"$\mu_S$ [Pa s/m]", ylabel=r"$\|[[v_{flt} \cdot \tau]]\|_{L^2(S)}$")
+    ax[1, 1].set(xlabel=r"$\mu_S$ [Pa s/m]", ylabel=r"$\|[[p]]\|_{L^2(S)}$")
+    for a in ax.ravel():
+        a.grid(True, alpha=0.3)
+    ax[0, 0].legend(fontsize=7)
+    fig.suptitle(f"circular inclusion, t = {out['t_end']:g} s, h = {out['h'] * 1e3:g} mm")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)

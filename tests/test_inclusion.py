@@ -1,0 +1,46 @@
+"""Role of interface viscosity on a coarse mesh and a short horizon."""
+
+import numpy as np
+import pytest
+
+from skporo.inclusion import L, run_inclusion
+
+MU = (1e0, 1e2, 1e4, 1e6)
+
+
+@pytest.fixture(scope="module")
+def sweep_runs():
+    return {mu: run_inclusion(mu, h=L / 8, t_end=0.01) for mu in MU}
+
+
+def test_tangential_jump_vanishes_pressure_jump_does_not(sweep_runs):
+    nt = [sweep_runs[mu][3]["vflt_t"] for mu in MU]
+    npj = [sweep_runs[mu][3]["p"] for mu in MU]
+    print("||[[v_flt.t]]||", nt, "||[[p]]||", npj)
+    assert np.all(np.diff(nt) < 0), nt
+    assert nt[-1] < 1e-3 * nt[0]
+    assert npj[-1] > 0.1 * npj[0]          # the pressure jump tends to a non-zero limit
+    assert abs(npj[-1] - npj[-2]) < 0.05 * npj[-1]
+
+
+def test_normal_filtration_velocity_continuous_on_closed_curve(sweep_runs):
+    """The multiplier enforces [[v_flt]].m = 0 weakly on the closed circle: its residual
+    block vanishes at the solution, for every mu_S."""
+    for mu, (solver, res, jumps, norms) in sweep_runs.items():
+        R = solver.assembler.residual(res.states[-1], solver._state)
+        r_iota = np.abs(R[solver.layout.slice("iota:S")]).max()
+        scale = np.sqrt(np.sum(jumps["da"])) * max(norms["vflt_t"], 1e-30)
+        assert r_iota < 1e-8 * max(scale, np.abs(R).max()), (mu, r_iota, scale)
+        # arc length covers the whole circle once
+        assert jumps["s"].max() == pytest.approx(2 * np.pi * L / 4, rel=0.02)
+
+
+def test_mesh_convergence_of_norms():
+    vals = []
+    for h in (L / 6, L / 12, L / 24):
+        vals.append(run_inclusion(1e3, h=h, t_end=0.005)[3])
+    for key in ("vflt_t", "p"):
+        d1 = abs(vals[1][key] - vals[0][key])
+        d2 = abs(vals[2][key] - vals[1][key])
+        print(key, [v[key] for v in vals], d1, d2)
+        assert d2 < d1, key
