@@ -237,10 +237,13 @@ def test_stacked_rectangles_passes_check_mesh():
     mesh = stacked_rectangles()
     assert check_mesh(mesh) is mesh
     check_mesh(stacked_rectangles(y=(0, 1e-2, 2e-2, 3e-2), names=("A", "B", "C"), n=4))
-    # skfem's default sort_t=True leaves half of these triangles clockwise (valid)
+    # stacked_rectangles returns counter-clockwise triangles (mesh.oriented())
+    check_mesh(mesh, require_ccw=True)
+    t = mesh.t.copy()
+    t[[1, 2], 0] = t[[2, 1], 0]
+    flipped = type(mesh)(mesh.p, t, sort_t=False)
     with pytest.raises(ValueError, match="clockwise"):
-        check_mesh(mesh, require_ccw=True)
-    check_mesh(mesh.oriented(), require_ccw=True)
+        check_mesh(flipped.with_subdomains(mesh.subdomains), require_ccw=True)
 
 
 def _square(p=None):
