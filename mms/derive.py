@@ -37,6 +37,24 @@ def _bump(order, k):
     return tuple(o)
 
 
+#: Derivative operators: total derivatives in the reference frame (``X``, ``Y``, ``t`` at
+#: fixed ``X``) and partial derivatives in current coordinates (``x``, ``y`` at fixed t).
+#: Within each family they commute; across families they do not.
+REFERENCE_OPS = "XYt"
+CURRENT_OPS = "xy"
+
+
+def _normalize(ops):
+    """Sort each maximal run of commuting operators (same family)."""
+    out, run = [], []
+    for o in ops:
+        if run and (o in REFERENCE_OPS) != (run[-1] in REFERENCE_OPS):
+            out += sorted(run)
+            run = []
+        run.append(o)
+    return tuple(out + sorted(run))
+
+
 class Jets:
     """Primitive fields, their derivatives ("jets") and named intermediates, as symbols.
 
@@ -51,14 +69,18 @@ class Jets:
       ``D_t P_abc = P_ab(c+1) + P_(a+1)bc uX_t + P_a(b+1)c uY_t``; composing first and
       differentiating afterwards would make the third derivatives explode.
     * An *intermediate* ``q = define(name, expr)`` stands for ``expr`` (in jets, other
-      intermediates and ``X, Y, t``); its derivatives are intermediates ``name__abc``
-      defined (on first use) from the canonical predecessor (reduce the last non-zero
-      index of ``abc``), so every definition is independent of the order of requests.
+      intermediates and ``X, Y, t``). Its derivatives are intermediates too, named by the
+      operators applied (``J__XY``, ``Te_A_00__x``): ``X, Y, t`` for total derivatives in
+      the reference frame, ``x, y`` for current-coordinate derivatives at fixed ``t``.
+      Each is defined on first use from its canonical predecessor (the same operator
+      list without its last entry, after sorting runs of commuting operators), so every
+      definition is independent of the order in which derivatives are requested.
 
-    :meth:`D` is the total derivative with respect to ``X``, ``Y`` or ``t``;
-    :meth:`used` and :meth:`intermediates` list what an expression needs; :meth:`value`
-    gives a primitive jet as an expression of ``X, Y, t`` and :meth:`definition` an
-    intermediate's defining expression.
+    :meth:`D` differentiates with respect to ``X``, ``Y`` or ``t`` (at fixed ``X``),
+    :meth:`Dx` with respect to the current coordinate ``x_j`` (``d/dx_j = Finv_Kj
+    d/dX_K``, exact on the jets of current fields); :meth:`used` and :meth:`intermediates`
+    list what an expression needs; :meth:`value` gives a primitive jet as an expression of
+    ``X, Y, t`` and :meth:`definition` an intermediate's defining expression.
     """
 
     VARS = (X, Y, t)
@@ -68,14 +90,19 @@ class Jets:
         self.kind: dict[str, str] = {}
         self._info: dict[sp.Symbol, tuple[str, tuple[int, int, int]]] = {}
         self._defs: dict[sp.Symbol, sp.Expr] = {}
-        self._inter: dict[sp.Symbol, tuple[str, tuple[int, int, int]]] = {}
-        self._known: dict[tuple[str, tuple[int, int, int]], sp.Expr] = {}
+        self._inter: dict[sp.Symbol, tuple[str, tuple[str, ...]]] = {}
+        self._known: dict[tuple, sp.Expr] = {}
+        self._names: set[str] = set()
+        #: displacement jets ``(uX, uY)``, for the chain rule of current fields
         self.motion: tuple[sp.Symbol, sp.Symbol] | None = None
+        #: ``F^{-1}`` (2x2 of intermediates), for current derivatives of reference fields
+        self.finv: sp.Matrix | None = None
 
     # -- registration ------------------------------------------------------------------
     def _new_name(self, name):
-        if name in self.base or (name, (0, 0, 0)) in self._known:
+        if name in self._names:
             raise ValueError(f"jet {name!r} registered twice")
+        self._names.add(name)
 
     def field(self, name: str, expr) -> sp.Symbol:
         """Register reference field ``name`` with expression ``expr(X, Y, t)``."""
@@ -94,13 +121,14 @@ class Jets:
         return self.symbol(name, (0, 0, 0))
 
     def symbol(self, name, order) -> sp.Symbol:
+        """The jet of primitive field ``name`` of derivative order ``(a, b, c)``."""
         order = tuple(order)
-        s = self._known.get((name, order))
+        s = self._known.get(("jet", name, order))
         if s is None:
             c = "c" if self.kind[name] == "current" else ""
             s = sp.Symbol(f"{name}__{c}{order[0]}{order[1]}{order[2]}", real=True)
             self._info[s] = (name, order)
-            self._known[(name, order)] = s
+            self._known[("jet", name, order)] = s
         return s
 
     def define(self, name: str, expr):
@@ -109,30 +137,30 @@ class Jets:
         if expr.is_Number:
             return expr
         self._new_name(name)
-        return self._intermediate(name, (0, 0, 0), expr)
+        return self._intermediate(name, (), expr)
 
-    def _intermediate(self, name, order, expr):
+    def _intermediate(self, name, ops, expr):
         if expr.is_Number:
-            self._known[(name, order)] = expr
+            self._known[("def", name, ops)] = expr
             return expr
-        s = sp.Symbol(f"{name}__{order[0]}{order[1]}{order[2]}" if any(order) else name,
-                      real=True)
+        s = sp.Symbol(f"{name}__{''.join(ops)}" if ops else name, real=True)
         self._defs[s] = expr
-        self._inter[s] = (name, order)
-        self._known[(name, order)] = s
+        self._inter[s] = (name, ops)
+        self._known[("def", name, ops)] = s
         return s
 
-    def _derived(self, name, order):
-        """Intermediate ``name`` differentiated to ``order`` (created on first use)."""
-        got = self._known.get((name, order))
+    def _derived(self, name, ops):
+        """Intermediate ``name`` differentiated by ``ops`` (created on first use)."""
+        got = self._known.get(("def", name, ops))
         if got is not None:
             return got
-        k = max(i for i in range(3) if order[i])
-        prev = list(order)
-        prev[k] -= 1
-        base = self._derived(name, tuple(prev))
-        expr = self.D(self._defs[base], self.VARS[k]) if base in self._defs else sp.Integer(0)
-        return self._intermediate(name, order, expr)
+        base = self._derived(name, ops[:-1])
+        op = ops[-1]
+        if base not in self._defs:
+            expr = sp.Integer(0)
+        else:
+            expr = self._apply(self._defs[base], op)
+        return self._intermediate(name, ops, expr)
 
     # -- differentiation ---------------------------------------------------------------
     def is_current(self, s) -> bool:
@@ -143,34 +171,58 @@ class Jets:
         name, o = self._info[s]
         return self.symbol(name, _bump(o, i))
 
-    def _D_symbol(self, s, k):
+    def _D_symbol(self, s, op):
         if s in self._inter:
-            name, o = self._inter[s]
-            return self._derived(name, _bump(o, k))
+            name, ops = self._inter[s]
+            return self._derived(name, _normalize(ops + (op,)))
         name, o = self._info[s]
-        if self.kind[name] == "reference":
+        kind = self.kind[name]
+        if op in CURRENT_OPS:
+            j = CURRENT_OPS.index(op)
+            if kind == "current":
+                return self.symbol(name, _bump(o, j))
+            if self.finv is None:
+                raise ValueError("current derivatives need F^-1 (set Jets.finv)")
+            return sum(self.symbol(name, _bump(o, K)) * self.finv[K, j] for K in range(2))
+        k = REFERENCE_OPS.index(op)
+        if kind == "reference":
             return self.symbol(name, _bump(o, k))
         uX, uY = self.motion
-        dx = (1 if k == 0 else 0) + self._D_symbol(uX, k)
-        dy = (1 if k == 1 else 0) + self._D_symbol(uY, k)
+        dx = (1 if k == 0 else 0) + self._D_symbol(uX, op)
+        dy = (1 if k == 1 else 0) + self._D_symbol(uY, op)
         out = self.symbol(name, _bump(o, 0)) * dx + self.symbol(name, _bump(o, 1)) * dy
         if k == 2:
             out += self.symbol(name, _bump(o, 2))
         return out
 
-    def D(self, expr, var):
-        """Total derivative of ``expr`` (scalar or matrix) with respect to X, Y or t."""
+    def _apply(self, expr, op):
         if isinstance(expr, sp.MatrixBase):
-            return expr.applyfunc(lambda e: self.D(e, var))
+            return expr.applyfunc(lambda e: self._apply(e, op))
         expr = sp.sympify(expr)
-        k = self.VARS.index(var)
-        out = sp.diff(expr, var)
+        if op in REFERENCE_OPS:
+            out = sp.diff(expr, self.VARS[REFERENCE_OPS.index(op)])
+        else:
+            # explicit X, Y dependence (e.g. a level set): d/dx_j = Finv_Kj d/dX_K
+            out = sp.Integer(0)
+            for K, V in enumerate((X, Y)):
+                if expr.has(V):
+                    out += sp.diff(expr, V) * self.finv[K, CURRENT_OPS.index(op)]
         syms = [s for s in expr.free_symbols if s in self._info or s in self._inter]
         for s in sorted(syms, key=lambda s: s.name):
-            ds = self._D_symbol(s, k)
+            ds = self._D_symbol(s, op)
             if ds != 0:
                 out += sp.diff(expr, s) * ds
         return out
+
+    def D(self, expr, var):
+        """Total derivative of ``expr`` (scalar or matrix) with respect to X, Y or t
+        (the latter at fixed reference point)."""
+        return self._apply(expr, REFERENCE_OPS[self.VARS.index(var)])
+
+    def Dx(self, expr, j):
+        """Derivative of ``expr`` with respect to the current coordinate ``x_j`` at
+        fixed time."""
+        return self._apply(expr, CURRENT_OPS[j])
 
     # -- inspection --------------------------------------------------------------------
     def intermediates(self, exprs) -> list[sp.Symbol]:
@@ -324,9 +376,10 @@ class Kinematics:
         self.Jinv = J_.define("Jinv", 1 / self.J)
         adj = self.F.adjugate()
         self.Finv = sp.Matrix(2, 2, lambda i, j: J_.define(f"Finv{i}{j}", adj[i, j] * self.Jinv))
+        J_.finv = self.Finv
         self.v_s = self.dt(self.u)
         self.a_s = self.dt(self.v_s)
-        G = self.grad_vec(self.v_s) * self.Finv
+        G = self.grad_x_vec(self.v_s)
         self.L_s = sp.Matrix(2, 2, lambda i, j: J_.define(f"Ls{i}{j}", G[i, j]))
 
     def dt(self, q):
@@ -343,27 +396,19 @@ class Kinematics:
         return sp.Matrix([self.jets.D(f, X), self.jets.D(f, Y)])
 
     def grad_x(self, f) -> sp.Matrix:
-        """Current-configuration gradient of a scalar: ``F^{-T} Grad f`` (for a current
-        field, directly its ``x, y`` partials)."""
-        if self.jets.is_current(f):
-            return sp.Matrix([self.jets.partial_x(f, 0), self.jets.partial_x(f, 1)])
-        return self.Finv.T * self.grad(f)
+        """Current-configuration gradient of a scalar (``F^{-T} Grad f``)."""
+        return sp.Matrix([self.jets.Dx(f, 0), self.jets.Dx(f, 1)])
 
     def grad_x_vec(self, q) -> sp.Matrix:
-        """Current-configuration gradient of a vector: ``Grad q F^{-1}``."""
-        if all(self.jets.is_current(c) for c in q):
-            return sp.Matrix(2, 2, lambda i, j: self.jets.partial_x(q[i], j))
-        return self.grad_vec(q) * self.Finv
+        """Current-configuration gradient of a vector (``Grad q F^{-1}``)."""
+        return sp.Matrix(2, 2, lambda i, j: self.jets.Dx(q[i], j))
 
     def div_x_vec(self, q):
-        return self.grad_x_vec(q).trace()
+        return sum(self.jets.Dx(q[j], j) for j in range(2))
 
     def div_x_tensor(self, T: sp.Matrix) -> sp.Matrix:
-        """``(div_x T)_i = dT_ij/dx_j = dT_ij/dX_K Finv_Kj``."""
-        D = self.jets.D
-        return sp.Matrix([
-            sum(D(T[i, j], (X, Y)[K]) * self.Finv[K, j] for j in range(2) for K in range(2))
-            for i in range(2)])
+        """``(div_x T)_i = dT_ij/dx_j``."""
+        return sp.Matrix([sum(self.jets.Dx(T[i, j], j) for j in range(2)) for i in range(2)])
 
     def nanson(self, m_s: sp.Matrix) -> sp.Matrix:
         """``J F^{-T} m_s``: current area vector per unit reference area (Nanson)."""
@@ -434,8 +479,12 @@ class Subdomain:
         I = sp.eye(2)
         self.T_s = -self.phi_s * self.p * I + self.T_e + self.T_sv
         self.T_f = -self.phi_f * self.p * I + self.T_fv
-        self.T_extra = k.define_matrix(f"Tx_{name}", self.T_e + self.T_sv + self.T_fv,
-                                       symmetric=True)
+        # The Brinkman stresses are internal to the mixture: T_sv + T_fv = 2 mu_f D_f
+        # (expanding makes sympy see it; the derivatives of T_sv are then never needed).
+        self.T_extra = k.define_matrix(
+            f"Tx_{name}", self.T_e + sp.expand(2 * mu_B * (D_s - D_f) + 2 * mu_f * D_f
+                                               + 2 * mu_B * (D_f - D_s)),
+            symmetric=True)
 
     # -- strong equations -------------------------------------------------------------
     def mixture_momentum(self) -> sp.Matrix:

@@ -43,9 +43,10 @@ class Case:
         ``(key, where) -> f(X, Y, t)``.
     """
 
-    def __init__(self, spec, functions):
+    def __init__(self, spec, functions, groups=None):
         self.spec = spec
         self.functions = functions
+        self.groups = groups or {}
         self.name = spec.name
         self.subdomains = list(spec.subdomains)
         self.interfaces = {i.name: i for i in spec.interfaces}
@@ -71,6 +72,24 @@ class Case:
         """
         return self._call(key, X, Y, t, where, VOLUME_SOURCES + INTERFACE_SOURCES)
 
+    def sources(self, X, Y, t, where) -> dict:
+        """All sources on subdomain or interface ``where`` at once, as ``{key: array}``
+        with the shapes of :meth:`source`. One pass shares the common subexpressions
+        (kinematics, stresses, velocity gradients): about twice as fast as calling
+        :meth:`source` for every key."""
+        group = self.groups.get(where)
+        if group is None:
+            keys = INTERFACE_SOURCES if where in self.interfaces else VOLUME_SOURCES
+            return {k: self.source(k, X, Y, t, where) for k in keys}
+        f, layout = group
+        out = f(np.asarray(X, float), np.asarray(Y, float), np.asarray(t, float))
+        res = {}
+        for key, shape, row in layout:
+            size = int(np.prod(shape, dtype=int))
+            res[key] = out[row] if shape == () else out[row:row + size].reshape(
+                shape + out.shape[1:])
+        return res
+
     def exact(self, field, X, Y, t, where):
         """Exact field at reference points: ``u_s``, ``v_s``, ``v_f`` (fluid velocity at the
         solid particle), ``p``, reference gradients ``grad_u_s``, ``grad_v_f``, ``grad_p``,
@@ -91,10 +110,10 @@ def load(case="cjg-two-squares") -> Case:
     if gen.is_file() and path.parent == GENERATED_DIR.parent / "cases":
         mod = importlib.import_module(f"mms.generated.{module_name(spec.name)}")
         if mod.HASH == case_hash(text):
-            return Case(spec, mod.FUNCTIONS)
+            return Case(spec, mod.FUNCTIONS, getattr(mod, "GROUPS", None))
         warnings.warn(f"generated module for {spec.name!r} is stale; regenerating in memory "
                       f"(run `mms generate {spec.name}`)", stacklevel=2)
     src, _ = build_module_text(path)
     namespace: dict = {}
     exec(compile(src, f"<mms generated {spec.name}>", "exec"), namespace)  # our own printer output
-    return Case(spec, namespace["FUNCTIONS"])
+    return Case(spec, namespace["FUNCTIONS"], namespace.get("GROUPS"))
