@@ -64,15 +64,29 @@ def cmd_show(args) -> int:
     return 0
 
 
+def _build(path):
+    t0 = time.perf_counter()
+    text, der = build_module_text(path)
+    return text, der.spec.name, time.perf_counter() - t0
+
+
 def cmd_generate(args) -> int:
     targets = args.case or builtin_cases()
+    if args.out and len(targets) != 1:
+        raise CaseError("--out needs exactly one case")
+    paths = [case_path(c) for c in targets]
+    jobs = args.jobs if args.jobs is not None else min(len(paths), os.cpu_count() or 1)
+    if jobs > 1 and len(paths) > 1:
+        # the cases are independent: derive and print them in parallel processes
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            results = list(pool.map(_build, paths))
+    else:
+        results = [_build(p) for p in paths]
     stale = 0
-    for case in targets:
-        path = case_path(case)
-        t0 = time.perf_counter()
-        text, der = build_module_text(path)
-        out = Path(args.out) if args.out and len(targets) == 1 else generated_path(der.spec.name)
-        dt = time.perf_counter() - t0
+    for case, (text, name, dt) in zip(targets, results):
+        out = Path(args.out) if args.out else generated_path(name)
         if args.check:
             old = out.read_text() if out.is_file() else None
             if old != text:
@@ -106,7 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("case", nargs="*", help="built-in case names or TOML paths")
     s.add_argument("--out", help="output path (single case only)")
     s.add_argument("--check", action="store_true",
-                   help="exit non-zero if a committed module differs from a fresh generation")
+                   help="exit 1 if a committed module differs from a fresh generation "
+                   "(nothing is written)")
+    s.add_argument("-j", "--jobs", type=int, default=None,
+                   help="parallel processes over cases (default: one per case, at most "
+                   "the number of CPUs)")
     s.set_defaults(func=cmd_generate)
     return p
 

@@ -23,8 +23,8 @@ from .derive import INTERFACE_SOURCES, VOLUME_SOURCES, Derivation, X, Y, x, y
 
 GENERATOR_VERSION = "2"
 
-#: Points per chunk in the generated functions (temporaries of 2^14 doubles = 128 kB).
-CHUNK = 1 << 14
+#: Points per chunk in the generated functions (temporaries of 2^13 doubles = 64 kB).
+CHUNK = 1 << 13
 
 _cbrt = sp.Function("cbrt")
 
@@ -45,6 +45,34 @@ class _Printer(NumPyPrinter):
         if e == -1:
             return f"(1/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'], strict=True)})"
         return super()._print_Pow(expr, rational=rational)
+
+    def _print_Add(self, expr, order=None):
+        # A positive term first: "c - a*b" costs one numpy operation less than
+        # "-a*b + c" (a unary minus on an array is an operation).
+        terms = self._as_ordered_terms(expr, order=order)
+        coeffs = {abs(t.as_coeff_Mul()[0]) for t in terms}
+        if len(terms) > 1 and len(coeffs) == 1:
+            (c,) = coeffs
+            if c.is_Rational and c != 1:      # (1/2)*a + (1/2)*b -> (1/2)*(a + b)
+                inner = self._print_Add(sp.Add(*[t / c for t in terms], evaluate=False))
+                return f"{self._print(c)}*({inner})"
+        prec = sp.printing.precedence.precedence(expr)
+        parts = []
+        for term in terms:
+            t = self._print(term)
+            sign = "+"
+            if t.startswith("-") and not term.is_Add:
+                sign, t = "-", t[1:]
+            if sp.printing.precedence.precedence(term) < prec or term.is_Add:
+                t = f"({t})"
+            parts.append((sign, t))
+        first = next((i for i, (sg, _) in enumerate(parts) if sg == "+"), 0)
+        parts.insert(0, parts.pop(first))
+        sign, t = parts[0]
+        out = ("-" if sign == "-" else "") + t
+        for sg, t in parts[1:]:
+            out += f" {sg} {t}"
+        return out
 
     def _print_Function(self, expr):
         if expr.func == _cbrt:
@@ -130,7 +158,7 @@ def _kernel(der: Derivation, name: str, comps, rows) -> list[str]:
     nodes = _assignments(der, comps)
     exprs = [_integer_exponents(_cube_roots(sp.sympify(e)))
              for e in [e for _, e in nodes] + list(comps)]
-    sub, red = sp.cse(exprs, symbols=sp.numbered_symbols("r"), optimizations="basic",
+    sub, red = sp.cse(exprs, symbols=sp.numbered_symbols("r"), optimizations=None,
                       order="none")
     lhs = [s for s, _ in nodes]
     nodes = _toposort(list(sub) + list(zip(lhs, red[:len(lhs)])))

@@ -134,10 +134,19 @@ class Jets:
     def define(self, name: str, expr):
         """Intermediate ``name`` standing for ``expr``; numbers are returned as they are."""
         expr = sp.sympify(expr)
-        if expr.is_Number:
+        if expr.is_Number or self._is_affine_alias(expr):
             return expr
         self._new_name(name)
         return self._intermediate(name, (), expr)
+
+    def _is_affine_alias(self, expr) -> bool:
+        """``a*s + b`` of one jet or intermediate ``s``: kept inline (no numpy op saved
+        by naming it, and its constants fold into the expressions that use it)."""
+        free = expr.free_symbols
+        if len(free) != 1:
+            return False
+        (s,) = free
+        return (s in self._info or s in self._defs) and sp.diff(expr, s).is_Number
 
     def _intermediate(self, name, ops, expr):
         if expr.is_Number:
@@ -411,8 +420,9 @@ class Kinematics:
         return sp.Matrix([sum(self.jets.Dx(T[i, j], j) for j in range(2)) for i in range(2)])
 
     def nanson(self, m_s: sp.Matrix) -> sp.Matrix:
-        """``J F^{-T} m_s``: current area vector per unit reference area (Nanson)."""
-        return self.J * self.Finv.T * m_s
+        """``J F^{-T} m_s = cof(F) m_s``: current area vector per unit reference area
+        (Nanson)."""
+        return self.F.adjugate().T * m_s
 
     def current_field(self, name: str, expr) -> sp.Symbol:
         """Register a field given in current coordinates (``x, y``, ``t``) as a jet;
@@ -550,8 +560,9 @@ class Derivation:
         jump_vflt = B.v_flt - A.v_flt
 
         def mixture_flux(s):
-            # (rho_f w (x) w - T_s - T_f) m
-            return s.rho_f * s.w * s.w.dot(m) - (s.T_s + s.T_f) * m
+            # (rho_f w (x) w - T_s - T_f) m, with T_s + T_f = -p I + T_e + 2 mu_f D_f
+            # (phi_s + phi_f = 1; the Brinkman stresses cancel)
+            return s.rho_f * s.w * s.w.dot(m) - (-s.p * sp.eye(2) + s.T_extra) * m
 
         def fluid_condition(s):
             # `eq: final abstract form of the jump condition of the fluid momentum`

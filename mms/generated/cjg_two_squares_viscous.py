@@ -10,12 +10,12 @@ import numpy as np
 from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-viscous'
-HASH = '75276356f17b2f60'
+HASH = 'af526fff7816f2f0'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}
 #: points per chunk: the temporaries of a chunk stay in cache
-CHUNK = 16384
+CHUNK = 8192
 
 
 def _evaluate(kernel, shape, X, Y, t):
@@ -38,327 +38,306 @@ def mixture_momentum__A(X, Y, t):
 
 
 def _mixture_momentum__A(X, Y, t, out):
-    r3 = pi*t
-    r4 = cos(r3)
-    r5 = r4 - 1
-    r6 = pi*r5
-    r8 = (pi*pi)
-    r9 = sin(r3)
-    del r3
-    r10 = r8*r9
-    r12 = r5*r8
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r5 = 100.0*pi
+    r7 = (pi*pi)
+    r8 = sin(r0)
+    del r0
+    r9 = r7*r8
+    r11 = r1 - 1
     r14 = (pi*pi*pi)
-    r15 = r14*r5
-    r17 = pi*(100.0*X + 100.0*Y)
-    r18 = cos(r17)
-    r19 = 0.001*r5
-    del r5
-    r20 = 0.001*r18
-    r21 = pi*r9
-    r22 = r4*r8
-    del r4, r8
-    r23 = sin(r17)
-    del r17
-    r24 = 0.1*r23
-    r25 = r24*r6
-    r26 = -r10*r24
-    del r24
-    r27 = 10.0*r18
-    r28 = r12*r27
-    r29 = r14*r9
-    del r14, r9
-    r30 = -r27*r29
-    del r27
-    r31 = 1000.0*r15
-    r32 = -r23*r31
-    r33 = 0.001*r23
-    r34 = 0.1*r18
-    r35 = -r34*r6
-    r36 = r10*r34
-    del r34
-    r37 = 10.0*r23
-    r38 = r12*r37
-    r39 = -r29*r37
-    del r29, r37
-    r40 = r18*r31
-    del r31
-    uX__000 = -r18*r19
+    r15 = r11*r14
+    r17 = 0.001*r1
+    del r1
+    r18 = 0.001 - r17
+    r19 = pi*(100.0*X + 100.0*Y)
+    r20 = cos(r19)
+    r21 = r18*r20
+    r22 = r20*r8
+    r23 = 0.001*pi
+    r24 = r20*r7
+    r25 = sin(r19)
+    del r19
+    r26 = r18*r25
     del r18
-    uX__001 = r20*r21
-    uX__002 = r20*r22
-    del r20
-    uX__010 = r25
-    r66 = (uX__010*uX__010)
-    r84 = 400.0*uX__010
-    uX__011 = r26
-    uX__020 = r28
-    uX__021 = r30
-    uX__030 = r32
-    uX__100 = r25
+    r27 = -r26*r5
+    r28 = 0.1*r9
+    r29 = -r25*r28
+    r30 = 10.0*r11
+    r31 = r24*r30
+    r32 = 10.0*r14
+    del r14
+    r33 = -r22*r32
+    r34 = 1000.0*r15
+    r35 = -r25*r34
+    r36 = 10000.0*r7
+    r37 = r25*r8
+    del r8
+    r38 = r25*r7
     del r25
-    r46 = uX__100 + 1
-    r67 = (r46*r46)
-    r86 = 400.0*r46
-    uX__101 = r26
-    del r26
-    uX__110 = r28
-    uX__111 = r30
-    uX__120 = r32
-    uX__200 = r28
+    r39 = r21*r5
+    r40 = r20*r28
     del r28
-    uX__201 = r30
+    r41 = r30*r38
     del r30
-    uX__210 = r32
-    uX__300 = r32
+    r42 = -r32*r37
     del r32
-    uY__000 = -r19*r23
-    del r19, r23
-    uY__001 = r21*r33
+    r43 = r20*r34
+    del r20, r34
+    uX__000 = r21
+    uX__001 = r22*r23
+    del r22
+    uX__002 = r17*r24
+    del r24
+    uX__010 = r27
+    uX__011 = r29
+    uX__020 = r31
+    uX__021 = r33
+    uX__030 = r35
+    uX__100 = r27
+    del r27
+    r47 = uX__100 + 1
+    r50 = (r47*r47) + (uX__010*uX__010)
+    r56 = 2*(uX__100 + 1)
+    uX__101 = r29
+    del r29
+    uX__110 = -r21*r36
     del r21
-    uY__002 = r22*r33
-    del r22, r33
-    uY__010 = r35
-    r41 = uY__010 + 1
-    r65 = (r41*r41)
-    r87 = 400.0*r41
-    uY__011 = r36
-    uY__020 = r38
-    uY__021 = r39
-    uY__030 = r40
-    uY__100 = r35
+    uX__111 = r33
+    uX__120 = r35
+    uX__200 = r31
+    del r31
+    uX__201 = r33
+    del r33
+    uX__210 = r35
+    uX__300 = r35
     del r35
-    r64 = (uY__100*uY__100)
-    r85 = 400.0*uY__100
-    r89 = 666.6666666666667*r41*uX__010 + 666.6666666666667*r46*uY__100
-    uY__101 = r36
-    del r36
-    uY__110 = r38
-    r59 = -r41*uX__110 - r46*uY__020 + uX__010*uY__110 + uX__020*uY__100
-    uY__111 = r39
-    uY__120 = r40
-    uY__200 = r38
-    del r38
-    r58 = -r41*uX__200 - r46*uY__110 + uX__010*uY__200 + uX__110*uY__100
-    uY__201 = r39
+    uY__000 = r26
+    uY__001 = r23*r37
+    del r23, r37
+    uY__002 = r17*r38
+    del r17, r38
+    uY__010 = r39
+    r44 = uY__010 + 1
+    uY__011 = r40
+    uY__020 = r41
+    uY__021 = r42
+    uY__030 = r43
+    uY__100 = r39
     del r39
-    uY__210 = r40
-    uY__300 = r40
+    r54 = (r44*r44) + (uY__100*uY__100)
+    uY__101 = r40
     del r40
+    uY__110 = -r26*r36
+    del r26, r36
+    r67 = r44*uX__110 + r47*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    uY__111 = r42
+    uY__120 = r43
+    uY__200 = r41
+    del r41
+    r66 = r44*uX__200 + r47*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    uY__201 = r42
+    del r42
+    uY__210 = r43
+    uY__300 = r43
+    del r43
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r1 = sin(r0)
-    r2 = 250000.0*r1
-    r7 = r2*r6
-    del r6
-    r11 = -r10*r2
-    del r10, r2
-    r13 = 25000000.0*r12*cos(r0)
-    del r0, r12
-    r16 = -2500000000.0*r1*r15
-    del r1, r15
-    p_A__c010 = r7
-    p_A__c011 = r11
+    r4 = sin(r3)
+    r6 = -r2*r4*r5
+    del r5
+    r10 = -250000.0*r4*r9
+    del r9
+    r12 = r7*cos(r3)
+    del r3, r7
+    r13 = 25000000.0*r11*r12
+    del r11
+    r16 = -2500000000.0*r15*r4
+    del r15, r4
+    p_A__c010 = r6
+    p_A__c011 = r10
     p_A__c020 = r13
     p_A__c030 = r16
-    p_A__c100 = r7
-    del r7
-    p_A__c101 = r11
-    del r11
-    p_A__c110 = r13
+    p_A__c100 = r6
+    del r6
+    p_A__c101 = r10
+    del r10
+    p_A__c110 = -10000.0*r12*r2
+    del r12, r2
     p_A__c120 = r16
     p_A__c200 = r13
     del r13
     p_A__c210 = r16
     p_A__c300 = r16
     del r16
-    J = r41 - uX__010*uY__100 + uX__100*uY__010 + uX__100
-    del uX__100, uY__010
-    r42 = (1/J)
-    r49 = (1/(J*J))
-    r69 = r49*cbrt(J)
+    J = r44 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    del uX__100
+    r51 = (1/(J*J*J))
+    r52 = cbrt(J)
+    r53 = 666.6666666666667*r51*r52
+    r55 = -222.22222222222226*r51*r52*(r50 + r54 + 1)
+    r57 = (1/(J*J))
+    r58 = r52*r57
+    del r52
+    r60 = r58*uX__010
+    r61 = r58*(2*(uY__010 + 1))
+    del uY__010
+    r62 = r58*uY__100
+    r82 = 400.0*r60
+    r83 = 400.0*r58
+    r84 = r47*r83
+    r85 = r44*r83
+    del r83
+    r86 = r53*(r44*uX__010 + r47*uY__100)
+    Jinv = (1/J)
     del J
-    Jinv = r42
-    Finv00 = Jinv*r41
-    r62 = Finv00*uX__010
+    r63 = 0.0032000000000000006*Jinv - 0.008
+    r64 = 0.01 - 0.004*Jinv
+    r65 = 4.000000000000001e-12/(r64*r64)
+    r76 = 3.200000000000001e-14/(r64*r64*r64)
+    r103 = 400.0*Jinv
+    r104 = 1000.0 - r103
+    Finv00 = Jinv*r44
+    r72 = Finv00*r44
+    r74 = Finv00*uX__010
     Finv10 = -Jinv*uY__100
-    r44 = Finv00*uY__200 + Finv10*uY__110
-    r45 = Finv00*uX__110 + Finv10*uX__020
-    r47 = Finv00*uY__110 + Finv10*uY__020
-    r48 = Finv00*uX__200 + Finv10*uX__110
-    r60 = Finv00*uY__100 - Finv10*r41
-    r61 = Finv00*r46 - Finv10*uX__010
-    r63 = Finv10*uY__100
-    phis_A = 0.4*Jinv
-    phif_A = 1 - phis_A
-    r43 = (1/phif_A)
-    r50 = (phif_A*phif_A)
-    r51 = (1/r50)
-    r52 = 1.0000000000000001e-07*r51
-    r70 = 0.02*phif_A
-    r95 = 1000.0*phif_A
-    del phif_A
-    kd_A = 1.0000000000000001e-07*r43
-    r57 = -kd_A*p_A__c110
-    r80 = -kd_A*p_A__c120
-    del p_A__c120
-    r91 = -kd_A*p_A__c210
-    del p_A__c210
-    J__x = r41*r48 - r44*uX__010 - r45*uY__100 + r46*r47
-    r68 = J__x*r42
-    Jinv__x = -J__x*r49
-    phis_A__x = 0.4*Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    kd_A__x = -phif_A__x*r52
-    r92 = kd_A__x*p_A__c110
-    v0_A__x = Finv00*uX__101 + Finv10*uX__011 - kd_A*p_A__c200 - kd_A__x*p_A__c100
-    Lf_A_00 = v0_A__x
-    del v0_A__x
-    Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r46
-    r53 = Finv01*uY__200 + Finv11*uY__110
-    del uY__200
-    r54 = Finv01*uX__110 + Finv11*uX__020
-    del uX__020
-    r55 = Finv01*uY__110 + Finv11*uY__020
-    del uY__020, uY__110
-    r56 = Finv01*uX__200 + Finv11*uX__110
-    del uX__110, uX__200
-    r72 = Finv01*uX__210 + Finv11*uX__120
-    r73 = Finv01*uY__210 + Finv11*uY__120
-    r74 = Finv01*uY__300 + Finv11*uY__210
-    r75 = Finv01*uX__120 + Finv11*uX__030
-    r76 = Finv01*uX__300 + Finv11*uX__210
-    r77 = Finv01*uY__120 + Finv11*uY__030
-    r78 = Finv01*uX__201 + Finv11*uX__111
-    r79 = Finv01*uX__111 + Finv11*uX__021
-    r82 = Finv01*uY__201 + Finv11*uY__111
-    r83 = Finv01*uY__111 + Finv11*uY__021
-    J__y = r41*r56 + r46*r55 - r53*uX__010 - r54*uY__100
-    r88 = J__y*r42
-    Jinv__y = -J__y*r49
-    phis_A__y = 0.4*Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    kd_A__y = -phif_A__y*r52
-    r81 = kd_A__y*p_A__c110
-    v0_A__y = Finv01*uX__101 + Finv11*uX__011 - kd_A__y*p_A__c100 + r57
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    Finv00__x = Jinv*r47 + Jinv__x*r41
-    Finv10__x = -Jinv*r44 - Jinv__x*uY__100
-    del Jinv__x
-    J__xx = Finv00*r41*(Finv00*uX__300 + Finv10*uX__210) - Finv00__x*r58 + Finv10*r46*(Finv00*uY__120 + Finv10*uY__030) - Finv10__x*r59 - 2*r44*r45 + 2*r47*r48 - r60*(Finv00*uX__210 + Finv10*uX__120) + r61*(Finv00*uY__210 + Finv10*uY__120) - r62*(Finv00*uY__300 + Finv10*uY__210) - r63*(Finv00*uX__120 + Finv10*uX__030)
-    del uX__030, uX__120, uX__210, uX__300, uY__030, uY__120, uY__210, uY__300
-    Jinv__xx = r49*(2*(J__x*J__x)*r42 - J__xx)
-    del J__xx
-    phis_A__xx = 0.4*Jinv__xx
-    del Jinv__xx
-    phif_A__xx = -phis_A__xx
-    del phis_A__xx
-    kd_A__xx = r51*(2.0000000000000002e-07*(phif_A__x*phif_A__x)*r43 - 1.0000000000000001e-07*phif_A__xx)
-    del phif_A__xx
-    v0_A__xx = Finv00*(Finv00*uX__201 + Finv10*uX__111) + Finv00__x*uX__101 + Finv10*(Finv00*uX__111 + Finv10*uX__021) + Finv10__x*uX__011 - kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100
-    del p_A__c300, uX__021, uX__111, uX__201
-    Lf_A_00__x = v0_A__xx
-    del v0_A__xx
-    Te_A_00__x = r69*(-266.6666666666667*r41*r47 - 266.6666666666667*r44*uY__100 + 533.3333333333333*r45*uX__010 + 533.3333333333333*r46*r48 - r68*(-222.22222222222226*r64 - 222.22222222222226*r65 + 444.44444444444446*r66 + 444.44444444444446*r67 - 222.22222222222226))
-    muf_A = 0.01*r50
+    r45 = Finv00*uY__200 + Finv10*uY__110
+    r46 = Finv00*uX__110 + Finv10*uX__020
+    r48 = Finv00*uY__110 + Finv10*uY__020
+    r49 = Finv00*uX__200 + Finv10*uX__110
+    r59 = r49*r58
+    r68 = -r45
+    r69 = Finv10*r44 - Finv00*uY__100
+    r70 = -r46
+    r71 = Finv00*r47 - Finv10*uX__010
+    r73 = Finv10*r47
+    r75 = Finv10*uY__100
+    J__x = r44*r49 - r45*uX__010 - r46*uY__100 + r47*r48
+    Te_A_00__x = J__x*(-r50*r53 - r55) - 266.6666666666667*r45*r62 + 533.3333333333333*r46*r60 - 133.33333333333334*r48*r61 + 266.66666666666663*r56*r59
     del r50
-    r71 = 2*muf_A
-    muf_A__x = phif_A__x*r70
-    Tx_A_00__x = 2*Lf_A_00*muf_A__x + Lf_A_00__x*r71 + Te_A_00__x
-    del Lf_A_00__x, Te_A_00__x
-    Finv01__y = -Jinv*r54 - Jinv__y*uX__010
-    Finv11__y = Jinv*r56 + Jinv__y*r46
-    J__yy = Finv01*r41*r76 - Finv01*r74*uX__010 - Finv01__y*r58 + Finv11*r46*r77 - Finv11*r75*uY__100 - Finv11__y*r59 - 2*r53*r54 + 2*r55*r56 - r72*(Finv01*uY__100 - Finv11*r41) + r73*(Finv01*r46 - Finv11*uX__010)
-    Jinv__yy = r49*(2*(J__y*J__y)*r42 - J__yy)
+    muf_A = 0.01*((1 - 0.4*Jinv)*(1 - 0.4*Jinv))
+    r77 = 2*muf_A
+    Jinv__x = -J__x*r57
+    muf_A__x = Jinv__x*r63
+    kd_A = 1e-09/r64
+    del r64
+    r87 = -kd_A*p_A__c110
+    r96 = -kd_A*p_A__c120
+    del p_A__c120
+    r101 = -kd_A*p_A__c210
+    del p_A__c210
+    kd_A__x = Jinv__x*r65
+    r102 = kd_A__x*p_A__c110
+    v0_A__x = Finv00*uX__101 + Finv10*uX__011 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    Finv00__x = Jinv*r48 + Jinv__x*r44
+    Finv10__x = -Jinv*r45 - Jinv__x*uY__100
+    J__xx = Finv00__x*r66 + Finv10__x*r67 + r45*r70 + r46*r68 + 2*r48*r49 + r69*(Finv00*uX__210 + Finv10*uX__120) + r71*(Finv00*uY__210 + Finv10*uY__120) + r72*(Finv00*uX__300 + Finv10*uX__210) + r73*(Finv00*uY__120 + Finv10*uY__030) - r74*(Finv00*uY__300 + Finv10*uY__210) - r75*(Finv00*uX__120 + Finv10*uX__030)
+    Jinv__xx = 2*(J__x*J__x)*r51 - J__xx*r57
+    del J__xx
+    kd_A__xx = (Jinv__x*Jinv__x)*r76 + Jinv__xx*r65
+    del Jinv__xx
+    v0_A__xx = Finv00*(Finv00*uX__201 + Finv10*uX__111) + Finv00__x*uX__101 + Finv10*(Finv00*uX__111 + Finv10*uX__021) + Finv10__x*uX__011 - kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100
+    del p_A__c300
+    Tx_A_00__x = Te_A_00__x + 2*muf_A__x*v0_A__x + r77*v0_A__xx
+    del Te_A_00__x, v0_A__xx
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r47
+    r78 = Finv01*uY__200 + Finv11*uY__110
+    del uY__200
+    r79 = Finv01*uX__110 + Finv11*uX__020
+    del uX__020
+    r80 = Finv01*uY__110 + Finv11*uY__020
+    del uY__020, uY__110
+    r81 = Finv01*uX__200 + Finv11*uX__110
+    del uX__110, uX__200
+    r88 = Finv01*uX__210 + Finv11*uX__120
+    r89 = Finv01*uY__210 + Finv11*uY__120
+    r90 = Finv01*uX__300 + Finv11*uX__210
+    del uX__210, uX__300
+    r91 = Finv01*uY__120 + Finv11*uY__030
+    del uY__030, uY__120
+    r92 = Finv01*uY__300 + Finv11*uY__210
+    del uY__210, uY__300
+    r93 = Finv01*uX__120 + Finv11*uX__030
+    del uX__030, uX__120
+    r94 = Finv01*uX__201 + Finv11*uX__111
+    del uX__201
+    r95 = Finv01*uX__111 + Finv11*uX__021
+    del uX__021, uX__111
+    r98 = Finv01*uY__201 + Finv11*uY__111
+    r99 = Finv01*uY__111 + Finv11*uY__021
+    J__y = r44*r81 + r47*r80 - r78*uX__010 - r79*uY__100
+    Te_A_01__y = 400.0*r62*r81 - J__y*r86 + r78*r84 + r79*r85 + r80*r82
+    Jinv__y = -J__y*r57
+    muf_A__y = Jinv__y*r63
+    del r63
+    kd_A__y = Jinv__y*r65
+    r97 = kd_A__y*p_A__c110
+    v0_A__y = Finv01*uX__101 + Finv11*uX__011 - kd_A__y*p_A__c100 + r87
+    Finv01__y = -Jinv*r79 - Jinv__y*uX__010
+    Finv11__y = Jinv*r81 + Jinv__y*r47
+    J__yy = Finv01*r44*r90 - Finv01*r92*uX__010 + Finv01__y*r66 + Finv11*r47*r91 - Finv11*r93*uY__100 + Finv11__y*r67 - 2*r78*r79 + 2*r80*r81 + r88*(Finv11*r44 - Finv01*uY__100) + r89*(Finv01*r47 - Finv11*uX__010)
+    Jinv__yy = 2*(J__y*J__y)*r51 - J__yy*r57
     del J__yy
-    phis_A__yy = 0.4*Jinv__yy
+    kd_A__yy = (Jinv__y*Jinv__y)*r76 + Jinv__yy*r65
     del Jinv__yy
-    phif_A__yy = -phis_A__yy
-    del phis_A__yy
-    kd_A__yy = r51*(2.0000000000000002e-07*(phif_A__y*phif_A__y)*r43 - 1.0000000000000001e-07*phif_A__yy)
-    del phif_A__yy
-    v0_A__yy = Finv01*r78 + Finv01__y*uX__101 + Finv11*r79 + Finv11__y*uX__011 - kd_A__yy*p_A__c100 + r80 - 2*r81
-    Lf_A_01__y = v0_A__yy
-    del v0_A__yy
-    v1_A__x = Finv00*uY__101 + Finv10*uY__011 - kd_A__x*p_A__c010 + r57
-    del r57
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    r90 = Lf_A_01 + Lf_A_10
-    Finv00__y = Jinv*r55 + Jinv__y*r41
-    Finv10__y = -Jinv*r53 - Jinv__y*uY__100
-    del Jinv, Jinv__y
-    J__xy = Finv00*r41*r76 - Finv00__y*r58 + Finv10*r46*r77 - Finv10__y*r59 - r44*r54 - r45*r53 + r47*r56 + r48*r55 - r60*r72 + r61*r73 - r62*r74 - r63*r75
-    del r58, r59, r60, r61, r62, r63, r72, r73, r74, r75, r76, r77
-    Jinv__xy = r49*(2*J__x*J__y*r42 - J__xy)
-    del J__x, J__xy, J__y, r42
-    phis_A__xy = 0.4*Jinv__xy
-    del Jinv__xy
-    phif_A__xy = -phis_A__xy
-    del phis_A__xy
-    kd_A__xy = r51*(2.0000000000000002e-07*phif_A__x*phif_A__y*r43 - 1.0000000000000001e-07*phif_A__xy)
-    del phif_A__x, phif_A__xy, r43, r51
-    v1_A__xy = Finv00*r82 + Finv00__y*uY__101 + Finv10*r83 + Finv10__y*uY__011 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 + r80 - r81
-    del kd_A__x, r80, r81
-    Lf_A_10__y = v1_A__xy
-    del v1_A__xy
-    Te_A_01__y = r69*(r53*r86 + r54*r87 + r55*r84 + r56*r85 - r88*r89)
-    muf_A__y = phif_A__y*r70
-    del phif_A__y, r70
-    Tx_A_01__y = Lf_A_01__y*muf_A + Lf_A_10__y*muf_A + Te_A_01__y + muf_A__y*r90
-    del Lf_A_01__y, Lf_A_10__y, Te_A_01__y
-    v0_A = -kd_A*p_A__c100 + uX__001
-    r93 = uX__001 - v0_A
+    v0_A__yy = Finv01*r94 + Finv01__y*uX__101 + Finv11*r95 + Finv11__y*uX__011 - kd_A__yy*p_A__c100 + r96 - 2*r97
+    v1_A__x = Finv00*uY__101 + Finv10*uY__011 - kd_A__x*p_A__c010 + r87
+    del r87
+    r100 = v0_A__y + v1_A__x
+    Finv00__y = Jinv*r80 + Jinv__y*r44
+    Finv10__y = -Jinv*r78 - Jinv__y*uY__100
+    del Jinv
+    J__xy = Finv00__y*r66 + Finv10__y*r67 + r48*r81 + r49*r80 + r68*r79 + r69*r88 + r70*r78 + r71*r89 + r72*r90 + r73*r91 - r74*r92 - r75*r93
+    del r49, r66, r67, r68, r69, r70, r71, r72, r73, r74, r75, r88, r89, r90, r91, r92, r93
+    Jinv__xy = 2*J__x*J__y*r51 - J__xy*r57
+    del J__xy, r51
+    kd_A__xy = Jinv__x*Jinv__y*r76 + Jinv__xy*r65
+    del Jinv__x, Jinv__xy, Jinv__y, r76
+    v1_A__xy = Finv00*r98 + Finv00__y*uY__101 + Finv10*r99 + Finv10__y*uY__011 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 + r96 - r97
+    del kd_A__x, r96, r97
+    Tx_A_01__y = Te_A_01__y + muf_A*v0_A__yy + muf_A*v1_A__xy + muf_A__y*r100
+    del Te_A_01__y, v0_A__yy, v1_A__xy
+    v0_A = uX__001 - kd_A*p_A__c100
+    r105 = v0_A - uX__001
     del v0_A
-    J__t = r41*uX__101 + r46*uY__011 - uX__010*uY__101 - uX__011*uY__100
-    Jinv__t = -J__t*r49
-    del J__t, r49
-    phis_A__t = 0.4*Jinv__t
-    del Jinv__t
-    phif_A__t = -phis_A__t
-    del phis_A__t
-    kd_A__t = -phif_A__t*r52
-    del phif_A__t, r52
-    v0_A__t = -kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100 + uX__002
+    J__t = r44*uX__101 + r47*uY__011 - uX__010*uY__101 - uX__011*uY__100
+    del r44, r47, uX__010
+    Jinv__t = -J__t*r57
+    del J__t, r57
+    kd_A__t = Jinv__t*r65
+    del Jinv__t, r65
+    v0_A__t = uX__002 - kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100
     del p_A__c101
-    v1_A = -kd_A*p_A__c010 + uY__001
-    r94 = uY__001 - v1_A
+    v1_A = uY__001 - kd_A*p_A__c010
+    r106 = v1_A - uY__001
     del v1_A
+    Te_A_01__x = r45*r84 - J__x*r86 + r46*r85 + r48*r82 + 400.0*r59*uY__100
+    del J__x, r45, r46, r48, r59, r82, r84, r85, r86, uY__100
+    v0_A__xy = Finv00*r94 + Finv00__y*uX__101 + Finv10*r95 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r101 - r102
+    del Finv00__y, Finv10__y, kd_A__xy, p_A__c200, r94, r95, uX__011, uX__101
+    v1_A__xx = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011 - kd_A__xx*p_A__c010 + r101 - 2*r102
+    del Finv00, Finv00__x, Finv10, Finv10__x, kd_A__xx, r101, r102, uY__021, uY__111, uY__201
+    Tx_A_01__x = Te_A_01__x + muf_A*v0_A__xy + muf_A*v1_A__xx + muf_A__x*r100
+    del Te_A_01__x, muf_A, muf_A__x, r100, v0_A__xy, v1_A__xx
+    Te_A_11__y = J__y*(-r53*r54 - r55) - 133.33333333333334*r56*r58*r81 - 266.6666666666667*r60*r79 + 266.66666666666663*r61*r80 + 533.3333333333333*r62*r78
+    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r78, r79, r80, r81
     v1_A__y = Finv01*uY__101 + Finv11*uY__011 - kd_A*p_A__c020 - kd_A__y*p_A__c010
-    Lf_A_11 = v1_A__y
-    del v1_A__y
-    v0_A__xy = Finv00*r78 + Finv00__y*uX__101 + Finv10*r79 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r91 - r92
-    del Finv00__y, Finv10__y, kd_A__xy, p_A__c200, r78, r79, uX__011, uX__101
-    Lf_A_01__x = v0_A__xy
-    del v0_A__xy
-    v1_A__xx = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011 - kd_A__xx*p_A__c010 + r91 - 2*r92
-    del Finv00, Finv00__x, Finv10, Finv10__x, kd_A__xx, r91, r92, uY__021, uY__111, uY__201
-    Lf_A_10__x = v1_A__xx
-    del v1_A__xx
-    Te_A_01__x = r69*(r44*r86 + r45*r87 + r47*r84 + r48*r85 - r68*r89)
-    del r44, r45, r47, r48, r68, r84, r85, r86, r87, r89
-    Tx_A_01__x = Lf_A_01__x*muf_A + Lf_A_10__x*muf_A + Te_A_01__x + muf_A__x*r90
-    del Lf_A_01__x, Lf_A_10__x, Te_A_01__x, muf_A, muf_A__x, r90
-    v1_A__yy = Finv01*r82 + Finv01__y*uY__101 + Finv11*r83 + Finv11__y*uY__011 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
-    del Finv01, Finv01__y, Finv11, Finv11__y, kd_A__y, kd_A__yy, p_A__c030, r82, r83, uY__011, uY__101
-    Lf_A_11__y = v1_A__yy
-    del v1_A__yy
-    Te_A_11__y = r69*(533.3333333333333*r41*r55 - 266.6666666666667*r46*r56 + 533.3333333333333*r53*uY__100 - 266.6666666666667*r54*uX__010 - r88*(444.44444444444446*r64 + 444.44444444444446*r65 - 222.22222222222226*r66 - 222.22222222222226*r67 - 222.22222222222226))
-    del r41, r46, r53, r54, r55, r56, r64, r65, r66, r67, r69, r88, uX__010, uY__100
-    Tx_A_11__y = 2*Lf_A_11*muf_A__y + Lf_A_11__y*r71 + Te_A_11__y
-    del Lf_A_11__y, Te_A_11__y, muf_A__y, r71
-    v1_A__t = -kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010 + uY__002
+    v1_A__yy = Finv01*r98 + Finv01__y*uY__101 + Finv11*r99 + Finv11__y*uY__011 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
+    del Finv01, Finv01__y, Finv11, Finv11__y, kd_A__y, kd_A__yy, p_A__c030, r98, r99, uY__011, uY__101
+    Tx_A_11__y = Te_A_11__y + 2*muf_A__y*v1_A__y + r77*v1_A__yy
+    del Te_A_11__y, muf_A__y, r77, v1_A__yy
+    v1_A__t = uY__002 - kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010
     del kd_A, kd_A__t, p_A__c011, p_A__c020, p_A__c110, uX__001, uY__001
-    out[0] = -Tx_A_00__x - Tx_A_01__y + p_A__c100 + 1000.0*phis_A*uX__002 - r95*(Lf_A_00*r93 + Lf_A_01*r94 - v0_A__t)
-    del Lf_A_00, Lf_A_01, Tx_A_00__x, Tx_A_01__y, p_A__c100, uX__002, v0_A__t
-    out[1] = -Tx_A_01__x - Tx_A_11__y + p_A__c010 + 1000.0*phis_A*uY__002 - r95*(Lf_A_10*r93 + Lf_A_11*r94 - v1_A__t)
+    out[0] = p_A__c100 - Tx_A_00__x - Tx_A_01__y + r103*uX__002 + r104*(r105*v0_A__x + r106*v0_A__y + v0_A__t)
+    del Tx_A_00__x, Tx_A_01__y, p_A__c100, uX__002, v0_A__t, v0_A__x, v0_A__y
+    out[1] = p_A__c010 - Tx_A_01__x - Tx_A_11__y + r103*uY__002 + r104*(r105*v1_A__x + r106*v1_A__y + v1_A__t)
 
 
 def fluid_momentum__A(X, Y, t):
@@ -367,361 +346,331 @@ def fluid_momentum__A(X, Y, t):
 
 
 def _fluid_momentum__A(X, Y, t, out):
-    r3 = pi*t
-    r4 = cos(r3)
-    r5 = r4 - 1
-    r6 = pi*r5
-    r8 = (pi*pi)
-    r9 = sin(r3)
-    del r3
-    r10 = r8*r9
-    r12 = r5*r8
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r5 = 100.0*pi
+    r7 = (pi*pi)
+    r8 = sin(r0)
+    del r0
+    r9 = r7*r8
+    r11 = r1 - 1
     r14 = (pi*pi*pi)
-    r15 = r14*r5
-    r17 = pi*(100.0*X + 100.0*Y)
-    r18 = cos(r17)
-    r19 = 0.001*r5
-    del r5
-    r20 = 0.001*r18
-    r21 = pi*r9
-    r22 = r4*r8
-    del r4, r8
-    r23 = sin(r17)
-    del r17
-    r24 = 0.1*r23
-    r25 = r24*r6
-    r26 = -r10*r24
-    del r24
-    r27 = 10.0*r18
-    r28 = r12*r27
-    r29 = r14*r9
-    del r14, r9
-    r30 = -r27*r29
-    del r27
-    r31 = 1000.0*r15
-    r32 = -r23*r31
-    r33 = 0.001*r23
-    r34 = 0.1*r18
-    r35 = -r34*r6
-    r36 = r10*r34
-    del r34
-    r37 = 10.0*r23
-    r38 = r12*r37
-    r39 = -r29*r37
-    del r29, r37
-    r40 = r18*r31
-    del r31
-    uX__000 = -r18*r19
+    r15 = r11*r14
+    r17 = 0.001*r1
+    del r1
+    r18 = 0.001 - r17
+    r19 = pi*(100.0*X + 100.0*Y)
+    r20 = cos(r19)
+    r21 = r18*r20
+    r22 = r20*r8
+    r23 = 0.001*pi
+    r24 = r20*r7
+    r25 = sin(r19)
+    del r19
+    r26 = r18*r25
     del r18
-    uX__001 = r20*r21
-    uX__002 = r20*r22
-    del r20
-    uX__010 = r25
-    uX__011 = r26
-    uX__020 = r28
-    uX__021 = r30
-    uX__030 = r32
-    uX__100 = r25
+    r27 = -r26*r5
+    r28 = 0.1*r9
+    r29 = -r25*r28
+    r30 = 10.0*r11
+    r31 = r24*r30
+    r32 = 10.0*r14
+    del r14
+    r33 = -r22*r32
+    r34 = 1000.0*r15
+    r35 = -r25*r34
+    r36 = 10000.0*r7
+    r37 = r25*r8
+    del r8
+    r38 = r25*r7
     del r25
-    r46 = uX__100 + 1
-    uX__101 = r26
-    del r26
-    uX__110 = r28
-    uX__111 = r30
-    uX__120 = r32
-    uX__200 = r28
+    r39 = r21*r5
+    r40 = r20*r28
     del r28
-    uX__201 = r30
+    r41 = r30*r38
     del r30
-    uX__210 = r32
-    uX__300 = r32
+    r42 = -r32*r37
     del r32
-    uY__000 = -r19*r23
-    del r19, r23
-    uY__001 = r21*r33
+    r43 = r20*r34
+    del r20, r34
+    uX__000 = r21
+    uX__001 = r22*r23
+    del r22
+    uX__002 = r17*r24
+    del r24
+    uX__010 = r27
+    uX__011 = r29
+    uX__020 = r31
+    uX__021 = r33
+    uX__030 = r35
+    uX__100 = r27
+    del r27
+    r48 = uX__100 + 1
+    uX__101 = r29
+    del r29
+    uX__110 = -r21*r36
     del r21
-    uY__002 = r22*r33
-    del r22, r33
-    uY__010 = r35
-    r41 = uY__010 + 1
-    uY__011 = r36
-    uY__020 = r38
-    uY__021 = r39
-    uY__030 = r40
-    uY__100 = r35
+    uX__111 = r33
+    uX__120 = r35
+    uX__200 = r31
+    del r31
+    uX__201 = r33
+    del r33
+    uX__210 = r35
+    uX__300 = r35
     del r35
-    uY__101 = r36
-    del r36
-    uY__110 = r38
-    r61 = -r41*uX__110 - r46*uY__020 + uX__010*uY__110 + uX__020*uY__100
-    uY__111 = r39
-    uY__120 = r40
-    uY__200 = r38
-    del r38
-    r60 = -r41*uX__200 - r46*uY__110 + uX__010*uY__200 + uX__110*uY__100
-    uY__201 = r39
+    uY__000 = r26
+    uY__001 = r23*r37
+    del r23, r37
+    uY__002 = r17*r38
+    del r17, r38
+    uY__010 = r39
+    r44 = uY__010 + 1
+    uY__011 = r40
+    uY__020 = r41
+    uY__021 = r42
+    uY__030 = r43
+    uY__100 = r39
     del r39
-    uY__210 = r40
-    uY__300 = r40
+    uY__101 = r40
     del r40
+    uY__110 = -r26*r36
+    del r26, r36
+    r63 = r44*uX__110 + r48*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    uY__111 = r42
+    uY__120 = r43
+    uY__200 = r41
+    del r41
+    r62 = r44*uX__200 + r48*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    uY__201 = r42
+    del r42
+    uY__210 = r43
+    uY__300 = r43
+    del r43
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r1 = sin(r0)
-    r2 = 250000.0*r1
-    r7 = r2*r6
-    del r6
-    r11 = -r10*r2
-    del r10, r2
-    r13 = 25000000.0*r12*cos(r0)
-    del r0, r12
-    r16 = -2500000000.0*r1*r15
-    del r1, r15
-    p_A__c010 = r7
-    p_A__c011 = r11
+    r4 = sin(r3)
+    r6 = -r2*r4*r5
+    del r5
+    r10 = -250000.0*r4*r9
+    del r9
+    r12 = r7*cos(r3)
+    del r3, r7
+    r13 = 25000000.0*r11*r12
+    del r11
+    r16 = -2500000000.0*r15*r4
+    del r15, r4
+    p_A__c010 = r6
+    p_A__c011 = r10
     p_A__c020 = r13
     p_A__c030 = r16
-    p_A__c100 = r7
-    del r7
-    p_A__c101 = r11
-    del r11
-    p_A__c110 = r13
+    p_A__c100 = r6
+    del r6
+    p_A__c101 = r10
+    del r10
+    p_A__c110 = -10000.0*r12*r2
+    del r12, r2
     p_A__c120 = r16
     p_A__c200 = r13
     del r13
     p_A__c210 = r16
     p_A__c300 = r16
     del r16
-    J = r41 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    J = r44 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r42 = (1/J)
-    r49 = (1/(J*J))
+    r51 = (1/(J*J))
+    r72 = (1/(J*J*J))
+    Jinv = (1/J)
     del J
-    Jinv = r42
-    Finv00 = Jinv*r41
-    r64 = Finv00*uX__010
+    r55 = 1 - 0.4*Jinv
+    r56 = (r55*r55)
+    r57 = 0.01*r56
+    r58 = 0.0032000000000000006*Jinv - 0.008
+    r60 = 0.01 - 0.004*Jinv
+    r61 = 4.000000000000001e-12/(r60*r60)
+    r73 = 3.200000000000001e-14/(r60*r60*r60)
+    r107 = 1000.0 - 400.0*Jinv
+    Finv00 = Jinv*r44
+    r68 = Finv00*r44
+    r70 = Finv00*uX__010
     Finv10 = -Jinv*uY__100
-    r44 = Finv00*uY__200 + Finv10*uY__110
-    r45 = Finv00*uX__110 + Finv10*uX__020
-    r47 = Finv00*uY__110 + Finv10*uY__020
-    r48 = Finv00*uX__200 + Finv10*uX__110
-    r53 = Finv00*uX__101 + Finv10*uX__011
-    r62 = Finv00*uY__100 - Finv10*r41
-    r63 = Finv00*r46 - Finv10*uX__010
-    r65 = Finv10*uY__100
-    r66 = Finv00*uX__201 + Finv10*uX__111
-    r67 = Finv00*uX__111 + Finv10*uX__021
+    r45 = Finv00*uX__101 + Finv10*uX__011
+    r46 = Finv00*uY__200 + Finv10*uY__110
+    r47 = Finv00*uX__110 + Finv10*uX__020
+    r49 = Finv00*uY__110 + Finv10*uY__020
+    r50 = Finv00*uX__200 + Finv10*uX__110
+    r52 = Finv00*uX__201 + Finv10*uX__111
+    r53 = Finv00*uX__111 + Finv10*uX__021
+    r64 = -r46
+    r65 = Finv10*r44 - Finv00*uY__100
+    r66 = -r47
+    r67 = Finv00*r48 - Finv10*uX__010
+    r69 = Finv10*r48
+    r71 = Finv10*uY__100
     r84 = Finv00*uY__101 + Finv10*uY__011
-    phis_A = 0.4*Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    r43 = (1/phif_A)
-    r50 = (phif_A*phif_A)
-    r51 = (1/r50)
-    r52 = 1.0000000000000001e-07*r51
-    r69 = 0.01*r50
-    r70 = 0.02*phif_A
-    kd_A = 1.0000000000000001e-07*r43
-    r58 = -kd_A*p_A__c110
-    r79 = -kd_A*p_A__c120
+    Ls00 = r45
+    J__x = r44*r50 - r46*uX__010 - r47*uY__100 + r48*r49
+    Jinv__x = -J__x*r51
+    r59 = Jinv__x*r58
+    Finv00__x = Jinv*r49 + Jinv__x*r44
+    Finv10__x = -Jinv*r46 - Jinv__x*uY__100
+    r54 = Finv00*r52 + Finv00__x*uX__101 + Finv10*r53 + Finv10__x*uX__011
+    r101 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    Ls00__x = r54
+    muB_A = r57
+    r74 = 2*muB_A
+    muB_A__x = r59
+    muf_A = r57
+    del r57
+    r75 = 2*muf_A + r74
+    r100 = muB_A + muf_A
+    del muf_A
+    muf_A__x = r59
+    del r59
+    kd_A = 1e-09/r60
+    del r60
+    r89 = -kd_A*p_A__c110
+    r96 = -kd_A*p_A__c120
     del p_A__c120
-    r92 = -kd_A*p_A__c210
+    r102 = -kd_A*p_A__c210
     del p_A__c210
-    J__x = r41*r48 - r44*uX__010 - r45*uY__100 + r46*r47
-    Jinv__x = -J__x*r49
-    phis_A__x = 0.4*Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    r71 = phif_A__x*r70
-    kd_A__x = -phif_A__x*r52
-    r93 = kd_A__x*p_A__c110
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r53
-    Lf_A_00 = v0_A__x
-    del v0_A__x
+    kd_A__x = Jinv__x*r61
+    r103 = kd_A__x*p_A__c110
+    v0_A__x = r45 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    del r45
+    J__xx = Finv00__x*r62 + Finv10__x*r63 + r46*r66 + r47*r64 + 2*r49*r50 + r65*(Finv00*uX__210 + Finv10*uX__120) + r67*(Finv00*uY__210 + Finv10*uY__120) + r68*(Finv00*uX__300 + Finv10*uX__210) + r69*(Finv00*uY__120 + Finv10*uY__030) - r70*(Finv00*uY__300 + Finv10*uY__210) - r71*(Finv00*uX__120 + Finv10*uX__030)
+    del Finv00__x, Finv10__x, r46
+    Jinv__xx = 2*(J__x*J__x)*r72 - J__xx*r51
+    del J__xx
+    kd_A__xx = (Jinv__x*Jinv__x)*r73 + Jinv__xx*r61
+    del Jinv__xx
+    v0_A__xx = r54 - kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100
+    del p_A__c300, r54
+    Tfv_A_00__x = muB_A__x*(2*(v0_A__x - Ls00)) - Ls00__x*r74 + 2*muf_A__x*v0_A__x + r75*v0_A__xx
+    del Ls00, Ls00__x, v0_A__xx
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r46
-    r54 = Finv01*uY__200 + Finv11*uY__110
+    Finv11 = Jinv*r48
+    r76 = Finv01*uX__101 + Finv11*uX__011
+    r77 = Finv01*uY__200 + Finv11*uY__110
     del uY__200
-    r55 = Finv01*uX__110 + Finv11*uX__020
+    r78 = Finv01*uX__110 + Finv11*uX__020
     del uX__020
-    r56 = Finv01*uY__110 + Finv11*uY__020
+    r79 = Finv01*uY__110 + Finv11*uY__020
     del uY__020, uY__110
-    r57 = Finv01*uX__200 + Finv11*uX__110
+    r80 = Finv01*uX__200 + Finv11*uX__110
     del uX__110, uX__200
-    r59 = Finv01*uX__101 + Finv11*uX__011
-    r73 = Finv01*uX__210 + Finv11*uX__120
-    r74 = Finv01*uY__210 + Finv11*uY__120
-    r75 = Finv01*uY__300 + Finv11*uY__210
-    r76 = Finv01*uX__120 + Finv11*uX__030
-    r77 = Finv01*uX__300 + Finv11*uX__210
-    r78 = Finv01*uY__120 + Finv11*uY__030
     r81 = Finv01*uX__201 + Finv11*uX__111
     del uX__201
     r82 = Finv01*uX__111 + Finv11*uX__021
     del uX__021, uX__111
     r85 = Finv01*uY__201 + Finv11*uY__111
+    del uY__201
     r86 = Finv01*uY__111 + Finv11*uY__021
-    r91 = Finv01*uY__101 + Finv11*uY__011
-    J__y = r41*r57 + r46*r56 - r54*uX__010 - r55*uY__100
-    Jinv__y = -J__y*r49
-    phis_A__y = 0.4*Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    r88 = phif_A__y*r70
-    del r70
-    kd_A__y = -phif_A__y*r52
-    r80 = kd_A__y*p_A__c110
-    v0_A__y = -kd_A__y*p_A__c100 + r58 + r59
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    Finv00__x = Jinv*r47 + Jinv__x*r41
-    Finv10__x = -Jinv*r44 - Jinv__x*uY__100
-    r68 = Finv00*r66 + Finv00__x*uX__101 + Finv10*r67 + Finv10__x*uX__011
-    r94 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
-    del uY__021, uY__111, uY__201
-    J__xx = Finv00*r41*(Finv00*uX__300 + Finv10*uX__210) - Finv00__x*r60 + Finv10*r46*(Finv00*uY__120 + Finv10*uY__030) - Finv10__x*r61 - 2*r44*r45 + 2*r47*r48 - r62*(Finv00*uX__210 + Finv10*uX__120) + r63*(Finv00*uY__210 + Finv10*uY__120) - r64*(Finv00*uY__300 + Finv10*uY__210) - r65*(Finv00*uX__120 + Finv10*uX__030)
-    del Finv00__x, Finv10__x, uX__030, uX__120, uX__210, uX__300, uY__030, uY__120, uY__210, uY__300
-    Jinv__xx = r49*(2*(J__x*J__x)*r42 - J__xx)
-    del J__xx
-    phis_A__xx = 0.4*Jinv__xx
-    del Jinv__xx
-    phif_A__xx = -phis_A__xx
-    del phis_A__xx
-    kd_A__xx = r51*(2.0000000000000002e-07*(phif_A__x*phif_A__x)*r43 - 1.0000000000000001e-07*phif_A__xx)
-    del phif_A__xx
-    v0_A__xx = -kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100 + r68
-    del p_A__c300
-    Lf_A_00__x = v0_A__xx
-    del v0_A__xx
-    Ls00 = r53
-    del r53
-    Ls00__x = r68
-    del r68
-    muB_A = r69
-    muB_A__x = r71
-    muf_A = r69
-    del r69
-    r72 = muB_A + muf_A
-    del muf_A
-    muf_A__x = r71
-    del r71
-    Tfv_A_00__x = 2*Lf_A_00*muf_A__x + 2*Lf_A_00__x*r72 - 2*Ls00__x*muB_A + 2*muB_A__x*(Lf_A_00 - Ls00)
-    del Lf_A_00__x, Ls00, Ls00__x
-    Finv01__y = -Jinv*r55 - Jinv__y*uX__010
-    Finv11__y = Jinv*r57 + Jinv__y*r46
-    r83 = Finv01*r81 + Finv01__y*uX__101 + Finv11*r82 + Finv11__y*uX__011
-    r95 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
-    J__yy = Finv01*r41*r77 - Finv01*r75*uX__010 - Finv01__y*r60 + Finv11*r46*r78 - Finv11*r76*uY__100 - Finv11__y*r61 - 2*r54*r55 + 2*r56*r57 - r73*(Finv01*uY__100 - Finv11*r41) + r74*(Finv01*r46 - Finv11*uX__010)
-    del Finv01__y, Finv11__y
-    Jinv__yy = r49*(2*(J__y*J__y)*r42 - J__yy)
-    del J__yy
-    phis_A__yy = 0.4*Jinv__yy
-    del Jinv__yy
-    phif_A__yy = -phis_A__yy
-    del phis_A__yy
-    kd_A__yy = r51*(2.0000000000000002e-07*(phif_A__y*phif_A__y)*r43 - 1.0000000000000001e-07*phif_A__yy)
-    del phif_A__yy
-    v0_A__yy = -kd_A__yy*p_A__c100 + r79 - 2*r80 + r83
-    Lf_A_01__y = v0_A__yy
-    del v0_A__yy
-    v1_A__x = -kd_A__x*p_A__c010 + r58 + r84
+    del uY__021, uY__111
+    r90 = Finv01*uX__210 + Finv11*uX__120
+    r91 = Finv01*uY__210 + Finv11*uY__120
+    r92 = Finv01*uX__300 + Finv11*uX__210
+    del uX__210, uX__300
+    r93 = Finv01*uY__120 + Finv11*uY__030
+    del uY__030, uY__120
+    r94 = Finv01*uY__300 + Finv11*uY__210
+    del uY__210, uY__300
+    r95 = Finv01*uX__120 + Finv11*uX__030
+    del uX__030, uX__120
+    r104 = Finv01*uY__101 + Finv11*uY__011
+    Ls01 = r76
+    J__y = r44*r80 + r48*r79 - r77*uX__010 - r78*uY__100
+    Jinv__y = -J__y*r51
+    r88 = Jinv__y*r58
     del r58
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    r89 = Lf_A_01 + Lf_A_10
-    Finv00__y = Jinv*r56 + Jinv__y*r41
-    Finv10__y = -Jinv*r54 - Jinv__y*uY__100
-    del Jinv__y
+    Finv01__y = -Jinv*r78 - Jinv__y*uX__010
+    Finv11__y = Jinv*r80 + Jinv__y*r48
+    r83 = Finv01*r81 + Finv01__y*uX__101 + Finv11*r82 + Finv11__y*uX__011
+    r105 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
+    Ls01__y = r83
+    Ls10 = r84
+    Finv00__y = Jinv*r79 + Jinv__y*r44
+    Finv10__y = -Jinv*r77 - Jinv__y*uY__100
     r87 = Finv00*r85 + Finv00__y*uY__101 + Finv10*r86 + Finv10__y*uY__011
     del r85, r86
-    J__xy = Finv00*r41*r77 - Finv00__y*r60 + Finv10*r46*r78 - Finv10__y*r61 - r44*r55 - r45*r54 + r47*r57 + r48*r56 - r62*r73 + r63*r74 - r64*r75 - r65*r76
-    del r44, r47, r54, r55, r56, r57, r60, r61, r62, r63, r64, r65, r73, r74, r75, r76, r77, r78
-    Jinv__xy = r49*(2*J__x*J__y*r42 - J__xy)
-    del J__x, J__xy, J__y, r42
-    phis_A__xy = 0.4*Jinv__xy
-    del Jinv__xy
-    phif_A__xy = -phis_A__xy
-    del phis_A__xy
-    kd_A__xy = r51*(2.0000000000000002e-07*phif_A__x*phif_A__y*r43 - 1.0000000000000001e-07*phif_A__xy)
-    del phif_A__x, phif_A__xy, phif_A__y, r43, r51
-    v1_A__xy = -kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 + r79 - r80 + r87
-    del kd_A__x, r79, r80
-    Lf_A_10__y = v1_A__xy
-    del v1_A__xy
-    Ls01 = r59
-    del r59
-    Ls01__y = r83
-    del r83
-    Ls10 = r84
-    del r84
-    r90 = -Ls01 - Ls10 + r89
-    del Ls01, Ls10
     Ls10__y = r87
-    del r87
     muB_A__y = r88
     muf_A__y = r88
     del r88
-    Tfv_A_01__y = Lf_A_01__y*r72 + Lf_A_10__y*r72 - Ls01__y*muB_A - Ls10__y*muB_A + muB_A__y*r90 + muf_A__y*r89
-    del Lf_A_01__y, Lf_A_10__y, Ls01__y, Ls10__y
-    gam_A = 1.0*r50
-    del r50
-    v0_A = -kd_A*p_A__c100 + uX__001
-    r96 = uX__001 - v0_A
+    kd_A__y = Jinv__y*r61
+    r97 = kd_A__y*p_A__c110
+    v0_A__y = r76 - kd_A__y*p_A__c100 + r89
+    del r76
+    J__yy = Finv01*r44*r92 - Finv01*r94*uX__010 + Finv01__y*r62 + Finv11*r48*r93 - Finv11*r95*uY__100 + Finv11__y*r63 - 2*r77*r78 + 2*r79*r80 + r90*(Finv11*r44 - Finv01*uY__100) + r91*(Finv01*r48 - Finv11*uX__010)
+    del Finv01__y, Finv11__y
+    Jinv__yy = 2*(J__y*J__y)*r72 - J__yy*r51
+    del J__yy
+    kd_A__yy = (Jinv__y*Jinv__y)*r73 + Jinv__yy*r61
+    del Jinv__yy
+    v0_A__yy = r83 - kd_A__yy*p_A__c100 + r96 - 2*r97
+    del r83
+    v1_A__x = r84 - kd_A__x*p_A__c010 + r89
+    del r84, r89
+    r98 = v0_A__y - Ls01 - Ls10 + v1_A__x
+    del Ls01, Ls10
+    r99 = v0_A__y + v1_A__x
+    J__xy = Finv00__y*r62 + Finv10__y*r63 + r49*r80 + r50*r79 + r64*r78 + r65*r90 + r66*r77 + r67*r91 + r68*r92 + r69*r93 - r70*r94 - r71*r95
+    del r49, r62, r63, r64, r65, r66, r67, r68, r69, r70, r71, r77, r78, r79, r80, r90, r91, r92, r93, r94, r95
+    Jinv__xy = 2*J__x*J__y*r72 - J__xy*r51
+    del J__x, J__xy, J__y, r72
+    kd_A__xy = Jinv__x*Jinv__y*r73 + Jinv__xy*r61
+    del Jinv__xy, Jinv__y, r73
+    v1_A__xy = r87 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 + r96 - r97
+    del kd_A__x, r87, r96, r97
+    Tfv_A_01__y = muB_A__y*r98 - Ls01__y*muB_A - Ls10__y*muB_A + muf_A__y*r99 + r100*v0_A__yy + r100*v1_A__xy
+    del Ls01__y, Ls10__y, v0_A__yy, v1_A__xy
+    gam_A = 1.0*r56
+    del r56
+    v0_A = uX__001 - kd_A*p_A__c100
+    r106 = v0_A - uX__001
     del v0_A
-    J__t = r41*uX__101 + r46*uY__011 - uX__010*uY__101 - uX__011*uY__100
-    del r41, uY__011, uY__100, uY__101
-    Jinv__t = -J__t*r49
-    del J__t, r49
-    phis_A__t = 0.4*Jinv__t
-    del Jinv__t
-    phif_A__t = -phis_A__t
-    del phis_A__t
-    kd_A__t = -phif_A__t*r52
-    del phif_A__t, r52
-    v0_A__t = -kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100 + uX__002
+    J__t = r44*uX__101 + r48*uY__011 - uX__010*uY__101 - uX__011*uY__100
+    del r44, uY__011, uY__100, uY__101
+    Jinv__t = -J__t*r51
+    del J__t, r51
+    kd_A__t = Jinv__t*r61
+    del Jinv__t, r61
+    v0_A__t = uX__002 - kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100
     del p_A__c101, uX__002
-    v1_A = -kd_A*p_A__c010 + uY__001
-    r97 = uY__001 - v1_A
+    v1_A = uY__001 - kd_A*p_A__c010
+    r108 = v1_A - uY__001
     del v1_A
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r91
-    Lf_A_11 = v1_A__y
-    del v1_A__y
-    v0_A__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r92 - r93
-    del Finv00, Finv00__y, Finv10, Finv10__y, kd_A__xy, p_A__c200, r81, r82
-    Lf_A_01__x = v0_A__xy
-    del v0_A__xy
-    v1_A__xx = -kd_A__xx*p_A__c010 + r92 - 2*r93 + r94
-    del kd_A__xx, r92, r93
-    Lf_A_10__x = v1_A__xx
-    del v1_A__xx
-    Finv01__x = -Jinv*r45 - Jinv__x*uX__010
-    del r45, uX__010
-    Finv11__x = Jinv*r48 + Jinv__x*r46
-    del Jinv, Jinv__x, r46, r48
-    Ls01__x = Finv01*r66 + Finv01__x*uX__101 + Finv11*r67 + Finv11__x*uX__011
-    del Finv01, Finv01__x, Finv11, Finv11__x, r66, r67, uX__011, uX__101
-    Ls10__x = r94
-    del r94
-    Tfv_A_01__x = Lf_A_01__x*r72 + Lf_A_10__x*r72 - Ls01__x*muB_A - Ls10__x*muB_A + muB_A__x*r90 + muf_A__x*r89
-    del Lf_A_01__x, Lf_A_10__x, Ls01__x, Ls10__x, muB_A__x, muf_A__x, r89, r90
-    v1_A__yy = -kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010 + r95
-    del kd_A__y, kd_A__yy, p_A__c030
-    Lf_A_11__y = v1_A__yy
-    del v1_A__yy
-    Ls11 = r91
-    del r91
-    Ls11__y = r95
-    del r95
-    Tfv_A_11__y = 2*Lf_A_11*muf_A__y + 2*Lf_A_11__y*r72 - 2*Ls11__y*muB_A + 2*muB_A__y*(Lf_A_11 - Ls11)
-    del Lf_A_11__y, Ls11, Ls11__y, muB_A, muB_A__y, muf_A__y, r72
-    v1_A__t = -kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010 + uY__002
+    Finv01__x = -Jinv*r47 - Jinv__x*uX__010
+    del r47, uX__010
+    Finv11__x = Jinv*r50 + Jinv__x*r48
+    del Jinv, Jinv__x, r48, r50
+    Ls01__x = Finv01*r52 + Finv01__x*uX__101 + Finv11*r53 + Finv11__x*uX__011
+    del Finv01, Finv01__x, Finv11, Finv11__x, r52, r53
+    Ls10__x = r101
+    v0_A__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r102 - r103
+    del Finv00, Finv00__y, Finv10, Finv10__y, kd_A__xy, p_A__c200, r81, r82, uX__011, uX__101
+    v1_A__xx = r101 - kd_A__xx*p_A__c010 + r102 - 2*r103
+    del kd_A__xx, r101, r102, r103
+    Tfv_A_01__x = muB_A__x*r98 - Ls01__x*muB_A - Ls10__x*muB_A + muf_A__x*r99 + r100*v0_A__xy + r100*v1_A__xx
+    del Ls01__x, Ls10__x, muB_A, muB_A__x, muf_A__x, r100, r98, r99, v0_A__xy, v1_A__xx
+    Ls11 = r104
+    Ls11__y = r105
+    v1_A__y = r104 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    del r104
+    v1_A__yy = r105 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
+    del kd_A__y, kd_A__yy, p_A__c030, r105
+    Tfv_A_11__y = muB_A__y*(2*(v1_A__y - Ls11)) - Ls11__y*r74 + 2*muf_A__y*v1_A__y + r75*v1_A__yy
+    del Ls11, Ls11__y, muB_A__y, muf_A__y, r74, r75, v1_A__yy
+    v1_A__t = uY__002 - kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010
     del kd_A, kd_A__t, p_A__c011, p_A__c020, p_A__c110, uX__001, uY__001, uY__002
-    out[0] = -Tfv_A_00__x - Tfv_A_01__y - gam_A*r96 + p_A__c100*phif_A + 1000.0*phif_A*(-Lf_A_00*r96 - Lf_A_01*r97 + v0_A__t)
-    del Lf_A_00, Lf_A_01, Tfv_A_00__x, Tfv_A_01__y, p_A__c100, v0_A__t
-    out[1] = -Tfv_A_01__x - Tfv_A_11__y - gam_A*r97 + p_A__c010*phif_A + 1000.0*phif_A*(-Lf_A_10*r96 - Lf_A_11*r97 + v1_A__t)
+    out[0] = gam_A*r106 - Tfv_A_00__x - Tfv_A_01__y + p_A__c100*r55 + r107*(r106*v0_A__x + r108*v0_A__y + v0_A__t)
+    del Tfv_A_00__x, Tfv_A_01__y, p_A__c100, v0_A__t, v0_A__x, v0_A__y
+    out[1] = gam_A*r108 - Tfv_A_01__x - Tfv_A_11__y + p_A__c010*r55 + r107*(r106*v1_A__x + r108*v1_A__y + v1_A__t)
 
 
 def mass__A(X, Y, t):
@@ -730,128 +679,127 @@ def mass__A(X, Y, t):
 
 
 def _mass__A(X, Y, t, out):
-    r1 = pi*t
-    r2 = cos(r1) - 1
-    r3 = pi*r2
+    r0 = pi*t
+    r1 = cos(r0)
+    r3 = 100.0*pi
     r5 = (pi*pi)
-    r6 = r2*r5
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r2
-    del r2
-    r11 = sin(r1)
-    del r1
-    r12 = r11*r9
-    r13 = 0.001*pi
-    r14 = sin(r8)
-    del r8
-    r15 = 0.1*r14
-    r16 = r15*r3
-    r17 = -r11*r15*r5
-    del r15
-    r18 = 10.0*r6
-    r19 = r18*r9
-    r20 = -0.1*r3*r9
-    r21 = 0.1*r12*r5
-    del r5
-    r22 = r14*r18
-    del r18
-    uX__000 = -r10*r9
+    r6 = r5*(r1 - 1)
+    r8 = 0.001 - 0.001*r1
+    r9 = pi*(100.0*X + 100.0*Y)
+    r10 = cos(r9)
+    r11 = r10*r8
+    r12 = sin(r0)
+    del r0
+    r13 = r10*r12
+    r14 = 0.001*pi
+    r15 = sin(r9)
     del r9
-    uX__001 = r12*r13
+    r16 = r15*r8
+    del r8
+    r17 = -r16*r3
+    r18 = r12*r15
     del r12
-    uX__010 = r16
-    uX__011 = r17
-    uX__020 = r19
-    uX__100 = r16
-    del r16
-    r25 = uX__100 + 1
-    uX__101 = r17
-    del r17
-    uX__110 = r19
-    uX__200 = r19
-    del r19
-    uY__000 = -r10*r14
+    r19 = 0.1*r5
+    r20 = -r18*r19
+    r21 = 10.0*r6
+    r22 = r10*r21
     del r10
-    uY__001 = r11*r13*r14
-    del r11, r13, r14
-    uY__010 = r20
-    r23 = uY__010 + 1
-    uY__011 = r21
-    uY__020 = r22
-    uY__100 = r20
+    r23 = 10000.0*r5
+    del r5
+    r24 = r11*r3
+    r25 = r13*r19
+    del r19
+    r26 = r15*r21
+    del r15, r21
+    uX__000 = r11
+    uX__001 = r13*r14
+    del r13
+    uX__010 = r17
+    uX__011 = r20
+    uX__020 = r22
+    uX__100 = r17
+    del r17
+    r29 = uX__100 + 1
+    uX__101 = r20
     del r20
-    uY__101 = r21
-    del r21
-    uY__110 = r22
-    uY__200 = r22
+    uX__110 = -r11*r23
+    del r11
+    uX__200 = r22
     del r22
+    uY__000 = r16
+    uY__001 = r14*r18
+    del r14, r18
+    uY__010 = r24
+    r27 = uY__010 + 1
+    uY__011 = r25
+    uY__020 = r26
+    uY__100 = r24
+    del r24
+    uY__101 = r25
+    del r25
+    uY__110 = -r16*r23
+    del r16, r23
+    uY__200 = r26
+    del r26
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r2 = pi*(100.0*x + 100.0*y)
     del x, y
-    r4 = 250000.0*r3*sin(r0)
-    del r3
-    r7 = 25000000.0*r6*cos(r0)
-    del r0, r6
+    r4 = -r3*(2500.0 - 2500.0*r1)*sin(r2)
+    del r1, r3
+    r7 = 25000000.0*r6*cos(r2)
+    del r2, r6
     p_A__c010 = r4
     p_A__c020 = r7
     p_A__c100 = r4
     del r4
     p_A__c200 = r7
     del r7
-    J = r23 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    J = r27 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r27 = (1/(J*J))
+    r31 = (1/(J*J))
     Jinv = (1/J)
     del J
-    Finv00 = Jinv*r23
+    r32 = 0.01 - 0.004*Jinv
+    r33 = 4.000000000000001e-12/(r32*r32)
+    r34 = 0.4*Jinv - 1
+    r35 = -r34
+    Finv00 = Jinv*r27
     Finv10 = -Jinv*uY__100
-    r24 = Finv00*uX__101 + Finv10*uX__011
+    r28 = Finv00*uX__101 + Finv10*uX__011
     del uX__011, uX__101
-    Ls00 = r24
+    Ls00 = r28
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r25
-    r26 = Finv01*uY__101 + Finv11*uY__011
-    del uY__011, uY__101
-    Ls11 = r26
-    phis_A = 0.4*Jinv
+    Finv11 = Jinv*r29
     del Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    r28 = 1.0000000000000001e-07/(phif_A*phif_A)
-    J__x = r23*(Finv00*uX__200 + Finv10*uX__110) + r25*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    r30 = Finv01*uY__101 + Finv11*uY__011
+    del uY__011, uY__101
+    Ls11 = r30
+    J__x = r27*(Finv00*uX__200 + Finv10*uX__110) + r29*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
     del Finv00, Finv10
-    Jinv__x = -J__x*r27
+    Jinv__x = -J__x*r31
     del J__x
-    phis_A__x = 0.4*Jinv__x
-    del Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    kd_A = 1.0000000000000001e-07/phif_A
-    v0_A = -kd_A*p_A__c100 + uX__001
-    kd_A__x = -phif_A__x*r28
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r24
+    kd_A = 1e-09/r32
+    del r32
+    v0_A = uX__001 - kd_A*p_A__c100
+    kd_A__x = Jinv__x*r33
+    v0_A__x = r28 - kd_A*p_A__c200 - kd_A__x*p_A__c100
     del kd_A__x, p_A__c100, p_A__c200
-    vflt0_A__x = -phif_A*r24 + phif_A*v0_A__x - phif_A__x*(uX__001 - v0_A)
-    del phif_A__x, r24, uX__001, v0_A, v0_A__x
-    J__y = r23*(Finv01*uX__200 + Finv11*uX__110) + r25*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r23, r25, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r27
-    del J__y, r27
-    phis_A__y = 0.4*Jinv__y
-    del Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    v1_A = -kd_A*p_A__c010 + uY__001
-    kd_A__y = -phif_A__y*r28
-    del r28
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r26
+    vflt0_A__x = Jinv__x*(0.4*uX__001 - 0.4*v0_A) + r28*r34 + r35*v0_A__x
+    del Jinv__x, r28, uX__001, v0_A, v0_A__x
+    J__y = r27*(Finv01*uX__200 + Finv11*uX__110) + r29*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r27, r29, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
+    Jinv__y = -J__y*r31
+    del J__y, r31
+    v1_A = uY__001 - kd_A*p_A__c010
+    kd_A__y = Jinv__y*r33
+    del r33
+    v1_A__y = r30 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020
-    vflt1_A__y = -phif_A*r26 + phif_A*v1_A__y - phif_A__y*(uY__001 - v1_A)
-    del phif_A, phif_A__y, r26, uY__001, v1_A, v1_A__y
+    vflt1_A__y = Jinv__y*(0.4*uY__001 - 0.4*v1_A) + r30*r34 + r35*v1_A__y
+    del Jinv__y, r30, r34, r35, uY__001, v1_A, v1_A__y
     out[...] = Ls00 + Ls11 + vflt0_A__x + vflt1_A__y
 
 
@@ -861,10 +809,10 @@ def u_s__A(X, Y, t):
 
 
 def _u_s__A(X, Y, t, out):
-    r0 = pi*(100.0*X + 100.0*Y)
-    r1 = 0.001*cos(pi*t) - 0.001
-    uX__000 = -r1*cos(r0)
-    uY__000 = -r1*sin(r0)
+    r0 = 0.001 - 0.001*cos(pi*t)
+    r1 = pi*(100.0*X + 100.0*Y)
+    uX__000 = r0*cos(r1)
+    uY__000 = r0*sin(r1)
     del r0, r1
     out[0] = uX__000
     del uX__000
@@ -894,55 +842,52 @@ def v_f__A(X, Y, t):
 
 def _v_f__A(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r2 = pi*r1
-    r4 = pi*(100.0*X + 100.0*Y)
-    r5 = cos(r4)
-    r6 = 0.001*r1
-    del r1
-    r7 = 0.001*pi*sin(r0)
+    r1 = cos(r0)
+    r2 = 100.0*pi
+    r4 = 0.001 - 0.001*r1
+    r5 = pi*(100.0*X + 100.0*Y)
+    r6 = cos(r5)
+    r7 = r4*r6
+    r8 = 0.001*pi*sin(r0)
     del r0
-    r8 = sin(r4)
-    del r4
-    r9 = 0.1*r2
-    r10 = r8*r9
-    r11 = -r5*r9
-    del r9
-    uX__000 = -r5*r6
-    uX__001 = r5*r7
+    r9 = sin(r5)
     del r5
-    uX__010 = r10
-    uX__100 = r10
-    del r10
-    uY__000 = -r6*r8
+    r10 = r4*r9
+    del r4
+    r11 = -r10*r2
+    r12 = r2*r7
+    uX__000 = r7
+    del r7
+    uX__001 = r6*r8
     del r6
-    uY__001 = r7*r8
-    del r7, r8
-    uY__010 = r11
-    uY__100 = r11
+    uX__010 = r11
+    uX__100 = r11
     del r11
+    uY__000 = r10
+    del r10
+    uY__001 = r8*r9
+    del r8, r9
+    uY__010 = r12
+    uY__100 = r12
+    del r12
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r3 = 250000.0*r2*sin(pi*(100.0*x + 100.0*y))
-    del r2, x, y
+    r3 = -r2*(2500.0 - 2500.0*r1)*sin(pi*(100.0*x + 100.0*y))
+    del r1, r2, x, y
     p_A__c010 = r3
     p_A__c100 = r3
     del r3
-    J = -uX__010*uY__100 + uX__100*uY__010 + uX__100 + uY__010 + 1
+    J = uX__100*uY__010 - uX__010*uY__100 + uX__100 + uY__010 + 1
     del uX__010, uX__100, uY__010, uY__100
     Jinv = (1/J)
     del J
-    phis_A = 0.4*Jinv
+    kd_A = 1e-09/(0.01 - 0.004*Jinv)
     del Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    kd_A = 1.0000000000000001e-07/phif_A
-    del phif_A
-    v0_A = -kd_A*p_A__c100 + uX__001
+    v0_A = uX__001 - kd_A*p_A__c100
     del p_A__c100, uX__001
-    v1_A = -kd_A*p_A__c010 + uY__001
+    v1_A = uY__001 - kd_A*p_A__c010
     del kd_A, p_A__c010, uY__001
     out[0] = v0_A
     del v0_A
@@ -955,17 +900,17 @@ def p__A(X, Y, t):
 
 
 def _p__A(X, Y, t, out):
-    r0 = cos(pi*t) - 1
-    r1 = pi*(100.0*X + 100.0*Y)
-    r2 = 0.001*r0
-    uX__000 = -r2*cos(r1)
-    uY__000 = -r2*sin(r1)
+    r0 = cos(pi*t)
+    r1 = 0.001 - 0.001*r0
+    r2 = pi*(100.0*X + 100.0*Y)
+    uX__000 = r1*cos(r2)
+    uY__000 = r1*sin(r2)
     del r1, r2
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    p_A__c000 = -2500.0*r0*cos(pi*(100.0*x + 100.0*y))
+    p_A__c000 = (2500.0 - 2500.0*r0)*cos(pi*(100.0*x + 100.0*y))
     del r0, x, y
     out[...] = p_A__c000
 
@@ -977,9 +922,9 @@ def grad_u_s__A(X, Y, t):
 
 def _grad_u_s__A(X, Y, t, out):
     r0 = pi*(100.0*X + 100.0*Y)
-    r1 = 0.1*pi*(cos(pi*t) - 1)
-    r2 = r1*sin(r0)
-    r3 = -r1*cos(r0)
+    r1 = 100.0*pi*(0.001 - 0.001*cos(pi*t))
+    r2 = -r1*sin(r0)
+    r3 = r1*cos(r0)
     del r0, r1
     uX__010 = r2
     uX__100 = r2
@@ -1002,114 +947,113 @@ def grad_v_f__A(X, Y, t):
 
 
 def _grad_v_f__A(X, Y, t, out):
-    r1 = pi*t
-    r2 = cos(r1) - 1
-    r3 = pi*r2
-    r5 = (pi*pi)
-    r6 = r2*r5
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r2
-    del r2
-    r11 = sin(r8)
-    del r8
-    r12 = 0.1*r11
-    r13 = r12*r3
-    r14 = r5*sin(r1)
-    del r1, r5
-    r15 = -r12*r14
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r4 = 100.0*pi
+    r6 = r1 - 1
+    r7 = (pi*pi)
+    r10 = 0.001 - 0.001*r1
+    del r1
+    r11 = pi*(100.0*X + 100.0*Y)
+    r12 = cos(r11)
+    r13 = r10*r12
+    r14 = sin(r11)
+    del r11
+    r15 = r10*r14
+    del r10
+    r16 = -r15*r4
+    r17 = r14*r7
+    del r14
+    r18 = 0.1*sin(r0)
+    del r0
+    r19 = -r17*r18
+    r20 = r12*r7
     del r12
-    r16 = 10.0*r6
-    r17 = r16*r9
-    r18 = 0.1*r9
-    r19 = -r18*r3
-    r20 = r14*r18
-    del r14, r18
-    r21 = r11*r16
+    r21 = 10.0*r6
+    r22 = r20*r21
+    r23 = 10000.0*r7
+    r24 = r13*r4
+    r25 = r18*r20
+    del r18, r20
+    r26 = r17*r21
+    del r17, r21
+    uX__000 = r13
+    uX__010 = r16
+    uX__011 = r19
+    uX__020 = r22
+    uX__100 = r16
     del r16
-    uX__000 = -r10*r9
-    del r9
-    uX__010 = r13
-    uX__011 = r15
-    uX__020 = r17
-    uX__100 = r13
-    del r13
-    r23 = uX__100 + 1
-    uX__101 = r15
-    del r15
-    uX__110 = r17
-    uX__200 = r17
-    del r17
-    uY__000 = -r10*r11
-    del r10, r11
-    uY__010 = r19
-    r22 = uY__010 + 1
-    uY__011 = r20
-    uY__020 = r21
-    uY__100 = r19
+    r29 = uX__100 + 1
+    uX__101 = r19
     del r19
-    uY__101 = r20
-    del r20
-    uY__110 = r21
-    uY__200 = r21
-    del r21
+    uX__110 = -r13*r23
+    del r13
+    uX__200 = r22
+    del r22
+    uY__000 = r15
+    uY__010 = r24
+    r27 = uY__010 + 1
+    uY__011 = r25
+    uY__020 = r26
+    uY__100 = r24
+    del r24
+    uY__101 = r25
+    del r25
+    uY__110 = -r15*r23
+    del r15, r23
+    uY__200 = r26
+    del r26
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r4 = 250000.0*r3*sin(r0)
-    del r3
-    r7 = 25000000.0*r6*cos(r0)
-    del r0, r6
-    p_A__c010 = r4
-    p_A__c020 = r7
-    p_A__c100 = r4
+    r5 = -r2*r4*sin(r3)
     del r4
-    p_A__c110 = r7
-    p_A__c200 = r7
-    del r7
-    J = r22 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    r8 = r7*cos(r3)
+    del r3, r7
+    r9 = 25000000.0*r6*r8
+    del r6
+    p_A__c010 = r5
+    p_A__c020 = r9
+    p_A__c100 = r5
+    del r5
+    p_A__c110 = -10000.0*r2*r8
+    del r2, r8
+    p_A__c200 = r9
+    del r9
+    J = r27 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r24 = (1/(J*J))
+    r30 = (1/(J*J))
     Jinv = (1/J)
     del J
-    phis_A = 0.4*Jinv
+    r28 = 0.01 - 0.004*Jinv
     del Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    r25 = 1.0000000000000001e-07/(phif_A*phif_A)
-    kd_A = 1.0000000000000001e-07/phif_A
-    del phif_A
-    J__X = r22*uX__200 + r23*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    r31 = 4.000000000000001e-12/(r28*r28)
+    kd_A = 1e-09/r28
+    del r28
+    J__X = r27*uX__200 + r29*uY__110 - uX__010*uY__200 - uX__110*uY__100
     del uX__200, uY__200
-    Jinv__X = -J__X*r24
+    Jinv__X = -J__X*r30
     del J__X
-    phis_A__X = 0.4*Jinv__X
+    kd_A__X = Jinv__X*r31
     del Jinv__X
-    phif_A__X = -phis_A__X
-    del phis_A__X
-    kd_A__X = -phif_A__X*r25
-    del phif_A__X
-    v0_A__X = -kd_A*(p_A__c110*uY__100 + p_A__c200*r23) - kd_A__X*p_A__c100 + uX__101
+    v0_A__X = uX__101 - kd_A*(p_A__c110*uY__100 + p_A__c200*r29) - kd_A__X*p_A__c100
     del uX__101
-    J__Y = r22*uX__110 + r23*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    J__Y = r27*uX__110 + r29*uY__020 - uX__010*uY__110 - uX__020*uY__100
     del uX__020, uX__110, uY__020, uY__110
-    Jinv__Y = -J__Y*r24
-    del J__Y, r24
-    phis_A__Y = 0.4*Jinv__Y
-    del Jinv__Y
-    phif_A__Y = -phis_A__Y
-    del phis_A__Y
-    kd_A__Y = -phif_A__Y*r25
-    del phif_A__Y, r25
-    v0_A__Y = -kd_A*(p_A__c110*r22 + p_A__c200*uX__010) - kd_A__Y*p_A__c100 + uX__011
+    Jinv__Y = -J__Y*r30
+    del J__Y, r30
+    kd_A__Y = Jinv__Y*r31
+    del Jinv__Y, r31
+    v0_A__Y = uX__011 - kd_A*(p_A__c110*r27 + p_A__c200*uX__010) - kd_A__Y*p_A__c100
     del p_A__c100, p_A__c200, uX__011
-    v1_A__X = -kd_A*(p_A__c020*uY__100 + p_A__c110*r23) - kd_A__X*p_A__c010 + uY__101
-    del kd_A__X, r23, uY__100, uY__101
-    v1_A__Y = -kd_A*(p_A__c020*r22 + p_A__c110*uX__010) - kd_A__Y*p_A__c010 + uY__011
-    del kd_A, kd_A__Y, p_A__c010, p_A__c020, p_A__c110, r22, uX__010, uY__011
+    v1_A__X = uY__101 - kd_A*(p_A__c020*uY__100 + p_A__c110*r29) - kd_A__X*p_A__c010
+    del kd_A__X, r29, uY__100, uY__101
+    v1_A__Y = uY__011 - kd_A*(p_A__c020*r27 + p_A__c110*uX__010) - kd_A__Y*p_A__c010
+    del kd_A, kd_A__Y, p_A__c010, p_A__c020, p_A__c110, r27, uX__010, uY__011
     out[0, 0] = v0_A__X
     del v0_A__X
     out[0, 1] = v0_A__Y
@@ -1125,34 +1069,31 @@ def grad_p__A(X, Y, t):
 
 
 def _grad_p__A(X, Y, t, out):
-    r0 = cos(pi*t) - 1
-    r1 = pi*r0
-    r3 = pi*(100.0*X + 100.0*Y)
-    r4 = cos(r3)
-    r5 = 0.001*r0
-    del r0
-    r6 = sin(r3)
-    del r3
-    r7 = 0.1*r1
-    r8 = r6*r7
-    r9 = -r4*r7
+    r0 = cos(pi*t)
+    r1 = 100.0*pi
+    r3 = 0.001 - 0.001*r0
+    r4 = pi*(100.0*X + 100.0*Y)
+    r5 = r3*cos(r4)
+    r6 = r3*sin(r4)
+    del r3, r4
+    r7 = -r1*r6
+    r8 = r1*r5
+    uX__000 = r5
+    del r5
+    uX__010 = r7
+    uX__100 = r7
     del r7
-    uX__000 = -r4*r5
-    del r4
-    uX__010 = r8
-    uX__100 = r8
+    uY__000 = r6
+    del r6
+    uY__010 = r8
+    uY__100 = r8
     del r8
-    uY__000 = -r5*r6
-    del r5, r6
-    uY__010 = r9
-    uY__100 = r9
-    del r9
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r2 = 250000.0*r1*sin(pi*(100.0*x + 100.0*y))
-    del r1, x, y
+    r2 = -r1*(2500.0 - 2500.0*r0)*sin(pi*(100.0*x + 100.0*y))
+    del r0, r1, x, y
     p_A__c010 = r2
     p_A__c100 = r2
     del r2
@@ -1168,9 +1109,9 @@ def J__A(X, Y, t):
 
 def _J__A(X, Y, t, out):
     r0 = pi*(100.0*X + 100.0*Y)
-    r1 = 0.1*pi*(cos(pi*t) - 1)
-    r2 = r1*sin(r0)
-    r3 = -r1*cos(r0)
+    r1 = 100.0*pi*(0.001 - 0.001*cos(pi*t))
+    r2 = -r1*sin(r0)
+    r3 = r1*cos(r0)
     del r0, r1
     uX__010 = r2
     uX__100 = r2
@@ -1178,7 +1119,7 @@ def _J__A(X, Y, t, out):
     uY__010 = r3
     uY__100 = r3
     del r3
-    J = -uX__010*uY__100 + uX__100*uY__010 + uX__100 + uY__010 + 1
+    J = uX__100*uY__010 - uX__010*uY__100 + uX__100 + uY__010 + 1
     del uX__010, uX__100, uY__010, uY__100
     out[...] = J
 
@@ -1190,165 +1131,148 @@ def T_f__A(X, Y, t):
 
 def _T_f__A(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r4 = pi*r1
-    r6 = (pi*pi)
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r1
-    r11 = sin(r8)
-    del r8
-    r12 = 0.1*r11
-    r13 = r12*r4
-    r14 = r6*sin(r0)
-    del r0
-    r15 = -r12*r14
-    del r12
-    r16 = 10.0*r1*r6
-    r17 = r16*r9
-    r18 = 0.1*r9
-    r19 = -r18*r4
-    r20 = r14*r18
-    del r14, r18
-    r21 = r11*r16
-    del r16
-    uX__000 = -r10*r9
-    del r9
-    uX__010 = r13
-    uX__011 = r15
-    uX__020 = r17
-    uX__100 = r13
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r6 = 100.0*pi
+    r8 = (pi*pi)
+    r9 = r8*(r1 - 1)
+    r11 = 10000.0*r8
+    r12 = 0.001 - 0.001*r1
+    del r1
+    r13 = pi*(100.0*X + 100.0*Y)
+    r14 = cos(r13)
+    r15 = r12*r14
+    r16 = sin(r13)
     del r13
-    r23 = uX__100 + 1
-    uX__101 = r15
-    del r15
-    uX__110 = r17
-    uX__200 = r17
-    del r17
-    uY__000 = -r10*r11
-    del r10, r11
-    uY__010 = r19
-    r22 = uY__010 + 1
-    uY__011 = r20
-    uY__020 = r21
-    uY__100 = r19
-    del r19
-    uY__101 = r20
+    r17 = r12*r16
+    del r12
+    r18 = -r17*r6
+    r19 = 0.1*r8*sin(r0)
+    del r0, r8
+    r20 = -r16*r19
+    r21 = 10.0*r9
+    r22 = r14*r21
+    r23 = r15*r6
+    r24 = r14*r19
+    del r14, r19
+    r25 = r16*r21
+    del r16, r21
+    uX__000 = r15
+    uX__010 = r18
+    uX__011 = r20
+    uX__020 = r22
+    uX__100 = r18
+    del r18
+    r31 = uX__100 + 1
+    uX__101 = r20
     del r20
-    uY__110 = r21
-    uY__200 = r21
-    del r21
+    uX__110 = -r11*r15
+    del r15
+    uX__200 = r22
+    del r22
+    uY__000 = r17
+    uY__010 = r23
+    r26 = uY__010 + 1
+    uY__011 = r24
+    uY__020 = r25
+    uY__100 = r23
+    del r23
+    uY__101 = r24
+    del r24
+    uY__110 = -r11*r17
+    del r17
+    uY__200 = r25
+    del r25
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r2 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r3 = r1*cos(r2)
-    del r1
-    r5 = 250000.0*r4*sin(r2)
-    del r2, r4
-    r7 = 25000000.0*r3*r6
-    del r6
-    p_A__c000 = -2500.0*r3
-    del r3
-    p_A__c010 = r5
-    p_A__c020 = r7
-    p_A__c100 = r5
-    del r5
-    p_A__c110 = r7
-    p_A__c200 = r7
+    r4 = cos(r3)
+    r5 = r2*r4
+    r7 = -r2*r6*sin(r3)
+    del r2, r3, r6
+    r10 = 25000000.0*r4*r9
+    del r4, r9
+    p_A__c000 = r5
+    p_A__c010 = r7
+    p_A__c020 = r10
+    p_A__c100 = r7
     del r7
-    J = r22 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    p_A__c110 = -r11*r5
+    del r11, r5
+    p_A__c200 = r10
+    del r10
+    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r24 = (1/(J*J))
+    r32 = (1/(J*J))
     Jinv = (1/J)
     del J
-    Finv00 = Jinv*r22
+    r28 = 0.4*Jinv - 1
+    r29 = 0.01*(r28*r28)
+    r30 = 0.01 - 0.004*Jinv
+    r33 = 4.000000000000001e-12/(r30*r30)
+    r40 = p_A__c000*r28
+    del p_A__c000, r28
+    Finv00 = Jinv*r26
     Finv10 = -Jinv*uY__100
     r27 = Finv00*uX__101 + Finv10*uX__011
-    r31 = Finv00*uY__101 + Finv10*uY__011
-    phis_A = 0.4*Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    r25 = (phif_A*phif_A)
-    r26 = 1.0000000000000001e-07/r25
-    r28 = 0.01*r25
-    del r25
-    r34 = -p_A__c000*phif_A
-    del p_A__c000
-    kd_A = 1.0000000000000001e-07/phif_A
-    del phif_A
-    r29 = -kd_A*p_A__c110
-    del p_A__c110
-    J__x = r22*(Finv00*uX__200 + Finv10*uX__110) + r23*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
-    del Finv00, Finv10
-    Jinv__x = -J__x*r24
-    del J__x
-    phis_A__x = 0.4*Jinv__x
-    del Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    kd_A__x = -phif_A__x*r26
-    del phif_A__x
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r27
-    del p_A__c200
-    Lf_A_00 = v0_A__x
-    del v0_A__x
+    r37 = Finv00*uY__101 + Finv10*uY__011
     Ls00 = r27
-    del r27
-    muB_A = r28
-    muf_A = r28
-    del r28
-    Tfv_A_00 = 2*Lf_A_00*muf_A + 2*muB_A*(Lf_A_00 - Ls00)
-    del Lf_A_00, Ls00
-    Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r23
-    del Jinv
-    r30 = Finv01*uX__101 + Finv11*uX__011
-    del uX__011, uX__101
-    r33 = Finv01*uY__101 + Finv11*uY__011
-    del uY__011, uY__101
-    J__y = r22*(Finv01*uX__200 + Finv11*uX__110) + r23*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r22, r23, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r24
-    del J__y, r24
-    phis_A__y = 0.4*Jinv__y
-    del Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    kd_A__y = -phif_A__y*r26
-    del phif_A__y, r26
-    v0_A__y = -kd_A__y*p_A__c100 + r29 + r30
-    del p_A__c100
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    v1_A__x = -kd_A__x*p_A__c010 + r29 + r31
-    del kd_A__x, r29
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    r32 = Lf_A_01 + Lf_A_10
-    del Lf_A_01, Lf_A_10
-    Ls01 = r30
+    muB_A = r29
+    r34 = 2*muB_A
+    del muB_A
+    muf_A = r29
+    del r29
+    r35 = 2*muf_A
+    del muf_A
+    kd_A = 1e-09/r30
     del r30
-    Ls10 = r31
-    del r31
-    Tfv_A_01 = muB_A*(-Ls01 - Ls10 + r32) + muf_A*r32
-    del Ls01, Ls10, r32
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r33
-    del kd_A, kd_A__y, p_A__c010, p_A__c020
-    Lf_A_11 = v1_A__y
-    del v1_A__y
-    Ls11 = r33
-    del r33
-    Tfv_A_11 = 2*Lf_A_11*muf_A + 2*muB_A*(Lf_A_11 - Ls11)
-    del Lf_A_11, Ls11, muB_A, muf_A
-    out[0, 0] = Tfv_A_00 + r34
+    r38 = -kd_A*p_A__c110
+    del p_A__c110
+    J__x = r26*(Finv00*uX__200 + Finv10*uX__110) + r31*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    del Finv00, Finv10
+    Jinv__x = -J__x*r32
+    del J__x
+    kd_A__x = Jinv__x*r33
+    del Jinv__x
+    v0_A__x = r27 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    del p_A__c200, r27
+    Tfv_A_00 = r34*(v0_A__x - Ls00) + r35*v0_A__x
+    del Ls00, v0_A__x
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r31
+    del Jinv
+    r36 = Finv01*uX__101 + Finv11*uX__011
+    del uX__011, uX__101
+    r39 = Finv01*uY__101 + Finv11*uY__011
+    del uY__011, uY__101
+    Ls01 = r36
+    Ls10 = r37
+    J__y = r26*(Finv01*uX__200 + Finv11*uX__110) + r31*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r26, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
+    Jinv__y = -J__y*r32
+    del J__y, r32
+    kd_A__y = Jinv__y*r33
+    del Jinv__y, r33
+    v0_A__y = r36 - kd_A__y*p_A__c100 + r38
+    del p_A__c100, r36
+    v1_A__x = r37 - kd_A__x*p_A__c010 + r38
+    del kd_A__x, r37, r38
+    Tfv_A_01 = r34*(1/2*(v0_A__y - Ls01 - Ls10 + v1_A__x)) + r35*(1/2*(v0_A__y + v1_A__x))
+    del Ls01, Ls10, v0_A__y, v1_A__x
+    Ls11 = r39
+    v1_A__y = r39 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    del kd_A, kd_A__y, p_A__c010, p_A__c020, r39
+    Tfv_A_11 = r34*(v1_A__y - Ls11) + r35*v1_A__y
+    del Ls11, r34, r35, v1_A__y
+    out[0, 0] = Tfv_A_00 + r40
     del Tfv_A_00
     out[0, 1] = Tfv_A_01
     out[1, 0] = Tfv_A_01
     del Tfv_A_01
-    out[1, 1] = Tfv_A_11 + r34
+    out[1, 1] = Tfv_A_11 + r40
 
 
 def T_s__A(X, Y, t):
@@ -1358,172 +1282,157 @@ def T_s__A(X, Y, t):
 
 def _T_s__A(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r4 = pi*r1
-    r6 = (pi*pi)
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r1
-    r11 = sin(r8)
-    del r8
-    r12 = 0.1*r11
-    r13 = r12*r4
-    r14 = r6*sin(r0)
-    del r0
-    r15 = -r12*r14
-    del r12
-    r16 = 10.0*r1*r6
-    r17 = r16*r9
-    r18 = 0.1*r9
-    r19 = -r18*r4
-    r20 = r14*r18
-    del r14, r18
-    r21 = r11*r16
-    del r16
-    uX__000 = -r10*r9
-    del r9
-    uX__010 = r13
-    r26 = (uX__010*uX__010)
-    uX__011 = r15
-    uX__020 = r17
-    uX__100 = r13
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r6 = 100.0*pi
+    r8 = (pi*pi)
+    r9 = r8*(r1 - 1)
+    r11 = 10000.0*r8
+    r12 = 0.001 - 0.001*r1
+    del r1
+    r13 = pi*(100.0*X + 100.0*Y)
+    r14 = cos(r13)
+    r15 = r12*r14
+    r16 = sin(r13)
     del r13
-    r22 = uX__100 + 1
-    r27 = (r22*r22)
-    uX__101 = r15
-    del r15
-    uX__110 = r17
-    uX__200 = r17
-    del r17
-    uY__000 = -r10*r11
-    del r10, r11
-    uY__010 = r19
-    r24 = uY__010 + 1
-    r25 = (r24*r24)
-    uY__011 = r20
-    uY__020 = r21
-    uY__100 = r19
-    del r19
-    r23 = (uY__100*uY__100)
-    uY__101 = r20
+    r17 = r12*r16
+    del r12
+    r18 = -r17*r6
+    r19 = 0.1*r8*sin(r0)
+    del r0, r8
+    r20 = -r16*r19
+    r21 = 10.0*r9
+    r22 = r14*r21
+    r23 = r15*r6
+    r24 = r14*r19
+    del r14, r19
+    r25 = r16*r21
+    del r16, r21
+    uX__000 = r15
+    uX__010 = r18
+    uX__011 = r20
+    uX__020 = r22
+    uX__100 = r18
+    del r18
+    r26 = uX__100 + 1
+    r27 = (r26*r26) + (uX__010*uX__010)
+    uX__101 = r20
     del r20
-    uY__110 = r21
-    uY__200 = r21
-    del r21
+    uX__110 = -r11*r15
+    del r15
+    uX__200 = r22
+    del r22
+    uY__000 = r17
+    uY__010 = r23
+    r31 = uY__010 + 1
+    uY__011 = r24
+    uY__020 = r25
+    uY__100 = r23
+    del r23
+    r32 = (r31*r31) + (uY__100*uY__100)
+    uY__101 = r24
+    del r24
+    uY__110 = -r11*r17
+    del r17
+    uY__200 = r25
+    del r25
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r2 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r3 = r1*cos(r2)
-    del r1
-    r5 = 250000.0*r4*sin(r2)
-    del r2, r4
-    r7 = 25000000.0*r3*r6
-    del r6
-    p_A__c000 = -2500.0*r3
-    del r3
-    p_A__c010 = r5
-    p_A__c020 = r7
-    p_A__c100 = r5
-    del r5
-    p_A__c110 = r7
-    p_A__c200 = r7
+    r4 = cos(r3)
+    r5 = r2*r4
+    r7 = -r2*r6*sin(r3)
+    del r2, r3, r6
+    r10 = 25000000.0*r4*r9
+    del r4, r9
+    p_A__c000 = r5
+    p_A__c010 = r7
+    p_A__c020 = r10
+    p_A__c100 = r7
     del r7
-    J = r22 - uX__010*uY__100 + uX__100*uY__010 + uY__010
+    p_A__c110 = -r11*r5
+    del r11, r5
+    p_A__c200 = r10
+    del r10
+    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uY__010
     del uX__100, uY__010
     r28 = (1/(J*J))
     r29 = r28*cbrt(J)
-    Te_A_00 = r29*(-133.33333333333334*r23 - 133.33333333333334*r25 + 266.66666666666663*r26 + 266.66666666666663*r27 - 133.33333333333334)
+    r30 = 400.0*r29
+    r33 = -133.33333333333334*r29*(r27 + r32 + 1)
+    del r29
     Jinv = (1/J)
     del J
-    Finv00 = Jinv*r24
-    Finv10 = -Jinv*uY__100
-    r32 = Finv00*uX__101 + Finv10*uX__011
-    r36 = Finv00*uY__101 + Finv10*uY__011
-    phis_A = 0.4*Jinv
-    r38 = -p_A__c000*phis_A
+    r35 = 0.4*Jinv
+    r36 = 0.01 - 0.004*Jinv
+    r37 = 4.000000000000001e-12/(r36*r36)
+    r43 = -p_A__c000*r35
     del p_A__c000
-    phif_A = 1 - phis_A
-    del phis_A
-    r30 = (phif_A*phif_A)
-    r31 = 1.0000000000000001e-07/r30
-    kd_A = 1.0000000000000001e-07/phif_A
-    del phif_A
-    r34 = -kd_A*p_A__c110
+    Te_A_00 = r27*r30 + r33
+    del r27
+    Finv00 = Jinv*r31
+    Finv10 = -Jinv*uY__100
+    r34 = Finv00*uX__101 + Finv10*uX__011
+    r40 = Finv00*uY__101 + Finv10*uY__011
+    Ls00 = r34
+    muB_A = 0.01*((1 - r35)*(1 - r35))
+    del r35
+    r38 = 2*muB_A
+    del muB_A
+    kd_A = 1e-09/r36
+    del r36
+    r41 = -kd_A*p_A__c110
     del p_A__c110
-    J__x = r22*(Finv00*uY__110 + Finv10*uY__020) + r24*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    J__x = r26*(Finv00*uY__110 + Finv10*uY__020) + r31*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
     del Finv00, Finv10
     Jinv__x = -J__x*r28
     del J__x
-    phis_A__x = 0.4*Jinv__x
+    kd_A__x = Jinv__x*r37
     del Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    kd_A__x = -phif_A__x*r31
-    del phif_A__x
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r32
-    del p_A__c200
-    Lf_A_00 = v0_A__x
-    del v0_A__x
-    Ls00 = r32
-    del r32
-    muB_A = 0.01*r30
-    del r30
-    r33 = 2*muB_A
-    Tsv_A_00 = -r33*(Lf_A_00 - Ls00)
-    del Lf_A_00, Ls00
-    Te_A_01 = 400.0*r29*(r22*uY__100 + r24*uX__010)
+    v0_A__x = r34 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    del p_A__c200, r34
+    Tsv_A_00 = r38*(Ls00 - v0_A__x)
+    del Ls00, v0_A__x
+    Te_A_01 = r30*(r26*uY__100 + r31*uX__010)
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r22
+    Finv11 = Jinv*r26
     del Jinv
-    r35 = Finv01*uX__101 + Finv11*uX__011
+    r39 = Finv01*uX__101 + Finv11*uX__011
     del uX__011, uX__101
-    r37 = Finv01*uY__101 + Finv11*uY__011
+    r42 = Finv01*uY__101 + Finv11*uY__011
     del uY__011, uY__101
-    J__y = r22*(Finv01*uY__110 + Finv11*uY__020) + r24*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r22, r24, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
+    Ls01 = r39
+    Ls10 = r40
+    J__y = r26*(Finv01*uY__110 + Finv11*uY__020) + r31*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r26, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
     Jinv__y = -J__y*r28
     del J__y, r28
-    phis_A__y = 0.4*Jinv__y
-    del Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    kd_A__y = -phif_A__y*r31
-    del phif_A__y, r31
-    v0_A__y = -kd_A__y*p_A__c100 + r34 + r35
-    del p_A__c100
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    v1_A__x = -kd_A__x*p_A__c010 + r34 + r36
-    del kd_A__x, r34
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    Ls01 = r35
-    del r35
-    Ls10 = r36
-    del r36
-    Tsv_A_01 = -muB_A*(Lf_A_01 + Lf_A_10 - Ls01 - Ls10)
-    del Lf_A_01, Lf_A_10, Ls01, Ls10, muB_A
-    r39 = Te_A_01 + Tsv_A_01
+    kd_A__y = Jinv__y*r37
+    del Jinv__y, r37
+    v0_A__y = r39 - kd_A__y*p_A__c100 + r41
+    del p_A__c100, r39
+    v1_A__x = r40 - kd_A__x*p_A__c010 + r41
+    del kd_A__x, r40, r41
+    Tsv_A_01 = r38*(1/2*(Ls01 + Ls10 - v0_A__y - v1_A__x))
+    del Ls01, Ls10, v0_A__y, v1_A__x
+    r44 = Te_A_01 + Tsv_A_01
     del Te_A_01, Tsv_A_01
-    Te_A_11 = r29*(266.66666666666663*r23 + 266.66666666666663*r25 - 133.33333333333334*r26 - 133.33333333333334*r27 - 133.33333333333334)
-    del r23, r25, r26, r27, r29
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r37
-    del kd_A, kd_A__y, p_A__c010, p_A__c020
-    Lf_A_11 = v1_A__y
-    del v1_A__y
-    Ls11 = r37
-    del r37
-    Tsv_A_11 = -r33*(Lf_A_11 - Ls11)
-    del Lf_A_11, Ls11, r33
-    out[0, 0] = Te_A_00 + Tsv_A_00 + r38
+    Te_A_11 = r30*r32 + r33
+    del r30, r32, r33
+    Ls11 = r42
+    v1_A__y = r42 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    del kd_A, kd_A__y, p_A__c010, p_A__c020, r42
+    Tsv_A_11 = r38*(Ls11 - v1_A__y)
+    del Ls11, r38, v1_A__y
+    out[0, 0] = Te_A_00 + Tsv_A_00 + r43
     del Te_A_00, Tsv_A_00
-    out[0, 1] = r39
-    out[1, 0] = r39
-    del r39
-    out[1, 1] = Te_A_11 + Tsv_A_11 + r38
+    out[0, 1] = r44
+    out[1, 0] = r44
+    del r44
+    out[1, 1] = Te_A_11 + Tsv_A_11 + r43
 
 
 def mixture_momentum__B(X, Y, t):
@@ -1532,327 +1441,306 @@ def mixture_momentum__B(X, Y, t):
 
 
 def _mixture_momentum__B(X, Y, t, out):
-    r3 = pi*t
-    r4 = cos(r3)
-    r5 = r4 - 1
-    r6 = pi*r5
-    r8 = (pi*pi)
-    r9 = sin(r3)
-    del r3
-    r10 = r8*r9
-    r12 = r5*r8
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r5 = 100.0*pi
+    r7 = (pi*pi)
+    r8 = sin(r0)
+    del r0
+    r9 = r7*r8
+    r11 = r1 - 1
     r14 = (pi*pi*pi)
-    r15 = r14*r5
-    r17 = pi*(100.0*X + 100.0*Y)
-    r18 = cos(r17)
-    r19 = 0.001*r5
-    del r5
-    r20 = 0.001*r18
-    r21 = pi*r9
-    r22 = r4*r8
-    del r4, r8
-    r23 = sin(r17)
-    del r17
-    r24 = 0.1*r23
-    r25 = r24*r6
-    r26 = -r10*r24
-    del r24
-    r27 = 10.0*r18
-    r28 = r12*r27
-    r29 = r14*r9
-    del r14, r9
-    r30 = -r27*r29
-    del r27
-    r31 = 1000.0*r15
-    r32 = -r23*r31
-    r33 = 0.001*r23
-    r34 = 0.1*r18
-    r35 = -r34*r6
-    r36 = r10*r34
-    del r34
-    r37 = 10.0*r23
-    r38 = r12*r37
-    r39 = -r29*r37
-    del r29, r37
-    r40 = r18*r31
-    del r31
-    uX__000 = -r18*r19
+    r15 = r11*r14
+    r17 = 0.001*r1
+    del r1
+    r18 = 0.001 - r17
+    r19 = pi*(100.0*X + 100.0*Y)
+    r20 = cos(r19)
+    r21 = r18*r20
+    r22 = r20*r8
+    r23 = 0.001*pi
+    r24 = r20*r7
+    r25 = sin(r19)
+    del r19
+    r26 = r18*r25
     del r18
-    uX__001 = r20*r21
-    uX__002 = r20*r22
-    del r20
-    uX__010 = r25
-    r66 = (uX__010*uX__010)
-    r84 = 8000.0*uX__010
-    uX__011 = r26
-    uX__020 = r28
-    uX__021 = r30
-    uX__030 = r32
-    uX__100 = r25
+    r27 = -r26*r5
+    r28 = 0.1*r9
+    r29 = -r25*r28
+    r30 = 10.0*r11
+    r31 = r24*r30
+    r32 = 10.0*r14
+    del r14
+    r33 = -r22*r32
+    r34 = 1000.0*r15
+    r35 = -r25*r34
+    r36 = 10000.0*r7
+    r37 = r25*r8
+    del r8
+    r38 = r25*r7
     del r25
-    r46 = uX__100 + 1
-    r67 = (r46*r46)
-    r86 = 8000.0*r46
-    uX__101 = r26
-    del r26
-    uX__110 = r28
-    uX__111 = r30
-    uX__120 = r32
-    uX__200 = r28
+    r39 = r21*r5
+    r40 = r20*r28
     del r28
-    uX__201 = r30
+    r41 = r30*r38
     del r30
-    uX__210 = r32
-    uX__300 = r32
+    r42 = -r32*r37
     del r32
-    uY__000 = -r19*r23
-    del r19, r23
-    uY__001 = r21*r33
+    r43 = r20*r34
+    del r20, r34
+    uX__000 = r21
+    uX__001 = r22*r23
+    del r22
+    uX__002 = r17*r24
+    del r24
+    uX__010 = r27
+    uX__011 = r29
+    uX__020 = r31
+    uX__021 = r33
+    uX__030 = r35
+    uX__100 = r27
+    del r27
+    r47 = uX__100 + 1
+    r50 = (r47*r47) + (uX__010*uX__010)
+    r56 = 2*(uX__100 + 1)
+    uX__101 = r29
+    del r29
+    uX__110 = -r21*r36
     del r21
-    uY__002 = r22*r33
-    del r22, r33
-    uY__010 = r35
-    r41 = uY__010 + 1
-    r65 = (r41*r41)
-    r87 = 8000.0*r41
-    uY__011 = r36
-    uY__020 = r38
-    uY__021 = r39
-    uY__030 = r40
-    uY__100 = r35
+    uX__111 = r33
+    uX__120 = r35
+    uX__200 = r31
+    del r31
+    uX__201 = r33
+    del r33
+    uX__210 = r35
+    uX__300 = r35
     del r35
-    r64 = (uY__100*uY__100)
-    r85 = 8000.0*uY__100
-    r89 = 13333.333333333334*r41*uX__010 + 13333.333333333334*r46*uY__100
-    uY__101 = r36
-    del r36
-    uY__110 = r38
-    r59 = -r41*uX__110 - r46*uY__020 + uX__010*uY__110 + uX__020*uY__100
-    uY__111 = r39
-    uY__120 = r40
-    uY__200 = r38
-    del r38
-    r58 = -r41*uX__200 - r46*uY__110 + uX__010*uY__200 + uX__110*uY__100
-    uY__201 = r39
+    uY__000 = r26
+    uY__001 = r23*r37
+    del r23, r37
+    uY__002 = r17*r38
+    del r17, r38
+    uY__010 = r39
+    r44 = uY__010 + 1
+    uY__011 = r40
+    uY__020 = r41
+    uY__021 = r42
+    uY__030 = r43
+    uY__100 = r39
     del r39
-    uY__210 = r40
-    uY__300 = r40
+    r54 = (r44*r44) + (uY__100*uY__100)
+    uY__101 = r40
     del r40
+    uY__110 = -r26*r36
+    del r26, r36
+    r67 = r44*uX__110 + r47*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    uY__111 = r42
+    uY__120 = r43
+    uY__200 = r41
+    del r41
+    r66 = r44*uX__200 + r47*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    uY__201 = r42
+    del r42
+    uY__210 = r43
+    uY__300 = r43
+    del r43
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r1 = cos(r0)
-    r2 = 250000.0*r1
-    r7 = -r2*r6
-    del r6
-    r11 = r10*r2
-    del r10, r2
-    r13 = 25000000.0*r12*sin(r0)
-    del r0, r12
-    r16 = 2500000000.0*r1*r15
-    del r1, r15
-    p_B__c010 = r7
-    p_B__c011 = r11
+    r4 = cos(r3)
+    r6 = r2*r4*r5
+    del r5
+    r10 = 250000.0*r4*r9
+    del r9
+    r12 = r7*sin(r3)
+    del r3, r7
+    r13 = 25000000.0*r11*r12
+    del r11
+    r16 = 2500000000.0*r15*r4
+    del r15, r4
+    p_B__c010 = r6
+    p_B__c011 = r10
     p_B__c020 = r13
     p_B__c030 = r16
-    p_B__c100 = r7
-    del r7
-    p_B__c101 = r11
-    del r11
-    p_B__c110 = r13
+    p_B__c100 = r6
+    del r6
+    p_B__c101 = r10
+    del r10
+    p_B__c110 = -10000.0*r12*r2
+    del r12, r2
     p_B__c120 = r16
     p_B__c200 = r13
     del r13
     p_B__c210 = r16
     p_B__c300 = r16
     del r16
-    J = r41 - uX__010*uY__100 + uX__100*uY__010 + uX__100
-    del uX__100, uY__010
-    r42 = (1/J)
-    r49 = (1/(J*J))
-    r69 = r49*cbrt(J)
+    J = r44 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    del uX__100
+    r51 = (1/(J*J*J))
+    r52 = cbrt(J)
+    r53 = 13333.333333333334*r51*r52
+    r55 = -4444.444444444444*r51*r52*(r50 + r54 + 1)
+    r57 = (1/(J*J))
+    r58 = r52*r57
+    del r52
+    r60 = r58*uX__010
+    r61 = r58*(2*(uY__010 + 1))
+    del uY__010
+    r62 = r58*uY__100
+    r82 = 8000.0*r60
+    r83 = 8000.0*r58
+    r84 = r47*r83
+    r85 = r44*r83
+    del r83
+    r86 = r53*(r44*uX__010 + r47*uY__100)
+    Jinv = (1/J)
     del J
-    Jinv = r42
-    Finv00 = Jinv*r41
-    r62 = Finv00*uX__010
+    r63 = 0.012800000000000002*Jinv - 0.016
+    r64 = 0.01 - 0.008*Jinv
+    r65 = 8e-14/(r64*r64)
+    r76 = 1.28e-15/(r64*r64*r64)
+    r103 = 800.0*Jinv
+    r104 = 1000.0 - r103
+    Finv00 = Jinv*r44
+    r72 = Finv00*r44
+    r74 = Finv00*uX__010
     Finv10 = -Jinv*uY__100
-    r44 = Finv00*uY__200 + Finv10*uY__110
-    r45 = Finv00*uX__110 + Finv10*uX__020
-    r47 = Finv00*uY__110 + Finv10*uY__020
-    r48 = Finv00*uX__200 + Finv10*uX__110
-    r60 = Finv00*uY__100 - Finv10*r41
-    r61 = Finv00*r46 - Finv10*uX__010
-    r63 = Finv10*uY__100
-    phis_B = 0.8*Jinv
-    phif_B = 1 - phis_B
-    r43 = (1/phif_B)
-    r50 = (phif_B*phif_B)
-    r51 = (1/r50)
-    r52 = 9.999999999999999e-10*r51
-    r70 = 0.02*phif_B
-    r95 = 1000.0*phif_B
-    del phif_B
-    kd_B = 9.999999999999999e-10*r43
-    r57 = -kd_B*p_B__c110
-    r80 = -kd_B*p_B__c120
-    del p_B__c120
-    r91 = -kd_B*p_B__c210
-    del p_B__c210
-    J__x = r41*r48 - r44*uX__010 - r45*uY__100 + r46*r47
-    r68 = J__x*r42
-    Jinv__x = -J__x*r49
-    phis_B__x = 0.8*Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    kd_B__x = -phif_B__x*r52
-    r92 = kd_B__x*p_B__c110
-    v0_B__x = Finv00*uX__101 + Finv10*uX__011 - kd_B*p_B__c200 - kd_B__x*p_B__c100
-    Lf_B_00 = v0_B__x
-    del v0_B__x
-    Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r46
-    r53 = Finv01*uY__200 + Finv11*uY__110
-    del uY__200
-    r54 = Finv01*uX__110 + Finv11*uX__020
-    del uX__020
-    r55 = Finv01*uY__110 + Finv11*uY__020
-    del uY__020, uY__110
-    r56 = Finv01*uX__200 + Finv11*uX__110
-    del uX__110, uX__200
-    r72 = Finv01*uX__210 + Finv11*uX__120
-    r73 = Finv01*uY__210 + Finv11*uY__120
-    r74 = Finv01*uY__300 + Finv11*uY__210
-    r75 = Finv01*uX__120 + Finv11*uX__030
-    r76 = Finv01*uX__300 + Finv11*uX__210
-    r77 = Finv01*uY__120 + Finv11*uY__030
-    r78 = Finv01*uX__201 + Finv11*uX__111
-    r79 = Finv01*uX__111 + Finv11*uX__021
-    r82 = Finv01*uY__201 + Finv11*uY__111
-    r83 = Finv01*uY__111 + Finv11*uY__021
-    J__y = r41*r56 + r46*r55 - r53*uX__010 - r54*uY__100
-    r88 = J__y*r42
-    Jinv__y = -J__y*r49
-    phis_B__y = 0.8*Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    kd_B__y = -phif_B__y*r52
-    r81 = kd_B__y*p_B__c110
-    v0_B__y = Finv01*uX__101 + Finv11*uX__011 - kd_B__y*p_B__c100 + r57
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    Finv00__x = Jinv*r47 + Jinv__x*r41
-    Finv10__x = -Jinv*r44 - Jinv__x*uY__100
-    del Jinv__x
-    J__xx = Finv00*r41*(Finv00*uX__300 + Finv10*uX__210) - Finv00__x*r58 + Finv10*r46*(Finv00*uY__120 + Finv10*uY__030) - Finv10__x*r59 - 2*r44*r45 + 2*r47*r48 - r60*(Finv00*uX__210 + Finv10*uX__120) + r61*(Finv00*uY__210 + Finv10*uY__120) - r62*(Finv00*uY__300 + Finv10*uY__210) - r63*(Finv00*uX__120 + Finv10*uX__030)
-    del uX__030, uX__120, uX__210, uX__300, uY__030, uY__120, uY__210, uY__300
-    Jinv__xx = r49*(2*(J__x*J__x)*r42 - J__xx)
-    del J__xx
-    phis_B__xx = 0.8*Jinv__xx
-    del Jinv__xx
-    phif_B__xx = -phis_B__xx
-    del phis_B__xx
-    kd_B__xx = r51*(1.9999999999999997e-09*(phif_B__x*phif_B__x)*r43 - 9.999999999999999e-10*phif_B__xx)
-    del phif_B__xx
-    v0_B__xx = Finv00*(Finv00*uX__201 + Finv10*uX__111) + Finv00__x*uX__101 + Finv10*(Finv00*uX__111 + Finv10*uX__021) + Finv10__x*uX__011 - kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100
-    del p_B__c300, uX__021, uX__111, uX__201
-    Lf_B_00__x = v0_B__xx
-    del v0_B__xx
-    Te_B_00__x = r69*(-5333.333333333333*r41*r47 - 5333.333333333333*r44*uY__100 + 10666.666666666668*r45*uX__010 + 10666.666666666668*r46*r48 - r68*(-4444.444444444444*r64 - 4444.444444444444*r65 + 8888.88888888889*r66 + 8888.88888888889*r67 - 4444.444444444444))
-    muf_B = 0.01*r50
+    r45 = Finv00*uY__200 + Finv10*uY__110
+    r46 = Finv00*uX__110 + Finv10*uX__020
+    r48 = Finv00*uY__110 + Finv10*uY__020
+    r49 = Finv00*uX__200 + Finv10*uX__110
+    r59 = r49*r58
+    r68 = -r45
+    r69 = Finv10*r44 - Finv00*uY__100
+    r70 = -r46
+    r71 = Finv00*r47 - Finv10*uX__010
+    r73 = Finv10*r47
+    r75 = Finv10*uY__100
+    J__x = r44*r49 - r45*uX__010 - r46*uY__100 + r47*r48
+    Te_B_00__x = J__x*(-r50*r53 - r55) - 5333.333333333333*r45*r62 + 10666.666666666668*r46*r60 - 2666.6666666666665*r48*r61 + 5333.333333333334*r56*r59
     del r50
-    r71 = 2*muf_B
-    muf_B__x = phif_B__x*r70
-    Tx_B_00__x = 2*Lf_B_00*muf_B__x + Lf_B_00__x*r71 + Te_B_00__x
-    del Lf_B_00__x, Te_B_00__x
-    Finv01__y = -Jinv*r54 - Jinv__y*uX__010
-    Finv11__y = Jinv*r56 + Jinv__y*r46
-    J__yy = Finv01*r41*r76 - Finv01*r74*uX__010 - Finv01__y*r58 + Finv11*r46*r77 - Finv11*r75*uY__100 - Finv11__y*r59 - 2*r53*r54 + 2*r55*r56 - r72*(Finv01*uY__100 - Finv11*r41) + r73*(Finv01*r46 - Finv11*uX__010)
-    Jinv__yy = r49*(2*(J__y*J__y)*r42 - J__yy)
+    muf_B = 0.01*((1 - 0.8*Jinv)*(1 - 0.8*Jinv))
+    r77 = 2*muf_B
+    Jinv__x = -J__x*r57
+    muf_B__x = Jinv__x*r63
+    kd_B = 1e-11/r64
+    del r64
+    r87 = -kd_B*p_B__c110
+    r96 = -kd_B*p_B__c120
+    del p_B__c120
+    r101 = -kd_B*p_B__c210
+    del p_B__c210
+    kd_B__x = Jinv__x*r65
+    r102 = kd_B__x*p_B__c110
+    v0_B__x = Finv00*uX__101 + Finv10*uX__011 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    Finv00__x = Jinv*r48 + Jinv__x*r44
+    Finv10__x = -Jinv*r45 - Jinv__x*uY__100
+    J__xx = Finv00__x*r66 + Finv10__x*r67 + r45*r70 + r46*r68 + 2*r48*r49 + r69*(Finv00*uX__210 + Finv10*uX__120) + r71*(Finv00*uY__210 + Finv10*uY__120) + r72*(Finv00*uX__300 + Finv10*uX__210) + r73*(Finv00*uY__120 + Finv10*uY__030) - r74*(Finv00*uY__300 + Finv10*uY__210) - r75*(Finv00*uX__120 + Finv10*uX__030)
+    Jinv__xx = 2*(J__x*J__x)*r51 - J__xx*r57
+    del J__xx
+    kd_B__xx = (Jinv__x*Jinv__x)*r76 + Jinv__xx*r65
+    del Jinv__xx
+    v0_B__xx = Finv00*(Finv00*uX__201 + Finv10*uX__111) + Finv00__x*uX__101 + Finv10*(Finv00*uX__111 + Finv10*uX__021) + Finv10__x*uX__011 - kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100
+    del p_B__c300
+    Tx_B_00__x = Te_B_00__x + 2*muf_B__x*v0_B__x + r77*v0_B__xx
+    del Te_B_00__x, v0_B__xx
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r47
+    r78 = Finv01*uY__200 + Finv11*uY__110
+    del uY__200
+    r79 = Finv01*uX__110 + Finv11*uX__020
+    del uX__020
+    r80 = Finv01*uY__110 + Finv11*uY__020
+    del uY__020, uY__110
+    r81 = Finv01*uX__200 + Finv11*uX__110
+    del uX__110, uX__200
+    r88 = Finv01*uX__210 + Finv11*uX__120
+    r89 = Finv01*uY__210 + Finv11*uY__120
+    r90 = Finv01*uX__300 + Finv11*uX__210
+    del uX__210, uX__300
+    r91 = Finv01*uY__120 + Finv11*uY__030
+    del uY__030, uY__120
+    r92 = Finv01*uY__300 + Finv11*uY__210
+    del uY__210, uY__300
+    r93 = Finv01*uX__120 + Finv11*uX__030
+    del uX__030, uX__120
+    r94 = Finv01*uX__201 + Finv11*uX__111
+    del uX__201
+    r95 = Finv01*uX__111 + Finv11*uX__021
+    del uX__021, uX__111
+    r98 = Finv01*uY__201 + Finv11*uY__111
+    r99 = Finv01*uY__111 + Finv11*uY__021
+    J__y = r44*r81 + r47*r80 - r78*uX__010 - r79*uY__100
+    Te_B_01__y = 8000.0*r62*r81 - J__y*r86 + r78*r84 + r79*r85 + r80*r82
+    Jinv__y = -J__y*r57
+    muf_B__y = Jinv__y*r63
+    del r63
+    kd_B__y = Jinv__y*r65
+    r97 = kd_B__y*p_B__c110
+    v0_B__y = Finv01*uX__101 + Finv11*uX__011 - kd_B__y*p_B__c100 + r87
+    Finv01__y = -Jinv*r79 - Jinv__y*uX__010
+    Finv11__y = Jinv*r81 + Jinv__y*r47
+    J__yy = Finv01*r44*r90 - Finv01*r92*uX__010 + Finv01__y*r66 + Finv11*r47*r91 - Finv11*r93*uY__100 + Finv11__y*r67 - 2*r78*r79 + 2*r80*r81 + r88*(Finv11*r44 - Finv01*uY__100) + r89*(Finv01*r47 - Finv11*uX__010)
+    Jinv__yy = 2*(J__y*J__y)*r51 - J__yy*r57
     del J__yy
-    phis_B__yy = 0.8*Jinv__yy
+    kd_B__yy = (Jinv__y*Jinv__y)*r76 + Jinv__yy*r65
     del Jinv__yy
-    phif_B__yy = -phis_B__yy
-    del phis_B__yy
-    kd_B__yy = r51*(1.9999999999999997e-09*(phif_B__y*phif_B__y)*r43 - 9.999999999999999e-10*phif_B__yy)
-    del phif_B__yy
-    v0_B__yy = Finv01*r78 + Finv01__y*uX__101 + Finv11*r79 + Finv11__y*uX__011 - kd_B__yy*p_B__c100 + r80 - 2*r81
-    Lf_B_01__y = v0_B__yy
-    del v0_B__yy
-    v1_B__x = Finv00*uY__101 + Finv10*uY__011 - kd_B__x*p_B__c010 + r57
-    del r57
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    r90 = Lf_B_01 + Lf_B_10
-    Finv00__y = Jinv*r55 + Jinv__y*r41
-    Finv10__y = -Jinv*r53 - Jinv__y*uY__100
-    del Jinv, Jinv__y
-    J__xy = Finv00*r41*r76 - Finv00__y*r58 + Finv10*r46*r77 - Finv10__y*r59 - r44*r54 - r45*r53 + r47*r56 + r48*r55 - r60*r72 + r61*r73 - r62*r74 - r63*r75
-    del r58, r59, r60, r61, r62, r63, r72, r73, r74, r75, r76, r77
-    Jinv__xy = r49*(2*J__x*J__y*r42 - J__xy)
-    del J__x, J__xy, J__y, r42
-    phis_B__xy = 0.8*Jinv__xy
-    del Jinv__xy
-    phif_B__xy = -phis_B__xy
-    del phis_B__xy
-    kd_B__xy = r51*(1.9999999999999997e-09*phif_B__x*phif_B__y*r43 - 9.999999999999999e-10*phif_B__xy)
-    del phif_B__x, phif_B__xy, r43, r51
-    v1_B__xy = Finv00*r82 + Finv00__y*uY__101 + Finv10*r83 + Finv10__y*uY__011 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 + r80 - r81
-    del kd_B__x, r80, r81
-    Lf_B_10__y = v1_B__xy
-    del v1_B__xy
-    Te_B_01__y = r69*(r53*r86 + r54*r87 + r55*r84 + r56*r85 - r88*r89)
-    muf_B__y = phif_B__y*r70
-    del phif_B__y, r70
-    Tx_B_01__y = Lf_B_01__y*muf_B + Lf_B_10__y*muf_B + Te_B_01__y + muf_B__y*r90
-    del Lf_B_01__y, Lf_B_10__y, Te_B_01__y
-    v0_B = -kd_B*p_B__c100 + uX__001
-    r93 = uX__001 - v0_B
+    v0_B__yy = Finv01*r94 + Finv01__y*uX__101 + Finv11*r95 + Finv11__y*uX__011 - kd_B__yy*p_B__c100 + r96 - 2*r97
+    v1_B__x = Finv00*uY__101 + Finv10*uY__011 - kd_B__x*p_B__c010 + r87
+    del r87
+    r100 = v0_B__y + v1_B__x
+    Finv00__y = Jinv*r80 + Jinv__y*r44
+    Finv10__y = -Jinv*r78 - Jinv__y*uY__100
+    del Jinv
+    J__xy = Finv00__y*r66 + Finv10__y*r67 + r48*r81 + r49*r80 + r68*r79 + r69*r88 + r70*r78 + r71*r89 + r72*r90 + r73*r91 - r74*r92 - r75*r93
+    del r49, r66, r67, r68, r69, r70, r71, r72, r73, r74, r75, r88, r89, r90, r91, r92, r93
+    Jinv__xy = 2*J__x*J__y*r51 - J__xy*r57
+    del J__xy, r51
+    kd_B__xy = Jinv__x*Jinv__y*r76 + Jinv__xy*r65
+    del Jinv__x, Jinv__xy, Jinv__y, r76
+    v1_B__xy = Finv00*r98 + Finv00__y*uY__101 + Finv10*r99 + Finv10__y*uY__011 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 + r96 - r97
+    del kd_B__x, r96, r97
+    Tx_B_01__y = Te_B_01__y + muf_B*v0_B__yy + muf_B*v1_B__xy + muf_B__y*r100
+    del Te_B_01__y, v0_B__yy, v1_B__xy
+    v0_B = uX__001 - kd_B*p_B__c100
+    r105 = v0_B - uX__001
     del v0_B
-    J__t = r41*uX__101 + r46*uY__011 - uX__010*uY__101 - uX__011*uY__100
-    Jinv__t = -J__t*r49
-    del J__t, r49
-    phis_B__t = 0.8*Jinv__t
-    del Jinv__t
-    phif_B__t = -phis_B__t
-    del phis_B__t
-    kd_B__t = -phif_B__t*r52
-    del phif_B__t, r52
-    v0_B__t = -kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100 + uX__002
+    J__t = r44*uX__101 + r47*uY__011 - uX__010*uY__101 - uX__011*uY__100
+    del r44, r47, uX__010
+    Jinv__t = -J__t*r57
+    del J__t, r57
+    kd_B__t = Jinv__t*r65
+    del Jinv__t, r65
+    v0_B__t = uX__002 - kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100
     del p_B__c101
-    v1_B = -kd_B*p_B__c010 + uY__001
-    r94 = uY__001 - v1_B
+    v1_B = uY__001 - kd_B*p_B__c010
+    r106 = v1_B - uY__001
     del v1_B
+    Te_B_01__x = r45*r84 - J__x*r86 + r46*r85 + r48*r82 + 8000.0*r59*uY__100
+    del J__x, r45, r46, r48, r59, r82, r84, r85, r86, uY__100
+    v0_B__xy = Finv00*r94 + Finv00__y*uX__101 + Finv10*r95 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r101 - r102
+    del Finv00__y, Finv10__y, kd_B__xy, p_B__c200, r94, r95, uX__011, uX__101
+    v1_B__xx = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011 - kd_B__xx*p_B__c010 + r101 - 2*r102
+    del Finv00, Finv00__x, Finv10, Finv10__x, kd_B__xx, r101, r102, uY__021, uY__111, uY__201
+    Tx_B_01__x = Te_B_01__x + muf_B*v0_B__xy + muf_B*v1_B__xx + muf_B__x*r100
+    del Te_B_01__x, muf_B, muf_B__x, r100, v0_B__xy, v1_B__xx
+    Te_B_11__y = J__y*(-r53*r54 - r55) - 2666.6666666666665*r56*r58*r81 - 5333.333333333333*r60*r79 + 5333.333333333334*r61*r80 + 10666.666666666668*r62*r78
+    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r78, r79, r80, r81
     v1_B__y = Finv01*uY__101 + Finv11*uY__011 - kd_B*p_B__c020 - kd_B__y*p_B__c010
-    Lf_B_11 = v1_B__y
-    del v1_B__y
-    v0_B__xy = Finv00*r78 + Finv00__y*uX__101 + Finv10*r79 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r91 - r92
-    del Finv00__y, Finv10__y, kd_B__xy, p_B__c200, r78, r79, uX__011, uX__101
-    Lf_B_01__x = v0_B__xy
-    del v0_B__xy
-    v1_B__xx = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011 - kd_B__xx*p_B__c010 + r91 - 2*r92
-    del Finv00, Finv00__x, Finv10, Finv10__x, kd_B__xx, r91, r92, uY__021, uY__111, uY__201
-    Lf_B_10__x = v1_B__xx
-    del v1_B__xx
-    Te_B_01__x = r69*(r44*r86 + r45*r87 + r47*r84 + r48*r85 - r68*r89)
-    del r44, r45, r47, r48, r68, r84, r85, r86, r87, r89
-    Tx_B_01__x = Lf_B_01__x*muf_B + Lf_B_10__x*muf_B + Te_B_01__x + muf_B__x*r90
-    del Lf_B_01__x, Lf_B_10__x, Te_B_01__x, muf_B, muf_B__x, r90
-    v1_B__yy = Finv01*r82 + Finv01__y*uY__101 + Finv11*r83 + Finv11__y*uY__011 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
-    del Finv01, Finv01__y, Finv11, Finv11__y, kd_B__y, kd_B__yy, p_B__c030, r82, r83, uY__011, uY__101
-    Lf_B_11__y = v1_B__yy
-    del v1_B__yy
-    Te_B_11__y = r69*(10666.666666666668*r41*r55 - 5333.333333333333*r46*r56 + 10666.666666666668*r53*uY__100 - 5333.333333333333*r54*uX__010 - r88*(8888.88888888889*r64 + 8888.88888888889*r65 - 4444.444444444444*r66 - 4444.444444444444*r67 - 4444.444444444444))
-    del r41, r46, r53, r54, r55, r56, r64, r65, r66, r67, r69, r88, uX__010, uY__100
-    Tx_B_11__y = 2*Lf_B_11*muf_B__y + Lf_B_11__y*r71 + Te_B_11__y
-    del Lf_B_11__y, Te_B_11__y, muf_B__y, r71
-    v1_B__t = -kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010 + uY__002
+    v1_B__yy = Finv01*r98 + Finv01__y*uY__101 + Finv11*r99 + Finv11__y*uY__011 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
+    del Finv01, Finv01__y, Finv11, Finv11__y, kd_B__y, kd_B__yy, p_B__c030, r98, r99, uY__011, uY__101
+    Tx_B_11__y = Te_B_11__y + 2*muf_B__y*v1_B__y + r77*v1_B__yy
+    del Te_B_11__y, muf_B__y, r77, v1_B__yy
+    v1_B__t = uY__002 - kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010
     del kd_B, kd_B__t, p_B__c011, p_B__c020, p_B__c110, uX__001, uY__001
-    out[0] = -Tx_B_00__x - Tx_B_01__y + p_B__c100 + 1000.0*phis_B*uX__002 - r95*(Lf_B_00*r93 + Lf_B_01*r94 - v0_B__t)
-    del Lf_B_00, Lf_B_01, Tx_B_00__x, Tx_B_01__y, p_B__c100, uX__002, v0_B__t
-    out[1] = -Tx_B_01__x - Tx_B_11__y + p_B__c010 + 1000.0*phis_B*uY__002 - r95*(Lf_B_10*r93 + Lf_B_11*r94 - v1_B__t)
+    out[0] = p_B__c100 - Tx_B_00__x - Tx_B_01__y + r103*uX__002 + r104*(r105*v0_B__x + r106*v0_B__y + v0_B__t)
+    del Tx_B_00__x, Tx_B_01__y, p_B__c100, uX__002, v0_B__t, v0_B__x, v0_B__y
+    out[1] = p_B__c010 - Tx_B_01__x - Tx_B_11__y + r103*uY__002 + r104*(r105*v1_B__x + r106*v1_B__y + v1_B__t)
 
 
 def fluid_momentum__B(X, Y, t):
@@ -1861,361 +1749,331 @@ def fluid_momentum__B(X, Y, t):
 
 
 def _fluid_momentum__B(X, Y, t, out):
-    r3 = pi*t
-    r4 = cos(r3)
-    r5 = r4 - 1
-    r6 = pi*r5
-    r8 = (pi*pi)
-    r9 = sin(r3)
-    del r3
-    r10 = r8*r9
-    r12 = r5*r8
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r5 = 100.0*pi
+    r7 = (pi*pi)
+    r8 = sin(r0)
+    del r0
+    r9 = r7*r8
+    r11 = r1 - 1
     r14 = (pi*pi*pi)
-    r15 = r14*r5
-    r17 = pi*(100.0*X + 100.0*Y)
-    r18 = cos(r17)
-    r19 = 0.001*r5
-    del r5
-    r20 = 0.001*r18
-    r21 = pi*r9
-    r22 = r4*r8
-    del r4, r8
-    r23 = sin(r17)
-    del r17
-    r24 = 0.1*r23
-    r25 = r24*r6
-    r26 = -r10*r24
-    del r24
-    r27 = 10.0*r18
-    r28 = r12*r27
-    r29 = r14*r9
-    del r14, r9
-    r30 = -r27*r29
-    del r27
-    r31 = 1000.0*r15
-    r32 = -r23*r31
-    r33 = 0.001*r23
-    r34 = 0.1*r18
-    r35 = -r34*r6
-    r36 = r10*r34
-    del r34
-    r37 = 10.0*r23
-    r38 = r12*r37
-    r39 = -r29*r37
-    del r29, r37
-    r40 = r18*r31
-    del r31
-    uX__000 = -r18*r19
+    r15 = r11*r14
+    r17 = 0.001*r1
+    del r1
+    r18 = 0.001 - r17
+    r19 = pi*(100.0*X + 100.0*Y)
+    r20 = cos(r19)
+    r21 = r18*r20
+    r22 = r20*r8
+    r23 = 0.001*pi
+    r24 = r20*r7
+    r25 = sin(r19)
+    del r19
+    r26 = r18*r25
     del r18
-    uX__001 = r20*r21
-    uX__002 = r20*r22
-    del r20
-    uX__010 = r25
-    uX__011 = r26
-    uX__020 = r28
-    uX__021 = r30
-    uX__030 = r32
-    uX__100 = r25
+    r27 = -r26*r5
+    r28 = 0.1*r9
+    r29 = -r25*r28
+    r30 = 10.0*r11
+    r31 = r24*r30
+    r32 = 10.0*r14
+    del r14
+    r33 = -r22*r32
+    r34 = 1000.0*r15
+    r35 = -r25*r34
+    r36 = 10000.0*r7
+    r37 = r25*r8
+    del r8
+    r38 = r25*r7
     del r25
-    r46 = uX__100 + 1
-    uX__101 = r26
-    del r26
-    uX__110 = r28
-    uX__111 = r30
-    uX__120 = r32
-    uX__200 = r28
+    r39 = r21*r5
+    r40 = r20*r28
     del r28
-    uX__201 = r30
+    r41 = r30*r38
     del r30
-    uX__210 = r32
-    uX__300 = r32
+    r42 = -r32*r37
     del r32
-    uY__000 = -r19*r23
-    del r19, r23
-    uY__001 = r21*r33
+    r43 = r20*r34
+    del r20, r34
+    uX__000 = r21
+    uX__001 = r22*r23
+    del r22
+    uX__002 = r17*r24
+    del r24
+    uX__010 = r27
+    uX__011 = r29
+    uX__020 = r31
+    uX__021 = r33
+    uX__030 = r35
+    uX__100 = r27
+    del r27
+    r48 = uX__100 + 1
+    uX__101 = r29
+    del r29
+    uX__110 = -r21*r36
     del r21
-    uY__002 = r22*r33
-    del r22, r33
-    uY__010 = r35
-    r41 = uY__010 + 1
-    uY__011 = r36
-    uY__020 = r38
-    uY__021 = r39
-    uY__030 = r40
-    uY__100 = r35
+    uX__111 = r33
+    uX__120 = r35
+    uX__200 = r31
+    del r31
+    uX__201 = r33
+    del r33
+    uX__210 = r35
+    uX__300 = r35
     del r35
-    uY__101 = r36
-    del r36
-    uY__110 = r38
-    r61 = -r41*uX__110 - r46*uY__020 + uX__010*uY__110 + uX__020*uY__100
-    uY__111 = r39
-    uY__120 = r40
-    uY__200 = r38
-    del r38
-    r60 = -r41*uX__200 - r46*uY__110 + uX__010*uY__200 + uX__110*uY__100
-    uY__201 = r39
+    uY__000 = r26
+    uY__001 = r23*r37
+    del r23, r37
+    uY__002 = r17*r38
+    del r17, r38
+    uY__010 = r39
+    r44 = uY__010 + 1
+    uY__011 = r40
+    uY__020 = r41
+    uY__021 = r42
+    uY__030 = r43
+    uY__100 = r39
     del r39
-    uY__210 = r40
-    uY__300 = r40
+    uY__101 = r40
     del r40
+    uY__110 = -r26*r36
+    del r26, r36
+    r63 = r44*uX__110 + r48*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    uY__111 = r42
+    uY__120 = r43
+    uY__200 = r41
+    del r41
+    r62 = r44*uX__200 + r48*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    uY__201 = r42
+    del r42
+    uY__210 = r43
+    uY__300 = r43
+    del r43
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r1 = cos(r0)
-    r2 = 250000.0*r1
-    r7 = -r2*r6
-    del r6
-    r11 = r10*r2
-    del r10, r2
-    r13 = 25000000.0*r12*sin(r0)
-    del r0, r12
-    r16 = 2500000000.0*r1*r15
-    del r1, r15
-    p_B__c010 = r7
-    p_B__c011 = r11
+    r4 = cos(r3)
+    r6 = r2*r4*r5
+    del r5
+    r10 = 250000.0*r4*r9
+    del r9
+    r12 = r7*sin(r3)
+    del r3, r7
+    r13 = 25000000.0*r11*r12
+    del r11
+    r16 = 2500000000.0*r15*r4
+    del r15, r4
+    p_B__c010 = r6
+    p_B__c011 = r10
     p_B__c020 = r13
     p_B__c030 = r16
-    p_B__c100 = r7
-    del r7
-    p_B__c101 = r11
-    del r11
-    p_B__c110 = r13
+    p_B__c100 = r6
+    del r6
+    p_B__c101 = r10
+    del r10
+    p_B__c110 = -10000.0*r12*r2
+    del r12, r2
     p_B__c120 = r16
     p_B__c200 = r13
     del r13
     p_B__c210 = r16
     p_B__c300 = r16
     del r16
-    J = r41 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    J = r44 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r42 = (1/J)
-    r49 = (1/(J*J))
+    r51 = (1/(J*J))
+    r72 = (1/(J*J*J))
+    Jinv = (1/J)
     del J
-    Jinv = r42
-    Finv00 = Jinv*r41
-    r64 = Finv00*uX__010
+    r55 = 1 - 0.8*Jinv
+    r56 = (r55*r55)
+    r57 = 0.01*r56
+    r58 = 0.012800000000000002*Jinv - 0.016
+    r60 = 0.01 - 0.008*Jinv
+    r61 = 8e-14/(r60*r60)
+    r73 = 1.28e-15/(r60*r60*r60)
+    r107 = 1000.0 - 800.0*Jinv
+    Finv00 = Jinv*r44
+    r68 = Finv00*r44
+    r70 = Finv00*uX__010
     Finv10 = -Jinv*uY__100
-    r44 = Finv00*uY__200 + Finv10*uY__110
-    r45 = Finv00*uX__110 + Finv10*uX__020
-    r47 = Finv00*uY__110 + Finv10*uY__020
-    r48 = Finv00*uX__200 + Finv10*uX__110
-    r53 = Finv00*uX__101 + Finv10*uX__011
-    r62 = Finv00*uY__100 - Finv10*r41
-    r63 = Finv00*r46 - Finv10*uX__010
-    r65 = Finv10*uY__100
-    r66 = Finv00*uX__201 + Finv10*uX__111
-    r67 = Finv00*uX__111 + Finv10*uX__021
+    r45 = Finv00*uX__101 + Finv10*uX__011
+    r46 = Finv00*uY__200 + Finv10*uY__110
+    r47 = Finv00*uX__110 + Finv10*uX__020
+    r49 = Finv00*uY__110 + Finv10*uY__020
+    r50 = Finv00*uX__200 + Finv10*uX__110
+    r52 = Finv00*uX__201 + Finv10*uX__111
+    r53 = Finv00*uX__111 + Finv10*uX__021
+    r64 = -r46
+    r65 = Finv10*r44 - Finv00*uY__100
+    r66 = -r47
+    r67 = Finv00*r48 - Finv10*uX__010
+    r69 = Finv10*r48
+    r71 = Finv10*uY__100
     r84 = Finv00*uY__101 + Finv10*uY__011
-    phis_B = 0.8*Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    r43 = (1/phif_B)
-    r50 = (phif_B*phif_B)
-    r51 = (1/r50)
-    r52 = 9.999999999999999e-10*r51
-    r69 = 0.01*r50
-    r70 = 0.02*phif_B
-    kd_B = 9.999999999999999e-10*r43
-    r58 = -kd_B*p_B__c110
-    r79 = -kd_B*p_B__c120
+    Ls00 = r45
+    J__x = r44*r50 - r46*uX__010 - r47*uY__100 + r48*r49
+    Jinv__x = -J__x*r51
+    r59 = Jinv__x*r58
+    Finv00__x = Jinv*r49 + Jinv__x*r44
+    Finv10__x = -Jinv*r46 - Jinv__x*uY__100
+    r54 = Finv00*r52 + Finv00__x*uX__101 + Finv10*r53 + Finv10__x*uX__011
+    r101 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    Ls00__x = r54
+    muB_B = r57
+    r74 = 2*muB_B
+    muB_B__x = r59
+    muf_B = r57
+    del r57
+    r75 = 2*muf_B + r74
+    r100 = muB_B + muf_B
+    del muf_B
+    muf_B__x = r59
+    del r59
+    kd_B = 1e-11/r60
+    del r60
+    r89 = -kd_B*p_B__c110
+    r96 = -kd_B*p_B__c120
     del p_B__c120
-    r92 = -kd_B*p_B__c210
+    r102 = -kd_B*p_B__c210
     del p_B__c210
-    J__x = r41*r48 - r44*uX__010 - r45*uY__100 + r46*r47
-    Jinv__x = -J__x*r49
-    phis_B__x = 0.8*Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    r71 = phif_B__x*r70
-    kd_B__x = -phif_B__x*r52
-    r93 = kd_B__x*p_B__c110
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r53
-    Lf_B_00 = v0_B__x
-    del v0_B__x
+    kd_B__x = Jinv__x*r61
+    r103 = kd_B__x*p_B__c110
+    v0_B__x = r45 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    del r45
+    J__xx = Finv00__x*r62 + Finv10__x*r63 + r46*r66 + r47*r64 + 2*r49*r50 + r65*(Finv00*uX__210 + Finv10*uX__120) + r67*(Finv00*uY__210 + Finv10*uY__120) + r68*(Finv00*uX__300 + Finv10*uX__210) + r69*(Finv00*uY__120 + Finv10*uY__030) - r70*(Finv00*uY__300 + Finv10*uY__210) - r71*(Finv00*uX__120 + Finv10*uX__030)
+    del Finv00__x, Finv10__x, r46
+    Jinv__xx = 2*(J__x*J__x)*r72 - J__xx*r51
+    del J__xx
+    kd_B__xx = (Jinv__x*Jinv__x)*r73 + Jinv__xx*r61
+    del Jinv__xx
+    v0_B__xx = r54 - kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100
+    del p_B__c300, r54
+    Tfv_B_00__x = muB_B__x*(2*(v0_B__x - Ls00)) - Ls00__x*r74 + 2*muf_B__x*v0_B__x + r75*v0_B__xx
+    del Ls00, Ls00__x, v0_B__xx
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r46
-    r54 = Finv01*uY__200 + Finv11*uY__110
+    Finv11 = Jinv*r48
+    r76 = Finv01*uX__101 + Finv11*uX__011
+    r77 = Finv01*uY__200 + Finv11*uY__110
     del uY__200
-    r55 = Finv01*uX__110 + Finv11*uX__020
+    r78 = Finv01*uX__110 + Finv11*uX__020
     del uX__020
-    r56 = Finv01*uY__110 + Finv11*uY__020
+    r79 = Finv01*uY__110 + Finv11*uY__020
     del uY__020, uY__110
-    r57 = Finv01*uX__200 + Finv11*uX__110
+    r80 = Finv01*uX__200 + Finv11*uX__110
     del uX__110, uX__200
-    r59 = Finv01*uX__101 + Finv11*uX__011
-    r73 = Finv01*uX__210 + Finv11*uX__120
-    r74 = Finv01*uY__210 + Finv11*uY__120
-    r75 = Finv01*uY__300 + Finv11*uY__210
-    r76 = Finv01*uX__120 + Finv11*uX__030
-    r77 = Finv01*uX__300 + Finv11*uX__210
-    r78 = Finv01*uY__120 + Finv11*uY__030
     r81 = Finv01*uX__201 + Finv11*uX__111
     del uX__201
     r82 = Finv01*uX__111 + Finv11*uX__021
     del uX__021, uX__111
     r85 = Finv01*uY__201 + Finv11*uY__111
+    del uY__201
     r86 = Finv01*uY__111 + Finv11*uY__021
-    r91 = Finv01*uY__101 + Finv11*uY__011
-    J__y = r41*r57 + r46*r56 - r54*uX__010 - r55*uY__100
-    Jinv__y = -J__y*r49
-    phis_B__y = 0.8*Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    r88 = phif_B__y*r70
-    del r70
-    kd_B__y = -phif_B__y*r52
-    r80 = kd_B__y*p_B__c110
-    v0_B__y = -kd_B__y*p_B__c100 + r58 + r59
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    Finv00__x = Jinv*r47 + Jinv__x*r41
-    Finv10__x = -Jinv*r44 - Jinv__x*uY__100
-    r68 = Finv00*r66 + Finv00__x*uX__101 + Finv10*r67 + Finv10__x*uX__011
-    r94 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
-    del uY__021, uY__111, uY__201
-    J__xx = Finv00*r41*(Finv00*uX__300 + Finv10*uX__210) - Finv00__x*r60 + Finv10*r46*(Finv00*uY__120 + Finv10*uY__030) - Finv10__x*r61 - 2*r44*r45 + 2*r47*r48 - r62*(Finv00*uX__210 + Finv10*uX__120) + r63*(Finv00*uY__210 + Finv10*uY__120) - r64*(Finv00*uY__300 + Finv10*uY__210) - r65*(Finv00*uX__120 + Finv10*uX__030)
-    del Finv00__x, Finv10__x, uX__030, uX__120, uX__210, uX__300, uY__030, uY__120, uY__210, uY__300
-    Jinv__xx = r49*(2*(J__x*J__x)*r42 - J__xx)
-    del J__xx
-    phis_B__xx = 0.8*Jinv__xx
-    del Jinv__xx
-    phif_B__xx = -phis_B__xx
-    del phis_B__xx
-    kd_B__xx = r51*(1.9999999999999997e-09*(phif_B__x*phif_B__x)*r43 - 9.999999999999999e-10*phif_B__xx)
-    del phif_B__xx
-    v0_B__xx = -kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100 + r68
-    del p_B__c300
-    Lf_B_00__x = v0_B__xx
-    del v0_B__xx
-    Ls00 = r53
-    del r53
-    Ls00__x = r68
-    del r68
-    muB_B = r69
-    muB_B__x = r71
-    muf_B = r69
-    del r69
-    r72 = muB_B + muf_B
-    del muf_B
-    muf_B__x = r71
-    del r71
-    Tfv_B_00__x = 2*Lf_B_00*muf_B__x + 2*Lf_B_00__x*r72 - 2*Ls00__x*muB_B + 2*muB_B__x*(Lf_B_00 - Ls00)
-    del Lf_B_00__x, Ls00, Ls00__x
-    Finv01__y = -Jinv*r55 - Jinv__y*uX__010
-    Finv11__y = Jinv*r57 + Jinv__y*r46
-    r83 = Finv01*r81 + Finv01__y*uX__101 + Finv11*r82 + Finv11__y*uX__011
-    r95 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
-    J__yy = Finv01*r41*r77 - Finv01*r75*uX__010 - Finv01__y*r60 + Finv11*r46*r78 - Finv11*r76*uY__100 - Finv11__y*r61 - 2*r54*r55 + 2*r56*r57 - r73*(Finv01*uY__100 - Finv11*r41) + r74*(Finv01*r46 - Finv11*uX__010)
-    del Finv01__y, Finv11__y
-    Jinv__yy = r49*(2*(J__y*J__y)*r42 - J__yy)
-    del J__yy
-    phis_B__yy = 0.8*Jinv__yy
-    del Jinv__yy
-    phif_B__yy = -phis_B__yy
-    del phis_B__yy
-    kd_B__yy = r51*(1.9999999999999997e-09*(phif_B__y*phif_B__y)*r43 - 9.999999999999999e-10*phif_B__yy)
-    del phif_B__yy
-    v0_B__yy = -kd_B__yy*p_B__c100 + r79 - 2*r80 + r83
-    Lf_B_01__y = v0_B__yy
-    del v0_B__yy
-    v1_B__x = -kd_B__x*p_B__c010 + r58 + r84
+    del uY__021, uY__111
+    r90 = Finv01*uX__210 + Finv11*uX__120
+    r91 = Finv01*uY__210 + Finv11*uY__120
+    r92 = Finv01*uX__300 + Finv11*uX__210
+    del uX__210, uX__300
+    r93 = Finv01*uY__120 + Finv11*uY__030
+    del uY__030, uY__120
+    r94 = Finv01*uY__300 + Finv11*uY__210
+    del uY__210, uY__300
+    r95 = Finv01*uX__120 + Finv11*uX__030
+    del uX__030, uX__120
+    r104 = Finv01*uY__101 + Finv11*uY__011
+    Ls01 = r76
+    J__y = r44*r80 + r48*r79 - r77*uX__010 - r78*uY__100
+    Jinv__y = -J__y*r51
+    r88 = Jinv__y*r58
     del r58
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    r89 = Lf_B_01 + Lf_B_10
-    Finv00__y = Jinv*r56 + Jinv__y*r41
-    Finv10__y = -Jinv*r54 - Jinv__y*uY__100
-    del Jinv__y
+    Finv01__y = -Jinv*r78 - Jinv__y*uX__010
+    Finv11__y = Jinv*r80 + Jinv__y*r48
+    r83 = Finv01*r81 + Finv01__y*uX__101 + Finv11*r82 + Finv11__y*uX__011
+    r105 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
+    Ls01__y = r83
+    Ls10 = r84
+    Finv00__y = Jinv*r79 + Jinv__y*r44
+    Finv10__y = -Jinv*r77 - Jinv__y*uY__100
     r87 = Finv00*r85 + Finv00__y*uY__101 + Finv10*r86 + Finv10__y*uY__011
     del r85, r86
-    J__xy = Finv00*r41*r77 - Finv00__y*r60 + Finv10*r46*r78 - Finv10__y*r61 - r44*r55 - r45*r54 + r47*r57 + r48*r56 - r62*r73 + r63*r74 - r64*r75 - r65*r76
-    del r44, r47, r54, r55, r56, r57, r60, r61, r62, r63, r64, r65, r73, r74, r75, r76, r77, r78
-    Jinv__xy = r49*(2*J__x*J__y*r42 - J__xy)
-    del J__x, J__xy, J__y, r42
-    phis_B__xy = 0.8*Jinv__xy
-    del Jinv__xy
-    phif_B__xy = -phis_B__xy
-    del phis_B__xy
-    kd_B__xy = r51*(1.9999999999999997e-09*phif_B__x*phif_B__y*r43 - 9.999999999999999e-10*phif_B__xy)
-    del phif_B__x, phif_B__xy, phif_B__y, r43, r51
-    v1_B__xy = -kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 + r79 - r80 + r87
-    del kd_B__x, r79, r80
-    Lf_B_10__y = v1_B__xy
-    del v1_B__xy
-    Ls01 = r59
-    del r59
-    Ls01__y = r83
-    del r83
-    Ls10 = r84
-    del r84
-    r90 = -Ls01 - Ls10 + r89
-    del Ls01, Ls10
     Ls10__y = r87
-    del r87
     muB_B__y = r88
     muf_B__y = r88
     del r88
-    Tfv_B_01__y = Lf_B_01__y*r72 + Lf_B_10__y*r72 - Ls01__y*muB_B - Ls10__y*muB_B + muB_B__y*r90 + muf_B__y*r89
-    del Lf_B_01__y, Lf_B_10__y, Ls01__y, Ls10__y
-    gam_B = 1.0*r50
-    del r50
-    v0_B = -kd_B*p_B__c100 + uX__001
-    r96 = uX__001 - v0_B
+    kd_B__y = Jinv__y*r61
+    r97 = kd_B__y*p_B__c110
+    v0_B__y = r76 - kd_B__y*p_B__c100 + r89
+    del r76
+    J__yy = Finv01*r44*r92 - Finv01*r94*uX__010 + Finv01__y*r62 + Finv11*r48*r93 - Finv11*r95*uY__100 + Finv11__y*r63 - 2*r77*r78 + 2*r79*r80 + r90*(Finv11*r44 - Finv01*uY__100) + r91*(Finv01*r48 - Finv11*uX__010)
+    del Finv01__y, Finv11__y
+    Jinv__yy = 2*(J__y*J__y)*r72 - J__yy*r51
+    del J__yy
+    kd_B__yy = (Jinv__y*Jinv__y)*r73 + Jinv__yy*r61
+    del Jinv__yy
+    v0_B__yy = r83 - kd_B__yy*p_B__c100 + r96 - 2*r97
+    del r83
+    v1_B__x = r84 - kd_B__x*p_B__c010 + r89
+    del r84, r89
+    r98 = v0_B__y - Ls01 - Ls10 + v1_B__x
+    del Ls01, Ls10
+    r99 = v0_B__y + v1_B__x
+    J__xy = Finv00__y*r62 + Finv10__y*r63 + r49*r80 + r50*r79 + r64*r78 + r65*r90 + r66*r77 + r67*r91 + r68*r92 + r69*r93 - r70*r94 - r71*r95
+    del r49, r62, r63, r64, r65, r66, r67, r68, r69, r70, r71, r77, r78, r79, r80, r90, r91, r92, r93, r94, r95
+    Jinv__xy = 2*J__x*J__y*r72 - J__xy*r51
+    del J__x, J__xy, J__y, r72
+    kd_B__xy = Jinv__x*Jinv__y*r73 + Jinv__xy*r61
+    del Jinv__xy, Jinv__y, r73
+    v1_B__xy = r87 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 + r96 - r97
+    del kd_B__x, r87, r96, r97
+    Tfv_B_01__y = muB_B__y*r98 - Ls01__y*muB_B - Ls10__y*muB_B + muf_B__y*r99 + r100*v0_B__yy + r100*v1_B__xy
+    del Ls01__y, Ls10__y, v0_B__yy, v1_B__xy
+    gam_B = 1.0*r56
+    del r56
+    v0_B = uX__001 - kd_B*p_B__c100
+    r106 = v0_B - uX__001
     del v0_B
-    J__t = r41*uX__101 + r46*uY__011 - uX__010*uY__101 - uX__011*uY__100
-    del r41, uY__011, uY__100, uY__101
-    Jinv__t = -J__t*r49
-    del J__t, r49
-    phis_B__t = 0.8*Jinv__t
-    del Jinv__t
-    phif_B__t = -phis_B__t
-    del phis_B__t
-    kd_B__t = -phif_B__t*r52
-    del phif_B__t, r52
-    v0_B__t = -kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100 + uX__002
+    J__t = r44*uX__101 + r48*uY__011 - uX__010*uY__101 - uX__011*uY__100
+    del r44, uY__011, uY__100, uY__101
+    Jinv__t = -J__t*r51
+    del J__t, r51
+    kd_B__t = Jinv__t*r61
+    del Jinv__t, r61
+    v0_B__t = uX__002 - kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100
     del p_B__c101, uX__002
-    v1_B = -kd_B*p_B__c010 + uY__001
-    r97 = uY__001 - v1_B
+    v1_B = uY__001 - kd_B*p_B__c010
+    r108 = v1_B - uY__001
     del v1_B
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r91
-    Lf_B_11 = v1_B__y
-    del v1_B__y
-    v0_B__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r92 - r93
-    del Finv00, Finv00__y, Finv10, Finv10__y, kd_B__xy, p_B__c200, r81, r82
-    Lf_B_01__x = v0_B__xy
-    del v0_B__xy
-    v1_B__xx = -kd_B__xx*p_B__c010 + r92 - 2*r93 + r94
-    del kd_B__xx, r92, r93
-    Lf_B_10__x = v1_B__xx
-    del v1_B__xx
-    Finv01__x = -Jinv*r45 - Jinv__x*uX__010
-    del r45, uX__010
-    Finv11__x = Jinv*r48 + Jinv__x*r46
-    del Jinv, Jinv__x, r46, r48
-    Ls01__x = Finv01*r66 + Finv01__x*uX__101 + Finv11*r67 + Finv11__x*uX__011
-    del Finv01, Finv01__x, Finv11, Finv11__x, r66, r67, uX__011, uX__101
-    Ls10__x = r94
-    del r94
-    Tfv_B_01__x = Lf_B_01__x*r72 + Lf_B_10__x*r72 - Ls01__x*muB_B - Ls10__x*muB_B + muB_B__x*r90 + muf_B__x*r89
-    del Lf_B_01__x, Lf_B_10__x, Ls01__x, Ls10__x, muB_B__x, muf_B__x, r89, r90
-    v1_B__yy = -kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010 + r95
-    del kd_B__y, kd_B__yy, p_B__c030
-    Lf_B_11__y = v1_B__yy
-    del v1_B__yy
-    Ls11 = r91
-    del r91
-    Ls11__y = r95
-    del r95
-    Tfv_B_11__y = 2*Lf_B_11*muf_B__y + 2*Lf_B_11__y*r72 - 2*Ls11__y*muB_B + 2*muB_B__y*(Lf_B_11 - Ls11)
-    del Lf_B_11__y, Ls11, Ls11__y, muB_B, muB_B__y, muf_B__y, r72
-    v1_B__t = -kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010 + uY__002
+    Finv01__x = -Jinv*r47 - Jinv__x*uX__010
+    del r47, uX__010
+    Finv11__x = Jinv*r50 + Jinv__x*r48
+    del Jinv, Jinv__x, r48, r50
+    Ls01__x = Finv01*r52 + Finv01__x*uX__101 + Finv11*r53 + Finv11__x*uX__011
+    del Finv01, Finv01__x, Finv11, Finv11__x, r52, r53
+    Ls10__x = r101
+    v0_B__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r102 - r103
+    del Finv00, Finv00__y, Finv10, Finv10__y, kd_B__xy, p_B__c200, r81, r82, uX__011, uX__101
+    v1_B__xx = r101 - kd_B__xx*p_B__c010 + r102 - 2*r103
+    del kd_B__xx, r101, r102, r103
+    Tfv_B_01__x = muB_B__x*r98 - Ls01__x*muB_B - Ls10__x*muB_B + muf_B__x*r99 + r100*v0_B__xy + r100*v1_B__xx
+    del Ls01__x, Ls10__x, muB_B, muB_B__x, muf_B__x, r100, r98, r99, v0_B__xy, v1_B__xx
+    Ls11 = r104
+    Ls11__y = r105
+    v1_B__y = r104 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    del r104
+    v1_B__yy = r105 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
+    del kd_B__y, kd_B__yy, p_B__c030, r105
+    Tfv_B_11__y = muB_B__y*(2*(v1_B__y - Ls11)) - Ls11__y*r74 + 2*muf_B__y*v1_B__y + r75*v1_B__yy
+    del Ls11, Ls11__y, muB_B__y, muf_B__y, r74, r75, v1_B__yy
+    v1_B__t = uY__002 - kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010
     del kd_B, kd_B__t, p_B__c011, p_B__c020, p_B__c110, uX__001, uY__001, uY__002
-    out[0] = -Tfv_B_00__x - Tfv_B_01__y - gam_B*r96 + p_B__c100*phif_B + 1000.0*phif_B*(-Lf_B_00*r96 - Lf_B_01*r97 + v0_B__t)
-    del Lf_B_00, Lf_B_01, Tfv_B_00__x, Tfv_B_01__y, p_B__c100, v0_B__t
-    out[1] = -Tfv_B_01__x - Tfv_B_11__y - gam_B*r97 + p_B__c010*phif_B + 1000.0*phif_B*(-Lf_B_10*r96 - Lf_B_11*r97 + v1_B__t)
+    out[0] = gam_B*r106 - Tfv_B_00__x - Tfv_B_01__y + p_B__c100*r55 + r107*(r106*v0_B__x + r108*v0_B__y + v0_B__t)
+    del Tfv_B_00__x, Tfv_B_01__y, p_B__c100, v0_B__t, v0_B__x, v0_B__y
+    out[1] = gam_B*r108 - Tfv_B_01__x - Tfv_B_11__y + p_B__c010*r55 + r107*(r106*v1_B__x + r108*v1_B__y + v1_B__t)
 
 
 def mass__B(X, Y, t):
@@ -2224,128 +2082,127 @@ def mass__B(X, Y, t):
 
 
 def _mass__B(X, Y, t, out):
-    r1 = pi*t
-    r2 = cos(r1) - 1
-    r3 = pi*r2
+    r0 = pi*t
+    r1 = cos(r0)
+    r3 = 100.0*pi
     r5 = (pi*pi)
-    r6 = r2*r5
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r2
-    del r2
-    r11 = sin(r1)
-    del r1
-    r12 = r11*r9
-    r13 = 0.001*pi
-    r14 = sin(r8)
-    del r8
-    r15 = 0.1*r14
-    r16 = r15*r3
-    r17 = -r11*r15*r5
-    del r15
-    r18 = 10.0*r6
-    r19 = r18*r9
-    r20 = -0.1*r3*r9
-    r21 = 0.1*r12*r5
-    del r5
-    r22 = r14*r18
-    del r18
-    uX__000 = -r10*r9
+    r6 = r5*(r1 - 1)
+    r8 = 0.001 - 0.001*r1
+    r9 = pi*(100.0*X + 100.0*Y)
+    r10 = cos(r9)
+    r11 = r10*r8
+    r12 = sin(r0)
+    del r0
+    r13 = r10*r12
+    r14 = 0.001*pi
+    r15 = sin(r9)
     del r9
-    uX__001 = r12*r13
+    r16 = r15*r8
+    del r8
+    r17 = -r16*r3
+    r18 = r12*r15
     del r12
-    uX__010 = r16
-    uX__011 = r17
-    uX__020 = r19
-    uX__100 = r16
-    del r16
-    r25 = uX__100 + 1
-    uX__101 = r17
-    del r17
-    uX__110 = r19
-    uX__200 = r19
-    del r19
-    uY__000 = -r10*r14
+    r19 = 0.1*r5
+    r20 = -r18*r19
+    r21 = 10.0*r6
+    r22 = r10*r21
     del r10
-    uY__001 = r11*r13*r14
-    del r11, r13, r14
-    uY__010 = r20
-    r23 = uY__010 + 1
-    uY__011 = r21
-    uY__020 = r22
-    uY__100 = r20
+    r23 = 10000.0*r5
+    del r5
+    r24 = r11*r3
+    r25 = r13*r19
+    del r19
+    r26 = r15*r21
+    del r15, r21
+    uX__000 = r11
+    uX__001 = r13*r14
+    del r13
+    uX__010 = r17
+    uX__011 = r20
+    uX__020 = r22
+    uX__100 = r17
+    del r17
+    r29 = uX__100 + 1
+    uX__101 = r20
     del r20
-    uY__101 = r21
-    del r21
-    uY__110 = r22
-    uY__200 = r22
+    uX__110 = -r11*r23
+    del r11
+    uX__200 = r22
     del r22
+    uY__000 = r16
+    uY__001 = r14*r18
+    del r14, r18
+    uY__010 = r24
+    r27 = uY__010 + 1
+    uY__011 = r25
+    uY__020 = r26
+    uY__100 = r24
+    del r24
+    uY__101 = r25
+    del r25
+    uY__110 = -r16*r23
+    del r16, r23
+    uY__200 = r26
+    del r26
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r2 = pi*(100.0*x + 100.0*y)
     del x, y
-    r4 = -250000.0*r3*cos(r0)
-    del r3
-    r7 = 25000000.0*r6*sin(r0)
-    del r0, r6
+    r4 = r3*(2500.0 - 2500.0*r1)*cos(r2)
+    del r1, r3
+    r7 = 25000000.0*r6*sin(r2)
+    del r2, r6
     p_B__c010 = r4
     p_B__c020 = r7
     p_B__c100 = r4
     del r4
     p_B__c200 = r7
     del r7
-    J = r23 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    J = r27 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r27 = (1/(J*J))
+    r31 = (1/(J*J))
     Jinv = (1/J)
     del J
-    Finv00 = Jinv*r23
+    r32 = 0.01 - 0.008*Jinv
+    r33 = 8e-14/(r32*r32)
+    r34 = 0.8*Jinv - 1
+    r35 = -r34
+    Finv00 = Jinv*r27
     Finv10 = -Jinv*uY__100
-    r24 = Finv00*uX__101 + Finv10*uX__011
+    r28 = Finv00*uX__101 + Finv10*uX__011
     del uX__011, uX__101
-    Ls00 = r24
+    Ls00 = r28
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r25
-    r26 = Finv01*uY__101 + Finv11*uY__011
-    del uY__011, uY__101
-    Ls11 = r26
-    phis_B = 0.8*Jinv
+    Finv11 = Jinv*r29
     del Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    r28 = 9.999999999999999e-10/(phif_B*phif_B)
-    J__x = r23*(Finv00*uX__200 + Finv10*uX__110) + r25*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    r30 = Finv01*uY__101 + Finv11*uY__011
+    del uY__011, uY__101
+    Ls11 = r30
+    J__x = r27*(Finv00*uX__200 + Finv10*uX__110) + r29*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
     del Finv00, Finv10
-    Jinv__x = -J__x*r27
+    Jinv__x = -J__x*r31
     del J__x
-    phis_B__x = 0.8*Jinv__x
-    del Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    kd_B = 9.999999999999999e-10/phif_B
-    v0_B = -kd_B*p_B__c100 + uX__001
-    kd_B__x = -phif_B__x*r28
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r24
+    kd_B = 1e-11/r32
+    del r32
+    v0_B = uX__001 - kd_B*p_B__c100
+    kd_B__x = Jinv__x*r33
+    v0_B__x = r28 - kd_B*p_B__c200 - kd_B__x*p_B__c100
     del kd_B__x, p_B__c100, p_B__c200
-    vflt0_B__x = -phif_B*r24 + phif_B*v0_B__x - phif_B__x*(uX__001 - v0_B)
-    del phif_B__x, r24, uX__001, v0_B, v0_B__x
-    J__y = r23*(Finv01*uX__200 + Finv11*uX__110) + r25*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r23, r25, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r27
-    del J__y, r27
-    phis_B__y = 0.8*Jinv__y
-    del Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    v1_B = -kd_B*p_B__c010 + uY__001
-    kd_B__y = -phif_B__y*r28
-    del r28
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r26
+    vflt0_B__x = Jinv__x*(0.8*uX__001 - 0.8*v0_B) + r28*r34 + r35*v0_B__x
+    del Jinv__x, r28, uX__001, v0_B, v0_B__x
+    J__y = r27*(Finv01*uX__200 + Finv11*uX__110) + r29*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r27, r29, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
+    Jinv__y = -J__y*r31
+    del J__y, r31
+    v1_B = uY__001 - kd_B*p_B__c010
+    kd_B__y = Jinv__y*r33
+    del r33
+    v1_B__y = r30 - kd_B*p_B__c020 - kd_B__y*p_B__c010
     del kd_B, kd_B__y, p_B__c010, p_B__c020
-    vflt1_B__y = -phif_B*r26 + phif_B*v1_B__y - phif_B__y*(uY__001 - v1_B)
-    del phif_B, phif_B__y, r26, uY__001, v1_B, v1_B__y
+    vflt1_B__y = Jinv__y*(0.8*uY__001 - 0.8*v1_B) + r30*r34 + r35*v1_B__y
+    del Jinv__y, r30, r34, r35, uY__001, v1_B, v1_B__y
     out[...] = Ls00 + Ls11 + vflt0_B__x + vflt1_B__y
 
 
@@ -2355,10 +2212,10 @@ def u_s__B(X, Y, t):
 
 
 def _u_s__B(X, Y, t, out):
-    r0 = pi*(100.0*X + 100.0*Y)
-    r1 = 0.001*cos(pi*t) - 0.001
-    uX__000 = -r1*cos(r0)
-    uY__000 = -r1*sin(r0)
+    r0 = 0.001 - 0.001*cos(pi*t)
+    r1 = pi*(100.0*X + 100.0*Y)
+    uX__000 = r0*cos(r1)
+    uY__000 = r0*sin(r1)
     del r0, r1
     out[0] = uX__000
     del uX__000
@@ -2388,55 +2245,52 @@ def v_f__B(X, Y, t):
 
 def _v_f__B(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r2 = pi*r1
-    r4 = pi*(100.0*X + 100.0*Y)
-    r5 = cos(r4)
-    r6 = 0.001*r1
-    del r1
-    r7 = 0.001*pi*sin(r0)
+    r1 = cos(r0)
+    r2 = 100.0*pi
+    r4 = 0.001 - 0.001*r1
+    r5 = pi*(100.0*X + 100.0*Y)
+    r6 = cos(r5)
+    r7 = r4*r6
+    r8 = 0.001*pi*sin(r0)
     del r0
-    r8 = sin(r4)
-    del r4
-    r9 = 0.1*r2
-    r10 = r8*r9
-    r11 = -r5*r9
-    del r9
-    uX__000 = -r5*r6
-    uX__001 = r5*r7
+    r9 = sin(r5)
     del r5
-    uX__010 = r10
-    uX__100 = r10
-    del r10
-    uY__000 = -r6*r8
+    r10 = r4*r9
+    del r4
+    r11 = -r10*r2
+    r12 = r2*r7
+    uX__000 = r7
+    del r7
+    uX__001 = r6*r8
     del r6
-    uY__001 = r7*r8
-    del r7, r8
-    uY__010 = r11
-    uY__100 = r11
+    uX__010 = r11
+    uX__100 = r11
     del r11
+    uY__000 = r10
+    del r10
+    uY__001 = r8*r9
+    del r8, r9
+    uY__010 = r12
+    uY__100 = r12
+    del r12
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r3 = -250000.0*r2*cos(pi*(100.0*x + 100.0*y))
-    del r2, x, y
+    r3 = r2*(2500.0 - 2500.0*r1)*cos(pi*(100.0*x + 100.0*y))
+    del r1, r2, x, y
     p_B__c010 = r3
     p_B__c100 = r3
     del r3
-    J = -uX__010*uY__100 + uX__100*uY__010 + uX__100 + uY__010 + 1
+    J = uX__100*uY__010 - uX__010*uY__100 + uX__100 + uY__010 + 1
     del uX__010, uX__100, uY__010, uY__100
     Jinv = (1/J)
     del J
-    phis_B = 0.8*Jinv
+    kd_B = 1e-11/(0.01 - 0.008*Jinv)
     del Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    kd_B = 9.999999999999999e-10/phif_B
-    del phif_B
-    v0_B = -kd_B*p_B__c100 + uX__001
+    v0_B = uX__001 - kd_B*p_B__c100
     del p_B__c100, uX__001
-    v1_B = -kd_B*p_B__c010 + uY__001
+    v1_B = uY__001 - kd_B*p_B__c010
     del kd_B, p_B__c010, uY__001
     out[0] = v0_B
     del v0_B
@@ -2449,17 +2303,17 @@ def p__B(X, Y, t):
 
 
 def _p__B(X, Y, t, out):
-    r0 = cos(pi*t) - 1
-    r1 = pi*(100.0*X + 100.0*Y)
-    r2 = 0.001*r0
-    uX__000 = -r2*cos(r1)
-    uY__000 = -r2*sin(r1)
+    r0 = cos(pi*t)
+    r1 = 0.001 - 0.001*r0
+    r2 = pi*(100.0*X + 100.0*Y)
+    uX__000 = r1*cos(r2)
+    uY__000 = r1*sin(r2)
     del r1, r2
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    p_B__c000 = -2500.0*r0*sin(pi*(100.0*x + 100.0*y))
+    p_B__c000 = (2500.0 - 2500.0*r0)*sin(pi*(100.0*x + 100.0*y))
     del r0, x, y
     out[...] = p_B__c000
 
@@ -2471,9 +2325,9 @@ def grad_u_s__B(X, Y, t):
 
 def _grad_u_s__B(X, Y, t, out):
     r0 = pi*(100.0*X + 100.0*Y)
-    r1 = 0.1*pi*(cos(pi*t) - 1)
-    r2 = r1*sin(r0)
-    r3 = -r1*cos(r0)
+    r1 = 100.0*pi*(0.001 - 0.001*cos(pi*t))
+    r2 = -r1*sin(r0)
+    r3 = r1*cos(r0)
     del r0, r1
     uX__010 = r2
     uX__100 = r2
@@ -2496,114 +2350,113 @@ def grad_v_f__B(X, Y, t):
 
 
 def _grad_v_f__B(X, Y, t, out):
-    r1 = pi*t
-    r2 = cos(r1) - 1
-    r3 = pi*r2
-    r5 = (pi*pi)
-    r6 = r2*r5
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r2
-    del r2
-    r11 = sin(r8)
-    del r8
-    r12 = 0.1*r11
-    r13 = r12*r3
-    r14 = r5*sin(r1)
-    del r1, r5
-    r15 = -r12*r14
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r4 = 100.0*pi
+    r6 = r1 - 1
+    r7 = (pi*pi)
+    r10 = 0.001 - 0.001*r1
+    del r1
+    r11 = pi*(100.0*X + 100.0*Y)
+    r12 = cos(r11)
+    r13 = r10*r12
+    r14 = sin(r11)
+    del r11
+    r15 = r10*r14
+    del r10
+    r16 = -r15*r4
+    r17 = r14*r7
+    del r14
+    r18 = 0.1*sin(r0)
+    del r0
+    r19 = -r17*r18
+    r20 = r12*r7
     del r12
-    r16 = 10.0*r6
-    r17 = r16*r9
-    r18 = 0.1*r9
-    r19 = -r18*r3
-    r20 = r14*r18
-    del r14, r18
-    r21 = r11*r16
+    r21 = 10.0*r6
+    r22 = r20*r21
+    r23 = 10000.0*r7
+    r24 = r13*r4
+    r25 = r18*r20
+    del r18, r20
+    r26 = r17*r21
+    del r17, r21
+    uX__000 = r13
+    uX__010 = r16
+    uX__011 = r19
+    uX__020 = r22
+    uX__100 = r16
     del r16
-    uX__000 = -r10*r9
-    del r9
-    uX__010 = r13
-    uX__011 = r15
-    uX__020 = r17
-    uX__100 = r13
-    del r13
-    r23 = uX__100 + 1
-    uX__101 = r15
-    del r15
-    uX__110 = r17
-    uX__200 = r17
-    del r17
-    uY__000 = -r10*r11
-    del r10, r11
-    uY__010 = r19
-    r22 = uY__010 + 1
-    uY__011 = r20
-    uY__020 = r21
-    uY__100 = r19
+    r29 = uX__100 + 1
+    uX__101 = r19
     del r19
-    uY__101 = r20
-    del r20
-    uY__110 = r21
-    uY__200 = r21
-    del r21
+    uX__110 = -r13*r23
+    del r13
+    uX__200 = r22
+    del r22
+    uY__000 = r15
+    uY__010 = r24
+    r27 = uY__010 + 1
+    uY__011 = r25
+    uY__020 = r26
+    uY__100 = r24
+    del r24
+    uY__101 = r25
+    del r25
+    uY__110 = -r15*r23
+    del r15, r23
+    uY__200 = r26
+    del r26
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r4 = -250000.0*r3*cos(r0)
-    del r3
-    r7 = 25000000.0*r6*sin(r0)
-    del r0, r6
-    p_B__c010 = r4
-    p_B__c020 = r7
-    p_B__c100 = r4
+    r5 = r2*r4*cos(r3)
     del r4
-    p_B__c110 = r7
-    p_B__c200 = r7
-    del r7
-    J = r22 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    r8 = r7*sin(r3)
+    del r3, r7
+    r9 = 25000000.0*r6*r8
+    del r6
+    p_B__c010 = r5
+    p_B__c020 = r9
+    p_B__c100 = r5
+    del r5
+    p_B__c110 = -10000.0*r2*r8
+    del r2, r8
+    p_B__c200 = r9
+    del r9
+    J = r27 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r24 = (1/(J*J))
+    r30 = (1/(J*J))
     Jinv = (1/J)
     del J
-    phis_B = 0.8*Jinv
+    r28 = 0.01 - 0.008*Jinv
     del Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    r25 = 9.999999999999999e-10/(phif_B*phif_B)
-    kd_B = 9.999999999999999e-10/phif_B
-    del phif_B
-    J__X = r22*uX__200 + r23*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    r31 = 8e-14/(r28*r28)
+    kd_B = 1e-11/r28
+    del r28
+    J__X = r27*uX__200 + r29*uY__110 - uX__010*uY__200 - uX__110*uY__100
     del uX__200, uY__200
-    Jinv__X = -J__X*r24
+    Jinv__X = -J__X*r30
     del J__X
-    phis_B__X = 0.8*Jinv__X
+    kd_B__X = Jinv__X*r31
     del Jinv__X
-    phif_B__X = -phis_B__X
-    del phis_B__X
-    kd_B__X = -phif_B__X*r25
-    del phif_B__X
-    v0_B__X = -kd_B*(p_B__c110*uY__100 + p_B__c200*r23) - kd_B__X*p_B__c100 + uX__101
+    v0_B__X = uX__101 - kd_B*(p_B__c110*uY__100 + p_B__c200*r29) - kd_B__X*p_B__c100
     del uX__101
-    J__Y = r22*uX__110 + r23*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    J__Y = r27*uX__110 + r29*uY__020 - uX__010*uY__110 - uX__020*uY__100
     del uX__020, uX__110, uY__020, uY__110
-    Jinv__Y = -J__Y*r24
-    del J__Y, r24
-    phis_B__Y = 0.8*Jinv__Y
-    del Jinv__Y
-    phif_B__Y = -phis_B__Y
-    del phis_B__Y
-    kd_B__Y = -phif_B__Y*r25
-    del phif_B__Y, r25
-    v0_B__Y = -kd_B*(p_B__c110*r22 + p_B__c200*uX__010) - kd_B__Y*p_B__c100 + uX__011
+    Jinv__Y = -J__Y*r30
+    del J__Y, r30
+    kd_B__Y = Jinv__Y*r31
+    del Jinv__Y, r31
+    v0_B__Y = uX__011 - kd_B*(p_B__c110*r27 + p_B__c200*uX__010) - kd_B__Y*p_B__c100
     del p_B__c100, p_B__c200, uX__011
-    v1_B__X = -kd_B*(p_B__c020*uY__100 + p_B__c110*r23) - kd_B__X*p_B__c010 + uY__101
-    del kd_B__X, r23, uY__100, uY__101
-    v1_B__Y = -kd_B*(p_B__c020*r22 + p_B__c110*uX__010) - kd_B__Y*p_B__c010 + uY__011
-    del kd_B, kd_B__Y, p_B__c010, p_B__c020, p_B__c110, r22, uX__010, uY__011
+    v1_B__X = uY__101 - kd_B*(p_B__c020*uY__100 + p_B__c110*r29) - kd_B__X*p_B__c010
+    del kd_B__X, r29, uY__100, uY__101
+    v1_B__Y = uY__011 - kd_B*(p_B__c020*r27 + p_B__c110*uX__010) - kd_B__Y*p_B__c010
+    del kd_B, kd_B__Y, p_B__c010, p_B__c020, p_B__c110, r27, uX__010, uY__011
     out[0, 0] = v0_B__X
     del v0_B__X
     out[0, 1] = v0_B__Y
@@ -2619,34 +2472,31 @@ def grad_p__B(X, Y, t):
 
 
 def _grad_p__B(X, Y, t, out):
-    r0 = cos(pi*t) - 1
-    r1 = pi*r0
-    r3 = pi*(100.0*X + 100.0*Y)
-    r4 = cos(r3)
-    r5 = 0.001*r0
-    del r0
-    r6 = sin(r3)
-    del r3
-    r7 = 0.1*r1
-    r8 = r6*r7
-    r9 = -r4*r7
+    r0 = cos(pi*t)
+    r1 = 100.0*pi
+    r3 = 0.001 - 0.001*r0
+    r4 = pi*(100.0*X + 100.0*Y)
+    r5 = r3*cos(r4)
+    r6 = r3*sin(r4)
+    del r3, r4
+    r7 = -r1*r6
+    r8 = r1*r5
+    uX__000 = r5
+    del r5
+    uX__010 = r7
+    uX__100 = r7
     del r7
-    uX__000 = -r4*r5
-    del r4
-    uX__010 = r8
-    uX__100 = r8
+    uY__000 = r6
+    del r6
+    uY__010 = r8
+    uY__100 = r8
     del r8
-    uY__000 = -r5*r6
-    del r5, r6
-    uY__010 = r9
-    uY__100 = r9
-    del r9
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r2 = -250000.0*r1*cos(pi*(100.0*x + 100.0*y))
-    del r1, x, y
+    r2 = r1*(2500.0 - 2500.0*r0)*cos(pi*(100.0*x + 100.0*y))
+    del r0, r1, x, y
     p_B__c010 = r2
     p_B__c100 = r2
     del r2
@@ -2662,9 +2512,9 @@ def J__B(X, Y, t):
 
 def _J__B(X, Y, t, out):
     r0 = pi*(100.0*X + 100.0*Y)
-    r1 = 0.1*pi*(cos(pi*t) - 1)
-    r2 = r1*sin(r0)
-    r3 = -r1*cos(r0)
+    r1 = 100.0*pi*(0.001 - 0.001*cos(pi*t))
+    r2 = -r1*sin(r0)
+    r3 = r1*cos(r0)
     del r0, r1
     uX__010 = r2
     uX__100 = r2
@@ -2672,7 +2522,7 @@ def _J__B(X, Y, t, out):
     uY__010 = r3
     uY__100 = r3
     del r3
-    J = -uX__010*uY__100 + uX__100*uY__010 + uX__100 + uY__010 + 1
+    J = uX__100*uY__010 - uX__010*uY__100 + uX__100 + uY__010 + 1
     del uX__010, uX__100, uY__010, uY__100
     out[...] = J
 
@@ -2684,165 +2534,148 @@ def T_f__B(X, Y, t):
 
 def _T_f__B(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r4 = pi*r1
-    r6 = (pi*pi)
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r1
-    r11 = sin(r8)
-    del r8
-    r12 = 0.1*r11
-    r13 = r12*r4
-    r14 = r6*sin(r0)
-    del r0
-    r15 = -r12*r14
-    del r12
-    r16 = 10.0*r1*r6
-    r17 = r16*r9
-    r18 = 0.1*r9
-    r19 = -r18*r4
-    r20 = r14*r18
-    del r14, r18
-    r21 = r11*r16
-    del r16
-    uX__000 = -r10*r9
-    del r9
-    uX__010 = r13
-    uX__011 = r15
-    uX__020 = r17
-    uX__100 = r13
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r6 = 100.0*pi
+    r8 = (pi*pi)
+    r9 = r8*(r1 - 1)
+    r11 = 10000.0*r8
+    r12 = 0.001 - 0.001*r1
+    del r1
+    r13 = pi*(100.0*X + 100.0*Y)
+    r14 = cos(r13)
+    r15 = r12*r14
+    r16 = sin(r13)
     del r13
-    r23 = uX__100 + 1
-    uX__101 = r15
-    del r15
-    uX__110 = r17
-    uX__200 = r17
-    del r17
-    uY__000 = -r10*r11
-    del r10, r11
-    uY__010 = r19
-    r22 = uY__010 + 1
-    uY__011 = r20
-    uY__020 = r21
-    uY__100 = r19
-    del r19
-    uY__101 = r20
+    r17 = r12*r16
+    del r12
+    r18 = -r17*r6
+    r19 = 0.1*r8*sin(r0)
+    del r0, r8
+    r20 = -r16*r19
+    r21 = 10.0*r9
+    r22 = r14*r21
+    r23 = r15*r6
+    r24 = r14*r19
+    del r14, r19
+    r25 = r16*r21
+    del r16, r21
+    uX__000 = r15
+    uX__010 = r18
+    uX__011 = r20
+    uX__020 = r22
+    uX__100 = r18
+    del r18
+    r31 = uX__100 + 1
+    uX__101 = r20
     del r20
-    uY__110 = r21
-    uY__200 = r21
-    del r21
+    uX__110 = -r11*r15
+    del r15
+    uX__200 = r22
+    del r22
+    uY__000 = r17
+    uY__010 = r23
+    r26 = uY__010 + 1
+    uY__011 = r24
+    uY__020 = r25
+    uY__100 = r23
+    del r23
+    uY__101 = r24
+    del r24
+    uY__110 = -r11*r17
+    del r17
+    uY__200 = r25
+    del r25
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r2 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r3 = r1*sin(r2)
-    del r1
-    r5 = -250000.0*r4*cos(r2)
-    del r2, r4
-    r7 = 25000000.0*r3*r6
-    del r6
-    p_B__c000 = -2500.0*r3
-    del r3
-    p_B__c010 = r5
-    p_B__c020 = r7
-    p_B__c100 = r5
-    del r5
-    p_B__c110 = r7
-    p_B__c200 = r7
+    r4 = sin(r3)
+    r5 = r2*r4
+    r7 = r2*r6*cos(r3)
+    del r2, r3, r6
+    r10 = 25000000.0*r4*r9
+    del r4, r9
+    p_B__c000 = r5
+    p_B__c010 = r7
+    p_B__c020 = r10
+    p_B__c100 = r7
     del r7
-    J = r22 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    p_B__c110 = -r11*r5
+    del r11, r5
+    p_B__c200 = r10
+    del r10
+    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r24 = (1/(J*J))
+    r32 = (1/(J*J))
     Jinv = (1/J)
     del J
-    Finv00 = Jinv*r22
+    r28 = 0.8*Jinv - 1
+    r29 = 0.01*(r28*r28)
+    r30 = 0.01 - 0.008*Jinv
+    r33 = 8e-14/(r30*r30)
+    r40 = p_B__c000*r28
+    del p_B__c000, r28
+    Finv00 = Jinv*r26
     Finv10 = -Jinv*uY__100
     r27 = Finv00*uX__101 + Finv10*uX__011
-    r31 = Finv00*uY__101 + Finv10*uY__011
-    phis_B = 0.8*Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    r25 = (phif_B*phif_B)
-    r26 = 9.999999999999999e-10/r25
-    r28 = 0.01*r25
-    del r25
-    r34 = -p_B__c000*phif_B
-    del p_B__c000
-    kd_B = 9.999999999999999e-10/phif_B
-    del phif_B
-    r29 = -kd_B*p_B__c110
-    del p_B__c110
-    J__x = r22*(Finv00*uX__200 + Finv10*uX__110) + r23*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
-    del Finv00, Finv10
-    Jinv__x = -J__x*r24
-    del J__x
-    phis_B__x = 0.8*Jinv__x
-    del Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    kd_B__x = -phif_B__x*r26
-    del phif_B__x
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r27
-    del p_B__c200
-    Lf_B_00 = v0_B__x
-    del v0_B__x
+    r37 = Finv00*uY__101 + Finv10*uY__011
     Ls00 = r27
-    del r27
-    muB_B = r28
-    muf_B = r28
-    del r28
-    Tfv_B_00 = 2*Lf_B_00*muf_B + 2*muB_B*(Lf_B_00 - Ls00)
-    del Lf_B_00, Ls00
-    Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r23
-    del Jinv
-    r30 = Finv01*uX__101 + Finv11*uX__011
-    del uX__011, uX__101
-    r33 = Finv01*uY__101 + Finv11*uY__011
-    del uY__011, uY__101
-    J__y = r22*(Finv01*uX__200 + Finv11*uX__110) + r23*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r22, r23, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r24
-    del J__y, r24
-    phis_B__y = 0.8*Jinv__y
-    del Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    kd_B__y = -phif_B__y*r26
-    del phif_B__y, r26
-    v0_B__y = -kd_B__y*p_B__c100 + r29 + r30
-    del p_B__c100
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    v1_B__x = -kd_B__x*p_B__c010 + r29 + r31
-    del kd_B__x, r29
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    r32 = Lf_B_01 + Lf_B_10
-    del Lf_B_01, Lf_B_10
-    Ls01 = r30
+    muB_B = r29
+    r34 = 2*muB_B
+    del muB_B
+    muf_B = r29
+    del r29
+    r35 = 2*muf_B
+    del muf_B
+    kd_B = 1e-11/r30
     del r30
-    Ls10 = r31
-    del r31
-    Tfv_B_01 = muB_B*(-Ls01 - Ls10 + r32) + muf_B*r32
-    del Ls01, Ls10, r32
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r33
-    del kd_B, kd_B__y, p_B__c010, p_B__c020
-    Lf_B_11 = v1_B__y
-    del v1_B__y
-    Ls11 = r33
-    del r33
-    Tfv_B_11 = 2*Lf_B_11*muf_B + 2*muB_B*(Lf_B_11 - Ls11)
-    del Lf_B_11, Ls11, muB_B, muf_B
-    out[0, 0] = Tfv_B_00 + r34
+    r38 = -kd_B*p_B__c110
+    del p_B__c110
+    J__x = r26*(Finv00*uX__200 + Finv10*uX__110) + r31*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    del Finv00, Finv10
+    Jinv__x = -J__x*r32
+    del J__x
+    kd_B__x = Jinv__x*r33
+    del Jinv__x
+    v0_B__x = r27 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    del p_B__c200, r27
+    Tfv_B_00 = r34*(v0_B__x - Ls00) + r35*v0_B__x
+    del Ls00, v0_B__x
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r31
+    del Jinv
+    r36 = Finv01*uX__101 + Finv11*uX__011
+    del uX__011, uX__101
+    r39 = Finv01*uY__101 + Finv11*uY__011
+    del uY__011, uY__101
+    Ls01 = r36
+    Ls10 = r37
+    J__y = r26*(Finv01*uX__200 + Finv11*uX__110) + r31*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r26, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
+    Jinv__y = -J__y*r32
+    del J__y, r32
+    kd_B__y = Jinv__y*r33
+    del Jinv__y, r33
+    v0_B__y = r36 - kd_B__y*p_B__c100 + r38
+    del p_B__c100, r36
+    v1_B__x = r37 - kd_B__x*p_B__c010 + r38
+    del kd_B__x, r37, r38
+    Tfv_B_01 = r34*(1/2*(v0_B__y - Ls01 - Ls10 + v1_B__x)) + r35*(1/2*(v0_B__y + v1_B__x))
+    del Ls01, Ls10, v0_B__y, v1_B__x
+    Ls11 = r39
+    v1_B__y = r39 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    del kd_B, kd_B__y, p_B__c010, p_B__c020, r39
+    Tfv_B_11 = r34*(v1_B__y - Ls11) + r35*v1_B__y
+    del Ls11, r34, r35, v1_B__y
+    out[0, 0] = Tfv_B_00 + r40
     del Tfv_B_00
     out[0, 1] = Tfv_B_01
     out[1, 0] = Tfv_B_01
     del Tfv_B_01
-    out[1, 1] = Tfv_B_11 + r34
+    out[1, 1] = Tfv_B_11 + r40
 
 
 def T_s__B(X, Y, t):
@@ -2852,172 +2685,157 @@ def T_s__B(X, Y, t):
 
 def _T_s__B(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r4 = pi*r1
-    r6 = (pi*pi)
-    r8 = pi*(100.0*X + 100.0*Y)
-    r9 = cos(r8)
-    r10 = 0.001*r1
-    r11 = sin(r8)
-    del r8
-    r12 = 0.1*r11
-    r13 = r12*r4
-    r14 = r6*sin(r0)
-    del r0
-    r15 = -r12*r14
-    del r12
-    r16 = 10.0*r1*r6
-    r17 = r16*r9
-    r18 = 0.1*r9
-    r19 = -r18*r4
-    r20 = r14*r18
-    del r14, r18
-    r21 = r11*r16
-    del r16
-    uX__000 = -r10*r9
-    del r9
-    uX__010 = r13
-    r26 = (uX__010*uX__010)
-    uX__011 = r15
-    uX__020 = r17
-    uX__100 = r13
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r6 = 100.0*pi
+    r8 = (pi*pi)
+    r9 = r8*(r1 - 1)
+    r11 = 10000.0*r8
+    r12 = 0.001 - 0.001*r1
+    del r1
+    r13 = pi*(100.0*X + 100.0*Y)
+    r14 = cos(r13)
+    r15 = r12*r14
+    r16 = sin(r13)
     del r13
-    r22 = uX__100 + 1
-    r27 = (r22*r22)
-    uX__101 = r15
-    del r15
-    uX__110 = r17
-    uX__200 = r17
-    del r17
-    uY__000 = -r10*r11
-    del r10, r11
-    uY__010 = r19
-    r24 = uY__010 + 1
-    r25 = (r24*r24)
-    uY__011 = r20
-    uY__020 = r21
-    uY__100 = r19
-    del r19
-    r23 = (uY__100*uY__100)
-    uY__101 = r20
+    r17 = r12*r16
+    del r12
+    r18 = -r17*r6
+    r19 = 0.1*r8*sin(r0)
+    del r0, r8
+    r20 = -r16*r19
+    r21 = 10.0*r9
+    r22 = r14*r21
+    r23 = r15*r6
+    r24 = r14*r19
+    del r14, r19
+    r25 = r16*r21
+    del r16, r21
+    uX__000 = r15
+    uX__010 = r18
+    uX__011 = r20
+    uX__020 = r22
+    uX__100 = r18
+    del r18
+    r26 = uX__100 + 1
+    r27 = (r26*r26) + (uX__010*uX__010)
+    uX__101 = r20
     del r20
-    uY__110 = r21
-    uY__200 = r21
-    del r21
+    uX__110 = -r11*r15
+    del r15
+    uX__200 = r22
+    del r22
+    uY__000 = r17
+    uY__010 = r23
+    r31 = uY__010 + 1
+    uY__011 = r24
+    uY__020 = r25
+    uY__100 = r23
+    del r23
+    r32 = (r31*r31) + (uY__100*uY__100)
+    uY__101 = r24
+    del r24
+    uY__110 = -r11*r17
+    del r17
+    uY__200 = r25
+    del r25
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r2 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r3 = r1*sin(r2)
-    del r1
-    r5 = -250000.0*r4*cos(r2)
-    del r2, r4
-    r7 = 25000000.0*r3*r6
-    del r6
-    p_B__c000 = -2500.0*r3
-    del r3
-    p_B__c010 = r5
-    p_B__c020 = r7
-    p_B__c100 = r5
-    del r5
-    p_B__c110 = r7
-    p_B__c200 = r7
+    r4 = sin(r3)
+    r5 = r2*r4
+    r7 = r2*r6*cos(r3)
+    del r2, r3, r6
+    r10 = 25000000.0*r4*r9
+    del r4, r9
+    p_B__c000 = r5
+    p_B__c010 = r7
+    p_B__c020 = r10
+    p_B__c100 = r7
     del r7
-    J = r22 - uX__010*uY__100 + uX__100*uY__010 + uY__010
+    p_B__c110 = -r11*r5
+    del r11, r5
+    p_B__c200 = r10
+    del r10
+    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uY__010
     del uX__100, uY__010
     r28 = (1/(J*J))
     r29 = r28*cbrt(J)
-    Te_B_00 = r29*(-2666.6666666666665*r23 - 2666.6666666666665*r25 + 5333.333333333334*r26 + 5333.333333333334*r27 - 2666.6666666666665)
+    r30 = 8000.0*r29
+    r33 = -2666.6666666666665*r29*(r27 + r32 + 1)
+    del r29
     Jinv = (1/J)
     del J
-    Finv00 = Jinv*r24
-    Finv10 = -Jinv*uY__100
-    r32 = Finv00*uX__101 + Finv10*uX__011
-    r36 = Finv00*uY__101 + Finv10*uY__011
-    phis_B = 0.8*Jinv
-    r38 = -p_B__c000*phis_B
+    r35 = 0.8*Jinv
+    r36 = 0.01 - 0.008*Jinv
+    r37 = 8e-14/(r36*r36)
+    r43 = -p_B__c000*r35
     del p_B__c000
-    phif_B = 1 - phis_B
-    del phis_B
-    r30 = (phif_B*phif_B)
-    r31 = 9.999999999999999e-10/r30
-    kd_B = 9.999999999999999e-10/phif_B
-    del phif_B
-    r34 = -kd_B*p_B__c110
+    Te_B_00 = r27*r30 + r33
+    del r27
+    Finv00 = Jinv*r31
+    Finv10 = -Jinv*uY__100
+    r34 = Finv00*uX__101 + Finv10*uX__011
+    r40 = Finv00*uY__101 + Finv10*uY__011
+    Ls00 = r34
+    muB_B = 0.01*((1 - r35)*(1 - r35))
+    del r35
+    r38 = 2*muB_B
+    del muB_B
+    kd_B = 1e-11/r36
+    del r36
+    r41 = -kd_B*p_B__c110
     del p_B__c110
-    J__x = r22*(Finv00*uY__110 + Finv10*uY__020) + r24*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    J__x = r26*(Finv00*uY__110 + Finv10*uY__020) + r31*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
     del Finv00, Finv10
     Jinv__x = -J__x*r28
     del J__x
-    phis_B__x = 0.8*Jinv__x
+    kd_B__x = Jinv__x*r37
     del Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    kd_B__x = -phif_B__x*r31
-    del phif_B__x
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r32
-    del p_B__c200
-    Lf_B_00 = v0_B__x
-    del v0_B__x
-    Ls00 = r32
-    del r32
-    muB_B = 0.01*r30
-    del r30
-    r33 = 2*muB_B
-    Tsv_B_00 = -r33*(Lf_B_00 - Ls00)
-    del Lf_B_00, Ls00
-    Te_B_01 = 8000.0*r29*(r22*uY__100 + r24*uX__010)
+    v0_B__x = r34 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    del p_B__c200, r34
+    Tsv_B_00 = r38*(Ls00 - v0_B__x)
+    del Ls00, v0_B__x
+    Te_B_01 = r30*(r26*uY__100 + r31*uX__010)
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r22
+    Finv11 = Jinv*r26
     del Jinv
-    r35 = Finv01*uX__101 + Finv11*uX__011
+    r39 = Finv01*uX__101 + Finv11*uX__011
     del uX__011, uX__101
-    r37 = Finv01*uY__101 + Finv11*uY__011
+    r42 = Finv01*uY__101 + Finv11*uY__011
     del uY__011, uY__101
-    J__y = r22*(Finv01*uY__110 + Finv11*uY__020) + r24*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r22, r24, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
+    Ls01 = r39
+    Ls10 = r40
+    J__y = r26*(Finv01*uY__110 + Finv11*uY__020) + r31*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r26, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
     Jinv__y = -J__y*r28
     del J__y, r28
-    phis_B__y = 0.8*Jinv__y
-    del Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    kd_B__y = -phif_B__y*r31
-    del phif_B__y, r31
-    v0_B__y = -kd_B__y*p_B__c100 + r34 + r35
-    del p_B__c100
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    v1_B__x = -kd_B__x*p_B__c010 + r34 + r36
-    del kd_B__x, r34
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    Ls01 = r35
-    del r35
-    Ls10 = r36
-    del r36
-    Tsv_B_01 = -muB_B*(Lf_B_01 + Lf_B_10 - Ls01 - Ls10)
-    del Lf_B_01, Lf_B_10, Ls01, Ls10, muB_B
-    r39 = Te_B_01 + Tsv_B_01
+    kd_B__y = Jinv__y*r37
+    del Jinv__y, r37
+    v0_B__y = r39 - kd_B__y*p_B__c100 + r41
+    del p_B__c100, r39
+    v1_B__x = r40 - kd_B__x*p_B__c010 + r41
+    del kd_B__x, r40, r41
+    Tsv_B_01 = r38*(1/2*(Ls01 + Ls10 - v0_B__y - v1_B__x))
+    del Ls01, Ls10, v0_B__y, v1_B__x
+    r44 = Te_B_01 + Tsv_B_01
     del Te_B_01, Tsv_B_01
-    Te_B_11 = r29*(5333.333333333334*r23 + 5333.333333333334*r25 - 2666.6666666666665*r26 - 2666.6666666666665*r27 - 2666.6666666666665)
-    del r23, r25, r26, r27, r29
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r37
-    del kd_B, kd_B__y, p_B__c010, p_B__c020
-    Lf_B_11 = v1_B__y
-    del v1_B__y
-    Ls11 = r37
-    del r37
-    Tsv_B_11 = -r33*(Lf_B_11 - Ls11)
-    del Lf_B_11, Ls11, r33
-    out[0, 0] = Te_B_00 + Tsv_B_00 + r38
+    Te_B_11 = r30*r32 + r33
+    del r30, r32, r33
+    Ls11 = r42
+    v1_B__y = r42 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    del kd_B, kd_B__y, p_B__c010, p_B__c020, r42
+    Tsv_B_11 = r38*(Ls11 - v1_B__y)
+    del Ls11, r38, v1_B__y
+    out[0, 0] = Te_B_00 + Tsv_B_00 + r43
     del Te_B_00, Tsv_B_00
-    out[0, 1] = r39
-    out[1, 0] = r39
-    del r39
-    out[1, 1] = Te_B_11 + Tsv_B_11 + r38
+    out[0, 1] = r44
+    out[1, 0] = r44
+    del r44
+    out[1, 1] = Te_B_11 + Tsv_B_11 + r43
 
 
 def interface_mass__S(X, Y, t):
@@ -3027,46 +2845,48 @@ def interface_mass__S(X, Y, t):
 
 def _interface_mass__S(X, Y, t, out):
     r1 = pi*t
-    r2 = cos(r1) - 1
-    r3 = pi*r2
-    r4 = 250000.0*r3
-    r7 = pi*(100.0*X + 100.0*Y)
-    r8 = cos(r7)
-    r9 = 0.001*r2
+    r2 = cos(r1)
+    r3 = 100.0*pi
+    r4 = r3*(2500.0 - 2500.0*r2)
+    r7 = 0.001 - 0.001*r2
     del r2
-    r10 = 0.001*pi*sin(r1)
+    r8 = pi*(100.0*X + 100.0*Y)
+    r9 = cos(r8)
+    r10 = r7*r9
+    r11 = 0.001*pi*sin(r1)
     del r1
-    r11 = sin(r7)
-    del r7
-    r12 = 0.1*r3
-    del r3
-    r13 = r11*r12
-    r14 = -r12*r8
-    del r12
-    uX__000 = -r8*r9
-    uX__001 = r10*r8
+    r12 = sin(r8)
     del r8
-    r16 = -uX__001
-    uX__010 = r13
-    uX__100 = r13
-    del r13
-    r15 = uX__100 + 1
-    uY__000 = -r11*r9
+    r13 = r12*r7
+    del r7
+    r14 = -r13*r3
+    r15 = r10*r3
+    del r3
+    uX__000 = r10
+    del r10
+    uX__001 = r11*r9
     del r9
-    uY__001 = r10*r11
-    del r10, r11
-    r17 = -uY__001
-    uY__010 = r14
-    uY__100 = r14
+    r17 = -uX__001
+    uX__010 = r14
+    uX__100 = r14
     del r14
+    r16 = uX__100 + 1
+    uY__000 = r13
+    del r13
+    uY__001 = r11*r12
+    del r11, r12
+    r20 = -uY__001
+    uY__010 = r15
+    uY__100 = r15
+    del r15
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
     r0 = pi*(100.0*x + 100.0*y)
     del x, y
-    r5 = r4*sin(r0)
-    r6 = -r4*cos(r0)
+    r5 = -r4*sin(r0)
+    r6 = r4*cos(r0)
     del r0, r4
     p_A__c010 = r5
     p_A__c100 = r5
@@ -3074,48 +2894,36 @@ def _interface_mass__S(X, Y, t, out):
     p_B__c010 = r6
     p_B__c100 = r6
     del r6
-    J = r15 - uX__010*uY__100 + uX__100*uY__010 + uY__010
-    del uX__010, uX__100, uY__010
+    Ninv_S = 1/sqrt((r16*r16) + (uY__100*uY__100))
+    m0_S = -Ninv_S*uY__100
+    m1_S = Ninv_S*r16
+    del Ninv_S
+    J = r16 - uX__010*uY__100 + uX__100*uY__010 + uY__010
+    del r16, uX__010, uX__100, uY__010, uY__100
     Jinv = (1/J)
-    Finv10 = -Jinv*uY__100
-    del uY__100
-    N0_S = Finv10*J
-    del Finv10
-    Finv11 = Jinv*r15
-    del r15
-    N1_S = Finv11*J
-    del Finv11, J
-    Ninv_S = 1/sqrt((N0_S*N0_S) + (N1_S*N1_S))
-    m0_S = N0_S*Ninv_S
-    del N0_S
-    m1_S = N1_S*Ninv_S
-    del N1_S, Ninv_S
-    phis_A = 0.4*Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    kd_A = 1.0000000000000001e-07/phif_A
-    v0_A = -kd_A*p_A__c100 - r16
+    del J
+    r18 = 1 - 0.4*Jinv
+    r19 = 1 - 0.8*Jinv
+    kd_A = 1e-09/(0.01 - 0.004*Jinv)
+    v0_A = -kd_A*p_A__c100 - r17
     del p_A__c100
-    vflt0_A = -phif_A*(uX__001 - v0_A)
+    vflt0_A = r18*(v0_A - uX__001)
     del v0_A
-    phis_B = 0.8*Jinv
+    kd_B = 1e-11/(0.01 - 0.008*Jinv)
     del Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    kd_B = 9.999999999999999e-10/phif_B
-    v0_B = -kd_B*p_B__c100 - r16
-    del p_B__c100, r16
-    vflt0_B = -phif_B*(uX__001 - v0_B)
+    v0_B = -kd_B*p_B__c100 - r17
+    del p_B__c100, r17
+    vflt0_B = r19*(v0_B - uX__001)
     del uX__001, v0_B
-    v1_A = -kd_A*p_A__c010 - r17
+    v1_A = -kd_A*p_A__c010 - r20
     del kd_A, p_A__c010
-    vflt1_A = -phif_A*(uY__001 - v1_A)
-    del phif_A, v1_A
-    v1_B = -kd_B*p_B__c010 - r17
-    del kd_B, p_B__c010, r17
-    vflt1_B = -phif_B*(uY__001 - v1_B)
-    del phif_B, uY__001, v1_B
-    out[...] = -m0_S*(vflt0_A - vflt0_B) - m1_S*(vflt1_A - vflt1_B)
+    vflt1_A = r18*(v1_A - uY__001)
+    del r18, v1_A
+    v1_B = -kd_B*p_B__c010 - r20
+    del kd_B, p_B__c010, r20
+    vflt1_B = r19*(v1_B - uY__001)
+    del r19, uY__001, v1_B
+    out[...] = m0_S*(vflt0_B - vflt0_A) + m1_S*(vflt1_B - vflt1_A)
 
 
 def interface_mixture__S(X, Y, t):
@@ -3124,304 +2932,238 @@ def interface_mixture__S(X, Y, t):
 
 
 def _interface_mixture__S(X, Y, t, out):
-    r2 = pi*t
-    r3 = cos(r2) - 1
-    r4 = 2500.0*r3
-    r7 = 250000.0*pi
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r8 = 100.0*pi
     r10 = (pi*pi)
-    r11 = 25000000.0*r10
-    r15 = pi*(100.0*X + 100.0*Y)
-    r16 = cos(r15)
-    r17 = 0.001*r3
-    r18 = pi*r16
-    r19 = sin(r2)
-    del r2
-    r20 = 0.001*r19
-    r21 = sin(r15)
-    del r15
-    r22 = 0.1*r21
-    r23 = pi*r22*r3
-    r24 = r10*r19
-    del r19
-    r25 = -r22*r24
-    del r22
-    r26 = 10.0*r10*r3
-    del r10
-    r27 = r16*r26
-    r28 = -0.1*r18*r3
-    r29 = 0.1*r16*r24
-    del r24
-    r30 = r21*r26
-    del r26
-    uX__000 = -r16*r17
-    del r16
-    uX__001 = r18*r20
+    r11 = r10*(r1 - 1)
+    r12 = 25000000.0*r11
+    r14 = 10000.0*r10
+    r17 = 0.001 - 0.001*r1
+    del r1
+    r18 = pi*(100.0*X + 100.0*Y)
+    r19 = cos(r18)
+    r20 = r17*r19
+    r21 = sin(r0)
+    del r0
+    r22 = r19*r21
+    r23 = 0.001*pi
+    r24 = sin(r18)
     del r18
-    r59 = -uX__001
-    uX__010 = r23
-    r35 = (uX__010*uX__010)
-    uX__011 = r25
-    uX__020 = r27
-    uX__100 = r23
-    del r23
-    r31 = uX__100 + 1
-    r36 = (r31*r31)
-    uX__101 = r25
-    del r25
-    uX__110 = r27
-    uX__200 = r27
-    del r27
-    uY__000 = -r17*r21
+    r25 = r17*r24
     del r17
-    uY__001 = pi*r20*r21
-    del r20, r21
-    r60 = -uY__001
-    uY__010 = r28
-    r33 = uY__010 + 1
-    r34 = (r33*r33)
-    uY__011 = r29
-    uY__020 = r30
-    uY__100 = r28
+    r26 = -r25*r8
+    r27 = r21*r24
+    del r21
+    r28 = 0.1*r10
+    del r10
+    r29 = -r27*r28
+    r30 = 10.0*r11
+    del r11
+    r31 = r19*r30
+    del r19
+    r32 = r20*r8
+    r33 = r22*r28
     del r28
-    r32 = (uY__100*uY__100)
-    uY__101 = r29
+    r34 = r24*r30
+    del r24, r30
+    uX__000 = r20
+    uX__001 = r22*r23
+    del r22
+    r60 = -uX__001
+    uX__010 = r26
+    uX__011 = r29
+    uX__020 = r31
+    uX__100 = r26
+    del r26
+    r35 = uX__100 + 1
+    r36 = (r35*r35)
+    r37 = r36 + (uX__010*uX__010)
+    uX__101 = r29
     del r29
-    uY__110 = r30
-    uY__200 = r30
-    del r30
+    uX__110 = -r14*r20
+    del r20
+    uX__200 = r31
+    del r31
+    uY__000 = r25
+    uY__001 = r23*r27
+    del r23, r27
+    r61 = -uY__001
+    uY__010 = r32
+    r42 = uY__010 + 1
+    uY__011 = r33
+    uY__020 = r34
+    uY__100 = r32
+    del r32
+    r41 = (uY__100*uY__100)
+    r43 = r41 + (r42*r42)
+    r50 = r35*uY__100 + r42*uX__010
+    uY__101 = r33
+    del r33
+    uY__110 = -r14*r25
+    del r25
+    uY__200 = r34
+    del r34
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r1 = cos(r0)
-    r5 = sin(r0)
-    del r0
-    r6 = r3*r5
-    r8 = r6*r7
-    r9 = r1*r3
+    r4 = cos(r3)
+    r5 = r2*r4
+    r6 = sin(r3)
     del r3
-    r12 = r11*r9
-    r13 = -r7*r9
-    del r7, r9
-    r14 = r11*r6
-    del r11, r6
-    p_A__c000 = -r1*r4
-    del r1
-    p_A__c010 = r8
-    p_A__c020 = r12
-    p_A__c100 = r8
+    r7 = r2*r6
+    del r2
+    r9 = -r7*r8
+    r13 = r12*r4
+    del r4
+    r15 = r5*r8
     del r8
-    p_A__c110 = r12
-    p_A__c200 = r12
-    del r12
-    p_B__c000 = -r4*r5
-    del r4, r5
-    p_B__c010 = r13
-    p_B__c020 = r14
-    p_B__c100 = r13
+    r16 = r12*r6
+    del r12, r6
+    p_A__c000 = r5
+    r63 = -p_A__c000
+    del p_A__c000
+    p_A__c010 = r9
+    p_A__c020 = r13
+    p_A__c100 = r9
+    del r9
+    p_A__c110 = -r14*r5
+    del r5
+    p_A__c200 = r13
     del r13
-    p_B__c110 = r14
-    p_B__c200 = r14
-    del r14
-    J = r31 - uX__010*uY__100 + uX__100*uY__010 + uY__010
+    p_B__c000 = r7
+    r64 = -p_B__c000
+    del p_B__c000
+    p_B__c010 = r15
+    p_B__c020 = r16
+    p_B__c100 = r15
+    del r15
+    p_B__c110 = -r14*r7
+    del r14, r7
+    p_B__c200 = r16
+    del r16
+    J = r35 - uX__010*uY__100 + uX__100*uY__010 + uY__010
     del uX__100, uY__010
-    r37 = (1/(J*J))
-    r38 = r37*cbrt(J)
-    r39 = r38*(r31*uY__100 + r33*uX__010)
-    Te_A_00 = r38*(-133.33333333333334*r32 - 133.33333333333334*r34 + 266.66666666666663*r35 + 266.66666666666663*r36 - 133.33333333333334)
-    Te_A_01 = 400.0*r39
-    Te_B_00 = r38*(-2666.6666666666665*r32 - 2666.6666666666665*r34 + 5333.333333333334*r35 + 5333.333333333334*r36 - 2666.6666666666665)
-    Te_B_01 = 8000.0*r39
+    r38 = (1/(J*J))
+    r39 = r38*cbrt(J)
+    r40 = 400.0*r39
+    r44 = r39*(r37 + r43 + 1)
+    r45 = -133.33333333333334*r44
+    r54 = 8000.0*r39
     del r39
-    Jinv = (1/J)
-    Finv00 = Jinv*r33
-    Finv10 = -Jinv*uY__100
-    r42 = Finv00*uX__101 + Finv10*uX__011
-    r48 = Finv00*uY__101 + Finv10*uY__011
-    phis_A = 0.4*Jinv
-    phif_A = 1 - phis_A
-    r40 = (phif_A*phif_A)
-    r41 = 1.0000000000000001e-07/r40
-    r43 = 0.01*r40
-    del r40
-    r65 = -p_A__c000*phif_A - p_A__c000*phis_A
-    del p_A__c000, phis_A
-    kd_A = 1.0000000000000001e-07/phif_A
-    r46 = -kd_A*p_A__c110
-    del p_A__c110
-    J__x = r31*(Finv00*uY__110 + Finv10*uY__020) + r33*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
-    del Finv00
-    Jinv__x = -J__x*r37
-    del J__x
-    phis_A__x = 0.4*Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    kd_A__x = -phif_A__x*r41
-    del phif_A__x
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r42
-    del p_A__c200
-    Lf_A_00 = v0_A__x
-    del v0_A__x
-    Ls00 = r42
-    r44 = -Ls00
-    del Ls00
-    muB_A = r43
-    r45 = muB_A*(Lf_A_00 + r44)
-    muf_A = r43
-    del r43
-    Tfv_A_00 = 2*Lf_A_00*muf_A + 2*r45
-    del Lf_A_00
-    Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r31
-    r47 = Finv01*uX__101 + Finv11*uX__011
-    del uX__011, uX__101
-    r61 = Finv01*uY__101 + Finv11*uY__011
-    del uY__011, uY__101
-    J__y = r31*(Finv01*uY__110 + Finv11*uY__020) + r33*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, r31, r33, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r37
-    del J__y, r37
-    phis_A__y = 0.4*Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    kd_A__y = -phif_A__y*r41
-    del phif_A__y, r41
-    v0_A__y = -kd_A__y*p_A__c100 + r46 + r47
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    v1_A__x = -kd_A__x*p_A__c010 + r46 + r48
-    del kd_A__x, r46
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    r49 = Lf_A_01 + Lf_A_10
-    del Lf_A_01, Lf_A_10
-    Ls01 = r47
-    Ls10 = r48
-    r50 = -Ls01 - Ls10
-    del Ls01, Ls10
-    r51 = muB_A*(r49 + r50)
-    Tfv_A_01 = muf_A*r49 + r51
-    del r49
-    phis_B = 0.8*Jinv
-    del Jinv
-    phif_B = 1 - phis_B
-    r52 = (phif_B*phif_B)
-    r53 = 9.999999999999999e-10/r52
-    r54 = 0.01*r52
-    del r52
-    r67 = -p_B__c000*phif_B - p_B__c000*phis_B
-    del p_B__c000, phis_B
-    kd_B = 9.999999999999999e-10/phif_B
-    r56 = -kd_B*p_B__c110
-    del p_B__c110
-    phis_B__x = 0.8*Jinv__x
-    del Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    kd_B__x = -phif_B__x*r53
-    del phif_B__x
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r42
-    del p_B__c200, r42
-    Lf_B_00 = v0_B__x
-    del v0_B__x
-    muB_B = r54
-    r55 = muB_B*(Lf_B_00 + r44)
+    r55 = -2666.6666666666665*r44
     del r44
-    muf_B = r54
-    del r54
-    Tfv_B_00 = 2*Lf_B_00*muf_B + 2*r55
-    del Lf_B_00
-    phis_B__y = 0.8*Jinv__y
-    del Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    kd_B__y = -phif_B__y*r53
-    del phif_B__y, r53
-    v0_B__y = -kd_B__y*p_B__c100 + r47 + r56
+    Jinv = (1/J)
+    del J
+    r46 = 0.01 - 0.004*Jinv
+    r47 = 4.000000000000001e-12/(r46*r46)
+    r56 = 0.01 - 0.008*Jinv
+    r57 = 8e-14/(r56*r56)
+    Te_A_00 = r37*r40 + r45
+    muf_A = 0.01*((1 - 0.4*Jinv)*(1 - 0.4*Jinv))
+    r49 = 2*muf_A
+    Finv00 = Jinv*r42
+    Finv10 = -Jinv*uY__100
+    r48 = Finv00*uX__101 + Finv10*uX__011
+    r53 = Finv00*uY__101 + Finv10*uY__011
+    kd_A = 1e-09/r46
+    del r46
+    r51 = -kd_A*p_A__c110
+    del p_A__c110
+    J__x = r35*(Finv00*uY__110 + Finv10*uY__020) + r42*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    del Finv00, Finv10
+    Jinv__x = -J__x*r38
+    del J__x
+    kd_A__x = Jinv__x*r47
+    v0_A__x = r48 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    del p_A__c200
+    Tx_A_00 = Te_A_00 + r49*v0_A__x
+    del Te_A_00, v0_A__x
+    Te_A_01 = r40*r50
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r35
+    r52 = Finv01*uX__101 + Finv11*uX__011
+    del uX__011, uX__101
+    r62 = Finv01*uY__101 + Finv11*uY__011
+    del uY__011, uY__101
+    J__y = r35*(Finv01*uY__110 + Finv11*uY__020) + r42*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r42, uX__010, uX__020, uX__110, uX__200, uY__020, uY__110, uY__200
+    Jinv__y = -J__y*r38
+    del J__y, r38
+    kd_A__y = Jinv__y*r47
     del r47
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    v1_B__x = -kd_B__x*p_B__c010 + r48 + r56
-    del kd_B__x, r48, r56
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    r57 = Lf_B_01 + Lf_B_10
-    del Lf_B_01, Lf_B_10
-    r58 = muB_B*(r50 + r57)
+    v0_A__y = r51 - kd_A__y*p_A__c100 + r52
+    v1_A__x = r51 - kd_A__x*p_A__c010 + r53
+    del kd_A__x, r51
+    Tx_A_01 = Te_A_01 + muf_A*v0_A__y + muf_A*v1_A__x
+    del Te_A_01, muf_A, v0_A__y, v1_A__x
+    Te_B_00 = r37*r54 + r55
+    del r37
+    muf_B = 0.01*((1 - 0.8*Jinv)*(1 - 0.8*Jinv))
+    r58 = 2*muf_B
+    kd_B = 1e-11/r56
+    del r56
+    r59 = -kd_B*p_B__c110
+    del p_B__c110
+    kd_B__x = Jinv__x*r57
+    del Jinv__x
+    v0_B__x = r48 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    del p_B__c200, r48
+    Tx_B_00 = Te_B_00 + r58*v0_B__x
+    del Te_B_00, v0_B__x
+    Te_B_01 = r50*r54
     del r50
-    Tfv_B_01 = muf_B*r57 + r58
-    del r57
-    Tsv_A_00 = -2*r45
-    del r45
-    Tsv_A_01 = -r51
-    del r51
-    r66 = Te_A_01 + Tfv_A_01 + Tsv_A_01
-    del Te_A_01, Tfv_A_01, Tsv_A_01
-    Tsv_B_00 = -2*r55
-    del r55
-    Tsv_B_01 = -r58
-    del r58
-    r68 = Te_B_01 + Tfv_B_01 + Tsv_B_01
-    del Te_B_01, Tfv_B_01, Tsv_B_01
-    N0_S = Finv10*J
-    del Finv10
-    N1_S = Finv11*J
-    del Finv11, J
-    Ninv_S = 1/sqrt((N0_S*N0_S) + (N1_S*N1_S))
-    m0_S = N0_S*Ninv_S
-    del N0_S
-    m1_S = N1_S*Ninv_S
-    del N1_S, Ninv_S
-    v0_A = -kd_A*p_A__c100 - r59
+    kd_B__y = Jinv__y*r57
+    del Jinv__y, r57
+    v0_B__y = r52 - kd_B__y*p_B__c100 + r59
+    del r52
+    v1_B__x = r53 - kd_B__x*p_B__c010 + r59
+    del kd_B__x, r53, r59
+    Tx_B_01 = Te_B_01 + muf_B*v0_B__y + muf_B*v1_B__x
+    del Te_B_01, muf_B, v0_B__y, v1_B__x
+    Ninv_S = 1/sqrt(r36 + r41)
+    del r36, r41
+    m0_S = -Ninv_S*uY__100
+    del uY__100
+    m1_S = Ninv_S*r35
+    del Ninv_S, r35
+    v0_A = -kd_A*p_A__c100 - r60
     del p_A__c100
-    r72 = uX__001 - v0_A
+    r68 = v0_A - uX__001
     del v0_A
-    v0_B = -kd_B*p_B__c100 - r59
-    del p_B__c100, r59
-    r69 = uX__001 - v0_B
+    v0_B = -kd_B*p_B__c100 - r60
+    del p_B__c100, r60
+    r65 = v0_B - uX__001
     del uX__001, v0_B
-    v1_A = -kd_A*p_A__c010 - r60
-    r73 = uY__001 - v1_A
+    v1_A = -kd_A*p_A__c010 - r61
+    r69 = v1_A - uY__001
     del v1_A
-    r74 = 1000.0*phif_A*(m0_S*r72 + m1_S*r73)
-    del phif_A
-    v1_B = -kd_B*p_B__c010 - r60
-    del r60
-    r70 = uY__001 - v1_B
+    r70 = (1000.0 - 400.0*Jinv)*(m0_S*r68 + m1_S*r69)
+    v1_B = -kd_B*p_B__c010 - r61
+    del r61
+    r66 = v1_B - uY__001
     del uY__001, v1_B
-    r71 = 1000.0*phif_B*(m0_S*r69 + m1_S*r70)
-    del phif_B
-    Te_A_11 = r38*(266.66666666666663*r32 + 266.66666666666663*r34 - 133.33333333333334*r35 - 133.33333333333334*r36 - 133.33333333333334)
-    Te_B_11 = r38*(5333.333333333334*r32 + 5333.333333333334*r34 - 2666.6666666666665*r35 - 2666.6666666666665*r36 - 2666.6666666666665)
-    del r32, r34, r35, r36, r38
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r61
+    r67 = (1000.0 - 800.0*Jinv)*(m0_S*r65 + m1_S*r66)
+    del Jinv
+    Te_A_11 = r40*r43 + r45
+    del r40, r45
+    v1_A__y = r62 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020
-    Lf_A_11 = v1_A__y
-    del v1_A__y
-    Ls11 = r61
-    r62 = -Ls11
-    del Ls11
-    r63 = muB_A*(Lf_A_11 + r62)
-    del muB_A
-    Tfv_A_11 = 2*Lf_A_11*muf_A + 2*r63
-    del Lf_A_11, muf_A
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r61
-    del kd_B, kd_B__y, p_B__c010, p_B__c020, r61
-    Lf_B_11 = v1_B__y
-    del v1_B__y
-    r64 = muB_B*(Lf_B_11 + r62)
-    del muB_B, r62
-    Tfv_B_11 = 2*Lf_B_11*muf_B + 2*r64
-    del Lf_B_11, muf_B
-    Tsv_A_11 = -2*r63
-    del r63
-    Tsv_B_11 = -2*r64
-    del r64
-    out[0] = m0_S*(Te_A_00 + Tfv_A_00 + Tsv_A_00 + r65) - m0_S*(Te_B_00 + Tfv_B_00 + Tsv_B_00 + r67) + m1_S*r66 - m1_S*r68 + r69*r71 - r72*r74
-    del Te_A_00, Te_B_00, Tfv_A_00, Tfv_B_00, Tsv_A_00, Tsv_B_00, r69, r72
-    out[1] = m0_S*r66 - m0_S*r68 + m1_S*(Te_A_11 + Tfv_A_11 + Tsv_A_11 + r65) - m1_S*(Te_B_11 + Tfv_B_11 + Tsv_B_11 + r67) + r70*r71 - r73*r74
+    Tx_A_11 = Te_A_11 + r49*v1_A__y
+    del Te_A_11, r49, v1_A__y
+    Te_B_11 = r43*r54 + r55
+    del r43, r54, r55
+    v1_B__y = r62 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    del kd_B, kd_B__y, p_B__c010, p_B__c020, r62
+    Tx_B_11 = Te_B_11 + r58*v1_B__y
+    del Te_B_11, r58, v1_B__y
+    out[0] = Tx_A_01*m1_S - Tx_B_01*m1_S + m0_S*(Tx_A_00 + r63) - m0_S*(Tx_B_00 + r64) + r65*r67 - r68*r70
+    del Tx_A_00, Tx_B_00, r65, r68
+    out[1] = Tx_A_01*m0_S - Tx_B_01*m0_S + m1_S*(Tx_A_11 + r63) - m1_S*(Tx_B_11 + r64) + r66*r67 - r69*r70
 
 
 def interface_fluid_minus__S(X, Y, t):
@@ -3431,208 +3173,196 @@ def interface_fluid_minus__S(X, Y, t):
 
 def _interface_fluid_minus__S(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r4 = 250000.0*pi
-    r6 = (pi*pi)
-    r9 = pi*(100.0*X + 100.0*Y)
-    r10 = cos(r9)
-    r11 = 0.001*r1
-    r12 = pi*r10
-    r13 = sin(r0)
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r6 = 100.0*pi
+    r8 = (pi*pi)
+    r9 = r8*(r1 - 1)
+    r11 = 10000.0*r8
+    r13 = 0.001 - 0.001*r1
+    r14 = pi*(100.0*X + 100.0*Y)
+    r15 = cos(r14)
+    r16 = r13*r15
+    r17 = sin(r0)
     del r0
-    r14 = 0.001*r13
-    r15 = sin(r9)
-    del r9
-    r16 = 0.1*r15
-    r17 = pi*r1*r16
-    r18 = r13*r6
+    r18 = r15*r17
+    r19 = 0.001*pi
+    r20 = sin(r14)
+    del r14
+    r21 = r13*r20
     del r13
-    r19 = -r16*r18
-    del r16
-    r20 = 10.0*r1*r6
-    r21 = r10*r20
-    r22 = -0.1*r1*r12
-    r23 = 0.1*r10*r18
-    del r18
-    r24 = r15*r20
-    del r20
-    uX__000 = -r10*r11
-    del r10
-    uX__001 = r12*r14
-    del r12
-    r36 = -uX__001
-    uX__010 = r17
-    uX__011 = r19
-    uX__020 = r21
-    uX__100 = r17
+    r22 = -r21*r6
+    r23 = r17*r20
     del r17
-    r26 = uX__100 + 1
-    uX__101 = r19
-    del r19
-    uX__110 = r21
-    uX__200 = r21
-    del r21
-    uY__000 = -r11*r15
-    del r11
-    uY__001 = pi*r14*r15
-    del r14, r15
-    r37 = -uY__001
-    uY__010 = r22
-    r25 = uY__010 + 1
-    uY__011 = r23
-    uY__020 = r24
-    uY__100 = r22
-    del r22
-    uY__101 = r23
-    del r23
-    uY__110 = r24
-    uY__200 = r24
+    r24 = 0.1*r8
+    del r8
+    r25 = -r23*r24
+    r26 = 10.0*r9
+    r27 = r15*r26
+    del r15
+    r28 = r16*r6
+    r29 = r18*r24
     del r24
+    r30 = r20*r26
+    del r20, r26
+    uX__000 = r16
+    uX__001 = r18*r19
+    del r18
+    r45 = -uX__001
+    uX__010 = r22
+    uX__011 = r25
+    uX__020 = r27
+    uX__100 = r22
+    del r22
+    r37 = uX__100 + 1
+    uX__101 = r25
+    del r25
+    uX__110 = -r11*r16
+    del r16
+    uX__200 = r27
+    del r27
+    uY__000 = r21
+    uY__001 = r19*r23
+    del r19, r23
+    r46 = -uY__001
+    uY__010 = r28
+    r31 = uY__010 + 1
+    uY__011 = r29
+    uY__020 = r30
+    uY__100 = r28
+    del r28
+    uY__101 = r29
+    del r29
+    uY__110 = -r11*r21
+    del r21
+    uY__200 = r30
+    del r30
     x = X + uX__000
     del uX__000
-    iota_S__c000 = -1000.0*r1*cos(100*pi*x)
+    iota_S__c000 = (1000.0 - 1000.0*r1)*cos(100*pi*x)
+    del r1
     y = Y + uY__000
     del uY__000
-    r2 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r3 = r1*cos(r2)
-    r5 = r1*r4*sin(r2)
-    del r1, r2
-    r7 = 25000000.0*r3*r6
+    r4 = cos(r3)
+    r5 = r2*r4
+    r7 = -r2*r6*sin(r3)
+    del r2, r3
+    r10 = 25000000.0*r4*r9
+    del r4, r9
+    r12 = r5*r6
     del r6
-    r8 = -r3*r4
-    del r4
-    p_A__c000 = -2500.0*r3
-    del r3
-    p_A__c010 = r5
-    p_A__c020 = r7
-    p_A__c100 = r5
-    del r5
-    p_A__c110 = r7
-    p_A__c200 = r7
+    p_A__c000 = r5
+    p_A__c010 = r7
+    p_A__c020 = r10
+    p_A__c100 = r7
     del r7
-    p_B__c010 = r8
-    p_B__c100 = r8
-    del r8
-    J = r25 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    p_A__c110 = -r11*r5
+    del r11, r5
+    p_A__c200 = r10
+    del r10
+    p_B__c010 = r12
+    p_B__c100 = r12
+    del r12
+    J = r31 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r27 = (1/(J*J))
+    r38 = (1/(J*J))
     Jinv = (1/J)
-    Finv00 = Jinv*r25
-    Finv10 = -Jinv*uY__100
-    r30 = Finv00*uX__101 + Finv10*uX__011
-    r34 = Finv00*uY__101 + Finv10*uY__011
-    phis_A = 0.4*Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    r28 = (phif_A*phif_A)
-    r29 = 1.0000000000000001e-07/r28
-    r31 = 0.01*r28
-    del r28
-    r41 = -p_A__c000*phif_A
-    del p_A__c000
-    r42 = 500.0*phif_A
-    r43 = iota_S__c000*phif_A
+    del J
+    r33 = 0.4*Jinv - 1
+    r34 = -r33
+    r35 = 0.01*(r34*r34)
+    r36 = 0.01 - 0.004*Jinv
+    r39 = 4.000000000000001e-12/(r36*r36)
+    r48 = 1 - 0.8*Jinv
+    r51 = p_A__c000*r33
+    del p_A__c000, r33
+    r52 = 1000.0 - 400.0*Jinv
+    r53 = (1/2)*r52
+    r54 = iota_S__c000*r34
     del iota_S__c000
-    kd_A = 1.0000000000000001e-07/phif_A
-    r32 = -kd_A*p_A__c110
+    Finv00 = Jinv*r31
+    Finv10 = -Jinv*uY__100
+    r32 = Finv00*uX__101 + Finv10*uX__011
+    r43 = Finv00*uY__101 + Finv10*uY__011
+    Ls00 = r32
+    muB_A = r35
+    r40 = 2*muB_A
+    del muB_A
+    muf_A = r35
+    del r35
+    r41 = 2*muf_A
+    del muf_A
+    kd_A = 1e-09/r36
+    del r36
+    r44 = -kd_A*p_A__c110
     del p_A__c110
-    J__x = r25*(Finv00*uX__200 + Finv10*uX__110) + r26*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
-    del Finv00
-    Jinv__x = -J__x*r27
+    J__x = r31*(Finv00*uX__200 + Finv10*uX__110) + r37*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    del Finv00, Finv10
+    Jinv__x = -J__x*r38
     del J__x
-    phis_A__x = 0.4*Jinv__x
+    kd_A__x = Jinv__x*r39
     del Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    kd_A__x = -phif_A__x*r29
-    del phif_A__x
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r30
-    del p_A__c200
-    Lf_A_00 = v0_A__x
-    del v0_A__x
-    Ls00 = r30
-    del r30
-    muB_A = r31
-    muf_A = r31
-    del r31
-    Tfv_A_00 = 2*Lf_A_00*muf_A + 2*muB_A*(Lf_A_00 - Ls00)
-    del Lf_A_00, Ls00
+    v0_A__x = r32 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    del p_A__c200, r32
+    Tfv_A_00 = r40*(v0_A__x - Ls00) + r41*v0_A__x
+    del Ls00, v0_A__x
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r26
-    r33 = Finv01*uX__101 + Finv11*uX__011
+    Finv11 = Jinv*r37
+    r42 = Finv01*uX__101 + Finv11*uX__011
     del uX__011, uX__101
-    r39 = Finv01*uY__101 + Finv11*uY__011
+    r49 = Finv01*uY__101 + Finv11*uY__011
     del uY__011, uY__101
-    J__y = r25*(Finv01*uX__200 + Finv11*uX__110) + r26*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, r25, r26, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r27
-    del J__y, r27
-    phis_A__y = 0.4*Jinv__y
-    del Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    kd_A__y = -phif_A__y*r29
-    del phif_A__y, r29
-    v0_A__y = -kd_A__y*p_A__c100 + r32 + r33
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    v1_A__x = -kd_A__x*p_A__c010 + r32 + r34
-    del kd_A__x, r32
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    r35 = Lf_A_01 + Lf_A_10
-    del Lf_A_01, Lf_A_10
-    Ls01 = r33
-    del r33
-    Ls10 = r34
-    del r34
-    Tfv_A_01 = muB_A*(-Ls01 - Ls10 + r35) + muf_A*r35
-    del Ls01, Ls10, r35
-    N0_S = Finv10*J
-    del Finv10
-    N1_S = Finv11*J
-    del Finv11, J
-    Ninv_S = 1/sqrt((N0_S*N0_S) + (N1_S*N1_S))
-    m0_S = N0_S*Ninv_S
-    del N0_S
-    m1_S = N1_S*Ninv_S
-    del N1_S, Ninv_S
-    v0_A = -kd_A*p_A__c100 - r36
+    Ls01 = r42
+    Ls10 = r43
+    J__y = r31*(Finv01*uX__200 + Finv11*uX__110) + r37*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__110, uY__200
+    Jinv__y = -J__y*r38
+    del J__y, r38
+    kd_A__y = Jinv__y*r39
+    del Jinv__y, r39
+    v0_A__y = r42 - kd_A__y*p_A__c100 + r44
+    del r42
+    v1_A__x = r43 - kd_A__x*p_A__c010 + r44
+    del kd_A__x, r43, r44
+    Tfv_A_01 = r40*(1/2*(v0_A__y - Ls01 - Ls10 + v1_A__x)) + r41*(1/2*(v0_A__y + v1_A__x))
+    del Ls01, Ls10, v0_A__y, v1_A__x
+    Ninv_S = 1/sqrt((r37*r37) + (uY__100*uY__100))
+    m0_S = -Ninv_S*uY__100
+    del uY__100
+    m1_S = Ninv_S*r37
+    del Ninv_S, r37
+    v0_A = -kd_A*p_A__c100 - r45
     del p_A__c100
-    r38 = uX__001 - v0_A
-    v1_A = -kd_A*p_A__c010 - r37
-    r40 = uY__001 - v1_A
-    r44 = r42*((v0_A*v0_A) + (v1_A*v1_A))
-    r45 = 1000.0*phif_A*(m0_S*r38 + m1_S*r40)
-    vflt0_A = -phif_A*r38
-    del r38
-    phis_B = 0.8*Jinv
+    r47 = v0_A - uX__001
+    v1_A = -kd_A*p_A__c010 - r46
+    r50 = v1_A - uY__001
+    r55 = r53*((v0_A*v0_A) + (v1_A*v1_A))
+    r56 = r52*(m0_S*r47 + m1_S*r50)
+    del r52
+    vflt0_A = r34*r47
+    del r47
+    kd_B = 1e-11/(0.01 - 0.008*Jinv)
     del Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    kd_B = 9.999999999999999e-10/phif_B
-    v0_B = -kd_B*p_B__c100 - r36
-    del p_B__c100, r36
-    vflt0_B = -phif_B*(uX__001 - v0_B)
+    v0_B = -kd_B*p_B__c100 - r45
+    del p_B__c100, r45
+    vflt0_B = r48*(v0_B - uX__001)
     del uX__001, v0_B
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r39
-    del kd_A, kd_A__y, p_A__c010, p_A__c020
-    Lf_A_11 = v1_A__y
-    del v1_A__y
-    Ls11 = r39
-    del r39
-    Tfv_A_11 = 2*Lf_A_11*muf_A + 2*muB_A*(Lf_A_11 - Ls11)
-    del Lf_A_11, Ls11, muB_A, muf_A
-    vflt1_A = -phif_A*r40
-    del phif_A, r40
-    v1_B = -kd_B*p_B__c010 - r37
-    del kd_B, p_B__c010, r37
-    vflt1_B = -phif_B*(uY__001 - v1_B)
-    del phif_B, uY__001, v1_B
-    out[0] = Tfv_A_01*m1_S + m0_S*r43 + m0_S*r44 + m0_S*(Tfv_A_00 + r41) + r42*(vflt0_A - vflt0_B) + r45*v0_A
+    Ls11 = r49
+    v1_A__y = r49 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    del kd_A, kd_A__y, p_A__c010, p_A__c020, r49
+    Tfv_A_11 = r40*(v1_A__y - Ls11) + r41*v1_A__y
+    del Ls11, r40, r41, v1_A__y
+    vflt1_A = r34*r50
+    del r34, r50
+    v1_B = -kd_B*p_B__c010 - r46
+    del kd_B, p_B__c010, r46
+    vflt1_B = r48*(v1_B - uY__001)
+    del r48, uY__001, v1_B
+    out[0] = Tfv_A_01*m1_S + m0_S*r54 + m0_S*r55 + m0_S*(Tfv_A_00 + r51) - r53*(vflt0_B - vflt0_A) - r56*v0_A
     del Tfv_A_00, v0_A, vflt0_A, vflt0_B
-    out[1] = Tfv_A_01*m0_S + m1_S*r43 + m1_S*r44 + m1_S*(Tfv_A_11 + r41) + r42*(vflt1_A - vflt1_B) + r45*v1_A
+    out[1] = Tfv_A_01*m0_S + m1_S*r54 + m1_S*r55 + m1_S*(Tfv_A_11 + r51) - r53*(vflt1_B - vflt1_A) - r56*v1_A
 
 
 def interface_fluid_plus__S(X, Y, t):
@@ -3642,207 +3372,195 @@ def interface_fluid_plus__S(X, Y, t):
 
 def _interface_fluid_plus__S(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r4 = 250000.0*pi
-    r7 = (pi*pi)
-    r9 = pi*(100.0*X + 100.0*Y)
-    r10 = cos(r9)
-    r11 = 0.001*r1
-    r12 = pi*r10
-    r13 = sin(r0)
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r6 = 100.0*pi
+    r9 = (pi*pi)
+    r10 = r9*(r1 - 1)
+    r12 = 10000.0*r9
+    r13 = 0.001 - 0.001*r1
+    r14 = pi*(100.0*X + 100.0*Y)
+    r15 = cos(r14)
+    r16 = r13*r15
+    r17 = sin(r0)
     del r0
-    r14 = 0.001*r13
-    r15 = sin(r9)
-    del r9
-    r16 = 0.1*r15
-    r17 = pi*r1*r16
-    r18 = r13*r7
+    r18 = r15*r17
+    r19 = 0.001*pi
+    r20 = sin(r14)
+    del r14
+    r21 = r13*r20
     del r13
-    r19 = -r16*r18
-    del r16
-    r20 = 10.0*r1*r7
-    r21 = r10*r20
-    r22 = -0.1*r1*r12
-    r23 = 0.1*r10*r18
-    del r18
-    r24 = r15*r20
-    del r20
-    uX__000 = -r10*r11
-    del r10
-    uX__001 = r12*r14
-    del r12
-    r36 = -uX__001
-    uX__010 = r17
-    uX__011 = r19
-    uX__020 = r21
-    uX__100 = r17
+    r22 = -r21*r6
+    r23 = r17*r20
     del r17
-    r26 = uX__100 + 1
-    uX__101 = r19
-    del r19
-    uX__110 = r21
-    uX__200 = r21
-    del r21
-    uY__000 = -r11*r15
-    del r11
-    uY__001 = pi*r14*r15
-    del r14, r15
-    r37 = -uY__001
-    uY__010 = r22
-    r25 = uY__010 + 1
-    uY__011 = r23
-    uY__020 = r24
-    uY__100 = r22
-    del r22
-    uY__101 = r23
-    del r23
-    uY__110 = r24
-    uY__200 = r24
+    r24 = 0.1*r9
+    del r9
+    r25 = -r23*r24
+    r26 = 10.0*r10
+    r27 = r15*r26
+    del r15
+    r28 = r16*r6
+    r29 = r18*r24
     del r24
+    r30 = r20*r26
+    del r20, r26
+    uX__000 = r16
+    uX__001 = r18*r19
+    del r18
+    r45 = -uX__001
+    uX__010 = r22
+    uX__011 = r25
+    uX__020 = r27
+    uX__100 = r22
+    del r22
+    r37 = uX__100 + 1
+    uX__101 = r25
+    del r25
+    uX__110 = -r12*r16
+    del r16
+    uX__200 = r27
+    del r27
+    uY__000 = r21
+    uY__001 = r19*r23
+    del r19, r23
+    r46 = -uY__001
+    uY__010 = r28
+    r31 = uY__010 + 1
+    uY__011 = r29
+    uY__020 = r30
+    uY__100 = r28
+    del r28
+    uY__101 = r29
+    del r29
+    uY__110 = -r12*r21
+    del r21
+    uY__200 = r30
+    del r30
     x = X + uX__000
     del uX__000
-    iota_S__c000 = -1000.0*r1*cos(100*pi*x)
+    iota_S__c000 = (1000.0 - 1000.0*r1)*cos(100*pi*x)
+    del r1
     y = Y + uY__000
     del uY__000
-    r2 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r3 = r1*sin(r2)
-    r5 = r3*r4
-    r6 = -r1*r4*cos(r2)
-    del r1, r2, r4
-    r8 = 25000000.0*r3*r7
+    r4 = sin(r3)
+    r5 = r2*r4
+    r7 = -r5*r6
+    r8 = r2*r6*cos(r3)
+    del r2, r3, r6
+    r11 = 25000000.0*r10*r4
+    del r10, r4
+    p_A__c010 = r7
+    p_A__c100 = r7
     del r7
-    p_A__c010 = r5
-    p_A__c100 = r5
-    del r5
-    p_B__c000 = -2500.0*r3
-    del r3
-    p_B__c010 = r6
-    p_B__c020 = r8
-    p_B__c100 = r6
-    del r6
-    p_B__c110 = r8
-    p_B__c200 = r8
+    p_B__c000 = r5
+    p_B__c010 = r8
+    p_B__c020 = r11
+    p_B__c100 = r8
     del r8
-    J = r25 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    p_B__c110 = -r12*r5
+    del r12, r5
+    p_B__c200 = r11
+    del r11
+    J = r31 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r27 = (1/(J*J))
+    r38 = (1/(J*J))
     Jinv = (1/J)
-    Finv00 = Jinv*r25
-    Finv10 = -Jinv*uY__100
-    r30 = Finv00*uX__101 + Finv10*uX__011
-    r34 = Finv00*uY__101 + Finv10*uY__011
-    phis_B = 0.8*Jinv
-    phif_B = 1 - phis_B
-    del phis_B
-    r28 = (phif_B*phif_B)
-    r29 = 9.999999999999999e-10/r28
-    r31 = 0.01*r28
-    del r28
-    r41 = -p_B__c000*phif_B
-    del p_B__c000
-    r42 = 500.0*phif_B
-    r43 = iota_S__c000*phif_B
+    del J
+    r33 = 0.8*Jinv - 1
+    r34 = -r33
+    r35 = 0.01*(r34*r34)
+    r36 = 0.01 - 0.008*Jinv
+    r39 = 8e-14/(r36*r36)
+    r47 = 1 - 0.4*Jinv
+    r51 = p_B__c000*r33
+    del p_B__c000, r33
+    r52 = 1000.0 - 800.0*Jinv
+    r53 = (1/2)*r52
+    r54 = iota_S__c000*r34
     del iota_S__c000
-    kd_B = 9.999999999999999e-10/phif_B
-    r32 = -kd_B*p_B__c110
+    Finv00 = Jinv*r31
+    Finv10 = -Jinv*uY__100
+    r32 = Finv00*uX__101 + Finv10*uX__011
+    r43 = Finv00*uY__101 + Finv10*uY__011
+    Ls00 = r32
+    muB_B = r35
+    r40 = 2*muB_B
+    del muB_B
+    muf_B = r35
+    del r35
+    r41 = 2*muf_B
+    del muf_B
+    kd_B = 1e-11/r36
+    del r36
+    r44 = -kd_B*p_B__c110
     del p_B__c110
-    J__x = r25*(Finv00*uX__200 + Finv10*uX__110) + r26*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
-    del Finv00
-    Jinv__x = -J__x*r27
+    J__x = r31*(Finv00*uX__200 + Finv10*uX__110) + r37*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    del Finv00, Finv10
+    Jinv__x = -J__x*r38
     del J__x
-    phis_B__x = 0.8*Jinv__x
+    kd_B__x = Jinv__x*r39
     del Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    kd_B__x = -phif_B__x*r29
-    del phif_B__x
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r30
-    del p_B__c200
-    Lf_B_00 = v0_B__x
-    del v0_B__x
-    Ls00 = r30
-    del r30
-    muB_B = r31
-    muf_B = r31
-    del r31
-    Tfv_B_00 = 2*Lf_B_00*muf_B + 2*muB_B*(Lf_B_00 - Ls00)
-    del Lf_B_00, Ls00
+    v0_B__x = r32 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    del p_B__c200, r32
+    Tfv_B_00 = r40*(v0_B__x - Ls00) + r41*v0_B__x
+    del Ls00, v0_B__x
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r26
-    r33 = Finv01*uX__101 + Finv11*uX__011
+    Finv11 = Jinv*r37
+    r42 = Finv01*uX__101 + Finv11*uX__011
     del uX__011, uX__101
-    r39 = Finv01*uY__101 + Finv11*uY__011
+    r49 = Finv01*uY__101 + Finv11*uY__011
     del uY__011, uY__101
-    J__y = r25*(Finv01*uX__200 + Finv11*uX__110) + r26*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, r25, r26, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r27
-    del J__y, r27
-    phis_B__y = 0.8*Jinv__y
-    del Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    kd_B__y = -phif_B__y*r29
-    del phif_B__y, r29
-    v0_B__y = -kd_B__y*p_B__c100 + r32 + r33
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    v1_B__x = -kd_B__x*p_B__c010 + r32 + r34
-    del kd_B__x, r32
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    r35 = Lf_B_01 + Lf_B_10
-    del Lf_B_01, Lf_B_10
-    Ls01 = r33
-    del r33
-    Ls10 = r34
-    del r34
-    Tfv_B_01 = muB_B*(-Ls01 - Ls10 + r35) + muf_B*r35
-    del Ls01, Ls10, r35
-    N0_S = Finv10*J
-    del Finv10
-    N1_S = Finv11*J
-    del Finv11, J
-    Ninv_S = 1/sqrt((N0_S*N0_S) + (N1_S*N1_S))
-    m0_S = N0_S*Ninv_S
-    del N0_S
-    m1_S = N1_S*Ninv_S
-    del N1_S, Ninv_S
-    v0_B = -kd_B*p_B__c100 - r36
+    Ls01 = r42
+    Ls10 = r43
+    J__y = r31*(Finv01*uX__200 + Finv11*uX__110) + r37*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__110, uY__200
+    Jinv__y = -J__y*r38
+    del J__y, r38
+    kd_B__y = Jinv__y*r39
+    del Jinv__y, r39
+    v0_B__y = r42 - kd_B__y*p_B__c100 + r44
+    del r42
+    v1_B__x = r43 - kd_B__x*p_B__c010 + r44
+    del kd_B__x, r43, r44
+    Tfv_B_01 = r40*(1/2*(v0_B__y - Ls01 - Ls10 + v1_B__x)) + r41*(1/2*(v0_B__y + v1_B__x))
+    del Ls01, Ls10, v0_B__y, v1_B__x
+    Ninv_S = 1/sqrt((r37*r37) + (uY__100*uY__100))
+    m0_S = -Ninv_S*uY__100
+    del uY__100
+    m1_S = Ninv_S*r37
+    del Ninv_S, r37
+    v0_B = -kd_B*p_B__c100 - r45
     del p_B__c100
-    r38 = uX__001 - v0_B
-    v1_B = -kd_B*p_B__c010 - r37
-    r40 = uY__001 - v1_B
-    r44 = r42*((v0_B*v0_B) + (v1_B*v1_B))
-    r45 = 1000.0*phif_B*(m0_S*r38 + m1_S*r40)
-    phis_A = 0.4*Jinv
+    r48 = v0_B - uX__001
+    v1_B = -kd_B*p_B__c010 - r46
+    r50 = v1_B - uY__001
+    r55 = r53*((v0_B*v0_B) + (v1_B*v1_B))
+    r56 = r52*(m0_S*r48 + m1_S*r50)
+    del r52
+    kd_A = 1e-09/(0.01 - 0.004*Jinv)
     del Jinv
-    phif_A = 1 - phis_A
-    del phis_A
-    kd_A = 1.0000000000000001e-07/phif_A
-    v0_A = -kd_A*p_A__c100 - r36
-    del p_A__c100, r36
-    vflt0_A = -phif_A*(uX__001 - v0_A)
+    v0_A = -kd_A*p_A__c100 - r45
+    del p_A__c100, r45
+    vflt0_A = r47*(v0_A - uX__001)
     del uX__001, v0_A
-    vflt0_B = -phif_B*r38
-    del r38
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r39
-    del kd_B, kd_B__y, p_B__c010, p_B__c020
-    Lf_B_11 = v1_B__y
-    del v1_B__y
-    Ls11 = r39
-    del r39
-    Tfv_B_11 = 2*Lf_B_11*muf_B + 2*muB_B*(Lf_B_11 - Ls11)
-    del Lf_B_11, Ls11, muB_B, muf_B
-    v1_A = -kd_A*p_A__c010 - r37
-    del kd_A, p_A__c010, r37
-    vflt1_A = -phif_A*(uY__001 - v1_A)
-    del phif_A, uY__001, v1_A
-    vflt1_B = -phif_B*r40
-    del phif_B, r40
-    out[0] = Tfv_B_01*m1_S + m0_S*r43 + m0_S*r44 + m0_S*(Tfv_B_00 + r41) + r42*(vflt0_A - vflt0_B) + r45*v0_B
+    vflt0_B = r34*r48
+    del r48
+    Ls11 = r49
+    v1_B__y = r49 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    del kd_B, kd_B__y, p_B__c010, p_B__c020, r49
+    Tfv_B_11 = r40*(v1_B__y - Ls11) + r41*v1_B__y
+    del Ls11, r40, r41, v1_B__y
+    v1_A = -kd_A*p_A__c010 - r46
+    del kd_A, p_A__c010, r46
+    vflt1_A = r47*(v1_A - uY__001)
+    del r47, uY__001, v1_A
+    vflt1_B = r34*r50
+    del r34, r50
+    out[0] = Tfv_B_01*m1_S + m0_S*r54 + m0_S*r55 + m0_S*(Tfv_B_00 + r51) - r53*(vflt0_B - vflt0_A) - r56*v0_B
     del Tfv_B_00, v0_B, vflt0_A, vflt0_B
-    out[1] = Tfv_B_01*m0_S + m1_S*r43 + m1_S*r44 + m1_S*(Tfv_B_11 + r41) + r42*(vflt1_A - vflt1_B) + r45*v1_B
+    out[1] = Tfv_B_01*m0_S + m1_S*r54 + m1_S*r55 + m1_S*(Tfv_B_11 + r51) - r53*(vflt1_B - vflt1_A) - r56*v1_B
 
 
 def iota__S(X, Y, t):
@@ -3851,15 +3569,15 @@ def iota__S(X, Y, t):
 
 
 def _iota__S(X, Y, t, out):
-    r0 = cos(pi*t) - 1
-    r1 = pi*(100.0*X + 100.0*Y)
-    r2 = 0.001*r0
-    uX__000 = -r2*cos(r1)
-    uY__000 = -r2*sin(r1)
+    r0 = cos(pi*t)
+    r1 = 0.001 - 0.001*r0
+    r2 = pi*(100.0*X + 100.0*Y)
+    uX__000 = r1*cos(r2)
+    uY__000 = r1*sin(r2)
     del r1, r2
     x = X + uX__000
     del uX__000
-    iota_S__c000 = -1000.0*r0*cos(100*pi*x)
+    iota_S__c000 = (1000.0 - 1000.0*r0)*cos(100*pi*x)
     del r0, x
     y = Y + uY__000
     del uY__000
@@ -3873,33 +3591,17 @@ def m__S(X, Y, t):
 
 def _m__S(X, Y, t, out):
     r0 = pi*(100.0*X + 100.0*Y)
-    r1 = 0.1*pi*(cos(pi*t) - 1)
-    r2 = r1*sin(r0)
-    r3 = -r1*cos(r0)
+    r1 = 100.0*pi*(0.001 - 0.001*cos(pi*t))
+    uX__100 = -r1*sin(r0)
+    r2 = uX__100 + 1
+    del uX__100
+    uY__100 = r1*cos(r0)
     del r0, r1
-    uX__010 = r2
-    uX__100 = r2
-    del r2
-    r4 = uX__100 + 1
-    uY__010 = r3
-    uY__100 = r3
-    del r3
-    J = r4 - uX__010*uY__100 + uX__100*uY__010 + uY__010
-    del uX__010, uX__100, uY__010
-    Jinv = (1/J)
-    Finv10 = -Jinv*uY__100
+    Ninv_S = 1/sqrt((r2*r2) + (uY__100*uY__100))
+    m0_S = -Ninv_S*uY__100
     del uY__100
-    N0_S = Finv10*J
-    del Finv10
-    Finv11 = Jinv*r4
-    del Jinv, r4
-    N1_S = Finv11*J
-    del Finv11, J
-    Ninv_S = 1/sqrt((N0_S*N0_S) + (N1_S*N1_S))
-    m0_S = N0_S*Ninv_S
-    del N0_S
-    m1_S = N1_S*Ninv_S
-    del N1_S, Ninv_S
+    m1_S = Ninv_S*r2
+    del Ninv_S, r2
     out[0] = m0_S
     del m0_S
     out[1] = m1_S
@@ -3911,403 +3613,389 @@ def sources__A(X, Y, t):
 
 
 def _sources__A(X, Y, t, out):
-    r3 = pi*t
-    r4 = cos(r3)
-    r5 = r4 - 1
-    r6 = pi*r5
-    r8 = (pi*pi)
-    r9 = sin(r3)
-    del r3
-    r10 = r8*r9
-    r12 = r5*r8
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r5 = 100.0*pi
+    r7 = (pi*pi)
+    r8 = sin(r0)
+    del r0
+    r9 = r7*r8
+    r11 = r1 - 1
     r14 = (pi*pi*pi)
-    r15 = r14*r5
-    r17 = pi*(100.0*X + 100.0*Y)
-    r18 = cos(r17)
-    r19 = 0.001*r5
-    del r5
-    r20 = 0.001*r18
-    r21 = pi*r9
-    r22 = r4*r8
-    del r4, r8
-    r23 = sin(r17)
-    del r17
-    r24 = 0.1*r23
-    r25 = r24*r6
-    r26 = -r10*r24
-    del r24
-    r27 = 10.0*r18
-    r28 = r12*r27
-    r29 = r14*r9
-    del r14, r9
-    r30 = -r27*r29
-    del r27
-    r31 = 1000.0*r15
-    r32 = -r23*r31
-    r33 = 0.001*r23
-    r34 = 0.1*r18
-    r35 = -r34*r6
-    r36 = r10*r34
-    del r34
-    r37 = 10.0*r23
-    r38 = r12*r37
-    r39 = -r29*r37
-    del r29, r37
-    r40 = r18*r31
-    del r31
-    uX__000 = -r18*r19
+    r15 = r11*r14
+    r17 = 0.001*r1
+    del r1
+    r18 = 0.001 - r17
+    r19 = pi*(100.0*X + 100.0*Y)
+    r20 = cos(r19)
+    r21 = r18*r20
+    r22 = r20*r8
+    r23 = 0.001*pi
+    r24 = r20*r7
+    r25 = sin(r19)
+    del r19
+    r26 = r18*r25
     del r18
-    uX__001 = r20*r21
-    uX__002 = r20*r22
-    del r20
-    uX__010 = r25
-    r71 = (uX__010*uX__010)
-    r95 = 400.0*uX__010
-    uX__011 = r26
-    uX__020 = r28
-    uX__021 = r30
-    uX__030 = r32
-    uX__100 = r25
+    r27 = -r26*r5
+    r28 = 0.1*r9
+    r29 = -r25*r28
+    r30 = 10.0*r11
+    r31 = r24*r30
+    r32 = 10.0*r14
+    del r14
+    r33 = -r22*r32
+    r34 = 1000.0*r15
+    r35 = -r25*r34
+    r36 = 10000.0*r7
+    r37 = r25*r8
+    del r8
+    r38 = r25*r7
     del r25
-    r46 = uX__100 + 1
-    r72 = (r46*r46)
-    r97 = 400.0*r46
-    uX__101 = r26
-    del r26
-    uX__110 = r28
-    uX__111 = r30
-    uX__120 = r32
-    uX__200 = r28
+    r39 = r21*r5
+    r40 = r20*r28
     del r28
-    uX__201 = r30
+    r41 = r30*r38
     del r30
-    uX__210 = r32
-    uX__300 = r32
+    r42 = -r32*r37
     del r32
-    uY__000 = -r19*r23
-    del r19, r23
-    uY__001 = r21*r33
+    r43 = r20*r34
+    del r20, r34
+    uX__000 = r21
+    uX__001 = r22*r23
+    del r22
+    uX__002 = r17*r24
+    del r24
+    uX__010 = r27
+    uX__011 = r29
+    uX__020 = r31
+    uX__021 = r33
+    uX__030 = r35
+    uX__100 = r27
+    del r27
+    r47 = uX__100 + 1
+    r50 = (r47*r47) + (uX__010*uX__010)
+    r56 = 2*(uX__100 + 1)
+    uX__101 = r29
+    del r29
+    uX__110 = -r21*r36
     del r21
-    uY__002 = r22*r33
-    del r22, r33
-    uY__010 = r35
-    r41 = uY__010 + 1
-    r70 = (r41*r41)
-    r98 = 400.0*r41
-    uY__011 = r36
-    uY__020 = r38
-    uY__021 = r39
-    uY__030 = r40
-    uY__100 = r35
+    uX__111 = r33
+    uX__120 = r35
+    uX__200 = r31
+    del r31
+    uX__201 = r33
+    del r33
+    uX__210 = r35
+    uX__300 = r35
     del r35
-    r69 = (uY__100*uY__100)
-    r96 = 400.0*uY__100
-    r100 = 666.6666666666667*r41*uX__010 + 666.6666666666667*r46*uY__100
-    uY__101 = r36
-    del r36
-    uY__110 = r38
-    r61 = -r41*uX__110 - r46*uY__020 + uX__010*uY__110 + uX__020*uY__100
-    uY__111 = r39
-    uY__120 = r40
-    uY__200 = r38
-    del r38
-    r60 = -r41*uX__200 - r46*uY__110 + uX__010*uY__200 + uX__110*uY__100
-    uY__201 = r39
+    uY__000 = r26
+    uY__001 = r23*r37
+    del r23, r37
+    uY__002 = r17*r38
+    del r17, r38
+    uY__010 = r39
+    r44 = uY__010 + 1
+    uY__011 = r40
+    uY__020 = r41
+    uY__021 = r42
+    uY__030 = r43
+    uY__100 = r39
     del r39
-    uY__210 = r40
-    uY__300 = r40
+    r54 = (r44*r44) + (uY__100*uY__100)
+    uY__101 = r40
     del r40
+    uY__110 = -r26*r36
+    del r26, r36
+    r73 = r44*uX__110 + r47*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    uY__111 = r42
+    uY__120 = r43
+    uY__200 = r41
+    del r41
+    r72 = r44*uX__200 + r47*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    uY__201 = r42
+    del r42
+    uY__210 = r43
+    uY__300 = r43
+    del r43
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r1 = sin(r0)
-    r2 = 250000.0*r1
-    r7 = r2*r6
-    del r6
-    r11 = -r10*r2
-    del r10, r2
-    r13 = 25000000.0*r12*cos(r0)
-    del r0, r12
-    r16 = -2500000000.0*r1*r15
-    del r1, r15
-    p_A__c010 = r7
-    p_A__c011 = r11
+    r4 = sin(r3)
+    r6 = -r2*r4*r5
+    del r5
+    r10 = -250000.0*r4*r9
+    del r9
+    r12 = r7*cos(r3)
+    del r3, r7
+    r13 = 25000000.0*r11*r12
+    del r11
+    r16 = -2500000000.0*r15*r4
+    del r15, r4
+    p_A__c010 = r6
+    p_A__c011 = r10
     p_A__c020 = r13
     p_A__c030 = r16
-    p_A__c100 = r7
-    del r7
-    p_A__c101 = r11
-    del r11
-    p_A__c110 = r13
+    p_A__c100 = r6
+    del r6
+    p_A__c101 = r10
+    del r10
+    p_A__c110 = -10000.0*r12*r2
+    del r12, r2
     p_A__c120 = r16
     p_A__c200 = r13
     del r13
     p_A__c210 = r16
     p_A__c300 = r16
     del r16
-    J = r41 - uX__010*uY__100 + uX__100*uY__010 + uX__100
-    del uX__100, uY__010
-    r42 = (1/J)
-    r49 = (1/(J*J))
-    r74 = r49*cbrt(J)
+    J = r44 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    del uX__100
+    r51 = (1/(J*J*J))
+    r52 = cbrt(J)
+    r53 = 666.6666666666667*r51*r52
+    r55 = -222.22222222222226*r51*r52*(r50 + r54 + 1)
+    r57 = (1/(J*J))
+    r58 = r52*r57
+    del r52
+    r60 = r58*uX__010
+    r61 = r58*(2*(uY__010 + 1))
+    del uY__010
+    r62 = r58*uY__100
+    r92 = 400.0*r60
+    r93 = 400.0*r58
+    r94 = r47*r93
+    r95 = r44*r93
+    del r93
+    r96 = r53*(r44*uX__010 + r47*uY__100)
+    Jinv = (1/J)
     del J
-    Jinv = r42
-    Finv00 = Jinv*r41
-    r64 = Finv00*uX__010
+    r63 = 0.4*Jinv - 1
+    r64 = -r63
+    r65 = (r64*r64)
+    r66 = 0.01*r65
+    r67 = 0.0032000000000000006*Jinv - 0.008
+    r69 = 0.01 - 0.004*Jinv
+    r70 = 4.000000000000001e-12/(r69*r69)
+    r82 = 3.200000000000001e-14/(r69*r69*r69)
+    r128 = 400.0*Jinv
+    r129 = 1000.0 - r128
+    Finv00 = Jinv*r44
+    r78 = Finv00*r44
+    r80 = Finv00*uX__010
     Finv10 = -Jinv*uY__100
-    r44 = Finv00*uY__200 + Finv10*uY__110
-    r45 = Finv00*uX__110 + Finv10*uX__020
-    r47 = Finv00*uY__110 + Finv10*uY__020
-    r48 = Finv00*uX__200 + Finv10*uX__110
-    r53 = Finv00*uX__101 + Finv10*uX__011
-    r62 = Finv00*uY__100 - Finv10*r41
-    r63 = Finv00*r46 - Finv10*uX__010
-    r65 = Finv10*uY__100
-    r66 = Finv00*uX__201 + Finv10*uX__111
-    r67 = Finv00*uX__111 + Finv10*uX__021
-    r91 = Finv00*uY__101 + Finv10*uY__011
-    phis_A = 0.4*Jinv
-    phif_A = 1 - phis_A
-    r43 = (1/phif_A)
-    r50 = (phif_A*phif_A)
-    r51 = (1/r50)
-    r52 = 1.0000000000000001e-07*r51
-    r75 = 0.01*r50
-    r76 = 0.02*phif_A
-    r116 = 1000.0*phif_A
-    kd_A = 1.0000000000000001e-07*r43
-    r58 = -kd_A*p_A__c110
-    r86 = -kd_A*p_A__c120
-    del p_A__c120
-    r105 = -kd_A*p_A__c210
-    del p_A__c210
-    J__x = r41*r48 - r44*uX__010 - r45*uY__100 + r46*r47
-    r73 = J__x*r42
-    Jinv__x = -J__x*r49
-    phis_A__x = 0.4*Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    r77 = phif_A__x*r76
-    kd_A__x = -phif_A__x*r52
-    r106 = kd_A__x*p_A__c110
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r53
-    Lf_A_00 = v0_A__x
-    Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r46
-    r54 = Finv01*uY__200 + Finv11*uY__110
-    del uY__200
-    r55 = Finv01*uX__110 + Finv11*uX__020
-    del uX__020
-    r56 = Finv01*uY__110 + Finv11*uY__020
-    del uY__020, uY__110
-    r57 = Finv01*uX__200 + Finv11*uX__110
-    del uX__110, uX__200
-    r59 = Finv01*uX__101 + Finv11*uX__011
-    r80 = Finv01*uX__210 + Finv11*uX__120
-    r81 = Finv01*uY__210 + Finv11*uY__120
-    r82 = Finv01*uY__300 + Finv11*uY__210
-    r83 = Finv01*uX__120 + Finv11*uX__030
-    r84 = Finv01*uX__300 + Finv11*uX__210
-    r85 = Finv01*uY__120 + Finv11*uY__030
-    r88 = Finv01*uX__201 + Finv11*uX__111
-    del uX__201
-    r89 = Finv01*uX__111 + Finv11*uX__021
-    del uX__021, uX__111
-    r92 = Finv01*uY__201 + Finv11*uY__111
-    r93 = Finv01*uY__111 + Finv11*uY__021
-    r104 = Finv01*uY__101 + Finv11*uY__011
-    J__y = r41*r57 + r46*r56 - r54*uX__010 - r55*uY__100
-    r99 = J__y*r42
-    Jinv__y = -J__y*r49
-    phis_A__y = 0.4*Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    r101 = phif_A__y*r76
-    del r76
-    kd_A__y = -phif_A__y*r52
-    r87 = kd_A__y*p_A__c110
-    v0_A__y = -kd_A__y*p_A__c100 + r58 + r59
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    Finv00__x = Jinv*r47 + Jinv__x*r41
-    Finv10__x = -Jinv*r44 - Jinv__x*uY__100
-    r68 = Finv00*r66 + Finv00__x*uX__101 + Finv10*r67 + Finv10__x*uX__011
-    r107 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
-    del uY__021, uY__111, uY__201
-    J__xx = Finv00*r41*(Finv00*uX__300 + Finv10*uX__210) - Finv00__x*r60 + Finv10*r46*(Finv00*uY__120 + Finv10*uY__030) - Finv10__x*r61 - 2*r44*r45 + 2*r47*r48 - r62*(Finv00*uX__210 + Finv10*uX__120) + r63*(Finv00*uY__210 + Finv10*uY__120) - r64*(Finv00*uY__300 + Finv10*uY__210) - r65*(Finv00*uX__120 + Finv10*uX__030)
-    del Finv00__x, Finv10__x, uX__030, uX__120, uX__210, uX__300, uY__030, uY__120, uY__210, uY__300
-    Jinv__xx = r49*(2*(J__x*J__x)*r42 - J__xx)
-    del J__xx
-    phis_A__xx = 0.4*Jinv__xx
-    del Jinv__xx
-    phif_A__xx = -phis_A__xx
-    del phis_A__xx
-    kd_A__xx = r51*(2.0000000000000002e-07*(phif_A__x*phif_A__x)*r43 - 1.0000000000000001e-07*phif_A__xx)
-    del phif_A__xx
-    v0_A__xx = -kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100 + r68
-    del p_A__c300
-    Lf_A_00__x = v0_A__xx
-    del v0_A__xx
-    Te_A_00__x = r74*(-266.6666666666667*r41*r47 - 266.6666666666667*r44*uY__100 + 533.3333333333333*r45*uX__010 + 533.3333333333333*r46*r48 - r73*(-222.22222222222226*r69 - 222.22222222222226*r70 + 444.44444444444446*r71 + 444.44444444444446*r72 - 222.22222222222226))
-    muf_A = r75
-    r79 = 2*muf_A
-    muf_A__x = r77
-    r78 = Lf_A_00*muf_A__x
-    Tx_A_00__x = Lf_A_00__x*r79 + Te_A_00__x + 2*r78
-    del Te_A_00__x
-    Finv01__y = -Jinv*r55 - Jinv__y*uX__010
-    Finv11__y = Jinv*r57 + Jinv__y*r46
-    r90 = Finv01*r88 + Finv01__y*uX__101 + Finv11*r89 + Finv11__y*uX__011
-    r109 = Finv01*r92 + Finv01__y*uY__101 + Finv11*r93 + Finv11__y*uY__011
-    J__yy = Finv01*r41*r84 - Finv01*r82*uX__010 - Finv01__y*r60 + Finv11*r46*r85 - Finv11*r83*uY__100 - Finv11__y*r61 - 2*r54*r55 + 2*r56*r57 - r80*(Finv01*uY__100 - Finv11*r41) + r81*(Finv01*r46 - Finv11*uX__010)
-    del Finv01__y, Finv11__y
-    Jinv__yy = r49*(2*(J__y*J__y)*r42 - J__yy)
-    del J__yy
-    phis_A__yy = 0.4*Jinv__yy
-    del Jinv__yy
-    phif_A__yy = -phis_A__yy
-    del phis_A__yy
-    kd_A__yy = r51*(2.0000000000000002e-07*(phif_A__y*phif_A__y)*r43 - 1.0000000000000001e-07*phif_A__yy)
-    del phif_A__yy
-    v0_A__yy = -kd_A__yy*p_A__c100 + r86 - 2*r87 + r90
-    Lf_A_01__y = v0_A__yy
-    del v0_A__yy
-    v1_A__x = -kd_A__x*p_A__c010 + r58 + r91
-    del r58
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    r102 = Lf_A_01 + Lf_A_10
-    r108 = muf_A__x*r102
-    del muf_A__x
-    Finv00__y = Jinv*r56 + Jinv__y*r41
-    Finv10__y = -Jinv*r54 - Jinv__y*uY__100
-    del Jinv__y
-    r94 = Finv00*r92 + Finv00__y*uY__101 + Finv10*r93 + Finv10__y*uY__011
-    del r92, r93
-    J__xy = Finv00*r41*r84 - Finv00__y*r60 + Finv10*r46*r85 - Finv10__y*r61 - r44*r55 - r45*r54 + r47*r57 + r48*r56 - r62*r80 + r63*r81 - r64*r82 - r65*r83
-    del r60, r61, r62, r63, r64, r65, r80, r81, r82, r83, r84, r85
-    Jinv__xy = r49*(2*J__x*J__y*r42 - J__xy)
-    del J__x, J__xy, J__y, r42
-    phis_A__xy = 0.4*Jinv__xy
-    del Jinv__xy
-    phif_A__xy = -phis_A__xy
-    del phis_A__xy
-    kd_A__xy = r51*(2.0000000000000002e-07*phif_A__x*phif_A__y*r43 - 1.0000000000000001e-07*phif_A__xy)
-    del phif_A__xy, r43, r51
-    v1_A__xy = -kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 + r86 - r87 + r94
-    del kd_A__x, r86, r87
-    Lf_A_10__y = v1_A__xy
-    del v1_A__xy
-    Te_A_01__y = r74*(-r100*r99 + r54*r97 + r55*r98 + r56*r95 + r57*r96)
-    muf_A__y = r101
-    r103 = muf_A__y*r102
-    Tx_A_01__y = Lf_A_01__y*muf_A + Lf_A_10__y*muf_A + Te_A_01__y + r103
-    del Te_A_01__y
-    v0_A = -kd_A*p_A__c100 + uX__001
-    r113 = uX__001 - v0_A
-    del v0_A
-    J__t = r41*uX__101 + r46*uY__011 - uX__010*uY__101 - uX__011*uY__100
-    del uY__011, uY__101
-    Jinv__t = -J__t*r49
-    del J__t, r49
-    phis_A__t = 0.4*Jinv__t
-    del Jinv__t
-    phif_A__t = -phis_A__t
-    del phis_A__t
-    kd_A__t = -phif_A__t*r52
-    del phif_A__t, r52
-    v0_A__t = -kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100 + uX__002
-    del p_A__c101
-    v1_A = -kd_A*p_A__c010 + uY__001
-    r114 = uY__001 - v1_A
-    del v1_A
-    r115 = Lf_A_00*r113 + Lf_A_01*r114 - v0_A__t
-    del Lf_A_01, v0_A__t
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r104
-    Lf_A_11 = v1_A__y
-    r110 = Lf_A_11*muf_A__y
-    del muf_A__y
-    v0_A__xy = Finv00*r88 + Finv00__y*uX__101 + Finv10*r89 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r105 - r106
-    del Finv00, Finv00__y, Finv10, Finv10__y, kd_A__xy, p_A__c200, r88, r89
-    Lf_A_01__x = v0_A__xy
-    del v0_A__xy
-    v1_A__xx = -kd_A__xx*p_A__c010 + r105 - 2*r106 + r107
-    del kd_A__xx, r105, r106
-    Lf_A_10__x = v1_A__xx
-    del v1_A__xx
-    Te_A_01__x = r74*(-r100*r73 + r44*r97 + r45*r98 + r47*r95 + r48*r96)
-    del r100, r44, r47, r73, r95, r96, r97, r98
-    Tx_A_01__x = Lf_A_01__x*muf_A + Lf_A_10__x*muf_A + Te_A_01__x + r108
-    del Te_A_01__x
-    v1_A__yy = -kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010 + r109
-    del kd_A__y, kd_A__yy, p_A__c030
-    Lf_A_11__y = v1_A__yy
-    del v1_A__yy
-    Te_A_11__y = r74*(533.3333333333333*r41*r56 - 266.6666666666667*r46*r57 + 533.3333333333333*r54*uY__100 - 266.6666666666667*r55*uX__010 - r99*(444.44444444444446*r69 + 444.44444444444446*r70 - 222.22222222222226*r71 - 222.22222222222226*r72 - 222.22222222222226))
-    del r41, r54, r55, r56, r57, r69, r70, r71, r72, r74, r99, uY__100
-    Tx_A_11__y = Lf_A_11__y*r79 + Te_A_11__y + 2*r110
-    del Te_A_11__y, r79
-    v1_A__t = -kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010 + uY__002
-    del kd_A, kd_A__t, p_A__c011, p_A__c020, p_A__c110, uX__001, uY__001
-    r117 = Lf_A_10*r113 + Lf_A_11*r114 - v1_A__t
-    del Lf_A_10, v1_A__t
-    Ls00 = r53
-    Ls00__x = r68
-    del r68
-    muB_A = r75
-    del r75
-    r111 = muB_A + muf_A
-    del muf_A
-    muB_A__x = r77
-    del r77
-    Tfv_A_00__x = 2*Lf_A_00__x*r111 - 2*Ls00__x*muB_A + 2*muB_A__x*(Lf_A_00 - Ls00) + 2*r78
-    del Lf_A_00, Lf_A_00__x, Ls00__x, r78
-    Ls01 = r59
-    del r59
-    Ls01__y = r90
-    del r90
-    Ls10 = r91
-    del r91
-    r112 = -Ls01 - Ls10 + r102
-    del Ls01, Ls10, r102
-    Ls10__y = r94
-    del r94
-    muB_A__y = r101
-    del r101
-    Tfv_A_01__y = Lf_A_01__y*r111 + Lf_A_10__y*r111 - Ls01__y*muB_A - Ls10__y*muB_A + muB_A__y*r112 + r103
-    del Lf_A_01__y, Lf_A_10__y, Ls01__y, Ls10__y, r103
-    gam_A = 1.0*r50
+    r45 = Finv00*uY__200 + Finv10*uY__110
+    r46 = Finv00*uX__110 + Finv10*uX__020
+    r48 = Finv00*uY__110 + Finv10*uY__020
+    r49 = Finv00*uX__200 + Finv10*uX__110
+    r59 = r49*r58
+    r71 = Finv00*uX__101 + Finv10*uX__011
+    r74 = -r45
+    r75 = Finv10*r44 - Finv00*uY__100
+    r76 = -r46
+    r77 = Finv00*r47 - Finv10*uX__010
+    r79 = Finv10*r47
+    r81 = Finv10*uY__100
+    r83 = Finv00*uX__201 + Finv10*uX__111
+    r84 = Finv00*uX__111 + Finv10*uX__021
+    r111 = Finv00*uY__101 + Finv10*uY__011
+    J__x = r44*r49 - r45*uX__010 - r46*uY__100 + r47*r48
+    Te_A_00__x = J__x*(-r50*r53 - r55) - 266.6666666666667*r45*r62 + 533.3333333333333*r46*r60 - 133.33333333333334*r48*r61 + 266.66666666666663*r56*r59
     del r50
-    Finv01__x = -Jinv*r45 - Jinv__x*uX__010
-    del r45, uX__010
-    Finv11__x = Jinv*r48 + Jinv__x*r46
-    del Jinv, Jinv__x, r46, r48
-    Ls01__x = Finv01*r66 + Finv01__x*uX__101 + Finv11*r67 + Finv11__x*uX__011
-    del Finv01, Finv01__x, Finv11, Finv11__x, r66, r67, uX__011, uX__101
-    Ls10__x = r107
-    del r107
-    Tfv_A_01__x = Lf_A_01__x*r111 + Lf_A_10__x*r111 - Ls01__x*muB_A - Ls10__x*muB_A + muB_A__x*r112 + r108
-    del Lf_A_01__x, Lf_A_10__x, Ls01__x, Ls10__x, muB_A__x, r108, r112
-    Ls11 = r104
-    Ls11__y = r109
-    del r109
-    Tfv_A_11__y = 2*Lf_A_11__y*r111 - 2*Ls11__y*muB_A + 2*muB_A__y*(Lf_A_11 - Ls11) + 2*r110
-    del Lf_A_11, Lf_A_11__y, Ls11__y, muB_A, muB_A__y, r110, r111
-    vflt0_A__x = -phif_A*r53 + phif_A*v0_A__x - phif_A__x*r113
-    del phif_A__x, r53, v0_A__x
-    vflt1_A__y = -phif_A*r104 + phif_A*v1_A__y - phif_A__y*r114
-    del phif_A__y, r104, v1_A__y
-    out[0] = -Tx_A_00__x - Tx_A_01__y + p_A__c100 + 1000.0*phis_A*uX__002 - r115*r116
+    muf_A = r66
+    r86 = 2*muf_A
+    Jinv__x = -J__x*r57
+    r68 = Jinv__x*r67
+    muf_A__x = r68
+    kd_A = 1e-09/r69
+    del r69
+    r98 = -kd_A*p_A__c110
+    r106 = -kd_A*p_A__c120
+    del p_A__c120
+    r117 = -kd_A*p_A__c210
+    del p_A__c210
+    kd_A__x = Jinv__x*r70
+    r118 = kd_A__x*p_A__c110
+    v0_A__x = r71 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    r87 = 2*muf_A__x*v0_A__x
+    Finv00__x = Jinv*r48 + Jinv__x*r44
+    Finv10__x = -Jinv*r45 - Jinv__x*uY__100
+    r85 = Finv00*r83 + Finv00__x*uX__101 + Finv10*r84 + Finv10__x*uX__011
+    r119 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    J__xx = Finv00__x*r72 + Finv10__x*r73 + r45*r76 + r46*r74 + 2*r48*r49 + r75*(Finv00*uX__210 + Finv10*uX__120) + r77*(Finv00*uY__210 + Finv10*uY__120) + r78*(Finv00*uX__300 + Finv10*uX__210) + r79*(Finv00*uY__120 + Finv10*uY__030) - r80*(Finv00*uY__300 + Finv10*uY__210) - r81*(Finv00*uX__120 + Finv10*uX__030)
+    del Finv00__x, Finv10__x
+    Jinv__xx = 2*(J__x*J__x)*r51 - J__xx*r57
+    del J__xx
+    kd_A__xx = (Jinv__x*Jinv__x)*r82 + Jinv__xx*r70
+    del Jinv__xx
+    v0_A__xx = r85 - kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100
+    del p_A__c300
+    Tx_A_00__x = Te_A_00__x + r86*v0_A__xx + r87
+    del Te_A_00__x
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r47
+    r88 = Finv01*uY__200 + Finv11*uY__110
+    del uY__200
+    r89 = Finv01*uX__110 + Finv11*uX__020
+    del uX__020
+    r90 = Finv01*uY__110 + Finv11*uY__020
+    del uY__020, uY__110
+    r91 = Finv01*uX__200 + Finv11*uX__110
+    del uX__110, uX__200
+    r99 = Finv01*uX__101 + Finv11*uX__011
+    r100 = Finv01*uX__210 + Finv11*uX__120
+    r101 = Finv01*uY__210 + Finv11*uY__120
+    r102 = Finv01*uX__300 + Finv11*uX__210
+    del uX__210, uX__300
+    r103 = Finv01*uY__120 + Finv11*uY__030
+    del uY__030, uY__120
+    r104 = Finv01*uY__300 + Finv11*uY__210
+    del uY__210, uY__300
+    r105 = Finv01*uX__120 + Finv11*uX__030
+    del uX__030, uX__120
+    r108 = Finv01*uX__201 + Finv11*uX__111
+    del uX__201
+    r109 = Finv01*uX__111 + Finv11*uX__021
+    del uX__021, uX__111
+    r112 = Finv01*uY__201 + Finv11*uY__111
+    del uY__201
+    r113 = Finv01*uY__111 + Finv11*uY__021
+    del uY__021, uY__111
+    r121 = Finv01*uY__101 + Finv11*uY__011
+    J__y = r44*r91 + r47*r90 - r88*uX__010 - r89*uY__100
+    Te_A_01__y = 400.0*r62*r91 - J__y*r96 + r88*r94 + r89*r95 + r90*r92
+    Jinv__y = -J__y*r57
+    r97 = Jinv__y*r67
+    del r67
+    muf_A__y = r97
+    kd_A__y = Jinv__y*r70
+    r107 = kd_A__y*p_A__c110
+    v0_A__y = r98 - kd_A__y*p_A__c100 + r99
+    Finv01__y = -Jinv*r89 - Jinv__y*uX__010
+    Finv11__y = Jinv*r91 + Jinv__y*r47
+    r110 = Finv01*r108 + Finv01__y*uX__101 + Finv11*r109 + Finv11__y*uX__011
+    r122 = Finv01*r112 + Finv01__y*uY__101 + Finv11*r113 + Finv11__y*uY__011
+    J__yy = Finv01*r102*r44 - Finv01*r104*uX__010 + Finv01__y*r72 + Finv11*r103*r47 - Finv11*r105*uY__100 + Finv11__y*r73 + r100*(Finv11*r44 - Finv01*uY__100) + r101*(Finv01*r47 - Finv11*uX__010) - 2*r88*r89 + 2*r90*r91
+    del Finv01__y, Finv11__y
+    Jinv__yy = 2*(J__y*J__y)*r51 - J__yy*r57
+    del J__yy
+    kd_A__yy = (Jinv__y*Jinv__y)*r82 + Jinv__yy*r70
+    del Jinv__yy
+    v0_A__yy = r106 - kd_A__yy*p_A__c100 - 2*r107 + r110
+    v1_A__x = r111 - kd_A__x*p_A__c010 + r98
+    del r98
+    r115 = v0_A__y + v1_A__x
+    r116 = muf_A__y*r115
+    r120 = muf_A__x*r115
+    del muf_A__x, r115
+    Finv00__y = Jinv*r90 + Jinv__y*r44
+    Finv10__y = -Jinv*r88 - Jinv__y*uY__100
+    r114 = Finv00*r112 + Finv00__y*uY__101 + Finv10*r113 + Finv10__y*uY__011
+    del r112, r113
+    J__xy = Finv00__y*r72 + Finv10__y*r73 + r100*r75 + r101*r77 + r102*r78 + r103*r79 - r104*r80 - r105*r81 + r48*r91 + r49*r90 + r74*r89 + r76*r88
+    del r100, r101, r102, r103, r104, r105, r72, r73, r74, r75, r76, r77, r78, r79, r80, r81
+    Jinv__xy = 2*J__x*J__y*r51 - J__xy*r57
+    del J__xy, r51
+    kd_A__xy = Jinv__x*Jinv__y*r82 + Jinv__xy*r70
+    del Jinv__xy, r82
+    v1_A__xy = r106 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 - r107 + r114
+    del kd_A__x, r106, r107
+    Tx_A_01__y = Te_A_01__y + muf_A*v0_A__yy + muf_A*v1_A__xy + r116
+    del Te_A_01__y
+    v0_A = uX__001 - kd_A*p_A__c100
+    r130 = v0_A - uX__001
+    J__t = r44*uX__101 + r47*uY__011 - uX__010*uY__101 - uX__011*uY__100
+    del r44, uY__011, uY__101
+    Jinv__t = -J__t*r57
+    del J__t, r57
+    kd_A__t = Jinv__t*r70
+    del Jinv__t, r70
+    v0_A__t = uX__002 - kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100
+    del p_A__c101
+    v1_A = uY__001 - kd_A*p_A__c010
+    r131 = v1_A - uY__001
+    r132 = r129*(r130*v0_A__x + r131*v0_A__y + v0_A__t)
+    del v0_A__t
+    Te_A_01__x = r45*r94 - J__x*r96 + r46*r95 + r48*r92 + 400.0*r59*uY__100
+    del J__x, r45, r48, r59, r92, r94, r95, r96, uY__100
+    v0_A__xy = Finv00*r108 + Finv00__y*uX__101 + Finv10*r109 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r117 - r118
+    del Finv00, Finv00__y, Finv10, Finv10__y, kd_A__xy, p_A__c200, r108, r109
+    v1_A__xx = r117 - kd_A__xx*p_A__c010 - 2*r118 + r119
+    del kd_A__xx, r117, r118
+    Tx_A_01__x = Te_A_01__x + muf_A*v0_A__xy + muf_A*v1_A__xx + r120
+    del Te_A_01__x
+    Te_A_11__y = J__y*(-r53*r54 - r55) - 133.33333333333334*r56*r58*r91 - 266.6666666666667*r60*r89 + 266.66666666666663*r61*r90 + 533.3333333333333*r62*r88
+    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r88, r89, r90, r91
+    v1_A__y = r121 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    r123 = 2*muf_A__y*v1_A__y
+    del muf_A__y
+    v1_A__yy = r122 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
+    del kd_A__y, kd_A__yy, p_A__c030
+    Tx_A_11__y = Te_A_11__y + r123 + r86*v1_A__yy
+    del Te_A_11__y
+    v1_A__t = uY__002 - kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010
+    del kd_A, kd_A__t, p_A__c011, p_A__c020, p_A__c110
+    r133 = r129*(r130*v1_A__x + r131*v1_A__y + v1_A__t)
+    del r129, v1_A__t
+    Ls00 = r71
+    Ls00__x = r85
+    del r85
+    muB_A = r66
+    del r66
+    r124 = 2*muB_A
+    r125 = r124 + r86
+    del r86
+    r127 = muB_A + muf_A
+    del muf_A
+    muB_A__x = r68
+    del r68
+    Tfv_A_00__x = muB_A__x*(2*(v0_A__x - Ls00)) - Ls00__x*r124 + r125*v0_A__xx + r87
+    del Ls00__x, r87, v0_A__xx
+    Ls01 = r99
+    del r99
+    Ls01__y = r110
+    del r110
+    Ls10 = r111
+    del r111
+    r126 = v0_A__y - Ls01 - Ls10 + v1_A__x
+    del Ls01, Ls10, v0_A__y, v1_A__x
+    Ls10__y = r114
+    del r114
+    muB_A__y = r97
+    del r97
+    Tfv_A_01__y = muB_A__y*r126 - Ls01__y*muB_A - Ls10__y*muB_A + r116 + r127*v0_A__yy + r127*v1_A__xy
+    del Ls01__y, Ls10__y, r116, v0_A__yy, v1_A__xy
+    gam_A = 1.0*r65
+    del r65
+    Finv01__x = -Jinv*r46 - Jinv__x*uX__010
+    del r46, uX__010
+    Finv11__x = Jinv*r49 + Jinv__x*r47
+    del Jinv, r47, r49
+    Ls01__x = Finv01*r83 + Finv01__x*uX__101 + Finv11*r84 + Finv11__x*uX__011
+    del Finv01, Finv01__x, Finv11, Finv11__x, r83, r84, uX__011, uX__101
+    Ls10__x = r119
+    del r119
+    Tfv_A_01__x = muB_A__x*r126 - Ls01__x*muB_A - Ls10__x*muB_A + r120 + r127*v0_A__xy + r127*v1_A__xx
+    del Ls01__x, Ls10__x, muB_A, muB_A__x, r120, r126, r127, v0_A__xy, v1_A__xx
+    Ls11 = r121
+    Ls11__y = r122
+    del r122
+    Tfv_A_11__y = muB_A__y*(2*(v1_A__y - Ls11)) - Ls11__y*r124 + r123 + r125*v1_A__yy
+    del Ls11__y, muB_A__y, r123, r124, r125, v1_A__yy
+    vflt0_A__x = Jinv__x*(0.4*uX__001 - 0.4*v0_A) + r63*r71 + r64*v0_A__x
+    del Jinv__x, r71, uX__001, v0_A, v0_A__x
+    vflt1_A__y = Jinv__y*(0.4*uY__001 - 0.4*v1_A) + r121*r63 + r64*v1_A__y
+    del Jinv__y, r121, r63, uY__001, v1_A, v1_A__y
+    out[0] = p_A__c100 - Tx_A_00__x - Tx_A_01__y + r128*uX__002 + r132
     del Tx_A_00__x, Tx_A_01__y, uX__002
-    out[1] = -Tx_A_01__x - Tx_A_11__y + p_A__c010 + 1000.0*phis_A*uY__002 - r116*r117
-    del Tx_A_01__x, Tx_A_11__y, phis_A, r116, uY__002
-    out[2] = -Tfv_A_00__x - Tfv_A_01__y - gam_A*r113 + p_A__c100*phif_A - 1000.0*phif_A*r115
-    del Tfv_A_00__x, Tfv_A_01__y, p_A__c100, r113, r115
-    out[3] = -Tfv_A_01__x - Tfv_A_11__y - gam_A*r114 + p_A__c010*phif_A - 1000.0*phif_A*r117
-    del Tfv_A_01__x, Tfv_A_11__y, gam_A, p_A__c010, phif_A, r114, r117
+    out[1] = p_A__c010 - Tx_A_01__x - Tx_A_11__y + r128*uY__002 + r133
+    del Tx_A_01__x, Tx_A_11__y, r128, uY__002
+    out[2] = gam_A*r130 - Tfv_A_00__x - Tfv_A_01__y + p_A__c100*r64 + r132
+    del Tfv_A_00__x, Tfv_A_01__y, p_A__c100, r130, r132
+    out[3] = gam_A*r131 - Tfv_A_01__x - Tfv_A_11__y + p_A__c010*r64 + r133
+    del Tfv_A_01__x, Tfv_A_11__y, gam_A, p_A__c010, r131, r133, r64
     out[4] = Ls00 + Ls11 + vflt0_A__x + vflt1_A__y
 
 
@@ -4317,403 +4005,389 @@ def sources__B(X, Y, t):
 
 
 def _sources__B(X, Y, t, out):
-    r3 = pi*t
-    r4 = cos(r3)
-    r5 = r4 - 1
-    r6 = pi*r5
-    r8 = (pi*pi)
-    r9 = sin(r3)
-    del r3
-    r10 = r8*r9
-    r12 = r5*r8
+    r0 = pi*t
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r5 = 100.0*pi
+    r7 = (pi*pi)
+    r8 = sin(r0)
+    del r0
+    r9 = r7*r8
+    r11 = r1 - 1
     r14 = (pi*pi*pi)
-    r15 = r14*r5
-    r17 = pi*(100.0*X + 100.0*Y)
-    r18 = cos(r17)
-    r19 = 0.001*r5
-    del r5
-    r20 = 0.001*r18
-    r21 = pi*r9
-    r22 = r4*r8
-    del r4, r8
-    r23 = sin(r17)
-    del r17
-    r24 = 0.1*r23
-    r25 = r24*r6
-    r26 = -r10*r24
-    del r24
-    r27 = 10.0*r18
-    r28 = r12*r27
-    r29 = r14*r9
-    del r14, r9
-    r30 = -r27*r29
-    del r27
-    r31 = 1000.0*r15
-    r32 = -r23*r31
-    r33 = 0.001*r23
-    r34 = 0.1*r18
-    r35 = -r34*r6
-    r36 = r10*r34
-    del r34
-    r37 = 10.0*r23
-    r38 = r12*r37
-    r39 = -r29*r37
-    del r29, r37
-    r40 = r18*r31
-    del r31
-    uX__000 = -r18*r19
+    r15 = r11*r14
+    r17 = 0.001*r1
+    del r1
+    r18 = 0.001 - r17
+    r19 = pi*(100.0*X + 100.0*Y)
+    r20 = cos(r19)
+    r21 = r18*r20
+    r22 = r20*r8
+    r23 = 0.001*pi
+    r24 = r20*r7
+    r25 = sin(r19)
+    del r19
+    r26 = r18*r25
     del r18
-    uX__001 = r20*r21
-    uX__002 = r20*r22
-    del r20
-    uX__010 = r25
-    r71 = (uX__010*uX__010)
-    r95 = 8000.0*uX__010
-    uX__011 = r26
-    uX__020 = r28
-    uX__021 = r30
-    uX__030 = r32
-    uX__100 = r25
+    r27 = -r26*r5
+    r28 = 0.1*r9
+    r29 = -r25*r28
+    r30 = 10.0*r11
+    r31 = r24*r30
+    r32 = 10.0*r14
+    del r14
+    r33 = -r22*r32
+    r34 = 1000.0*r15
+    r35 = -r25*r34
+    r36 = 10000.0*r7
+    r37 = r25*r8
+    del r8
+    r38 = r25*r7
     del r25
-    r46 = uX__100 + 1
-    r72 = (r46*r46)
-    r97 = 8000.0*r46
-    uX__101 = r26
-    del r26
-    uX__110 = r28
-    uX__111 = r30
-    uX__120 = r32
-    uX__200 = r28
+    r39 = r21*r5
+    r40 = r20*r28
     del r28
-    uX__201 = r30
+    r41 = r30*r38
     del r30
-    uX__210 = r32
-    uX__300 = r32
+    r42 = -r32*r37
     del r32
-    uY__000 = -r19*r23
-    del r19, r23
-    uY__001 = r21*r33
+    r43 = r20*r34
+    del r20, r34
+    uX__000 = r21
+    uX__001 = r22*r23
+    del r22
+    uX__002 = r17*r24
+    del r24
+    uX__010 = r27
+    uX__011 = r29
+    uX__020 = r31
+    uX__021 = r33
+    uX__030 = r35
+    uX__100 = r27
+    del r27
+    r47 = uX__100 + 1
+    r50 = (r47*r47) + (uX__010*uX__010)
+    r56 = 2*(uX__100 + 1)
+    uX__101 = r29
+    del r29
+    uX__110 = -r21*r36
     del r21
-    uY__002 = r22*r33
-    del r22, r33
-    uY__010 = r35
-    r41 = uY__010 + 1
-    r70 = (r41*r41)
-    r98 = 8000.0*r41
-    uY__011 = r36
-    uY__020 = r38
-    uY__021 = r39
-    uY__030 = r40
-    uY__100 = r35
+    uX__111 = r33
+    uX__120 = r35
+    uX__200 = r31
+    del r31
+    uX__201 = r33
+    del r33
+    uX__210 = r35
+    uX__300 = r35
     del r35
-    r69 = (uY__100*uY__100)
-    r96 = 8000.0*uY__100
-    r100 = 13333.333333333334*r41*uX__010 + 13333.333333333334*r46*uY__100
-    uY__101 = r36
-    del r36
-    uY__110 = r38
-    r61 = -r41*uX__110 - r46*uY__020 + uX__010*uY__110 + uX__020*uY__100
-    uY__111 = r39
-    uY__120 = r40
-    uY__200 = r38
-    del r38
-    r60 = -r41*uX__200 - r46*uY__110 + uX__010*uY__200 + uX__110*uY__100
-    uY__201 = r39
+    uY__000 = r26
+    uY__001 = r23*r37
+    del r23, r37
+    uY__002 = r17*r38
+    del r17, r38
+    uY__010 = r39
+    r44 = uY__010 + 1
+    uY__011 = r40
+    uY__020 = r41
+    uY__021 = r42
+    uY__030 = r43
+    uY__100 = r39
     del r39
-    uY__210 = r40
-    uY__300 = r40
+    r54 = (r44*r44) + (uY__100*uY__100)
+    uY__101 = r40
     del r40
+    uY__110 = -r26*r36
+    del r26, r36
+    r73 = r44*uX__110 + r47*uY__020 - uX__010*uY__110 - uX__020*uY__100
+    uY__111 = r42
+    uY__120 = r43
+    uY__200 = r41
+    del r41
+    r72 = r44*uX__200 + r47*uY__110 - uX__010*uY__200 - uX__110*uY__100
+    uY__201 = r42
+    del r42
+    uY__210 = r43
+    uY__300 = r43
+    del r43
     x = X + uX__000
     del uX__000
     y = Y + uY__000
     del uY__000
-    r0 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r1 = cos(r0)
-    r2 = 250000.0*r1
-    r7 = -r2*r6
-    del r6
-    r11 = r10*r2
-    del r10, r2
-    r13 = 25000000.0*r12*sin(r0)
-    del r0, r12
-    r16 = 2500000000.0*r1*r15
-    del r1, r15
-    p_B__c010 = r7
-    p_B__c011 = r11
+    r4 = cos(r3)
+    r6 = r2*r4*r5
+    del r5
+    r10 = 250000.0*r4*r9
+    del r9
+    r12 = r7*sin(r3)
+    del r3, r7
+    r13 = 25000000.0*r11*r12
+    del r11
+    r16 = 2500000000.0*r15*r4
+    del r15, r4
+    p_B__c010 = r6
+    p_B__c011 = r10
     p_B__c020 = r13
     p_B__c030 = r16
-    p_B__c100 = r7
-    del r7
-    p_B__c101 = r11
-    del r11
-    p_B__c110 = r13
+    p_B__c100 = r6
+    del r6
+    p_B__c101 = r10
+    del r10
+    p_B__c110 = -10000.0*r12*r2
+    del r12, r2
     p_B__c120 = r16
     p_B__c200 = r13
     del r13
     p_B__c210 = r16
     p_B__c300 = r16
     del r16
-    J = r41 - uX__010*uY__100 + uX__100*uY__010 + uX__100
-    del uX__100, uY__010
-    r42 = (1/J)
-    r49 = (1/(J*J))
-    r74 = r49*cbrt(J)
+    J = r44 - uX__010*uY__100 + uX__100*uY__010 + uX__100
+    del uX__100
+    r51 = (1/(J*J*J))
+    r52 = cbrt(J)
+    r53 = 13333.333333333334*r51*r52
+    r55 = -4444.444444444444*r51*r52*(r50 + r54 + 1)
+    r57 = (1/(J*J))
+    r58 = r52*r57
+    del r52
+    r60 = r58*uX__010
+    r61 = r58*(2*(uY__010 + 1))
+    del uY__010
+    r62 = r58*uY__100
+    r92 = 8000.0*r60
+    r93 = 8000.0*r58
+    r94 = r47*r93
+    r95 = r44*r93
+    del r93
+    r96 = r53*(r44*uX__010 + r47*uY__100)
+    Jinv = (1/J)
     del J
-    Jinv = r42
-    Finv00 = Jinv*r41
-    r64 = Finv00*uX__010
+    r63 = 0.8*Jinv - 1
+    r64 = -r63
+    r65 = (r64*r64)
+    r66 = 0.01*r65
+    r67 = 0.012800000000000002*Jinv - 0.016
+    r69 = 0.01 - 0.008*Jinv
+    r70 = 8e-14/(r69*r69)
+    r82 = 1.28e-15/(r69*r69*r69)
+    r128 = 800.0*Jinv
+    r129 = 1000.0 - r128
+    Finv00 = Jinv*r44
+    r78 = Finv00*r44
+    r80 = Finv00*uX__010
     Finv10 = -Jinv*uY__100
-    r44 = Finv00*uY__200 + Finv10*uY__110
-    r45 = Finv00*uX__110 + Finv10*uX__020
-    r47 = Finv00*uY__110 + Finv10*uY__020
-    r48 = Finv00*uX__200 + Finv10*uX__110
-    r53 = Finv00*uX__101 + Finv10*uX__011
-    r62 = Finv00*uY__100 - Finv10*r41
-    r63 = Finv00*r46 - Finv10*uX__010
-    r65 = Finv10*uY__100
-    r66 = Finv00*uX__201 + Finv10*uX__111
-    r67 = Finv00*uX__111 + Finv10*uX__021
-    r91 = Finv00*uY__101 + Finv10*uY__011
-    phis_B = 0.8*Jinv
-    phif_B = 1 - phis_B
-    r43 = (1/phif_B)
-    r50 = (phif_B*phif_B)
-    r51 = (1/r50)
-    r52 = 9.999999999999999e-10*r51
-    r75 = 0.01*r50
-    r76 = 0.02*phif_B
-    r116 = 1000.0*phif_B
-    kd_B = 9.999999999999999e-10*r43
-    r58 = -kd_B*p_B__c110
-    r86 = -kd_B*p_B__c120
-    del p_B__c120
-    r105 = -kd_B*p_B__c210
-    del p_B__c210
-    J__x = r41*r48 - r44*uX__010 - r45*uY__100 + r46*r47
-    r73 = J__x*r42
-    Jinv__x = -J__x*r49
-    phis_B__x = 0.8*Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    r77 = phif_B__x*r76
-    kd_B__x = -phif_B__x*r52
-    r106 = kd_B__x*p_B__c110
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r53
-    Lf_B_00 = v0_B__x
-    Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r46
-    r54 = Finv01*uY__200 + Finv11*uY__110
-    del uY__200
-    r55 = Finv01*uX__110 + Finv11*uX__020
-    del uX__020
-    r56 = Finv01*uY__110 + Finv11*uY__020
-    del uY__020, uY__110
-    r57 = Finv01*uX__200 + Finv11*uX__110
-    del uX__110, uX__200
-    r59 = Finv01*uX__101 + Finv11*uX__011
-    r80 = Finv01*uX__210 + Finv11*uX__120
-    r81 = Finv01*uY__210 + Finv11*uY__120
-    r82 = Finv01*uY__300 + Finv11*uY__210
-    r83 = Finv01*uX__120 + Finv11*uX__030
-    r84 = Finv01*uX__300 + Finv11*uX__210
-    r85 = Finv01*uY__120 + Finv11*uY__030
-    r88 = Finv01*uX__201 + Finv11*uX__111
-    del uX__201
-    r89 = Finv01*uX__111 + Finv11*uX__021
-    del uX__021, uX__111
-    r92 = Finv01*uY__201 + Finv11*uY__111
-    r93 = Finv01*uY__111 + Finv11*uY__021
-    r104 = Finv01*uY__101 + Finv11*uY__011
-    J__y = r41*r57 + r46*r56 - r54*uX__010 - r55*uY__100
-    r99 = J__y*r42
-    Jinv__y = -J__y*r49
-    phis_B__y = 0.8*Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    r101 = phif_B__y*r76
-    del r76
-    kd_B__y = -phif_B__y*r52
-    r87 = kd_B__y*p_B__c110
-    v0_B__y = -kd_B__y*p_B__c100 + r58 + r59
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    Finv00__x = Jinv*r47 + Jinv__x*r41
-    Finv10__x = -Jinv*r44 - Jinv__x*uY__100
-    r68 = Finv00*r66 + Finv00__x*uX__101 + Finv10*r67 + Finv10__x*uX__011
-    r107 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
-    del uY__021, uY__111, uY__201
-    J__xx = Finv00*r41*(Finv00*uX__300 + Finv10*uX__210) - Finv00__x*r60 + Finv10*r46*(Finv00*uY__120 + Finv10*uY__030) - Finv10__x*r61 - 2*r44*r45 + 2*r47*r48 - r62*(Finv00*uX__210 + Finv10*uX__120) + r63*(Finv00*uY__210 + Finv10*uY__120) - r64*(Finv00*uY__300 + Finv10*uY__210) - r65*(Finv00*uX__120 + Finv10*uX__030)
-    del Finv00__x, Finv10__x, uX__030, uX__120, uX__210, uX__300, uY__030, uY__120, uY__210, uY__300
-    Jinv__xx = r49*(2*(J__x*J__x)*r42 - J__xx)
-    del J__xx
-    phis_B__xx = 0.8*Jinv__xx
-    del Jinv__xx
-    phif_B__xx = -phis_B__xx
-    del phis_B__xx
-    kd_B__xx = r51*(1.9999999999999997e-09*(phif_B__x*phif_B__x)*r43 - 9.999999999999999e-10*phif_B__xx)
-    del phif_B__xx
-    v0_B__xx = -kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100 + r68
-    del p_B__c300
-    Lf_B_00__x = v0_B__xx
-    del v0_B__xx
-    Te_B_00__x = r74*(-5333.333333333333*r41*r47 - 5333.333333333333*r44*uY__100 + 10666.666666666668*r45*uX__010 + 10666.666666666668*r46*r48 - r73*(-4444.444444444444*r69 - 4444.444444444444*r70 + 8888.88888888889*r71 + 8888.88888888889*r72 - 4444.444444444444))
-    muf_B = r75
-    r79 = 2*muf_B
-    muf_B__x = r77
-    r78 = Lf_B_00*muf_B__x
-    Tx_B_00__x = Lf_B_00__x*r79 + Te_B_00__x + 2*r78
-    del Te_B_00__x
-    Finv01__y = -Jinv*r55 - Jinv__y*uX__010
-    Finv11__y = Jinv*r57 + Jinv__y*r46
-    r90 = Finv01*r88 + Finv01__y*uX__101 + Finv11*r89 + Finv11__y*uX__011
-    r109 = Finv01*r92 + Finv01__y*uY__101 + Finv11*r93 + Finv11__y*uY__011
-    J__yy = Finv01*r41*r84 - Finv01*r82*uX__010 - Finv01__y*r60 + Finv11*r46*r85 - Finv11*r83*uY__100 - Finv11__y*r61 - 2*r54*r55 + 2*r56*r57 - r80*(Finv01*uY__100 - Finv11*r41) + r81*(Finv01*r46 - Finv11*uX__010)
-    del Finv01__y, Finv11__y
-    Jinv__yy = r49*(2*(J__y*J__y)*r42 - J__yy)
-    del J__yy
-    phis_B__yy = 0.8*Jinv__yy
-    del Jinv__yy
-    phif_B__yy = -phis_B__yy
-    del phis_B__yy
-    kd_B__yy = r51*(1.9999999999999997e-09*(phif_B__y*phif_B__y)*r43 - 9.999999999999999e-10*phif_B__yy)
-    del phif_B__yy
-    v0_B__yy = -kd_B__yy*p_B__c100 + r86 - 2*r87 + r90
-    Lf_B_01__y = v0_B__yy
-    del v0_B__yy
-    v1_B__x = -kd_B__x*p_B__c010 + r58 + r91
-    del r58
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    r102 = Lf_B_01 + Lf_B_10
-    r108 = muf_B__x*r102
-    del muf_B__x
-    Finv00__y = Jinv*r56 + Jinv__y*r41
-    Finv10__y = -Jinv*r54 - Jinv__y*uY__100
-    del Jinv__y
-    r94 = Finv00*r92 + Finv00__y*uY__101 + Finv10*r93 + Finv10__y*uY__011
-    del r92, r93
-    J__xy = Finv00*r41*r84 - Finv00__y*r60 + Finv10*r46*r85 - Finv10__y*r61 - r44*r55 - r45*r54 + r47*r57 + r48*r56 - r62*r80 + r63*r81 - r64*r82 - r65*r83
-    del r60, r61, r62, r63, r64, r65, r80, r81, r82, r83, r84, r85
-    Jinv__xy = r49*(2*J__x*J__y*r42 - J__xy)
-    del J__x, J__xy, J__y, r42
-    phis_B__xy = 0.8*Jinv__xy
-    del Jinv__xy
-    phif_B__xy = -phis_B__xy
-    del phis_B__xy
-    kd_B__xy = r51*(1.9999999999999997e-09*phif_B__x*phif_B__y*r43 - 9.999999999999999e-10*phif_B__xy)
-    del phif_B__xy, r43, r51
-    v1_B__xy = -kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 + r86 - r87 + r94
-    del kd_B__x, r86, r87
-    Lf_B_10__y = v1_B__xy
-    del v1_B__xy
-    Te_B_01__y = r74*(-r100*r99 + r54*r97 + r55*r98 + r56*r95 + r57*r96)
-    muf_B__y = r101
-    r103 = muf_B__y*r102
-    Tx_B_01__y = Lf_B_01__y*muf_B + Lf_B_10__y*muf_B + Te_B_01__y + r103
-    del Te_B_01__y
-    v0_B = -kd_B*p_B__c100 + uX__001
-    r113 = uX__001 - v0_B
-    del v0_B
-    J__t = r41*uX__101 + r46*uY__011 - uX__010*uY__101 - uX__011*uY__100
-    del uY__011, uY__101
-    Jinv__t = -J__t*r49
-    del J__t, r49
-    phis_B__t = 0.8*Jinv__t
-    del Jinv__t
-    phif_B__t = -phis_B__t
-    del phis_B__t
-    kd_B__t = -phif_B__t*r52
-    del phif_B__t, r52
-    v0_B__t = -kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100 + uX__002
-    del p_B__c101
-    v1_B = -kd_B*p_B__c010 + uY__001
-    r114 = uY__001 - v1_B
-    del v1_B
-    r115 = Lf_B_00*r113 + Lf_B_01*r114 - v0_B__t
-    del Lf_B_01, v0_B__t
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r104
-    Lf_B_11 = v1_B__y
-    r110 = Lf_B_11*muf_B__y
-    del muf_B__y
-    v0_B__xy = Finv00*r88 + Finv00__y*uX__101 + Finv10*r89 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r105 - r106
-    del Finv00, Finv00__y, Finv10, Finv10__y, kd_B__xy, p_B__c200, r88, r89
-    Lf_B_01__x = v0_B__xy
-    del v0_B__xy
-    v1_B__xx = -kd_B__xx*p_B__c010 + r105 - 2*r106 + r107
-    del kd_B__xx, r105, r106
-    Lf_B_10__x = v1_B__xx
-    del v1_B__xx
-    Te_B_01__x = r74*(-r100*r73 + r44*r97 + r45*r98 + r47*r95 + r48*r96)
-    del r100, r44, r47, r73, r95, r96, r97, r98
-    Tx_B_01__x = Lf_B_01__x*muf_B + Lf_B_10__x*muf_B + Te_B_01__x + r108
-    del Te_B_01__x
-    v1_B__yy = -kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010 + r109
-    del kd_B__y, kd_B__yy, p_B__c030
-    Lf_B_11__y = v1_B__yy
-    del v1_B__yy
-    Te_B_11__y = r74*(10666.666666666668*r41*r56 - 5333.333333333333*r46*r57 + 10666.666666666668*r54*uY__100 - 5333.333333333333*r55*uX__010 - r99*(8888.88888888889*r69 + 8888.88888888889*r70 - 4444.444444444444*r71 - 4444.444444444444*r72 - 4444.444444444444))
-    del r41, r54, r55, r56, r57, r69, r70, r71, r72, r74, r99, uY__100
-    Tx_B_11__y = Lf_B_11__y*r79 + Te_B_11__y + 2*r110
-    del Te_B_11__y, r79
-    v1_B__t = -kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010 + uY__002
-    del kd_B, kd_B__t, p_B__c011, p_B__c020, p_B__c110, uX__001, uY__001
-    r117 = Lf_B_10*r113 + Lf_B_11*r114 - v1_B__t
-    del Lf_B_10, v1_B__t
-    Ls00 = r53
-    Ls00__x = r68
-    del r68
-    muB_B = r75
-    del r75
-    r111 = muB_B + muf_B
-    del muf_B
-    muB_B__x = r77
-    del r77
-    Tfv_B_00__x = 2*Lf_B_00__x*r111 - 2*Ls00__x*muB_B + 2*muB_B__x*(Lf_B_00 - Ls00) + 2*r78
-    del Lf_B_00, Lf_B_00__x, Ls00__x, r78
-    Ls01 = r59
-    del r59
-    Ls01__y = r90
-    del r90
-    Ls10 = r91
-    del r91
-    r112 = -Ls01 - Ls10 + r102
-    del Ls01, Ls10, r102
-    Ls10__y = r94
-    del r94
-    muB_B__y = r101
-    del r101
-    Tfv_B_01__y = Lf_B_01__y*r111 + Lf_B_10__y*r111 - Ls01__y*muB_B - Ls10__y*muB_B + muB_B__y*r112 + r103
-    del Lf_B_01__y, Lf_B_10__y, Ls01__y, Ls10__y, r103
-    gam_B = 1.0*r50
+    r45 = Finv00*uY__200 + Finv10*uY__110
+    r46 = Finv00*uX__110 + Finv10*uX__020
+    r48 = Finv00*uY__110 + Finv10*uY__020
+    r49 = Finv00*uX__200 + Finv10*uX__110
+    r59 = r49*r58
+    r71 = Finv00*uX__101 + Finv10*uX__011
+    r74 = -r45
+    r75 = Finv10*r44 - Finv00*uY__100
+    r76 = -r46
+    r77 = Finv00*r47 - Finv10*uX__010
+    r79 = Finv10*r47
+    r81 = Finv10*uY__100
+    r83 = Finv00*uX__201 + Finv10*uX__111
+    r84 = Finv00*uX__111 + Finv10*uX__021
+    r111 = Finv00*uY__101 + Finv10*uY__011
+    J__x = r44*r49 - r45*uX__010 - r46*uY__100 + r47*r48
+    Te_B_00__x = J__x*(-r50*r53 - r55) - 5333.333333333333*r45*r62 + 10666.666666666668*r46*r60 - 2666.6666666666665*r48*r61 + 5333.333333333334*r56*r59
     del r50
-    Finv01__x = -Jinv*r45 - Jinv__x*uX__010
-    del r45, uX__010
-    Finv11__x = Jinv*r48 + Jinv__x*r46
-    del Jinv, Jinv__x, r46, r48
-    Ls01__x = Finv01*r66 + Finv01__x*uX__101 + Finv11*r67 + Finv11__x*uX__011
-    del Finv01, Finv01__x, Finv11, Finv11__x, r66, r67, uX__011, uX__101
-    Ls10__x = r107
-    del r107
-    Tfv_B_01__x = Lf_B_01__x*r111 + Lf_B_10__x*r111 - Ls01__x*muB_B - Ls10__x*muB_B + muB_B__x*r112 + r108
-    del Lf_B_01__x, Lf_B_10__x, Ls01__x, Ls10__x, muB_B__x, r108, r112
-    Ls11 = r104
-    Ls11__y = r109
-    del r109
-    Tfv_B_11__y = 2*Lf_B_11__y*r111 - 2*Ls11__y*muB_B + 2*muB_B__y*(Lf_B_11 - Ls11) + 2*r110
-    del Lf_B_11, Lf_B_11__y, Ls11__y, muB_B, muB_B__y, r110, r111
-    vflt0_B__x = -phif_B*r53 + phif_B*v0_B__x - phif_B__x*r113
-    del phif_B__x, r53, v0_B__x
-    vflt1_B__y = -phif_B*r104 + phif_B*v1_B__y - phif_B__y*r114
-    del phif_B__y, r104, v1_B__y
-    out[0] = -Tx_B_00__x - Tx_B_01__y + p_B__c100 + 1000.0*phis_B*uX__002 - r115*r116
+    muf_B = r66
+    r86 = 2*muf_B
+    Jinv__x = -J__x*r57
+    r68 = Jinv__x*r67
+    muf_B__x = r68
+    kd_B = 1e-11/r69
+    del r69
+    r98 = -kd_B*p_B__c110
+    r106 = -kd_B*p_B__c120
+    del p_B__c120
+    r117 = -kd_B*p_B__c210
+    del p_B__c210
+    kd_B__x = Jinv__x*r70
+    r118 = kd_B__x*p_B__c110
+    v0_B__x = r71 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    r87 = 2*muf_B__x*v0_B__x
+    Finv00__x = Jinv*r48 + Jinv__x*r44
+    Finv10__x = -Jinv*r45 - Jinv__x*uY__100
+    r85 = Finv00*r83 + Finv00__x*uX__101 + Finv10*r84 + Finv10__x*uX__011
+    r119 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    J__xx = Finv00__x*r72 + Finv10__x*r73 + r45*r76 + r46*r74 + 2*r48*r49 + r75*(Finv00*uX__210 + Finv10*uX__120) + r77*(Finv00*uY__210 + Finv10*uY__120) + r78*(Finv00*uX__300 + Finv10*uX__210) + r79*(Finv00*uY__120 + Finv10*uY__030) - r80*(Finv00*uY__300 + Finv10*uY__210) - r81*(Finv00*uX__120 + Finv10*uX__030)
+    del Finv00__x, Finv10__x
+    Jinv__xx = 2*(J__x*J__x)*r51 - J__xx*r57
+    del J__xx
+    kd_B__xx = (Jinv__x*Jinv__x)*r82 + Jinv__xx*r70
+    del Jinv__xx
+    v0_B__xx = r85 - kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100
+    del p_B__c300
+    Tx_B_00__x = Te_B_00__x + r86*v0_B__xx + r87
+    del Te_B_00__x
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r47
+    r88 = Finv01*uY__200 + Finv11*uY__110
+    del uY__200
+    r89 = Finv01*uX__110 + Finv11*uX__020
+    del uX__020
+    r90 = Finv01*uY__110 + Finv11*uY__020
+    del uY__020, uY__110
+    r91 = Finv01*uX__200 + Finv11*uX__110
+    del uX__110, uX__200
+    r99 = Finv01*uX__101 + Finv11*uX__011
+    r100 = Finv01*uX__210 + Finv11*uX__120
+    r101 = Finv01*uY__210 + Finv11*uY__120
+    r102 = Finv01*uX__300 + Finv11*uX__210
+    del uX__210, uX__300
+    r103 = Finv01*uY__120 + Finv11*uY__030
+    del uY__030, uY__120
+    r104 = Finv01*uY__300 + Finv11*uY__210
+    del uY__210, uY__300
+    r105 = Finv01*uX__120 + Finv11*uX__030
+    del uX__030, uX__120
+    r108 = Finv01*uX__201 + Finv11*uX__111
+    del uX__201
+    r109 = Finv01*uX__111 + Finv11*uX__021
+    del uX__021, uX__111
+    r112 = Finv01*uY__201 + Finv11*uY__111
+    del uY__201
+    r113 = Finv01*uY__111 + Finv11*uY__021
+    del uY__021, uY__111
+    r121 = Finv01*uY__101 + Finv11*uY__011
+    J__y = r44*r91 + r47*r90 - r88*uX__010 - r89*uY__100
+    Te_B_01__y = 8000.0*r62*r91 - J__y*r96 + r88*r94 + r89*r95 + r90*r92
+    Jinv__y = -J__y*r57
+    r97 = Jinv__y*r67
+    del r67
+    muf_B__y = r97
+    kd_B__y = Jinv__y*r70
+    r107 = kd_B__y*p_B__c110
+    v0_B__y = r98 - kd_B__y*p_B__c100 + r99
+    Finv01__y = -Jinv*r89 - Jinv__y*uX__010
+    Finv11__y = Jinv*r91 + Jinv__y*r47
+    r110 = Finv01*r108 + Finv01__y*uX__101 + Finv11*r109 + Finv11__y*uX__011
+    r122 = Finv01*r112 + Finv01__y*uY__101 + Finv11*r113 + Finv11__y*uY__011
+    J__yy = Finv01*r102*r44 - Finv01*r104*uX__010 + Finv01__y*r72 + Finv11*r103*r47 - Finv11*r105*uY__100 + Finv11__y*r73 + r100*(Finv11*r44 - Finv01*uY__100) + r101*(Finv01*r47 - Finv11*uX__010) - 2*r88*r89 + 2*r90*r91
+    del Finv01__y, Finv11__y
+    Jinv__yy = 2*(J__y*J__y)*r51 - J__yy*r57
+    del J__yy
+    kd_B__yy = (Jinv__y*Jinv__y)*r82 + Jinv__yy*r70
+    del Jinv__yy
+    v0_B__yy = r106 - kd_B__yy*p_B__c100 - 2*r107 + r110
+    v1_B__x = r111 - kd_B__x*p_B__c010 + r98
+    del r98
+    r115 = v0_B__y + v1_B__x
+    r116 = muf_B__y*r115
+    r120 = muf_B__x*r115
+    del muf_B__x, r115
+    Finv00__y = Jinv*r90 + Jinv__y*r44
+    Finv10__y = -Jinv*r88 - Jinv__y*uY__100
+    r114 = Finv00*r112 + Finv00__y*uY__101 + Finv10*r113 + Finv10__y*uY__011
+    del r112, r113
+    J__xy = Finv00__y*r72 + Finv10__y*r73 + r100*r75 + r101*r77 + r102*r78 + r103*r79 - r104*r80 - r105*r81 + r48*r91 + r49*r90 + r74*r89 + r76*r88
+    del r100, r101, r102, r103, r104, r105, r72, r73, r74, r75, r76, r77, r78, r79, r80, r81
+    Jinv__xy = 2*J__x*J__y*r51 - J__xy*r57
+    del J__xy, r51
+    kd_B__xy = Jinv__x*Jinv__y*r82 + Jinv__xy*r70
+    del Jinv__xy, r82
+    v1_B__xy = r106 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 - r107 + r114
+    del kd_B__x, r106, r107
+    Tx_B_01__y = Te_B_01__y + muf_B*v0_B__yy + muf_B*v1_B__xy + r116
+    del Te_B_01__y
+    v0_B = uX__001 - kd_B*p_B__c100
+    r130 = v0_B - uX__001
+    J__t = r44*uX__101 + r47*uY__011 - uX__010*uY__101 - uX__011*uY__100
+    del r44, uY__011, uY__101
+    Jinv__t = -J__t*r57
+    del J__t, r57
+    kd_B__t = Jinv__t*r70
+    del Jinv__t, r70
+    v0_B__t = uX__002 - kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100
+    del p_B__c101
+    v1_B = uY__001 - kd_B*p_B__c010
+    r131 = v1_B - uY__001
+    r132 = r129*(r130*v0_B__x + r131*v0_B__y + v0_B__t)
+    del v0_B__t
+    Te_B_01__x = r45*r94 - J__x*r96 + r46*r95 + r48*r92 + 8000.0*r59*uY__100
+    del J__x, r45, r48, r59, r92, r94, r95, r96, uY__100
+    v0_B__xy = Finv00*r108 + Finv00__y*uX__101 + Finv10*r109 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r117 - r118
+    del Finv00, Finv00__y, Finv10, Finv10__y, kd_B__xy, p_B__c200, r108, r109
+    v1_B__xx = r117 - kd_B__xx*p_B__c010 - 2*r118 + r119
+    del kd_B__xx, r117, r118
+    Tx_B_01__x = Te_B_01__x + muf_B*v0_B__xy + muf_B*v1_B__xx + r120
+    del Te_B_01__x
+    Te_B_11__y = J__y*(-r53*r54 - r55) - 2666.6666666666665*r56*r58*r91 - 5333.333333333333*r60*r89 + 5333.333333333334*r61*r90 + 10666.666666666668*r62*r88
+    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r88, r89, r90, r91
+    v1_B__y = r121 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    r123 = 2*muf_B__y*v1_B__y
+    del muf_B__y
+    v1_B__yy = r122 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
+    del kd_B__y, kd_B__yy, p_B__c030
+    Tx_B_11__y = Te_B_11__y + r123 + r86*v1_B__yy
+    del Te_B_11__y
+    v1_B__t = uY__002 - kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010
+    del kd_B, kd_B__t, p_B__c011, p_B__c020, p_B__c110
+    r133 = r129*(r130*v1_B__x + r131*v1_B__y + v1_B__t)
+    del r129, v1_B__t
+    Ls00 = r71
+    Ls00__x = r85
+    del r85
+    muB_B = r66
+    del r66
+    r124 = 2*muB_B
+    r125 = r124 + r86
+    del r86
+    r127 = muB_B + muf_B
+    del muf_B
+    muB_B__x = r68
+    del r68
+    Tfv_B_00__x = muB_B__x*(2*(v0_B__x - Ls00)) - Ls00__x*r124 + r125*v0_B__xx + r87
+    del Ls00__x, r87, v0_B__xx
+    Ls01 = r99
+    del r99
+    Ls01__y = r110
+    del r110
+    Ls10 = r111
+    del r111
+    r126 = v0_B__y - Ls01 - Ls10 + v1_B__x
+    del Ls01, Ls10, v0_B__y, v1_B__x
+    Ls10__y = r114
+    del r114
+    muB_B__y = r97
+    del r97
+    Tfv_B_01__y = muB_B__y*r126 - Ls01__y*muB_B - Ls10__y*muB_B + r116 + r127*v0_B__yy + r127*v1_B__xy
+    del Ls01__y, Ls10__y, r116, v0_B__yy, v1_B__xy
+    gam_B = 1.0*r65
+    del r65
+    Finv01__x = -Jinv*r46 - Jinv__x*uX__010
+    del r46, uX__010
+    Finv11__x = Jinv*r49 + Jinv__x*r47
+    del Jinv, r47, r49
+    Ls01__x = Finv01*r83 + Finv01__x*uX__101 + Finv11*r84 + Finv11__x*uX__011
+    del Finv01, Finv01__x, Finv11, Finv11__x, r83, r84, uX__011, uX__101
+    Ls10__x = r119
+    del r119
+    Tfv_B_01__x = muB_B__x*r126 - Ls01__x*muB_B - Ls10__x*muB_B + r120 + r127*v0_B__xy + r127*v1_B__xx
+    del Ls01__x, Ls10__x, muB_B, muB_B__x, r120, r126, r127, v0_B__xy, v1_B__xx
+    Ls11 = r121
+    Ls11__y = r122
+    del r122
+    Tfv_B_11__y = muB_B__y*(2*(v1_B__y - Ls11)) - Ls11__y*r124 + r123 + r125*v1_B__yy
+    del Ls11__y, muB_B__y, r123, r124, r125, v1_B__yy
+    vflt0_B__x = Jinv__x*(0.8*uX__001 - 0.8*v0_B) + r63*r71 + r64*v0_B__x
+    del Jinv__x, r71, uX__001, v0_B, v0_B__x
+    vflt1_B__y = Jinv__y*(0.8*uY__001 - 0.8*v1_B) + r121*r63 + r64*v1_B__y
+    del Jinv__y, r121, r63, uY__001, v1_B, v1_B__y
+    out[0] = p_B__c100 - Tx_B_00__x - Tx_B_01__y + r128*uX__002 + r132
     del Tx_B_00__x, Tx_B_01__y, uX__002
-    out[1] = -Tx_B_01__x - Tx_B_11__y + p_B__c010 + 1000.0*phis_B*uY__002 - r116*r117
-    del Tx_B_01__x, Tx_B_11__y, phis_B, r116, uY__002
-    out[2] = -Tfv_B_00__x - Tfv_B_01__y - gam_B*r113 + p_B__c100*phif_B - 1000.0*phif_B*r115
-    del Tfv_B_00__x, Tfv_B_01__y, p_B__c100, r113, r115
-    out[3] = -Tfv_B_01__x - Tfv_B_11__y - gam_B*r114 + p_B__c010*phif_B - 1000.0*phif_B*r117
-    del Tfv_B_01__x, Tfv_B_11__y, gam_B, p_B__c010, phif_B, r114, r117
+    out[1] = p_B__c010 - Tx_B_01__x - Tx_B_11__y + r128*uY__002 + r133
+    del Tx_B_01__x, Tx_B_11__y, r128, uY__002
+    out[2] = gam_B*r130 - Tfv_B_00__x - Tfv_B_01__y + p_B__c100*r64 + r132
+    del Tfv_B_00__x, Tfv_B_01__y, p_B__c100, r130, r132
+    out[3] = gam_B*r131 - Tfv_B_01__x - Tfv_B_11__y + p_B__c010*r64 + r133
+    del Tfv_B_01__x, Tfv_B_11__y, gam_B, p_B__c010, r131, r133, r64
     out[4] = Ls00 + Ls11 + vflt0_B__x + vflt1_B__y
 
 
@@ -4724,345 +4398,312 @@ def sources__S(X, Y, t):
 
 def _sources__S(X, Y, t, out):
     r0 = pi*t
-    r1 = cos(r0) - 1
-    r4 = 2500.0*r1
-    r7 = 250000.0*pi
+    r1 = cos(r0)
+    r2 = 2500.0 - 2500.0*r1
+    r8 = 100.0*pi
     r10 = (pi*pi)
-    r11 = 25000000.0*r10
-    r15 = pi*(100.0*X + 100.0*Y)
-    r16 = cos(r15)
-    r17 = 0.001*r1
-    r18 = pi*r16
-    r19 = sin(r0)
+    r11 = r10*(r1 - 1)
+    r12 = 25000000.0*r11
+    r14 = 10000.0*r10
+    r17 = 0.001 - 0.001*r1
+    r18 = pi*(100.0*X + 100.0*Y)
+    r19 = cos(r18)
+    r20 = r17*r19
+    r21 = sin(r0)
     del r0
-    r20 = 0.001*r19
-    r21 = sin(r15)
-    del r15
-    r22 = 0.1*r21
-    r23 = pi*r1*r22
-    r24 = r10*r19
-    del r19
-    r25 = -r22*r24
-    del r22
-    r26 = 10.0*r1*r10
-    del r10
-    r27 = r16*r26
-    r28 = -0.1*r1*r18
-    r29 = 0.1*r16*r24
-    del r24
-    r30 = r21*r26
-    del r26
-    uX__000 = -r16*r17
-    del r16
-    uX__001 = r18*r20
+    r22 = r19*r21
+    r23 = 0.001*pi
+    r24 = sin(r18)
     del r18
-    r32 = -uX__001
-    uX__010 = r23
-    r45 = (uX__010*uX__010)
-    uX__011 = r25
-    uX__020 = r27
-    uX__100 = r23
-    del r23
-    r31 = uX__100 + 1
-    r46 = (r31*r31)
-    uX__101 = r25
-    del r25
-    uX__110 = r27
-    uX__200 = r27
-    del r27
-    uY__000 = -r17*r21
+    r25 = r17*r24
     del r17
-    uY__001 = pi*r20*r21
-    del r20, r21
-    r37 = -uY__001
-    uY__010 = r28
-    r43 = uY__010 + 1
-    r44 = (r43*r43)
-    uY__011 = r29
-    uY__020 = r30
-    uY__100 = r28
+    r26 = -r25*r8
+    r27 = r21*r24
+    del r21
+    r28 = 0.1*r10
+    del r10
+    r29 = -r27*r28
+    r30 = 10.0*r11
+    del r11
+    r31 = r19*r30
+    del r19
+    r32 = r20*r8
+    r33 = r22*r28
     del r28
-    r42 = (uY__100*uY__100)
-    uY__101 = r29
+    r34 = r24*r30
+    del r24, r30
+    uX__000 = r20
+    uX__001 = r22*r23
+    del r22
+    r40 = -uX__001
+    uX__010 = r26
+    r51 = (uX__010*uX__010)
+    uX__011 = r29
+    uX__020 = r31
+    uX__100 = r26
+    del r26
+    r36 = uX__100 + 1
+    r37 = (r36*r36)
+    r52 = r37 + r51
+    uX__101 = r29
     del r29
-    uY__110 = r30
-    uY__200 = r30
-    del r30
+    uX__110 = -r14*r20
+    del r20
+    uX__200 = r31
+    del r31
+    uY__000 = r25
+    uY__001 = r23*r27
+    del r23, r27
+    r48 = -uY__001
+    uY__010 = r32
+    r56 = uY__010 + 1
+    r57 = (r56*r56)
+    uY__011 = r33
+    uY__020 = r34
+    uY__100 = r32
+    del r32
+    r35 = (uY__100*uY__100)
+    r38 = r35 + r37
+    del r37
+    r65 = r36*uY__100 + r56*uX__010
+    r76 = r35 + r57
+    del r35
+    uY__101 = r33
+    del r33
+    uY__110 = -r14*r25
+    del r25
+    uY__200 = r34
+    del r34
     x = X + uX__000
     del uX__000
-    iota_S__c000 = -1000.0*r1*cos(100*pi*x)
+    iota_S__c000 = (1000.0 - 1000.0*r1)*cos(100*pi*x)
+    del r1
     y = Y + uY__000
     del uY__000
-    r2 = pi*(100.0*x + 100.0*y)
+    r3 = pi*(100.0*x + 100.0*y)
     del x, y
-    r3 = cos(r2)
-    r5 = sin(r2)
-    del r2
-    r6 = r1*r5
-    r8 = r6*r7
-    r9 = r1*r3
-    del r1
-    r12 = r11*r9
-    r13 = -r7*r9
-    del r7, r9
-    r14 = r11*r6
-    del r11, r6
-    p_A__c000 = -r3*r4
+    r4 = cos(r3)
+    r5 = r2*r4
+    r6 = sin(r3)
     del r3
-    p_A__c010 = r8
-    p_A__c020 = r12
-    p_A__c100 = r8
+    r7 = r2*r6
+    del r2
+    r9 = -r7*r8
+    r13 = r12*r4
+    del r4
+    r15 = r5*r8
     del r8
-    p_A__c110 = r12
-    p_A__c200 = r12
-    del r12
-    p_B__c000 = -r4*r5
-    del r4, r5
-    p_B__c010 = r13
-    p_B__c020 = r14
-    p_B__c100 = r13
+    r16 = r12*r6
+    del r12, r6
+    p_A__c000 = r5
+    r85 = -p_A__c000
+    p_A__c010 = r9
+    p_A__c020 = r13
+    p_A__c100 = r9
+    del r9
+    p_A__c110 = -r14*r5
+    del r5
+    p_A__c200 = r13
     del r13
-    p_B__c110 = r14
-    p_B__c200 = r14
-    del r14
-    J = r31 - uX__010*uY__100 + uX__100*uY__010 + uY__010
+    p_B__c000 = r7
+    r86 = -p_B__c000
+    p_B__c010 = r15
+    p_B__c020 = r16
+    p_B__c100 = r15
+    del r15
+    p_B__c110 = -r14*r7
+    del r14, r7
+    p_B__c200 = r16
+    del r16
+    Ninv_S = 1/sqrt(r38)
+    m0_S = -Ninv_S*uY__100
+    m1_S = Ninv_S*r36
+    del Ninv_S
+    J = r36 - uX__010*uY__100 + uX__100*uY__010 + uY__010
     del uX__100, uY__010
-    r47 = (1/(J*J))
-    r48 = r47*cbrt(J)
-    r49 = r48*(r31*uY__100 + r43*uX__010)
-    Jinv = (1/J)
-    Finv10 = -Jinv*uY__100
-    N0_S = Finv10*J
-    Finv11 = Jinv*r31
-    N1_S = Finv11*J
-    del J
-    Ninv_S = 1/sqrt((N0_S*N0_S) + (N1_S*N1_S))
-    m0_S = N0_S*Ninv_S
-    del N0_S
-    m1_S = N1_S*Ninv_S
-    del N1_S, Ninv_S
-    phis_A = 0.4*Jinv
-    r75 = -p_A__c000*phis_A
-    phif_A = 1 - phis_A
-    del phis_A
-    r50 = (phif_A*phif_A)
-    r51 = 1.0000000000000001e-07/r50
-    r53 = 0.01*r50
-    del r50
-    r76 = -p_A__c000*phif_A
-    del p_A__c000
-    r87 = 500.0*phif_A
-    r88 = iota_S__c000*phif_A
-    kd_A = 1.0000000000000001e-07/phif_A
-    r56 = -kd_A*p_A__c110
-    del p_A__c110
-    v0_A = -kd_A*p_A__c100 - r32
-    r33 = uX__001 - v0_A
-    r34 = phif_A*r33
-    vflt0_A = -r34
-    phis_B = 0.8*Jinv
-    r79 = -p_B__c000*phis_B
-    phif_B = 1 - phis_B
-    del phis_B
-    r62 = (phif_B*phif_B)
-    r63 = 9.999999999999999e-10/r62
-    r64 = 0.01*r62
-    del r62
-    r80 = -p_B__c000*phif_B
-    del p_B__c000
-    r91 = 500.0*phif_B
-    r92 = iota_S__c000*phif_B
-    del iota_S__c000
-    kd_B = 9.999999999999999e-10/phif_B
-    r66 = -kd_B*p_B__c110
-    del p_B__c110
-    v0_B = -kd_B*p_B__c100 - r32
-    del r32
-    r35 = uX__001 - v0_B
-    del uX__001
-    r36 = phif_B*r35
-    vflt0_B = -r36
-    r73 = vflt0_A - vflt0_B
-    del vflt0_A, vflt0_B
-    v1_A = -kd_A*p_A__c010 - r37
-    r38 = uY__001 - v1_A
-    r39 = phif_A*r38
-    r84 = 1000.0*m0_S*r33 + 1000.0*m1_S*r38
-    del r33, r38
-    r89 = r87*((v0_A*v0_A) + (v1_A*v1_A))
-    r90 = phif_A*r84
-    del phif_A
-    vflt1_A = -r39
-    v1_B = -kd_B*p_B__c010 - r37
-    del r37
-    r40 = uY__001 - v1_B
-    del uY__001
-    r41 = phif_B*r40
-    r83 = 1000.0*m0_S*r35 + 1000.0*m1_S*r40
-    del r35, r40
-    r93 = r91*((v0_B*v0_B) + (v1_B*v1_B))
-    r94 = phif_B*r83
-    del phif_B
-    vflt1_B = -r41
-    r74 = vflt1_A - vflt1_B
-    del vflt1_A, vflt1_B
-    Te_A_00 = r48*(-133.33333333333334*r42 - 133.33333333333334*r44 + 266.66666666666663*r45 + 266.66666666666663*r46 - 133.33333333333334)
-    Te_A_01 = 400.0*r49
-    Te_B_00 = r48*(-2666.6666666666665*r42 - 2666.6666666666665*r44 + 5333.333333333334*r45 + 5333.333333333334*r46 - 2666.6666666666665)
-    Te_B_01 = 8000.0*r49
-    del r49
-    Finv00 = Jinv*r43
-    r52 = Finv00*uX__101 + Finv10*uX__011
-    r58 = Finv00*uY__101 + Finv10*uY__011
-    J__x = r31*(Finv00*uY__110 + Finv10*uY__020) + r43*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
-    del Finv00, Finv10
-    Jinv__x = -J__x*r47
-    del J__x
-    phis_A__x = 0.4*Jinv__x
-    phif_A__x = -phis_A__x
-    del phis_A__x
-    kd_A__x = -phif_A__x*r51
-    del phif_A__x
-    v0_A__x = -kd_A*p_A__c200 - kd_A__x*p_A__c100 + r52
-    del p_A__c200
-    Lf_A_00 = v0_A__x
-    del v0_A__x
-    Ls00 = r52
-    r54 = -Ls00
-    del Ls00
-    muB_A = r53
-    r55 = muB_A*(Lf_A_00 + r54)
-    muf_A = r53
-    del r53
-    Tfv_A_00 = 2*Lf_A_00*muf_A + 2*r55
-    del Lf_A_00
-    r77 = Tfv_A_00 + r76
-    del Tfv_A_00
-    Finv01 = -Jinv*uX__010
-    del Jinv
-    r57 = Finv01*uX__101 + Finv11*uX__011
-    del uX__011, uX__101
-    r69 = Finv01*uY__101 + Finv11*uY__011
-    del uY__011, uY__101
-    J__y = r31*(Finv01*uY__110 + Finv11*uY__020) + r43*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r31, r43, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r47
-    del J__y, r47
-    phis_A__y = 0.4*Jinv__y
-    phif_A__y = -phis_A__y
-    del phis_A__y
-    kd_A__y = -phif_A__y*r51
-    del phif_A__y, r51
-    v0_A__y = -kd_A__y*p_A__c100 + r56 + r57
-    del p_A__c100
-    Lf_A_01 = v0_A__y
-    del v0_A__y
-    v1_A__x = -kd_A__x*p_A__c010 + r56 + r58
-    del kd_A__x, r56
-    Lf_A_10 = v1_A__x
-    del v1_A__x
-    r59 = Lf_A_01 + Lf_A_10
-    del Lf_A_01, Lf_A_10
-    Ls01 = r57
-    Ls10 = r58
-    r60 = -Ls01 - Ls10
-    del Ls01, Ls10
-    r61 = muB_A*(r59 + r60)
-    Tfv_A_01 = muf_A*r59 + r61
-    del r59
-    phis_B__x = 0.8*Jinv__x
-    del Jinv__x
-    phif_B__x = -phis_B__x
-    del phis_B__x
-    kd_B__x = -phif_B__x*r63
-    del phif_B__x
-    v0_B__x = -kd_B*p_B__c200 - kd_B__x*p_B__c100 + r52
-    del p_B__c200, r52
-    Lf_B_00 = v0_B__x
-    del v0_B__x
-    muB_B = r64
-    r65 = muB_B*(Lf_B_00 + r54)
+    r53 = (1/(J*J))
+    r54 = r53*cbrt(J)
+    r55 = 400.0*r54
+    r58 = r54*(r38 + r51 + r57 + 1)
+    del r38, r51, r57
+    r59 = -133.33333333333334*r58
+    r69 = 8000.0*r54
     del r54
-    muf_B = r64
-    del r64
-    Tfv_B_00 = 2*Lf_B_00*muf_B + 2*r65
-    del Lf_B_00
-    r81 = Tfv_B_00 + r80
-    del Tfv_B_00
-    phis_B__y = 0.8*Jinv__y
-    del Jinv__y
-    phif_B__y = -phis_B__y
-    del phis_B__y
-    kd_B__y = -phif_B__y*r63
-    del phif_B__y, r63
-    v0_B__y = -kd_B__y*p_B__c100 + r57 + r66
-    del p_B__c100, r57
-    Lf_B_01 = v0_B__y
-    del v0_B__y
-    v1_B__x = -kd_B__x*p_B__c010 + r58 + r66
-    del kd_B__x, r58, r66
-    Lf_B_10 = v1_B__x
-    del v1_B__x
-    r67 = Lf_B_01 + Lf_B_10
-    del Lf_B_01, Lf_B_10
-    r68 = muB_B*(r60 + r67)
-    del r60
-    Tfv_B_01 = muf_B*r67 + r68
-    del r67
-    Tsv_A_00 = -2*r55
-    del r55
-    Tsv_A_01 = -r61
+    r70 = -2666.6666666666665*r58
+    del r58
+    Jinv = (1/J)
+    del J
+    r39 = 0.01 - 0.004*Jinv
+    r41 = 0.4*Jinv - 1
+    r42 = -r41
+    r44 = 0.01 - 0.008*Jinv
+    r45 = 0.8*Jinv - 1
+    r46 = -r45
+    r60 = 0.01*(r42*r42)
+    r61 = 4.000000000000001e-12/(r39*r39)
+    r71 = 0.01*(r46*r46)
+    r72 = 8e-14/(r44*r44)
+    r87 = 1000.0 - 800.0*Jinv
+    r89 = 1000.0 - 400.0*Jinv
+    r91 = p_A__c000*r41
+    del p_A__c000, r41
+    r92 = (1/2)*r89
+    r93 = iota_S__c000*r42
+    r95 = p_B__c000*r45
+    del p_B__c000, r45
+    r96 = (1/2)*r87
+    r97 = iota_S__c000*r46
+    del iota_S__c000
+    kd_A = 1e-09/r39
+    del r39
+    r66 = -kd_A*p_A__c110
+    del p_A__c110
+    v0_A = -kd_A*p_A__c100 - r40
+    r43 = v0_A - uX__001
+    vflt0_A = r42*r43
+    kd_B = 1e-11/r44
+    del r44
+    r75 = -kd_B*p_B__c110
+    del p_B__c110
+    v0_B = -kd_B*p_B__c100 - r40
+    del r40
+    r47 = v0_B - uX__001
+    del uX__001
+    vflt0_B = r46*r47
+    r83 = vflt0_B - vflt0_A
+    del vflt0_A, vflt0_B
+    v1_A = -kd_A*p_A__c010 - r48
+    r49 = v1_A - uY__001
+    r90 = r89*(m0_S*r43 + m1_S*r49)
+    del r89
+    r94 = r92*((v0_A*v0_A) + (v1_A*v1_A))
+    vflt1_A = r42*r49
+    del r42
+    v1_B = -kd_B*p_B__c010 - r48
+    del r48
+    r50 = v1_B - uY__001
+    del uY__001
+    r88 = r87*(m0_S*r47 + m1_S*r50)
+    del r87
+    r98 = r96*((v0_B*v0_B) + (v1_B*v1_B))
+    vflt1_B = r46*r50
+    del r46
+    r84 = vflt1_B - vflt1_A
+    del vflt1_A, vflt1_B
+    Te_A_00 = r52*r55 + r59
+    muf_A = r60
+    r63 = 2*muf_A
+    Finv00 = Jinv*r56
+    Finv10 = -Jinv*uY__100
+    r62 = Finv00*uX__101 + Finv10*uX__011
+    r68 = Finv00*uY__101 + Finv10*uY__011
+    J__x = r36*(Finv00*uY__110 + Finv10*uY__020) + r56*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    del Finv00, Finv10
+    Jinv__x = -J__x*r53
+    del J__x
+    kd_A__x = Jinv__x*r61
+    v0_A__x = r62 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    del p_A__c200
+    r64 = r63*v0_A__x
+    Tx_A_00 = Te_A_00 + r64
+    del Te_A_00
+    Te_A_01 = r55*r65
+    Finv01 = -Jinv*uX__010
+    Finv11 = Jinv*r36
+    del Jinv
+    r67 = Finv01*uX__101 + Finv11*uX__011
+    del uX__011, uX__101
+    r77 = Finv01*uY__101 + Finv11*uY__011
+    del uY__011, uY__101
+    J__y = r36*(Finv01*uY__110 + Finv11*uY__020) + r56*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, r36, r56, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
+    Jinv__y = -J__y*r53
+    del J__y, r53
+    kd_A__y = Jinv__y*r61
     del r61
-    r78 = Te_A_01 + Tfv_A_01 + Tsv_A_01
-    del Te_A_01, Tsv_A_01
-    Tsv_B_00 = -2*r65
+    v0_A__y = r66 - kd_A__y*p_A__c100 + r67
+    del p_A__c100
+    v1_A__x = r66 - kd_A__x*p_A__c010 + r68
+    del kd_A__x, r66
+    Tx_A_01 = Te_A_01 + muf_A*v0_A__y + muf_A*v1_A__x
+    del Te_A_01, muf_A
+    Te_B_00 = r52*r69 + r70
+    del r52
+    muf_B = r71
+    r73 = 2*muf_B
+    kd_B__x = Jinv__x*r72
+    del Jinv__x
+    v0_B__x = r62 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    del p_B__c200
+    r74 = r73*v0_B__x
+    Tx_B_00 = Te_B_00 + r74
+    del Te_B_00
+    Te_B_01 = r65*r69
     del r65
-    Tsv_B_01 = -r68
-    del r68
-    r82 = Te_B_01 + Tfv_B_01 + Tsv_B_01
-    del Te_B_01, Tsv_B_01
-    Te_A_11 = r48*(266.66666666666663*r42 + 266.66666666666663*r44 - 133.33333333333334*r45 - 133.33333333333334*r46 - 133.33333333333334)
-    Te_B_11 = r48*(5333.333333333334*r42 + 5333.333333333334*r44 - 2666.6666666666665*r45 - 2666.6666666666665*r46 - 2666.6666666666665)
-    del r42, r44, r45, r46, r48
-    v1_A__y = -kd_A*p_A__c020 - kd_A__y*p_A__c010 + r69
+    kd_B__y = Jinv__y*r72
+    del Jinv__y, r72
+    v0_B__y = r67 - kd_B__y*p_B__c100 + r75
+    del p_B__c100
+    v1_B__x = r68 - kd_B__x*p_B__c010 + r75
+    del kd_B__x, r75
+    Tx_B_01 = Te_B_01 + muf_B*v0_B__y + muf_B*v1_B__x
+    del Te_B_01, muf_B
+    Te_A_11 = r55*r76 + r59
+    del r55, r59
+    v1_A__y = r77 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020
-    Lf_A_11 = v1_A__y
-    del v1_A__y
-    Ls11 = r69
-    r70 = -Ls11
-    del Ls11
-    r71 = muB_A*(Lf_A_11 + r70)
+    r78 = r63*v1_A__y
+    Tx_A_11 = Te_A_11 + r78
+    del Te_A_11
+    Te_B_11 = r69*r76 + r70
+    del r69, r70, r76
+    v1_B__y = r77 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    del kd_B, kd_B__y, p_B__c010, p_B__c020
+    r79 = r73*v1_B__y
+    Tx_B_11 = Te_B_11 + r79
+    del Te_B_11
+    Ls00 = r62
+    del r62
+    muB_A = r60
+    del r60
+    r80 = 2*muB_A
     del muB_A
-    Tfv_A_11 = 2*Lf_A_11*muf_A + 2*r71
-    del Lf_A_11, muf_A
-    r85 = Tfv_A_11 + r76
-    del Tfv_A_11, r76
-    v1_B__y = -kd_B*p_B__c020 - kd_B__y*p_B__c010 + r69
-    del kd_B, kd_B__y, p_B__c010, p_B__c020, r69
-    Lf_B_11 = v1_B__y
-    del v1_B__y
-    r72 = muB_B*(Lf_B_11 + r70)
-    del muB_B, r70
-    Tfv_B_11 = 2*Lf_B_11*muf_B + 2*r72
-    del Lf_B_11, muf_B
-    r86 = Tfv_B_11 + r80
-    del Tfv_B_11, r80
-    Tsv_A_11 = -2*r71
+    Tfv_A_00 = r64 + r80*(v0_A__x - Ls00)
+    del r64, v0_A__x
+    Ls01 = r67
+    del r67
+    Ls10 = r68
+    del r68
+    r81 = 1/2*(Ls01 + Ls10)
+    del Ls01, Ls10
+    Tfv_A_01 = r63*(1/2*(v0_A__y + v1_A__x)) + r80*((1/2)*v0_A__y - r81 + (1/2)*v1_A__x)
+    del r63, v0_A__y, v1_A__x
+    Ls11 = r77
+    del r77
+    Tfv_A_11 = r78 + r80*(v1_A__y - Ls11)
+    del r78, r80, v1_A__y
+    muB_B = r71
     del r71
-    Tsv_B_11 = -2*r72
-    del r72
-    out[0] = -m0_S*r73 - m1_S*r74
-    out[1] = m0_S*(Te_A_00 + Tsv_A_00 + r75 + r77) - m0_S*(Te_B_00 + Tsv_B_00 + r79 + r81) + m1_S*r78 - m1_S*r82 - r34*r84 + r36*r83
-    del Te_A_00, Te_B_00, Tsv_A_00, Tsv_B_00, r34, r36
-    out[2] = m0_S*r78 - m0_S*r82 + m1_S*(Te_A_11 + Tsv_A_11 + r75 + r85) - m1_S*(Te_B_11 + Tsv_B_11 + r79 + r86) - r39*r84 + r41*r83
-    del Te_A_11, Te_B_11, Tsv_A_11, Tsv_B_11, r39, r41, r75, r78, r79, r82, r83, r84
-    out[3] = Tfv_A_01*m1_S + m0_S*r77 + m0_S*r88 + m0_S*r89 + r73*r87 + r90*v0_A
-    del r77, v0_A
-    out[4] = Tfv_A_01*m0_S + m1_S*r85 + m1_S*r88 + m1_S*r89 + r74*r87 + r90*v1_A
-    del Tfv_A_01, r85, r87, r88, r89, r90, v1_A
-    out[5] = Tfv_B_01*m1_S + m0_S*r81 + m0_S*r92 + m0_S*r93 + r73*r91 + r94*v0_B
-    del r73, r81, v0_B
-    out[6] = Tfv_B_01*m0_S + m1_S*r86 + m1_S*r92 + m1_S*r93 + r74*r91 + r94*v1_B
+    r82 = 2*muB_B
+    del muB_B
+    Tfv_B_00 = r74 + r82*(v0_B__x - Ls00)
+    del Ls00, r74, v0_B__x
+    Tfv_B_01 = r73*(1/2*(v0_B__y + v1_B__x)) + r82*((1/2)*v0_B__y - r81 + (1/2)*v1_B__x)
+    del r73, r81, v0_B__y, v1_B__x
+    Tfv_B_11 = r79 + r82*(v1_B__y - Ls11)
+    del Ls11, r79, r82, v1_B__y
+    out[0] = m0_S*r83 + m1_S*r84
+    out[1] = Tx_A_01*m1_S - Tx_B_01*m1_S + m0_S*(Tx_A_00 + r85) - m0_S*(Tx_B_00 + r86) - r43*r90 + r47*r88
+    del Tx_A_00, Tx_B_00, r43, r47
+    out[2] = Tx_A_01*m0_S - Tx_B_01*m0_S + m1_S*(Tx_A_11 + r85) - m1_S*(Tx_B_11 + r86) - r49*r90 + r50*r88
+    del Tx_A_01, Tx_A_11, Tx_B_01, Tx_B_11, r49, r50, r85, r86
+    out[3] = Tfv_A_01*m1_S + m0_S*r93 + m0_S*r94 + m0_S*(Tfv_A_00 + r91) - r83*r92 - r90*v0_A
+    del Tfv_A_00, v0_A
+    out[4] = Tfv_A_01*m0_S + m1_S*r93 + m1_S*r94 + m1_S*(Tfv_A_11 + r91) - r84*r92 - r90*v1_A
+    del Tfv_A_01, Tfv_A_11, r90, r91, r92, r93, r94, v1_A
+    out[5] = Tfv_B_01*m1_S + m0_S*r97 + m0_S*r98 + m0_S*(Tfv_B_00 + r95) - r83*r96 - r88*v0_B
+    del Tfv_B_00, r83, v0_B
+    out[6] = Tfv_B_01*m0_S + m1_S*r97 + m1_S*r98 + m1_S*(Tfv_B_11 + r95) - r84*r96 - r88*v1_B
 
 
 FUNCTIONS = {
