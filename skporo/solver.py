@@ -37,7 +37,8 @@ class SolverOptions:
     increment), max_iter, linear solver name (``auto``, ``superlu``, ``pardiso``),
     progress (a progress line per step), output_times (store the solution there; the
     final time always), lag (keep the Jacobian's factorization while Newton contracts by
-    at least ``refresh_ratio`` per iteration), floor_tol (a scaled residual below it that
+    at least ``refresh_ratio`` per iteration), retry (a failed step is retried once as
+    two BDF1 half steps; if that fails too the run stops with both errors), floor_tol (a scaled residual below it that
     stops decreasing with a fresh Jacobian is the round-off floor: accepted).
     """
 
@@ -53,6 +54,7 @@ class SolverOptions:
     lag: bool = True
     refresh_ratio: float = 0.1
     floor_tol: float = 1e-6
+    retry: bool = True
 
 
 @dataclass
@@ -63,6 +65,7 @@ class Stats:
     factor_s: float = 0.0
     solve_s: float = 0.0
     factorizations: int = 0
+    retries: int = 0
 
 
 class Solver:
@@ -409,6 +412,19 @@ class Solver:
                                   f"at t = {t:.6g} s (element {e} of the subdomain): the "
                                   "solid motion is no longer invertible")
 
+    def _step(self, t, dt, order, hist, opts, solver):
+        """One BDF step to ``t``; returns the state, the nodal solid velocity and the
+        number of linear solves."""
+        self._set_step(t, dt, order, hist)
+        self._cache.clear()
+        x, its = self.newton(hist[0][0], t, opts, solver)
+        a = BDF[order]
+        us = self.layout.slice("u")
+        vs = np.zeros_like(x)
+        vs[us] = (a[0] * x[us] + sum(a[j] * hist[j - 1][0][us]
+                                     for j in range(1, order + 1))) / dt
+        return x, vs, its
+
     def run(self, opts: SolverOptions, callback=None):
         """Time-step from 0 to ``opts.t_end``; returns a :class:`skporo.results.Result`.
 
@@ -436,13 +452,22 @@ class Solver:
         for n in range(1, nsteps + 1):
             t = n * opts.dt
             order = min(opts.order, len(hist))
-            self._set_step(t, opts.dt, order, hist)
-            xnew, its = self.newton(hist[0][0], t, opts, solver)
-            a = BDF[order]
-            us = self.layout.slice("u")
-            vsnew = np.zeros_like(xnew)
-            vsnew[us] = (a[0] * xnew[us] + sum(a[j] * hist[j - 1][0][us]
-                                               for j in range(1, order + 1))) / opts.dt
+            try:
+                xnew, vsnew, its = self._step(t, opts.dt, order, hist, opts, solver)
+            except NewtonError as first:
+                if not opts.retry:
+                    raise
+                # retry the step as two BDF1 half steps with a fresh Jacobian
+                self.stats.retries += 1
+                self._factored = False
+                try:
+                    x1, vs1, i1 = self._step(t - opts.dt / 2, opts.dt / 2, 1, hist, opts, solver)
+                    xnew, vsnew, i2 = self._step(t, opts.dt / 2, 1, [(x1, vs1)], opts, solver)
+                except NewtonError as second:
+                    raise NewtonError(f"step {n} (t = {t:.6g} s) failed: {first}; retried with "
+                                      f"two half steps: {second}") from None
+                its = i1 + i2
+                self._factored = False
             hist = [(xnew, vsnew)] + hist[:1]
             self.stats.steps += 1
             self.stats.newton_iterations.append(its)
@@ -455,7 +480,6 @@ class Solver:
                       f"{el:.0f} s", end="" if n < nsteps else "\n", flush=True)
             if callback is not None:
                 callback(n, t, xnew, vsnew)
-            self._cache.clear()
         result.stats = self.stats
         return result
 

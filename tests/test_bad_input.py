@@ -90,3 +90,34 @@ def test_cli_quick_study_writes_json(tmp_path):
     assert "fit" in d["rates"]["u_s"]["L2"]
     assert (tmp_path / "r.png").stat().st_size > 1000
     assert not list(tmp_path.glob(".*tmp"))
+
+
+def test_failed_step_is_retried_with_half_steps(paper_case):
+    """A step whose Newton fails is redone as two half steps; the run goes on."""
+    from skporo.mms_problem import mms_problem
+
+    s = Solver(mms_problem(paper_case, 2))
+    real = s.newton
+    calls = []
+
+    def flaky(x, t, opts, solver):
+        calls.append(t)
+        if abs(t - 2e-3) < 1e-12 and calls.count(t) == 1:
+            raise NewtonError("injected failure")
+        return real(x, t, opts, solver)
+
+    s.newton = flaky
+    res = s.run(SolverOptions(dt=1e-3, t_end=3e-3))
+    assert res.stats.retries == 1
+    assert any(abs(t - 1.5e-3) < 1e-12 for t in calls)     # the half step
+    assert res.times[-1] == pytest.approx(3e-3)
+
+
+def test_failure_after_retry_reports_both(monkeypatch):
+    walls = ("left", "right", "bottom")
+    pb = Problem(mesh(), mats(), {"S": InterfaceSpec("A", "B")},
+                 dirichlet=[Dirichlet("u", walls, 0.0),
+                            Dirichlet("u", ("top",), lambda X, Y, t, k: np.array(
+                                [0 * X, -3e-2 * t / 1e-3 + 0 * X]))])
+    with pytest.raises(NewtonError, match="retried with two half steps"):
+        Solver(pb).run(SolverOptions(dt=1e-3, t_end=2e-3))

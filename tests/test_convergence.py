@@ -58,3 +58,18 @@ def test_viscous_case_all_fields_optimal(viscous, field, norm, optimal):
     """Brinkman length > domain: the Brinkman and interface-viscous terms are resolved
     and every field converges at the P2/P1 optimum."""
     assert fitted(viscous, field, norm) >= optimal - 0.2
+
+
+def test_single_subdomain_no_interface():
+    """One subdomain and no interface is plain finite-strain poroelasticity."""
+    from pathlib import Path
+
+    import mms
+
+    case = mms.load(Path(__file__).parent / "data" / "single_square.toml")
+    res = run_study(case, LEVELS, dt=1e-3, t_end=0.01, progress=False)
+    assert set(res.levels[0].errors) == {"u_s", "v_f_A", "p_A"}
+    assert fitted(res, "u_s", "L2") >= 3 - 0.2
+    assert fitted(res, "u_s", "H1") >= 2 - 0.2
+    assert fitted(res, "p_A", "L2") >= 2 - 0.2
+    assert fitted(res, "p_A", "H1") >= 1 - 0.2

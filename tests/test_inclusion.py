@@ -44,3 +44,16 @@ def test_mesh_convergence_of_norms():
         d2 = abs(vals[2][key] - vals[1][key])
         print(key, [v[key] for v in vals], d1, d2)
         assert d2 < d1, key
+
+
+def test_mesh_from_msh_file(tmp_path):
+    """A gmsh .msh file with physical names drives the same solve as the in-memory mesh."""
+    from skporo.geometry import inclusion_mesh, read_mesh
+
+    path = tmp_path / "inclusion.msh"
+    m0 = inclusion_mesh(L=L, h=L / 6, save=str(path))
+    m1 = read_mesh(path)
+    a = run_inclusion(1e3, mesh=m0, t_end=2e-3)[3]
+    b = run_inclusion(1e3, mesh=m1, t_end=2e-3)[3]
+    for k in a:
+        assert b[k] == pytest.approx(a[k], rel=1e-8)
