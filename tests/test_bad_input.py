@@ -83,13 +83,18 @@ def test_cli_quick_study_writes_json(tmp_path):
     import json
     out = tmp_path / "r.json"
     assert skporo_main(["mms", "--levels", "2", "4", "--t-end", "2e-3", "--quiet",
-                        "--json", str(out), "--plot", str(tmp_path / "r.png")]) == 0
+                        "--json", str(out), "--plot", str(tmp_path / "r.png"),
+                        "--vtu", str(tmp_path / "vtu")]) == 0
     d = json.loads(out.read_text())
     assert [lv["n"] for lv in d["levels"]] == [2, 4]
     assert set(d["levels"][0]["errors"]) == {"u_s", "v_f_A", "v_f_B", "p_A", "p_B", "iota"}
     assert "fit" in d["rates"]["u_s"]["L2"]
     assert (tmp_path / "r.png").stat().st_size > 1000
     assert not list(tmp_path.glob(".*tmp"))
+    import meshio
+    vtu = sorted((tmp_path / "vtu").glob("*.vtu"))
+    assert len(vtu) == 2   # final state of each level
+    assert {"u", "v_A", "p_B"} <= set(meshio.read(vtu[-1]).point_data)
 
 
 def test_failed_step_is_retried_with_half_steps(paper_case):
