@@ -5,14 +5,16 @@
 >>> case = mms.load("cjg-two-squares")   # or a path to your own TOML file
 >>> case.source("mixture_momentum", X, Y, t, "A")   # (2, n), per unit current volume
 >>> case.exact("p", X, Y, t, "B")
+>>> case.sources(X, Y, t, "A")       # all sources of A in one pass: {key: array}
+>>> mms.loads(toml_text)             # a case from TOML text, generated in memory
 """
 
 from __future__ import annotations
 
 from .case import CaseError, builtin_cases
-from .evaluate import Case, load
+from .evaluate import Case, load, loads
 
-__all__ = ["Case", "CaseError", "cases", "load"]
+__all__ = ["Case", "CaseError", "cases", "load", "loads"]
 
 
 def cases() -> list[str]:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .case import case_hash, case_path, read_case
+from .case import case_hash, case_path, parse_case, read_case
 from .derive import (INTERFACE_FIELDS, INTERFACE_SOURCES, VOLUME_FIELDS, VOLUME_SOURCES,
                      Derivation)
 
@@ -98,6 +98,21 @@ class Case:
         return self._call(field, X, Y, t, where, VOLUME_FIELDS + INTERFACE_FIELDS)
 
 
+def _from_source(spec, src: str, label: str) -> Case:
+    namespace: dict = {}
+    exec(compile(src, f"<mms generated {label}>", "exec"), namespace)  # our own printer output
+    return Case(spec, namespace["FUNCTIONS"], namespace.get("GROUPS"))
+
+
+def loads(text: str, source: str = "<string>") -> Case:
+    """A case from the text of a TOML case file, derived and generated in memory
+    (a few seconds). Errors are :class:`mms.CaseError` naming ``source`` and the field."""
+    from .codegen import generate_module
+
+    spec = parse_case(text, source=source)
+    return _from_source(spec, generate_module(Derivation(spec), case_hash(text)), spec.name)
+
+
 def load(case="cjg-two-squares") -> Case:
     """Load a case by built-in name or TOML path.
 
@@ -114,6 +129,4 @@ def load(case="cjg-two-squares") -> Case:
         warnings.warn(f"generated module for {spec.name!r} is stale; regenerating in memory "
                       f"(run `mms generate {spec.name}`)", stacklevel=2)
     src, _ = build_module_text(path)
-    namespace: dict = {}
-    exec(compile(src, f"<mms generated {spec.name}>", "exec"), namespace)  # our own printer output
-    return Case(spec, namespace["FUNCTIONS"], namespace.get("GROUPS"))
+    return _from_source(spec, src, spec.name)

@@ -218,3 +218,166 @@ def compare(source, terms):
     total = sum(terms.values())
     scale = max(np.abs(v).max() for v in terms.values())
     return np.abs(source - total).max() / scale, scale
+
+
+# --------------------------------------------------------------------------------------
+# the tests
+
+#: A case in which every term of every equation has a comparable size (unit-free
+#: parameters, moderate deformation), with a curved interface, an explicit fluid velocity
+#: that also depends on the reference coordinates (B), a Darcy velocity (A) and
+#: different parameters on the two sides.
+BALANCED = """
+name = "balanced"
+[parameters]
+a = 0.05
+[geometry]
+x = [0, 1]
+y = [0, 1, 2]
+subdomains = ["A", "B"]
+[materials.A]
+rho_s = 2.0
+rho_f = 1.0
+mu_D = 1.0
+mu_B_bar = 0.5
+mu_f_bar = 0.8
+phi_Rs = 0.3
+kappa_s = 0.5
+mu_Re = 3.0
+[materials.B]
+rho_s = 1.5
+rho_f = 0.9
+mu_D = 2.0
+mu_B_bar = 0.7
+mu_f_bar = 0.4
+phi_Rs = 0.5
+kappa_s = 0.2
+mu_Re = 5.0
+[interfaces.S]
+between = ["A", "B"]
+level_set = "Y - 1 - 0.1*sin(pi*X)"
+mu_S = 0.7
+iota = "0.5*(1 + t)*cos(x)*sin(y)"
+[fields]
+u_X = "a*t*sin(X + 2*Y)*(1 + X)"
+u_Y = "a*t**2*cos(2*X - Y)"
+[fields.A]
+p = "(1 + t)*sin(x)*cos(2*y)"
+v_f = "darcy"
+[fields.B]
+p = "cos(x - y)*exp(-t)"
+v_f = "explicit"
+v_f_x = "0.2*X*cos(y) + 0.1*t"
+v_f_y = "0.1*sin(x + Y)"
+"""
+
+#: relative to the largest term of each equation (the FD error is ~1e-10)
+TOL = 1e-8
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return mms.load("cjg-two-squares")
+
+
+@pytest.fixture(scope="module")
+def balanced():
+    return mms.loads(BALANCED, source="balanced.toml")
+
+
+def _volume_points(case, where, rng, n, t_range):
+    g = case.spec.geometry
+    j = g["subdomains"].index(where)
+    return (rng.uniform(g["x"][0], g["x"][1], n), rng.uniform(g["y"][j], g["y"][j + 1], n),
+            rng.uniform(*t_range, n))
+
+
+def _interface_points(case, name, rng, n, t_range):
+    import sympy as sp
+    from mms.derive import X as SX, Y as SY
+    g = case.spec.geometry
+    Xs = rng.uniform(g["x"][0], g["x"][1], n)
+    ls = case.interfaces[name].level_set
+    # the level sets used here are of the form Y - f(X)
+    f = sp.lambdify(SX, sp.solve(ls, SY)[0], "numpy")
+    return Xs, np.broadcast_to(f(Xs), Xs.shape).astype(float), rng.uniform(*t_range, n)
+
+
+#: time range, relative spatial step (of L), time step [s]: round-off grows like h^-3
+#: (derivatives nested three deep), truncation like h^4
+CASES = {"paper": ((0.05, 0.25), 1e-3, 1e-3), "balanced": ((0.2, 0.8), 2e-3, 2e-3)}
+
+
+@pytest.mark.parametrize("which", ["paper", "balanced"])
+@pytest.mark.parametrize("where", ["A", "B"])
+def test_volume_sources(which, where, request):
+    case = request.getfixturevalue(which)
+    t_range, hX, ht = CASES[which]
+    L = case.spec.geometry["x"][1]
+    model = Model(case, hX * L, ht)
+    rng = np.random.default_rng(11)
+    X, Y, t = _volume_points(case, where, rng, 25, t_range)
+    eqs, _ = model.volume(where, X, Y, t)
+    for key, terms in eqs.items():
+        err, scale = compare(case.source(key, X, Y, t, where), terms)
+        assert err < TOL, (key, where, err, {k: np.abs(v).max() for k, v in terms.items()})
+        if which == "balanced":   # every term matters there
+            for name, v in terms.items():
+                assert np.abs(v).max() > 1e-3 * scale, (key, name)
+
+
+@pytest.mark.parametrize("which", ["paper", "balanced"])
+def test_interface_sources(which, request):
+    case = request.getfixturevalue(which)
+    t_range, hX, ht = CASES[which]
+    L = case.spec.geometry["x"][1]
+    model = Model(case, hX * L, ht)
+    rng = np.random.default_rng(12)
+    (name,) = case.interfaces
+    X, Y, t = _interface_points(case, name, rng, 25, t_range)
+    terms, m, _, _ = model.interface(name, X, Y, t)
+    np.testing.assert_allclose(case.exact("m", X, Y, t, name), m, rtol=0, atol=1e-9)
+    np.testing.assert_allclose((m ** 2).sum(0), 1.0, rtol=1e-14)
+    for key, tt in terms.items():
+        err, scale = compare(case.source(key, X, Y, t, name), tt)
+        assert err < TOL, (key, err, {k: np.abs(v).max() for k, v in tt.items()})
+    grouped = case.sources(X, Y, t, name)
+    for key in terms:
+        np.testing.assert_allclose(grouped[key], case.source(key, X, Y, t, name),
+                                   rtol=1e-12, atol=1e-12 * np.abs(grouped[key]).max())
+
+
+@pytest.mark.parametrize("which", ["paper", "balanced"])
+@pytest.mark.parametrize("where", ["A", "B"])
+def test_exact_fields_against_kinematics(which, where, request):
+    """T_f, T_s, J and the reference gradients of the case against this module's own
+    kinematics and constitutive laws; the Darcy velocity against its construction."""
+    case = request.getfixturevalue(which)
+    t_range, hX, ht = CASES[which]
+    L = case.spec.geometry["x"][1]
+    model = Model(case, hX * L, ht)
+    rng = np.random.default_rng(13)
+    X, Y, t = _volume_points(case, where, rng, 25, t_range)
+    q = model.local(where, X, Y, t)
+    for field, key in [("T_f", "T_f"), ("T_s", "T_s"), ("J", "J"), ("v_s", "v_s"),
+                       ("grad_u_s", "Gu"), ("grad_p", "Gp"), ("grad_v_f", "Gv")]:
+        ex = case.exact(field, X, Y, t, where)
+        assert np.abs(ex - q[key]).max() <= 1e-8 * np.abs(ex).max(), field
+    sub = case.spec.subdomains[where]
+    if sub.v_f is None:     # `eq: mms vfe`: v_f = v_s - (phi_f/gamma) grad_x p
+        mat_ = case.materials[where]
+        kappa = sub.darcy_kappa if sub.darcy_kappa is not None else mat_.kappa_s
+        v = q["v_s"] - kappa / (mat_.mu_D * q["phi_f"]) * q["grad_x_p"]
+        assert np.abs(q["v"] - v).max() <= 1e-8 * np.abs(v).max()
+
+
+def test_finite_differences_converge(paper):
+    """The FD model itself: halving the steps cuts the deviation by ~2^4."""
+    rng = np.random.default_rng(14)
+    X, Y, t = _volume_points(paper, "A", rng, 10, (0.05, 0.25))
+    errs = []
+    for h in (8e-3, 4e-3):
+        eqs, _ = Model(paper, h * 1e-2, h).volume("A", X, Y, t)
+        errs.append(compare(paper.source("mixture_momentum", X, Y, t, "A"),
+                            eqs["mixture_momentum"])[0])
+    assert 8 < errs[0] / errs[1] < 40, errs
