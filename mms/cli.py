@@ -59,8 +59,12 @@ def cmd_show(args) -> int:
         der = Derivation(spec)
         for (key, where), e in list(der.volume.items()) + list(der.interface.items()):
             if key in args.sources:
-                print(f"\n{key} [{where}] (in jets f__abc = d^(a+b+c) f / dX^a dY^b dt^c):")
+                comps = list(e) if isinstance(e, sp.MatrixBase) else [e]
+                print(f"\n{key} [{where}] in jets (f__abc = d^(a+b+c) f / dX^a dY^b dt^c; "
+                      "P__cabc: x, y, t partials of a current field) and intermediates:")
                 print(fmt(e))
+                for s in der.jets.intermediates(comps):
+                    print(f"  {s} = {der.jets.definition(s)}")
     return 0
 
 

@@ -480,21 +480,20 @@ class Subdomain:
         self.T_e = k.define_matrix(
             f"Te_{name}", laws.neo_hookean_plane_strain(k.F, mat.phi_Rs, mat.mu_Re, J=k.J),
             symmetric=True)
-        self.T_sv = k.define_matrix(f"Tsv_{name}", 2 * mu_B * (D_s - D_f), symmetric=True)
-        self.T_fv = k.define_matrix(f"Tfv_{name}", 2 * mu_f * D_f + 2 * mu_B * (D_f - D_s),
-                                    symmetric=True)
+        # T_fv = 2 mu_f D_f + 2 mu_B (D_f - D_s) and T_sv = -2 mu_B (D_f - D_s): the
+        # Brinkman stresses are internal to the mixture, T_sv + T_fv = 2 mu_f D_f.
+        T_mf = k.define_matrix(f"Tmf_{name}", 2 * mu_f * D_f, symmetric=True)
+        T_B = k.define_matrix(f"TB_{name}", 2 * mu_B * (D_f - D_s), symmetric=True)
+        self.T_sv = -T_B
+        self.T_fv = k.define_matrix(f"Tfv_{name}", T_mf + T_B, symmetric=True)
         gamma = d(f"gam_{name}", laws.darcy_coefficient(self.phi_f, mat.mu_D, mat.kappa_s))
         self.f_f = -gamma * self.w
         self.a_f = k.dt(self.v) + self.L_f * self.w
         I = sp.eye(2)
         self.T_s = -self.phi_s * self.p * I + self.T_e + self.T_sv
         self.T_f = -self.phi_f * self.p * I + self.T_fv
-        # The Brinkman stresses are internal to the mixture: T_sv + T_fv = 2 mu_f D_f
-        # (expanding makes sympy see it; the derivatives of T_sv are then never needed).
-        self.T_extra = k.define_matrix(
-            f"Tx_{name}", self.T_e + sp.expand(2 * mu_B * (D_s - D_f) + 2 * mu_f * D_f
-                                               + 2 * mu_B * (D_f - D_s)),
-            symmetric=True)
+        # extra stress of the mixture, T_e + T_sv + T_fv
+        self.T_extra = k.define_matrix(f"Tx_{name}", self.T_e + T_mf, symmetric=True)
 
     # -- strong equations -------------------------------------------------------------
     def mixture_momentum(self) -> sp.Matrix:

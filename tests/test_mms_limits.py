@@ -60,8 +60,13 @@ def expand_jets(der, expr):
     return expr.xreplace(vals)
 
 
+@pytest.fixture(scope="module")
+def rigid():
+    return mms.loads(RIGID, source="rigid.toml")
+
+
 @pytest.mark.parametrize("where", ["A", "B"])
-def test_rigid_skeleton_mass_is_darcy_laplacian(where):
+def test_rigid_skeleton_mass_is_darcy_laplacian(where, rigid):
     """u = 0: phi_f is constant, v_s = 0, v_flt = -(kappa/mu_D) grad p, so the mass source
     is -div((kappa_s/mu_D) grad p)."""
     spec = parse_case(RIGID, source="rigid.toml")
@@ -75,7 +80,7 @@ def test_rigid_skeleton_mass_is_darcy_laplacian(where):
     # rational (the derivation divides and multiplies by phi_f = 1 - phi_Rs)
     assert sp.simplify(sp.nsimplify(got, rational=True) - sp.nsimplify(want, rational=True)) == 0
     # and numerically, through the generated code
-    case = mms.loads(RIGID, source="rigid.toml")
+    case = rigid
     rng = np.random.default_rng(3)
     L = 1e-2
     y0 = 0.0 if where == "A" else L

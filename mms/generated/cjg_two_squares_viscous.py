@@ -10,7 +10,7 @@ import numpy as np
 from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-viscous'
-HASH = 'af526fff7816f2f0'
+HASH = '69e4388c14a54ed2'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}
@@ -244,8 +244,10 @@ def _mixture_momentum__A(X, Y, t, out):
     del Jinv__xx
     v0_A__xx = Finv00*(Finv00*uX__201 + Finv10*uX__111) + Finv00__x*uX__101 + Finv10*(Finv00*uX__111 + Finv10*uX__021) + Finv10__x*uX__011 - kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100
     del p_A__c300
-    Tx_A_00__x = Te_A_00__x + 2*muf_A__x*v0_A__x + r77*v0_A__xx
-    del Te_A_00__x, v0_A__xx
+    Tmf_A_00__x = 2*muf_A__x*v0_A__x + r77*v0_A__xx
+    del v0_A__xx
+    Tx_A_00__x = Te_A_00__x + Tmf_A_00__x
+    del Te_A_00__x, Tmf_A_00__x
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r47
     r78 = Finv01*uY__200 + Finv11*uY__110
@@ -302,8 +304,10 @@ def _mixture_momentum__A(X, Y, t, out):
     del Jinv__x, Jinv__xy, Jinv__y, r76
     v1_A__xy = Finv00*r98 + Finv00__y*uY__101 + Finv10*r99 + Finv10__y*uY__011 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 + r96 - r97
     del kd_A__x, r96, r97
-    Tx_A_01__y = Te_A_01__y + muf_A*v0_A__yy + muf_A*v1_A__xy + muf_A__y*r100
-    del Te_A_01__y, v0_A__yy, v1_A__xy
+    Tmf_A_01__y = muf_A*v0_A__yy + muf_A*v1_A__xy + muf_A__y*r100
+    del v0_A__yy, v1_A__xy
+    Tx_A_01__y = Te_A_01__y + Tmf_A_01__y
+    del Te_A_01__y, Tmf_A_01__y
     v0_A = uX__001 - kd_A*p_A__c100
     r105 = v0_A - uX__001
     del v0_A
@@ -324,15 +328,19 @@ def _mixture_momentum__A(X, Y, t, out):
     del Finv00__y, Finv10__y, kd_A__xy, p_A__c200, r94, r95, uX__011, uX__101
     v1_A__xx = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011 - kd_A__xx*p_A__c010 + r101 - 2*r102
     del Finv00, Finv00__x, Finv10, Finv10__x, kd_A__xx, r101, r102, uY__021, uY__111, uY__201
-    Tx_A_01__x = Te_A_01__x + muf_A*v0_A__xy + muf_A*v1_A__xx + muf_A__x*r100
-    del Te_A_01__x, muf_A, muf_A__x, r100, v0_A__xy, v1_A__xx
+    Tmf_A_01__x = muf_A*v0_A__xy + muf_A*v1_A__xx + muf_A__x*r100
+    del muf_A, muf_A__x, r100, v0_A__xy, v1_A__xx
+    Tx_A_01__x = Te_A_01__x + Tmf_A_01__x
+    del Te_A_01__x, Tmf_A_01__x
     Te_A_11__y = J__y*(-r53*r54 - r55) - 133.33333333333334*r56*r58*r81 - 266.6666666666667*r60*r79 + 266.66666666666663*r61*r80 + 533.3333333333333*r62*r78
     del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r78, r79, r80, r81
     v1_A__y = Finv01*uY__101 + Finv11*uY__011 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     v1_A__yy = Finv01*r98 + Finv01__y*uY__101 + Finv11*r99 + Finv11__y*uY__011 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
     del Finv01, Finv01__y, Finv11, Finv11__y, kd_A__y, kd_A__yy, p_A__c030, r98, r99, uY__011, uY__101
-    Tx_A_11__y = Te_A_11__y + 2*muf_A__y*v1_A__y + r77*v1_A__yy
-    del Te_A_11__y, muf_A__y, r77, v1_A__yy
+    Tmf_A_11__y = 2*muf_A__y*v1_A__y + r77*v1_A__yy
+    del muf_A__y, r77, v1_A__yy
+    Tx_A_11__y = Te_A_11__y + Tmf_A_11__y
+    del Te_A_11__y, Tmf_A_11__y
     v1_A__t = uY__002 - kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010
     del kd_A, kd_A__t, p_A__c011, p_A__c020, p_A__c110, uX__001, uY__001
     out[0] = p_A__c100 - Tx_A_00__x - Tx_A_01__y + r103*uX__002 + r104*(r105*v0_A__x + r106*v0_A__y + v0_A__t)
@@ -494,7 +502,7 @@ def _fluid_momentum__A(X, Y, t, out):
     r60 = 0.01 - 0.004*Jinv
     r61 = 4.000000000000001e-12/(r60*r60)
     r73 = 3.200000000000001e-14/(r60*r60*r60)
-    r107 = 1000.0 - 400.0*Jinv
+    r106 = 1000.0 - 400.0*Jinv
     Finv00 = Jinv*r44
     r68 = Finv00*r44
     r70 = Finv00*uX__010
@@ -520,27 +528,20 @@ def _fluid_momentum__A(X, Y, t, out):
     Finv00__x = Jinv*r49 + Jinv__x*r44
     Finv10__x = -Jinv*r46 - Jinv__x*uY__100
     r54 = Finv00*r52 + Finv00__x*uX__101 + Finv10*r53 + Finv10__x*uX__011
-    r101 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    r100 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
     Ls00__x = r54
     muB_A = r57
     r74 = 2*muB_A
     muB_A__x = r59
-    muf_A = r57
-    del r57
-    r75 = 2*muf_A + r74
-    r100 = muB_A + muf_A
-    del muf_A
-    muf_A__x = r59
-    del r59
     kd_A = 1e-09/r60
     del r60
     r89 = -kd_A*p_A__c110
     r96 = -kd_A*p_A__c120
     del p_A__c120
-    r102 = -kd_A*p_A__c210
+    r101 = -kd_A*p_A__c210
     del p_A__c210
     kd_A__x = Jinv__x*r61
-    r103 = kd_A__x*p_A__c110
+    r102 = kd_A__x*p_A__c110
     v0_A__x = r45 - kd_A*p_A__c200 - kd_A__x*p_A__c100
     del r45
     J__xx = Finv00__x*r62 + Finv10__x*r63 + r46*r66 + r47*r64 + 2*r49*r50 + r65*(Finv00*uX__210 + Finv10*uX__120) + r67*(Finv00*uY__210 + Finv10*uY__120) + r68*(Finv00*uX__300 + Finv10*uX__210) + r69*(Finv00*uY__120 + Finv10*uY__030) - r70*(Finv00*uY__300 + Finv10*uY__210) - r71*(Finv00*uX__120 + Finv10*uX__030)
@@ -551,8 +552,17 @@ def _fluid_momentum__A(X, Y, t, out):
     del Jinv__xx
     v0_A__xx = r54 - kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100
     del p_A__c300, r54
-    Tfv_A_00__x = muB_A__x*(2*(v0_A__x - Ls00)) - Ls00__x*r74 + 2*muf_A__x*v0_A__x + r75*v0_A__xx
-    del Ls00, Ls00__x, v0_A__xx
+    TB_A_00__x = muB_A__x*(2*(v0_A__x - Ls00)) - Ls00__x*r74 + r74*v0_A__xx
+    del Ls00, Ls00__x
+    muf_A = r57
+    del r57
+    r75 = 2*muf_A
+    muf_A__x = r59
+    del r59
+    Tmf_A_00__x = 2*muf_A__x*v0_A__x + r75*v0_A__xx
+    del v0_A__xx
+    Tfv_A_00__x = TB_A_00__x + Tmf_A_00__x
+    del TB_A_00__x, Tmf_A_00__x
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r48
     r76 = Finv01*uX__101 + Finv11*uX__011
@@ -582,7 +592,7 @@ def _fluid_momentum__A(X, Y, t, out):
     del uY__210, uY__300
     r95 = Finv01*uX__120 + Finv11*uX__030
     del uX__030, uX__120
-    r104 = Finv01*uY__101 + Finv11*uY__011
+    r103 = Finv01*uY__101 + Finv11*uY__011
     Ls01 = r76
     J__y = r44*r80 + r48*r79 - r77*uX__010 - r78*uY__100
     Jinv__y = -J__y*r51
@@ -591,7 +601,7 @@ def _fluid_momentum__A(X, Y, t, out):
     Finv01__y = -Jinv*r78 - Jinv__y*uX__010
     Finv11__y = Jinv*r80 + Jinv__y*r48
     r83 = Finv01*r81 + Finv01__y*uX__101 + Finv11*r82 + Finv11__y*uX__011
-    r105 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
+    r104 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
     Ls01__y = r83
     Ls10 = r84
     Finv00__y = Jinv*r79 + Jinv__y*r44
@@ -600,8 +610,6 @@ def _fluid_momentum__A(X, Y, t, out):
     del r85, r86
     Ls10__y = r87
     muB_A__y = r88
-    muf_A__y = r88
-    del r88
     kd_A__y = Jinv__y*r61
     r97 = kd_A__y*p_A__c110
     v0_A__y = r76 - kd_A__y*p_A__c100 + r89
@@ -627,12 +635,18 @@ def _fluid_momentum__A(X, Y, t, out):
     del Jinv__xy, Jinv__y, r73
     v1_A__xy = r87 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 + r96 - r97
     del kd_A__x, r87, r96, r97
-    Tfv_A_01__y = muB_A__y*r98 - Ls01__y*muB_A - Ls10__y*muB_A + muf_A__y*r99 + r100*v0_A__yy + r100*v1_A__xy
-    del Ls01__y, Ls10__y, v0_A__yy, v1_A__xy
+    TB_A_01__y = muB_A*v0_A__yy - Ls01__y*muB_A - Ls10__y*muB_A + muB_A*v1_A__xy + muB_A__y*r98
+    del Ls01__y, Ls10__y
+    muf_A__y = r88
+    del r88
+    Tmf_A_01__y = muf_A*v0_A__yy + muf_A*v1_A__xy + muf_A__y*r99
+    del v0_A__yy, v1_A__xy
+    Tfv_A_01__y = TB_A_01__y + Tmf_A_01__y
+    del TB_A_01__y, Tmf_A_01__y
     gam_A = 1.0*r56
     del r56
     v0_A = uX__001 - kd_A*p_A__c100
-    r106 = v0_A - uX__001
+    r105 = v0_A - uX__001
     del v0_A
     J__t = r44*uX__101 + r48*uY__011 - uX__010*uY__101 - uX__011*uY__100
     del r44, uY__011, uY__100, uY__101
@@ -643,7 +657,7 @@ def _fluid_momentum__A(X, Y, t, out):
     v0_A__t = uX__002 - kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100
     del p_A__c101, uX__002
     v1_A = uY__001 - kd_A*p_A__c010
-    r108 = v1_A - uY__001
+    r107 = v1_A - uY__001
     del v1_A
     Finv01__x = -Jinv*r47 - Jinv__x*uX__010
     del r47, uX__010
@@ -651,26 +665,34 @@ def _fluid_momentum__A(X, Y, t, out):
     del Jinv, Jinv__x, r48, r50
     Ls01__x = Finv01*r52 + Finv01__x*uX__101 + Finv11*r53 + Finv11__x*uX__011
     del Finv01, Finv01__x, Finv11, Finv11__x, r52, r53
-    Ls10__x = r101
-    v0_A__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r102 - r103
+    Ls10__x = r100
+    v0_A__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r101 - r102
     del Finv00, Finv00__y, Finv10, Finv10__y, kd_A__xy, p_A__c200, r81, r82, uX__011, uX__101
-    v1_A__xx = r101 - kd_A__xx*p_A__c010 + r102 - 2*r103
-    del kd_A__xx, r101, r102, r103
-    Tfv_A_01__x = muB_A__x*r98 - Ls01__x*muB_A - Ls10__x*muB_A + muf_A__x*r99 + r100*v0_A__xy + r100*v1_A__xx
-    del Ls01__x, Ls10__x, muB_A, muB_A__x, muf_A__x, r100, r98, r99, v0_A__xy, v1_A__xx
-    Ls11 = r104
-    Ls11__y = r105
-    v1_A__y = r104 - kd_A*p_A__c020 - kd_A__y*p_A__c010
-    del r104
-    v1_A__yy = r105 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
-    del kd_A__y, kd_A__yy, p_A__c030, r105
-    Tfv_A_11__y = muB_A__y*(2*(v1_A__y - Ls11)) - Ls11__y*r74 + 2*muf_A__y*v1_A__y + r75*v1_A__yy
-    del Ls11, Ls11__y, muB_A__y, muf_A__y, r74, r75, v1_A__yy
+    v1_A__xx = r100 - kd_A__xx*p_A__c010 + r101 - 2*r102
+    del kd_A__xx, r100, r101, r102
+    TB_A_01__x = muB_A*v0_A__xy - Ls01__x*muB_A - Ls10__x*muB_A + muB_A*v1_A__xx + muB_A__x*r98
+    del Ls01__x, Ls10__x, muB_A, muB_A__x, r98
+    Tmf_A_01__x = muf_A*v0_A__xy + muf_A*v1_A__xx + muf_A__x*r99
+    del muf_A, muf_A__x, r99, v0_A__xy, v1_A__xx
+    Tfv_A_01__x = TB_A_01__x + Tmf_A_01__x
+    del TB_A_01__x, Tmf_A_01__x
+    Ls11 = r103
+    Ls11__y = r104
+    v1_A__y = r103 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    del r103
+    v1_A__yy = r104 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
+    del kd_A__y, kd_A__yy, p_A__c030, r104
+    TB_A_11__y = muB_A__y*(2*(v1_A__y - Ls11)) - Ls11__y*r74 + r74*v1_A__yy
+    del Ls11, Ls11__y, muB_A__y, r74
+    Tmf_A_11__y = 2*muf_A__y*v1_A__y + r75*v1_A__yy
+    del muf_A__y, r75, v1_A__yy
+    Tfv_A_11__y = TB_A_11__y + Tmf_A_11__y
+    del TB_A_11__y, Tmf_A_11__y
     v1_A__t = uY__002 - kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010
     del kd_A, kd_A__t, p_A__c011, p_A__c020, p_A__c110, uX__001, uY__001, uY__002
-    out[0] = gam_A*r106 - Tfv_A_00__x - Tfv_A_01__y + p_A__c100*r55 + r107*(r106*v0_A__x + r108*v0_A__y + v0_A__t)
+    out[0] = gam_A*r105 - Tfv_A_00__x - Tfv_A_01__y + p_A__c100*r55 + r106*(r105*v0_A__x + r107*v0_A__y + v0_A__t)
     del Tfv_A_00__x, Tfv_A_01__y, p_A__c100, v0_A__t, v0_A__x, v0_A__y
-    out[1] = gam_A*r108 - Tfv_A_01__x - Tfv_A_11__y + p_A__c010*r55 + r107*(r106*v1_A__x + r108*v1_A__y + v1_A__t)
+    out[1] = gam_A*r107 - Tfv_A_01__x - Tfv_A_11__y + p_A__c010*r55 + r106*(r105*v1_A__x + r107*v1_A__y + v1_A__t)
 
 
 def mass__A(X, Y, t):
@@ -1223,10 +1245,6 @@ def _T_f__A(X, Y, t, out):
     muB_A = r29
     r34 = 2*muB_A
     del muB_A
-    muf_A = r29
-    del r29
-    r35 = 2*muf_A
-    del muf_A
     kd_A = 1e-09/r30
     del r30
     r38 = -kd_A*p_A__c110
@@ -1239,8 +1257,16 @@ def _T_f__A(X, Y, t, out):
     del Jinv__x
     v0_A__x = r27 - kd_A*p_A__c200 - kd_A__x*p_A__c100
     del p_A__c200, r27
-    Tfv_A_00 = r34*(v0_A__x - Ls00) + r35*v0_A__x
-    del Ls00, v0_A__x
+    TB_A_00 = r34*(v0_A__x - Ls00)
+    del Ls00
+    muf_A = r29
+    del r29
+    r35 = 2*muf_A
+    del muf_A
+    Tmf_A_00 = r35*v0_A__x
+    del v0_A__x
+    Tfv_A_00 = TB_A_00 + Tmf_A_00
+    del TB_A_00, Tmf_A_00
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r31
     del Jinv
@@ -1260,13 +1286,21 @@ def _T_f__A(X, Y, t, out):
     del p_A__c100, r36
     v1_A__x = r37 - kd_A__x*p_A__c010 + r38
     del kd_A__x, r37, r38
-    Tfv_A_01 = r34*(1/2*(v0_A__y - Ls01 - Ls10 + v1_A__x)) + r35*(1/2*(v0_A__y + v1_A__x))
-    del Ls01, Ls10, v0_A__y, v1_A__x
+    TB_A_01 = r34*(1/2*(v0_A__y - Ls01 - Ls10 + v1_A__x))
+    del Ls01, Ls10
+    Tmf_A_01 = r35*(1/2*(v0_A__y + v1_A__x))
+    del v0_A__y, v1_A__x
+    Tfv_A_01 = TB_A_01 + Tmf_A_01
+    del TB_A_01, Tmf_A_01
     Ls11 = r39
     v1_A__y = r39 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020, r39
-    Tfv_A_11 = r34*(v1_A__y - Ls11) + r35*v1_A__y
-    del Ls11, r34, r35, v1_A__y
+    TB_A_11 = r34*(v1_A__y - Ls11)
+    del Ls11, r34
+    Tmf_A_11 = r35*v1_A__y
+    del r35, v1_A__y
+    Tfv_A_11 = TB_A_11 + Tmf_A_11
+    del TB_A_11, Tmf_A_11
     out[0, 0] = Tfv_A_00 + r40
     del Tfv_A_00
     out[0, 1] = Tfv_A_01
@@ -1314,8 +1348,8 @@ def _T_s__A(X, Y, t, out):
     uX__020 = r22
     uX__100 = r18
     del r18
-    r26 = uX__100 + 1
-    r27 = (r26*r26) + (uX__010*uX__010)
+    r30 = uX__100 + 1
+    r34 = (r30*r30) + (uX__010*uX__010)
     uX__101 = r20
     del r20
     uX__110 = -r11*r15
@@ -1324,12 +1358,12 @@ def _T_s__A(X, Y, t, out):
     del r22
     uY__000 = r17
     uY__010 = r23
-    r31 = uY__010 + 1
+    r26 = uY__010 + 1
     uY__011 = r24
     uY__020 = r25
     uY__100 = r23
     del r23
-    r32 = (r31*r31) + (uY__100*uY__100)
+    r37 = (r26*r26) + (uY__100*uY__100)
     uY__101 = r24
     del r24
     uY__110 = -r11*r17
@@ -1357,48 +1391,47 @@ def _T_s__A(X, Y, t, out):
     del r11, r5
     p_A__c200 = r10
     del r10
-    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uY__010
+    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r28 = (1/(J*J))
-    r29 = r28*cbrt(J)
-    r30 = 400.0*r29
-    r33 = -133.33333333333334*r29*(r27 + r32 + 1)
-    del r29
+    r31 = (1/(J*J))
+    r35 = r31*cbrt(J)
+    r36 = 400.0*r35
+    r38 = -133.33333333333334*r35*(r34 + r37 + 1)
+    del r35
     Jinv = (1/J)
     del J
-    r35 = 0.4*Jinv
-    r36 = 0.01 - 0.004*Jinv
-    r37 = 4.000000000000001e-12/(r36*r36)
-    r43 = -p_A__c000*r35
+    r28 = 0.4*Jinv
+    r29 = 0.01 - 0.004*Jinv
+    r32 = 4.000000000000001e-12/(r29*r29)
+    r43 = p_A__c000*r28
     del p_A__c000
-    Te_A_00 = r27*r30 + r33
-    del r27
-    Finv00 = Jinv*r31
+    Finv00 = Jinv*r26
     Finv10 = -Jinv*uY__100
-    r34 = Finv00*uX__101 + Finv10*uX__011
+    r27 = Finv00*uX__101 + Finv10*uX__011
     r40 = Finv00*uY__101 + Finv10*uY__011
-    Ls00 = r34
-    muB_A = 0.01*((1 - r35)*(1 - r35))
-    del r35
-    r38 = 2*muB_A
+    Ls00 = r27
+    muB_A = 0.01*((1 - r28)*(1 - r28))
+    del r28
+    r33 = 2*muB_A
     del muB_A
-    kd_A = 1e-09/r36
-    del r36
+    kd_A = 1e-09/r29
+    del r29
     r41 = -kd_A*p_A__c110
     del p_A__c110
-    J__x = r26*(Finv00*uY__110 + Finv10*uY__020) + r31*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    J__x = r26*(Finv00*uX__200 + Finv10*uX__110) + r30*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
     del Finv00, Finv10
-    Jinv__x = -J__x*r28
+    Jinv__x = -J__x*r31
     del J__x
-    kd_A__x = Jinv__x*r37
+    kd_A__x = Jinv__x*r32
     del Jinv__x
-    v0_A__x = r34 - kd_A*p_A__c200 - kd_A__x*p_A__c100
-    del p_A__c200, r34
-    Tsv_A_00 = r38*(Ls00 - v0_A__x)
+    v0_A__x = r27 - kd_A*p_A__c200 - kd_A__x*p_A__c100
+    del p_A__c200, r27
+    TB_A_00 = r33*(v0_A__x - Ls00)
     del Ls00, v0_A__x
-    Te_A_01 = r30*(r26*uY__100 + r31*uX__010)
+    Te_A_00 = r34*r36 + r38
+    del r34
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r26
+    Finv11 = Jinv*r30
     del Jinv
     r39 = Finv01*uX__101 + Finv11*uX__011
     del uX__011, uX__101
@@ -1406,33 +1439,35 @@ def _T_s__A(X, Y, t, out):
     del uY__011, uY__101
     Ls01 = r39
     Ls10 = r40
-    J__y = r26*(Finv01*uY__110 + Finv11*uY__020) + r31*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r26, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r28
-    del J__y, r28
-    kd_A__y = Jinv__y*r37
-    del Jinv__y, r37
+    J__y = r26*(Finv01*uX__200 + Finv11*uX__110) + r30*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, uX__020, uX__110, uX__200, uY__020, uY__110, uY__200
+    Jinv__y = -J__y*r31
+    del J__y, r31
+    kd_A__y = Jinv__y*r32
+    del Jinv__y, r32
     v0_A__y = r39 - kd_A__y*p_A__c100 + r41
     del p_A__c100, r39
     v1_A__x = r40 - kd_A__x*p_A__c010 + r41
     del kd_A__x, r40, r41
-    Tsv_A_01 = r38*(1/2*(Ls01 + Ls10 - v0_A__y - v1_A__x))
+    TB_A_01 = r33*(1/2*(v0_A__y - Ls01 - Ls10 + v1_A__x))
     del Ls01, Ls10, v0_A__y, v1_A__x
-    r44 = Te_A_01 + Tsv_A_01
-    del Te_A_01, Tsv_A_01
-    Te_A_11 = r30*r32 + r33
-    del r30, r32, r33
+    Te_A_01 = r36*(r26*uX__010 + r30*uY__100)
+    del r26, r30, uX__010, uY__100
+    r44 = Te_A_01 - TB_A_01
+    del TB_A_01, Te_A_01
     Ls11 = r42
     v1_A__y = r42 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020, r42
-    Tsv_A_11 = r38*(Ls11 - v1_A__y)
-    del Ls11, r38, v1_A__y
-    out[0, 0] = Te_A_00 + Tsv_A_00 + r43
-    del Te_A_00, Tsv_A_00
+    TB_A_11 = r33*(v1_A__y - Ls11)
+    del Ls11, r33, v1_A__y
+    Te_A_11 = r36*r37 + r38
+    del r36, r37, r38
+    out[0, 0] = Te_A_00 - TB_A_00 - r43
+    del TB_A_00, Te_A_00
     out[0, 1] = r44
     out[1, 0] = r44
     del r44
-    out[1, 1] = Te_A_11 + Tsv_A_11 + r43
+    out[1, 1] = Te_A_11 - TB_A_11 - r43
 
 
 def mixture_momentum__B(X, Y, t):
@@ -1647,8 +1682,10 @@ def _mixture_momentum__B(X, Y, t, out):
     del Jinv__xx
     v0_B__xx = Finv00*(Finv00*uX__201 + Finv10*uX__111) + Finv00__x*uX__101 + Finv10*(Finv00*uX__111 + Finv10*uX__021) + Finv10__x*uX__011 - kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100
     del p_B__c300
-    Tx_B_00__x = Te_B_00__x + 2*muf_B__x*v0_B__x + r77*v0_B__xx
-    del Te_B_00__x, v0_B__xx
+    Tmf_B_00__x = 2*muf_B__x*v0_B__x + r77*v0_B__xx
+    del v0_B__xx
+    Tx_B_00__x = Te_B_00__x + Tmf_B_00__x
+    del Te_B_00__x, Tmf_B_00__x
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r47
     r78 = Finv01*uY__200 + Finv11*uY__110
@@ -1705,8 +1742,10 @@ def _mixture_momentum__B(X, Y, t, out):
     del Jinv__x, Jinv__xy, Jinv__y, r76
     v1_B__xy = Finv00*r98 + Finv00__y*uY__101 + Finv10*r99 + Finv10__y*uY__011 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 + r96 - r97
     del kd_B__x, r96, r97
-    Tx_B_01__y = Te_B_01__y + muf_B*v0_B__yy + muf_B*v1_B__xy + muf_B__y*r100
-    del Te_B_01__y, v0_B__yy, v1_B__xy
+    Tmf_B_01__y = muf_B*v0_B__yy + muf_B*v1_B__xy + muf_B__y*r100
+    del v0_B__yy, v1_B__xy
+    Tx_B_01__y = Te_B_01__y + Tmf_B_01__y
+    del Te_B_01__y, Tmf_B_01__y
     v0_B = uX__001 - kd_B*p_B__c100
     r105 = v0_B - uX__001
     del v0_B
@@ -1727,15 +1766,19 @@ def _mixture_momentum__B(X, Y, t, out):
     del Finv00__y, Finv10__y, kd_B__xy, p_B__c200, r94, r95, uX__011, uX__101
     v1_B__xx = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011 - kd_B__xx*p_B__c010 + r101 - 2*r102
     del Finv00, Finv00__x, Finv10, Finv10__x, kd_B__xx, r101, r102, uY__021, uY__111, uY__201
-    Tx_B_01__x = Te_B_01__x + muf_B*v0_B__xy + muf_B*v1_B__xx + muf_B__x*r100
-    del Te_B_01__x, muf_B, muf_B__x, r100, v0_B__xy, v1_B__xx
+    Tmf_B_01__x = muf_B*v0_B__xy + muf_B*v1_B__xx + muf_B__x*r100
+    del muf_B, muf_B__x, r100, v0_B__xy, v1_B__xx
+    Tx_B_01__x = Te_B_01__x + Tmf_B_01__x
+    del Te_B_01__x, Tmf_B_01__x
     Te_B_11__y = J__y*(-r53*r54 - r55) - 2666.6666666666665*r56*r58*r81 - 5333.333333333333*r60*r79 + 5333.333333333334*r61*r80 + 10666.666666666668*r62*r78
     del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r78, r79, r80, r81
     v1_B__y = Finv01*uY__101 + Finv11*uY__011 - kd_B*p_B__c020 - kd_B__y*p_B__c010
     v1_B__yy = Finv01*r98 + Finv01__y*uY__101 + Finv11*r99 + Finv11__y*uY__011 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
     del Finv01, Finv01__y, Finv11, Finv11__y, kd_B__y, kd_B__yy, p_B__c030, r98, r99, uY__011, uY__101
-    Tx_B_11__y = Te_B_11__y + 2*muf_B__y*v1_B__y + r77*v1_B__yy
-    del Te_B_11__y, muf_B__y, r77, v1_B__yy
+    Tmf_B_11__y = 2*muf_B__y*v1_B__y + r77*v1_B__yy
+    del muf_B__y, r77, v1_B__yy
+    Tx_B_11__y = Te_B_11__y + Tmf_B_11__y
+    del Te_B_11__y, Tmf_B_11__y
     v1_B__t = uY__002 - kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010
     del kd_B, kd_B__t, p_B__c011, p_B__c020, p_B__c110, uX__001, uY__001
     out[0] = p_B__c100 - Tx_B_00__x - Tx_B_01__y + r103*uX__002 + r104*(r105*v0_B__x + r106*v0_B__y + v0_B__t)
@@ -1897,7 +1940,7 @@ def _fluid_momentum__B(X, Y, t, out):
     r60 = 0.01 - 0.008*Jinv
     r61 = 8e-14/(r60*r60)
     r73 = 1.28e-15/(r60*r60*r60)
-    r107 = 1000.0 - 800.0*Jinv
+    r106 = 1000.0 - 800.0*Jinv
     Finv00 = Jinv*r44
     r68 = Finv00*r44
     r70 = Finv00*uX__010
@@ -1923,27 +1966,20 @@ def _fluid_momentum__B(X, Y, t, out):
     Finv00__x = Jinv*r49 + Jinv__x*r44
     Finv10__x = -Jinv*r46 - Jinv__x*uY__100
     r54 = Finv00*r52 + Finv00__x*uX__101 + Finv10*r53 + Finv10__x*uX__011
-    r101 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    r100 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
     Ls00__x = r54
     muB_B = r57
     r74 = 2*muB_B
     muB_B__x = r59
-    muf_B = r57
-    del r57
-    r75 = 2*muf_B + r74
-    r100 = muB_B + muf_B
-    del muf_B
-    muf_B__x = r59
-    del r59
     kd_B = 1e-11/r60
     del r60
     r89 = -kd_B*p_B__c110
     r96 = -kd_B*p_B__c120
     del p_B__c120
-    r102 = -kd_B*p_B__c210
+    r101 = -kd_B*p_B__c210
     del p_B__c210
     kd_B__x = Jinv__x*r61
-    r103 = kd_B__x*p_B__c110
+    r102 = kd_B__x*p_B__c110
     v0_B__x = r45 - kd_B*p_B__c200 - kd_B__x*p_B__c100
     del r45
     J__xx = Finv00__x*r62 + Finv10__x*r63 + r46*r66 + r47*r64 + 2*r49*r50 + r65*(Finv00*uX__210 + Finv10*uX__120) + r67*(Finv00*uY__210 + Finv10*uY__120) + r68*(Finv00*uX__300 + Finv10*uX__210) + r69*(Finv00*uY__120 + Finv10*uY__030) - r70*(Finv00*uY__300 + Finv10*uY__210) - r71*(Finv00*uX__120 + Finv10*uX__030)
@@ -1954,8 +1990,17 @@ def _fluid_momentum__B(X, Y, t, out):
     del Jinv__xx
     v0_B__xx = r54 - kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100
     del p_B__c300, r54
-    Tfv_B_00__x = muB_B__x*(2*(v0_B__x - Ls00)) - Ls00__x*r74 + 2*muf_B__x*v0_B__x + r75*v0_B__xx
-    del Ls00, Ls00__x, v0_B__xx
+    TB_B_00__x = muB_B__x*(2*(v0_B__x - Ls00)) - Ls00__x*r74 + r74*v0_B__xx
+    del Ls00, Ls00__x
+    muf_B = r57
+    del r57
+    r75 = 2*muf_B
+    muf_B__x = r59
+    del r59
+    Tmf_B_00__x = 2*muf_B__x*v0_B__x + r75*v0_B__xx
+    del v0_B__xx
+    Tfv_B_00__x = TB_B_00__x + Tmf_B_00__x
+    del TB_B_00__x, Tmf_B_00__x
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r48
     r76 = Finv01*uX__101 + Finv11*uX__011
@@ -1985,7 +2030,7 @@ def _fluid_momentum__B(X, Y, t, out):
     del uY__210, uY__300
     r95 = Finv01*uX__120 + Finv11*uX__030
     del uX__030, uX__120
-    r104 = Finv01*uY__101 + Finv11*uY__011
+    r103 = Finv01*uY__101 + Finv11*uY__011
     Ls01 = r76
     J__y = r44*r80 + r48*r79 - r77*uX__010 - r78*uY__100
     Jinv__y = -J__y*r51
@@ -1994,7 +2039,7 @@ def _fluid_momentum__B(X, Y, t, out):
     Finv01__y = -Jinv*r78 - Jinv__y*uX__010
     Finv11__y = Jinv*r80 + Jinv__y*r48
     r83 = Finv01*r81 + Finv01__y*uX__101 + Finv11*r82 + Finv11__y*uX__011
-    r105 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
+    r104 = Finv01*r85 + Finv01__y*uY__101 + Finv11*r86 + Finv11__y*uY__011
     Ls01__y = r83
     Ls10 = r84
     Finv00__y = Jinv*r79 + Jinv__y*r44
@@ -2003,8 +2048,6 @@ def _fluid_momentum__B(X, Y, t, out):
     del r85, r86
     Ls10__y = r87
     muB_B__y = r88
-    muf_B__y = r88
-    del r88
     kd_B__y = Jinv__y*r61
     r97 = kd_B__y*p_B__c110
     v0_B__y = r76 - kd_B__y*p_B__c100 + r89
@@ -2030,12 +2073,18 @@ def _fluid_momentum__B(X, Y, t, out):
     del Jinv__xy, Jinv__y, r73
     v1_B__xy = r87 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 + r96 - r97
     del kd_B__x, r87, r96, r97
-    Tfv_B_01__y = muB_B__y*r98 - Ls01__y*muB_B - Ls10__y*muB_B + muf_B__y*r99 + r100*v0_B__yy + r100*v1_B__xy
-    del Ls01__y, Ls10__y, v0_B__yy, v1_B__xy
+    TB_B_01__y = muB_B*v0_B__yy - Ls01__y*muB_B - Ls10__y*muB_B + muB_B*v1_B__xy + muB_B__y*r98
+    del Ls01__y, Ls10__y
+    muf_B__y = r88
+    del r88
+    Tmf_B_01__y = muf_B*v0_B__yy + muf_B*v1_B__xy + muf_B__y*r99
+    del v0_B__yy, v1_B__xy
+    Tfv_B_01__y = TB_B_01__y + Tmf_B_01__y
+    del TB_B_01__y, Tmf_B_01__y
     gam_B = 1.0*r56
     del r56
     v0_B = uX__001 - kd_B*p_B__c100
-    r106 = v0_B - uX__001
+    r105 = v0_B - uX__001
     del v0_B
     J__t = r44*uX__101 + r48*uY__011 - uX__010*uY__101 - uX__011*uY__100
     del r44, uY__011, uY__100, uY__101
@@ -2046,7 +2095,7 @@ def _fluid_momentum__B(X, Y, t, out):
     v0_B__t = uX__002 - kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100
     del p_B__c101, uX__002
     v1_B = uY__001 - kd_B*p_B__c010
-    r108 = v1_B - uY__001
+    r107 = v1_B - uY__001
     del v1_B
     Finv01__x = -Jinv*r47 - Jinv__x*uX__010
     del r47, uX__010
@@ -2054,26 +2103,34 @@ def _fluid_momentum__B(X, Y, t, out):
     del Jinv, Jinv__x, r48, r50
     Ls01__x = Finv01*r52 + Finv01__x*uX__101 + Finv11*r53 + Finv11__x*uX__011
     del Finv01, Finv01__x, Finv11, Finv11__x, r52, r53
-    Ls10__x = r101
-    v0_B__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r102 - r103
+    Ls10__x = r100
+    v0_B__xy = Finv00*r81 + Finv00__y*uX__101 + Finv10*r82 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r101 - r102
     del Finv00, Finv00__y, Finv10, Finv10__y, kd_B__xy, p_B__c200, r81, r82, uX__011, uX__101
-    v1_B__xx = r101 - kd_B__xx*p_B__c010 + r102 - 2*r103
-    del kd_B__xx, r101, r102, r103
-    Tfv_B_01__x = muB_B__x*r98 - Ls01__x*muB_B - Ls10__x*muB_B + muf_B__x*r99 + r100*v0_B__xy + r100*v1_B__xx
-    del Ls01__x, Ls10__x, muB_B, muB_B__x, muf_B__x, r100, r98, r99, v0_B__xy, v1_B__xx
-    Ls11 = r104
-    Ls11__y = r105
-    v1_B__y = r104 - kd_B*p_B__c020 - kd_B__y*p_B__c010
-    del r104
-    v1_B__yy = r105 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
-    del kd_B__y, kd_B__yy, p_B__c030, r105
-    Tfv_B_11__y = muB_B__y*(2*(v1_B__y - Ls11)) - Ls11__y*r74 + 2*muf_B__y*v1_B__y + r75*v1_B__yy
-    del Ls11, Ls11__y, muB_B__y, muf_B__y, r74, r75, v1_B__yy
+    v1_B__xx = r100 - kd_B__xx*p_B__c010 + r101 - 2*r102
+    del kd_B__xx, r100, r101, r102
+    TB_B_01__x = muB_B*v0_B__xy - Ls01__x*muB_B - Ls10__x*muB_B + muB_B*v1_B__xx + muB_B__x*r98
+    del Ls01__x, Ls10__x, muB_B, muB_B__x, r98
+    Tmf_B_01__x = muf_B*v0_B__xy + muf_B*v1_B__xx + muf_B__x*r99
+    del muf_B, muf_B__x, r99, v0_B__xy, v1_B__xx
+    Tfv_B_01__x = TB_B_01__x + Tmf_B_01__x
+    del TB_B_01__x, Tmf_B_01__x
+    Ls11 = r103
+    Ls11__y = r104
+    v1_B__y = r103 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    del r103
+    v1_B__yy = r104 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
+    del kd_B__y, kd_B__yy, p_B__c030, r104
+    TB_B_11__y = muB_B__y*(2*(v1_B__y - Ls11)) - Ls11__y*r74 + r74*v1_B__yy
+    del Ls11, Ls11__y, muB_B__y, r74
+    Tmf_B_11__y = 2*muf_B__y*v1_B__y + r75*v1_B__yy
+    del muf_B__y, r75, v1_B__yy
+    Tfv_B_11__y = TB_B_11__y + Tmf_B_11__y
+    del TB_B_11__y, Tmf_B_11__y
     v1_B__t = uY__002 - kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010
     del kd_B, kd_B__t, p_B__c011, p_B__c020, p_B__c110, uX__001, uY__001, uY__002
-    out[0] = gam_B*r106 - Tfv_B_00__x - Tfv_B_01__y + p_B__c100*r55 + r107*(r106*v0_B__x + r108*v0_B__y + v0_B__t)
+    out[0] = gam_B*r105 - Tfv_B_00__x - Tfv_B_01__y + p_B__c100*r55 + r106*(r105*v0_B__x + r107*v0_B__y + v0_B__t)
     del Tfv_B_00__x, Tfv_B_01__y, p_B__c100, v0_B__t, v0_B__x, v0_B__y
-    out[1] = gam_B*r108 - Tfv_B_01__x - Tfv_B_11__y + p_B__c010*r55 + r107*(r106*v1_B__x + r108*v1_B__y + v1_B__t)
+    out[1] = gam_B*r107 - Tfv_B_01__x - Tfv_B_11__y + p_B__c010*r55 + r106*(r105*v1_B__x + r107*v1_B__y + v1_B__t)
 
 
 def mass__B(X, Y, t):
@@ -2626,10 +2683,6 @@ def _T_f__B(X, Y, t, out):
     muB_B = r29
     r34 = 2*muB_B
     del muB_B
-    muf_B = r29
-    del r29
-    r35 = 2*muf_B
-    del muf_B
     kd_B = 1e-11/r30
     del r30
     r38 = -kd_B*p_B__c110
@@ -2642,8 +2695,16 @@ def _T_f__B(X, Y, t, out):
     del Jinv__x
     v0_B__x = r27 - kd_B*p_B__c200 - kd_B__x*p_B__c100
     del p_B__c200, r27
-    Tfv_B_00 = r34*(v0_B__x - Ls00) + r35*v0_B__x
-    del Ls00, v0_B__x
+    TB_B_00 = r34*(v0_B__x - Ls00)
+    del Ls00
+    muf_B = r29
+    del r29
+    r35 = 2*muf_B
+    del muf_B
+    Tmf_B_00 = r35*v0_B__x
+    del v0_B__x
+    Tfv_B_00 = TB_B_00 + Tmf_B_00
+    del TB_B_00, Tmf_B_00
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r31
     del Jinv
@@ -2663,13 +2724,21 @@ def _T_f__B(X, Y, t, out):
     del p_B__c100, r36
     v1_B__x = r37 - kd_B__x*p_B__c010 + r38
     del kd_B__x, r37, r38
-    Tfv_B_01 = r34*(1/2*(v0_B__y - Ls01 - Ls10 + v1_B__x)) + r35*(1/2*(v0_B__y + v1_B__x))
-    del Ls01, Ls10, v0_B__y, v1_B__x
+    TB_B_01 = r34*(1/2*(v0_B__y - Ls01 - Ls10 + v1_B__x))
+    del Ls01, Ls10
+    Tmf_B_01 = r35*(1/2*(v0_B__y + v1_B__x))
+    del v0_B__y, v1_B__x
+    Tfv_B_01 = TB_B_01 + Tmf_B_01
+    del TB_B_01, Tmf_B_01
     Ls11 = r39
     v1_B__y = r39 - kd_B*p_B__c020 - kd_B__y*p_B__c010
     del kd_B, kd_B__y, p_B__c010, p_B__c020, r39
-    Tfv_B_11 = r34*(v1_B__y - Ls11) + r35*v1_B__y
-    del Ls11, r34, r35, v1_B__y
+    TB_B_11 = r34*(v1_B__y - Ls11)
+    del Ls11, r34
+    Tmf_B_11 = r35*v1_B__y
+    del r35, v1_B__y
+    Tfv_B_11 = TB_B_11 + Tmf_B_11
+    del TB_B_11, Tmf_B_11
     out[0, 0] = Tfv_B_00 + r40
     del Tfv_B_00
     out[0, 1] = Tfv_B_01
@@ -2717,8 +2786,8 @@ def _T_s__B(X, Y, t, out):
     uX__020 = r22
     uX__100 = r18
     del r18
-    r26 = uX__100 + 1
-    r27 = (r26*r26) + (uX__010*uX__010)
+    r30 = uX__100 + 1
+    r34 = (r30*r30) + (uX__010*uX__010)
     uX__101 = r20
     del r20
     uX__110 = -r11*r15
@@ -2727,12 +2796,12 @@ def _T_s__B(X, Y, t, out):
     del r22
     uY__000 = r17
     uY__010 = r23
-    r31 = uY__010 + 1
+    r26 = uY__010 + 1
     uY__011 = r24
     uY__020 = r25
     uY__100 = r23
     del r23
-    r32 = (r31*r31) + (uY__100*uY__100)
+    r37 = (r26*r26) + (uY__100*uY__100)
     uY__101 = r24
     del r24
     uY__110 = -r11*r17
@@ -2760,48 +2829,47 @@ def _T_s__B(X, Y, t, out):
     del r11, r5
     p_B__c200 = r10
     del r10
-    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uY__010
+    J = r26 - uX__010*uY__100 + uX__100*uY__010 + uX__100
     del uX__100, uY__010
-    r28 = (1/(J*J))
-    r29 = r28*cbrt(J)
-    r30 = 8000.0*r29
-    r33 = -2666.6666666666665*r29*(r27 + r32 + 1)
-    del r29
+    r31 = (1/(J*J))
+    r35 = r31*cbrt(J)
+    r36 = 8000.0*r35
+    r38 = -2666.6666666666665*r35*(r34 + r37 + 1)
+    del r35
     Jinv = (1/J)
     del J
-    r35 = 0.8*Jinv
-    r36 = 0.01 - 0.008*Jinv
-    r37 = 8e-14/(r36*r36)
-    r43 = -p_B__c000*r35
+    r28 = 0.8*Jinv
+    r29 = 0.01 - 0.008*Jinv
+    r32 = 8e-14/(r29*r29)
+    r43 = p_B__c000*r28
     del p_B__c000
-    Te_B_00 = r27*r30 + r33
-    del r27
-    Finv00 = Jinv*r31
+    Finv00 = Jinv*r26
     Finv10 = -Jinv*uY__100
-    r34 = Finv00*uX__101 + Finv10*uX__011
+    r27 = Finv00*uX__101 + Finv10*uX__011
     r40 = Finv00*uY__101 + Finv10*uY__011
-    Ls00 = r34
-    muB_B = 0.01*((1 - r35)*(1 - r35))
-    del r35
-    r38 = 2*muB_B
+    Ls00 = r27
+    muB_B = 0.01*((1 - r28)*(1 - r28))
+    del r28
+    r33 = 2*muB_B
     del muB_B
-    kd_B = 1e-11/r36
-    del r36
+    kd_B = 1e-11/r29
+    del r29
     r41 = -kd_B*p_B__c110
     del p_B__c110
-    J__x = r26*(Finv00*uY__110 + Finv10*uY__020) + r31*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
+    J__x = r26*(Finv00*uX__200 + Finv10*uX__110) + r30*(Finv00*uY__110 + Finv10*uY__020) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
     del Finv00, Finv10
-    Jinv__x = -J__x*r28
+    Jinv__x = -J__x*r31
     del J__x
-    kd_B__x = Jinv__x*r37
+    kd_B__x = Jinv__x*r32
     del Jinv__x
-    v0_B__x = r34 - kd_B*p_B__c200 - kd_B__x*p_B__c100
-    del p_B__c200, r34
-    Tsv_B_00 = r38*(Ls00 - v0_B__x)
+    v0_B__x = r27 - kd_B*p_B__c200 - kd_B__x*p_B__c100
+    del p_B__c200, r27
+    TB_B_00 = r33*(v0_B__x - Ls00)
     del Ls00, v0_B__x
-    Te_B_01 = r30*(r26*uY__100 + r31*uX__010)
+    Te_B_00 = r34*r36 + r38
+    del r34
     Finv01 = -Jinv*uX__010
-    Finv11 = Jinv*r26
+    Finv11 = Jinv*r30
     del Jinv
     r39 = Finv01*uX__101 + Finv11*uX__011
     del uX__011, uX__101
@@ -2809,33 +2877,35 @@ def _T_s__B(X, Y, t, out):
     del uY__011, uY__101
     Ls01 = r39
     Ls10 = r40
-    J__y = r26*(Finv01*uY__110 + Finv11*uY__020) + r31*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
-    del Finv01, Finv11, r26, r31, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
-    Jinv__y = -J__y*r28
-    del J__y, r28
-    kd_B__y = Jinv__y*r37
-    del Jinv__y, r37
+    J__y = r26*(Finv01*uX__200 + Finv11*uX__110) + r30*(Finv01*uY__110 + Finv11*uY__020) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
+    del Finv01, Finv11, uX__020, uX__110, uX__200, uY__020, uY__110, uY__200
+    Jinv__y = -J__y*r31
+    del J__y, r31
+    kd_B__y = Jinv__y*r32
+    del Jinv__y, r32
     v0_B__y = r39 - kd_B__y*p_B__c100 + r41
     del p_B__c100, r39
     v1_B__x = r40 - kd_B__x*p_B__c010 + r41
     del kd_B__x, r40, r41
-    Tsv_B_01 = r38*(1/2*(Ls01 + Ls10 - v0_B__y - v1_B__x))
+    TB_B_01 = r33*(1/2*(v0_B__y - Ls01 - Ls10 + v1_B__x))
     del Ls01, Ls10, v0_B__y, v1_B__x
-    r44 = Te_B_01 + Tsv_B_01
-    del Te_B_01, Tsv_B_01
-    Te_B_11 = r30*r32 + r33
-    del r30, r32, r33
+    Te_B_01 = r36*(r26*uX__010 + r30*uY__100)
+    del r26, r30, uX__010, uY__100
+    r44 = Te_B_01 - TB_B_01
+    del TB_B_01, Te_B_01
     Ls11 = r42
     v1_B__y = r42 - kd_B*p_B__c020 - kd_B__y*p_B__c010
     del kd_B, kd_B__y, p_B__c010, p_B__c020, r42
-    Tsv_B_11 = r38*(Ls11 - v1_B__y)
-    del Ls11, r38, v1_B__y
-    out[0, 0] = Te_B_00 + Tsv_B_00 + r43
-    del Te_B_00, Tsv_B_00
+    TB_B_11 = r33*(v1_B__y - Ls11)
+    del Ls11, r33, v1_B__y
+    Te_B_11 = r36*r37 + r38
+    del r36, r37, r38
+    out[0, 0] = Te_B_00 - TB_B_00 - r43
+    del TB_B_00, Te_B_00
     out[0, 1] = r44
     out[1, 0] = r44
     del r44
-    out[1, 1] = Te_B_11 + Tsv_B_11 + r43
+    out[1, 1] = Te_B_11 - TB_B_11 - r43
 
 
 def interface_mass__S(X, Y, t):
@@ -3066,6 +3136,7 @@ def _interface_mixture__S(X, Y, t, out):
     Te_A_00 = r37*r40 + r45
     muf_A = 0.01*((1 - 0.4*Jinv)*(1 - 0.4*Jinv))
     r49 = 2*muf_A
+    del muf_A
     Finv00 = Jinv*r42
     Finv10 = -Jinv*uY__100
     r48 = Finv00*uX__101 + Finv10*uX__011
@@ -3081,8 +3152,10 @@ def _interface_mixture__S(X, Y, t, out):
     kd_A__x = Jinv__x*r47
     v0_A__x = r48 - kd_A*p_A__c200 - kd_A__x*p_A__c100
     del p_A__c200
-    Tx_A_00 = Te_A_00 + r49*v0_A__x
-    del Te_A_00, v0_A__x
+    Tmf_A_00 = r49*v0_A__x
+    del v0_A__x
+    Tx_A_00 = Te_A_00 + Tmf_A_00
+    del Te_A_00, Tmf_A_00
     Te_A_01 = r40*r50
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r35
@@ -3099,12 +3172,15 @@ def _interface_mixture__S(X, Y, t, out):
     v0_A__y = r51 - kd_A__y*p_A__c100 + r52
     v1_A__x = r51 - kd_A__x*p_A__c010 + r53
     del kd_A__x, r51
-    Tx_A_01 = Te_A_01 + muf_A*v0_A__y + muf_A*v1_A__x
-    del Te_A_01, muf_A, v0_A__y, v1_A__x
+    Tmf_A_01 = r49*(1/2*(v0_A__y + v1_A__x))
+    del v0_A__y, v1_A__x
+    Tx_A_01 = Te_A_01 + Tmf_A_01
+    del Te_A_01, Tmf_A_01
     Te_B_00 = r37*r54 + r55
     del r37
     muf_B = 0.01*((1 - 0.8*Jinv)*(1 - 0.8*Jinv))
     r58 = 2*muf_B
+    del muf_B
     kd_B = 1e-11/r56
     del r56
     r59 = -kd_B*p_B__c110
@@ -3113,8 +3189,10 @@ def _interface_mixture__S(X, Y, t, out):
     del Jinv__x
     v0_B__x = r48 - kd_B*p_B__c200 - kd_B__x*p_B__c100
     del p_B__c200, r48
-    Tx_B_00 = Te_B_00 + r58*v0_B__x
-    del Te_B_00, v0_B__x
+    Tmf_B_00 = r58*v0_B__x
+    del v0_B__x
+    Tx_B_00 = Te_B_00 + Tmf_B_00
+    del Te_B_00, Tmf_B_00
     Te_B_01 = r50*r54
     del r50
     kd_B__y = Jinv__y*r57
@@ -3123,8 +3201,10 @@ def _interface_mixture__S(X, Y, t, out):
     del r52
     v1_B__x = r53 - kd_B__x*p_B__c010 + r59
     del kd_B__x, r53, r59
-    Tx_B_01 = Te_B_01 + muf_B*v0_B__y + muf_B*v1_B__x
-    del Te_B_01, muf_B, v0_B__y, v1_B__x
+    Tmf_B_01 = r58*(1/2*(v0_B__y + v1_B__x))
+    del v0_B__y, v1_B__x
+    Tx_B_01 = Te_B_01 + Tmf_B_01
+    del Te_B_01, Tmf_B_01
     Ninv_S = 1/sqrt(r36 + r41)
     del r36, r41
     m0_S = -Ninv_S*uY__100
@@ -3153,14 +3233,18 @@ def _interface_mixture__S(X, Y, t, out):
     del r40, r45
     v1_A__y = r62 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020
-    Tx_A_11 = Te_A_11 + r49*v1_A__y
-    del Te_A_11, r49, v1_A__y
+    Tmf_A_11 = r49*v1_A__y
+    del r49, v1_A__y
+    Tx_A_11 = Te_A_11 + Tmf_A_11
+    del Te_A_11, Tmf_A_11
     Te_B_11 = r43*r54 + r55
     del r43, r54, r55
     v1_B__y = r62 - kd_B*p_B__c020 - kd_B__y*p_B__c010
     del kd_B, kd_B__y, p_B__c010, p_B__c020, r62
-    Tx_B_11 = Te_B_11 + r58*v1_B__y
-    del Te_B_11, r58, v1_B__y
+    Tmf_B_11 = r58*v1_B__y
+    del r58, v1_B__y
+    Tx_B_11 = Te_B_11 + Tmf_B_11
+    del Te_B_11, Tmf_B_11
     out[0] = Tx_A_01*m1_S - Tx_B_01*m1_S + m0_S*(Tx_A_00 + r63) - m0_S*(Tx_B_00 + r64) + r65*r67 - r68*r70
     del Tx_A_00, Tx_B_00, r65, r68
     out[1] = Tx_A_01*m0_S - Tx_B_01*m0_S + m1_S*(Tx_A_11 + r63) - m1_S*(Tx_B_11 + r64) + r66*r67 - r69*r70
@@ -3290,10 +3374,6 @@ def _interface_fluid_minus__S(X, Y, t, out):
     muB_A = r35
     r40 = 2*muB_A
     del muB_A
-    muf_A = r35
-    del r35
-    r41 = 2*muf_A
-    del muf_A
     kd_A = 1e-09/r36
     del r36
     r44 = -kd_A*p_A__c110
@@ -3306,8 +3386,16 @@ def _interface_fluid_minus__S(X, Y, t, out):
     del Jinv__x
     v0_A__x = r32 - kd_A*p_A__c200 - kd_A__x*p_A__c100
     del p_A__c200, r32
-    Tfv_A_00 = r40*(v0_A__x - Ls00) + r41*v0_A__x
-    del Ls00, v0_A__x
+    TB_A_00 = r40*(v0_A__x - Ls00)
+    del Ls00
+    muf_A = r35
+    del r35
+    r41 = 2*muf_A
+    del muf_A
+    Tmf_A_00 = r41*v0_A__x
+    del v0_A__x
+    Tfv_A_00 = TB_A_00 + Tmf_A_00
+    del TB_A_00, Tmf_A_00
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r37
     r42 = Finv01*uX__101 + Finv11*uX__011
@@ -3326,8 +3414,12 @@ def _interface_fluid_minus__S(X, Y, t, out):
     del r42
     v1_A__x = r43 - kd_A__x*p_A__c010 + r44
     del kd_A__x, r43, r44
-    Tfv_A_01 = r40*(1/2*(v0_A__y - Ls01 - Ls10 + v1_A__x)) + r41*(1/2*(v0_A__y + v1_A__x))
-    del Ls01, Ls10, v0_A__y, v1_A__x
+    TB_A_01 = r40*(1/2*(v0_A__y - Ls01 - Ls10 + v1_A__x))
+    del Ls01, Ls10
+    Tmf_A_01 = r41*(1/2*(v0_A__y + v1_A__x))
+    del v0_A__y, v1_A__x
+    Tfv_A_01 = TB_A_01 + Tmf_A_01
+    del TB_A_01, Tmf_A_01
     Ninv_S = 1/sqrt((r37*r37) + (uY__100*uY__100))
     m0_S = -Ninv_S*uY__100
     del uY__100
@@ -3352,8 +3444,12 @@ def _interface_fluid_minus__S(X, Y, t, out):
     Ls11 = r49
     v1_A__y = r49 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020, r49
-    Tfv_A_11 = r40*(v1_A__y - Ls11) + r41*v1_A__y
-    del Ls11, r40, r41, v1_A__y
+    TB_A_11 = r40*(v1_A__y - Ls11)
+    del Ls11, r40
+    Tmf_A_11 = r41*v1_A__y
+    del r41, v1_A__y
+    Tfv_A_11 = TB_A_11 + Tmf_A_11
+    del TB_A_11, Tmf_A_11
     vflt1_A = r34*r50
     del r34, r50
     v1_B = -kd_B*p_B__c010 - r46
@@ -3488,10 +3584,6 @@ def _interface_fluid_plus__S(X, Y, t, out):
     muB_B = r35
     r40 = 2*muB_B
     del muB_B
-    muf_B = r35
-    del r35
-    r41 = 2*muf_B
-    del muf_B
     kd_B = 1e-11/r36
     del r36
     r44 = -kd_B*p_B__c110
@@ -3504,8 +3596,16 @@ def _interface_fluid_plus__S(X, Y, t, out):
     del Jinv__x
     v0_B__x = r32 - kd_B*p_B__c200 - kd_B__x*p_B__c100
     del p_B__c200, r32
-    Tfv_B_00 = r40*(v0_B__x - Ls00) + r41*v0_B__x
-    del Ls00, v0_B__x
+    TB_B_00 = r40*(v0_B__x - Ls00)
+    del Ls00
+    muf_B = r35
+    del r35
+    r41 = 2*muf_B
+    del muf_B
+    Tmf_B_00 = r41*v0_B__x
+    del v0_B__x
+    Tfv_B_00 = TB_B_00 + Tmf_B_00
+    del TB_B_00, Tmf_B_00
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r37
     r42 = Finv01*uX__101 + Finv11*uX__011
@@ -3524,8 +3624,12 @@ def _interface_fluid_plus__S(X, Y, t, out):
     del r42
     v1_B__x = r43 - kd_B__x*p_B__c010 + r44
     del kd_B__x, r43, r44
-    Tfv_B_01 = r40*(1/2*(v0_B__y - Ls01 - Ls10 + v1_B__x)) + r41*(1/2*(v0_B__y + v1_B__x))
-    del Ls01, Ls10, v0_B__y, v1_B__x
+    TB_B_01 = r40*(1/2*(v0_B__y - Ls01 - Ls10 + v1_B__x))
+    del Ls01, Ls10
+    Tmf_B_01 = r41*(1/2*(v0_B__y + v1_B__x))
+    del v0_B__y, v1_B__x
+    Tfv_B_01 = TB_B_01 + Tmf_B_01
+    del TB_B_01, Tmf_B_01
     Ninv_S = 1/sqrt((r37*r37) + (uY__100*uY__100))
     m0_S = -Ninv_S*uY__100
     del uY__100
@@ -3550,8 +3654,12 @@ def _interface_fluid_plus__S(X, Y, t, out):
     Ls11 = r49
     v1_B__y = r49 - kd_B*p_B__c020 - kd_B__y*p_B__c010
     del kd_B, kd_B__y, p_B__c010, p_B__c020, r49
-    Tfv_B_11 = r40*(v1_B__y - Ls11) + r41*v1_B__y
-    del Ls11, r40, r41, v1_B__y
+    TB_B_11 = r40*(v1_B__y - Ls11)
+    del Ls11, r40
+    Tmf_B_11 = r41*v1_B__y
+    del r41, v1_B__y
+    Tfv_B_11 = TB_B_11 + Tmf_B_11
+    del TB_B_11, Tmf_B_11
     v1_A = -kd_A*p_A__c010 - r46
     del kd_A, p_A__c010, r46
     vflt1_A = r47*(v1_A - uY__001)
@@ -3764,12 +3872,12 @@ def _sources__A(X, Y, t, out):
     r61 = r58*(2*(uY__010 + 1))
     del uY__010
     r62 = r58*uY__100
-    r92 = 400.0*r60
-    r93 = 400.0*r58
-    r94 = r47*r93
-    r95 = r44*r93
-    del r93
-    r96 = r53*(r44*uX__010 + r47*uY__100)
+    r91 = 400.0*r60
+    r92 = 400.0*r58
+    r93 = r47*r92
+    r94 = r44*r92
+    del r92
+    r95 = r53*(r44*uX__010 + r47*uY__100)
     Jinv = (1/J)
     del J
     r63 = 0.4*Jinv - 1
@@ -3780,8 +3888,8 @@ def _sources__A(X, Y, t, out):
     r69 = 0.01 - 0.004*Jinv
     r70 = 4.000000000000001e-12/(r69*r69)
     r82 = 3.200000000000001e-14/(r69*r69*r69)
-    r128 = 400.0*Jinv
-    r129 = 1000.0 - r128
+    r122 = 400.0*Jinv
+    r123 = 1000.0 - r122
     Finv00 = Jinv*r44
     r78 = Finv00*r44
     r80 = Finv00*uX__010
@@ -3800,7 +3908,7 @@ def _sources__A(X, Y, t, out):
     r81 = Finv10*uY__100
     r83 = Finv00*uX__201 + Finv10*uX__111
     r84 = Finv00*uX__111 + Finv10*uX__021
-    r111 = Finv00*uY__101 + Finv10*uY__011
+    r110 = Finv00*uY__101 + Finv10*uY__011
     J__x = r44*r49 - r45*uX__010 - r46*uY__100 + r47*r48
     Te_A_00__x = J__x*(-r50*r53 - r55) - 266.6666666666667*r45*r62 + 533.3333333333333*r46*r60 - 133.33333333333334*r48*r61 + 266.66666666666663*r56*r59
     del r50
@@ -3811,19 +3919,18 @@ def _sources__A(X, Y, t, out):
     muf_A__x = r68
     kd_A = 1e-09/r69
     del r69
-    r98 = -kd_A*p_A__c110
-    r106 = -kd_A*p_A__c120
+    r97 = -kd_A*p_A__c110
+    r105 = -kd_A*p_A__c120
     del p_A__c120
-    r117 = -kd_A*p_A__c210
+    r115 = -kd_A*p_A__c210
     del p_A__c210
     kd_A__x = Jinv__x*r70
-    r118 = kd_A__x*p_A__c110
+    r116 = kd_A__x*p_A__c110
     v0_A__x = r71 - kd_A*p_A__c200 - kd_A__x*p_A__c100
-    r87 = 2*muf_A__x*v0_A__x
     Finv00__x = Jinv*r48 + Jinv__x*r44
     Finv10__x = -Jinv*r45 - Jinv__x*uY__100
     r85 = Finv00*r83 + Finv00__x*uX__101 + Finv10*r84 + Finv10__x*uX__011
-    r119 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    r117 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
     J__xx = Finv00__x*r72 + Finv10__x*r73 + r45*r76 + r46*r74 + 2*r48*r49 + r75*(Finv00*uX__210 + Finv10*uX__120) + r77*(Finv00*uY__210 + Finv10*uY__120) + r78*(Finv00*uX__300 + Finv10*uX__210) + r79*(Finv00*uY__120 + Finv10*uY__030) - r80*(Finv00*uY__300 + Finv10*uY__210) - r81*(Finv00*uX__120 + Finv10*uX__030)
     del Finv00__x, Finv10__x
     Jinv__xx = 2*(J__x*J__x)*r51 - J__xx*r57
@@ -3832,80 +3939,79 @@ def _sources__A(X, Y, t, out):
     del Jinv__xx
     v0_A__xx = r85 - kd_A*p_A__c300 - 2*kd_A__x*p_A__c200 - kd_A__xx*p_A__c100
     del p_A__c300
-    Tx_A_00__x = Te_A_00__x + r86*v0_A__xx + r87
+    Tmf_A_00__x = 2*muf_A__x*v0_A__x + r86*v0_A__xx
+    Tx_A_00__x = Te_A_00__x + Tmf_A_00__x
     del Te_A_00__x
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r47
-    r88 = Finv01*uY__200 + Finv11*uY__110
+    r87 = Finv01*uY__200 + Finv11*uY__110
     del uY__200
-    r89 = Finv01*uX__110 + Finv11*uX__020
+    r88 = Finv01*uX__110 + Finv11*uX__020
     del uX__020
-    r90 = Finv01*uY__110 + Finv11*uY__020
+    r89 = Finv01*uY__110 + Finv11*uY__020
     del uY__020, uY__110
-    r91 = Finv01*uX__200 + Finv11*uX__110
+    r90 = Finv01*uX__200 + Finv11*uX__110
     del uX__110, uX__200
-    r99 = Finv01*uX__101 + Finv11*uX__011
-    r100 = Finv01*uX__210 + Finv11*uX__120
-    r101 = Finv01*uY__210 + Finv11*uY__120
-    r102 = Finv01*uX__300 + Finv11*uX__210
+    r98 = Finv01*uX__101 + Finv11*uX__011
+    r99 = Finv01*uX__210 + Finv11*uX__120
+    r100 = Finv01*uY__210 + Finv11*uY__120
+    r101 = Finv01*uX__300 + Finv11*uX__210
     del uX__210, uX__300
-    r103 = Finv01*uY__120 + Finv11*uY__030
+    r102 = Finv01*uY__120 + Finv11*uY__030
     del uY__030, uY__120
-    r104 = Finv01*uY__300 + Finv11*uY__210
+    r103 = Finv01*uY__300 + Finv11*uY__210
     del uY__210, uY__300
-    r105 = Finv01*uX__120 + Finv11*uX__030
+    r104 = Finv01*uX__120 + Finv11*uX__030
     del uX__030, uX__120
-    r108 = Finv01*uX__201 + Finv11*uX__111
+    r107 = Finv01*uX__201 + Finv11*uX__111
     del uX__201
-    r109 = Finv01*uX__111 + Finv11*uX__021
+    r108 = Finv01*uX__111 + Finv11*uX__021
     del uX__021, uX__111
-    r112 = Finv01*uY__201 + Finv11*uY__111
+    r111 = Finv01*uY__201 + Finv11*uY__111
     del uY__201
-    r113 = Finv01*uY__111 + Finv11*uY__021
+    r112 = Finv01*uY__111 + Finv11*uY__021
     del uY__021, uY__111
-    r121 = Finv01*uY__101 + Finv11*uY__011
-    J__y = r44*r91 + r47*r90 - r88*uX__010 - r89*uY__100
-    Te_A_01__y = 400.0*r62*r91 - J__y*r96 + r88*r94 + r89*r95 + r90*r92
+    r118 = Finv01*uY__101 + Finv11*uY__011
+    J__y = r44*r90 + r47*r89 - r87*uX__010 - r88*uY__100
+    Te_A_01__y = 400.0*r62*r90 - J__y*r95 + r87*r93 + r88*r94 + r89*r91
     Jinv__y = -J__y*r57
-    r97 = Jinv__y*r67
+    r96 = Jinv__y*r67
     del r67
-    muf_A__y = r97
+    muf_A__y = r96
     kd_A__y = Jinv__y*r70
-    r107 = kd_A__y*p_A__c110
-    v0_A__y = r98 - kd_A__y*p_A__c100 + r99
-    Finv01__y = -Jinv*r89 - Jinv__y*uX__010
-    Finv11__y = Jinv*r91 + Jinv__y*r47
-    r110 = Finv01*r108 + Finv01__y*uX__101 + Finv11*r109 + Finv11__y*uX__011
-    r122 = Finv01*r112 + Finv01__y*uY__101 + Finv11*r113 + Finv11__y*uY__011
-    J__yy = Finv01*r102*r44 - Finv01*r104*uX__010 + Finv01__y*r72 + Finv11*r103*r47 - Finv11*r105*uY__100 + Finv11__y*r73 + r100*(Finv11*r44 - Finv01*uY__100) + r101*(Finv01*r47 - Finv11*uX__010) - 2*r88*r89 + 2*r90*r91
+    r106 = kd_A__y*p_A__c110
+    v0_A__y = r97 - kd_A__y*p_A__c100 + r98
+    Finv01__y = -Jinv*r88 - Jinv__y*uX__010
+    Finv11__y = Jinv*r90 + Jinv__y*r47
+    r109 = Finv01*r107 + Finv01__y*uX__101 + Finv11*r108 + Finv11__y*uX__011
+    r119 = Finv01*r111 + Finv01__y*uY__101 + Finv11*r112 + Finv11__y*uY__011
+    J__yy = Finv01*r101*r44 - Finv01*r103*uX__010 + Finv01__y*r72 + Finv11*r102*r47 - Finv11*r104*uY__100 + Finv11__y*r73 + r100*(Finv01*r47 - Finv11*uX__010) - 2*r87*r88 + 2*r89*r90 + r99*(Finv11*r44 - Finv01*uY__100)
     del Finv01__y, Finv11__y
     Jinv__yy = 2*(J__y*J__y)*r51 - J__yy*r57
     del J__yy
     kd_A__yy = (Jinv__y*Jinv__y)*r82 + Jinv__yy*r70
     del Jinv__yy
-    v0_A__yy = r106 - kd_A__yy*p_A__c100 - 2*r107 + r110
-    v1_A__x = r111 - kd_A__x*p_A__c010 + r98
-    del r98
-    r115 = v0_A__y + v1_A__x
-    r116 = muf_A__y*r115
-    r120 = muf_A__x*r115
-    del muf_A__x, r115
-    Finv00__y = Jinv*r90 + Jinv__y*r44
-    Finv10__y = -Jinv*r88 - Jinv__y*uY__100
-    r114 = Finv00*r112 + Finv00__y*uY__101 + Finv10*r113 + Finv10__y*uY__011
-    del r112, r113
-    J__xy = Finv00__y*r72 + Finv10__y*r73 + r100*r75 + r101*r77 + r102*r78 + r103*r79 - r104*r80 - r105*r81 + r48*r91 + r49*r90 + r74*r89 + r76*r88
-    del r100, r101, r102, r103, r104, r105, r72, r73, r74, r75, r76, r77, r78, r79, r80, r81
+    v0_A__yy = r105 - kd_A__yy*p_A__c100 - 2*r106 + r109
+    v1_A__x = r110 - kd_A__x*p_A__c010 + r97
+    del r97
+    r114 = v0_A__y + v1_A__x
+    Finv00__y = Jinv*r89 + Jinv__y*r44
+    Finv10__y = -Jinv*r87 - Jinv__y*uY__100
+    r113 = Finv00*r111 + Finv00__y*uY__101 + Finv10*r112 + Finv10__y*uY__011
+    del r111, r112
+    J__xy = Finv00__y*r72 + Finv10__y*r73 + r100*r77 + r101*r78 + r102*r79 - r103*r80 - r104*r81 + r48*r90 + r49*r89 + r74*r88 + r75*r99 + r76*r87
+    del r100, r101, r102, r103, r104, r72, r73, r74, r75, r76, r77, r78, r79, r80, r81, r99
     Jinv__xy = 2*J__x*J__y*r51 - J__xy*r57
     del J__xy, r51
     kd_A__xy = Jinv__x*Jinv__y*r82 + Jinv__xy*r70
     del Jinv__xy, r82
-    v1_A__xy = r106 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 - r107 + r114
-    del kd_A__x, r106, r107
-    Tx_A_01__y = Te_A_01__y + muf_A*v0_A__yy + muf_A*v1_A__xy + r116
+    v1_A__xy = r105 - kd_A__x*p_A__c020 - kd_A__xy*p_A__c010 - r106 + r113
+    del kd_A__x, r105, r106
+    Tmf_A_01__y = muf_A*v0_A__yy + muf_A*v1_A__xy + muf_A__y*r114
+    Tx_A_01__y = Te_A_01__y + Tmf_A_01__y
     del Te_A_01__y
     v0_A = uX__001 - kd_A*p_A__c100
-    r130 = v0_A - uX__001
+    r124 = v0_A - uX__001
     J__t = r44*uX__101 + r47*uY__011 - uX__010*uY__101 - uX__011*uY__100
     del r44, uY__011, uY__101
     Jinv__t = -J__t*r57
@@ -3915,58 +4021,60 @@ def _sources__A(X, Y, t, out):
     v0_A__t = uX__002 - kd_A*(p_A__c101 + p_A__c110*uY__001 + p_A__c200*uX__001) - kd_A__t*p_A__c100
     del p_A__c101
     v1_A = uY__001 - kd_A*p_A__c010
-    r131 = v1_A - uY__001
-    r132 = r129*(r130*v0_A__x + r131*v0_A__y + v0_A__t)
+    r125 = v1_A - uY__001
+    r126 = r123*(r124*v0_A__x + r125*v0_A__y + v0_A__t)
     del v0_A__t
-    Te_A_01__x = r45*r94 - J__x*r96 + r46*r95 + r48*r92 + 400.0*r59*uY__100
-    del J__x, r45, r48, r59, r92, r94, r95, r96, uY__100
-    v0_A__xy = Finv00*r108 + Finv00__y*uX__101 + Finv10*r109 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r117 - r118
-    del Finv00, Finv00__y, Finv10, Finv10__y, kd_A__xy, p_A__c200, r108, r109
-    v1_A__xx = r117 - kd_A__xx*p_A__c010 - 2*r118 + r119
-    del kd_A__xx, r117, r118
-    Tx_A_01__x = Te_A_01__x + muf_A*v0_A__xy + muf_A*v1_A__xx + r120
+    Te_A_01__x = r45*r93 - J__x*r95 + r46*r94 + r48*r91 + 400.0*r59*uY__100
+    del J__x, r45, r48, r59, r91, r93, r94, r95, uY__100
+    v0_A__xy = Finv00*r107 + Finv00__y*uX__101 + Finv10*r108 + Finv10__y*uX__011 - kd_A__xy*p_A__c100 - kd_A__y*p_A__c200 + r115 - r116
+    del Finv00, Finv00__y, Finv10, Finv10__y, kd_A__xy, p_A__c200, r107, r108
+    v1_A__xx = r115 - kd_A__xx*p_A__c010 - 2*r116 + r117
+    del kd_A__xx, r115, r116
+    Tmf_A_01__x = muf_A*v0_A__xy + muf_A*v1_A__xx + muf_A__x*r114
+    del muf_A, muf_A__x, r114
+    Tx_A_01__x = Te_A_01__x + Tmf_A_01__x
     del Te_A_01__x
-    Te_A_11__y = J__y*(-r53*r54 - r55) - 133.33333333333334*r56*r58*r91 - 266.6666666666667*r60*r89 + 266.66666666666663*r61*r90 + 533.3333333333333*r62*r88
-    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r88, r89, r90, r91
-    v1_A__y = r121 - kd_A*p_A__c020 - kd_A__y*p_A__c010
-    r123 = 2*muf_A__y*v1_A__y
-    del muf_A__y
-    v1_A__yy = r122 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
+    Te_A_11__y = J__y*(-r53*r54 - r55) - 133.33333333333334*r56*r58*r90 - 266.6666666666667*r60*r88 + 266.66666666666663*r61*r89 + 533.3333333333333*r62*r87
+    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r87, r88, r89, r90
+    v1_A__y = r118 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    v1_A__yy = r119 - kd_A*p_A__c030 - 2*kd_A__y*p_A__c020 - kd_A__yy*p_A__c010
     del kd_A__y, kd_A__yy, p_A__c030
-    Tx_A_11__y = Te_A_11__y + r123 + r86*v1_A__yy
+    Tmf_A_11__y = 2*muf_A__y*v1_A__y + r86*v1_A__yy
+    del muf_A__y, r86
+    Tx_A_11__y = Te_A_11__y + Tmf_A_11__y
     del Te_A_11__y
     v1_A__t = uY__002 - kd_A*(p_A__c011 + p_A__c020*uY__001 + p_A__c110*uX__001) - kd_A__t*p_A__c010
     del kd_A, kd_A__t, p_A__c011, p_A__c020, p_A__c110
-    r133 = r129*(r130*v1_A__x + r131*v1_A__y + v1_A__t)
-    del r129, v1_A__t
+    r127 = r123*(r124*v1_A__x + r125*v1_A__y + v1_A__t)
+    del r123, v1_A__t
     Ls00 = r71
     Ls00__x = r85
     del r85
     muB_A = r66
     del r66
-    r124 = 2*muB_A
-    r125 = r124 + r86
-    del r86
-    r127 = muB_A + muf_A
-    del muf_A
+    r120 = 2*muB_A
     muB_A__x = r68
     del r68
-    Tfv_A_00__x = muB_A__x*(2*(v0_A__x - Ls00)) - Ls00__x*r124 + r125*v0_A__xx + r87
-    del Ls00__x, r87, v0_A__xx
-    Ls01 = r99
-    del r99
-    Ls01__y = r110
+    TB_A_00__x = muB_A__x*(2*(v0_A__x - Ls00)) - Ls00__x*r120 + r120*v0_A__xx
+    del Ls00__x, v0_A__xx
+    Tfv_A_00__x = TB_A_00__x + Tmf_A_00__x
+    del TB_A_00__x, Tmf_A_00__x
+    Ls01 = r98
+    del r98
+    Ls01__y = r109
+    del r109
+    Ls10 = r110
     del r110
-    Ls10 = r111
-    del r111
-    r126 = v0_A__y - Ls01 - Ls10 + v1_A__x
+    r121 = v0_A__y - Ls01 - Ls10 + v1_A__x
     del Ls01, Ls10, v0_A__y, v1_A__x
-    Ls10__y = r114
-    del r114
-    muB_A__y = r97
-    del r97
-    Tfv_A_01__y = muB_A__y*r126 - Ls01__y*muB_A - Ls10__y*muB_A + r116 + r127*v0_A__yy + r127*v1_A__xy
-    del Ls01__y, Ls10__y, r116, v0_A__yy, v1_A__xy
+    Ls10__y = r113
+    del r113
+    muB_A__y = r96
+    del r96
+    TB_A_01__y = muB_A*v0_A__yy - Ls01__y*muB_A - Ls10__y*muB_A + muB_A*v1_A__xy + muB_A__y*r121
+    del Ls01__y, Ls10__y, v0_A__yy, v1_A__xy
+    Tfv_A_01__y = TB_A_01__y + Tmf_A_01__y
+    del TB_A_01__y, Tmf_A_01__y
     gam_A = 1.0*r65
     del r65
     Finv01__x = -Jinv*r46 - Jinv__x*uX__010
@@ -3975,27 +4083,31 @@ def _sources__A(X, Y, t, out):
     del Jinv, r47, r49
     Ls01__x = Finv01*r83 + Finv01__x*uX__101 + Finv11*r84 + Finv11__x*uX__011
     del Finv01, Finv01__x, Finv11, Finv11__x, r83, r84, uX__011, uX__101
-    Ls10__x = r119
+    Ls10__x = r117
+    del r117
+    TB_A_01__x = muB_A*v0_A__xy - Ls01__x*muB_A - Ls10__x*muB_A + muB_A*v1_A__xx + muB_A__x*r121
+    del Ls01__x, Ls10__x, muB_A, muB_A__x, r121, v0_A__xy, v1_A__xx
+    Tfv_A_01__x = TB_A_01__x + Tmf_A_01__x
+    del TB_A_01__x, Tmf_A_01__x
+    Ls11 = r118
+    Ls11__y = r119
     del r119
-    Tfv_A_01__x = muB_A__x*r126 - Ls01__x*muB_A - Ls10__x*muB_A + r120 + r127*v0_A__xy + r127*v1_A__xx
-    del Ls01__x, Ls10__x, muB_A, muB_A__x, r120, r126, r127, v0_A__xy, v1_A__xx
-    Ls11 = r121
-    Ls11__y = r122
-    del r122
-    Tfv_A_11__y = muB_A__y*(2*(v1_A__y - Ls11)) - Ls11__y*r124 + r123 + r125*v1_A__yy
-    del Ls11__y, muB_A__y, r123, r124, r125, v1_A__yy
+    TB_A_11__y = muB_A__y*(2*(v1_A__y - Ls11)) - Ls11__y*r120 + r120*v1_A__yy
+    del Ls11__y, muB_A__y, r120, v1_A__yy
+    Tfv_A_11__y = TB_A_11__y + Tmf_A_11__y
+    del TB_A_11__y, Tmf_A_11__y
     vflt0_A__x = Jinv__x*(0.4*uX__001 - 0.4*v0_A) + r63*r71 + r64*v0_A__x
     del Jinv__x, r71, uX__001, v0_A, v0_A__x
-    vflt1_A__y = Jinv__y*(0.4*uY__001 - 0.4*v1_A) + r121*r63 + r64*v1_A__y
-    del Jinv__y, r121, r63, uY__001, v1_A, v1_A__y
-    out[0] = p_A__c100 - Tx_A_00__x - Tx_A_01__y + r128*uX__002 + r132
+    vflt1_A__y = Jinv__y*(0.4*uY__001 - 0.4*v1_A) + r118*r63 + r64*v1_A__y
+    del Jinv__y, r118, r63, uY__001, v1_A, v1_A__y
+    out[0] = p_A__c100 - Tx_A_00__x - Tx_A_01__y + r122*uX__002 + r126
     del Tx_A_00__x, Tx_A_01__y, uX__002
-    out[1] = p_A__c010 - Tx_A_01__x - Tx_A_11__y + r128*uY__002 + r133
-    del Tx_A_01__x, Tx_A_11__y, r128, uY__002
-    out[2] = gam_A*r130 - Tfv_A_00__x - Tfv_A_01__y + p_A__c100*r64 + r132
-    del Tfv_A_00__x, Tfv_A_01__y, p_A__c100, r130, r132
-    out[3] = gam_A*r131 - Tfv_A_01__x - Tfv_A_11__y + p_A__c010*r64 + r133
-    del Tfv_A_01__x, Tfv_A_11__y, gam_A, p_A__c010, r131, r133, r64
+    out[1] = p_A__c010 - Tx_A_01__x - Tx_A_11__y + r122*uY__002 + r127
+    del Tx_A_01__x, Tx_A_11__y, r122, uY__002
+    out[2] = gam_A*r124 - Tfv_A_00__x - Tfv_A_01__y + p_A__c100*r64 + r126
+    del Tfv_A_00__x, Tfv_A_01__y, p_A__c100, r124, r126
+    out[3] = gam_A*r125 - Tfv_A_01__x - Tfv_A_11__y + p_A__c010*r64 + r127
+    del Tfv_A_01__x, Tfv_A_11__y, gam_A, p_A__c010, r125, r127, r64
     out[4] = Ls00 + Ls11 + vflt0_A__x + vflt1_A__y
 
 
@@ -4156,12 +4268,12 @@ def _sources__B(X, Y, t, out):
     r61 = r58*(2*(uY__010 + 1))
     del uY__010
     r62 = r58*uY__100
-    r92 = 8000.0*r60
-    r93 = 8000.0*r58
-    r94 = r47*r93
-    r95 = r44*r93
-    del r93
-    r96 = r53*(r44*uX__010 + r47*uY__100)
+    r91 = 8000.0*r60
+    r92 = 8000.0*r58
+    r93 = r47*r92
+    r94 = r44*r92
+    del r92
+    r95 = r53*(r44*uX__010 + r47*uY__100)
     Jinv = (1/J)
     del J
     r63 = 0.8*Jinv - 1
@@ -4172,8 +4284,8 @@ def _sources__B(X, Y, t, out):
     r69 = 0.01 - 0.008*Jinv
     r70 = 8e-14/(r69*r69)
     r82 = 1.28e-15/(r69*r69*r69)
-    r128 = 800.0*Jinv
-    r129 = 1000.0 - r128
+    r122 = 800.0*Jinv
+    r123 = 1000.0 - r122
     Finv00 = Jinv*r44
     r78 = Finv00*r44
     r80 = Finv00*uX__010
@@ -4192,7 +4304,7 @@ def _sources__B(X, Y, t, out):
     r81 = Finv10*uY__100
     r83 = Finv00*uX__201 + Finv10*uX__111
     r84 = Finv00*uX__111 + Finv10*uX__021
-    r111 = Finv00*uY__101 + Finv10*uY__011
+    r110 = Finv00*uY__101 + Finv10*uY__011
     J__x = r44*r49 - r45*uX__010 - r46*uY__100 + r47*r48
     Te_B_00__x = J__x*(-r50*r53 - r55) - 5333.333333333333*r45*r62 + 10666.666666666668*r46*r60 - 2666.6666666666665*r48*r61 + 5333.333333333334*r56*r59
     del r50
@@ -4203,19 +4315,18 @@ def _sources__B(X, Y, t, out):
     muf_B__x = r68
     kd_B = 1e-11/r69
     del r69
-    r98 = -kd_B*p_B__c110
-    r106 = -kd_B*p_B__c120
+    r97 = -kd_B*p_B__c110
+    r105 = -kd_B*p_B__c120
     del p_B__c120
-    r117 = -kd_B*p_B__c210
+    r115 = -kd_B*p_B__c210
     del p_B__c210
     kd_B__x = Jinv__x*r70
-    r118 = kd_B__x*p_B__c110
+    r116 = kd_B__x*p_B__c110
     v0_B__x = r71 - kd_B*p_B__c200 - kd_B__x*p_B__c100
-    r87 = 2*muf_B__x*v0_B__x
     Finv00__x = Jinv*r48 + Jinv__x*r44
     Finv10__x = -Jinv*r45 - Jinv__x*uY__100
     r85 = Finv00*r83 + Finv00__x*uX__101 + Finv10*r84 + Finv10__x*uX__011
-    r119 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
+    r117 = Finv00*(Finv00*uY__201 + Finv10*uY__111) + Finv00__x*uY__101 + Finv10*(Finv00*uY__111 + Finv10*uY__021) + Finv10__x*uY__011
     J__xx = Finv00__x*r72 + Finv10__x*r73 + r45*r76 + r46*r74 + 2*r48*r49 + r75*(Finv00*uX__210 + Finv10*uX__120) + r77*(Finv00*uY__210 + Finv10*uY__120) + r78*(Finv00*uX__300 + Finv10*uX__210) + r79*(Finv00*uY__120 + Finv10*uY__030) - r80*(Finv00*uY__300 + Finv10*uY__210) - r81*(Finv00*uX__120 + Finv10*uX__030)
     del Finv00__x, Finv10__x
     Jinv__xx = 2*(J__x*J__x)*r51 - J__xx*r57
@@ -4224,80 +4335,79 @@ def _sources__B(X, Y, t, out):
     del Jinv__xx
     v0_B__xx = r85 - kd_B*p_B__c300 - 2*kd_B__x*p_B__c200 - kd_B__xx*p_B__c100
     del p_B__c300
-    Tx_B_00__x = Te_B_00__x + r86*v0_B__xx + r87
+    Tmf_B_00__x = 2*muf_B__x*v0_B__x + r86*v0_B__xx
+    Tx_B_00__x = Te_B_00__x + Tmf_B_00__x
     del Te_B_00__x
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r47
-    r88 = Finv01*uY__200 + Finv11*uY__110
+    r87 = Finv01*uY__200 + Finv11*uY__110
     del uY__200
-    r89 = Finv01*uX__110 + Finv11*uX__020
+    r88 = Finv01*uX__110 + Finv11*uX__020
     del uX__020
-    r90 = Finv01*uY__110 + Finv11*uY__020
+    r89 = Finv01*uY__110 + Finv11*uY__020
     del uY__020, uY__110
-    r91 = Finv01*uX__200 + Finv11*uX__110
+    r90 = Finv01*uX__200 + Finv11*uX__110
     del uX__110, uX__200
-    r99 = Finv01*uX__101 + Finv11*uX__011
-    r100 = Finv01*uX__210 + Finv11*uX__120
-    r101 = Finv01*uY__210 + Finv11*uY__120
-    r102 = Finv01*uX__300 + Finv11*uX__210
+    r98 = Finv01*uX__101 + Finv11*uX__011
+    r99 = Finv01*uX__210 + Finv11*uX__120
+    r100 = Finv01*uY__210 + Finv11*uY__120
+    r101 = Finv01*uX__300 + Finv11*uX__210
     del uX__210, uX__300
-    r103 = Finv01*uY__120 + Finv11*uY__030
+    r102 = Finv01*uY__120 + Finv11*uY__030
     del uY__030, uY__120
-    r104 = Finv01*uY__300 + Finv11*uY__210
+    r103 = Finv01*uY__300 + Finv11*uY__210
     del uY__210, uY__300
-    r105 = Finv01*uX__120 + Finv11*uX__030
+    r104 = Finv01*uX__120 + Finv11*uX__030
     del uX__030, uX__120
-    r108 = Finv01*uX__201 + Finv11*uX__111
+    r107 = Finv01*uX__201 + Finv11*uX__111
     del uX__201
-    r109 = Finv01*uX__111 + Finv11*uX__021
+    r108 = Finv01*uX__111 + Finv11*uX__021
     del uX__021, uX__111
-    r112 = Finv01*uY__201 + Finv11*uY__111
+    r111 = Finv01*uY__201 + Finv11*uY__111
     del uY__201
-    r113 = Finv01*uY__111 + Finv11*uY__021
+    r112 = Finv01*uY__111 + Finv11*uY__021
     del uY__021, uY__111
-    r121 = Finv01*uY__101 + Finv11*uY__011
-    J__y = r44*r91 + r47*r90 - r88*uX__010 - r89*uY__100
-    Te_B_01__y = 8000.0*r62*r91 - J__y*r96 + r88*r94 + r89*r95 + r90*r92
+    r118 = Finv01*uY__101 + Finv11*uY__011
+    J__y = r44*r90 + r47*r89 - r87*uX__010 - r88*uY__100
+    Te_B_01__y = 8000.0*r62*r90 - J__y*r95 + r87*r93 + r88*r94 + r89*r91
     Jinv__y = -J__y*r57
-    r97 = Jinv__y*r67
+    r96 = Jinv__y*r67
     del r67
-    muf_B__y = r97
+    muf_B__y = r96
     kd_B__y = Jinv__y*r70
-    r107 = kd_B__y*p_B__c110
-    v0_B__y = r98 - kd_B__y*p_B__c100 + r99
-    Finv01__y = -Jinv*r89 - Jinv__y*uX__010
-    Finv11__y = Jinv*r91 + Jinv__y*r47
-    r110 = Finv01*r108 + Finv01__y*uX__101 + Finv11*r109 + Finv11__y*uX__011
-    r122 = Finv01*r112 + Finv01__y*uY__101 + Finv11*r113 + Finv11__y*uY__011
-    J__yy = Finv01*r102*r44 - Finv01*r104*uX__010 + Finv01__y*r72 + Finv11*r103*r47 - Finv11*r105*uY__100 + Finv11__y*r73 + r100*(Finv11*r44 - Finv01*uY__100) + r101*(Finv01*r47 - Finv11*uX__010) - 2*r88*r89 + 2*r90*r91
+    r106 = kd_B__y*p_B__c110
+    v0_B__y = r97 - kd_B__y*p_B__c100 + r98
+    Finv01__y = -Jinv*r88 - Jinv__y*uX__010
+    Finv11__y = Jinv*r90 + Jinv__y*r47
+    r109 = Finv01*r107 + Finv01__y*uX__101 + Finv11*r108 + Finv11__y*uX__011
+    r119 = Finv01*r111 + Finv01__y*uY__101 + Finv11*r112 + Finv11__y*uY__011
+    J__yy = Finv01*r101*r44 - Finv01*r103*uX__010 + Finv01__y*r72 + Finv11*r102*r47 - Finv11*r104*uY__100 + Finv11__y*r73 + r100*(Finv01*r47 - Finv11*uX__010) - 2*r87*r88 + 2*r89*r90 + r99*(Finv11*r44 - Finv01*uY__100)
     del Finv01__y, Finv11__y
     Jinv__yy = 2*(J__y*J__y)*r51 - J__yy*r57
     del J__yy
     kd_B__yy = (Jinv__y*Jinv__y)*r82 + Jinv__yy*r70
     del Jinv__yy
-    v0_B__yy = r106 - kd_B__yy*p_B__c100 - 2*r107 + r110
-    v1_B__x = r111 - kd_B__x*p_B__c010 + r98
-    del r98
-    r115 = v0_B__y + v1_B__x
-    r116 = muf_B__y*r115
-    r120 = muf_B__x*r115
-    del muf_B__x, r115
-    Finv00__y = Jinv*r90 + Jinv__y*r44
-    Finv10__y = -Jinv*r88 - Jinv__y*uY__100
-    r114 = Finv00*r112 + Finv00__y*uY__101 + Finv10*r113 + Finv10__y*uY__011
-    del r112, r113
-    J__xy = Finv00__y*r72 + Finv10__y*r73 + r100*r75 + r101*r77 + r102*r78 + r103*r79 - r104*r80 - r105*r81 + r48*r91 + r49*r90 + r74*r89 + r76*r88
-    del r100, r101, r102, r103, r104, r105, r72, r73, r74, r75, r76, r77, r78, r79, r80, r81
+    v0_B__yy = r105 - kd_B__yy*p_B__c100 - 2*r106 + r109
+    v1_B__x = r110 - kd_B__x*p_B__c010 + r97
+    del r97
+    r114 = v0_B__y + v1_B__x
+    Finv00__y = Jinv*r89 + Jinv__y*r44
+    Finv10__y = -Jinv*r87 - Jinv__y*uY__100
+    r113 = Finv00*r111 + Finv00__y*uY__101 + Finv10*r112 + Finv10__y*uY__011
+    del r111, r112
+    J__xy = Finv00__y*r72 + Finv10__y*r73 + r100*r77 + r101*r78 + r102*r79 - r103*r80 - r104*r81 + r48*r90 + r49*r89 + r74*r88 + r75*r99 + r76*r87
+    del r100, r101, r102, r103, r104, r72, r73, r74, r75, r76, r77, r78, r79, r80, r81, r99
     Jinv__xy = 2*J__x*J__y*r51 - J__xy*r57
     del J__xy, r51
     kd_B__xy = Jinv__x*Jinv__y*r82 + Jinv__xy*r70
     del Jinv__xy, r82
-    v1_B__xy = r106 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 - r107 + r114
-    del kd_B__x, r106, r107
-    Tx_B_01__y = Te_B_01__y + muf_B*v0_B__yy + muf_B*v1_B__xy + r116
+    v1_B__xy = r105 - kd_B__x*p_B__c020 - kd_B__xy*p_B__c010 - r106 + r113
+    del kd_B__x, r105, r106
+    Tmf_B_01__y = muf_B*v0_B__yy + muf_B*v1_B__xy + muf_B__y*r114
+    Tx_B_01__y = Te_B_01__y + Tmf_B_01__y
     del Te_B_01__y
     v0_B = uX__001 - kd_B*p_B__c100
-    r130 = v0_B - uX__001
+    r124 = v0_B - uX__001
     J__t = r44*uX__101 + r47*uY__011 - uX__010*uY__101 - uX__011*uY__100
     del r44, uY__011, uY__101
     Jinv__t = -J__t*r57
@@ -4307,58 +4417,60 @@ def _sources__B(X, Y, t, out):
     v0_B__t = uX__002 - kd_B*(p_B__c101 + p_B__c110*uY__001 + p_B__c200*uX__001) - kd_B__t*p_B__c100
     del p_B__c101
     v1_B = uY__001 - kd_B*p_B__c010
-    r131 = v1_B - uY__001
-    r132 = r129*(r130*v0_B__x + r131*v0_B__y + v0_B__t)
+    r125 = v1_B - uY__001
+    r126 = r123*(r124*v0_B__x + r125*v0_B__y + v0_B__t)
     del v0_B__t
-    Te_B_01__x = r45*r94 - J__x*r96 + r46*r95 + r48*r92 + 8000.0*r59*uY__100
-    del J__x, r45, r48, r59, r92, r94, r95, r96, uY__100
-    v0_B__xy = Finv00*r108 + Finv00__y*uX__101 + Finv10*r109 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r117 - r118
-    del Finv00, Finv00__y, Finv10, Finv10__y, kd_B__xy, p_B__c200, r108, r109
-    v1_B__xx = r117 - kd_B__xx*p_B__c010 - 2*r118 + r119
-    del kd_B__xx, r117, r118
-    Tx_B_01__x = Te_B_01__x + muf_B*v0_B__xy + muf_B*v1_B__xx + r120
+    Te_B_01__x = r45*r93 - J__x*r95 + r46*r94 + r48*r91 + 8000.0*r59*uY__100
+    del J__x, r45, r48, r59, r91, r93, r94, r95, uY__100
+    v0_B__xy = Finv00*r107 + Finv00__y*uX__101 + Finv10*r108 + Finv10__y*uX__011 - kd_B__xy*p_B__c100 - kd_B__y*p_B__c200 + r115 - r116
+    del Finv00, Finv00__y, Finv10, Finv10__y, kd_B__xy, p_B__c200, r107, r108
+    v1_B__xx = r115 - kd_B__xx*p_B__c010 - 2*r116 + r117
+    del kd_B__xx, r115, r116
+    Tmf_B_01__x = muf_B*v0_B__xy + muf_B*v1_B__xx + muf_B__x*r114
+    del muf_B, muf_B__x, r114
+    Tx_B_01__x = Te_B_01__x + Tmf_B_01__x
     del Te_B_01__x
-    Te_B_11__y = J__y*(-r53*r54 - r55) - 2666.6666666666665*r56*r58*r91 - 5333.333333333333*r60*r89 + 5333.333333333334*r61*r90 + 10666.666666666668*r62*r88
-    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r88, r89, r90, r91
-    v1_B__y = r121 - kd_B*p_B__c020 - kd_B__y*p_B__c010
-    r123 = 2*muf_B__y*v1_B__y
-    del muf_B__y
-    v1_B__yy = r122 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
+    Te_B_11__y = J__y*(-r53*r54 - r55) - 2666.6666666666665*r56*r58*r90 - 5333.333333333333*r60*r88 + 5333.333333333334*r61*r89 + 10666.666666666668*r62*r87
+    del J__y, r53, r54, r55, r56, r58, r60, r61, r62, r87, r88, r89, r90
+    v1_B__y = r118 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    v1_B__yy = r119 - kd_B*p_B__c030 - 2*kd_B__y*p_B__c020 - kd_B__yy*p_B__c010
     del kd_B__y, kd_B__yy, p_B__c030
-    Tx_B_11__y = Te_B_11__y + r123 + r86*v1_B__yy
+    Tmf_B_11__y = 2*muf_B__y*v1_B__y + r86*v1_B__yy
+    del muf_B__y, r86
+    Tx_B_11__y = Te_B_11__y + Tmf_B_11__y
     del Te_B_11__y
     v1_B__t = uY__002 - kd_B*(p_B__c011 + p_B__c020*uY__001 + p_B__c110*uX__001) - kd_B__t*p_B__c010
     del kd_B, kd_B__t, p_B__c011, p_B__c020, p_B__c110
-    r133 = r129*(r130*v1_B__x + r131*v1_B__y + v1_B__t)
-    del r129, v1_B__t
+    r127 = r123*(r124*v1_B__x + r125*v1_B__y + v1_B__t)
+    del r123, v1_B__t
     Ls00 = r71
     Ls00__x = r85
     del r85
     muB_B = r66
     del r66
-    r124 = 2*muB_B
-    r125 = r124 + r86
-    del r86
-    r127 = muB_B + muf_B
-    del muf_B
+    r120 = 2*muB_B
     muB_B__x = r68
     del r68
-    Tfv_B_00__x = muB_B__x*(2*(v0_B__x - Ls00)) - Ls00__x*r124 + r125*v0_B__xx + r87
-    del Ls00__x, r87, v0_B__xx
-    Ls01 = r99
-    del r99
-    Ls01__y = r110
+    TB_B_00__x = muB_B__x*(2*(v0_B__x - Ls00)) - Ls00__x*r120 + r120*v0_B__xx
+    del Ls00__x, v0_B__xx
+    Tfv_B_00__x = TB_B_00__x + Tmf_B_00__x
+    del TB_B_00__x, Tmf_B_00__x
+    Ls01 = r98
+    del r98
+    Ls01__y = r109
+    del r109
+    Ls10 = r110
     del r110
-    Ls10 = r111
-    del r111
-    r126 = v0_B__y - Ls01 - Ls10 + v1_B__x
+    r121 = v0_B__y - Ls01 - Ls10 + v1_B__x
     del Ls01, Ls10, v0_B__y, v1_B__x
-    Ls10__y = r114
-    del r114
-    muB_B__y = r97
-    del r97
-    Tfv_B_01__y = muB_B__y*r126 - Ls01__y*muB_B - Ls10__y*muB_B + r116 + r127*v0_B__yy + r127*v1_B__xy
-    del Ls01__y, Ls10__y, r116, v0_B__yy, v1_B__xy
+    Ls10__y = r113
+    del r113
+    muB_B__y = r96
+    del r96
+    TB_B_01__y = muB_B*v0_B__yy - Ls01__y*muB_B - Ls10__y*muB_B + muB_B*v1_B__xy + muB_B__y*r121
+    del Ls01__y, Ls10__y, v0_B__yy, v1_B__xy
+    Tfv_B_01__y = TB_B_01__y + Tmf_B_01__y
+    del TB_B_01__y, Tmf_B_01__y
     gam_B = 1.0*r65
     del r65
     Finv01__x = -Jinv*r46 - Jinv__x*uX__010
@@ -4367,27 +4479,31 @@ def _sources__B(X, Y, t, out):
     del Jinv, r47, r49
     Ls01__x = Finv01*r83 + Finv01__x*uX__101 + Finv11*r84 + Finv11__x*uX__011
     del Finv01, Finv01__x, Finv11, Finv11__x, r83, r84, uX__011, uX__101
-    Ls10__x = r119
+    Ls10__x = r117
+    del r117
+    TB_B_01__x = muB_B*v0_B__xy - Ls01__x*muB_B - Ls10__x*muB_B + muB_B*v1_B__xx + muB_B__x*r121
+    del Ls01__x, Ls10__x, muB_B, muB_B__x, r121, v0_B__xy, v1_B__xx
+    Tfv_B_01__x = TB_B_01__x + Tmf_B_01__x
+    del TB_B_01__x, Tmf_B_01__x
+    Ls11 = r118
+    Ls11__y = r119
     del r119
-    Tfv_B_01__x = muB_B__x*r126 - Ls01__x*muB_B - Ls10__x*muB_B + r120 + r127*v0_B__xy + r127*v1_B__xx
-    del Ls01__x, Ls10__x, muB_B, muB_B__x, r120, r126, r127, v0_B__xy, v1_B__xx
-    Ls11 = r121
-    Ls11__y = r122
-    del r122
-    Tfv_B_11__y = muB_B__y*(2*(v1_B__y - Ls11)) - Ls11__y*r124 + r123 + r125*v1_B__yy
-    del Ls11__y, muB_B__y, r123, r124, r125, v1_B__yy
+    TB_B_11__y = muB_B__y*(2*(v1_B__y - Ls11)) - Ls11__y*r120 + r120*v1_B__yy
+    del Ls11__y, muB_B__y, r120, v1_B__yy
+    Tfv_B_11__y = TB_B_11__y + Tmf_B_11__y
+    del TB_B_11__y, Tmf_B_11__y
     vflt0_B__x = Jinv__x*(0.8*uX__001 - 0.8*v0_B) + r63*r71 + r64*v0_B__x
     del Jinv__x, r71, uX__001, v0_B, v0_B__x
-    vflt1_B__y = Jinv__y*(0.8*uY__001 - 0.8*v1_B) + r121*r63 + r64*v1_B__y
-    del Jinv__y, r121, r63, uY__001, v1_B, v1_B__y
-    out[0] = p_B__c100 - Tx_B_00__x - Tx_B_01__y + r128*uX__002 + r132
+    vflt1_B__y = Jinv__y*(0.8*uY__001 - 0.8*v1_B) + r118*r63 + r64*v1_B__y
+    del Jinv__y, r118, r63, uY__001, v1_B, v1_B__y
+    out[0] = p_B__c100 - Tx_B_00__x - Tx_B_01__y + r122*uX__002 + r126
     del Tx_B_00__x, Tx_B_01__y, uX__002
-    out[1] = p_B__c010 - Tx_B_01__x - Tx_B_11__y + r128*uY__002 + r133
-    del Tx_B_01__x, Tx_B_11__y, r128, uY__002
-    out[2] = gam_B*r130 - Tfv_B_00__x - Tfv_B_01__y + p_B__c100*r64 + r132
-    del Tfv_B_00__x, Tfv_B_01__y, p_B__c100, r130, r132
-    out[3] = gam_B*r131 - Tfv_B_01__x - Tfv_B_11__y + p_B__c010*r64 + r133
-    del Tfv_B_01__x, Tfv_B_11__y, gam_B, p_B__c010, r131, r133, r64
+    out[1] = p_B__c010 - Tx_B_01__x - Tx_B_11__y + r122*uY__002 + r127
+    del Tx_B_01__x, Tx_B_11__y, r122, uY__002
+    out[2] = gam_B*r124 - Tfv_B_00__x - Tfv_B_01__y + p_B__c100*r64 + r126
+    del Tfv_B_00__x, Tfv_B_01__y, p_B__c100, r124, r126
+    out[3] = gam_B*r125 - Tfv_B_01__x - Tfv_B_11__y + p_B__c010*r64 + r127
+    del Tfv_B_01__x, Tfv_B_11__y, gam_B, p_B__c010, r125, r127, r64
     out[4] = Ls00 + Ls11 + vflt0_B__x + vflt1_B__y
 
 
@@ -4465,8 +4581,8 @@ def _sources__S(X, Y, t, out):
     r35 = (uY__100*uY__100)
     r38 = r35 + r37
     del r37
-    r65 = r36*uY__100 + r56*uX__010
-    r76 = r35 + r57
+    r64 = r36*uY__100 + r56*uX__010
+    r74 = r35 + r57
     del r35
     uY__101 = r33
     del r33
@@ -4496,7 +4612,7 @@ def _sources__S(X, Y, t, out):
     r16 = r12*r6
     del r12, r6
     p_A__c000 = r5
-    r85 = -p_A__c000
+    r81 = -p_A__c000
     p_A__c010 = r9
     p_A__c020 = r13
     p_A__c100 = r9
@@ -4506,7 +4622,7 @@ def _sources__S(X, Y, t, out):
     p_A__c200 = r13
     del r13
     p_B__c000 = r7
-    r86 = -p_B__c000
+    r82 = -p_B__c000
     p_B__c010 = r15
     p_B__c020 = r16
     p_B__c100 = r15
@@ -4527,9 +4643,9 @@ def _sources__S(X, Y, t, out):
     r58 = r54*(r38 + r51 + r57 + 1)
     del r38, r51, r57
     r59 = -133.33333333333334*r58
-    r69 = 8000.0*r54
+    r68 = 8000.0*r54
     del r54
-    r70 = -2666.6666666666665*r58
+    r69 = -2666.6666666666665*r58
     del r58
     Jinv = (1/J)
     del J
@@ -4541,62 +4657,63 @@ def _sources__S(X, Y, t, out):
     r46 = -r45
     r60 = 0.01*(r42*r42)
     r61 = 4.000000000000001e-12/(r39*r39)
-    r71 = 0.01*(r46*r46)
-    r72 = 8e-14/(r44*r44)
-    r87 = 1000.0 - 800.0*Jinv
-    r89 = 1000.0 - 400.0*Jinv
-    r91 = p_A__c000*r41
+    r70 = 0.01*(r46*r46)
+    r71 = 8e-14/(r44*r44)
+    r83 = 1000.0 - 800.0*Jinv
+    r85 = 1000.0 - 400.0*Jinv
+    r87 = p_A__c000*r41
     del p_A__c000, r41
-    r92 = (1/2)*r89
-    r93 = iota_S__c000*r42
-    r95 = p_B__c000*r45
+    r88 = (1/2)*r85
+    r89 = iota_S__c000*r42
+    r91 = p_B__c000*r45
     del p_B__c000, r45
-    r96 = (1/2)*r87
-    r97 = iota_S__c000*r46
+    r92 = (1/2)*r83
+    r93 = iota_S__c000*r46
     del iota_S__c000
     kd_A = 1e-09/r39
     del r39
-    r66 = -kd_A*p_A__c110
+    r65 = -kd_A*p_A__c110
     del p_A__c110
     v0_A = -kd_A*p_A__c100 - r40
     r43 = v0_A - uX__001
     vflt0_A = r42*r43
     kd_B = 1e-11/r44
     del r44
-    r75 = -kd_B*p_B__c110
+    r73 = -kd_B*p_B__c110
     del p_B__c110
     v0_B = -kd_B*p_B__c100 - r40
     del r40
     r47 = v0_B - uX__001
     del uX__001
     vflt0_B = r46*r47
-    r83 = vflt0_B - vflt0_A
+    r79 = vflt0_B - vflt0_A
     del vflt0_A, vflt0_B
     v1_A = -kd_A*p_A__c010 - r48
     r49 = v1_A - uY__001
-    r90 = r89*(m0_S*r43 + m1_S*r49)
-    del r89
-    r94 = r92*((v0_A*v0_A) + (v1_A*v1_A))
+    r86 = r85*(m0_S*r43 + m1_S*r49)
+    del r85
+    r90 = r88*((v0_A*v0_A) + (v1_A*v1_A))
     vflt1_A = r42*r49
     del r42
     v1_B = -kd_B*p_B__c010 - r48
     del r48
     r50 = v1_B - uY__001
     del uY__001
-    r88 = r87*(m0_S*r47 + m1_S*r50)
-    del r87
-    r98 = r96*((v0_B*v0_B) + (v1_B*v1_B))
+    r84 = r83*(m0_S*r47 + m1_S*r50)
+    del r83
+    r94 = r92*((v0_B*v0_B) + (v1_B*v1_B))
     vflt1_B = r46*r50
     del r46
-    r84 = vflt1_B - vflt1_A
+    r80 = vflt1_B - vflt1_A
     del vflt1_A, vflt1_B
     Te_A_00 = r52*r55 + r59
     muf_A = r60
     r63 = 2*muf_A
+    del muf_A
     Finv00 = Jinv*r56
     Finv10 = -Jinv*uY__100
     r62 = Finv00*uX__101 + Finv10*uX__011
-    r68 = Finv00*uY__101 + Finv10*uY__011
+    r67 = Finv00*uY__101 + Finv10*uY__011
     J__x = r36*(Finv00*uY__110 + Finv10*uY__020) + r56*(Finv00*uX__200 + Finv10*uX__110) - uX__010*(Finv00*uY__200 + Finv10*uY__110) - uY__100*(Finv00*uX__110 + Finv10*uX__020)
     del Finv00, Finv10
     Jinv__x = -J__x*r53
@@ -4604,16 +4721,16 @@ def _sources__S(X, Y, t, out):
     kd_A__x = Jinv__x*r61
     v0_A__x = r62 - kd_A*p_A__c200 - kd_A__x*p_A__c100
     del p_A__c200
-    r64 = r63*v0_A__x
-    Tx_A_00 = Te_A_00 + r64
+    Tmf_A_00 = r63*v0_A__x
+    Tx_A_00 = Te_A_00 + Tmf_A_00
     del Te_A_00
-    Te_A_01 = r55*r65
+    Te_A_01 = r55*r64
     Finv01 = -Jinv*uX__010
     Finv11 = Jinv*r36
     del Jinv
-    r67 = Finv01*uX__101 + Finv11*uX__011
+    r66 = Finv01*uX__101 + Finv11*uX__011
     del uX__011, uX__101
-    r77 = Finv01*uY__101 + Finv11*uY__011
+    r75 = Finv01*uY__101 + Finv11*uY__011
     del uY__011, uY__101
     J__y = r36*(Finv01*uY__110 + Finv11*uY__020) + r56*(Finv01*uX__200 + Finv11*uX__110) - uX__010*(Finv01*uY__200 + Finv11*uY__110) - uY__100*(Finv01*uX__110 + Finv11*uX__020)
     del Finv01, Finv11, r36, r56, uX__010, uX__020, uX__110, uX__200, uY__020, uY__100, uY__110, uY__200
@@ -4621,89 +4738,106 @@ def _sources__S(X, Y, t, out):
     del J__y, r53
     kd_A__y = Jinv__y*r61
     del r61
-    v0_A__y = r66 - kd_A__y*p_A__c100 + r67
+    v0_A__y = r65 - kd_A__y*p_A__c100 + r66
     del p_A__c100
-    v1_A__x = r66 - kd_A__x*p_A__c010 + r68
-    del kd_A__x, r66
-    Tx_A_01 = Te_A_01 + muf_A*v0_A__y + muf_A*v1_A__x
-    del Te_A_01, muf_A
-    Te_B_00 = r52*r69 + r70
+    v1_A__x = r65 - kd_A__x*p_A__c010 + r67
+    del kd_A__x, r65
+    Tmf_A_01 = r63*(1/2*(v0_A__y + v1_A__x))
+    Tx_A_01 = Te_A_01 + Tmf_A_01
+    del Te_A_01
+    Te_B_00 = r52*r68 + r69
     del r52
-    muf_B = r71
-    r73 = 2*muf_B
-    kd_B__x = Jinv__x*r72
+    muf_B = r70
+    r72 = 2*muf_B
+    del muf_B
+    kd_B__x = Jinv__x*r71
     del Jinv__x
     v0_B__x = r62 - kd_B*p_B__c200 - kd_B__x*p_B__c100
     del p_B__c200
-    r74 = r73*v0_B__x
-    Tx_B_00 = Te_B_00 + r74
+    Tmf_B_00 = r72*v0_B__x
+    Tx_B_00 = Te_B_00 + Tmf_B_00
     del Te_B_00
-    Te_B_01 = r65*r69
-    del r65
-    kd_B__y = Jinv__y*r72
-    del Jinv__y, r72
-    v0_B__y = r67 - kd_B__y*p_B__c100 + r75
+    Te_B_01 = r64*r68
+    del r64
+    kd_B__y = Jinv__y*r71
+    del Jinv__y, r71
+    v0_B__y = r66 - kd_B__y*p_B__c100 + r73
     del p_B__c100
-    v1_B__x = r68 - kd_B__x*p_B__c010 + r75
-    del kd_B__x, r75
-    Tx_B_01 = Te_B_01 + muf_B*v0_B__y + muf_B*v1_B__x
-    del Te_B_01, muf_B
-    Te_A_11 = r55*r76 + r59
+    v1_B__x = r67 - kd_B__x*p_B__c010 + r73
+    del kd_B__x, r73
+    Tmf_B_01 = r72*(1/2*(v0_B__y + v1_B__x))
+    Tx_B_01 = Te_B_01 + Tmf_B_01
+    del Te_B_01
+    Te_A_11 = r55*r74 + r59
     del r55, r59
-    v1_A__y = r77 - kd_A*p_A__c020 - kd_A__y*p_A__c010
+    v1_A__y = r75 - kd_A*p_A__c020 - kd_A__y*p_A__c010
     del kd_A, kd_A__y, p_A__c010, p_A__c020
-    r78 = r63*v1_A__y
-    Tx_A_11 = Te_A_11 + r78
+    Tmf_A_11 = r63*v1_A__y
+    del r63
+    Tx_A_11 = Te_A_11 + Tmf_A_11
     del Te_A_11
-    Te_B_11 = r69*r76 + r70
-    del r69, r70, r76
-    v1_B__y = r77 - kd_B*p_B__c020 - kd_B__y*p_B__c010
+    Te_B_11 = r68*r74 + r69
+    del r68, r69, r74
+    v1_B__y = r75 - kd_B*p_B__c020 - kd_B__y*p_B__c010
     del kd_B, kd_B__y, p_B__c010, p_B__c020
-    r79 = r73*v1_B__y
-    Tx_B_11 = Te_B_11 + r79
+    Tmf_B_11 = r72*v1_B__y
+    del r72
+    Tx_B_11 = Te_B_11 + Tmf_B_11
     del Te_B_11
     Ls00 = r62
     del r62
     muB_A = r60
     del r60
-    r80 = 2*muB_A
+    r76 = 2*muB_A
     del muB_A
-    Tfv_A_00 = r64 + r80*(v0_A__x - Ls00)
-    del r64, v0_A__x
-    Ls01 = r67
+    TB_A_00 = r76*(v0_A__x - Ls00)
+    del v0_A__x
+    Tfv_A_00 = TB_A_00 + Tmf_A_00
+    del TB_A_00, Tmf_A_00
+    Ls01 = r66
+    del r66
+    Ls10 = r67
     del r67
-    Ls10 = r68
-    del r68
-    r81 = 1/2*(Ls01 + Ls10)
+    r77 = 1/2*(Ls01 + Ls10)
     del Ls01, Ls10
-    Tfv_A_01 = r63*(1/2*(v0_A__y + v1_A__x)) + r80*((1/2)*v0_A__y - r81 + (1/2)*v1_A__x)
-    del r63, v0_A__y, v1_A__x
-    Ls11 = r77
-    del r77
-    Tfv_A_11 = r78 + r80*(v1_A__y - Ls11)
-    del r78, r80, v1_A__y
-    muB_B = r71
-    del r71
-    r82 = 2*muB_B
+    TB_A_01 = r76*((1/2)*v0_A__y - r77 + (1/2)*v1_A__x)
+    del v0_A__y, v1_A__x
+    Tfv_A_01 = TB_A_01 + Tmf_A_01
+    del TB_A_01, Tmf_A_01
+    Ls11 = r75
+    del r75
+    TB_A_11 = r76*(v1_A__y - Ls11)
+    del r76, v1_A__y
+    Tfv_A_11 = TB_A_11 + Tmf_A_11
+    del TB_A_11, Tmf_A_11
+    muB_B = r70
+    del r70
+    r78 = 2*muB_B
     del muB_B
-    Tfv_B_00 = r74 + r82*(v0_B__x - Ls00)
-    del Ls00, r74, v0_B__x
-    Tfv_B_01 = r73*(1/2*(v0_B__y + v1_B__x)) + r82*((1/2)*v0_B__y - r81 + (1/2)*v1_B__x)
-    del r73, r81, v0_B__y, v1_B__x
-    Tfv_B_11 = r79 + r82*(v1_B__y - Ls11)
-    del Ls11, r79, r82, v1_B__y
-    out[0] = m0_S*r83 + m1_S*r84
-    out[1] = Tx_A_01*m1_S - Tx_B_01*m1_S + m0_S*(Tx_A_00 + r85) - m0_S*(Tx_B_00 + r86) - r43*r90 + r47*r88
+    TB_B_00 = r78*(v0_B__x - Ls00)
+    del Ls00, v0_B__x
+    Tfv_B_00 = TB_B_00 + Tmf_B_00
+    del TB_B_00, Tmf_B_00
+    TB_B_01 = r78*((1/2)*v0_B__y - r77 + (1/2)*v1_B__x)
+    del r77, v0_B__y, v1_B__x
+    Tfv_B_01 = TB_B_01 + Tmf_B_01
+    del TB_B_01, Tmf_B_01
+    TB_B_11 = r78*(v1_B__y - Ls11)
+    del Ls11, r78, v1_B__y
+    Tfv_B_11 = TB_B_11 + Tmf_B_11
+    del TB_B_11, Tmf_B_11
+    out[0] = m0_S*r79 + m1_S*r80
+    out[1] = Tx_A_01*m1_S - Tx_B_01*m1_S + m0_S*(Tx_A_00 + r81) - m0_S*(Tx_B_00 + r82) - r43*r86 + r47*r84
     del Tx_A_00, Tx_B_00, r43, r47
-    out[2] = Tx_A_01*m0_S - Tx_B_01*m0_S + m1_S*(Tx_A_11 + r85) - m1_S*(Tx_B_11 + r86) - r49*r90 + r50*r88
-    del Tx_A_01, Tx_A_11, Tx_B_01, Tx_B_11, r49, r50, r85, r86
-    out[3] = Tfv_A_01*m1_S + m0_S*r93 + m0_S*r94 + m0_S*(Tfv_A_00 + r91) - r83*r92 - r90*v0_A
+    out[2] = Tx_A_01*m0_S - Tx_B_01*m0_S + m1_S*(Tx_A_11 + r81) - m1_S*(Tx_B_11 + r82) - r49*r86 + r50*r84
+    del Tx_A_01, Tx_A_11, Tx_B_01, Tx_B_11, r49, r50, r81, r82
+    out[3] = Tfv_A_01*m1_S + m0_S*r89 + m0_S*r90 + m0_S*(Tfv_A_00 + r87) - r79*r88 - r86*v0_A
     del Tfv_A_00, v0_A
-    out[4] = Tfv_A_01*m0_S + m1_S*r93 + m1_S*r94 + m1_S*(Tfv_A_11 + r91) - r84*r92 - r90*v1_A
-    del Tfv_A_01, Tfv_A_11, r90, r91, r92, r93, r94, v1_A
-    out[5] = Tfv_B_01*m1_S + m0_S*r97 + m0_S*r98 + m0_S*(Tfv_B_00 + r95) - r83*r96 - r88*v0_B
-    del Tfv_B_00, r83, v0_B
-    out[6] = Tfv_B_01*m0_S + m1_S*r97 + m1_S*r98 + m1_S*(Tfv_B_11 + r95) - r84*r96 - r88*v1_B
+    out[4] = Tfv_A_01*m0_S + m1_S*r89 + m1_S*r90 + m1_S*(Tfv_A_11 + r87) - r80*r88 - r86*v1_A
+    del Tfv_A_01, Tfv_A_11, r86, r87, r88, r89, r90, v1_A
+    out[5] = Tfv_B_01*m1_S + m0_S*r93 + m0_S*r94 + m0_S*(Tfv_B_00 + r91) - r79*r92 - r84*v0_B
+    del Tfv_B_00, r79, v0_B
+    out[6] = Tfv_B_01*m0_S + m1_S*r93 + m1_S*r94 + m1_S*(Tfv_B_11 + r91) - r80*r92 - r84*v1_B
 
 
 FUNCTIONS = {

@@ -1,0 +1,132 @@
+"""Benchmark of the mms generator: derivation/generation time and source evaluation.
+
+    python benchmarks/bench_mms.py [--points 1000000] [--repeat 3] [--json PATH]
+
+Measures, for the paper's case ``cjg-two-squares``:
+
+* the time to parse, derive and generate the numpy module (in this process), and the
+  wall time of ``mms generate --check`` over all built-in cases (a fresh process);
+* the time to evaluate all sources -- 3 volume sources on each of the two subdomains and
+  the 4 interface sources, i.e. 10 functions -- at ``--points`` points, per key
+  (``Case.source``) and in one pass per subdomain/interface (``Case.sources``), with the
+  time a scalar (the solver's use) or one value per point.
+
+Prints a table and writes the numbers as JSON (default ``benchmarks/results/mms.json``).
+Times are the best of ``--repeat`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+CASE = "cjg-two-squares"
+
+
+def best_of(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_generation(repeat):
+    from mms.case import case_hash, read_case
+    from mms.codegen import generate_module
+    from mms.derive import Derivation
+
+    res = {"parse": [], "derive": [], "codegen": []}
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        spec, text = read_case(CASE)
+        t1 = time.perf_counter()
+        der = Derivation(spec)
+        t2 = time.perf_counter()
+        generate_module(der, case_hash(text))
+        t3 = time.perf_counter()
+        res["parse"].append(t1 - t0)
+        res["derive"].append(t2 - t1)
+        res["codegen"].append(t3 - t2)
+    out = {k: min(v) for k, v in res.items()}
+    out["total"] = out["parse"] + out["derive"] + out["codegen"]
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "mms.cli", "generate", "--check"],
+                          capture_output=True, text=True)
+    out["check_all_cases_wall"] = time.perf_counter() - t0
+    out["check_exit_code"] = proc.returncode
+    return out
+
+
+def bench_evaluation(n, repeat):
+    import mms
+
+    case = mms.load(CASE)
+    g = case.spec.geometry
+    rng = np.random.default_rng(0)
+    X = rng.uniform(g["x"][0], g["x"][1], n)
+    Y = {"A": rng.uniform(g["y"][0], g["y"][1], n), "B": rng.uniform(g["y"][1], g["y"][2], n),
+         "S": np.full(n, g["y"][1])}
+    t_points = rng.uniform(0.0, 0.1, n)
+    volume = ("mixture_momentum", "fluid_momentum", "mass")
+    interface = ("interface_mass", "interface_mixture", "interface_fluid_minus",
+                 "interface_fluid_plus")
+    calls = [(k, w) for w in ("A", "B") for k in volume] + [(k, "S") for k in interface]
+    out = {"points": n, "functions": len(calls)}
+    for label, t in (("t_scalar", 0.1), ("t_per_point", t_points)):
+        per_key = {f"{k}[{w}]": best_of(lambda k=k, w=w: case.source(k, X, Y[w], t, w), repeat)
+                   for k, w in calls}
+        out[f"per_key_{label}"] = per_key
+        out[f"per_key_{label}_total"] = sum(per_key.values())
+        out[f"grouped_{label}_total"] = best_of(
+            lambda t=t: [case.sources(X, Y[w], t, w) for w in ("A", "B", "S")], repeat)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--points", type=int, default=10**6)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", default=str(Path(__file__).parent / "results" / "mms.json"))
+    args = ap.parse_args(argv)
+
+    gen = bench_generation(args.repeat)
+    ev = bench_evaluation(args.points, args.repeat)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+
+    print(f"mms benchmark, case {CASE!r}, {os.cpu_count()} CPUs, load average {load}")
+    print("\nderivation and code generation (one case, in process)")
+    for k in ("parse", "derive", "codegen", "total"):
+        print(f"  {k:28s} {gen[k]:8.2f} s")
+    print(f"  {'mms generate --check (3 cases)':28s} {gen['check_all_cases_wall']:8.2f} s"
+          f"   (exit {gen['check_exit_code']})")
+    print(f"\nevaluation of all {ev['functions']} sources at {ev['points']:.0e} points")
+    print(f"  {'':28s} {'t scalar':>10s} {'t per point':>12s}")
+    for k in ev["per_key_t_scalar"]:
+        print(f"  {k:28s} {ev['per_key_t_scalar'][k]:10.3f} {ev['per_key_t_per_point'][k]:12.3f}")
+    print(f"  {'total, per key (source)':28s} {ev['per_key_t_scalar_total']:10.3f} "
+          f"{ev['per_key_t_per_point_total']:12.3f}")
+    print(f"  {'total, grouped (sources)':28s} {ev['grouped_t_scalar_total']:10.3f} "
+          f"{ev['grouped_t_per_point_total']:12.3f}")
+
+    result = {"case": CASE, "generation_s": gen, "evaluation_s": ev,
+              "machine": {"cpus": os.cpu_count(), "load_average": load,
+                          "python": platform.python_version(), "numpy": np.__version__,
+                          "platform": platform.platform()}}
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"\nwrote {path}")
+
+
+if __name__ == "__main__":
+    main()
