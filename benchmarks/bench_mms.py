@@ -4,8 +4,9 @@
 
 Measures, for the paper's case ``cjg-two-squares``:
 
-* the time to parse, derive and generate the numpy module (in this process), and the
-  wall time of ``mms generate --check`` over all built-in cases (a fresh process);
+* the time to parse, derive and generate the numpy module (in a fresh process, so with
+  cold sympy caches), and the wall time of ``mms generate --check`` over all built-in
+  cases;
 * the time to evaluate all sources -- 3 volume sources on each of the two subdomains and
   the 4 interface sources, i.e. 10 functions -- at ``--points`` points, per key
   (``Case.source``) and in one pass per subdomain/interface (``Case.sources``), with the
@@ -40,25 +41,31 @@ def best_of(fn, repeat):
     return min(times)
 
 
-def bench_generation(repeat):
-    from mms.case import case_hash, read_case
-    from mms.codegen import generate_module
-    from mms.derive import Derivation
+_COLD = """
+import json, time
+t0 = time.perf_counter()
+from mms.case import case_hash, read_case
+from mms.codegen import generate_module
+from mms.derive import Derivation
+spec, text = read_case({case!r})
+t1 = time.perf_counter()
+der = Derivation(spec)
+t2 = time.perf_counter()
+generate_module(der, case_hash(text))
+t3 = time.perf_counter()
+print(json.dumps({{"parse": t1 - t0, "derive": t2 - t1, "codegen": t3 - t2}}))
+"""
 
-    res = {"parse": [], "derive": [], "codegen": []}
+
+def bench_generation(repeat):
+    """Derive and generate in fresh processes (cold sympy caches, imports included)."""
+    runs = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        spec, text = read_case(CASE)
-        t1 = time.perf_counter()
-        der = Derivation(spec)
-        t2 = time.perf_counter()
-        generate_module(der, case_hash(text))
-        t3 = time.perf_counter()
-        res["parse"].append(t1 - t0)
-        res["derive"].append(t2 - t1)
-        res["codegen"].append(t3 - t2)
-    out = {k: min(v) for k, v in res.items()}
-    out["total"] = out["parse"] + out["derive"] + out["codegen"]
+        proc = subprocess.run([sys.executable, "-c", _COLD.format(case=CASE)],
+                              capture_output=True, text=True, check=True)
+        runs.append(json.loads(proc.stdout))
+    best = min(runs, key=lambda r: sum(r.values()))
+    out = dict(best, total=sum(best.values()))
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "mms.cli", "generate", "--check"],
                           capture_output=True, text=True)
@@ -104,7 +111,7 @@ def main(argv=None):
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
 
     print(f"mms benchmark, case {CASE!r}, {os.cpu_count()} CPUs, load average {load}")
-    print("\nderivation and code generation (one case, in process)")
+    print("\nderivation and code generation (one case, fresh process, imports included)")
     for k in ("parse", "derive", "codegen", "total"):
         print(f"  {k:28s} {gen[k]:8.2f} s")
     print(f"  {'mms generate --check (3 cases)':28s} {gen['check_all_cases_wall']:8.2f} s"
