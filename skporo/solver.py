@@ -112,6 +112,8 @@ class Solver:
         return C
 
     def _cached(self, key, fun):
+        """Per-step data (sources, boundary data, BDF histories at the quadrature points):
+        computed once per time level, reused by every Newton iteration."""
         k = (key, self._state["t"])
         if k not in self._cache:
             self._cache[k] = fun()
@@ -136,8 +138,7 @@ class Solver:
                                 "s_fluid": self._eval_source("fluid_momentum", dom, k, t, shape)
                                 + b["b_f"],
                                 "s_mass": self._eval_source("mass", dom, k, t, shape)}
-                    C = dict(self._cached(("vol", k), src))
-                    return self._history(dom, C)
+                    return self._cached(("vol", k), lambda: self._history(dom, src()))
 
                 def integrand(U, C, mat=mat):
                     return physics.bulk(U, C, mat, self._state["c"])
@@ -160,8 +161,8 @@ class Solver:
                                 "g_plus": self._eval_source("interface_fluid_plus", dom, s, t,
                                                             shape),
                                 "g_mass": self._eval_source("interface_mass", dom, s, t, shape)}
-                    C = dict(self._cached(("itf", id(dom)), src), m_s=dom.data["m_s"])
-                    return self._history(dom, C, roles=("u-", None))
+                    return self._cached(("itf", id(dom)), lambda: self._history(
+                        dom, dict(src(), m_s=dom.data["m_s"]), roles=("u-", None)))
 
                 def integrand(U, C, ma=ma, mb=mb, mu_S=mu_S):
                     return physics.interface(U, C, ma, mb, mu_S, self._state["c"])
@@ -220,8 +221,8 @@ class Solver:
                             else:
                                 C[name] = np.zeros((2,) + dom.dx.shape)
                         return C
-                    C = dict(self._cached(("bnd", id(dom)), data))
-                    return self._history(dom, C, roles=("u", None))
+                    return self._cached(("bnd", id(dom)), lambda: self._history(
+                        dom, data(), roles=("u", None)))
 
                 def integrand(U, C, mat=mat):
                     return physics.boundary(U, C, mat, self._state["c"], fluid_traction=True,
