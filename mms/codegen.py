@@ -38,12 +38,12 @@ class _Printer(NumPyPrinter):
 
     def _print_Pow(self, expr, rational=False):
         b, e = expr.as_base_exp()
+        base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"], strict=True)
         if e.is_Integer and 2 <= abs(int(e)) <= 4:
-            base = self.parenthesize(b, sp.printing.precedence.PRECEDENCE["Mul"], strict=True)
             prod = "*".join([base] * abs(int(e)))
             return f"({prod})" if e > 0 else f"(1/({prod}))"
         if e == -1:
-            return f"(1/{self.parenthesize(b, sp.printing.precedence.PRECEDENCE['Mul'], strict=True)})"
+            return f"(1/{base})"
         return super()._print_Pow(expr, rational=rational)
 
     def _print_Add(self, expr, order=None):
@@ -229,7 +229,8 @@ the reference coordinates X, Y [m] and time t [s]. Regenerate with
 """
 
 import numpy as np
-from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
+from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
+from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = {name!r}
 HASH = {hash!r}

@@ -44,7 +44,8 @@ def isotropic_cauchy_stress(energy, F: sp.Matrix, phi_Rs, J=None) -> sp.Matrix:
 
 
 def neo_hookean_plane_strain(F: sp.Matrix, phi_Rs, mu_Re, J=None) -> sp.Matrix:
-    r"""Elastic Cauchy stress of the solid in the mixture, plane strain (`eq: 1PK and Cauchy stress`).
+    r"""Elastic Cauchy stress of the solid in the mixture, plane strain
+    (`eq: 1PK and Cauchy stress`).
 
     .. math::
         \hat\Psi = \tfrac12 \mu_{Re} (\bar I_1 - 3), \quad \bar I_1 = J^{-2/3} I_1,\quad
@@ -66,7 +67,8 @@ def fluid_viscosity(phi_f, mu_f_bar):
 
 
 def brinkman_viscosity(phi_f, mu_B_bar):
-    r"""Brinkman viscosity, :math:`\mu_B = \bar\mu_B \phi_f^2` [Pa s] (zero where there is no solid)."""
+    r"""Brinkman viscosity, :math:`\mu_B = \bar\mu_B \phi_f^2` [Pa s] (zero where there is
+    no solid)."""
     return mu_B_bar * phi_f**2
 
 

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 import mms
-from mms.case import parse_case
 
 # --------------------------------------------------------------------------------------
 # finite differences (4th order, central)

@@ -7,10 +7,11 @@ the reference coordinates X, Y [m] and time t [s]. Regenerate with
 """
 
 import numpy as np
-from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
+from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
+from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares'
-HASH = 'ec21b9a2a4a2a23e'
+HASH = 'a021cffb9733585f'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}

@@ -7,10 +7,11 @@ the reference coordinates X, Y [m] and time t [s]. Regenerate with
 """
 
 import numpy as np
-from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
+from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
+from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-small'
-HASH = '2514640831f704c7'
+HASH = '4faaa57d15139212'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}

@@ -7,10 +7,11 @@ the reference coordinates X, Y [m] and time t [s]. Regenerate with
 """
 
 import numpy as np
-from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt, sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
+from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
+from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-viscous'
-HASH = '69e4388c14a54ed2'
+HASH = '2f4aa5eea0a34c22'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}
