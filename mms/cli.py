@@ -80,13 +80,18 @@ def cmd_generate(args) -> int:
         raise CaseError("--out needs exactly one case")
     paths = [case_path(c) for c in targets]
     jobs = args.jobs if args.jobs is not None else min(len(paths), os.cpu_count() or 1)
+    results = None
     if jobs > 1 and len(paths) > 1:
         # the cases are independent: derive and print them in parallel processes
         from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
 
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_build, paths))
-    else:
+        try:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                results = list(pool.map(_build, paths))
+        except (OSError, NotImplementedError, BrokenProcessPool):
+            results = None     # no process pool here (sandbox, no semaphores): serially
+    if results is None:
         results = [_build(p) for p in paths]
     stale = 0
     for case, (text, name, dt) in zip(targets, results):
