@@ -85,13 +85,19 @@ class Solver:
         self.stats = Stats()
 
     # -- terms --------------------------------------------------------------------------
-    def _eval_source(self, key, dom, where, t, shape):
+    def _sources(self, dom, where, t, keys):
+        """Residual sources ``{key: array (..., ne, nq)}`` on a domain (zero without a
+        source object); uses the grouped ``sources`` of an :class:`mms.Case` when present."""
         src = self.problem.sources
         if src is None:
-            return 0.0
+            return dict.fromkeys(keys, 0.0)
         X = dom.x
-        vals = np.asarray(src.source(key, X[0].ravel(), X[1].ravel(), t, where))
-        return vals.reshape(vals.shape[:-1] + shape)
+        if hasattr(src, "sources"):
+            vals = src.sources(X[0].ravel(), X[1].ravel(), t, where)
+        else:
+            vals = {k: src.source(k, X[0].ravel(), X[1].ravel(), t, where) for k in keys}
+        shape = dom.dx.shape
+        return {k: np.asarray(vals[k]).reshape(np.shape(vals[k])[:-1] + shape) for k in keys}
 
     def _body(self, dom, k, t):
         pb = self.problem
@@ -129,15 +135,14 @@ class Solver:
 
                 def coeffs(state, dom=dom, k=k):
                     t = state["t"]
-                    shape = dom.dx.shape
 
                     def src():
                         b = self._body(dom, k, t)
-                        return {"s_mix": self._eval_source("mixture_momentum", dom, k, t, shape)
-                                + b["b_s"] + b["b_f"],
-                                "s_fluid": self._eval_source("fluid_momentum", dom, k, t, shape)
-                                + b["b_f"],
-                                "s_mass": self._eval_source("mass", dom, k, t, shape)}
+                        g = self._sources(dom, k, t, ("mixture_momentum", "fluid_momentum",
+                                                      "mass"))
+                        return {"s_mix": g["mixture_momentum"] + b["b_s"] + b["b_f"],
+                                "s_fluid": g["fluid_momentum"] + b["b_f"],
+                                "s_mass": g["mass"]}
                     return self._cached(("vol", k), lambda: self._history(dom, src()))
 
                 def integrand(U, C, mat=mat):
@@ -152,15 +157,12 @@ class Solver:
 
                 def coeffs(state, dom=dom, s=s):
                     t = state["t"]
-                    shape = dom.dx.shape
 
                     def src():
-                        return {"g_mix": self._eval_source("interface_mixture", dom, s, t, shape),
-                                "g_minus": self._eval_source("interface_fluid_minus", dom, s, t,
-                                                             shape),
-                                "g_plus": self._eval_source("interface_fluid_plus", dom, s, t,
-                                                            shape),
-                                "g_mass": self._eval_source("interface_mass", dom, s, t, shape)}
+                        keys = {"g_mix": "interface_mixture", "g_minus": "interface_fluid_minus",
+                                "g_plus": "interface_fluid_plus", "g_mass": "interface_mass"}
+                        g = self._sources(dom, s, t, tuple(keys.values()))
+                        return {c: g[k] for c, k in keys.items()}
                     return self._cached(("itf", id(dom)), lambda: self._history(
                         dom, dict(src(), m_s=dom.data["m_s"]), roles=("u-", None)))
 
