@@ -65,12 +65,10 @@ class Result:
                           np.sum(w * (g_e**2).sum((0, 1)))]
             elif dom.kind == "interface":
                 s = dom.name
-                m_ex = case.exact("m", Xf, Yf, t, s)
                 k = dom.data["minus"]
                 G_ex = case.exact("grad_u_s", Xf, Yf, t, k).reshape((2, 2) + shp)
                 N = physics.nanson(physics.eye_like(G_ex[0, 0]) + G_ex, dom.data["m_s"])
                 da = np.sqrt(physics.dot(N, N)) * dom.dx
-                del m_ex
                 ih = dom.traces["iota"].evaluate(x)[0][0]
                 ie = case.exact("iota", Xf, Yf, t, s).reshape(shp)
                 a = acc.setdefault(f"iota_{s}", np.zeros(4))
