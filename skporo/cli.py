@@ -51,14 +51,17 @@ def cmd_channel(args) -> int:
 
 
 def cmd_inclusion(args) -> int:
-    from .inclusion import L, plot_sweep, sweep
+    from .inclusion import H_CIRCLE, L, plot_sweep, sweep
     from .io import write_json
 
     if any(m < 0 for m in args.mu_s):
         raise ValueError("--mu-s values must be >= 0")
     h = args.h if args.h is not None else L / 16
+    hc = args.h_circle if args.h_circle is not None else H_CIRCLE
+    if not (h > 0 and hc > 0):
+        raise ValueError("--h and --h-circle must be positive")
     out = sweep(args.mu_s, h=h, dt=args.dt, t_end=args.t_end, linear_solver=args.solver,
-                progress=not args.quiet, vtu_dir=args.vtu)
+                progress=not args.quiet, vtu_dir=args.vtu, h_circle=hc)
     print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} {'||[[v_flt.n]]||':>16}")
     for r in out["runs"]:
         n = r["norms"]
@@ -109,7 +112,8 @@ def build_parser():
                        "interface, and their L2 norms, for each mu_S.")
     s.add_argument("--mu-s", type=float, nargs="+", default=[1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6],
                    help="interface viscosities [Pa s/m]")
-    s.add_argument("--h", type=float, help="mesh size [m] (default L/16)")
+    s.add_argument("--h", type=float, help="mesh size away from the interface [m] (default L/16)")
+    s.add_argument("--h-circle", type=float, help="mesh size on the interface [m] (default L/128)")
     s.add_argument("--dt", type=float, default=1e-3)
     s.add_argument("--t-end", type=float, default=0.1)
     s.add_argument("--solver", default="auto")

@@ -12,7 +12,11 @@ Square A = [0, L]^2 with a circular inclusion B of radius L/4 at its centre; par
   translation remains, removed by ``u_X = 0`` on the bottom facet nearest ``X = L/2``;
 * quiescent start, BDF2 (first step BDF1) to ``t = 0.1 s``.
 
-The circle is represented by straight facets (chord error ``h^2 / (8 R)``).
+The circle is represented by straight facets (chord error ``h_S^2 / (8 R)``). The mesh is
+refined towards the interface (size ``h_circle`` on the circle, growing to ``h`` over
+``R/2``): the Brinkman lengths, ``sqrt(mu_f kappa_s / (mu_D phi_f^2))`` = 3e-4 m in A and
+3e-5 m in B with these permeabilities, are below a uniform ``h``, and the jump norms
+converge only once the interface region is refined (measured in the README).
 """
 
 from __future__ import annotations
@@ -32,13 +36,17 @@ U_O = 1e-3    # [m]
 T_O = 1.0     # [s]
 
 
+H_CIRCLE = L / 128   # default mesh size on the interface [m]
+
+
 def inclusion_problem(mu_S: float, h: float = L / 16, permeability_factor: float = 100.0,
-                      mesh=None) -> Problem:
-    """The inclusion problem for interface viscosity ``mu_S`` [Pa s/m], mesh size ``h`` [m]."""
+                      mesh=None, h_circle: float | None = H_CIRCLE) -> Problem:
+    """The inclusion problem for interface viscosity ``mu_S`` [Pa s/m], mesh size ``h`` [m]
+    away from the interface and ``h_circle`` [m] on it (``None``: uniform ``h``)."""
     if not mu_S >= 0:
         raise ValueError(f"mu_S = {mu_S} must be >= 0")
     if mesh is None:
-        mesh = inclusion_mesh(L=L, h=h)
+        mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle)
     # pin: the bottom facet nearest the bottom midpoint
     bottom = mesh.boundaries["bottom"]
     mid = mesh.p[:, mesh.facets[:, bottom]].mean(axis=1)
@@ -64,9 +72,10 @@ def inclusion_problem(mu_S: float, h: float = L / 16, permeability_factor: float
 
 
 def run_inclusion(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
-                  linear_solver: str = "auto", progress: bool = False, mesh=None):
+                  linear_solver: str = "auto", progress: bool = False, mesh=None,
+                  h_circle: float | None = H_CIRCLE):
     """Solve for one ``mu_S``; returns ``(solver, result, jumps, norms)`` at ``t_end``."""
-    solver = Solver(inclusion_problem(mu_S, h, mesh=mesh))
+    solver = Solver(inclusion_problem(mu_S, h, mesh=mesh, h_circle=h_circle))
     res = solver.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
                                    progress=progress))
     jumps = res.jumps("S")
@@ -74,11 +83,12 @@ def run_inclusion(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float
 
 
 def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
-          linear_solver: str = "auto", progress: bool = True, vtu_dir=None) -> dict:
+          linear_solver: str = "auto", progress: bool = True, vtu_dir=None,
+          h_circle: float | None = H_CIRCLE) -> dict:
     """Run the sweep over ``mu_S_list``; JSON-ready dict with jumps along the arc length and
     their L2 norms per ``mu_S``."""
-    mesh = inclusion_mesh(L=L, h=h)
-    out = {"h": h, "dt": dt, "t_end": t_end, "runs": []}
+    mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle)
+    out = {"h": h, "h_circle": h_circle, "dt": dt, "t_end": t_end, "runs": []}
     t0 = time.perf_counter()
     for i, mu in enumerate(mu_S_list):
         if progress:
@@ -122,7 +132,9 @@ def plot_sweep(out, path) -> None:
     for a in ax.ravel():
         a.grid(True, alpha=0.3)
     ax[0, 0].legend(fontsize=7)
-    fig.suptitle(f"circular inclusion, t = {out['t_end']:g} s, h = {out['h'] * 1e3:g} mm")
+    hc = out.get("h_circle") or out["h"]
+    fig.suptitle(f"circular inclusion, t = {out['t_end']:g} s, h = {out['h'] * 1e3:g} mm, "
+                 f"{hc * 1e3:g} mm on the interface")
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)

@@ -10,7 +10,7 @@ MU = (1e0, 1e2, 1e4, 1e6)
 
 @pytest.fixture(scope="module")
 def sweep_runs():
-    return {mu: run_inclusion(mu, h=L / 8, t_end=0.01) for mu in MU}
+    return {mu: run_inclusion(mu, h=L / 8, h_circle=L / 16, t_end=0.01) for mu in MU}
 
 
 def test_tangential_jump_vanishes_pressure_jump_does_not(sweep_runs):
@@ -36,9 +36,11 @@ def test_normal_filtration_velocity_continuous_on_closed_curve(sweep_runs):
 
 
 def test_mesh_convergence_of_norms():
+    """Refining the interface region (where the Brinkman layers live), the jump norms
+    converge: successive differences shrink."""
     vals = []
-    for h in (L / 6, L / 12, L / 24):
-        vals.append(run_inclusion(1e3, h=h, t_end=0.005)[3])
+    for hc in (L / 16, L / 32, L / 64):
+        vals.append(run_inclusion(1e3, h=L / 8, h_circle=hc, t_end=0.01)[3])
     for key in ("vflt_t", "p"):
         d1 = abs(vals[1][key] - vals[0][key])
         d2 = abs(vals[2][key] - vals[1][key])
@@ -51,7 +53,7 @@ def test_mesh_from_msh_file(tmp_path):
     from skporo.geometry import inclusion_mesh, read_mesh
 
     path = tmp_path / "inclusion.msh"
-    m0 = inclusion_mesh(L=L, h=L / 6, save=str(path))
+    m0 = inclusion_mesh(L=L, h=L / 6, h_circle=L / 12, save=str(path))
     m1 = read_mesh(path)
     a = run_inclusion(1e3, mesh=m0, t_end=2e-3)[3]
     b = run_inclusion(1e3, mesh=m1, t_end=2e-3)[3]
