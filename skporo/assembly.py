@@ -68,11 +68,12 @@ class Assembler:
             tr = term.domain.traces[role]
             loc = _test_project(tr, cval, cgrad, dx).real.sum(axis=-1)  # (nloc, ne)
             ok = tr.dofs >= 0
-            np.add.at(R, tr.dofs[ok], loc[ok])
+            R += np.bincount(tr.dofs[ok], weights=loc[ok], minlength=R.size)
 
     # -- Jacobian -----------------------------------------------------------------------
     def _local_blocks(self, term, x, state):
-        """Yields (test role, trial role, K (ne, nloc_test, nloc_trial)) and residual out."""
+        """Local Jacobian blocks ``{(test role, trial role): K (ne, nloc_test, nloc_trial)}``
+        and the integrand's (real) output at ``x``."""
         U = term.evaluate_inputs(x)
         C = term.coeffs(state)
         dx = term.domain.dx
