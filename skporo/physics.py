@@ -215,10 +215,14 @@ def boundary(U, C, mat, c, fluid_traction=False, mixture_traction=False):
 
     * mass flux (always, test ``p``): ``p~ (v_s + v_flt) . N`` (`eq: Abstract FEM mixture`,
       last term);
-    * where the fluid's partial traction ``t_f = (-phi_f p I + T_f^v) n`` is prescribed
-      (test ``v``): ``-(t_f |N| + phi_f p N)`` (``C['t_f']`` per unit current area);
-    * where the mixture's total traction ``t = (T_s + T_f) n`` is prescribed (test ``u``):
-      ``-(t |N| + p N)``.
+    * the natural term of the fluid momentum equation with the fluid's partial traction
+      ``t_f = (-phi_f p I + T_f^v) n`` (test ``v``): ``-(t_f |N| + phi_f p N)``
+      (``C['t_f']`` per unit current area, or a stress whose ``T N`` is taken);
+    * the natural term of the mixture momentum equation with the total traction
+      ``t = (T_s + T_f) n`` (test ``u``): ``-(t |N| + p N)``.
+
+    ``t_f = 0`` / ``t = 0`` is the traction-free condition (it keeps the ``p N`` parts,
+    which fix the pressure level); on Dirichlet parts the rows are condensed away.
     """
     u, Gu = U["u"]
     kin = Kinematics(u, Gu, c, C["h_vs"], 0.0 * Gu)
