@@ -65,7 +65,7 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
         "top": lambda p: np.abs(p[1] - y[-1]) < tol,
     }
     for iname, yi in zip(interface_names, y[1:-1]):
-        bnd[iname] = (lambda yi: lambda p: np.abs(p[1] - yi) < tol)(yi)
+        bnd[iname] = lambda p, yi=yi: np.abs(p[1] - yi) < tol
     mesh = mesh.with_subdomains(sub)
     return mesh.with_boundaries(bnd, boundaries_only=False)
 

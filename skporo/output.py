@@ -38,7 +38,7 @@ def write_vtu(solver, result, directory, prefix="skporo"):
     for i, els in enumerate(mesh.subdomains.values()):
         sub[els] = i
     paths = []
-    for i, (t, x) in enumerate(zip(result.times, result.states)):
+    for i, x in enumerate(result.states):
         pdata = {}
         for name in solver.layout.fields:
             if name.startswith("iota"):

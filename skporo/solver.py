@@ -353,7 +353,7 @@ class Solver:
         fixed = self.fixed
         history, ref = [], None
         fresh = not opts.lag or getattr(self, "_factored", False) is False
-        nsolve = 0
+        nsolve, inc = 0, np.inf
         just_fresh = False
         for it in range(opts.max_iter + 1):
             t0 = time.perf_counter()
@@ -372,7 +372,7 @@ class Solver:
                 ref = dict(self._rscale)
             history.append(max(norms[n] / ref[n] for n in norms if ref[n] > 0)
                            if any(ref.values()) else 0.0)
-            if history[-1] <= opts.rtol or (nsolve and inc <= opts.xtol):
+            if history[-1] <= opts.rtol or inc <= opts.xtol:
                 return x, nsolve
             if (len(history) > 2 and history[-1] <= opts.floor_tol
                     and history[-1] > 0.5 * min(history[-3:-1]) and just_fresh):

@@ -60,7 +60,7 @@ def test_normal_filtration_velocity_weakly_continuous():
 
     s = Solver(_problem())
     res = s.run(SolverOptions(dt=1e-4, t_end=5e-4))
-    x, vs = res.states[-1], res.solid_velocities[-1]
+    x = res.states[-1]
     R = s.assembler.residual(x, s._state)
     R[s.fixed] = 0.0          # the interface end points sit on the v-Dirichlet walls
     r_iota = np.abs(R[s.layout.slice("iota:S")]).max()
