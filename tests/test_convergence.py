@@ -73,3 +73,15 @@ def test_single_subdomain_no_interface():
     assert fitted(res, "u_s", "H1") >= 2 - 0.2
     assert fitted(res, "p_A", "L2") >= 2 - 0.2
     assert fitted(res, "p_A", "H1") >= 1 - 0.2
+
+
+@pytest.mark.slow
+def test_paper_study_full_horizon(paper_case):
+    """The paper's setting (t = 0.1 s, dt = 1e-3 s) on 16, 32, 64 divisions: optimal
+    orders for u_s, p and iota on the finest pair (about 9 minutes)."""
+    res = run_study(paper_case, (16, 32, 64), dt=1e-3, t_end=0.1, progress=False)
+    last = res.rates
+    for field, norm, optimal in [("u_s", "L2", 3), ("u_s", "H1", 2), ("p_A", "L2", 2),
+                                 ("p_A", "H1", 1), ("p_B", "L2", 2), ("p_B", "H1", 1),
+                                 ("iota", "L2", 2)]:
+        assert last[field][norm]["pairs"][-1] >= optimal - 0.2, (field, norm, last[field])
