@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import physics
+from .results import interface_sides
 
 
 def energy_and_dissipation(solver, x, vs):
@@ -40,16 +41,7 @@ def energy_and_dissipation(solver, x, vs):
             D += np.sum(d * dom.dx)
         elif dom.kind == "interface":
             mu_S = pb.interfaces[dom.name].mu_S
-            vflt = {}
-            for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
-                u, Gu = dom.traces["u" + sgn].evaluate(x)
-                v_s = dom.traces["u" + sgn].evaluate(vs)[0]
-                F = physics.eye_like(Gu[0, 0]) + Gu
-                J = physics.det2(F)
-                phi_f = 1.0 - pb.materials[k].phi_Rs / J
-                vflt[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
-                if sgn == "-":
-                    N = physics.nanson(F, dom.data["m_s"])
+            vflt, _, N = interface_sides(solver, dom, x, vs)
             jump = vflt["+"] - vflt["-"]
             D += np.sum(0.5 * mu_S * physics.dot(jump, jump) * np.sqrt(physics.dot(N, N)) * dom.dx)
     return float(E), float(D)

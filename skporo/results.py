@@ -105,6 +105,23 @@ def _arc_order(mesh, facets):
     return np.array(order), np.array(first)
 
 
+def interface_sides(solver, dom, x, vs):
+    """Filtration velocities and pressures on both sides of an interface domain, and the
+    area vector ``N = J F^{-T} m_s`` (from the minus side): ``({"-": v_flt, "+": v_flt},
+    {"-": p, "+": p}, N)``, with ``vs`` the nodal solid velocity."""
+    vflt, p, N = {}, {}, None
+    for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
+        _, Gu = dom.traces["u" + sgn].evaluate(x)
+        v_s = dom.traces["u" + sgn].evaluate(vs)[0]
+        F = physics.eye_like(Gu[0, 0]) + Gu
+        phi_f = 1.0 - solver.problem.materials[k].phi_Rs / physics.det2(F)
+        vflt[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
+        p[sgn] = dom.traces["p" + sgn].evaluate(x)[0][0]
+        if sgn == "-":
+            N = physics.nanson(F, dom.data["m_s"])
+    return vflt, p, N
+
+
 def interface_jumps(solver, x, vs, interface):
     """Jumps across ``interface`` at its quadrature points, ordered by arc length.
 
@@ -113,21 +130,12 @@ def interface_jumps(solver, x, vs, interface):
     tangential filtration velocity [m/s], ``m`` from minus into plus, ``tau`` = ``m``
     rotated by +90 degrees) and ``p`` (pressure jump [Pa]); ``[[q]] = q+ - q-``.
     """
-    pb, mesh = solver.problem, solver.problem.mesh
+    mesh = solver.problem.mesh
     cols = {k: [] for k in ("x", "da", "vflt_n", "vflt_t", "p")}
     for dom in solver.disc.domains:
         if dom.kind != "interface" or dom.name != interface:
             continue
-        vf, pp = {}, {}
-        for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
-            u, Gu = dom.traces["u" + sgn].evaluate(x)
-            v_s = dom.traces["u" + sgn].evaluate(vs)[0]
-            F = physics.eye_like(Gu[0, 0]) + Gu
-            phi_f = 1.0 - pb.materials[k].phi_Rs / physics.det2(F)
-            vf[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
-            pp[sgn] = dom.traces["p" + sgn].evaluate(x)[0][0]
-            if sgn == "-":
-                N = physics.nanson(F, dom.data["m_s"])
+        vf, pp, N = interface_sides(solver, dom, x, vs)
         absN = np.sqrt(physics.dot(N, N))
         m = N / absN
         tau = np.array([-m[1], m[0]])
