@@ -27,20 +27,27 @@ def main(argv=None):
     p.add_argument("--solver", default="auto")
     p.add_argument("--json", default="benchmarks/results/mms_paper.json")
     p.add_argument("--plot", default=None)
+    p.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"))
     a = p.parse_args(argv)
     t0 = time.perf_counter()
+
+    def save(res, complete=False):
+        out = res.to_json()
+        out["complete"] = complete
+        out["machine"] = {"python": platform.python_version(), "cpu": platform.processor(),
+                          "total_wall_s": time.perf_counter() - t0, "solver": a.solver}
+        write_json(a.json, out)
+
     res = run_study(mms.load(a.case), levels=a.levels, dt=a.dt, t_end=a.t_end,
-                    linear_solver=a.solver, progress=False)
+                    linear_solver=a.solver, progress=False, diagonal=a.diagonal,
+                    on_level=save)
     print(format_table(res))
     for lv in res.levels:
         print(f"n={lv.n:4d} dofs={lv.dofs:8d} wall={lv.wall_s:7.1f} s asm={lv.assembly_s:6.1f} "
               f"fact={lv.factor_s:6.1f} ({lv.factorizations}x) solve={lv.solve_s:6.1f} "
               f"newton/step={sum(lv.newton_iterations) / len(lv.newton_iterations):.2f} "
               f"peak_rss={lv.peak_rss_mb:.0f} MB")
-    out = res.to_json()
-    out["machine"] = {"python": platform.python_version(), "cpu": platform.processor(),
-                      "total_wall_s": time.perf_counter() - t0, "solver": a.solver}
-    write_json(a.json, out)
+    save(res, complete=True)
     if a.plot:
         plot_study(res, a.plot)
     print(f"wrote {a.json}")

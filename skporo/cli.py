@@ -16,7 +16,8 @@ def cmd_mms(args) -> int:
     if any(n < 1 for n in args.levels):
         raise ValueError(f"--levels must be positive integers, got {args.levels}")
     res = run_study(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
-                    linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu)
+                    linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
+                    diagonal=args.diagonal)
     print(format_table(res))
     if args.json:
         write_json(args.json, res.to_json())
@@ -89,6 +90,8 @@ def build_parser():
     s.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
     s.add_argument("--t-end", type=float, default=0.1, help="final time [s] (default 0.1)")
     s.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, superlu")
+    s.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"),
+                   help="cell diagonals along (1, 1) (sw-ne, default) or (1, -1) (nw-se)")
     s.add_argument("--json", help="write levels, errors, rates and timings as JSON")
     s.add_argument("--plot", help="write the convergence figure (PNG)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per level")

@@ -195,16 +195,37 @@ class Discretization:
         check_mesh(mesh)   # degenerate or folded (inverted) elements, tag sanity
 
     # -- domains ------------------------------------------------------------------------
-    def _volume_domain(self, k):
+    def error_domains(self, intorder: int = 10, facet_intorder: int = 12) -> list[Domain]:
+        """Volume and interface domains on quadrature rules well above the solver's, for
+        error norms: the squared error of a P2 field against a smooth exact field is a
+        polynomial of degree 4 times a smooth factor (and ``J``), so order 4 understates
+        it; the default order 10 (volume) and 12 (interface) leave the norms converged to
+        well below 0.1 % (built once, cached)."""
+        key = (intorder, facet_intorder)
+        cache = self.__dict__.setdefault("_error_domains", {})
+        if key not in cache:
+            subs = self.mesh.subdomains
+            doms = [self._volume_domain(
+                k, Basis(self.mesh, P2V, elements=subs[k], intorder=intorder),
+                Basis(self.mesh, P1, elements=subs[k], intorder=intorder))
+                for k in self.subdomains]
+            for s, (a, b) in self.interfaces.items():
+                doms.extend(self._interface_domains(s, a, b, facet_intorder))
+            cache[key] = doms
+        return cache[key]
+
+    def _volume_domain(self, k, vb=None, pb=None):
         L = self.layout
-        vb, pb = self.vol_basis[k], self.p_basis[k]
+        vb = self.vol_basis[k] if vb is None else vb
+        pb = self.p_basis[k] if pb is None else pb
         traces = {"u": Trace.from_basis(vb, L.fields["u"], L),
                   "v": Trace.from_basis(vb, L.fields[f"v:{k}"], L),
                   "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
         return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()), traces)
 
-    def _interface_domains(self, s, a, b):
+    def _interface_domains(self, s, a, b, intorder=None):
         mesh, L = self.mesh, self.layout
+        intorder = self.facet_intorder if intorder is None else intorder
         facets = mesh.boundaries[s]
         in_a = self.owner[mesh.f2t[0, facets]] == self.subdomains.index(a)
         out = []
@@ -213,9 +234,9 @@ class Discretization:
                 continue
             plus_side = 1 - minus_side
             fb = {sd: InteriorFacetBasis(mesh, P2V, facets=group, side=sd,
-                                         intorder=self.facet_intorder) for sd in (0, 1)}
+                                         intorder=intorder) for sd in (0, 1)}
             pb = {sd: InteriorFacetBasis(mesh, P1, facets=group, side=sd,
-                                         intorder=self.facet_intorder) for sd in (0, 1)}
+                                         intorder=intorder) for sd in (0, 1)}
             traces = {
                 "u-": Trace.from_basis(fb[minus_side], L.fields["u"], L),
                 "u+": Trace.from_basis(fb[plus_side], L.fields["u"], L),

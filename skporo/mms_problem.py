@@ -9,18 +9,20 @@ from .materials import Material
 from .problem import Dirichlet, InterfaceSpec, Problem, Traction
 
 
-def mms_problem(case, n: int) -> Problem:
-    """Problem for an :class:`mms.Case` on stacked rectangles with ``n`` divisions per L.
+def mms_problem(case, n: int, diagonal: str = "sw-ne") -> Problem:
+    """Problem for an :class:`mms.Case` on stacked rectangles with ``n`` divisions per L,
+    cell diagonals along ``diagonal`` (:func:`skporo.geometry.stacked_rectangles`).
 
     Boundary conditions as in the paper: ``u_s`` prescribed on the whole outer boundary;
     ``v_f`` prescribed on the lateral sides; the fluid's partial traction ``T_f n`` on
-    the bottom and top; the exact history at t = 0 and -dt (BDF2 from the first step), interface-end multiplier values from the exact
-    solution; all residual sources from the case.
+    the bottom and top; the exact history at t = 0 and -dt (BDF2 from the first step); all residual sources
+    from the case. The multiplier is free at the interface ends (``iota_value`` gives the
+    exact data only for a solver built with ``pin_multiplier_ends=True``).
     """
     g = case.spec.geometry
     subs = g["subdomains"]
     mesh = stacked_rectangles(x=g["x"], y=g["y"], n=n, names=subs,
-                              interface_names=list(case.interfaces))
+                              interface_names=list(case.interfaces), diagonal=diagonal)
     materials = {k: Material.from_mms(case.materials[k]) for k in subs}
     interfaces = {s: InterfaceSpec(i.minus, i.plus, i.mu_S) for s, i in case.interfaces.items()}
 

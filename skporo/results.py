@@ -31,14 +31,21 @@ class Result:
         return self.states[i][self.solver.layout.slice(name)]
 
     # -- errors -------------------------------------------------------------------------
-    def errors(self, case, i=-1):
-        """Relative errors against an :class:`mms.Case`, each over its own domain in the
-        current configuration: ``{field: {"L2": e, "H1": e}}`` for ``u_s``, ``v_f_<k>``,
-        ``p_<k>`` and ``iota_<S>`` (L2 only)."""
+    def errors(self, case, i=-1, relative=True, intorder=10, facet_intorder=12):
+        """Errors against an :class:`mms.Case`, each over its own domain in the current
+        configuration: ``{field: {"L2": e, "H1": e}}`` for ``u_s``, ``v_f_<k>``, ``p_<k>``
+        and ``iota_<S>`` (L2 only); relative to the exact field's norm unless
+        ``relative=False`` (then in the field's units times m for L2, or m^{1/2} on an
+        interface).
+
+        Integrated on rules of order ``intorder`` in the volume and ``facet_intorder`` on
+        interfaces (:meth:`Discretization.error_domains`), far above the solver's order 4,
+        which understates the norms by 0.3-4 %; the current-volume weight is the exact
+        ``J`` (the current area, Nanson's formula with the exact ``F``)."""
         x, t = self.states[i], self.times[i]
         disc = self.solver.disc
         acc = {}
-        for dom in disc.domains:
+        for dom in disc.error_domains(intorder, facet_intorder):
             X = dom.x
             Xf, Yf = X[0].ravel(), X[1].ravel()
             shp = dom.dx.shape
@@ -75,9 +82,11 @@ class Result:
                 a += [np.sum(da * (ih - ie) ** 2), np.sum(da * ie**2), 0.0, 0.0]
         out = {}
         for f, (e0, n0, e1, n1) in acc.items():
-            out[f] = {"L2": float(np.sqrt(e0 / n0)) if n0 > 0 else float(np.sqrt(e0))}
+            d0 = n0 if relative and n0 > 0 else 1.0
+            d1 = n1 if relative and n1 > 0 else 1.0
+            out[f] = {"L2": float(np.sqrt(e0 / d0))}
             if not f.startswith("iota"):
-                out[f]["H1"] = float(np.sqrt(e1 / n1)) if n1 > 0 else float(np.sqrt(e1))
+                out[f]["H1"] = float(np.sqrt(e1 / d1))
         return out
 
 

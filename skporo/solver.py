@@ -71,9 +71,10 @@ class Stats:
 class Solver:
     """Builds the discretization of a :class:`skporo.problem.Problem` and time-steps it."""
 
-    def __init__(self, problem, intorder: int = 4):
+    def __init__(self, problem, intorder: int = 4, pin_multiplier_ends: bool = False):
         problem.check()
         self.problem = problem
+        self.pin_multiplier_ends = pin_multiplier_ends
         itf = {s: (i.minus, i.plus) for s, i in problem.interfaces.items()}
         self.disc = d = Discretization(problem.mesh, itf, intorder=intorder)
         self.layout = d.layout
@@ -256,9 +257,9 @@ class Solver:
                 lookup = dict(zip(gd.tolist(), range(gd.size)))
                 idx = np.array([lookup[g] for g in dofs.tolist()], dtype=int)
                 self._bcs.append((dofs, locs[:, idx], comps[idx], bc, k))
-        # multiplier dofs at interface ends on a v-Dirichlet boundary
+        # multiplier dofs at interface ends on a v-Dirichlet boundary: free by default
         self._iota_fixed = []
-        if v_dirichlet_facets:
+        if v_dirichlet_facets and self.pin_multiplier_ends:
             vf = np.concatenate(v_dirichlet_facets)
             vnodes = np.unique(mesh.facets[:, vf])
             for s in pb.interfaces:

@@ -45,6 +45,7 @@ class StudyResult:
     case: str
     dt: float
     t_end: float
+    diagonal: str = "sw-ne"
     levels: list = field(default_factory=list)
     rates: dict = field(default_factory=dict)
 
@@ -73,15 +74,18 @@ def rates(levels, key="pairs"):
 
 
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
-              progress=True, vtu_dir=None) -> StudyResult:
-    """Run the convergence study of an :class:`mms.Case`; see the module docstring."""
+              progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None) -> StudyResult:
+    """Run the convergence study of an :class:`mms.Case`; see the module docstring.
+
+    ``diagonal`` is the direction of the cell diagonals (``"sw-ne"`` along (1, 1), the
+    tables' default, or ``"nw-se"``); ``on_level(result)`` is called after every level."""
     if int(round(t_end / dt)) < 1:
         raise ValueError(f"t_end = {t_end} is shorter than one step dt = {dt}")
-    res = StudyResult(case.name, dt, t_end)
+    res = StudyResult(case.name, dt, t_end, diagonal)
     L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
     for n in levels:
         t0 = time.perf_counter()
-        solver = Solver(mms_problem(case, n))
+        solver = Solver(mms_problem(case, n, diagonal=diagonal))
         if progress:
             print(f"level n = {n}: {solver.layout.size} dofs")
         r = solver.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
@@ -97,14 +101,17 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         if vtu_dir is not None:
             from .output import write_vtu
             write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
-    if len(res.levels) > 1:
-        res.rates = rates(res.levels)
+        if len(res.levels) > 1:
+            res.rates = rates(res.levels)
+        if on_level is not None:
+            on_level(res)
     return res
 
 
 def format_table(res: StudyResult) -> str:
     """Text table of errors and pairwise rates."""
-    lines = [f"case {res.case}: BDF2, dt = {res.dt:g} s, t = {res.t_end:g} s"]
+    lines = [f"case {res.case}: BDF2, dt = {res.dt:g} s, t = {res.t_end:g} s, "
+             f"diagonals {res.diagonal}"]
     names = list(res.levels[0].errors)
     head = f"{'n':>5} {'dofs':>8} " + " ".join(
         f"{f + ' ' + q:>14}" for f in names for q in res.levels[0].errors[f])
