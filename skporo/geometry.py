@@ -139,6 +139,62 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
     return mesh.with_boundaries(bnd, boundaries_only=False)
 
 
+def bend_interfaces(mesh, y, curves, order=2):
+    """Move the interfaces ``Y = y[j]`` of a :func:`stacked_rectangles` mesh onto curves.
+
+    Every node of subdomain ``j`` (between ``y[j]`` and ``y[j+1]``) moves vertically by the
+    blend ``Y -> lo(X) + (Y - y[j]) / (y[j+1] - y[j]) (hi(X) - lo(X))``, where ``lo`` and
+    ``hi`` are the curves of the interfaces below and above (or the straight outer
+    boundary): the interface nodes land on ``Y = curves[j-1](X)``, the outer boundary
+    stays put, tags and element numbering are unchanged.
+
+    Parameters
+    ----------
+    mesh : MeshTri
+        From :func:`stacked_rectangles` with the same ``y``.
+    y : sequence of float
+        Subdomain bounds bottom to top [m].
+    curves : sequence of callables
+        ``f_j(X) -> Y`` [m] for the interfaces ``y[1], ..., y[k-1]``, vectorised; each must
+        stay strictly between its neighbours' lines.
+    order : {1, 2}
+        1: straight-sided triangles through the moved vertices (the interface is the
+        polygon through its nodes; geometric error ``O(h^2)``); 2: isoparametric quadratic
+        triangles (:class:`skfem.MeshTri2`, mid-edge nodes moved too, so the interface is
+        the piecewise quadratic interpolant of the curve; error ``O(h^3)``).
+
+    Returns
+    -------
+    MeshTri or MeshTri2
+    """
+    from skfem import MeshTri2
+
+    y = np.asarray(y, dtype=float)
+    if len(curves) != len(y) - 2:
+        raise ValueError(f"bend_interfaces: {len(curves)} curves for {len(y) - 2} interfaces")
+    if order not in (1, 2):
+        raise ValueError(f"bend_interfaces: order = {order} must be 1 or 2")
+    pts = np.array(MeshTri2.from_mesh(mesh).doflocs if order == 2 else mesh.p, dtype=float)
+    tol = 1e-9 * (y[-1] - y[0])
+    X, Y = pts
+    out = Y.copy()
+    for j in range(len(y) - 1):
+        sel = (Y >= y[j] - tol) & (Y <= y[j + 1] + tol)
+        lo = curves[j - 1](X[sel]) if j > 0 else np.full(sel.sum(), y[0])
+        hi = curves[j](X[sel]) if j < len(y) - 2 else np.full(sel.sum(), y[-1])
+        if np.any(lo >= hi) or (j > 0 and np.any(lo <= y[j - 1])) or (
+                j < len(y) - 2 and np.any(hi >= y[j + 2])):
+            raise ValueError(f"bend_interfaces: the curve of interface {j} leaves the strip "
+                             f"between its neighbouring lines")
+        out[sel] = lo + (Y[sel] - y[j]) / (y[j + 1] - y[j]) * (hi - lo)
+    pts[1] = out
+    if order == 1:
+        return MeshTri(pts, mesh.t, _boundaries=mesh.boundaries,
+                       _subdomains=mesh.subdomains, sort_t=False)
+    return MeshTri2(pts, mesh.t, _boundaries=mesh.boundaries, _subdomains=mesh.subdomains,
+                    sort_t=False)
+
+
 # ---------------------------------------------------------------------------------------
 # Unstructured meshes: gmsh inclusion geometry, file reader, validation
 # ---------------------------------------------------------------------------------------
@@ -230,8 +286,23 @@ def _build_tagged_mesh(points, tri, subdomains, lines, source):
     return mesh
 
 
+def _progression(thickness, first, ratio=1.25):
+    """Cell boundaries ``0 = q_0 < ... < q_n = thickness`` [m] of a geometric grading whose
+    first cell is ``first`` and whose ratio is at most ``ratio`` (adjusted so the cells fill
+    the thickness exactly)."""
+    n = max(1, int(np.ceil(np.log1p(thickness * (ratio - 1) / first) / np.log(ratio))))
+    lo, hi = 1.0, ratio
+    for _ in range(200):      # ratio r with first * (r^n - 1) / (r - 1) = thickness
+        r = 0.5 * (lo + hi)
+        total = first * n if r == 1 else first * (r**n - 1) / (r - 1)
+        lo, hi = (r, hi) if total < thickness else (lo, r)
+    r = 0.5 * (lo + hi)
+    q = np.concatenate([[0.0], np.cumsum(first * r ** np.arange(n))])
+    return q * thickness / q[-1]
+
+
 def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle=None,
-                   save=None, msh_version=4.1):
+                   save=None, msh_version=4.1, layer=None):
     """Square ``[0, L]^2`` with a circular inclusion, meshed with gmsh.
 
     The geometry is built with gmsh's built-in kernel: four circle arcs (exact circle)
@@ -260,6 +331,14 @@ def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle
         Optional local refinement: target size on the circle. If smaller than ``h`` the
         size grows linearly from ``h_circle`` on the circle to ``h`` at a distance
         ``R / 2`` from it (gmsh Distance + Threshold fields). Default: ``h`` (uniform).
+    layer : (thickness, first) or None
+        A structured boundary-layer ring on both sides of the circle [m]: between
+        ``R - thickness`` and ``R + thickness`` the mesh is a polar grid, ``h_circle``
+        along the circle and geometrically graded across it, the cells touching the
+        circle ``first`` thick (gmsh transfinite quarter-annuli). For the Brinkman layers
+        at the interface, which are much thinner than any affordable isotropic size.
+        The unstructured parts are sized from ``h_circle`` at the ring to ``h`` at a
+        distance ``R / 2`` from it. Default: no ring.
     save : str or path, optional
         Also write gmsh's mesh to this file (format from the extension, e.g. ``.msh``)
         before converting; useful to inspect it or to test :func:`read_mesh`.
@@ -293,6 +372,11 @@ def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle
         raise ValueError(f"inclusion_mesh: mesh sizes h = {h}, h_circle = {hc} must be > 0")
     if order not in (1, 2):
         raise ValueError(f"inclusion_mesh: order = {order} must be 1 or 2")
+    if layer is not None:
+        thick, first = (float(v) for v in layer)
+        if not (0 < first < thick < min(R, L / 2 - R)):
+            raise ValueError(f"inclusion_mesh: layer = {layer} needs 0 < first < thickness "
+                             f"< min(R, L/2 - R) = {min(R, L / 2 - R)}")
 
     own = not gmsh.isInitialized()
     if own:
@@ -330,17 +414,45 @@ def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle
         sq = [geo.addPoint(x, y, 0.0, h) for x, y in ((0, 0), (L, 0), (L, L), (0, L))]
         bottom, right, top, left = (geo.addLine(sq[i], sq[(i + 1) % 4]) for i in range(4))
         center = geo.addPoint(c, c, 0.0, hc)
-        cp = [geo.addPoint(c + R, c, 0.0, hc), geo.addPoint(c, c + R, 0.0, hc),
-              geo.addPoint(c - R, c, 0.0, hc), geo.addPoint(c, c - R, 0.0, hc)]
-        arcs = [geo.addCircleArc(cp[i], center, cp[(i + 1) % 4]) for i in range(4)]
+
+        def circle_arcs(r):
+            pts = [geo.addPoint(c + r * np.cos(a), c + r * np.sin(a), 0.0, hc)
+                   for a in 0.5 * np.pi * np.arange(4)]
+            return pts, [geo.addCircleArc(pts[i], center, pts[(i + 1) % 4]) for i in range(4)]
+
+        cp, arcs = circle_arcs(R)
         outer = geo.addCurveLoop([bottom, right, top, left])
-        circle = geo.addCurveLoop(arcs)
-        surf_a = geo.addPlaneSurface([outer, circle])
-        surf_b = geo.addPlaneSurface([circle])
+        ring = {"A": [], "B": []}
+        if layer is None:
+            hole = inner = arcs
+        else:
+            # polar grid: quarter-annuli on both sides of the circle, transfinite
+            pin, inner = circle_arcs(R - thick)
+            pout, hole = circle_arcs(R + thick)
+            ntan = max(2, int(np.ceil(0.5 * np.pi * R / hc)))
+            q = _progression(thick, first)
+            nrad = len(q) - 1
+            rin = [geo.addLine(pin[i], cp[i]) for i in range(4)]     # towards the circle
+            rout = [geo.addLine(cp[i], pout[i]) for i in range(4)]   # away from it
+            for k in range(4):
+                for side, radial, a_in, a_out in (("B", rin, inner[k], arcs[k]),
+                                                  ("A", rout, arcs[k], hole[k])):
+                    loop = geo.addCurveLoop([radial[k], a_out, -radial[(k + 1) % 4], -a_in])
+                    ring[side].append(geo.addPlaneSurface([loop]))
+            for a in arcs + inner + hole:     # geo-kernel constraints survive synchronize
+                geo.mesh.setTransfiniteCurve(a, ntan + 1)
+            ratio = (q[2] - q[1]) / (q[1] - q[0]) if nrad > 1 else 1.0
+            for k in range(4):
+                geo.mesh.setTransfiniteCurve(rin[k], nrad + 1, "Progression", 1 / ratio)
+                geo.mesh.setTransfiniteCurve(rout[k], nrad + 1, "Progression", ratio)
+            for sfc in ring["A"] + ring["B"]:
+                geo.mesh.setTransfiniteSurface(sfc, "Alternate")
+        surf_a = geo.addPlaneSurface([outer, geo.addCurveLoop(hole)])
+        surf_b = geo.addPlaneSurface([geo.addCurveLoop(inner)])
         geo.synchronize()
         # the center point is only used to define the arcs; it is not meshed (not embedded)
         groups = {
-            (2, "A"): [surf_a], (2, "B"): [surf_b],
+            (2, "A"): [surf_a] + ring["A"], (2, "B"): [surf_b] + ring["B"],
             (1, "bottom"): [bottom], (1, "top"): [top], (1, "left"): [left],
             (1, "right"): [right], (1, "S"): arcs,
         }
@@ -350,7 +462,7 @@ def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle
         if hc < h:
             f = gmsh.model.mesh.field
             fd = f.add("Distance")
-            f.setNumbers(fd, "CurvesList", arcs)
+            f.setNumbers(fd, "CurvesList", arcs if layer is None else inner + hole)
             f.setNumber(fd, "Sampling", max(100, int(8 * np.pi * R / hc)))
             ft = f.add("Threshold")
             f.setNumber(ft, "InField", fd)

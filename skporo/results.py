@@ -137,10 +137,12 @@ def interface_jumps(solver, x, vs, interface):
     Returns a dict with ``s`` (reference arc length [m]), ``x`` (2, n) reference points,
     ``da`` (current area weights [m]), ``vflt_n`` and ``vflt_t`` (jumps of the normal and
     tangential filtration velocity [m/s], ``m`` from minus into plus, ``tau`` = ``m``
-    rotated by +90 degrees) and ``p`` (pressure jump [Pa]); ``[[q]] = q+ - q-``.
+    rotated by +90 degrees), ``p`` (pressure jump [Pa]) and the one-sided pressures
+    ``p_minus``, ``p_plus`` [Pa]; ``[[q]] = q+ - q-``.
     """
     mesh = solver.problem.mesh
-    cols = {k: [] for k in ("x", "da", "vflt_n", "vflt_t", "p")}
+    keys = ("da", "vflt_n", "vflt_t", "p", "p_minus", "p_plus")
+    cols = {k: [] for k in ("x",) + keys}
     for dom in solver.disc.domains:
         if dom.kind != "interface" or dom.name != interface:
             continue
@@ -154,10 +156,12 @@ def interface_jumps(solver, x, vs, interface):
         cols["vflt_n"].append(physics.dot(jump, m))
         cols["vflt_t"].append(physics.dot(jump, tau))
         cols["p"].append(pp["+"] - pp["-"])
+        cols["p_minus"].append(pp["-"])
+        cols["p_plus"].append(pp["+"])
     if not cols["x"]:
         raise ValueError(f"no interface named {interface!r}")
     X = np.concatenate(cols["x"], axis=1)          # (2, nf, nq)
-    data = {k: np.concatenate(cols[k], axis=0) for k in ("da", "vflt_n", "vflt_t", "p")}
+    data = {k: np.concatenate(cols[k], axis=0) for k in keys}
     # facets of the interface in the same order as the domains' quadrature rows
     facets = np.concatenate([d.data["facets"] for d in solver.disc.domains
                              if d.kind == "interface" and d.name == interface])
