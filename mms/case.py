@@ -10,11 +10,18 @@ Expressions are parsed by :func:`mms.expr.parse_expression` (a whitelist, no ``e
 * ``p``, explicit ``v_f_x``/``v_f_y`` and interface ``iota``: current coordinates ``x, y``
   (composed with ``x = X + u_X``), and ``X, Y, t``;
 * ``level_set``: ``X, Y`` only.
+
+Names (the case name, subdomain, interface and parameter names) are checked against
+:data:`NAME_RULES` before anything else is done with them, and every number must be
+finite: the names end up in the generated module (as string literals, and inside
+identifiers such as ``mass__A``) and the case name in a file name.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
+import re
 from pathlib import Path
 
 try:
@@ -30,9 +37,48 @@ from .expr import ExpressionError, parse_expression
 CASES_DIR = Path(__file__).parent / "cases"
 MATERIAL_KEYS = ("rho_s", "rho_f", "mu_D", "mu_B_bar", "mu_f_bar", "phi_Rs", "kappa_s", "mu_Re")
 
+#: Names in a case file, by kind: (pattern, rule). All must match the case-name rule.
+#: * case: a string literal in the generated module and, with '-' replaced by '_', the
+#:   module's file name in ``mms/generated``;
+#: * parameter: used in expressions (a Python identifier, no leading '_');
+#: * subdomain, interface: part of Python identifiers in the generated module
+#:   (``mass__A``) and of the derivation's symbols (``Te_A_01``, ``p_A__c100``), in which
+#:   '_' separates the parts and '__' the derivative: a single '_' between letters or
+#:   digits only.
+NAME_RULES = {
+    "case": (re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}"),
+             "letters, digits, '_' and '-', starting with a letter, at most 64 characters"),
+    "parameter": (re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}"),
+                  "letters, digits and '_', starting with a letter, at most 64 characters"),
+}
+NAME_RULES["subdomain"] = NAME_RULES["interface"] = (
+    re.compile(r"(?=.{1,64}$)[A-Za-z][A-Za-z0-9]*(?:_[A-Za-z0-9]+)*"),
+    "letters, digits and single '_' between them, starting with a letter, at most 64 "
+    "characters")
+
 
 class CaseError(ValueError):
     """A case file or case name that cannot be used; the message names the item."""
+
+
+def show(value, limit: int = 60) -> str:
+    """``repr`` of a user value for a message, shortened (no control characters)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 4] + "...'"
+
+
+def is_valid_name(value, kind: str = "case") -> bool:
+    """Whether ``value`` is a valid name of ``kind`` (see :data:`NAME_RULES`)."""
+    return isinstance(value, str) and NAME_RULES[kind][0].fullmatch(value) is not None
+
+
+def check_name(value, field: str, kind: str = "case", key: bool = False) -> str:
+    """``value`` if it is a valid name of ``kind``, else :class:`CaseError` naming
+    ``field``, the value and the rule (``key``: ``value`` is a key of table ``field``)."""
+    if not is_valid_name(value, kind):
+        what = f"{field}: {show(value)}" if key else f"{field} = {show(value)}"
+        raise CaseError(f"{what} is not a valid {kind} name ({NAME_RULES[kind][1]})")
+    return value
 
 
 def builtin_cases() -> list[str]:
@@ -47,10 +93,10 @@ def case_path(case: str | Path) -> Path:
         if not p.is_file():
             raise CaseError(f"case file {str(p)!r} does not exist")
         return p
-    q = CASES_DIR / f"{case}.toml"
-    if not q.is_file():
-        raise CaseError(f"unknown case {str(case)!r}; built-in cases: {', '.join(builtin_cases())}")
-    return q
+    if str(case) not in builtin_cases():      # a name, never a path built from it
+        raise CaseError(f"unknown case {show(str(case))}; built-in cases: "
+                        f"{', '.join(builtin_cases())}")
+    return CASES_DIR / f"{case}.toml"
 
 
 def _table(d, key, where):
@@ -60,18 +106,42 @@ def _table(d, key, where):
     return v
 
 
+def _finite(value: float, field: str, text) -> float:
+    if not math.isfinite(value):
+        raise CaseError(f"{field} = {show(text)} is not a finite number")
+    return value
+
+
 def _number(value, params, field):
     if isinstance(value, bool):
         raise CaseError(f"{field}: expected a number or expression, got {value!r}")
     if isinstance(value, (int, float)):
-        return float(value)
+        try:
+            return _finite(float(value), field, value)
+        except OverflowError:           # an integer beyond the double range
+            raise CaseError(f"{field} = {show(value)} is not a finite number") from None
     if isinstance(value, str):
         e = parse_expression(value, params, field=field)
         if e.free_symbols:
             names = ", ".join(sorted(s.name for s in e.free_symbols))
             raise CaseError(f"{field}: must be a constant, depends on {names}")
-        return float(e)
+        try:
+            return _finite(float(e), field, value)
+        except (OverflowError, TypeError):   # TypeError: a complex constant, sqrt(-1)
+            raise CaseError(f"{field} = {show(value)} is not a finite real number") from None
     raise CaseError(f"{field}: expected a number or expression, got {type(value).__name__}")
+
+
+def _list(value, field):
+    if not isinstance(value, list):
+        raise CaseError(f"{field}: expected a list, got {type(value).__name__}")
+    return value
+
+
+def _dict(value, field):
+    if not isinstance(value, dict):
+        raise CaseError(f"{field}: expected a table, got {type(value).__name__}")
+    return value
 
 
 def parse_case(text: str, source: str = "<string>") -> CaseSpec:
@@ -89,22 +159,39 @@ def parse_case(text: str, source: str = "<string>") -> CaseSpec:
 
 
 def _build(d: dict, source: str) -> CaseSpec:
-    name = d.get("name", Path(source).stem)
+    if "name" in d:
+        name = check_name(d["name"], "name")
+    else:
+        stem = "case" if source.startswith("<") else Path(source).stem   # loads(text)
+        if not is_valid_name(stem):
+            raise CaseError(f"name: missing, and the file name {show(stem)} is not a valid "
+                            f"case name ({NAME_RULES['case'][1]}); add name = \"...\"")
+        name = stem
+    description = d.get("description", "")
+    if not isinstance(description, str):
+        raise CaseError(f"description: expected a string, got {type(description).__name__}")
     params: dict[str, sp.Expr] = {}
     values: dict[str, float] = {}
     reserved = {"X", "Y", "x", "y", "t", "pi"}
-    for k, v in d.get("parameters", {}).items():
-        if k in reserved or k.startswith("_"):
+    for k, v in _dict(d.get("parameters", {}), "parameters").items():
+        if k in reserved:
             raise CaseError(f"parameters.{k}: reserved name")
+        check_name(k, "parameters", "parameter", key=True)
         values[k] = _number(v, params, f"parameters.{k}")
         params[k] = sp.Float(values[k])
     geo = _table(d, "geometry", source)
     subs = geo.get("subdomains")
     if not isinstance(subs, list) or not subs or not all(isinstance(s, str) for s in subs):
         raise CaseError("geometry.subdomains: expected a list of subdomain names")
+    for i, s in enumerate(subs):
+        check_name(s, f"geometry.subdomains[{i}]", "subdomain")
+        if s in subs[:i]:
+            raise CaseError(f"geometry.subdomains[{i}]: subdomain {s!r} is listed twice")
     geometry = {
-        "x": [_number(v, params, f"geometry.x[{i}]") for i, v in enumerate(geo.get("x", []))],
-        "y": [_number(v, params, f"geometry.y[{i}]") for i, v in enumerate(geo.get("y", []))],
+        "x": [_number(v, params, f"geometry.x[{i}]")
+              for i, v in enumerate(_list(geo.get("x", []), "geometry.x"))],
+        "y": [_number(v, params, f"geometry.y[{i}]")
+              for i, v in enumerate(_list(geo.get("y", []), "geometry.y"))],
         "subdomains": list(subs),
     }
     if len(geometry["x"]) != 2 or len(geometry["y"]) != len(subs) + 1:
@@ -118,7 +205,8 @@ def _build(d: dict, source: str) -> CaseSpec:
             raise CaseError(f"materials.{s}: missing table for subdomain {s!r}")
         unknown = set(m) - set(MATERIAL_KEYS)
         if unknown:
-            raise CaseError(f"materials.{s}: unknown parameter(s) {', '.join(sorted(unknown))}")
+            raise CaseError(f"materials.{s}: unknown parameter(s) "
+                            f"{', '.join(show(k) for k in sorted(unknown))}")
         missing = [k for k in MATERIAL_KEYS if k not in m]
         if missing:
             raise CaseError(f"materials.{s}: missing {', '.join(missing)}")
@@ -128,9 +216,13 @@ def _build(d: dict, source: str) -> CaseSpec:
             materials[s].check(s)
         except ValueError as exc:
             raise CaseError(str(exc)) from None
+        if materials[s].mu_D > 0 and materials[s].kappa_s == 0:
+            raise CaseError(f"materials.{s}.kappa_s = 0 with mu_D > 0: the Darcy drag "
+                            "mu_D phi_f^2 / kappa_s is infinite (set mu_D = 0 for no drag)")
     for s in mats:
         if s not in subs:
-            raise CaseError(f"materials.{s}: {s!r} is not a subdomain ({', '.join(subs)})")
+            raise CaseError(f"materials.{show(s)}: {show(s)} is not a subdomain "
+                            f"({', '.join(subs)})")
 
     ref = dict(params, X=X, Y=Y, t=t)
     cur = dict(ref, x=x, y=y)
@@ -146,6 +238,8 @@ def _build(d: dict, source: str) -> CaseSpec:
             raise CaseError(f"fields.{s}.p: missing pressure expression")
         p = parse_expression(f["p"], cur, field=f"fields.{s}.p")
         vf = f.get("v_f", "darcy")
+        if vf == "darcy" and materials[s].mu_D == 0:
+            raise CaseError(f"fields.{s}.v_f: 'darcy' needs materials.{s}.mu_D > 0")
         if vf == "darcy":
             kappa = f.get("darcy_kappa")
             kappa = None if kappa is None else _number(kappa, params, f"fields.{s}.darcy_kappa")
@@ -158,20 +252,30 @@ def _build(d: dict, source: str) -> CaseSpec:
             raise CaseError(f"fields.{s}.v_f: expected 'darcy' or 'explicit', got {vf!r}")
 
     interfaces, iota = [], {}
-    for iname, it in d.get("interfaces", {}).items():
+    for iname, it in _dict(d.get("interfaces", {}), "interfaces").items():
+        check_name(iname, "interfaces", "interface", key=True)
         w = f"interfaces.{iname}"
+        if iname in subs:
+            raise CaseError(f"{w}: {iname!r} is also a subdomain name; the names of "
+                            "subdomains and interfaces must differ")
+        it = _dict(it, w)
         between = it.get("between")
-        if not (isinstance(between, list) and len(between) == 2 and all(b in subs for b in between)):
-            raise CaseError(f"{w}.between: expected two subdomain names out of {subs}")
+        if not (isinstance(between, list) and len(between) == 2
+                and all(b in subs for b in between) and between[0] != between[1]):
+            raise CaseError(f"{w}.between: expected two different subdomain names out of "
+                            f"{subs}")
         ls = parse_expression(it.get("level_set", ""), dict(params, X=X, Y=Y),
                               field=f"{w}.level_set")
+        if not ls.free_symbols & {X, Y}:
+            raise CaseError(f"{w}.level_set: must depend on X or Y (its gradient gives the "
+                            "normal)")
         mu_S = _number(it.get("mu_S", 0.0), params, f"{w}.mu_S")
         if mu_S < 0:
             raise CaseError(f"{w}.mu_S = {mu_S} must be >= 0")
         interfaces.append(Interface(iname, between[0], between[1], ls, mu_S))
         iota[iname] = parse_expression(it.get("iota", "0"), cur, field=f"{w}.iota")
     return CaseSpec(name=name, u=u, subdomains=subfields, materials=materials,
-                    interfaces=interfaces, iota=iota, description=d.get("description", ""),
+                    interfaces=interfaces, iota=iota, description=description,
                     parameters=values, geometry=geometry)
 
 

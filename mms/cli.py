@@ -77,11 +77,26 @@ def _build(path):
     return text, der.spec.name, time.perf_counter() - t0
 
 
+def _default_out(path: Path, name: str) -> Path:
+    """``mms/generated/<name>.py`` for a case without ``--out``: refused (CaseError) if it
+    would leave ``mms/generated`` (checked by :func:`generated_path`) or overwrite the
+    module of a built-in case from another file."""
+    out = generated_path(name)
+    for b in builtin_cases():
+        if generated_path(b) == out and case_path(b).resolve() != path.resolve():
+            raise CaseError(f"{path}: name = {name!r} would overwrite the module of the "
+                            f"built-in case {b!r} ({out}); pass --out")
+    return out
+
+
 def cmd_generate(args) -> int:
     targets = args.case or builtin_cases()
     if args.out and len(targets) != 1:
         raise CaseError("--out needs exactly one case")
     paths = [case_path(c) for c in targets]
+    # every output path first (parsing is fast): a refused one means nothing is written
+    outs = [Path(args.out) if args.out else _default_out(p, read_case(p)[0].name)
+            for p in paths]
     jobs = args.jobs if args.jobs is not None else min(len(paths), os.cpu_count() or 1)
     results = None
     if jobs > 1 and len(paths) > 1:
@@ -97,8 +112,7 @@ def cmd_generate(args) -> int:
     if results is None:
         results = [_build(p) for p in paths]
     stale = 0
-    for case, (text, name, dt) in zip(targets, results):
-        out = Path(args.out) if args.out else generated_path(name)
+    for case, out, (text, _name, dt) in zip(targets, outs, results, strict=True):
         if args.check:
             old = out.read_text() if out.is_file() else None
             if old != text:

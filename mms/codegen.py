@@ -10,16 +10,31 @@ and the expression, with common subexpressions eliminated over all of them
 temporaries stay in cache. Functions broadcast over their array arguments and return
 arrays of shape ``(n,)``, ``(2, n)`` or ``(2, 2, n)`` (``n`` standing for the broadcast
 shape of ``X, Y, t``).
+
+User text reaches the module only as names checked against :data:`mms.case.NAME_RULES`
+(checked again here): as ``repr()`` string literals, and inside identifiers and
+docstrings (``mass__A``), where the rules leave nothing but letters, digits, '_' and
+'-'. Everything else is printed from sympy expressions. Before printing,
+:func:`check_expressions` refuses an expression the module could not evaluate (a
+non-finite number such as ``zoo`` or ``nan``, a function the module does not import),
+naming the case field; after printing, :func:`audit_module` checks that every name the
+module uses is one it defines or imports from numpy.
 """
 
 from __future__ import annotations
 
+import dis
 import heapq
+import math
+import types
 
 import sympy as sp
+from sympy.core.function import Application
 from sympy.printing.numpy import NumPyPrinter
 
+from .case import CaseError, check_name
 from .derive import INTERFACE_SOURCES, VOLUME_SOURCES, Derivation, X, Y, x, y
+from .expr import is_finite_expression
 
 GENERATOR_VERSION = "2"
 
@@ -34,7 +49,13 @@ class _Printer(NumPyPrinter):
         super().__init__({"fully_qualified_modules": False, "inline": True})
 
     def _print_Float(self, expr):
-        return repr(float(expr))
+        value = float(expr)
+        if not math.isfinite(value):        # check_expressions refuses these first
+            raise CaseError(f"number {expr} is not finite in double precision")
+        return repr(value)
+
+    def _print_Exp1(self, expr):
+        return repr(math.e)                 # numpy's `e` is not imported
 
     def _print_Pow(self, expr, rational=False):
         b, e = expr.as_base_exp()
@@ -96,6 +117,115 @@ def _integer_exponents(e):
     """``b**2.0`` -> ``b**2`` (float exponents that are integers)."""
     return e.replace(lambda a: a.is_Pow and a.exp.is_Float and a.exp == int(a.exp),
                      lambda a: a.base ** sp.Integer(int(a.exp)))
+
+
+#: sympy functions the printer writes as names the module imports (or the builtin abs)
+PRINTABLE_FUNCTIONS = frozenset((sp.sin, sp.cos, sp.tan, sp.exp, sp.log, sp.sinh, sp.cosh,
+                                 sp.tanh, sp.asin, sp.acos, sp.atan, sp.atan2, sp.Abs, _cbrt))
+_NONFINITE = (type(sp.zoo), type(sp.nan), type(sp.oo), type(-sp.oo))
+_UNEVALUATED = (sp.Derivative, sp.Subs, sp.Integral)
+_HINTS = {sp.Min: " (Min and Max are for constants only)",
+          sp.Max: " (Min and Max are for constants only)",
+          sp.sign: " (the derivative of abs: use smooth functions in fields)",
+          sp.Heaviside: " (a derivative of Min or Max: use smooth functions in fields)",
+          sp.DiracDelta: " (a derivative of abs, Min or Max: use smooth functions in fields)"}
+
+
+def _problem(e) -> str | None:
+    """Why expression ``e`` cannot be printed as numpy code, or None (one traversal)."""
+    found = sp.sympify(e).atoms(sp.Number, Application, type(sp.zoo), type(sp.I),
+                               *_UNEVALUATED)
+    for a in sorted(found, key=sp.default_sort_key):
+        if isinstance(a, _NONFINITE):
+            return f"is not finite ({a})"
+        if a.is_Number and not is_finite_expression(a):
+            return f"is not finite (the number {a} is beyond the double range)"
+        if a is sp.I:
+            return "is not real"
+        if isinstance(a, _UNEVALUATED):
+            return f"has a term sympy could not evaluate ({type(a).__name__})"
+        if isinstance(a, Application) and a.func not in PRINTABLE_FUNCTIONS:
+            hint = _HINTS.get(a.func, "")
+            return f"needs {a.func}(), which the generated code cannot evaluate{hint}"
+    return None
+
+
+def _field_labels(spec) -> dict[str, str]:
+    """Primitive fields of the derivation (see :mod:`mms.derive`) -> case-file field."""
+    labels = {"uX": "fields.u_X", "uY": "fields.u_Y"}
+    for s in spec.subdomains:
+        labels.update({f"p_{s}": f"fields.{s}.p", f"vx_{s}": f"fields.{s}.v_f_x",
+                       f"vy_{s}": f"fields.{s}.v_f_y"})
+    for i in spec.interfaces:
+        labels[f"iota_{i.name}"] = f"interfaces.{i.name}.iota"
+    return labels
+
+
+def check_expressions(der: Derivation) -> None:
+    """Refuse, with a :class:`mms.CaseError` naming the field, any jet, intermediate or
+    output of ``der`` that the module could not evaluate: ``zoo``, ``nan``, ``oo`` or an
+    overflowing number (``0**x`` differentiates to ``nan``), a complex number, or a
+    function the module does not import (``sign``, ``DiracDelta``, ``Min`` ...)."""
+    jets = der.jets
+    outputs = [(key, where, i, e) for key, where in list(der.volume) + list(der.interface)
+               for i, e in enumerate(_flat(der.expressions(key, where)))]
+    comps = [e for *_, e in outputs]
+    labels = _field_labels(der.spec)
+    for s in jets.used(comps):
+        why = _problem(jets.code_value(s))
+        if why:
+            name, order = jets.jet_info(s)
+            vars_ = "x, y, t" if jets.is_current(s) else "X, Y, t"
+            what = ("its value" if not any(order) else
+                    f"its derivative of order {order} in ({vars_})")
+            raise CaseError(f"{labels.get(name, name)}: {what} {why}")
+    for s in jets.intermediates(comps):
+        why = _problem(jets.definition(s))
+        if why:
+            raise CaseError(f"the derived quantity {s.name} {why} (check the materials, "
+                            "level sets and fields it is built from)")
+    for key, where, i, e in outputs:
+        why = _problem(e)
+        if why:
+            raise CaseError(f"{key} on {where!r}, component {i}, {why}")
+
+
+#: builtins the generated module may use (its header's `_evaluate`, and abs)
+_BUILTINS = frozenset({"abs", "float", "int", "min", "range", "slice"})
+#: attributes the header's `_evaluate` uses; the printed kernels use none
+_HEADER_ATTRIBUTES = frozenset({"asarray", "broadcast_shapes", "shape", "prod", "float64",
+                                "ndim", "broadcast_to", "reshape", "empty"})
+
+
+def audit_module(text: str) -> None:
+    """Check the compiled module ``text``: it imports from numpy only, and every name a
+    function uses is one the module defines, imports or one of a few builtins; so no
+    ``NameError`` at import or evaluation, and no code but the header's and the printer's
+    (:class:`mms.CaseError` otherwise)."""
+    code = compile(text, "<mms generated>", "exec")
+    stored = set()
+    for ins in dis.get_instructions(code):
+        if ins.opname == "IMPORT_NAME" and ins.argval != "numpy":
+            raise CaseError(f"generated module: unexpected import of {ins.argval!r}")
+        if ins.opname == "STORE_NAME":
+            stored.add(ins.argval)
+        elif ins.opname in ("LOAD_NAME", "LOAD_GLOBAL") and ins.argval not in stored | _BUILTINS:
+            raise CaseError(f"generated module: the name {ins.argval!r} is used at module "
+                            "level before it is defined")
+
+    def check(co, allowed):
+        bad = set(co.co_names) - allowed
+        if bad:
+            raise CaseError(f"generated module: {co.co_name} uses the undefined name(s) "
+                            f"{', '.join(sorted(bad))}")
+        for c in co.co_consts:
+            if isinstance(c, types.CodeType):
+                check(c, allowed)
+
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            extra = _HEADER_ATTRIBUTES if c.co_name == "_evaluate" else frozenset()
+            check(c, stored | _BUILTINS | extra)
 
 
 def _shape(obj):
@@ -192,6 +322,8 @@ def _rows(shape):
 
 
 def _function(der: Derivation, key: str, where: str) -> str:
+    # `where` (a subdomain or interface name) goes into identifiers and the docstring
+    check_name(where, "subdomain or interface", "subdomain")
     obj = der.expressions(key, where)
     shape = _shape(obj)
     name = function_name(key, where)
@@ -204,6 +336,7 @@ def _function(der: Derivation, key: str, where: str) -> str:
 def _group(der: Derivation, where: str, keys) -> tuple[str, tuple]:
     """All sources ``keys`` on ``where`` in one kernel (shared subexpressions), stacked
     as rows of one array; returns the code and the layout ``((key, shape, row), ...)``."""
+    check_name(where, "subdomain or interface", "subdomain")
     comps, rows, layout, row = [], [], [], 0
     for key in keys:
         obj = der.expressions(key, where)
@@ -258,8 +391,19 @@ def _evaluate(kernel, shape, X, Y, t):
 
 
 def generate_module(der: Derivation, case_hash: str) -> str:
-    """Text of the numpy module for all sources and exact fields of ``der``."""
+    """Text of the numpy module for all sources and exact fields of ``der``.
+
+    Raises :class:`mms.CaseError` (naming the field) if a name is not valid or an
+    expression could not be evaluated by the module."""
     spec = der.spec
+    check_name(spec.name, "name")                  # in the docstring, and as repr()
+    for s in spec.subdomains:
+        check_name(s, "geometry.subdomains", "subdomain")
+    for i in spec.interfaces:
+        check_name(i.name, "interfaces", "interface", key=True)
+    if not all(isinstance(h, str) and h.isalnum() for h in (case_hash, GENERATOR_VERSION)):
+        raise ValueError("hash and version must be alphanumeric")
+    check_expressions(der)
     parts = [HEADER.format(name=spec.name, hash=case_hash, version=GENERATOR_VERSION,
                            subdomains=list(spec.subdomains), chunk=CHUNK,
                            interfaces={i.name: (i.minus, i.plus) for i in spec.interfaces})]
@@ -279,4 +423,6 @@ def generate_module(der: Derivation, case_hash: str) -> str:
     parts.append("FUNCTIONS = {\n" + "\n".join(table) + "\n}\n")
     parts.append("#: where -> (function, layout): all sources of a subdomain or interface in one "
                  "pass\nGROUPS = {\n" + "\n".join(groups) + "\n}\n")
-    return "\n".join(parts)
+    text = "\n".join(parts)
+    audit_module(text)
+    return text

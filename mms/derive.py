@@ -175,6 +175,10 @@ class Jets:
     def is_current(self, s) -> bool:
         return s in self._info and self.kind[self._info[s][0]] == "current"
 
+    def jet_info(self, s) -> tuple[str, tuple[int, int, int]]:
+        """``(field name, derivative order)`` of the primitive jet ``s``."""
+        return self._info[s]
+
     def partial_x(self, s, i):
         """``d s / dx_i`` (current-coordinate partial) of a current jet ``s``."""
         name, o = self._info[s]

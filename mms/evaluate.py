@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .case import case_hash, case_path, parse_case, read_case
+from .case import CaseError, case_hash, case_path, check_name, parse_case, read_case
 from .derive import (INTERFACE_FIELDS, INTERFACE_SOURCES, VOLUME_FIELDS, VOLUME_SOURCES,
                      Derivation)
 
@@ -16,20 +16,34 @@ GENERATED_DIR = Path(__file__).parent / "generated"
 
 
 def module_name(case_name: str) -> str:
-    return case_name.replace("-", "_")
+    return check_name(case_name, "name").replace("-", "_")
 
 
 def generated_path(case_name: str) -> Path:
-    return GENERATED_DIR / f"{module_name(case_name)}.py"
+    """``mms/generated/<module>.py`` of a case; :class:`mms.CaseError` unless the name is
+    valid and the path resolves to a file directly inside ``mms/generated``."""
+    path = GENERATED_DIR / f"{module_name(case_name)}.py"
+    if path.resolve().parent != GENERATED_DIR.resolve():
+        raise CaseError(f"name = {case_name!r}: the module path {str(path)!r} is not inside "
+                        f"{str(GENERATED_DIR)!r}")
+    return path
+
+
+def _derive_and_print(spec, text: str, source: str) -> tuple[str, Derivation]:
+    from .codegen import generate_module
+
+    try:
+        der = Derivation(spec)
+        return generate_module(der, case_hash(text)), der
+    except ValueError as exc:       # CaseError, and the derivation's own checks
+        raise CaseError(f"{source}: {exc}") from None
 
 
 def build_module_text(case) -> tuple[str, Derivation]:
     """Derive and print the numpy module of ``case`` (name or TOML path)."""
-    from .codegen import generate_module
-
-    spec, text = read_case(case)
-    der = Derivation(spec)
-    return generate_module(der, case_hash(text)), der
+    path = case_path(case)
+    spec, text = read_case(path)
+    return _derive_and_print(spec, text, str(path))
 
 
 class Case:
@@ -99,18 +113,19 @@ class Case:
 
 
 def _from_source(spec, src: str, label: str) -> Case:
+    # `src` is generate_module's output: names checked, everything else printed from
+    # sympy expressions, and audited (mms.codegen.audit_module); never text from the case
     namespace: dict = {}
-    exec(compile(src, f"<mms generated {label}>", "exec"), namespace)  # our own printer output
+    exec(compile(src, f"<mms generated {label}>", "exec"), namespace)
     return Case(spec, namespace["FUNCTIONS"], namespace.get("GROUPS"))
 
 
 def loads(text: str, source: str = "<string>") -> Case:
     """A case from the text of a TOML case file, derived and generated in memory
     (a few seconds). Errors are :class:`mms.CaseError` naming ``source`` and the field."""
-    from .codegen import generate_module
-
     spec = parse_case(text, source=source)
-    return _from_source(spec, generate_module(Derivation(spec), case_hash(text)), spec.name)
+    src, _ = _derive_and_print(spec, text, source)
+    return _from_source(spec, src, spec.name)
 
 
 def load(case="cjg-two-squares") -> Case:
@@ -128,5 +143,5 @@ def load(case="cjg-two-squares") -> Case:
             return Case(spec, mod.FUNCTIONS, getattr(mod, "GROUPS", None))
         warnings.warn(f"generated module for {spec.name!r} is stale; regenerating in memory "
                       f"(run `mms generate {spec.name}`)", stacklevel=2)
-    src, _ = build_module_text(path)
+    src, _ = _derive_and_print(spec, text, str(path))
     return _from_source(spec, src, spec.name)

@@ -28,6 +28,7 @@ so that a hostile string cannot exhaust memory or time.
 from __future__ import annotations
 
 import ast
+import math
 import operator
 from collections.abc import Callable, Mapping
 
@@ -90,9 +91,12 @@ def parse_expression(text: str, symbols: Mapping[str, sympy.Expr],
     ------
     ExpressionError
         On syntax errors, forbidden constructs, unknown names, excessive
-        length or nesting, or a non-finite result (e.g. ``1/0``).
+        length or nesting, or a non-finite number or result (``1e999``, ``1/0``,
+        ``log(0)``, ``1e200*1e200``).
     """
     if isinstance(text, (int, float)) and not isinstance(text, bool):
+        if isinstance(text, float) and not math.isfinite(text):
+            raise ExpressionError(f"{field}: {text!r} is not a finite number")
         text = repr(text)
     if not isinstance(text, str):
         raise ExpressionError(f"{field}: expected a string, got {type(text).__name__}")
@@ -106,9 +110,31 @@ def parse_expression(text: str, symbols: Mapping[str, sympy.Expr],
     except (RecursionError, MemoryError, ValueError):
         raise ExpressionError(f"{field}: expression too deeply nested or too large") from None
     result = _Walker(text.strip(), symbols, field).visit(tree.body, 0)
-    if result.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
-        raise ExpressionError(f"{field}: expression is not finite ({result})")
+    if not is_finite_expression(result):
+        raise ExpressionError(f"{field}: expression is not finite ({_short(result)})")
+    if result.has(sympy.I):
+        raise ExpressionError(f"{field}: expression is not real ({_short(result)})")
     return result
+
+
+def _short(expr) -> str:
+    shown = str(expr)
+    return shown if len(shown) <= 80 else shown[:77] + "..."
+
+
+def is_finite_expression(expr: sympy.Expr) -> bool:
+    """No infinity or NaN in ``expr``, and every number in it is a finite double
+    (sympy's floats have an unbounded exponent: ``1e200*1e200`` is ``1e400`` to sympy,
+    ``inf`` to numpy)."""
+    if expr.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
+        return False
+    for number in expr.atoms(sympy.Number):
+        try:
+            if not math.isfinite(float(number)):
+                return False
+        except OverflowError:       # an exact rational beyond the double range
+            return False
+    return True
 
 
 class _Walker:
@@ -135,6 +161,10 @@ class _Walker:
             if type(node.value) is int:
                 return self.check(sympy.Integer(node.value), node)
             if type(node.value) is float:
+                if not math.isfinite(node.value):
+                    segment = ast.get_source_segment(self.text, node) or repr(node.value)
+                    raise self.fail(node, f"number {segment[:40]}", "is not finite "
+                                    "(beyond the double range)")
                 return sympy.Float(node.value)
             kind = "string literal" if isinstance(node.value, (str, bytes)) else "constant"
             raise self.fail(node, f"{kind} {node.value!r}")

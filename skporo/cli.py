@@ -30,15 +30,19 @@ def cmd_mms(args) -> int:
 
 def cmd_channel(args) -> int:
     from .channel import channel_figure
-    from .channel_fem import channel_study
+    from .channel_fem import channel_study, parse_h_interface
     from .io import write_json
 
+    h_interface = parse_h_interface(args.h_interface)
+    if not args.grading_ratio > 1:
+        raise ValueError("--grading-ratio must be > 1")
     for name in ("H", "eta", "delta"):
         if any(v <= 0 for v in getattr(args, name)):
             raise ValueError(f"--{name} values must be positive")
     if args.gamma <= 0:
         raise ValueError("--gamma must be positive")
     out = channel_study(args.H, args.eta, args.delta, args.gamma, n=args.n,
+                        h_interface=h_interface, grading_ratio=args.grading_ratio,
                         progress=not args.quiet)
     if args.json:
         write_json(args.json, out)
@@ -102,9 +106,16 @@ def build_parser():
                        "al.) and the finite element solution.")
     s.add_argument("--H", type=float, nargs="+", default=[1.0, 0.25], help="h1/h2")
     s.add_argument("--eta", type=float, nargs="+", default=[1.0, 2.0])
-    s.add_argument("--delta", type=float, nargs="+", default=[0.1, 0.5])
+    s.add_argument("--delta", type=float, nargs="+", default=[0.01, 0.1, 0.5])
     s.add_argument("--gamma", type=float, default=1000.0)
-    s.add_argument("--n", type=int, default=8, help="FE cells across Lx = h2/4 (4n across h2)")
+    s.add_argument("--n", type=int, default=8, help="FE cells across Lx = h2/4 (4n across h2 "
+                   "on a uniform mesh)")
+    s.add_argument("--h-interface", default="auto",
+                   help="height [m] of the rows next to the interface and the layer's wall "
+                   "(graded mesh); 'auto' (default): 1/16 of the Brinkman length delta*h2; "
+                   "'none': uniform rows")
+    s.add_argument("--grading-ratio", type=float, default=1.1,
+                   help="largest ratio of neighbouring row heights when graded (default 1.1)")
     s.add_argument("--json", help="write the sampled profiles and differences as JSON")
     s.add_argument("--plot", help="write the paper-like figure (PNG)")
     s.add_argument("--quiet", action="store_true")

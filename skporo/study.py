@@ -46,6 +46,7 @@ class StudyResult:
     dt: float
     t_end: float
     diagonal: str = "sw-ne"
+    geometry_order: int = 2
     levels: list = field(default_factory=list)
     rates: dict = field(default_factory=dict)
 
@@ -74,18 +75,21 @@ def rates(levels, key="pairs"):
 
 
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
-              progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None) -> StudyResult:
+              progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None,
+              geometry_order=2) -> StudyResult:
     """Run the convergence study of an :class:`mms.Case`; see the module docstring.
 
     ``diagonal`` is the direction of the cell diagonals (``"sw-ne"`` along (1, 1), the
-    tables' default, or ``"nw-se"``); ``on_level(result)`` is called after every level."""
+    tables' default, or ``"nw-se"``); ``geometry_order`` meshes a curved interface with
+    isoparametric (2) or straight-sided (1) triangles; ``on_level(result)`` is called
+    after every level."""
     if int(round(t_end / dt)) < 1:
         raise ValueError(f"t_end = {t_end} is shorter than one step dt = {dt}")
-    res = StudyResult(case.name, dt, t_end, diagonal)
+    res = StudyResult(case.name, dt, t_end, diagonal, geometry_order)
     L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
     for n in levels:
         t0 = time.perf_counter()
-        solver = Solver(mms_problem(case, n, diagonal=diagonal))
+        solver = Solver(mms_problem(case, n, diagonal=diagonal, geometry_order=geometry_order))
         if progress:
             print(f"level n = {n}: {solver.layout.size} dofs")
         r = solver.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,

@@ -74,7 +74,7 @@ def test_bad_case_file(kind, tmp_path, capsys, monkeypatch):
 
 
 def test_unknown_case(tmp_path, capsys):
-    with pytest.raises(CaseError, match="unknown case 'no-such-case'; built-in cases: cjg-two"):
+    with pytest.raises(CaseError, match="unknown case 'no-such-case'; built-in cases: cjg-"):
         mms.load("no-such-case")
     with pytest.raises(CaseError, match="does not exist"):
         mms.load(tmp_path / "missing.toml")

@@ -11,7 +11,7 @@ from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
 from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-viscous'
-HASH = '2f4aa5eea0a34c22'
+HASH = '9dd93b50068840c1'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}
