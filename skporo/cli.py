@@ -56,7 +56,7 @@ def cmd_channel(args) -> int:
 
 
 def cmd_inclusion(args) -> int:
-    from .inclusion import H_CIRCLE, L, plot_sweep, sweep
+    from .inclusion import H_CIRCLE, LAYER, L, plot_sweep, sweep
     from .io import write_json
 
     if any(m < 0 for m in args.mu_s):
@@ -65,8 +65,10 @@ def cmd_inclusion(args) -> int:
     hc = args.h_circle if args.h_circle is not None else H_CIRCLE
     if not (h > 0 and hc > 0):
         raise ValueError("--h and --h-circle must be positive")
+    layer = None if args.no_layer else tuple(args.layer) if args.layer else LAYER
     out = sweep(args.mu_s, h=h, dt=args.dt, t_end=args.t_end, linear_solver=args.solver,
-                progress=not args.quiet, vtu_dir=args.vtu, h_circle=hc)
+                progress=not args.quiet, vtu_dir=args.vtu, h_circle=hc, layer=layer,
+                order=args.order)
     print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} {'||[[v_flt.n]]||':>16}")
     for r in out["runs"]:
         n = r["norms"]
@@ -128,6 +130,13 @@ def build_parser():
                    help="interface viscosities [Pa s/m]")
     s.add_argument("--h", type=float, help="mesh size away from the interface [m] (default L/16)")
     s.add_argument("--h-circle", type=float, help="mesh size on the interface [m] (default L/128)")
+    s.add_argument("--layer", type=float, nargs=2, metavar=("THICKNESS", "FIRST"),
+                   help="boundary-layer ring on both sides of the circle: thickness and first "
+                   "cell [m] (default 1.5e-4 1e-5)")
+    s.add_argument("--no-layer", action="store_true", help="no boundary-layer ring")
+    s.add_argument("--order", type=int, choices=(1, 2), default=1,
+                   help="geometry: 1 straight-sided triangles (default), 2 curved "
+                   "(isoparametric quadratic)")
     s.add_argument("--dt", type=float, default=1e-3)
     s.add_argument("--t-end", type=float, default=0.1)
     s.add_argument("--solver", default="auto")

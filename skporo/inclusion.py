@@ -12,11 +12,16 @@ Square A = [0, L]^2 with a circular inclusion B of radius L/4 at its centre; par
   translation remains, removed by ``u_X = 0`` on the bottom facet nearest ``X = L/2``;
 * quiescent start, BDF2 (first step BDF1) to ``t = 0.1 s``.
 
-The circle is represented by straight facets (chord error ``h_S^2 / (8 R)``). The mesh is
-refined towards the interface (size ``h_circle`` on the circle, growing to ``h`` over
-``R/2``): the Brinkman lengths, ``sqrt(mu_f kappa_s / (mu_D phi_f^2))`` = 3e-4 m in A and
-3e-5 m in B with these permeabilities, are below a uniform ``h``, and the jump norms
-converge only once the interface region is refined (measured in the README).
+The circle is represented by straight facets (``order=1``, chord error ``h_S^2 / (8 R)``)
+or by isoparametric quadratic triangles (``order=2``). The mesh is refined towards the
+interface (size ``h_circle`` along the circle, growing to ``h`` over ``R/2``) and, by
+default, carries a structured boundary-layer ring on both sides of the circle
+(:data:`LAYER`: 1.5e-4 m thick, first cells 1e-5 m): the Brinkman lengths,
+``sqrt(mu_f kappa_s / (mu_D phi_f^2))`` = 3e-4 m in A and 3e-5 m in B with these
+permeabilities, are below any affordable isotropic size, and the unresolved layer in B
+is what put mesh-scale wiggles into the pressure-jump profile (measured in the README:
+their amplitude fell only as h^1.5 under isotropic refinement and sat in ``p+``; the ring
+removes them).
 """
 
 from __future__ import annotations
@@ -36,17 +41,21 @@ U_O = 1e-3    # [m]
 T_O = 1.0     # [s]
 
 
-H_CIRCLE = L / 128   # default mesh size on the interface [m]
+H_CIRCLE = L / 128   # default mesh size along the interface [m]
+LAYER = (1.5e-4, 1e-5)   # default boundary-layer ring: thickness, first cell [m]
 
 
 def inclusion_problem(mu_S: float, h: float = L / 16, permeability_factor: float = 100.0,
-                      mesh=None, h_circle: float | None = H_CIRCLE) -> Problem:
+                      mesh=None, h_circle: float | None = H_CIRCLE, layer=LAYER,
+                      order: int = 1) -> Problem:
     """The inclusion problem for interface viscosity ``mu_S`` [Pa s/m], mesh size ``h`` [m]
-    away from the interface and ``h_circle`` [m] on it (``None``: uniform ``h``)."""
+    away from the interface and ``h_circle`` [m] along it (``None``: uniform ``h``), a
+    boundary-layer ring ``layer = (thickness, first)`` [m] or None, and straight-sided
+    (``order=1``) or curved isoparametric (``order=2``) triangles."""
     if not mu_S >= 0:
         raise ValueError(f"mu_S = {mu_S} must be >= 0")
     if mesh is None:
-        mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle)
+        mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
     # pin: the bottom facet nearest the bottom midpoint
     bottom = mesh.boundaries["bottom"]
     mid = mesh.p[:, mesh.facets[:, bottom]].mean(axis=1)
@@ -73,28 +82,48 @@ def inclusion_problem(mu_S: float, h: float = L / 16, permeability_factor: float
 
 def run_inclusion(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
                   linear_solver: str = "auto", progress: bool = False, mesh=None,
-                  h_circle: float | None = H_CIRCLE):
+                  h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1):
     """Solve for one ``mu_S``; returns ``(solver, result, jumps, norms)`` at ``t_end``."""
-    solver = Solver(inclusion_problem(mu_S, h, mesh=mesh, h_circle=h_circle))
+    solver = Solver(inclusion_problem(mu_S, h, mesh=mesh, h_circle=h_circle, layer=layer,
+                                      order=order))
     res = solver.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
                                    progress=progress))
     jumps = res.jumps("S")
     return solver, res, jumps, jump_norms(jumps)
 
 
+def roughness(jumps, key="p", modes=12, perimeter=2 * np.pi * L / 4):
+    """Mesh-scale roughness of a jump profile on the closed circle: the relative L2 norm
+    of what is left of its variation after removing its mean and first ``modes`` Fourier
+    modes in the arc angle ``2 pi s / perimeter`` (weighted least squares with the current
+    area weights; ``perimeter`` [m] of the reference circle). The exact profiles are
+    smooth, so this measures wiggles (0 for a smooth profile)."""
+    s, q, w = jumps["s"], jumps[key], jumps["da"]
+    th = 2 * np.pi * s / perimeter
+    A = np.column_stack([np.ones_like(s)] + [f(m * th) for m in range(1, modes + 1)
+                                             for f in (np.cos, np.sin)])
+    sw = np.sqrt(w)
+    c = np.linalg.lstsq(A * sw[:, None], q * sw, rcond=None)[0]
+    r = q - A @ c
+    dev = q - np.sum(w * q) / np.sum(w)
+    return float(np.sqrt(np.sum(w * r**2) / max(np.sum(w * dev**2), 1e-300)))
+
+
 def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
           linear_solver: str = "auto", progress: bool = True, vtu_dir=None,
-          h_circle: float | None = H_CIRCLE) -> dict:
-    """Run the sweep over ``mu_S_list``; JSON-ready dict with jumps along the arc length and
-    their L2 norms per ``mu_S``."""
-    mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle)
-    out = {"h": h, "h_circle": h_circle, "dt": dt, "t_end": t_end, "runs": []}
+          h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1) -> dict:
+    """Run the sweep over ``mu_S_list``; JSON-ready dict with jumps along the arc length,
+    their L2 norms and the roughness of the profiles (:func:`roughness`) per ``mu_S``."""
+    mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
+    out = {"h": h, "h_circle": h_circle, "layer": None if layer is None else list(layer),
+           "order": order, "dt": dt, "t_end": t_end, "runs": []}
     t0 = time.perf_counter()
     for i, mu in enumerate(mu_S_list):
         if progress:
             print(f"[{i + 1}/{len(mu_S_list)}] mu_S = {mu:g} Pa s/m "
                   f"({time.perf_counter() - t0:.0f} s elapsed)")
-        solver, res, j, norms = run_inclusion(mu, h, dt, t_end, linear_solver, progress, mesh)
+        solver, res, j, norms = run_inclusion(mu, h, dt, t_end, linear_solver, progress, mesh,
+                                              order=order)
         if vtu_dir is not None:
             from .output import write_vtu
             write_vtu(solver, res, vtu_dir, prefix=f"inclusion_muS_{mu:g}")
@@ -102,6 +131,8 @@ def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
                             "norms": norms, "s": j["s"].tolist(),
                             "jump_vflt_t": j["vflt_t"].tolist(), "jump_p": j["p"].tolist(),
                             "jump_vflt_n": j["vflt_n"].tolist(),
+                            "roughness": {"p": roughness(j, "p"),
+                                          "vflt_t": roughness(j, "vflt_t")},
                             "newton_per_step": float(np.mean(res.stats.newton_iterations))})
     out["wall_s"] = time.perf_counter() - t0
     return out
@@ -133,8 +164,11 @@ def plot_sweep(out, path) -> None:
         a.grid(True, alpha=0.3)
     ax[0, 0].legend(fontsize=7)
     hc = out.get("h_circle") or out["h"]
-    fig.suptitle(f"circular inclusion, t = {out['t_end']:g} s, h = {out['h'] * 1e3:g} mm, "
-                 f"{hc * 1e3:g} mm on the interface")
+    ring = "" if not out.get("layer") else (f", ring {out['layer'][0] * 1e3:g} mm thick, "
+                                            f"first cell {out['layer'][1] * 1e6:g} um")
+    geom = "curved" if out.get("order") == 2 else "straight-sided"
+    fig.suptitle(f"circular inclusion ({geom}), t = {out['t_end']:g} s, h = {out['h'] * 1e3:g}"
+                 f" mm, {hc * 1e3:g} mm along the interface{ring}")
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
