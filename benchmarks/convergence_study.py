@@ -3,8 +3,11 @@
     python benchmarks/convergence_study.py --levels 8 16 32 64 128 --dt 1e-3 \
         --json benchmarks/results/mms_paper.json --plot benchmarks/results/mms_paper.png
 
+    python benchmarks/convergence_study.py --case cjg-circular-arc --geometry-order 1 ...
+
 Prints the error/rate table and the timing split (assembly / factorization / solve),
-Newton iterations per step and peak memory per level; writes JSON (and a PNG).
+Newton iterations per step and peak memory per level; writes JSON after every level
+(``"complete": false`` until the end) and a PNG.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ def main(argv=None):
     p.add_argument("--json", default="benchmarks/results/mms_paper.json")
     p.add_argument("--plot", default=None)
     p.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"))
+    p.add_argument("--geometry-order", type=int, default=2, choices=(1, 2),
+                   help="curved interfaces: isoparametric (2) or straight-sided (1) triangles")
     a = p.parse_args(argv)
     t0 = time.perf_counter()
 
@@ -40,7 +45,7 @@ def main(argv=None):
 
     res = run_study(mms.load(a.case), levels=a.levels, dt=a.dt, t_end=a.t_end,
                     linear_solver=a.solver, progress=False, diagonal=a.diagonal,
-                    on_level=save)
+                    on_level=save, geometry_order=a.geometry_order)
     print(format_table(res))
     for lv in res.levels:
         print(f"n={lv.n:4d} dofs={lv.dofs:8d} wall={lv.wall_s:7.1f} s asm={lv.assembly_s:6.1f} "

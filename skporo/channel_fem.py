@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .channel import dimensional_parameters, dimensional_profile
-from .geometry import graded_spacing, stacked_rectangles
+from .geometry import stacked_rectangles
 from .materials import Material
 from .problem import Dirichlet, InterfaceSpec, Problem
 from .solver import Solver, SolverOptions
@@ -102,28 +102,6 @@ def parse_h_interface(text):
     return h
 
 
-def _grade_towards_wall(mesh, y0, y1, k, h):
-    """Re-space the ``k`` rows of ``y0 <= y <= y1`` geometrically towards both ends (first
-    cells ``h`` [m]); topology, subdomains and tags are kept (the rows only move).
-
-    :func:`skporo.geometry.stacked_rectangles` grades a subdomain towards its interfaces
-    only; the layer's wall ``y0`` carries a Brinkman layer as thin as the interface's
-    (without it, 3e-5 .. 9e-4 of error stay at the wall for ``delta = 0.01``)."""
-    from skfem import MeshTri
-
-    old = graded_spacing(y0, y1, k, h, toward=(False, True))
-    new = graded_spacing(y0, y1, k, h, toward=(True, True))
-    p = np.array(mesh.p, dtype=float)
-    tol = 1e-9 * (y1 - y0)
-    sel = p[1] <= y1 + tol
-    i = np.argmin(np.abs(p[1, sel][:, None] - old[None, :]), axis=1)
-    if np.abs(p[1, sel] - old[i]).max() > tol:
-        raise RuntimeError("_grade_towards_wall: rows of the layer not found")
-    p[1, sel] = new[i]
-    return MeshTri(p, mesh.t, _boundaries=mesh.boundaries, _subdomains=mesh.subdomains,
-                   sort_t=False)
-
-
 def channel_problem(H, eta, delta, gamma, n=8, h2=1e-2, mu_f_hat=1e-2, phi_f=0.8, G=1.0,
                     h_interface="auto", grading_ratio=GRADING_RATIO):
     """The strip problem and its dimensional parameters.
@@ -158,9 +136,7 @@ def channel_problem(H, eta, delta, gamma, n=8, h2=1e-2, mu_f_hat=1e-2, phi_f=0.8
     Lx = h2 / 4
     hi, ny = channel_grading(prm, n, h_interface, grading_ratio)
     mesh = stacked_rectangles(x=(0.0, Lx), y=(-h2, 0.0, h1), n=n, names=("A", "B"),
-                              h_interface=hi, ny=ny)
-    if hi is not None:
-        mesh = _grade_towards_wall(mesh, -h2, 0.0, ny[0], hi)
+                              h_interface=hi, ny=ny, grade_walls=("bottom",))
     rho = 1e-3
     porous = Material(rho_s=rho, rho_f=rho, mu_D=prm["mu_D"], mu_B_bar=prm["mu_B"] / phi_f**2,
                       mu_f_bar=prm["mu_f"] / phi_f**2, phi_Rs=1 - phi_f,

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 from skfem import MeshTri
 
-
 #: Diagonal directions of :func:`stacked_rectangles`: ``"sw-ne"`` splits every cell along
 #: (1, 1) (lower left to upper right; scikit-fem's ``init_tensor``), ``"nw-se"`` along (1, -1).
 DIAGONALS = ("sw-ne", "nw-se")
@@ -60,7 +59,7 @@ def graded_spacing(a, b, k, h_min=None, toward=(True, True)):
 
 def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B"),
                        interface_names=None, diagonal="sw-ne", h_interface=None,
-                       ny=None) -> MeshTri:
+                       ny=None, grade_walls=()) -> MeshTri:
     """Rectangles stacked in Y, meshed with right triangles (two per cell).
 
     Parameters
@@ -86,6 +85,9 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
         boundary layers at the interface (Brinkman layers). Default: uniform rows.
     ny : sequence of int, optional
         Rows per subdomain (default ``round(n * height / width)``, at least 1).
+    grade_walls : subset of ``("bottom", "top")``
+        Grade the first / last subdomain towards the outer wall too (wall boundary layers,
+        e.g. the porous layer of the channel problem), with the same ``h_interface``.
 
     Returns
     -------
@@ -103,6 +105,9 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
     if diagonal not in DIAGONALS:
         raise ValueError(f"stacked_rectangles: diagonal = {diagonal!r} is not one of "
                          f"{', '.join(DIAGONALS)}")
+    if not set(grade_walls) <= {"bottom", "top"}:
+        raise ValueError(f"stacked_rectangles: grade_walls = {grade_walls!r} must name "
+                         "'bottom' and/or 'top'")
     if ny is not None and len(ny) != len(names):
         raise ValueError(f"stacked_rectangles: {len(ny)} row counts for {len(names)} subdomains")
     L = x[1] - x[0]
@@ -111,7 +116,8 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
     nsub = len(names)
     for j, (a, b) in enumerate(zip(y[:-1], y[1:])):
         k = max(1, int(round(n * (b - a) / L))) if ny is None else int(ny[j])
-        toward = (j > 0, j < nsub - 1)      # interfaces below / above this subdomain
+        toward = (j > 0 or "bottom" in grade_walls,        # interface or graded wall below
+                  j < nsub - 1 or "top" in grade_walls)    # ... and above
         ys.append(graded_spacing(a, b, k, h_interface, toward)[1:])
     ys = np.concatenate(ys)
     mesh = MeshTri.init_tensor(xs, ys)

@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from skporo.geometry import (bend_interfaces, check_mesh, graded_spacing,
-                             stacked_rectangles)
+from skporo.geometry import bend_interfaces, check_mesh, graded_spacing, stacked_rectangles
 from skporo.mms_problem import mms_problem
 from skporo.solver import Solver, SolverOptions
 from skporo.study import run_study

@@ -38,7 +38,7 @@ def _exact_jumps(case, jumps, t):
 
 def test_pressure_and_tangential_velocity_jump(runs, paper_case):
     errs = []
-    for n, (s, res) in sorted(runs.items()):
+    for _n, (_s, res) in sorted(runs.items()):
         j = res.jumps("S")
         ex = _exact_jumps(paper_case, j, res.times[-1])
         rel = {k: np.sqrt(np.sum(j["da"] * (j[k] - ex[k]) ** 2) / np.sum(j["da"] * ex[k] ** 2))
@@ -53,7 +53,9 @@ def test_pressure_and_tangential_velocity_jump(runs, paper_case):
 
 def test_normal_filtration_velocity_weakly_continuous():
     """Without manufactured sources the multiplier enforces [[v_flt]].m = 0 against every
-    P1 function on the interface: the iota block of the residual vanishes at the solution."""
+    P1 function on the interface, the hat functions of the two end points (on the
+    v-Dirichlet walls) included: the whole iota block of the residual vanishes at the
+    solution."""
     import sys
     sys.path.insert(0, "tests")
     from test_energy import _problem
@@ -62,8 +64,10 @@ def test_normal_filtration_velocity_weakly_continuous():
     res = s.run(SolverOptions(dt=1e-4, t_end=5e-4))
     x = res.states[-1]
     R = s.assembler.residual(x, s._state)
-    R[s.fixed] = 0.0          # the interface end points sit on the v-Dirichlet walls
-    r_iota = np.abs(R[s.layout.slice("iota:S")]).max()
+    R[s.fixed] = 0.0          # Dirichlet rows of u and v only
+    iota = s.layout.slice("iota:S")
+    assert not np.isin(np.arange(iota.start, iota.stop), s.fixed).any()
+    r_iota = np.abs(R[iota]).max()
     j = res.jumps("S")
     norms = jump_norms(j)
     scale = np.sqrt(np.sum(j["da"] * (j["vflt_t"] ** 2 + j["vflt_n"] ** 2))) + 1e-300
