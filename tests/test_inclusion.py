@@ -10,7 +10,8 @@ MU = (1e0, 1e2, 1e4, 1e6)
 
 @pytest.fixture(scope="module")
 def sweep_runs():
-    return {mu: run_inclusion(mu, h=L / 8, h_circle=L / 16, t_end=0.01) for mu in MU}
+    return {mu: run_inclusion(mu, h=L / 8, h_circle=L / 16, t_end=0.01, layer=None)
+            for mu in MU}
 
 
 def test_tangential_jump_vanishes_pressure_jump_does_not(sweep_runs):
@@ -39,8 +40,8 @@ def test_mesh_convergence_of_norms():
     """Refining the interface region (where the Brinkman layers live), the jump norms
     converge: successive differences shrink."""
     vals = []
-    for hc in (L / 16, L / 32, L / 64):
-        vals.append(run_inclusion(1e3, h=L / 8, h_circle=hc, t_end=0.01)[3])
+    for hc in (L / 16, L / 32, L / 64):     # isotropic refinement, no boundary-layer ring
+        vals.append(run_inclusion(1e3, h=L / 8, h_circle=hc, t_end=0.01, layer=None)[3])
     for key in ("vflt_t", "p"):
         d1 = abs(vals[1][key] - vals[0][key])
         d2 = abs(vals[2][key] - vals[1][key])
@@ -59,3 +60,21 @@ def test_mesh_from_msh_file(tmp_path):
     b = run_inclusion(1e3, mesh=m1, t_end=2e-3)[3]
     for k in a:
         assert b[k] == pytest.approx(a[k], rel=1e-8)
+
+
+def test_boundary_layer_ring_removes_pressure_jump_wiggles():
+    """The wiggles of [[p]] at large mu_S come from the unresolved Brinkman layer in B
+    (3e-5 m): the structured ring along the circle (first cells 1e-5 m) makes the
+    profile smooth at the same size along the circle, and its norm agrees with the
+    isotropic one to a few per cent."""
+    from skporo.inclusion import roughness
+
+    out = {}
+    for layer in (None, (1.5e-4, 1e-5)):
+        j, norms = run_inclusion(1e5, h=L / 8, h_circle=L / 48, dt=1e-2, t_end=0.05,
+                                 layer=layer)[2:]
+        out[layer] = (roughness(j, "p"), norms["p"])
+    (r_iso, n_iso), (r_ring, n_ring) = out[None], out[(1.5e-4, 1e-5)]
+    print("roughness iso / ring", r_iso, r_ring, "norms", n_iso, n_ring)
+    assert r_ring < 0.5 * r_iso
+    assert abs(n_ring / n_iso - 1) < 0.1
