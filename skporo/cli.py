@@ -1,23 +1,169 @@
-"""The ``skporo`` command line: the paper's studies."""
+"""The ``skporo`` command line: the paper's studies.
+
+Every anticipated failure ends with one line ``skporo: error: ...`` on stderr (the
+traceback only with ``--debug``) and an exit code (``docs/failure.md``):
+
+* ``0`` success;
+* ``2`` bad input: option values, case files, output paths, a missing optional
+  dependency, problem data that are not finite, I/O errors;
+* ``3`` solver failure (Newton did not converge down to the minimum step, ``J <= 0``)
+  or a study whose errors are not finite (its JSON is written first, with ``null``);
+* ``130`` interrupted (Ctrl-C, SIGINT): finished levels are in the JSON (marked
+  ``"complete": false``) and, with ``--checkpoint DIR``, the run continues with
+  ``--resume DIR``;
+* ``1`` an unexpected internal error (a bug: please report it with ``--debug``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import json
+import math
+import re
 import sys
+from pathlib import Path
+
+EXIT_INPUT, EXIT_SOLVER, EXIT_INTERRUPTED, EXIT_INTERNAL = 2, 3, 130, 1
+SOLVERS = ("auto", "pardiso", "superlu")
 
 
+class UsageError(Exception):
+    """A command-line usage error (argparse's, as one line)."""
+
+
+class StudyFailed(Exception):
+    """The study ran but its result is unusable (non-finite errors): exit 3."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """One-line errors; ``-1e-3`` is a (negative) number, not an option."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+    def error(self, message):
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _number(desc, lo=None, lo_open=True, integer=False):
+    def parse(text):
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {desc}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {desc}")
+        return v
+    parse.__name__ = desc
+    return parse
+
+
+positive = _number("a number > 0", 0.0)
+nonnegative = _number("a number >= 0", 0.0, lo_open=False)
+finite = _number("a finite number")
+positive_int = _number("an integer >= 1", 0, integer=True)
+
+
+# -- checks before any solve -------------------------------------------------------------
+def _check_outputs(args):
+    """Every output path of the command is usable (before any solve)."""
+    from .io import check_output_dir, check_output_file, figure_formats
+
+    files = {}
+    if getattr(args, "json", None):
+        files["--json"] = check_output_file(args.json, "--json")
+    if getattr(args, "plot", None):
+        files["--plot"] = check_output_file(args.plot, "--plot", formats=figure_formats())
+    if len(set(files.values())) < len(files):
+        raise ValueError("--json and --plot name the same file")
+    if getattr(args, "vtu", None):
+        check_output_dir(args.vtu, "--vtu")
+
+
+def _check_solver(name):
+    if name == "pardiso":
+        try:
+            importlib.import_module("pypardiso")
+        except ImportError:
+            raise ImportError("--solver pardiso needs pypardiso (pip install "
+                              "'skporo[fast]')", name="pypardiso") from None
+
+
+def _checkpoint_dir(args, command, params):
+    """``(directory, resume)`` from ``--checkpoint`` / ``--resume`` (validated), or
+    ``(None, False)``. A new checkpoint directory must not hold a checkpointed study
+    already; a resumed one must hold one of this ``command`` with equal ``params``
+    (the mms study compares its own parameters, :func:`skporo.study.read_manifest`)."""
+    from .io import check_output_dir
+    from .study import MANIFEST, read_manifest
+
+    ck, res = getattr(args, "checkpoint", None), getattr(args, "resume", None)
+    if res is not None:
+        if ck is not None and Path(ck).resolve() != Path(res).resolve():
+            raise ValueError("--resume DIR keeps checkpointing in DIR; do not give a "
+                             "different --checkpoint")
+        d = Path(res)
+        if not d.is_dir():
+            raise ValueError(f"--resume {str(d)!r}: no such directory")
+        check_output_dir(d, "--resume")
+        man = read_manifest(d)
+        if man.get("command", "mms") != command:
+            raise ValueError(f"--resume {str(d)!r} holds a {man.get('command')!r} study, "
+                             f"not {command!r}")
+        if params is not None:
+            for k, v in params.items():
+                if man.get("params", {}).get(k) != v:
+                    raise ValueError(f"--resume: the study in {str(d)!r} was started with "
+                                     f"{k} = {man['params'].get(k)!r}, not {v!r}; repeat "
+                                     "its options")
+        return d, True
+    if ck is None:
+        return None, False
+    d = Path(ck)
+    check_output_dir(d, "--checkpoint")
+    if d.is_dir() and ((d / MANIFEST).exists() or any(d.glob("*.npz"))):
+        raise ValueError(f"--checkpoint {str(d)!r} already holds a checkpointed study: "
+                         "continue it with --resume DIR, or choose an empty directory")
+    return d, False
+
+
+def _write_manifest(d, command, params, complete):
+    from .io import write_json
+    from .study import MANIFEST
+
+    d.mkdir(parents=True, exist_ok=True)
+    write_json(d / MANIFEST, {"format": "skporo-study", "version": 1, "command": command,
+                              "params": params, "complete": complete})
+
+
+# -- commands ----------------------------------------------------------------------------
 def cmd_mms(args) -> int:
     import mms
 
     from .io import write_json
+    from .solver import steps_of
     from .study import format_table, plot_study, run_study
 
     case = mms.load(args.case)   # errors name the case before any long work
-    if any(n < 1 for n in args.levels):
-        raise ValueError(f"--levels must be positive integers, got {args.levels}")
+    steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
+    _check_solver(args.solver)
+    _check_outputs(args)
+    ckdir, resume = _checkpoint_dir(args, "mms", None)
+
+    def on_level(res):
+        if args.json:
+            write_json(args.json, res.to_json())
+
+    args.solving = True
     res = run_study(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
                     linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
-                    diagonal=args.diagonal)
+                    diagonal=args.diagonal, on_level=on_level, checkpoint_dir=ckdir,
+                    checkpoint_every=args.checkpoint_every, resume=resume)
     print(format_table(res))
     if args.json:
         write_json(args.json, res.to_json())
@@ -25,6 +171,11 @@ def cmd_mms(args) -> int:
     if args.plot:
         plot_study(res, args.plot)
         print(f"wrote {args.plot}")
+    bad = res.nonfinite()
+    if bad:
+        raise StudyFailed("non-finite errors: " + ", ".join(
+            f"n = {n} {f} {q}" for n, f, q in bad[:6]) + (" ..." if len(bad) > 6 else "")
+            + (f" (null in {args.json})" if args.json else ""))
     return 0
 
 
@@ -32,18 +183,24 @@ def cmd_channel(args) -> int:
     from .channel import channel_figure
     from .channel_fem import channel_study, parse_h_interface
     from .io import write_json
+    from .solver import checkpointing
 
     h_interface = parse_h_interface(args.h_interface)
     if not args.grading_ratio > 1:
-        raise ValueError("--grading-ratio must be > 1")
-    for name in ("H", "eta", "delta"):
-        if any(v <= 0 for v in getattr(args, name)):
-            raise ValueError(f"--{name} values must be positive")
-    if args.gamma <= 0:
-        raise ValueError("--gamma must be positive")
-    out = channel_study(args.H, args.eta, args.delta, args.gamma, n=args.n,
-                        h_interface=h_interface, grading_ratio=args.grading_ratio,
-                        progress=not args.quiet)
+        raise ValueError(f"--grading-ratio {args.grading_ratio:g} must be > 1")
+    _check_outputs(args)
+    params = {k: getattr(args, k) for k in ("H", "eta", "delta", "gamma", "n",
+                                            "h_interface", "grading_ratio")}
+    ckdir, resume = _checkpoint_dir(args, "channel", params)
+    if ckdir is not None and not resume:
+        _write_manifest(ckdir, "channel", params, False)
+    args.solving = True
+    with checkpointing(ckdir, 1, resume) if ckdir is not None else _nothing():
+        out = channel_study(args.H, args.eta, args.delta, args.gamma, n=args.n,
+                            h_interface=h_interface, grading_ratio=args.grading_ratio,
+                            progress=not args.quiet)
+    if ckdir is not None:
+        _write_manifest(ckdir, "channel", params, True)
     if args.json:
         write_json(args.json, out)
         print(f"wrote {args.json}")
@@ -56,20 +213,40 @@ def cmd_channel(args) -> int:
 
 
 def cmd_inclusion(args) -> int:
+    from .solver import checkpointing, steps_of
+
+    try:
+        importlib.import_module("gmsh")
+    except ImportError as exc:
+        raise ImportError(f"the inclusion study meshes with gmsh, which is not usable here "
+                          f"({exc}); install it with pip install 'skporo[gmsh]'",
+                          name="gmsh") from None
     from .inclusion import H_CIRCLE, LAYER, L, plot_sweep, sweep
     from .io import write_json
 
-    if any(m < 0 for m in args.mu_s):
-        raise ValueError("--mu-s values must be >= 0")
+    steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
+    if args.layer and args.no_layer:
+        raise ValueError("--layer and --no-layer exclude each other")
     h = args.h if args.h is not None else L / 16
     hc = args.h_circle if args.h_circle is not None else H_CIRCLE
-    if not (h > 0 and hc > 0):
-        raise ValueError("--h and --h-circle must be positive")
     layer = None if args.no_layer else tuple(args.layer) if args.layer else LAYER
-    out = sweep(args.mu_s, h=h, dt=args.dt, t_end=args.t_end, linear_solver=args.solver,
-                progress=not args.quiet, vtu_dir=args.vtu, h_circle=hc, layer=layer,
-                order=args.order)
-    print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} {'||[[v_flt.n]]||':>16}")
+    _check_solver(args.solver)
+    _check_outputs(args)
+    params = {"mu_s": args.mu_s, "h": h, "h_circle": hc, "layer": layer and list(layer),
+              "order": args.order, "dt": args.dt, "t_end": args.t_end}
+    ckdir, resume = _checkpoint_dir(args, "inclusion", params)
+    if ckdir is not None and not resume:
+        _write_manifest(ckdir, "inclusion", params, False)
+    args.solving = True
+    with (checkpointing(ckdir, args.checkpoint_every, resume) if ckdir is not None
+          else _nothing()):
+        out = sweep(args.mu_s, h=h, dt=args.dt, t_end=args.t_end, linear_solver=args.solver,
+                    progress=not args.quiet, vtu_dir=args.vtu, h_circle=hc, layer=layer,
+                    order=args.order)
+    if ckdir is not None:
+        _write_manifest(ckdir, "inclusion", params, True)
+    print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} "
+          f"{'||[[v_flt.n]]||':>16}")
     for r in out["runs"]:
         n = r["norms"]
         print(f"{r['mu_S']:14.3g} {n['vflt_t']:16.4e} {n['p']:12.4e} {n['vflt_n']:16.4e}")
@@ -83,78 +260,160 @@ def cmd_inclusion(args) -> int:
     return 0
 
 
+class _nothing:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _add_common(s, dt=True):
+    """Options every study command has: checkpoints, --debug."""
+    s.add_argument("--checkpoint", metavar="DIR",
+                   help="write checkpoints to DIR (created; must not hold a study yet): "
+                   "a killed run loses at most the steps since the last checkpoint")
+    s.add_argument("--resume", metavar="DIR",
+                   help="continue the checkpointed study in DIR (same options): finished "
+                   "levels/runs are skipped, the one in progress continues")
+    if dt:
+        s.add_argument("--checkpoint-every", type=positive_int, default=10, metavar="N",
+                       help="steps between checkpoints (default 10; always after the last)")
+    s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show the traceback of a failure")
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="skporo", description="Large-deformation poroelastic flow "
-                                "across permeable interfaces (Costanzo, Jannesari, Ghitti).")
+    from . import __version__
+
+    p = ArgumentParser(prog="skporo", description="Large-deformation poroelastic flow "
+                       "across permeable interfaces (Costanzo, Jannesari, Ghitti).",
+                       epilog="exit codes: 0 success, 2 bad input, 3 solver failure, "
+                       "130 interrupted (docs/failure.md)")
+    p.add_argument("--version", action="version", version=f"skporo {__version__}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of a failure")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("mms", help="manufactured-solution convergence study",
                        description="Convergence study on an mms case (the paper's by default): "
                        "relative L2 and H1-semi errors at t_end and observed rates.")
     s.add_argument("--case", default="cjg-two-squares", help="mms case name or TOML file")
-    s.add_argument("--levels", type=int, nargs="+", default=[8, 16, 32],
+    s.add_argument("--levels", type=positive_int, nargs="+", default=[8, 16, 32],
                    help="divisions per L (default: 8 16 32; the paper: 8 16 32 64 128)")
-    s.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
-    s.add_argument("--t-end", type=float, default=0.1, help="final time [s] (default 0.1)")
-    s.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, superlu")
+    s.add_argument("--dt", type=positive, default=1e-3, help="time step [s] (default 1e-3)")
+    s.add_argument("--t-end", type=positive, default=0.1,
+                   help="final time [s], a whole number of steps (default 0.1)")
+    s.add_argument("--solver", default="auto", choices=SOLVERS,
+                   help="linear solver: auto, pardiso, superlu")
     s.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"),
                    help="cell diagonals along (1, 1) (sw-ne, default) or (1, -1) (nw-se)")
-    s.add_argument("--json", help="write levels, errors, rates and timings as JSON")
-    s.add_argument("--plot", help="write the convergence figure (PNG)")
+    s.add_argument("--json", help="write levels, errors, rates and timings as JSON (after "
+                   "every level, \"complete\": false until the end)")
+    s.add_argument("--plot", help="write the convergence figure (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per level")
     s.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_common(s)
     s.set_defaults(func=cmd_mms)
     s = sub.add_parser("channel", help="Poiseuille flow over a rigid porous layer",
                        description="The classic problem: analytic profiles (paper, Hou et "
                        "al.) and the finite element solution.")
-    s.add_argument("--H", type=float, nargs="+", default=[1.0, 0.25], help="h1/h2")
-    s.add_argument("--eta", type=float, nargs="+", default=[1.0, 2.0])
-    s.add_argument("--delta", type=float, nargs="+", default=[0.01, 0.1, 0.5])
-    s.add_argument("--gamma", type=float, default=1000.0)
-    s.add_argument("--n", type=int, default=8, help="FE cells across Lx = h2/4 (4n across h2 "
-                   "on a uniform mesh)")
+    s.add_argument("--H", type=positive, nargs="+", default=[1.0, 0.25], help="h1/h2")
+    s.add_argument("--eta", type=positive, nargs="+", default=[1.0, 2.0])
+    s.add_argument("--delta", type=positive, nargs="+", default=[0.01, 0.1, 0.5])
+    s.add_argument("--gamma", type=positive, default=1000.0)
+    s.add_argument("--n", type=positive_int, default=8, help="FE cells across Lx = h2/4 (4n "
+                   "across h2 on a uniform mesh)")
     s.add_argument("--h-interface", default="auto",
                    help="height [m] of the rows next to the interface and the layer's wall "
                    "(graded mesh); 'auto' (default): 1/16 of the Brinkman length delta*h2; "
                    "'none': uniform rows")
-    s.add_argument("--grading-ratio", type=float, default=1.1,
+    s.add_argument("--grading-ratio", type=finite, default=1.1,
                    help="largest ratio of neighbouring row heights when graded (default 1.1)")
     s.add_argument("--json", help="write the sampled profiles and differences as JSON")
-    s.add_argument("--plot", help="write the paper-like figure (PNG)")
+    s.add_argument("--plot", help="write the paper-like figure (.png, .pdf, .svg, ...)")
     s.add_argument("--quiet", action="store_true")
+    _add_common(s, dt=False)
     s.set_defaults(func=cmd_channel)
     s = sub.add_parser("inclusion", help="role of interface viscosity: circular inclusion",
                        description="Square with a circular inclusion: jumps of the "
                        "tangential filtration velocity and of the pressure along the "
                        "interface, and their L2 norms, for each mu_S.")
-    s.add_argument("--mu-s", type=float, nargs="+", default=[1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6],
+    s.add_argument("--mu-s", type=nonnegative, nargs="+",
+                   default=[1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6],
                    help="interface viscosities [Pa s/m]")
-    s.add_argument("--h", type=float, help="mesh size away from the interface [m] (default L/16)")
-    s.add_argument("--h-circle", type=float, help="mesh size on the interface [m] (default L/128)")
-    s.add_argument("--layer", type=float, nargs=2, metavar=("THICKNESS", "FIRST"),
+    s.add_argument("--h", type=positive, help="mesh size away from the interface [m] "
+                   "(default L/16)")
+    s.add_argument("--h-circle", type=positive, help="mesh size on the interface [m] "
+                   "(default L/128)")
+    s.add_argument("--layer", type=positive, nargs=2, metavar=("THICKNESS", "FIRST"),
                    help="boundary-layer ring on both sides of the circle: thickness and first "
                    "cell [m] (default 1.5e-4 1e-5)")
     s.add_argument("--no-layer", action="store_true", help="no boundary-layer ring")
     s.add_argument("--order", type=int, choices=(1, 2), default=1,
                    help="geometry: 1 straight-sided triangles (default), 2 curved "
                    "(isoparametric quadratic)")
-    s.add_argument("--dt", type=float, default=1e-3)
-    s.add_argument("--t-end", type=float, default=0.1)
-    s.add_argument("--solver", default="auto")
+    s.add_argument("--dt", type=positive, default=1e-3)
+    s.add_argument("--t-end", type=positive, default=0.1)
+    s.add_argument("--solver", default="auto", choices=SOLVERS)
     s.add_argument("--json", help="write jumps along the arc length and norms as JSON")
-    s.add_argument("--plot", help="write the paper's two figures (PNG)")
+    s.add_argument("--plot", help="write the paper's two figures (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per mu_S")
     s.add_argument("--quiet", action="store_true")
+    _add_common(s)
     s.set_defaults(func=cmd_inclusion)
     return p
 
 
+def _oserror(exc: OSError) -> str:
+    if exc.filename is not None and exc.strerror:
+        return f"{exc.strerror}: {exc.filename!r}"
+    return str(exc)
+
+
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        print(f"skporo: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except SystemExit as exc:   # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
+    debug = getattr(args, "debug", False)
+
+    def fail(code, msg):
+        if debug:
+            raise
+        if getattr(args, "solving", False) and not getattr(args, "quiet", True):
+            print(flush=True)   # end a progress line
+        print(f"skporo: error: {msg}", file=sys.stderr)
+        return code
+
+    from .solver import DataError, NewtonError
+
     try:
         return args.func(args)
-    except (ValueError, KeyError) as exc:
-        print(f"skporo: error: {exc}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        d = getattr(args, "resume", None) or getattr(args, "checkpoint", None)
+        hint = (f"; continue with the same command and --resume {d}" if d else "")
+        if getattr(args, "json", None):
+            hint += f"; finished levels/runs are in {args.json}" if args.command == "mms" \
+                else ""
+        return fail(EXIT_INTERRUPTED, "interrupted" + hint)
+    except DataError as exc:
+        return fail(EXIT_INPUT, str(exc))
+    except NewtonError as exc:
+        return fail(EXIT_SOLVER, f"solver failed: {exc}")
+    except StudyFailed as exc:
+        return fail(EXIT_SOLVER, str(exc))
+    except ImportError as exc:
+        return fail(EXIT_INPUT, f"missing optional dependency: {exc}")
+    except OSError as exc:
+        return fail(EXIT_INPUT, _oserror(exc))
+    except (ValueError, KeyError, json.JSONDecodeError) as exc:
+        return fail(EXIT_INPUT, str(exc))
+    except Exception as exc:   # noqa: BLE001 - a bug: one line, --debug for the traceback
+        return fail(EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc} (run with "
+                    "--debug for the traceback)")
 
 
 if __name__ == "__main__":

@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
+import math
+import numbers
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
+
+import numpy as np
+
+#: The numeric parameters of :class:`Material` (checked finite and in range).
+NUMBERS = ("rho_s", "rho_f", "mu_D", "mu_B_bar", "mu_f_bar", "phi_Rs", "kappa_s", "mu_Re")
 
 
 def _quadratic_law(bar):
@@ -52,7 +59,15 @@ class Material:
             self.mu_B_law = _quadratic_law(self.mu_B_bar)
 
     def check(self, where: str) -> None:
-        """Raise ``ValueError`` naming ``where`` and the parameter if out of range."""
+        """Raise ``ValueError`` naming ``where`` and the parameter if it is not a finite
+        real number or out of range, or if a viscosity law does not return finite values
+        at the referential fluid fraction."""
+        for name in NUMBERS:
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, numbers.Real):
+                raise ValueError(f"material {where!r}: {name} = {val!r} is not a real number")
+            if not math.isfinite(val):
+                raise ValueError(f"material {where!r}: {name} = {val} is not finite")
         if not 0.0 <= self.phi_Rs < 1.0:
             raise ValueError(f"material {where!r}: phi_Rs = {self.phi_Rs} must lie in [0, 1)")
         if self.phi_Rs > 0 and not self.kappa_s > 0:
@@ -62,6 +77,19 @@ class Material:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"material {where!r}: {name} = {getattr(self, name)} "
                                  "must be >= 0")
+        phi_f = np.array([1.0 - self.phi_Rs])
+        for name in ("mu_f_law", "mu_B_law"):
+            law = getattr(self, name)
+            if not callable(law):
+                raise ValueError(f"material {where!r}: {name} must be callable")
+            try:
+                val = np.asarray(law(phi_f), dtype=float)
+            except Exception as exc:
+                raise ValueError(f"material {where!r}: {name}(phi_f = {phi_f[0]:g}) raised "
+                                 f"{type(exc).__name__}: {exc}") from None
+            if val.shape not in ((), (1,)) or not np.all(np.isfinite(val)):
+                raise ValueError(f"material {where!r}: {name}(phi_f = {phi_f[0]:g}) gave "
+                                 f"{val!r}, not one finite number per point")
 
     @property
     def drag(self):
@@ -69,7 +97,7 @@ class Material:
         return 0.0 if self.mu_D == 0 else self.mu_D / self.kappa_s
 
     @classmethod
-    def from_mms(cls, m) -> "Material":
+    def from_mms(cls, m) -> Material:
         """From an :class:`mms.derive.Material`."""
         return cls(**{k: getattr(m, k) for k in ("rho_s", "rho_f", "mu_D", "mu_B_bar",
                                                   "mu_f_bar", "phi_Rs", "kappa_s", "mu_Re")})

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import atomic_write_bytes
+from .io import atomic_write_bytes, check_output_dir
 
 
 def vertex_values(solver, x, name):
@@ -32,6 +32,7 @@ def write_vtu(solver, result, directory, prefix="skporo"):
 
     mesh = solver.problem.mesh
     d = Path(directory)
+    check_output_dir(d, "VTU directory")   # a file or device there: a clear OSError
     d.mkdir(parents=True, exist_ok=True)
     cells = [("triangle", mesh.t.T)]
     sub = np.zeros(mesh.nelements, dtype=int)
@@ -51,8 +52,10 @@ def write_vtu(solver, result, directory, prefix="skporo"):
                         point_data=pdata, cell_data={"subdomain": [sub]})
         path = d / f"{prefix}_{i:04d}.vtu"
         tmp = d / f".{path.name}.tmp.vtu"
-        meshio.write(tmp, m)
-        atomic_write_bytes(path, tmp.read_bytes())
-        tmp.unlink()
+        try:
+            meshio.write(tmp, m)
+            atomic_write_bytes(path, tmp.read_bytes())
+        finally:
+            tmp.unlink(missing_ok=True)
         paths.append(path)
     return paths

@@ -8,14 +8,20 @@ field's domain in the current configuration; observed rates are least-squares sl
 
 from __future__ import annotations
 
+import hashlib
+import json
 import resource
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .mms_problem import mms_problem
-from .solver import Solver, SolverOptions
+from .solver import Solver, SolverOptions, steps_of
+
+#: File in a study's checkpoint directory that records its parameters and finished levels.
+MANIFEST = "study.json"
 
 FIELDS = ("u_s", "v_f_A", "v_f_B", "p_A", "p_B", "iota")
 OPTIMAL = {"u_s": {"L2": 3, "H1": 2}, "v_f": {"L2": 3, "H1": 2}, "p": {"L2": 2, "H1": 1},
@@ -49,13 +55,24 @@ class StudyResult:
     geometry_order: int = 2
     levels: list = field(default_factory=list)
     rates: dict = field(default_factory=dict)
+    complete: bool = False
 
     def to_json(self):
         return asdict(self)
 
+    def nonfinite(self):
+        """``(n, field, norm)`` of every error that is not a finite number."""
+        return [(lv.n, f, q) for lv in self.levels for f, d in lv.errors.items()
+                for q, e in d.items() if e is None or not np.isfinite(e)]
+
 
 def _field_name(f):
     return "iota" if f.startswith("iota") else f
+
+
+def _num(e):
+    """An error as a float (``None``, JSON's non-finite, as NaN)."""
+    return float("nan") if e is None else float(e)
 
 
 def rates(levels, key="pairs"):
@@ -66,34 +83,122 @@ def rates(levels, key="pairs"):
     for f in names:
         out[f] = {}
         for norm in levels[0].errors[f]:
-            e = np.array([lv.errors[f][norm] for lv in levels])
-            pair = [float(np.log(e[i] / e[i + 1]) / np.log(h[i] / h[i + 1]))
-                    for i in range(len(e) - 1)]
-            fit = float(np.polyfit(np.log(h), np.log(e), 1)[0]) if len(e) > 1 else float("nan")
+            e = np.array([_num(lv.errors[f][norm]) for lv in levels])
+            with np.errstate(all="ignore"):
+                pair = [float(np.log(e[i] / e[i + 1]) / np.log(h[i] / h[i + 1]))
+                        for i in range(len(e) - 1)]
+                ok = len(e) > 1 and np.all(np.isfinite(np.log(e)))
+                fit = float(np.polyfit(np.log(h), np.log(e), 1)[0]) if ok else float("nan")
             out[f][norm] = {"pairs": pair, "fit": fit}
     return out
 
 
+def study_params(case, levels, dt, t_end, diagonal, geometry_order):
+    """The parameters that define a study (compared when it is resumed)."""
+    spec = getattr(case, "spec", None)
+    return {"case": case.name,
+            "case_sha256": hashlib.sha256(repr(spec).encode()).hexdigest()[:16],
+            "levels": [int(n) for n in levels], "dt": dt, "t_end": t_end,
+            "diagonal": diagonal, "geometry_order": geometry_order}
+
+
+def read_manifest(directory, params=None):
+    """The manifest of a checkpointed study in ``directory``; with ``params`` (from
+    :func:`study_params`) a ``ValueError`` names any parameter that differs."""
+    path = Path(directory) / MANIFEST
+    if not path.is_file():
+        raise ValueError(f"resume: {str(directory)!r} holds no checkpointed study "
+                         f"({MANIFEST} missing)")
+    try:
+        man = json.loads(path.read_text())
+        assert man.get("format") == "skporo-study"
+    except (OSError, ValueError, AssertionError) as exc:
+        raise ValueError(f"resume: {str(path)!r} is not a skporo study manifest "
+                         f"({type(exc).__name__})") from None
+    if params is not None:
+        if man.get("command", "mms") != "mms":
+            raise ValueError(f"resume: {str(directory)!r} holds a {man['command']!r} study, "
+                             "not an mms study")
+        for k, v in params.items():
+            if man["params"].get(k) != v:
+                raise ValueError(f"resume: the study in {str(directory)!r} was started with "
+                                 f"{k} = {man['params'].get(k)!r}, not {v!r}; repeat its "
+                                 "options")
+    return man
+
+
+def _write_manifest(directory, params, res):
+    from .io import write_json
+
+    write_json(Path(directory) / MANIFEST, {"format": "skporo-study", "version": 1,
+                                            "command": "mms", "params": params,
+                                            "study": res.to_json()})
+
+
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
               progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None,
-              geometry_order=2) -> StudyResult:
+              geometry_order=2, checkpoint_dir=None, checkpoint_every=10,
+              resume=False) -> StudyResult:
     """Run the convergence study of an :class:`mms.Case`; see the module docstring.
 
     ``diagonal`` is the direction of the cell diagonals (``"sw-ne"`` along (1, 1), the
     tables' default, or ``"nw-se"``); ``geometry_order`` meshes a curved interface with
     isoparametric (2) or straight-sided (1) triangles; ``on_level(result)`` is called
-    after every level."""
-    if int(round(t_end / dt)) < 1:
-        raise ValueError(f"t_end = {t_end} is shorter than one step dt = {dt}")
-    res = StudyResult(case.name, dt, t_end, diagonal, geometry_order)
-    L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
+    after every level (``result.complete`` is True only after the last).
+
+    ``checkpoint_dir``: the study records its parameters and finished levels in
+    ``checkpoint_dir/study.json`` after every level, and each level's solver writes
+    ``checkpoint_dir/n<n>.npz`` every ``checkpoint_every`` steps and after its last.
+    ``resume=True`` continues such a study: finished levels are taken from the manifest
+    (not recomputed), the level in progress continues from its checkpoint; the
+    parameters must equal the recorded ones (``ValueError`` naming the first that
+    differs)."""
+    steps_of(dt, t_end)
+    levels = list(levels)
     for n in levels:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"levels: {n!r} is not a positive integer")
+    params = study_params(case, levels, dt, t_end, diagonal, geometry_order)
+    res = StudyResult(case.name, dt, t_end, diagonal, geometry_order)
+    done = {}
+    if resume:
+        if checkpoint_dir is None:
+            raise ValueError("resume=True needs checkpoint_dir")
+        man = read_manifest(checkpoint_dir, params)
+        done = {lv["n"]: lv for lv in man["study"]["levels"]}
+    elif checkpoint_dir is not None:
+        Path(checkpoint_dir).mkdir(parents=True, exist_ok=True)
+        _write_manifest(checkpoint_dir, params, res)
+    L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
+    for i, n in enumerate(levels):
+        if n in done:
+            res.levels.append(Level(**done[n]))
+            if progress:
+                print(f"level n = {n}: finished before, taken from {MANIFEST}")
+            if len(res.levels) > 1:
+                res.rates = rates(res.levels)
+            res.complete = i == len(levels) - 1
+            if checkpoint_dir is not None:
+                _write_manifest(checkpoint_dir, params, res)
+            if on_level is not None:
+                on_level(res)
+            continue
         t0 = time.perf_counter()
         solver = Solver(mms_problem(case, n, diagonal=diagonal, geometry_order=geometry_order))
         if progress:
             print(f"level n = {n}: {solver.layout.size} dofs")
-        r = solver.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
-                                     progress=progress))
+        opts = SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
+                             progress=progress)
+        ck = None
+        if checkpoint_dir is not None:
+            ck = Path(checkpoint_dir) / f"n{n}.npz"
+            opts.checkpoint, opts.checkpoint_every = str(ck), checkpoint_every
+        if resume and ck is not None and ck.exists():
+            if progress:
+                print(f"  continuing from {ck}")
+            r = solver.run(opts, resume=ck)
+        else:
+            r = solver.run(opts)
         errs = {_field_name(k): v for k, v in r.errors(case).items()}
         st = r.stats
         res.levels.append(Level(
@@ -107,8 +212,12 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
             write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
         if len(res.levels) > 1:
             res.rates = rates(res.levels)
+        res.complete = i == len(levels) - 1
+        if checkpoint_dir is not None:
+            _write_manifest(checkpoint_dir, params, res)
         if on_level is not None:
             on_level(res)
+    res.complete = True
     return res
 
 
@@ -125,7 +234,10 @@ def format_table(res: StudyResult) -> str:
         cells = []
         for f in names:
             for q, e in lv.errors[f].items():
-                r = "" if prev is None else f"({np.log(prev.errors[f][q] / e) / np.log(prev.h / lv.h):.2f})"
+                e = _num(e)
+                with np.errstate(all="ignore"):
+                    r = "" if prev is None else \
+                        f"({np.log(_num(prev.errors[f][q]) / e) / np.log(prev.h / lv.h):.2f})"
                 cells.append(f"{e:8.2e}{r:>6}")
         lines.append(f"{lv.n:>5} {lv.dofs:>8} " + " ".join(f"{c:>14}" for c in cells))
         prev = lv
@@ -146,11 +258,11 @@ def plot_study(res: StudyResult, path) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     h = np.array([lv.h for lv in res.levels])
-    for ax, norm in zip(axes, ("L2", "H1")):
+    for ax, norm in zip(axes, ("L2", "H1"), strict=True):
         for f in res.levels[0].errors:
             if norm not in res.levels[0].errors[f]:
                 continue
-            e = np.array([lv.errors[f][norm] for lv in res.levels])
+            e = np.array([_num(lv.errors[f][norm]) for lv in res.levels])
             rate = res.rates.get(f, {}).get(norm, {}).get("fit", float("nan"))
             ax.loglog(h * 1e3, e, "o-", label=f"{f} ({rate:.2f})")
         for order in ((3, 2) if norm == "L2" else (2, 1)):
