@@ -170,18 +170,23 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         Path(checkpoint_dir).mkdir(parents=True, exist_ok=True)
         _write_manifest(checkpoint_dir, params, res)
     L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
+
+    def level_done(i):
+        """Rates, completeness, manifest and callback after level ``i``."""
+        if len(res.levels) > 1:
+            res.rates = rates(res.levels)
+        res.complete = i == len(levels) - 1
+        if checkpoint_dir is not None:
+            _write_manifest(checkpoint_dir, params, res)
+        if on_level is not None:
+            on_level(res)
+
     for i, n in enumerate(levels):
         if n in done:
             res.levels.append(Level(**done[n]))
             if progress:
                 print(f"level n = {n}: finished before, taken from {MANIFEST}")
-            if len(res.levels) > 1:
-                res.rates = rates(res.levels)
-            res.complete = i == len(levels) - 1
-            if checkpoint_dir is not None:
-                _write_manifest(checkpoint_dir, params, res)
-            if on_level is not None:
-                on_level(res)
+            level_done(i)
             continue
         t0 = time.perf_counter()
         solver = Solver(mms_problem(case, n, diagonal=diagonal, geometry_order=geometry_order))
@@ -210,13 +215,7 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         if vtu_dir is not None:
             from .output import write_vtu
             write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
-        if len(res.levels) > 1:
-            res.rates = rates(res.levels)
-        res.complete = i == len(levels) - 1
-        if checkpoint_dir is not None:
-            _write_manifest(checkpoint_dir, params, res)
-        if on_level is not None:
-            on_level(res)
+        level_done(i)
     res.complete = True
     return res
 
