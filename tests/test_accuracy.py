@@ -188,3 +188,43 @@ def test_curved_interface_optimal_rates(arc_case):
         e = np.array([lv.errors[field][norm] for lv in res.levels])
         rate = np.polyfit(np.log(h), np.log(e), 1)[0]
         assert rate >= optimal - 0.2, (field, norm, rate)
+
+
+# -- bad input of the new mesh options -------------------------------------------------
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"grade_walls": ("left",)}, "grade_walls"),
+    ({"ny": (4,)}, "row counts"),
+    ({"h_interface": -1e-4}, "h_min"),
+])
+def test_stacked_rectangles_bad_options(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        stacked_rectangles(n=4, **kwargs)
+
+
+def test_bend_interfaces_bad_input():
+    m = stacked_rectangles(n=4)
+    with pytest.raises(ValueError, match="1 curves for 1 interfaces|curves for"):
+        bend_interfaces(m, (0, L, 2 * L), [], order=2)
+    with pytest.raises(ValueError, match="leaves the strip"):
+        bend_interfaces(m, (0, L, 2 * L), [lambda X: 2.5 * L + 0 * X], order=2)
+    with pytest.raises(ValueError, match="order"):
+        bend_interfaces(m, (0, L, 2 * L), [lambda X: L + 0 * X], order=3)
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["inclusion", "--layer", "1e-2", "1e-5"], "layer"),
+    (["mms", "--diagonal", "up"], "diagonal"),
+    (["inclusion", "--order", "3"], "order"),
+])
+def test_new_cli_options_bad_values(argv, match, tmp_path, capsys):
+    """Exit code 2, one line naming the option, nothing written."""
+    pytest.importorskip("gmsh")
+    from skporo.cli import main
+    try:
+        code = main(argv + ["--json", str(tmp_path / "out.json")])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and match in err, err
+    assert not (tmp_path / "out.json").exists()
