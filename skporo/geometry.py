@@ -294,17 +294,10 @@ def _build_tagged_mesh(points, tri, subdomains, lines, source):
 
 def _progression(thickness, first, ratio=1.25):
     """Cell boundaries ``0 = q_0 < ... < q_n = thickness`` [m] of a geometric grading whose
-    first cell is ``first`` and whose ratio is at most ``ratio`` (adjusted so the cells fill
-    the thickness exactly)."""
+    first cell is ``first`` and whose ratio is at most ``ratio`` (the fewest cells; the
+    ratio is then adjusted so they fill the thickness exactly, :func:`graded_spacing`)."""
     n = max(1, int(np.ceil(np.log1p(thickness * (ratio - 1) / first) / np.log(ratio))))
-    lo, hi = 1.0, ratio
-    for _ in range(200):      # ratio r with first * (r^n - 1) / (r - 1) = thickness
-        r = 0.5 * (lo + hi)
-        total = first * n if r == 1 else first * (r**n - 1) / (r - 1)
-        lo, hi = (r, hi) if total < thickness else (lo, r)
-    r = 0.5 * (lo + hi)
-    q = np.concatenate([[0.0], np.cumsum(first * r ** np.arange(n))])
-    return q * thickness / q[-1]
+    return graded_spacing(0.0, thickness, n, first, toward=(True, False))
 
 
 def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle=None,
