@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import argparse
 
-from skporo.channel import channel_figure
-from skporo.channel_fem import GRADING_RATIO, channel_study, parse_h_interface
 from skporo.io import write_json
+from skporo.studies.channel import GRADING_RATIO, channel_study, parse_h_interface
+from skporo.studies.channel_analytic import channel_figure
 
 
 def main(argv=None):

@@ -18,7 +18,7 @@ import time
 
 import mms
 from skporo.io import write_json
-from skporo.study import format_table, plot_study, run_study
+from skporo.studies.verification import format_table, plot_study, run_study
 
 
 def main(argv=None):

@@ -5,7 +5,7 @@
 1. The mu_S sweep on the default mesh (h = L/16, L/128 along the interface, boundary-layer
    ring 1.5e-4 m thick with 1e-5 m first cells) with straight-sided triangles and with
    curved isoparametric ones: jumps along the arc length, their L2 norms and the
-   roughness of the profiles (`skporo.inclusion.roughness`).
+   roughness of the profiles (`skporo.studies.inclusion.roughness`).
 2. The time step: the sweep's end points rerun at dt = 1e-3 s (the sweep uses --dt).
 3. The wiggles of [[p]]: mu_S = 1e5 on isotropic interface refinement (L/64 ... L/256, no
    ring) against the ring (L/64, L/128), at --dt-rough.
@@ -17,8 +17,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from skporo.inclusion import LAYER, L, plot_sweep, roughness, run_inclusion, sweep
 from skporo.io import write_json
+from skporo.studies.inclusion import LAYER, L, plot_sweep, roughness, run_inclusion, sweep
 
 MUS = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6]
 

@@ -98,9 +98,9 @@ def _checkpoint_dir(args, command, params):
     """``(directory, resume)`` from ``--checkpoint`` / ``--resume`` (validated), or
     ``(None, False)``. A new checkpoint directory must not hold a checkpointed study
     already; a resumed one must hold one of this ``command`` with equal ``params``
-    (the mms study compares its own parameters, :func:`skporo.study.read_manifest`)."""
+    (the mms study compares its own parameters, :func:`skporo.studies.verification.read_manifest`)."""
     from .io import check_output_dir
-    from .study import MANIFEST, read_manifest
+    from .studies.verification import MANIFEST, read_manifest
 
     ck, res = getattr(args, "checkpoint", None), getattr(args, "resume", None)
     if res is not None:
@@ -134,7 +134,7 @@ def _checkpoint_dir(args, command, params):
 
 def _write_manifest(d, command, params, complete):
     from .io import write_json
-    from .study import MANIFEST
+    from .studies.verification import MANIFEST
 
     d.mkdir(parents=True, exist_ok=True)
     write_json(d / MANIFEST, {"format": "skporo-study", "version": 1, "command": command,
@@ -147,7 +147,7 @@ def cmd_mms(args) -> int:
 
     from .io import write_json
     from .solver import steps_of
-    from .study import format_table, plot_study, run_study
+    from .studies.verification import format_table, plot_study, run_study
 
     case = mms.load(args.case)   # errors name the case before any long work
     steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
@@ -180,10 +180,10 @@ def cmd_mms(args) -> int:
 
 
 def cmd_channel(args) -> int:
-    from .channel import channel_figure
-    from .channel_fem import channel_study, parse_h_interface
     from .io import write_json
     from .solver import checkpointing
+    from .studies.channel import channel_study, parse_h_interface
+    from .studies.channel_analytic import channel_figure
 
     h_interface = parse_h_interface(args.h_interface)
     if not args.grading_ratio > 1:
@@ -221,8 +221,8 @@ def cmd_inclusion(args) -> int:
         raise ImportError(f"the inclusion study meshes with gmsh, which is not usable here "
                           f"({exc}); install it with pip install 'skporo[gmsh]'",
                           name="gmsh") from None
-    from .inclusion import H_CIRCLE, LAYER, L, plot_sweep, sweep
     from .io import write_json
+    from .studies.inclusion import H_CIRCLE, LAYER, L, plot_sweep, sweep
 
     steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
     if args.layer and args.no_layer:

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from skporo.geometry import bend_interfaces, check_mesh, graded_spacing, stacked_rectangles
-from skporo.mms_problem import mms_problem
+from skporo.fem.geometry import bend_interfaces, check_mesh, graded_spacing, stacked_rectangles
 from skporo.solver import Solver, SolverOptions
-from skporo.study import run_study
+from skporo.studies.mms_problem import mms_problem
+from skporo.studies.verification import run_study
 
 L = 1e-2
 SX, SY = sp.symbols("X Y", real=True)
@@ -63,7 +63,7 @@ def test_error_norms_match_closed_form_integrals(paper_case):
     they match the exact integrals to 1e-10 (volume L2 and H1 semi-norms per subdomain,
     and the interface L2 norm)."""
     solver = Solver(mms_problem(paper_case, 8))
-    from skporo.results import Result
+    from skporo.post.results import Result
 
     r = Result(solver)
     r.add(0.0, np.zeros(solver.layout.size))
@@ -155,7 +155,7 @@ def test_bend_interfaces_puts_the_interface_on_the_curve(order):
 
 def test_inclusion_layer_ring():
     pytest.importorskip("gmsh")
-    from skporo.geometry import inclusion_mesh
+    from skporo.fem.geometry import inclusion_mesh
     m = inclusion_mesh(L=L, h=L / 8, h_circle=L / 32, layer=(2e-4, 1e-5))
     check_mesh(m)
     r = np.hypot(m.p[0] - L / 2, m.p[1] - L / 2) - L / 4

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from skporo.cli import main as skporo_main
-from skporo.geometry import stacked_rectangles
-from skporo.materials import Material
-from skporo.problem import Dirichlet, InterfaceSpec, Problem, Traction
+from skporo.fem.geometry import stacked_rectangles
+from skporo.model.materials import Material
+from skporo.model.problem import Dirichlet, InterfaceSpec, Problem, Traction
 from skporo.solver import NewtonError, Solver, SolverOptions
 
 
@@ -99,7 +99,7 @@ def test_cli_quick_study_writes_json(tmp_path):
 
 def test_failed_step_is_retried_with_half_steps(paper_case):
     """A step whose Newton fails is cut to half steps; the run goes on."""
-    from skporo.mms_problem import mms_problem
+    from skporo.studies.mms_problem import mms_problem
 
     s = Solver(mms_problem(paper_case, 2))
     real = s.newton
@@ -138,7 +138,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import mms  # noqa: E402
-from skporo.study import MANIFEST, study_params  # noqa: E402
+from skporo.studies.verification import MANIFEST, study_params  # noqa: E402
 
 SMALL_TOML = (Path(mms.__file__).parent / "cases" / "cjg-two-squares-small.toml").read_text()
 

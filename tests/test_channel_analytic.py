@@ -1,4 +1,4 @@
-"""Closed-form Poiseuille flow over a rigid porous layer (skporo.channel)."""
+"""Closed-form Poiseuille flow over a rigid porous layer (skporo.studies.channel_analytic)."""
 
 from __future__ import annotations
 

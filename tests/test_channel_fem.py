@@ -6,7 +6,7 @@ of the layer, every case of the paper's table (delta down to 0.01) is within 1e-
 import numpy as np
 import pytest
 
-from skporo.channel_fem import (
+from skporo.studies.channel import (
     GRADING_RATIO,
     H_INTERFACE_FRACTION,
     brinkman_length,

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from skporo.study import run_study
+from skporo.studies.verification import run_study
 
 LEVELS = (8, 16, 32)
 #: error magnitudes of these runs, stored when they were verified (tests/data/make_reference.py)

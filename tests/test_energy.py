@@ -5,10 +5,10 @@ a non-zero initial (stretched, quiescent) state. The total energy decays and the
 import numpy as np
 import pytest
 
-from skporo.energy import energy_and_dissipation
-from skporo.geometry import stacked_rectangles
-from skporo.materials import Material
-from skporo.problem import Dirichlet, InterfaceSpec, Problem
+from skporo.fem.geometry import stacked_rectangles
+from skporo.model.materials import Material
+from skporo.model.problem import Dirichlet, InterfaceSpec, Problem
+from skporo.post.energy import energy_and_dissipation
 from skporo.solver import Solver, SolverOptions
 
 L = 1e-2

@@ -12,12 +12,12 @@ import stat
 import numpy as np
 import pytest
 
-import skporo.solver as solver_mod
+import skporo.solver.runner as solver_mod
 from skporo.cli import main as skporo_main
-from skporo.geometry import stacked_rectangles
+from skporo.fem.geometry import stacked_rectangles
 from skporo.io import atomic_write_bytes, write_json
-from skporo.materials import Material
-from skporo.problem import Dirichlet, InterfaceSpec, Problem, Traction
+from skporo.model.materials import Material
+from skporo.model.problem import Dirichlet, InterfaceSpec, Problem, Traction
 from skporo.solver import DataError, NewtonError, Solver, SolverOptions
 
 
@@ -71,7 +71,7 @@ def test_nan_input_during_solve_is_named(kind):
 
 
 def test_nan_mms_source_is_named(paper_case, monkeypatch):
-    from skporo.mms_problem import mms_problem
+    from skporo.studies.mms_problem import mms_problem
 
     s = Solver(mms_problem(paper_case, 2))
     real = paper_case.sources
@@ -156,7 +156,7 @@ def test_cutback_grows_back_and_keeps_second_order(paper_case):
     """An injected failure at t = 4e-3 and 1e-2: half steps, then the full step again;
     the variable-step BDF2 sub-steps keep the time error of the uncut run (BDF1 sub-steps
     would raise it about 100x; measured 1.8e-4 vs 3.0e-2 relative)."""
-    from skporo.mms_problem import mms_problem
+    from skporo.studies.mms_problem import mms_problem
 
     def run(dt, fail_at=()):
         s = Solver(mms_problem(paper_case, 2))
@@ -214,7 +214,7 @@ def test_json_nonfinite_is_null(tmp_path):
 
 
 def test_study_with_nonfinite_errors_exits_3_after_json(tmp_path, capsys, monkeypatch):
-    from skporo.results import Result
+    from skporo.post.results import Result
 
     real = Result.errors
 

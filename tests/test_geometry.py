@@ -1,10 +1,10 @@
-"""Meshes: gmsh inclusion geometry, file reader and validation (skporo.geometry)."""
+"""Meshes: gmsh inclusion geometry, file reader and validation (skporo.fem.geometry)."""
 
 import numpy as np
 import pytest
 from skfem import Basis, ElementTriP1, ElementTriP2, FacetBasis, Functional, MeshTri
 
-from skporo.geometry import check_mesh, inclusion_mesh, read_mesh, stacked_rectangles
+from skporo.fem.geometry import check_mesh, inclusion_mesh, read_mesh, stacked_rectangles
 
 gmsh = pytest.importorskip("gmsh")
 meshio = pytest.importorskip("meshio")

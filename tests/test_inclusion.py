@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from skporo.inclusion import L, run_inclusion
+from skporo.studies.inclusion import L, run_inclusion
 
 MU = (1e0, 1e2, 1e4, 1e6)
 
@@ -51,7 +51,7 @@ def test_mesh_convergence_of_norms():
 
 def test_mesh_from_msh_file(tmp_path):
     """A gmsh .msh file with physical names drives the same solve as the in-memory mesh."""
-    from skporo.geometry import inclusion_mesh, read_mesh
+    from skporo.fem.geometry import inclusion_mesh, read_mesh
 
     path = tmp_path / "inclusion.msh"
     m0 = inclusion_mesh(L=L, h=L / 6, h_circle=L / 12, save=str(path))
@@ -67,7 +67,7 @@ def test_boundary_layer_ring_removes_pressure_jump_wiggles():
     (3e-5 m): the structured ring along the circle (first cells 1e-5 m) makes the
     profile smooth at the same size along the circle, and its norm agrees with the
     isotropic one to a few per cent."""
-    from skporo.inclusion import roughness
+    from skporo.studies.inclusion import roughness
 
     out = {}
     for layer in (None, (1.5e-4, 1e-5)):

@@ -7,8 +7,8 @@ block, the remainder ``|R_b(x + e d) - R_b(x) - e (K d)_b|`` must decay as ``e^2
 import numpy as np
 import pytest
 
-from skporo.mms_problem import mms_problem
 from skporo.solver import Solver
+from skporo.studies.mms_problem import mms_problem
 
 
 @pytest.fixture(scope="module")

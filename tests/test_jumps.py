@@ -4,9 +4,9 @@ solution does; the normal filtration velocity is continuous in the multiplier's 
 import numpy as np
 import pytest
 
-from skporo.mms_problem import mms_problem
-from skporo.results import jump_norms
+from skporo.post.results import jump_norms
 from skporo.solver import Solver, SolverOptions
+from skporo.studies.mms_problem import mms_problem
 
 
 @pytest.fixture(scope="module")

@@ -17,8 +17,16 @@ import sympy as sp
 
 import mms
 from mms.case import read_case
-from mms.derive import INTERFACE_FIELDS, INTERFACE_SOURCES, VOLUME_FIELDS, VOLUME_SOURCES
-from mms.derive import Derivation, X, Y, t
+from mms.derive import (
+    INTERFACE_FIELDS,
+    INTERFACE_SOURCES,
+    VOLUME_FIELDS,
+    VOLUME_SOURCES,
+    Derivation,
+    X,
+    Y,
+    t,
+)
 
 DIGITS = 30
 RTOL = 1e-12

@@ -182,7 +182,9 @@ class Model:
         iota = c.exact("iota", X, Y, t, name)
         # reference normal from the level set, by finite differences
         import sympy as sp
-        from mms.derive import X as SX, Y as SY
+
+        from mms.derive import X as SX
+        from mms.derive import Y as SY
         ls = sp.lambdify((SX, SY), itf.level_set, "numpy")
         lsf = lambda X, Y, t: np.broadcast_to(np.asarray(ls(X, Y), float), np.shape(X)) + 0 * t
         g = grad(lsf, self.hX)(X, Y, t)
@@ -293,7 +295,9 @@ def _volume_points(case, where, rng, n, t_range):
 
 def _interface_points(case, name, rng, n, t_range):
     import sympy as sp
-    from mms.derive import X as SX, Y as SY
+
+    from mms.derive import X as SX
+    from mms.derive import Y as SY
     g = case.spec.geometry
     Xs = rng.uniform(g["x"][0], g["x"][1], n)
     ls = case.interfaces[name].level_set

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from skporo.solver import Solver, SolverOptions, checkpointing
-from skporo.study import MANIFEST, run_study
+from skporo.studies.verification import MANIFEST, run_study
 
 ENV = dict(os.environ, OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", OMP_NUM_THREADS="1")
 ARGS = ["mms", "--levels", "8", "--t-end", "0.02", "--checkpoint-every", "2", "--quiet"]
@@ -82,7 +82,7 @@ class Stop(Exception):
 def test_library_resume_is_bitwise(paper_case, tmp_path):
     """Interrupted after step 5 (checkpoint at 4), resumed: the same states and Newton
     counts as the uninterrupted run; a finished checkpoint returns without solving."""
-    from skporo.mms_problem import mms_problem
+    from skporo.studies.mms_problem import mms_problem
 
     opts = SolverOptions(dt=1e-3, t_end=8e-3, output_times=(2e-3,),
                          checkpoint=str(tmp_path / "ck.npz"), checkpoint_every=2)
@@ -149,9 +149,9 @@ def test_study_resume_skips_finished_levels(paper_case, tmp_path, monkeypatch):
 def test_checkpointing_context_skips_finished_runs(tmp_path):
     """The hook used by `skporo inclusion|channel --checkpoint`: one file per problem
     (named by its hash); with resume, finished runs return their stored result."""
-    from skporo.geometry import stacked_rectangles
-    from skporo.materials import Material
-    from skporo.problem import Dirichlet, InterfaceSpec, Problem
+    from skporo.fem.geometry import stacked_rectangles
+    from skporo.model.materials import Material
+    from skporo.model.problem import Dirichlet, InterfaceSpec, Problem
 
     def small(materials=None):
         return Problem(stacked_rectangles(x=(0, 1e-2), y=(0, 1e-2, 2e-2), n=2),

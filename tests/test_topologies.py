@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from skporo.geometry import stacked_rectangles
-from skporo.materials import Material
-from skporo.problem import Dirichlet, InterfaceSpec, Problem
+from skporo.fem.geometry import stacked_rectangles
+from skporo.model.materials import Material
+from skporo.model.problem import Dirichlet, InterfaceSpec, Problem
 from skporo.solver import Solver, SolverOptions
 
 

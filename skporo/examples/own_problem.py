@@ -15,16 +15,16 @@ import sys
 
 import numpy as np
 
-from skporo.geometry import stacked_rectangles
-from skporo.materials import Material
-from skporo.problem import Dirichlet, InterfaceSpec, Problem
-from skporo.results import jump_norms
+from skporo.fem.geometry import stacked_rectangles
+from skporo.model.materials import Material
+from skporo.model.problem import Dirichlet, InterfaceSpec, Problem
+from skporo.post.results import jump_norms
 from skporo.solver import Solver, SolverOptions
 
 
 def build(n=16):
     # 1. Mesh with tagged subdomains ("A" below, "B" above), sides and interface "S".
-    #    Any gmsh .msh file with physical names works too: skporo.geometry.read_mesh(path).
+    #    Any gmsh .msh file with physical names works too: skporo.fem.geometry.read_mesh(path).
     mesh = stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 8e-3, 1e-2), n=n, names=("A", "B"))
 
     # 2. Materials per subdomain [SI units].

@@ -1,9 +1,13 @@
 """Before/after identity data: paper case n = 8, 10 steps (every dof) and error tables n=8,16."""
-import json, sys
+import json
+import sys
+
 import numpy as np
+
 import mms
-from skporo.mms_problem import mms_problem
 from skporo.solver import Solver, SolverOptions
+from skporo.studies.mms_problem import mms_problem
+
 case = mms.load("cjg-two-squares")
 out = sys.argv[1]
 pb = mms_problem(case, 8)

@@ -7,7 +7,7 @@ import warnings
 from pathlib import Path
 
 import mms
-from skporo.study import run_study
+from skporo.studies.verification import run_study
 
 ABOUT = ("Reference error magnitudes of tests/test_convergence.py (levels 8, 16, 32; BDF2, "
          "dt = 1e-3 s, t = 0.01 s from the exact history; diagonals sw-ne; error norms on "

@@ -4,7 +4,7 @@ A streamwise-invariant strip ``0 < x < Lx`` of a pure-fluid channel B (``0 < y <
 over a rigid porous layer A (``-h2 < y < 0``), solved with the full solver:
 
 * rigid skeleton (``u_s = 0`` everywhere); channel ``phi_Rs = 0``, no drag, no Brinkman
-  term; porous layer with the groups' parameters (:func:`skporo.channel.dimensional_parameters`);
+  term; porous layer with the groups' parameters (:func:`skporo.studies.channel_analytic.dimensional_parameters`);
 * the constant pressure gradient ``dp/dx = -G`` is replaced by the fluid body force that
   has the same effect in the fluid momentum equation, ``b_f = phi_f G e_x`` (``phi_f = 1``
   in the channel), so ``p`` carries no streamwise gradient;
@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .channel import dimensional_parameters, dimensional_profile
-from .geometry import stacked_rectangles
-from .materials import Material
-from .problem import Dirichlet, InterfaceSpec, Problem
-from .solver import Solver, SolverOptions
+from ..fem.geometry import stacked_rectangles
+from ..model.materials import Material
+from ..model.problem import Dirichlet, InterfaceSpec, Problem
+from ..solver.runner import Solver, SolverOptions
+from ..studies.channel_analytic import dimensional_parameters, dimensional_profile
 
 #: Default height of the rows next to the interface and the wall, as a fraction of the
 #: Brinkman length of the layer (:func:`brinkman_length`).
@@ -62,7 +62,7 @@ def channel_grading(prm, n=8, h_interface="auto", grading_ratio=GRADING_RATIO):
     cells). Graded (``h`` below the uniform row height ``h2/(4n)``): as many rows as a
     geometric grading from ``h`` with ratio ``grading_ratio`` needs (towards both ends of
     the layer, towards the interface in the channel), never fewer than the uniform ones.
-    ``prm`` as from :func:`skporo.channel.dimensional_parameters`; ``h_interface`` as in
+    ``prm`` as from :func:`skporo.studies.channel_analytic.dimensional_parameters`; ``h_interface`` as in
     :func:`channel_problem`."""
     h2, h1 = prm["h2"], prm["h1"]
     ny = [4 * int(n), max(1, int(round(4 * int(n) * h1 / h2)))]
@@ -109,7 +109,7 @@ def channel_problem(H, eta, delta, gamma, n=8, h2=1e-2, mu_f_hat=1e-2, phi_f=0.8
     Parameters
     ----------
     H, eta, delta, gamma : float
-        The dimensionless groups (:func:`skporo.channel.dimensional_parameters`, with
+        The dimensionless groups (:func:`skporo.studies.channel_analytic.dimensional_parameters`, with
         ``h2`` [m], ``mu_f_hat`` [Pa s], ``phi_f``, ``G`` [Pa/m]).
     n : int
         Cells across ``Lx = h2/4``; a uniform mesh has ``4n`` rows across the layer and
@@ -207,7 +207,7 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
     ``V`` = flux / U), ``max|FE - paper|`` relative to the largest flux, ``max|paper -
     Hou|``, the DOFs and the grading (``h_interface`` [m] or None, ``rows`` of layer and
     channel, ``brinkman_length`` [m])."""
-    from .channel import flux_profile, max_difference, velocity_scale
+    from ..studies.channel_analytic import flux_profile, max_difference, velocity_scale
 
     cases = []
     for H in H_list:

@@ -1,6 +1,6 @@
 """Residual and consistent Jacobian assembly from pointwise integrands.
 
-An integrand (see :mod:`skporo.physics`) maps input traces to test coefficients. The
+An integrand (see :mod:`skporo.model.weakform`) maps input traces to test coefficients. The
 residual is ``R_i = sum_q dx (c_val . phi_i + c_grad : Grad phi_i)``. The Jacobian is
 the exact derivative of that, built at quadrature-point level by complex-step
 differentiation: each scalar input slot (a component of a value or of a reference

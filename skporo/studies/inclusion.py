@@ -30,11 +30,11 @@ import time
 
 import numpy as np
 
-from .geometry import inclusion_mesh
-from .materials import Material
-from .problem import Dirichlet, InterfaceSpec, Problem
-from .results import jump_norms
-from .solver import Solver, SolverOptions
+from ..fem.geometry import inclusion_mesh
+from ..model.materials import Material
+from ..model.problem import Dirichlet, InterfaceSpec, Problem
+from ..post.results import jump_norms
+from ..solver.runner import Solver, SolverOptions
 
 L = 1e-2      # [m]
 U_O = 1e-3    # [m]
@@ -125,7 +125,7 @@ def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
         solver, res, j, norms = run_inclusion(mu, h, dt, t_end, linear_solver, progress, mesh,
                                               order=order)
         if vtu_dir is not None:
-            from .output import write_vtu
+            from ..post.output import write_vtu
             write_vtu(solver, res, vtu_dir, prefix=f"inclusion_muS_{mu:g}")
         out["runs"].append({"mu_S": mu, "dofs": solver.layout.size,
                             "norms": norms, "s": j["s"].tolist(),
@@ -144,7 +144,7 @@ def plot_sweep(out, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .io import save_figure
+    from ..io import save_figure
 
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
     for r in out["runs"]:

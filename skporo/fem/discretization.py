@@ -12,8 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from skfem import (Basis, ElementTriP1, ElementTriP2, ElementVector, FacetBasis,
-                   InteriorFacetBasis)
+from skfem import Basis, ElementTriP1, ElementTriP2, ElementVector, FacetBasis, InteriorFacetBasis
 
 
 @dataclass
@@ -72,7 +71,7 @@ class Trace:
     dofs: np.ndarray
 
     @classmethod
-    def from_basis(cls, basis, fld: Field, layout: Layout) -> "Trace":
+    def from_basis(cls, basis, fld: Field, layout: Layout) -> Trace:
         val = np.array([np.asarray(b[0]) if fld.ncomp == 2 else np.asarray(b[0])[None]
                         for b in basis.basis])
         grad = np.array([b[0].grad if fld.ncomp == 2 else b[0].grad[None]
@@ -190,7 +189,7 @@ class Discretization:
             if sides != {frozenset(pair)}:
                 raise ValueError(f"interface {s!r}: facets are not all shared by "
                                  f"{pair[0]!r} and {pair[1]!r}")
-        from .geometry import check_mesh
+        from ..fem.geometry import check_mesh
 
         check_mesh(mesh)   # degenerate or folded (inverted) elements, tag sanity
 

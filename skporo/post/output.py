@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import atomic_write_bytes, check_output_dir
+from ..io import atomic_write_bytes, check_output_dir
 
 
 def vertex_values(solver, x, name):

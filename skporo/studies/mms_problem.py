@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import bend_interfaces, stacked_rectangles
-from .materials import Material
-from .problem import Dirichlet, InterfaceSpec, Problem, Traction
+from ..fem.geometry import bend_interfaces, stacked_rectangles
+from ..model.materials import Material
+from ..model.problem import Dirichlet, InterfaceSpec, Problem, Traction
 
 
 def interface_curves(case):
@@ -46,10 +46,10 @@ def interface_curves(case):
 
 def mms_problem(case, n: int, diagonal: str = "sw-ne", geometry_order: int = 2) -> Problem:
     """Problem for an :class:`mms.Case` on stacked rectangles with ``n`` divisions per L,
-    cell diagonals along ``diagonal`` (:func:`skporo.geometry.stacked_rectangles`).
+    cell diagonals along ``diagonal`` (:func:`skporo.fem.geometry.stacked_rectangles`).
 
     Interfaces whose level set is not a horizontal line are meshed by moving the rows
-    onto the curve (:func:`skporo.geometry.bend_interfaces`): ``geometry_order = 2`` gives
+    onto the curve (:func:`skporo.fem.geometry.bend_interfaces`): ``geometry_order = 2`` gives
     isoparametric quadratic triangles (the default), ``1`` straight-sided ones (a
     polygonal interface).
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import physics
+from ..model import weakform as physics
 
 
 class Result:

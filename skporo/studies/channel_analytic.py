@@ -30,8 +30,8 @@ an overflow-free form (ratios ``cosh(Z/delta)/C`` etc. written with decaying exp
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -411,7 +411,7 @@ def channel_figure(H_list, eta_list, delta_list, gamma: float, path, n_markers: 
             ax.set_xlim(left=0.0)
             ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    from .io import save_figure
+    from ..io import save_figure
 
     save_figure(fig, path)
     plt.close(fig)

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .mms_problem import mms_problem
-from .solver import Solver, SolverOptions, steps_of
+from ..solver.runner import Solver, SolverOptions, steps_of
+from ..studies.mms_problem import mms_problem
 
 #: File in a study's checkpoint directory that records its parameters and finished levels.
 MANIFEST = "study.json"
@@ -128,7 +128,7 @@ def read_manifest(directory, params=None):
 
 
 def _write_manifest(directory, params, res):
-    from .io import write_json
+    from ..io import write_json
 
     write_json(Path(directory) / MANIFEST, {"format": "skporo-study", "version": 1,
                                             "command": "mms", "params": params,
@@ -213,7 +213,7 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
             factorizations=st.factorizations,
             peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
         if vtu_dir is not None:
-            from .output import write_vtu
+            from ..post.output import write_vtu
             write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
         level_done(i)
     res.complete = True
@@ -253,7 +253,7 @@ def plot_study(res: StudyResult, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .io import save_figure
+    from ..io import save_figure
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     h = np.array([lv.h for lv in res.levels])

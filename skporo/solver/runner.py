@@ -1,6 +1,6 @@
 """Newton–BDF driver for `eq: Abstract FEM mixture`.
 
-The global residual collects the terms of :mod:`skporo.physics` over the volumes,
+The global residual collects the terms of :mod:`skporo.model.weakform` over the volumes,
 interfaces and natural boundaries; Dirichlet data (and the multiplier dofs at interface
 ends on a ``v``-Dirichlet boundary) are condensed by identity rows. Time derivatives are
 BDF (one table, :data:`BDF`), applied twice for the solid acceleration: ``v_s`` is kept as
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import physics
-from .assembly import Assembler, Term
-from .discretization import Discretization
-from .linsolve import make_solver
-from .problem import Dirichlet
+from ..fem.assembly import Assembler, Term
+from ..fem.discretization import Discretization
+from ..fem.linsolve import make_solver
+from ..model import weakform as physics
+from ..model.problem import Dirichlet
 
 #: BDF coefficients ``a`` with ``dq/dt ~ (a[0] q^{n+1} + a[1] q^n + a[2] q^{n-1}) / dt``.
 BDF = {1: (1.0, -1.0, 0.0), 2: (1.5, -2.0, 0.5)}
@@ -220,7 +220,7 @@ def _finite_or_raise(val, what, t, X=None, Y=None):
 
 
 class Solver:
-    """Builds the discretization of a :class:`skporo.problem.Problem` and time-steps it.
+    """Builds the discretization of a :class:`skporo.model.problem.Problem` and time-steps it.
 
     ``intorder`` is the volume quadrature order. The multiplier dofs at interface end
     points on a ``v``-Dirichlet wall are unknowns; ``pin_multiplier_ends=True`` condenses
@@ -689,7 +689,7 @@ class Solver:
         return bdf2_variable(2.0 ** (prev - level))
 
     def run(self, opts: SolverOptions, callback=None, resume=None):
-        """Time-step from 0 to ``opts.t_end``; returns a :class:`skporo.results.Result`.
+        """Time-step from 0 to ``opts.t_end``; returns a :class:`skporo.post.results.Result`.
 
         ``callback(n, t, x, vs)`` is called after every step of ``dt`` with the state and
         the nodal solid velocity (``vs``, u block). ``resume``: a checkpoint file written
@@ -697,8 +697,8 @@ class Solver:
         the run continues after its last step (see :class:`SolverOptions`). The options
         are validated first (``ValueError`` naming the option), the checkpoint path too
         (``OSError``)."""
-        from .io import check_output_file
-        from .results import Result
+        from ..io import check_output_file
+        from ..post.results import Result
 
         nsteps = opts.validate()
         if opts.checkpoint is None and resume is None and _AUTO_CHECKPOINT is not None:
@@ -810,8 +810,8 @@ class Solver:
         condition specs, the block layout, and the data at a few points: Dirichlet values
         at ``t = dt``, initial (or history) state, body forces, tractions and sources at
         ``t = dt``. Callables are identified by their values there, not their code."""
-        from .materials import NUMBERS
-        from .problem import _element_points, _facet_points
+        from ..model.materials import NUMBERS
+        from ..model.problem import _element_points, _facet_points
 
         h = hashlib.sha256()
 
@@ -875,7 +875,7 @@ class Solver:
 
     def _write_checkpoint(self, opts, n, nsteps, hist, prev, level, successes, result):
         """Everything :meth:`run` needs to continue after step ``n`` (atomic write)."""
-        from .io import atomic_write
+        from ..io import atomic_write
 
         st = self.stats
         meta = {

@@ -3,7 +3,7 @@
 Every function here works on arrays of quadrature-point values (trailing axes
 ``(..., ne, nq)``) and is written so that complex inputs propagate derivatives exactly
 (complex-step differentiation builds the consistent Jacobian, see
-:mod:`skporo.assembly`): no ``abs``, no ``conj``, no branches on values.
+:mod:`skporo.fem.assembly`): no ``abs``, no ``conj``, no branches on values.
 
 An integrand receives the traces of the unknowns, ``U[name] = (value, grad)`` with
 ``value`` of shape ``(ncomp, ne, nq)`` and ``grad`` ``(ncomp, 2, ne, nq)`` (reference

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .materials import Material
+from ..model.materials import Material
 
 
 @dataclass

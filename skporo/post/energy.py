@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import physics
-from .results import interface_sides
+from ..model import weakform as physics
+from ..post.results import interface_sides
 
 
 def energy_and_dissipation(solver, x, vs):
