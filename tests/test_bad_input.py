@@ -94,7 +94,7 @@ def test_cli_quick_study_writes_json(tmp_path):
     import meshio
     vtu = sorted((tmp_path / "vtu").glob("*.vtu"))
     assert len(vtu) == 2   # final state of each level
-    assert {"u", "v_A", "p_B"} <= set(meshio.read(vtu[-1]).point_data)
+    assert {"u_s", "v_f_A", "p_B"} <= set(meshio.read(vtu[-1]).point_data)
 
 
 def test_failed_step_is_retried_with_half_steps(paper_case):

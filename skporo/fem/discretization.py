@@ -34,8 +34,28 @@ class Field:
         return 2 if isinstance(self.element, ElementVector) else 1
 
 
+#: Trace roles (the names under which an integrand sees a field on a domain), shared by
+#: :class:`Discretization` (which builds the traces) and :mod:`skporo.model.weakform`
+#: (which reads them): in a volume or on an outer boundary ``u, v, p``; on an interface
+#: each side's ``u-, v-, p-`` (minus side) and ``u+, v+, p+``, and the multiplier.
+VOLUME_ROLES = ("u", "v", "p")
+INTERFACE_ROLES = ("u-", "u+", "v-", "v+", "p-", "p+", "iota")
+
+#: Block kind -> the manufactured-solution (:mod:`mms`) key of its exact field.
+MMS_KEYS = {"u": "u_s", "v": "v_f", "p": "p", "iota": "iota"}
+
+
 class Layout:
-    """Block layout ``[u, v:A, p:A, v:B, p:B, ..., iota:S, ...]`` of the global vector."""
+    """Block layout ``[u, v:A, p:A, v:B, p:B, ..., iota:S, ...]`` of the global vector.
+
+    The one place that knows block names: ``u`` (displacement, all subdomains),
+    ``v:<subdomain>`` (fluid velocity), ``p:<subdomain>`` (pressure), ``iota:<interface>``
+    (multiplier). Build names with :meth:`velocity`, :meth:`pressure`, :meth:`multiplier`;
+    take them apart with :meth:`parse`; :meth:`label` is the name of a block in error
+    tables and output files (``u_s``, ``v_f_A``, ``p_A``, ``iota_S``).
+    """
+
+    DISPLACEMENT = "u"
 
     def __init__(self, fields: list[Field]):
         self.fields = {f.name: f for f in fields}
@@ -45,6 +65,47 @@ class Layout:
             off += f.n
         self.size = off
 
+    # -- names --------------------------------------------------------------------------
+    @staticmethod
+    def velocity(subdomain: str) -> str:
+        return f"v:{subdomain}"
+
+    @staticmethod
+    def pressure(subdomain: str) -> str:
+        return f"p:{subdomain}"
+
+    @staticmethod
+    def multiplier(interface: str) -> str:
+        return f"iota:{interface}"
+
+    @staticmethod
+    def parse(name: str) -> tuple[str, str | None]:
+        """``(kind, where)``: ``"v:A" -> ("v", "A")``, ``"u" -> ("u", None)``."""
+        kind, _, where = name.partition(":")
+        if kind not in MMS_KEYS or (kind == "u") != (where == ""):
+            raise ValueError(f"{name!r} is not a block name (u, v:<subdomain>, "
+                             "p:<subdomain>, iota:<interface>)")
+        return kind, where or None
+
+    @classmethod
+    def label(cls, name: str) -> str:
+        """Name of block ``name`` in error tables and outputs: the mms key, suffixed by
+        its subdomain or interface (``u_s``, ``v_f_A``, ``p_A``, ``iota_S``)."""
+        kind, where = cls.parse(name)
+        return MMS_KEYS[kind] + ("" if where is None else f"_{where}")
+
+    @classmethod
+    def is_multiplier(cls, name: str) -> bool:
+        return cls.parse(name)[0] == "iota"
+
+    def block_of(self, i: int) -> str:
+        """Name of the block holding global dof ``i``."""
+        for name, f in self.fields.items():
+            if f.offset <= i < f.offset + f.n:
+                return name
+        raise IndexError(f"dof {i} is outside the layout (size {self.size})")
+
+    # -- indices ------------------------------------------------------------------------
     def slice(self, name: str) -> slice:
         f = self.fields[name]
         return slice(f.offset, f.offset + f.n)
@@ -142,16 +203,15 @@ class Discretization:
                           for k in self.subdomains}
         self.p_basis = {k: Basis(mesh, P1, elements=subs[k], intorder=intorder)
                         for k in self.subdomains}
-        fields = [Field("u", P2V, np.arange(full_u.N))]
+        fields = [Field(Layout.DISPLACEMENT, P2V, np.arange(full_u.N))]
         for k in self.subdomains:
-            fields.append(Field(f"v:{k}", P2V, _compact(full_u.N, self.vol_basis[k].element_dofs)))
-            fields.append(Field(f"p:{k}", P1, _compact(self.p_basis[k].N,
+            fields.append(Field(Layout.velocity(k), P2V, _compact(full_u.N, self.vol_basis[k].element_dofs)))
+            fields.append(Field(Layout.pressure(k), P1, _compact(self.p_basis[k].N,
                                                        self.p_basis[k].element_dofs)))
         p1_full = Basis(mesh, P1, intorder=1)
-        self._p1_N = p1_full.N
         for s in self.interfaces:
             nodes = np.unique(mesh.facets[:, mesh.boundaries[s]])
-            fields.append(Field(f"iota:{s}", P1, _compact(p1_full.N, nodes)))
+            fields.append(Field(Layout.multiplier(s), P1, _compact(p1_full.N, nodes)))
         self.layout = Layout(fields)
         self.domains: list[Domain] = []
         for k in self.subdomains:
@@ -218,8 +278,8 @@ class Discretization:
         vb = self.vol_basis[k] if vb is None else vb
         pb = self.p_basis[k] if pb is None else pb
         traces = {"u": Trace.from_basis(vb, L.fields["u"], L),
-                  "v": Trace.from_basis(vb, L.fields[f"v:{k}"], L),
-                  "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
+                  "v": Trace.from_basis(vb, L.fields[L.velocity(k)], L),
+                  "p": Trace.from_basis(pb, L.fields[L.pressure(k)], L)}
         return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()), traces)
 
     def _interface_domains(self, s, a, b, intorder=None):
@@ -239,11 +299,11 @@ class Discretization:
             traces = {
                 "u-": Trace.from_basis(fb[minus_side], L.fields["u"], L),
                 "u+": Trace.from_basis(fb[plus_side], L.fields["u"], L),
-                "v-": Trace.from_basis(fb[minus_side], L.fields[f"v:{a}"], L),
-                "v+": Trace.from_basis(fb[plus_side], L.fields[f"v:{b}"], L),
-                "p-": Trace.from_basis(pb[minus_side], L.fields[f"p:{a}"], L),
-                "p+": Trace.from_basis(pb[plus_side], L.fields[f"p:{b}"], L),
-                "iota": Trace.from_basis(pb[minus_side], L.fields[f"iota:{s}"], L),
+                "v-": Trace.from_basis(fb[minus_side], L.fields[L.velocity(a)], L),
+                "v+": Trace.from_basis(fb[plus_side], L.fields[L.velocity(b)], L),
+                "p-": Trace.from_basis(pb[minus_side], L.fields[L.pressure(a)], L),
+                "p+": Trace.from_basis(pb[plus_side], L.fields[L.pressure(b)], L),
+                "iota": Trace.from_basis(pb[minus_side], L.fields[L.multiplier(s)], L),
             }
             # reference normal from minus (A) into plus (B)
             n = fb[0].normals * (1.0 if minus_side == 0 else -1.0)
@@ -265,18 +325,15 @@ class Discretization:
         fb = FacetBasis(mesh, P2V, facets=facets, intorder=self.facet_intorder)
         pb = FacetBasis(mesh, P1, facets=facets, intorder=self.facet_intorder)
         traces = {"u": Trace.from_basis(fb, L.fields["u"], L),
-                  "v": Trace.from_basis(fb, L.fields[f"v:{k}"], L),
-                  "p": Trace.from_basis(pb, L.fields[f"p:{k}"], L)}
+                  "v": Trace.from_basis(fb, L.fields[L.velocity(k)], L),
+                  "p": Trace.from_basis(pb, L.fields[L.pressure(k)], L)}
         return Domain("boundary", k, fb.dx, np.asarray(fb.global_coordinates()), traces,
                       {"n_s": fb.normals, "subdomain": k, "facets": facets})
-
-    def external_facets(self) -> np.ndarray:
-        return self.mesh.boundary_facets()
 
     # -- dofs ---------------------------------------------------------------------------
     def dirichlet_dofs(self, field: str, facets, component: int | None = None) -> np.ndarray:
         """Global indices of the dofs of ``field`` on ``facets`` (a vector component or all)."""
-        base = self.u_basis if field.startswith(("u", "v")) else Basis(self.mesh, P1)
+        base = self.u_basis if self.layout.fields[field].ncomp == 2 else Basis(self.mesh, P1)
         d = base.get_dofs(np.asarray(facets))
         if component is None:
             full = d.all()

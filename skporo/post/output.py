@@ -1,4 +1,5 @@
-"""VTU output with meshio (vertex values of the P2/P1 fields, one file per snapshot)."""
+"""VTU output with meshio (vertex values of the P2/P1 fields, one file per snapshot; point
+data named by :meth:`skporo.fem.discretization.Layout.label`: ``u_s``, ``v_f_A``, ``p_A``)."""
 
 from __future__ import annotations
 
@@ -41,11 +42,12 @@ def write_vtu(solver, result, directory, prefix="skporo"):
     paths = []
     for i, x in enumerate(result.states):
         pdata = {}
-        for name in solver.layout.fields:
-            if name.startswith("iota"):
+        L = solver.layout
+        for name in L.fields:
+            if L.is_multiplier(name):
                 continue
             val = vertex_values(solver, x, name)
-            key = name.replace(":", "_")
+            key = L.label(name)
             pdata[key] = np.vstack([val, np.zeros((1, val.shape[1]))]).T if val.shape[0] == 2 \
                 else val[0]
         m = meshio.Mesh(np.vstack([mesh.p, np.zeros((1, mesh.nvertices))]).T, cells,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..fem.discretization import MMS_KEYS
 from ..model import weakform as physics
 
 
@@ -44,6 +45,7 @@ class Result:
         ``J`` (the current area, Nanson's formula with the exact ``F``)."""
         x, t = self.states[i], self.times[i]
         disc = self.solver.disc
+        L = disc.layout
         acc = {}
         for dom in disc.error_domains(intorder, facet_intorder):
             X = dom.x
@@ -57,9 +59,10 @@ class Result:
                 u_h, Gu_h = dom.traces["u"].evaluate(x)
                 Finv_h = physics.adj2(physics.eye_like(J_ex) + Gu_h) / physics.det2(
                     physics.eye_like(J_ex) + Gu_h)
-                for fname, role, key, gkey in (("u_s", "u", "u_s", "grad_u_s"),
-                                               (f"v_f_{k}", "v", "v_f", "grad_v_f"),
-                                               (f"p_{k}", "p", "p", "grad_p")):
+                for block, role in ((L.DISPLACEMENT, "u"), (L.velocity(k), "v"),
+                                    (L.pressure(k), "p")):
+                    fname, key = L.label(block), MMS_KEYS[L.parse(block)[0]]
+                    gkey = f"grad_{key}"
                     val_h, G_h = dom.traces[role].evaluate(x)
                     val_e = case.exact(key, Xf, Yf, t, k).reshape((-1,) + shp)
                     Ge = case.exact(gkey, Xf, Yf, t, k).reshape((val_h.shape[0], 2) + shp)
@@ -78,14 +81,15 @@ class Result:
                 da = np.sqrt(physics.dot(N, N)) * dom.dx
                 ih = dom.traces["iota"].evaluate(x)[0][0]
                 ie = case.exact("iota", Xf, Yf, t, s).reshape(shp)
-                a = acc.setdefault(f"iota_{s}", np.zeros(4))
+                a = acc.setdefault(L.label(L.multiplier(s)), np.zeros(4))
                 a += [np.sum(da * (ih - ie) ** 2), np.sum(da * ie**2), 0.0, 0.0]
         out = {}
+        multipliers = {L.label(L.multiplier(s)) for s in disc.interfaces}
         for f, (e0, n0, e1, n1) in acc.items():
             d0 = n0 if relative and n0 > 0 else 1.0
             d1 = n1 if relative and n1 > 0 else 1.0
             out[f] = {"L2": float(np.sqrt(e0 / d0))}
-            if not f.startswith("iota"):
+            if f not in multipliers:
                 out[f]["H1"] = float(np.sqrt(e1 / d1))
         return out
 

@@ -275,3 +275,9 @@ def plot_study(res: StudyResult, path) -> None:
     fig.suptitle(f"{res.case}: t = {res.t_end:g} s, dt = {res.dt:g} s")
     save_figure(fig, path)
     plt.close(fig)
+
+
+#: The study's uniform entry points (as in :mod:`.channel` and :mod:`.inclusion`).
+problem = mms_problem
+run = run_study
+plot = plot_study

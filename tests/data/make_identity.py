@@ -1,22 +1,27 @@
-"""Before/after identity data: paper case n = 8, 10 steps (every dof) and error tables n=8,16."""
-import json
+"""Before/after identity reference for the restructuring of the engine (issue #10).
+
+The paper case (``cjg-two-squares``) at n = 8, 10 steps of dt = 1e-3 s with SuperLU (a
+deterministic linear solver: threaded Pardiso differs from run to run in the last bits);
+every dof and the nodal solid velocity after the last step. Produced with the code before
+the restructuring (commit 739dbe8, where the imports were ``skporo.mms_problem`` and
+``skporo.solver``); run from the repository root with that tree on ``sys.path``:
+
+    python tests/data/make_identity.py tests/data/identity_paper_n8.npz
+"""
+
 import sys
 
+import mms
 import numpy as np
 
-import mms
+try:
+    from skporo.mms_problem import mms_problem
+except ImportError:   # the restructured tree
+    from skporo.studies.verification import problem as mms_problem
 from skporo.solver import Solver, SolverOptions
-from skporo.studies.mms_problem import mms_problem
 
 case = mms.load("cjg-two-squares")
-out = sys.argv[1]
-pb = mms_problem(case, 8)
-s = Solver(pb)
-r = s.run(SolverOptions(dt=1e-3, t_end=1e-2))
-np.savez_compressed(out, x=r.states[-1], vs=r.solid_velocities[-1], t=r.times[-1], size=s.layout.size)
-tabs = {}
-for n in (8, 16):
-    s = Solver(mms_problem(case, n))
-    r = s.run(SolverOptions(dt=1e-3, t_end=1e-2))
-    tabs[n] = r.errors(case)
-json.dump(tabs, open(sys.argv[2], "w"), indent=1, default=float)
+solver = Solver(mms_problem(case, 8))
+res = solver.run(SolverOptions(dt=1e-3, t_end=1e-2, linear_solver="superlu"))
+np.savez_compressed(sys.argv[1], x=res.states[-1], vs=res.solid_velocities[-1],
+                    t=res.times[-1], newton=np.array(res.stats.newton_iterations))
