@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 from . import laws
+from .parameters import check_material
 
 X, Y, t = sp.symbols("X Y t", real=True)
 x, y = sp.symbols("x y", real=True)
@@ -318,15 +319,8 @@ class Material:
     mu_Re: float
 
     def check(self, where: str) -> None:
-        if not 0.0 <= self.phi_Rs < 1.0:
-            raise ValueError(f"material {where!r}: phi_Rs = {self.phi_Rs} must lie in [0, 1)")
-        if self.phi_Rs > 0 and not self.kappa_s > 0:
-            raise ValueError(f"material {where!r}: kappa_s = {self.kappa_s} must be > 0 "
-                             "where there is solid")
-        for name in ("rho_s", "rho_f", "mu_D", "mu_B_bar", "mu_f_bar", "mu_Re"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"material {where!r}: {name} = {getattr(self, name)} "
-                                 "must be >= 0")
+        """:func:`mms.parameters.check_material` (the check ``skporo`` uses too)."""
+        check_material(self, where)
 
 
 @dataclass

@@ -99,7 +99,7 @@ def test_newton_never_accepts_nonfinite_residual():
 
     def residual(x, state):
         R = real(x, state)
-        if state["t"] > 1.5e-3:
+        if state.t > 1.5e-3:
             R[s.layout.slice("p:B")] = np.nan
         return R
 
@@ -147,9 +147,9 @@ def test_cutback_recovers_on_the_original_grid():
     assert s.stats.retries >= 1 and s.stats.substeps >= 2
     assert 0.5e-3 in calls and len(s.stats.newton_iterations) == 3
     assert all(np.isfinite(x).all() for x in r.states)
-    R = s.assembler.residual(r.states[-1], s._state)
+    R = s.residual(r.states[-1])
     R[s.fixed] = 0.0
-    assert np.abs(R).max() < 1e-6 * max(s._rscale.values())
+    assert np.abs(R).max() < 1e-6 * max(s.nonlinear.rscale.values())
 
 
 def test_cutback_grows_back_and_keeps_second_order(paper_case):

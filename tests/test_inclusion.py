@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from skporo.fem.discretization import Layout
 from skporo.studies.inclusion import L, run_inclusion
 
 MU = (1e0, 1e2, 1e4, 1e6)
@@ -28,8 +29,8 @@ def test_normal_filtration_velocity_continuous_on_closed_curve(sweep_runs):
     """The multiplier enforces [[v_flt]].m = 0 weakly on the closed circle: its residual
     block vanishes at the solution, for every mu_S."""
     for mu, (solver, res, jumps, norms) in sweep_runs.items():
-        R = solver.assembler.residual(res.states[-1], solver._state)
-        r_iota = np.abs(R[solver.layout.slice("iota:S")]).max()
+        R = solver.residual(res.states[-1])
+        r_iota = np.abs(R[solver.layout.slice(Layout.multiplier("S"))]).max()
         scale = np.sqrt(np.sum(jumps["da"])) * max(norms["vflt_t"], 1e-30)
         assert r_iota < 1e-8 * max(scale, np.abs(R).max()), (mu, r_iota, scale)
         # arc length covers the whole circle once

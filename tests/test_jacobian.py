@@ -16,22 +16,22 @@ def setup(paper_case):
     case = paper_case
     solver = Solver(mms_problem(case, 3))
     dt, t = 1e-3, 0.08
-    hist = [(solver.initial_state(t - dt), solver._initial_vs(t - dt)),
-            (solver.initial_state(t - 2 * dt), solver._initial_vs(t - 2 * dt))]
-    solver._set_step(t, dt, 2, hist)
+    hist = [(solver.initial_state(t - dt), solver.initial_solid_velocity(t - dt)),
+            (solver.initial_state(t - 2 * dt), solver.initial_solid_velocity(t - 2 * dt))]
+    level = solver.time_level(t, dt, 2, hist)
     rng = np.random.default_rng(1)
     x = solver.initial_state(t)
     L = solver.layout
     for name in L.fields:   # perturb so the state is not the exact one
         s = L.slice(name)
         x[s] *= 1 + 0.05 * rng.standard_normal(x[s].size)
-    return solver, x, rng
+    return solver, x, rng, level
 
 
 def test_taylor_every_block(setup):
-    solver, x, rng = setup
+    solver, x, rng, level = setup
     L = solver.layout
-    R0, K = solver.assembler.jacobian(x, solver._state)
+    R0, K = solver.jacobian(x, level)
     eps = np.logspace(-1, -3, 5)
     checked = 0
     for trial in L.fields:
@@ -40,7 +40,7 @@ def test_taylor_every_block(setup):
         scale = max(np.abs(x[st]).max(), 1e-12)
         d[st] = scale * rng.standard_normal(st.stop - st.start)
         Kd = K @ d
-        Rs = [solver.assembler.residual(x + e * d, solver._state) for e in eps]
+        Rs = [solver.residual(x + e * d, level) for e in eps]
         for test in L.fields:
             sr = L.slice(test)
             lin = np.abs(Kd[sr]).max()

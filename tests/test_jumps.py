@@ -63,7 +63,7 @@ def test_normal_filtration_velocity_weakly_continuous():
     s = Solver(_problem())
     res = s.run(SolverOptions(dt=1e-4, t_end=5e-4))
     x = res.states[-1]
-    R = s.assembler.residual(x, s._state)
+    R = s.residual(x)
     R[s.fixed] = 0.0          # Dirichlet rows of u and v only
     iota = s.layout.slice("iota:S")
     assert not np.isin(np.arange(iota.start, iota.stop), s.fixed).any()

@@ -21,7 +21,7 @@ import time
 import numpy as np
 import pytest
 
-from skporo.solver import Solver, SolverOptions, checkpointing
+from skporo.solver import Solver, SolverOptions, checkpoint, checkpointing
 from skporo.studies.verification import MANIFEST, run_study
 
 ENV = dict(os.environ, OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", OMP_NUM_THREADS="1")
@@ -112,23 +112,23 @@ def test_library_resume_is_bitwise(paper_case, tmp_path):
 
 def test_study_resume_skips_finished_levels(paper_case, tmp_path, monkeypatch):
     ref = run_study(paper_case, (2, 4), dt=1e-3, t_end=4e-3, progress=False)
-    real = Solver._write_checkpoint
+    real = checkpoint.write
     calls = []
 
-    def write(self, opts, n, *a):
-        real(self, opts, n, *a)
-        calls.append((self.layout.size, n))
-        if self.layout.size > 300 and n == 2:     # level 4, first checkpoint
+    def write(solver, opts, n, *a):
+        real(solver, opts, n, *a)
+        calls.append((solver.layout.size, n))
+        if solver.layout.size > 300 and n == 2:     # level 4, first checkpoint
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(Solver, "_write_checkpoint", write)
+    monkeypatch.setattr(checkpoint, "write", write)
     ck = tmp_path / "ck"
     with pytest.raises(KeyboardInterrupt):
         run_study(paper_case, (2, 4), dt=1e-3, t_end=4e-3, progress=False,
                   checkpoint_dir=ck, checkpoint_every=2)
     man = json.loads((ck / MANIFEST).read_text())
     assert [lv["n"] for lv in man["study"]["levels"]] == [2] and not man["study"]["complete"]
-    monkeypatch.setattr(Solver, "_write_checkpoint", real)
+    monkeypatch.setattr(checkpoint, "write", real)
     built = []
     real_init = Solver.__init__
 

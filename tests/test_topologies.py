@@ -25,9 +25,9 @@ def test_three_layers_two_interfaces():
     s = Solver(pb)
     assert {"iota:S1", "iota:S2", "p:C", "v:C"} <= set(s.layout.fields)
     res = s.run(SolverOptions(dt=1e-3, t_end=3e-3))
-    R = s.assembler.residual(res.states[-1], s._state)
+    R = s.residual(res.states[-1])
     R[s.fixed] = 0.0
-    assert np.abs(R).max() < 1e-6 * max(s._rscale.values())
+    assert np.abs(R).max() < 1e-6 * max(s.nonlinear.rscale.values())
     for name in ("S1", "S2"):
         j = res.jumps(name)
         assert 0.95 * L < j["s"].max() < L

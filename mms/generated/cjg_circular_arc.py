@@ -11,7 +11,7 @@ from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
 from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-circular-arc'
-HASH = 'b6b5595907313162'
+HASH = '5e7205dd6c38ed5b'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}

@@ -11,7 +11,7 @@ from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
 from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-small'
-HASH = 'a5fbb65923efcf6f'
+HASH = 'ede1db16369d3201'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}

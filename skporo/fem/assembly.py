@@ -1,6 +1,6 @@
 """Residual and consistent Jacobian assembly from pointwise integrands.
 
-An integrand (see :mod:`skporo.model.weakform`) maps input traces to test coefficients. The
+An integrand (see :mod:`skporo.model.equations`) maps input traces to test coefficients. The
 residual is ``R_i = sum_q dx (c_val . phi_i + c_grad : Grad phi_i)``. The Jacobian is
 the exact derivative of that, built at quadrature-point level by complex-step
 differentiation: each scalar input slot (a component of a value or of a reference
@@ -35,12 +35,15 @@ def _test_project(tr, cval, cgrad, dx):
 
 
 class Term:
-    """One integration domain with its integrand ``f(U, C) -> {test: (cval, cgrad)}`` and
-    a coefficient function ``coeffs(state) -> C`` (histories, sources, normals)."""
+    """One integration domain with its integrand ``f(U, C, level) -> {test role: (cval,
+    cgrad)}``, a coefficient function ``coefficients(level) -> C`` (histories, sources,
+    normals) and the trace roles it reads (``inputs``). ``level`` is the time level being
+    solved for (:class:`skporo.solver.bdf.TimeLevel`: ``t``, ``c``, histories), passed
+    to both."""
 
-    def __init__(self, domain, integrand, coeffs, inputs, tests):
-        self.domain, self.integrand, self.coeffs = domain, integrand, coeffs
-        self.inputs, self.tests = list(inputs), list(tests)
+    def __init__(self, domain, integrand, coefficients, inputs):
+        self.domain, self.integrand, self.coefficients = domain, integrand, coefficients
+        self.inputs = list(inputs)
 
     def evaluate_inputs(self, x):
         return {r: self.domain.traces[r].evaluate(x) for r in self.inputs}
@@ -54,11 +57,12 @@ class Assembler:
         self._pattern_built = False
 
     # -- residual -----------------------------------------------------------------------
-    def residual(self, x, state):
+    def residual(self, x, level):
+        """``R(x)`` at the time level ``level``."""
         R = np.zeros(self.size)
         for term in self.terms:
             U = term.evaluate_inputs(x)
-            out = term.integrand(U, term.coeffs(state))
+            out = term.integrand(U, term.coefficients(level), level)
             self._scatter_vec(R, term, out)
         return R
 
@@ -71,13 +75,13 @@ class Assembler:
             R += np.bincount(tr.dofs[ok], weights=loc[ok], minlength=R.size)
 
     # -- Jacobian -----------------------------------------------------------------------
-    def _local_blocks(self, term, x, state):
+    def _local_blocks(self, term, x, level):
         """Local Jacobian blocks ``{(test role, trial role): K (ne, nloc_test, nloc_trial)}``
         and the integrand's (real) output at ``x``."""
         U = term.evaluate_inputs(x)
-        C = term.coeffs(state)
+        C = term.coefficients(level)
         dx = term.domain.dx
-        base = term.integrand(U, C)
+        base = term.integrand(U, C, level)
         blocks = {}
         for role in term.inputs:
             tr = term.domain.traces[role]
@@ -95,7 +99,7 @@ class Assembler:
                 if not np.any(phi):
                     continue
                 Uc[role] = (v2, g2)
-                out = term.integrand(Uc, C)
+                out = term.integrand(Uc, C, level)
                 for trole, (cval, cgrad) in out.items():
                     dval = None if cval is None else np.imag(cval) / H
                     dgrad = None if cgrad is None else np.imag(cgrad) / H
@@ -108,14 +112,14 @@ class Assembler:
                     blocks[key] = blocks[key] + K if key in blocks else K
         return blocks, base
 
-    def _build_pattern(self, x, state):
+    def _build_pattern(self, x, level):
         """Find the structural couplings with a random probe state and build the CSR."""
         rng = np.random.default_rng(0)
         r = rng.standard_normal(x.size)
         probe = x * (1 + 1e-3 * r) + 1e-9 * r
         rows, cols, self._keys = [], [], []
         for ti, term in enumerate(self.terms):
-            blocks, _ = self._local_blocks(term, probe, state)
+            blocks, _ = self._local_blocks(term, probe, level)
             for (trole, role) in sorted(blocks):
                 dt = term.domain.traces[trole].dofs   # (nloc_t, ne)
                 dr = term.domain.traces[role].dofs    # (nloc_r, ne)
@@ -137,14 +141,15 @@ class Assembler:
         self.nnz = ukey.size
         self._pattern_built = True
 
-    def jacobian(self, x, state):
-        """Return ``(R, K)`` with ``K`` the CSR Jacobian (fixed pattern)."""
+    def jacobian(self, x, level):
+        """Return ``(R, K)`` at the time level ``level``, ``K`` the CSR Jacobian (fixed
+        pattern)."""
         if not self._pattern_built:
-            self._build_pattern(x, state)
+            self._build_pattern(x, level)
         R = np.zeros(self.size)
         blocks = {}
         for ti, term in enumerate(self.terms):
-            b, base = self._local_blocks(term, x, state)
+            b, base = self._local_blocks(term, x, level)
             self._scatter_vec(R, term, base)
             blocks.update({(ti, tr, ro): K for (tr, ro), K in b.items()})
         missing = set(blocks) - set(self._keys)

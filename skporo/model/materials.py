@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
-#: The numeric parameters of :class:`Material` (checked finite and in range).
-NUMBERS = ("rho_s", "rho_f", "mu_D", "mu_B_bar", "mu_f_bar", "phi_Rs", "kappa_s", "mu_Re")
+from mms.parameters import MATERIAL_PARAMETERS, check_material
 
+from . import constitutive
 
-def _quadratic_law(bar):
-    return lambda phi_f: bar * phi_f**2
+#: The numeric parameters of :class:`Material` (the list and check shared with :mod:`mms`).
+NUMBERS = tuple(MATERIAL_PARAMETERS)
 
 
 @dataclass
@@ -37,8 +36,19 @@ class Material:
     mu_Re : float
         Shear modulus of the neo-Hookean solid [Pa].
     mu_f_law, mu_B_law : callable, optional
-        ``phi_f -> viscosity`` [Pa s]; replace the default quadratic laws. Must accept
-        complex arrays (the Jacobian is built by complex-step differentiation).
+        ``phi_f -> viscosity`` [Pa s]; replace the default quadratic laws
+        (:func:`~skporo.model.constitutive.fluid_viscosity`,
+        :func:`~skporo.model.constitutive.brinkman_viscosity` with ``mu_f_bar``,
+        ``mu_B_bar``).
+    darcy_law : callable, optional
+        ``(phi_f, mu_D, kappa_s) -> drag coefficient`` [Pa s/m^2]; default
+        :func:`~skporo.model.constitutive.darcy_coefficient`.
+    stress_law : callable, optional
+        ``(F, phi_Rs, mu_Re, J) -> elastic Cauchy stress`` [Pa]; default
+        :func:`~skporo.model.constitutive.neo_hookean_plane_strain`.
+
+    Every law must accept complex arrays (the Jacobian is built by complex-step
+    differentiation: no ``abs``, ``conj`` or branches on values).
     """
 
     rho_s: float = 1e3
@@ -51,53 +61,44 @@ class Material:
     mu_Re: float = 1e3
     mu_f_law: Callable | None = None
     mu_B_law: Callable | None = None
+    darcy_law: Callable = constitutive.darcy_coefficient
+    stress_law: Callable = constitutive.neo_hookean_plane_strain
 
     def __post_init__(self):
         if self.mu_f_law is None:
-            self.mu_f_law = _quadratic_law(self.mu_f_bar)
+            self.mu_f_law = partial(constitutive.fluid_viscosity, mu_f_bar=self.mu_f_bar)
         if self.mu_B_law is None:
-            self.mu_B_law = _quadratic_law(self.mu_B_bar)
+            self.mu_B_law = partial(constitutive.brinkman_viscosity, mu_B_bar=self.mu_B_bar)
 
     def check(self, where: str) -> None:
         """Raise ``ValueError`` naming ``where`` and the parameter if it is not a finite
-        real number or out of range, or if a viscosity law does not return finite values
-        at the referential fluid fraction."""
-        for name in NUMBERS:
-            val = getattr(self, name)
-            if isinstance(val, bool) or not isinstance(val, numbers.Real):
-                raise ValueError(f"material {where!r}: {name} = {val!r} is not a real number")
-            if not math.isfinite(val):
-                raise ValueError(f"material {where!r}: {name} = {val} is not finite")
-        if not 0.0 <= self.phi_Rs < 1.0:
-            raise ValueError(f"material {where!r}: phi_Rs = {self.phi_Rs} must lie in [0, 1)")
-        if self.phi_Rs > 0 and not self.kappa_s > 0:
-            raise ValueError(f"material {where!r}: kappa_s = {self.kappa_s} must be > 0 where "
-                             "there is solid (phi_Rs > 0)")
-        for name in ("rho_s", "rho_f", "mu_D", "mu_B_bar", "mu_f_bar", "mu_Re"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"material {where!r}: {name} = {getattr(self, name)} "
-                                 "must be >= 0")
+        real number or out of range (:func:`mms.parameters.check_material`), or if a law
+        does not return finite values of the right shape in the reference state."""
+        check_material(self, where)
         phi_f = np.array([1.0 - self.phi_Rs])
-        for name in ("mu_f_law", "mu_B_law"):
+        F = np.eye(2)[:, :, None]
+        laws = {"mu_f_law": (lambda f: f(phi_f), "phi_f = {:g}", ()),
+                "mu_B_law": (lambda f: f(phi_f), "phi_f = {:g}", ()),
+                "darcy_law": (lambda f: f(phi_f, self.mu_D, self.kappa_s), "phi_f = {:g}, ...",
+                              ()),
+                "stress_law": (lambda f: f(F, self.phi_Rs, self.mu_Re, np.ones(1)),
+                               "F = I (phi_f = {:g}), ...", (2, 2, 1))}
+        for name, (call, args, shape) in laws.items():
             law = getattr(self, name)
             if not callable(law):
                 raise ValueError(f"material {where!r}: {name} must be callable")
+            args = args.format(phi_f[0])
             try:
-                val = np.asarray(law(phi_f), dtype=float)
+                val = np.asarray(call(law), dtype=float)
             except Exception as exc:
-                raise ValueError(f"material {where!r}: {name}(phi_f = {phi_f[0]:g}) raised "
+                raise ValueError(f"material {where!r}: {name}({args}) raised "
                                  f"{type(exc).__name__}: {exc}") from None
-            if val.shape not in ((), (1,)) or not np.all(np.isfinite(val)):
-                raise ValueError(f"material {where!r}: {name}(phi_f = {phi_f[0]:g}) gave "
-                                 f"{val!r}, not one finite number per point")
-
-    @property
-    def drag(self):
-        """``mu_D / kappa_s`` [Pa s/m^2]; the drag coefficient is ``drag * phi_f^2``."""
-        return 0.0 if self.mu_D == 0 else self.mu_D / self.kappa_s
+            ok = val.shape in (shape, (1,) + shape) if shape else val.shape in ((), (1,))
+            if not ok or not np.all(np.isfinite(val)):
+                raise ValueError(f"material {where!r}: {name}({args}) gave "
+                                 f"{val!r}, not one finite value per point")
 
     @classmethod
     def from_mms(cls, m) -> Material:
         """From an :class:`mms.derive.Material`."""
-        return cls(**{k: getattr(m, k) for k in ("rho_s", "rho_f", "mu_D", "mu_B_bar",
-                                                  "mu_f_bar", "phi_Rs", "kappa_s", "mu_Re")})
+        return cls(**{k: getattr(m, k) for k in NUMBERS})

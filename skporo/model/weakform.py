@@ -1,245 +1,232 @@
-"""Pointwise physics of `eq: Abstract FEM mixture`, in numpy.
+"""The weak form of a :class:`~skporo.model.problem.Problem`: which terms on which domains
+with which coefficients (`eq: Abstract FEM mixture`).
 
-Every function here works on arrays of quadrature-point values (trailing axes
-``(..., ne, nq)``) and is written so that complex inputs propagate derivatives exactly
-(complex-step differentiation builds the consistent Jacobian, see
-:mod:`skporo.fem.assembly`): no ``abs``, no ``conj``, no branches on values.
+:class:`WeakForm` turns the problem's data (sources, body forces, tractions) and the BDF
+histories of a time level into the coefficient bag ``C`` of every domain, and pairs each
+domain with its integrand from :mod:`skporo.model.equations`:
 
-An integrand receives the traces of the unknowns, ``U[name] = (value, grad)`` with
-``value`` of shape ``(ncomp, ne, nq)`` and ``grad`` ``(ncomp, 2, ne, nq)`` (reference
-gradients, ``Grad = d/dX``), and returns, per test field, the coefficients of the test
-function's value and reference gradient: ``R = sum_q dx (c_val . phi + c_grad : Grad phi)``.
-All integrals are over the reference configuration ``B_s`` (Nanson and ``dv = J dV``).
+* every subdomain volume: :func:`~skporo.model.equations.volume` (mixture momentum, fluid
+  momentum, mass);
+* every interface: :func:`~skporo.model.equations.interface`;
+* the outer boundary, split by the traction data that applies: the natural terms
+  (:func:`~skporo.model.equations.boundary`; zero traction where no :class:`Traction`
+  gives data, on Dirichlet parts the rows are condensed away by the constraints).
 
-Notation: ``F = I + Grad u``, ``J = det F``, ``N = J F^{-T} n_s`` (area vector per unit
-reference area), ``w = v - v_s``, ``v_flt = phi_f w``.
+The coefficient keys are listed once, in :data:`COEFFICIENTS`. Coefficients are computed
+once per time level (cached on the level object, reused by every Newton iteration).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..errors import check_finite
+from ..fem.assembly import Term
+from ..fem.discretization import INTERFACE_ROLES, VOLUME_ROLES
+from . import equations
 
-# -- tensor helpers on arrays shaped (2, 2, ...) ----------------------------------------
-def det2(A):
-    return A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+#: The coefficient bag of each kind of domain: key -> meaning [unit].
+COEFFICIENTS = {
+    "volume": {
+        "h_vs": "history part of v_s = c u + h_vs [m/s]",
+        "h_Gvs": "its reference gradient [1/s]",
+        "h_as": "history part of a_s = c v_s + h_as [m/s^2]",
+        "h_v": "history part of d_t v = c v + h_v [m/s^2]",
+        "s_mix": "mixture_momentum source + both body forces [N/m^3]",
+        "s_fluid": "fluid_momentum source + fluid body force [N/m^3]",
+        "s_mass": "mass source [1/s]",
+    },
+    "interface": {
+        "h_vs": "history part of v_s [m/s]",
+        "h_Gvs": "its reference gradient [1/s]",
+        "h_as": "history part of a_s [m/s^2]",
+        "m_s": "reference unit normal from the minus into the plus side [-]",
+        "g_mix": "interface_mixture source [Pa]",
+        "g_minus": "interface_fluid_minus source [Pa]",
+        "g_plus": "interface_fluid_plus source [Pa]",
+        "g_mass": "interface_mass source [m/s]",
+    },
+    "boundary": {
+        "h_vs": "history part of v_s [m/s]",
+        "h_Gvs": "its reference gradient [1/s]",
+        "h_as": "history part of a_s [m/s^2]",
+        "n_s": "outward reference unit normal [-]",
+        "t_f": "fluid partial traction per current area [Pa] (or a stress (2, 2, ...))",
+        "t": "total traction per current area [Pa] (or a stress)",
+    },
+}
 
-
-def adj2(A):
-    """Adjugate: ``adj(A) = det(A) A^{-1}``."""
-    return np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]])
-
-
-def mm(A, B):
-    return np.einsum("ik...,kj...->ij...", A, B)
-
-
-def mv(A, b):
-    return np.einsum("ik...,k...->i...", A, b)
-
-
-def tr(A):
-    return A[0, 0] + A[1, 1]
-
-
-def sym(A):
-    return 0.5 * (A + np.swapaxes(A, 0, 1))
-
-
-def T_(A):
-    return np.swapaxes(A, 0, 1)
-
-
-def dot(a, b):
-    return np.einsum("i...,i...->...", a, b)
-
-
-def eye_like(x):
-    one, zero = np.ones_like(x), np.zeros_like(x)
-    return np.array([[one, zero], [zero, one]])
-
-
-# -- kinematics and constitutive laws (`sec: Basics`, `sec: CRF`) ------------------------
-class Kinematics:
-    """``F, J, F^{-1}`` and the solid velocity at quadrature points.
-
-    ``v_s = c u + h_vs`` and ``Grad v_s = c Grad u + h_Gvs`` (BDF with leading
-    coefficient ``c`` [1/s] and history ``h``), ``a_s = c v_s + h_as``.
-    """
-
-    def __init__(self, u, Gu, c, h_vs, h_Gvs, h_as=None):
-        self.F = eye_like(Gu[0, 0]) + Gu
-        self.J = det2(self.F)
-        self.Finv = adj2(self.F) / self.J
-        self.v_s = c * u + h_vs
-        self.Gv_s = c * Gu + h_Gvs
-        self.a_s = None if h_as is None else c * self.v_s + h_as
-
-    def grad_x(self, Gq):
-        """Current gradient of a scalar from its reference gradient: ``F^{-T} Grad q``."""
-        return mv(T_(self.Finv), Gq)
-
-    def grad_x_vec(self, Gq):
-        """Current gradient of a vector: ``Grad q F^{-1}``."""
-        return mm(Gq, self.Finv)
-
-    def piola(self, T):
-        """``J T F^{-T}``: first Piola transform of a Cauchy-type stress."""
-        return self.J * mm(T, T_(self.Finv))
+#: mms source keys of the volume and interface equations -> coefficient keys.
+VOLUME_SOURCES = {"s_mix": "mixture_momentum", "s_fluid": "fluid_momentum", "s_mass": "mass"}
+INTERFACE_SOURCES = {"g_mix": "interface_mixture", "g_minus": "interface_fluid_minus",
+                     "g_plus": "interface_fluid_plus", "g_mass": "interface_mass"}
 
 
-def nanson(F, n_s):
-    """``J F^{-T} n_s = cof(F) n_s`` (Nanson's formula, per unit reference area)."""
-    return mv(T_(adj2(F)), n_s)
+def _checked(kind, C):
+    """``C`` after checking its keys against :data:`COEFFICIENTS` (a wiring error, not a
+    user error, if they differ)."""
+    if C.keys() != COEFFICIENTS[kind].keys():
+        raise AssertionError(f"{kind} coefficients {sorted(C)} != {sorted(COEFFICIENTS[kind])}")
+    return C
 
 
-def neo_hookean_stress(F, J, phi_Rs, mu_Re):
-    r"""Elastic Cauchy stress, plane strain (`eq: 1PK and Cauchy stress`):
-
-    .. math:: T_s^e = \phi_{Rs} \mu_{Re} J^{-5/3} \bigl(B - \tfrac13 (\operatorname{tr} B + 1) I\bigr),
-              \quad B = F F^T.
-    """
-    B = mm(F, T_(F))
-    return phi_Rs * mu_Re * J ** (-5.0 / 3.0) * (B - (tr(B) + 1.0) / 3.0 * eye_like(J))
+def _per_level(level, key, fun):
+    """``fun()`` once per time level (sources, boundary data, BDF histories at the
+    quadrature points), reused by every Newton iteration of that level."""
+    if key not in level.cache:
+        level.cache[key] = fun()
+    return level.cache[key]
 
 
-class MixturePoint:
-    """Constitutive state of one subdomain at quadrature points (`sec: CRF`)."""
+class WeakForm:
+    """The terms of ``problem`` on the domains of ``disc`` (a
+    :class:`~skporo.fem.discretization.Discretization`), as a list of
+    :class:`~skporo.fem.assembly.Term` for the assembler (:attr:`terms`)."""
 
-    def __init__(self, kin: Kinematics, mat, v, Gv, c, h_v):
-        self.kin, self.mat = kin, mat
-        J = kin.J
-        self.phi_s = mat.phi_Rs / J
-        self.phi_f = 1.0 - self.phi_s
-        self.rho_s = mat.rho_s * self.phi_s
-        self.rho_f = mat.rho_f * self.phi_f
-        self.v = v
-        self.w = v - kin.v_s
-        self.v_flt = self.phi_f * self.w
-        Lf = kin.grad_x_vec(Gv)
-        Ls = kin.grad_x_vec(kin.Gv_s)
-        Df, Ds = sym(Lf), sym(Ls)
-        mu_f, mu_B = mat.mu_f_law(self.phi_f), mat.mu_B_law(self.phi_f)
-        # `eq: solid viscous Cauchy stress`, `eq: viscous Cauchy stress of fluid in mixture`
-        self.T_sv = 2.0 * mu_B * (Ds - Df)
-        self.T_fv = 2.0 * mu_f * Df + 2.0 * mu_B * (Df - Ds)
-        self.T_e = (neo_hookean_stress(kin.F, J, mat.phi_Rs, mat.mu_Re)
-                    if mat.phi_Rs > 0 else 0.0 * Df)
-        # Darcy drag f_f = -(mu_D phi_f^2 / kappa_s) w  (`eq: pf and ff full form`)
-        self.f_f = -mat.drag * self.phi_f**2 * self.w
-        # ALE fluid acceleration a_f = d_t v|_X + (Grad v F^{-1}) (v - v_s)
-        self.a_f = (c * v + h_v) + mv(Lf, self.w)
+    def __init__(self, problem, disc):
+        self.problem, self.disc = problem, disc
+        self.terms: list[Term] = []
+        for dom in disc.domains:
+            if dom.kind == "volume":
+                self.terms.append(self._volume_term(dom))
+            else:
+                self.terms.append(self._interface_term(dom))
+        self.terms.extend(self._boundary_terms())
 
+    # -- data at quadrature points -------------------------------------------------------
+    def sources(self, dom, where, t, keys):
+        """Residual sources ``{key: array (..., ne, nq)}`` on a domain (zero without a
+        source object); uses the grouped ``sources`` of an :class:`mms.Case` when present."""
+        src = self.problem.sources
+        if src is None:
+            return dict.fromkeys(keys, 0.0)
+        X = dom.x
+        if hasattr(src, "sources"):
+            vals = src.sources(X[0].ravel(), X[1].ravel(), t, where)
+        else:
+            vals = {k: src.source(k, X[0].ravel(), X[1].ravel(), t, where) for k in keys}
+        shape = dom.dx.shape
+        out = {}
+        for k in keys:
+            check_finite(vals[k], f"source {k!r} of {getattr(src, 'name', 'the sources')!r}"
+                         f" on {where!r}", t, X[0], X[1])
+            out[k] = np.asarray(vals[k]).reshape(np.shape(vals[k])[:-1] + shape)
+        return out
 
-# -- integrands ---------------------------------------------------------------------------
-def bulk(U, C, mat, c):
-    """Volume integrand of one subdomain (`eq: Abstract FEM mixture`, lines 1-3 and 7).
+    def body_forces(self, dom, k, t):
+        """``{"b_s": ..., "b_f": ...}`` [N/m^3] on a volume domain of subdomain ``k``."""
+        pb = self.problem
+        X = dom.x
+        out = {}
+        for name, fun, label in (("b_s", pb.body_force_solid, "body_force_solid"),
+                                 ("b_f", pb.body_force_fluid, "body_force_fluid")):
+            if fun is None:
+                out[name] = 0.0
+                continue
+            val = np.asarray(fun(X[0].ravel(), X[1].ravel(), t, k))
+            check_finite(val, f"{label} in subdomain {k!r}", t, X[0], X[1])
+            out[name] = val.reshape((2,) + X.shape[1:])
+        return out
 
-    Mixture momentum (test ``u``):
-    ``J (rho_s a_s + rho_f a_f + grad_x p - s_mix) . u~ + J (T_e + T_sv + T_fv) F^{-T} : Grad u~``;
-    fluid momentum (test ``v``):
-    ``J (rho_f a_f + phi_f grad_x p - f_f - s_fluid) . v~ + J T_fv F^{-T} : Grad v~``;
-    mass (test ``p``): ``-J (v_s + v_flt) . F^{-T} Grad p~ - J s_mass p~``.
+    @staticmethod
+    def histories(dom, level, C, role_u="u", role_v="v"):
+        """Add the BDF histories of ``level`` at the quadrature points of ``dom`` to ``C``
+        (``h_v`` only where a fluid velocity role is given)."""
+        tu = dom.traces[role_u]
+        C["h_vs"], C["h_Gvs"] = tu.evaluate(level.h_vs)
+        C["h_as"] = tu.evaluate(level.h_as)[0]
+        if role_v is not None:
+            C["h_v"] = dom.traces[role_v].evaluate(level.h_v)[0]
+        return C
 
-    ``C`` holds the histories (``h_vs``, ``h_Gvs``, ``h_as``, ``h_v``) and the sources
-    (``s_mix``, ``s_fluid``, ``s_mass``; per unit current volume, zero if absent).
-    """
-    u, Gu = U["u"]
-    v, Gv = U["v"]
-    _, Gp = U["p"]
-    kin = Kinematics(u, Gu, c, C["h_vs"], C["h_Gvs"], C["h_as"])
-    s = MixturePoint(kin, mat, v, Gv, c, C["h_v"])
-    J = kin.J
-    gp = kin.grad_x(Gp[0])
-    r_u = J * (s.rho_s * kin.a_s + s.rho_f * s.a_f + gp - C.get("s_mix", 0.0))
-    r_v = J * (s.rho_f * s.a_f + s.phi_f * gp - s.f_f - C.get("s_fluid", 0.0))
-    P_u = kin.piola(s.T_e + s.T_sv + s.T_fv)
-    P_v = kin.piola(s.T_fv)
-    q = kin.v_s + s.v_flt
-    r_p = -J * C.get("s_mass", 0.0) + 0.0 * J
-    G_p = -J * mv(kin.Finv, q)
-    return {"u": (r_u, P_u), "v": (r_v, P_v), "p": (r_p[None], G_p[None])}
+    # -- terms ---------------------------------------------------------------------------
+    def _volume_term(self, dom):
+        k = dom.name
+        mat = self.problem.materials[k]
 
+        def coefficients(level):
+            def data():
+                b = self.body_forces(dom, k, level.t)
+                g = self.sources(dom, k, level.t, tuple(VOLUME_SOURCES.values()))
+                C = {"s_mix": g["mixture_momentum"] + b["b_s"] + b["b_f"],
+                     "s_fluid": g["fluid_momentum"] + b["b_f"], "s_mass": g["mass"]}
+                return _checked("volume", self.histories(dom, level, C))
+            return _per_level(level, ("volume", k), data)
 
-def interface(U, C, mat_m, mat_p, mu_S, c):
-    """Interface integrand on ``S_s`` (`eq: Abstract FEM mixture`, lines 4-6, 8-9).
+        def integrand(U, C, level):
+            return equations.volume(U, C, mat, level.c)
 
-    Minus side A, plus side B, ``m_s`` (in ``C``) from A into B, ``[[q]] = q+ - q-``:
+        return Term(dom, integrand, coefficients, VOLUME_ROLES)
 
-    * mixture (test ``u``): ``[[rho_f w (w . N) + p N]] - g_mix |N|``;
-    * fluid, each side (test ``v-``/``v+``):
-      ``-+ (k_f N - rho_f v (w . N) + phi_f (iota - p) N - 1/2 phi_f mu_S [[v_flt]] |N|)``
-      plus ``-g_minus |N|`` / ``+g_plus |N|``;
-    * mass (test ``p-``/``p+``): ``-[[(v_s + v_flt) p~]] . N``;
-    * multiplier (test ``iota``): ``[[v_flt]] . N - g_mass |N|``
-      (`eq: mass balance jump condition`).
-    """
-    m_s = C["m_s"]
-    side = {}
-    for sgn, mat in (("-", mat_m), ("+", mat_p)):
-        u, Gu = U["u" + sgn]
-        kin = Kinematics(u, Gu, c, C["h_vs"], 0.0 * Gu)
-        v = U["v" + sgn][0]
-        p = U["p" + sgn][0][0]
-        phi_f = 1.0 - mat.phi_Rs / kin.J
-        N = nanson(kin.F, m_s)
-        w = v - kin.v_s
-        side[sgn] = dict(N=N, absN=np.sqrt(dot(N, N)), phi_f=phi_f, rho_f=mat.rho_f * phi_f,
-                         v=v, w=w, v_flt=phi_f * w, p=p, v_s=kin.v_s)
-    iota = U["iota"][0][0]
-    a, b = side["-"], side["+"]
-    jump = b["v_flt"] - a["v_flt"]
+    def _interface_term(self, dom):
+        pb, s = self.problem, dom.name
+        ma, mb = pb.materials[dom.data["minus"]], pb.materials[dom.data["plus"]]
+        mu_S = pb.interfaces[s].mu_S
 
-    def mixture_flux(s):
-        return s["rho_f"] * s["w"] * dot(s["w"], s["N"]) + s["p"] * s["N"]
+        def coefficients(level):
+            def data():
+                g = self.sources(dom, s, level.t, tuple(INTERFACE_SOURCES.values()))
+                C = {c: g[key] for c, key in INTERFACE_SOURCES.items()}
+                C["m_s"] = dom.data["m_s"]
+                return _checked("interface", self.histories(dom, level, C, "u-", None))
+            return _per_level(level, ("interface", id(dom)), data)
 
-    def fluid_flux(s):
-        k_f = 0.5 * s["rho_f"] * dot(s["v"], s["v"])
-        return (k_f * s["N"] - s["rho_f"] * s["v"] * dot(s["w"], s["N"])
-                + s["phi_f"] * (iota - s["p"]) * s["N"] - 0.5 * s["phi_f"] * mu_S * jump * s["absN"])
+        def integrand(U, C, level):
+            return equations.interface(U, C, ma, mb, mu_S, level.c)
 
-    zero = 0.0 * a["absN"]
-    r_u = mixture_flux(b) - mixture_flux(a) - C.get("g_mix", 0.0) * a["absN"]
-    r_vm = fluid_flux(a) - C.get("g_minus", 0.0) * a["absN"]
-    r_vp = -fluid_flux(b) + C.get("g_plus", 0.0) * b["absN"]
-    r_pm = dot(a["v_s"] + a["v_flt"], a["N"])
-    r_pp = -dot(b["v_s"] + b["v_flt"], b["N"])
-    r_i = dot(b["v_flt"], b["N"]) - dot(a["v_flt"], a["N"]) - C.get("g_mass", 0.0) * a["absN"]
-    return {"u-": (r_u, None), "v-": (r_vm, None), "v+": (r_vp, None),
-            "p-": ((r_pm + zero)[None], None), "p+": ((r_pp + zero)[None], None),
-            "iota": ((r_i + zero)[None], None)}
+        return Term(dom, integrand, coefficients, INTERFACE_ROLES)
 
+    def _traction_groups(self):
+        """The outer facets split by the (fluid, mixture) :class:`Traction` that applies:
+        ``[(facets, fluid bc or None, mixture bc or None)]``."""
+        pb, mesh = self.problem, self.problem.mesh
+        for bc in pb.tractions:
+            for tag in bc.tags:
+                f = np.asarray(mesh.boundaries[tag])
+                if np.any(mesh.f2t[1, f] >= 0):
+                    raise ValueError(f"Traction on {tag!r}: tag contains interior facets")
+        key = {f: [None, None] for f in mesh.boundary_facets().tolist()}
+        for slot, kind in enumerate(("fluid", "mixture")):
+            for bc in (b for b in pb.tractions if b.kind == kind):
+                for tag in bc.tags:
+                    for f in np.asarray(mesh.boundaries[tag]).tolist():
+                        if key[f][slot] is not None and key[f][slot] is not bc:
+                            raise ValueError(f"two {kind} tractions on the facets of {tag!r}")
+                        key[f][slot] = bc
+        combos = {}
+        for f, (a, b) in key.items():
+            combos.setdefault((id(a), id(b)), (a, b, []))[2].append(f)
+        return [(np.array(sorted(facets)), a, b) for a, b, facets in combos.values()]
 
-def boundary(U, C, mat, c, fluid_traction=False, mixture_traction=False):
-    """External-boundary integrand of one subdomain, outward reference normal ``n_s``.
+    def _boundary_terms(self):
+        terms = []
+        for facets, fluid, mix in self._traction_groups():
+            for k in self.disc.subdomains:
+                dom = self.disc.boundary_domain(facets, k)
+                if dom is not None:
+                    terms.append(self._boundary_term(dom, k, fluid, mix))
+        return terms
 
-    * mass flux (always, test ``p``): ``p~ (v_s + v_flt) . N`` (`eq: Abstract FEM mixture`,
-      last term);
-    * the natural term of the fluid momentum equation with the fluid's partial traction
-      ``t_f = (-phi_f p I + T_f^v) n`` (test ``v``): ``-(t_f |N| + phi_f p N)``
-      (``C['t_f']`` per unit current area, or a stress whose ``T N`` is taken);
-    * the natural term of the mixture momentum equation with the total traction
-      ``t = (T_s + T_f) n`` (test ``u``): ``-(t |N| + p N)``.
+    def _boundary_term(self, dom, k, fluid, mix):
+        mat = self.problem.materials[k]
 
-    ``t_f = 0`` / ``t = 0`` is the traction-free condition (it keeps the ``p N`` parts,
-    which fix the pressure level); on Dirichlet parts the rows are condensed away.
-    """
-    u, Gu = U["u"]
-    kin = Kinematics(u, Gu, c, C["h_vs"], 0.0 * Gu)
-    v = U["v"][0]
-    p = U["p"][0][0]
-    phi_f = 1.0 - mat.phi_Rs / kin.J
-    N = nanson(kin.F, C["n_s"])
-    out = {"p": ((dot(kin.v_s + phi_f * (v - kin.v_s), N))[None], None)}
-    absN = np.sqrt(dot(N, N))
-    if fluid_traction:
-        out["v"] = (-(_traction(C["t_f"], N, absN) + phi_f * p * N), None)
-    if mixture_traction:
-        out["u"] = (-(_traction(C["t"], N, absN) + p * N), None)
-    return out
+        def traction(bc, t):
+            if bc is None or bc.value is None:
+                return np.zeros((2,) + dom.dx.shape)
+            X = dom.x
+            val = np.asarray(bc.value(X[0].ravel(), X[1].ravel(), t, k))
+            check_finite(val, f"{bc.kind} traction on {', '.join(map(repr, bc.tags))} "
+                         f"(subdomain {k!r})", t, X[0], X[1])
+            return val.reshape(val.shape[:-1] + X.shape[1:])
 
+        def coefficients(level):
+            def data():
+                C = {"n_s": dom.data["n_s"], "t_f": traction(fluid, level.t),
+                     "t": traction(mix, level.t)}
+                return _checked("boundary", self.histories(dom, level, C, "u", None))
+            return _per_level(level, ("boundary", id(dom)), data)
 
-def _traction(data, N, absN):
-    """Traction times current area per reference area: ``t |N|`` or, for a stress, ``T N``."""
-    data = np.asarray(data)
-    return mv(data, N) if data.ndim == N.ndim + 1 else data * absN
+        def integrand(U, C, level):
+            return equations.boundary(U, C, mat, level.c)
+
+        return Term(dom, integrand, coefficients, VOLUME_ROLES)

@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import weakform as physics
-from ..post.results import interface_sides
+from ..fem.tensors import ddot, dot, matmul, norm, trace, transpose
+from ..model.constitutive import neo_hookean_energy
+from ..model.equations import MixtureState
+from ..model.kinematics import Kinematics
+from .results import interface_sides
 
 
 def energy_and_dissipation(solver, x, vs):
@@ -25,23 +28,20 @@ def energy_and_dissipation(solver, x, vs):
             u, Gu = dom.traces["u"].evaluate(x)
             v_s, Gvs = dom.traces["u"].evaluate(vs)
             v, Gv = dom.traces["v"].evaluate(x)
-            kin = physics.Kinematics(u, Gu, 0.0, v_s, Gvs)
-            s = physics.MixturePoint(kin, mat, v, Gv, 0.0, 0.0 * v)
+            kin = Kinematics(u, Gu, 0.0, v_s, Gvs)
+            s = MixtureState(kin, mat, v, Gv, 0.0, 0.0 * v)
             J = kin.J
-            C = physics.mm(physics.T_(kin.F), kin.F)
-            psi = 0.5 * mat.mu_Re * (J ** (-2.0 / 3.0) * (physics.tr(C) + 1.0) - 3.0)
-            e = (0.5 * s.rho_s * physics.dot(v_s, v_s) + 0.5 * s.rho_f * physics.dot(v, v)) * J \
+            psi = neo_hookean_energy(trace(matmul(transpose(kin.F), kin.F)) + 1.0, J, mat.mu_Re)
+            e = (0.5 * s.rho_s * dot(v_s, v_s) + 0.5 * s.rho_f * dot(v, v)) * J \
                 + mat.phi_Rs * psi
-            Df = physics.sym(kin.grad_x_vec(Gv))
-            Ds = physics.sym(kin.grad_x_vec(Gvs))
-            mu_f, mu_B = mat.mu_f_law(s.phi_f), mat.mu_B_law(s.phi_f)
-            d = (2 * mu_f * (Df**2).sum((0, 1)) + 2 * mu_B * ((Df - Ds) ** 2).sum((0, 1))
-                 + mat.drag * s.phi_f**2 * physics.dot(s.w, s.w)) * J
+            dD = s.D_f - s.D_s
+            d = (2 * s.mu_f * ddot(s.D_f, s.D_f) + 2 * s.mu_B * ddot(dD, dD)
+                 + s.gamma * dot(s.w, s.w)) * J
             E += np.sum(e * dom.dx)
             D += np.sum(d * dom.dx)
         elif dom.kind == "interface":
             mu_S = pb.interfaces[dom.name].mu_S
             vflt, _, N = interface_sides(solver, dom, x, vs)
             jump = vflt["+"] - vflt["-"]
-            D += np.sum(0.5 * mu_S * physics.dot(jump, jump) * np.sqrt(physics.dot(N, N)) * dom.dx)
+            D += np.sum(0.5 * mu_S * dot(jump, jump) * norm(N) * dom.dx)
     return float(E), float(D)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..fem.discretization import MMS_KEYS
-from ..model import weakform as physics
+from ..fem.tensors import cofactor, det, dot, inv, norm, transpose
+from ..model.kinematics import deformation_gradient, fluid_fraction, nanson
 
 
 class Result:
@@ -55,10 +56,9 @@ class Result:
                 k = dom.name
                 J_ex = case.exact("J", Xf, Yf, t, k).reshape(shp)
                 G_ex = case.exact("grad_u_s", Xf, Yf, t, k).reshape((2, 2) + shp)
-                Finv_ex = physics.adj2(physics.eye_like(J_ex) + G_ex) / J_ex
+                Finv_ex = transpose(cofactor(deformation_gradient(G_ex))) / J_ex
                 u_h, Gu_h = dom.traces["u"].evaluate(x)
-                Finv_h = physics.adj2(physics.eye_like(J_ex) + Gu_h) / physics.det2(
-                    physics.eye_like(J_ex) + Gu_h)
+                Finv_h = inv(deformation_gradient(Gu_h))
                 for block, role in ((L.DISPLACEMENT, "u"), (L.velocity(k), "v"),
                                     (L.pressure(k), "p")):
                     fname, key = L.label(block), MMS_KEYS[L.parse(block)[0]]
@@ -77,8 +77,8 @@ class Result:
                 s = dom.name
                 k = dom.data["minus"]
                 G_ex = case.exact("grad_u_s", Xf, Yf, t, k).reshape((2, 2) + shp)
-                N = physics.nanson(physics.eye_like(G_ex[0, 0]) + G_ex, dom.data["m_s"])
-                da = np.sqrt(physics.dot(N, N)) * dom.dx
+                N = nanson(deformation_gradient(G_ex), dom.data["m_s"])
+                da = norm(N) * dom.dx
                 ih = dom.traces["iota"].evaluate(x)[0][0]
                 ie = case.exact("iota", Xf, Yf, t, s).reshape(shp)
                 a = acc.setdefault(L.label(L.multiplier(s)), np.zeros(4))
@@ -126,12 +126,12 @@ def interface_sides(solver, dom, x, vs):
     for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
         _, Gu = dom.traces["u" + sgn].evaluate(x)
         v_s = dom.traces["u" + sgn].evaluate(vs)[0]
-        F = physics.eye_like(Gu[0, 0]) + Gu
-        phi_f = 1.0 - solver.problem.materials[k].phi_Rs / physics.det2(F)
+        F = deformation_gradient(Gu)
+        phi_f = fluid_fraction(solver.problem.materials[k].phi_Rs, det(F))
         vflt[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
         p[sgn] = dom.traces["p" + sgn].evaluate(x)[0][0]
         if sgn == "-":
-            N = physics.nanson(F, dom.data["m_s"])
+            N = nanson(F, dom.data["m_s"])
     return vflt, p, N
 
 
@@ -151,14 +151,14 @@ def interface_jumps(solver, x, vs, interface):
         if dom.kind != "interface" or dom.name != interface:
             continue
         vf, pp, N = interface_sides(solver, dom, x, vs)
-        absN = np.sqrt(physics.dot(N, N))
+        absN = norm(N)
         m = N / absN
         tau = np.array([-m[1], m[0]])
         jump = vf["+"] - vf["-"]
         cols["x"].append(dom.x)
         cols["da"].append(absN * dom.dx)
-        cols["vflt_n"].append(physics.dot(jump, m))
-        cols["vflt_t"].append(physics.dot(jump, tau))
+        cols["vflt_n"].append(dot(jump, m))
+        cols["vflt_t"].append(dot(jump, tau))
         cols["p"].append(pp["+"] - pp["-"])
         cols["p_minus"].append(pp["-"])
         cols["p_plus"].append(pp["+"])

@@ -1,0 +1,105 @@
+r"""Backward differentiation formulas: the coefficient table, variable steps, the history of
+states and the time level a step solves for.
+
+A derivative at the new time level is ``dq/dt ~ (a[0] q^{n+1} + a[1] q^n + a[2] q^{n-1}) /
+h`` = ``c q^{n+1} + h_q`` with the leading coefficient ``c = a[0] / h`` [1/s] and the
+history part ``h_q``. The solid acceleration is the BDF of ``v_s``, itself the BDF of
+``u``, so a history level holds the state ``x`` and the nodal solid velocity ``vs``.
+Nothing here knows the model: the ``displacement`` slice says which part of ``x`` is a
+position whose derivative is kept as ``vs`` (the whole vector for an ODE).
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+#: BDF coefficients ``a`` of constant steps, by order.
+BDF = {1: (1.0, -1.0, 0.0), 2: (1.5, -2.0, 0.5)}
+
+
+def bdf2_variable(omega: float):
+    """Variable-step BDF2 coefficients for a step ``h`` after a step ``h / omega``:
+    ``dq/dt ~ (a[0] q^{n+1} + a[1] q^n + a[2] q^{n-1}) / h`` (``omega = 1``: ``BDF[2]``;
+    zero-stable for ``omega < 1 + sqrt(2)``; the cut-back uses 1/2 and 2)."""
+    return ((1 + 2 * omega) / (1 + omega), -(1 + omega), omega**2 / (1 + omega))
+
+
+def coefficients(order: int, level: int, prev: int | None):
+    """BDF coefficients for a step ``dt / 2**level`` after one of ``dt / 2**prev``
+    (``prev = None``: no earlier step of known size)."""
+    if order == 1 or prev is None or prev == level:
+        return BDF[order]
+    return bdf2_variable(2.0 ** (prev - level))
+
+
+def order_of(a) -> int:
+    """Order of a coefficient triple (1 if its last entry is zero)."""
+    return 1 if len(a) < 3 or a[2] == 0.0 else 2
+
+
+@dataclass(eq=False)
+class TimeLevel:
+    """The time level one step solves for, passed to every coefficient function and
+    integrand: time ``t`` [s], step ``dt`` [s], coefficients ``a``, leading coefficient
+    ``c = a[0] / dt`` [1/s], and the history parts (global vectors) of ``v_s`` (``h_vs``,
+    displacement block), of ``a_s`` (``h_as``) and of the derivative of the whole state
+    (``h_v``). ``cache`` holds data computed once per level (sources and histories at
+    quadrature points)."""
+
+    t: float
+    dt: float
+    a: tuple
+    c: float
+    h_vs: np.ndarray
+    h_as: np.ndarray
+    h_v: np.ndarray
+    cache: dict = field(default_factory=dict, repr=False)
+
+    def without_cache(self) -> TimeLevel:
+        return replace(self, cache={})
+
+
+class History:
+    """The last BDF history levels, newest first: ``states[j] = (x, vs)``."""
+
+    def __init__(self, states=(), depth: int = 2):
+        self.states = list(states)
+        self.depth = depth
+
+    def __len__(self):
+        return len(self.states)
+
+    def __getitem__(self, j):
+        return self.states[j]
+
+    def push(self, x, vs):
+        self.states = [(x, vs)] + self.states[:self.depth - 1]
+
+    def level(self, t: float, dt: float, a, displacement: slice) -> TimeLevel:
+        """The :class:`TimeLevel` at ``t`` for a step ``dt`` with coefficients ``a`` (a
+        triple, or an int: the order of a constant step)."""
+        if isinstance(a, numbers.Integral):
+            a = BDF[int(a)]
+        us = displacement
+        x0 = self.states[0][0]
+        h_vs = np.zeros_like(x0)
+        h_as = np.zeros_like(x0)
+        h_v = np.zeros_like(x0)
+        for j in range(1, order_of(a) + 1):
+            xj, vsj = self.states[j - 1]
+            h_vs[us] += a[j] * xj[us] / dt
+            h_as[us] += a[j] * vsj[us] / dt
+            h_v += a[j] * xj / dt
+        return TimeLevel(t, dt, tuple(a), a[0] / dt, h_vs, h_as, h_v)
+
+    def solid_velocity(self, x, level: TimeLevel, displacement: slice):
+        """Nodal ``vs`` of the new state ``x``: the BDF derivative of its displacement
+        block (zero elsewhere)."""
+        a, us = level.a, displacement
+        vs = np.zeros_like(x)
+        vs[us] = (a[0] * x[us] + sum(a[j] * self.states[j - 1][0][us]
+                                     for j in range(1, order_of(a) + 1))) / level.dt
+        return vs

@@ -1,0 +1,161 @@
+"""Newton's method for ``R(x) = 0`` with a lagged, factorized consistent Jacobian.
+
+It sees the problem only through a small interface (:class:`NonlinearSystem`), so it runs
+on any system of that shape (a test solves one with a known solution). The solver's
+system at one time level is :class:`skporo.solver.runner.LevelSystem`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol
+
+import numpy as np
+
+from ..errors import NewtonError
+from .options import Stats
+
+
+class NonlinearSystem(Protocol):
+    """What Newton needs of a system.
+
+    ``t`` [s] (for messages); ``blocks``: block name -> slice of the unknowns (per-block
+    norms and messages); ``fixed``: constrained dofs (their residual rows are zeroed; the
+    Jacobian has identity rows there); ``residual(x)``; ``jacobian(x) -> (R, K)`` with
+    ``K`` sparse, the constraints applied; ``check(x)``: raise :class:`NewtonError` if
+    ``x`` is not admissible (e.g. ``J <= 0``)."""
+
+    t: float
+    blocks: dict
+    fixed: np.ndarray
+
+    def residual(self, x) -> np.ndarray: ...
+
+    def jacobian(self, x) -> tuple: ...
+
+    def check(self, x) -> None: ...
+
+
+class Newton:
+    """Newton with a consistent Jacobian whose factorization is kept across iterations
+    and across systems (steps) while the iteration contracts fast (``opts.lag``); it is
+    rebuilt when the scaled residual falls by less than ``opts.refresh_ratio`` per
+    iteration. Converged when every block's residual is below ``opts.rtol`` times that
+    block's reference magnitude (:attr:`rscale`: its largest first residual so far) or
+    every block's increment is below ``opts.xtol`` relative to the block's size.
+
+    ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
+    (:mod:`skporo.fem.linsolve`); ``stats``: a :class:`~skporo.solver.options.Stats` to
+    count into.
+
+    Attributes
+    ----------
+    rscale : dict
+        Block name -> reference residual magnitude.
+    factored : bool
+        Whether ``linear`` holds a usable factorization.
+    jac_point : tuple or None
+        ``(x, level)`` of the last factorization (``level``: the system's ``level``
+        attribute if it has one), so that a resumed run can rebuild the same matrix.
+    """
+
+    def __init__(self, opts, linear, stats: Stats | None = None):
+        self.opts, self.linear = opts, linear
+        self.stats = Stats() if stats is None else stats
+        self.rscale: dict = {}
+        self.factored = False
+        self.jac_point = None
+
+    def invalidate(self):
+        """Forget the factorization (the next solve builds a fresh Jacobian)."""
+        self.factored = False
+
+    def factor(self, system, K, x):
+        """Factorize ``K`` (the Jacobian of ``system`` at ``x``)."""
+        t = system.t
+        if not np.isfinite(K.data).all():
+            row = int(np.searchsorted(K.indptr, np.argmax(~np.isfinite(K.data)), "right") - 1)
+            raise NewtonError(f"Jacobian rows of block {_block_of(system, row)!r} are not "
+                              f"finite at t = {t:.6g} s")
+        try:
+            self.linear.factor(K)
+        except (RuntimeError, ValueError) as exc:   # SuperLU: "Factor is exactly singular"
+            raise NewtonError(f"factorization of the Jacobian failed at t = {t:.6g} s: "
+                              f"{exc}") from None
+        level = getattr(system, "level", None)
+        self.jac_point = (x.copy(), None if level is None else level.without_cache())
+        self.factored = True
+
+    def solve(self, system: NonlinearSystem, x):
+        """Solve ``system`` from ``x`` (constraint values already in ``x``); returns ``(x,
+        linear solves)``; :class:`NewtonError` if it does not converge."""
+        opts, stats, t = self.opts, self.stats, system.t
+        blocks, fixed = system.blocks, system.fixed
+        history, ref = [], None
+        fresh = not opts.lag or not self.factored
+        nsolve, inc = 0, np.inf
+        just_fresh = False
+        K = None
+        for it in range(opts.max_iter + 1):
+            t0 = time.perf_counter()
+            # non-finite values are detected below and reported as NewtonError
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                if fresh:
+                    R, K = system.jacobian(x)
+                else:
+                    R = system.residual(x)
+            R[fixed] = 0.0
+            t1 = time.perf_counter()
+            stats.assembly_s += t1 - t0
+            norms = {n: np.abs(R[s]).max(initial=0.0) for n, s in blocks.items()}
+            bad = [n for n, v in norms.items() if not np.isfinite(v)]
+            if bad:
+                raise NewtonError(f"residual of block {bad[0]!r} is not finite at t = {t:.6g} s "
+                                  f"(Newton iteration {it}"
+                                  + ("; scaled residual history: "
+                                     + ", ".join(f"{h:.2e}" for h in history) if history else "")
+                                  + ")")
+            if ref is None:
+                for n, v in norms.items():
+                    self.rscale[n] = max(self.rscale.get(n, 0.0), v)
+                ref = dict(self.rscale)
+            history.append(max(norms[n] / ref[n] for n in norms if ref[n] > 0)
+                           if any(ref.values()) else 0.0)
+            if history[-1] <= opts.rtol or inc <= opts.xtol:
+                return x, nsolve
+            if (len(history) > 2 and history[-1] <= opts.floor_tol
+                    and history[-1] > 0.5 * min(history[-3:-1]) and just_fresh):
+                return x, nsolve      # round-off floor reached with a fresh Jacobian
+            if it == opts.max_iter:
+                break
+            if not fresh and len(history) > 1 and history[-1] > opts.refresh_ratio * history[-2]:
+                fresh = True          # contraction too slow: rebuild the Jacobian, redo
+                continue
+            just_fresh = fresh
+            if fresh:
+                self.factor(system, K, x)
+                stats.factorizations += 1
+                stats.factor_s += time.perf_counter() - t1
+                fresh = False
+            t2 = time.perf_counter()
+            dx = self.linear.solve(-R)
+            stats.solve_s += time.perf_counter() - t2
+            nsolve += 1
+            if not np.isfinite(dx).all():
+                name = _block_of(system, int(np.argmax(~np.isfinite(dx))))
+                raise NewtonError(f"Newton increment of block {name!r} is not finite at t = "
+                                  f"{t:.6g} s (iteration {it}; singular or non-finite Jacobian)")
+            x = x + dx
+            system.check(x)
+            inc = max(np.abs(dx[s]).max(initial=0.0) / max(np.abs(x[s]).max(initial=0.0), 1e-300)
+                      for s in blocks.values() if s.stop > s.start)
+        raise NewtonError(f"Newton did not converge at t = {t:.6g} s after {opts.max_iter} "
+                          f"iterations; scaled residual history: "
+                          + ", ".join(f"{h:.2e}" for h in history))
+
+
+def _block_of(system, i) -> str:
+    for name, s in system.blocks.items():
+        if s.start <= i < s.stop:
+            return name
+    return "?"

@@ -1,0 +1,200 @@
+"""Options and counters of a run, and the step-count check."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import asdict, dataclass, field
+
+from .bdf import BDF
+
+#: Relative tolerance for ``t_end / dt`` (and output times) to be a whole number of steps.
+STEP_TOL = 1e-9
+
+
+def steps_of(dt, t_end, names=("dt", "t_end")) -> int:
+    """Number of steps ``t_end / dt``; ``ValueError`` naming the options unless both are
+    finite and positive and ``t_end`` is a whole number of steps (within
+    :data:`STEP_TOL` relative)."""
+    for name, v in zip(names, (dt, t_end), strict=True):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise ValueError(f"{name} = {v!r} is not a number")
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} = {v} must be finite and > 0")
+    r = t_end / dt
+    n = int(round(r))
+    if n < 1:
+        raise ValueError(f"{names[1]} = {t_end:g} is shorter than one step ({names[0]} = "
+                         f"{dt:g})")
+    if abs(r - n) > STEP_TOL * n:
+        lo = max(math.floor(r), 1)
+        raise ValueError(f"{names[1]} = {t_end:g} is not a whole number of steps of "
+                         f"{names[0]} = {dt:g} ({r:.6g} steps); use {names[1]} = "
+                         f"{lo * dt:g} or {(lo + 1) * dt:g}")
+    return n
+
+
+@dataclass
+class SolverOptions:
+    """Time and Newton settings.
+
+    Attributes
+    ----------
+    dt : float
+        Step [s].
+    t_end : float
+        Final time [s], a whole number of steps.
+    order : int
+        BDF order, 1 or 2 (the first step is BDF1 unless the problem gives an exact
+        history at ``-dt``).
+    rtol : float
+        Newton converges when every block's residual is below ``rtol`` times the block's
+        reference magnitude (its largest predictor residual so far in the run) ...
+    xtol : float
+        ... or every block's increment is below ``xtol`` relative to the block's size.
+    max_iter : int
+        Newton iterations per step before it counts as failed.
+    linear_solver : str
+        ``auto`` (Pardiso if installed, else SuperLU), ``superlu`` or ``pardiso``.
+    progress : bool
+        A progress line per step.
+    output_times : tuple of float
+        Times [s] at which to store the solution, each on the step grid; the final time
+        is always stored.
+    lag : bool
+        Keep the Jacobian's factorization across iterations and steps while Newton
+        contracts by at least ``refresh_ratio`` per iteration.
+    refresh_ratio : float
+        See ``lag``.
+    floor_tol : float
+        A scaled residual below it that stops decreasing with a fresh Jacobian is the
+        round-off floor: accepted.
+    retry : bool
+        Cut back a step whose Newton fails (below); ``False``: the first failure stops
+        the run.
+    dt_min : float or None
+        Smallest cut-back step [s] (default ``dt / 64``, rounded up to ``dt / 2**k``).
+    grow_after : int
+        Converged sub-steps after which a cut-back step doubles again.
+    checkpoint : str or None
+        File for checkpoints (below).
+    checkpoint_every : int
+        Steps between checkpoints.
+
+    Cut-back (``retry``): a step whose Newton fails is redone with half the step, and
+    halved again on every further failure down to ``dt_min``; after ``grow_after``
+    consecutive converged sub-steps the step doubles again (only where that lands on the
+    grid of the smaller step, up to ``dt``), so every step of ``dt`` ends exactly on
+    ``n dt``. Sub-steps are BDF2 with the variable-step coefficients
+    (:func:`skporo.solver.bdf.bdf2_variable`; BDF1 if ``order = 1`` or there is no second
+    history level). If ``dt_min`` fails too, :class:`NewtonError` lists every try.
+
+    Checkpoints: with ``checkpoint`` (a file path) the state needed to continue the run
+    bitwise (both BDF history levels, time and step, Newton residual scales, the
+    lagged-Jacobian linearisation point, the snapshots so far, options, a hash of the
+    problem) is written atomically every ``checkpoint_every`` steps and after the last;
+    :meth:`Solver.run` with ``resume=path`` continues from such a file.
+    """
+
+    dt: float = 1e-3
+    t_end: float = 0.1
+    order: int = 2
+    rtol: float = 1e-9
+    xtol: float = 1e-10
+    max_iter: int = 12
+    linear_solver: str = "auto"
+    progress: bool = False
+    output_times: tuple = ()
+    lag: bool = True
+    refresh_ratio: float = 0.1
+    floor_tol: float = 1e-6
+    retry: bool = True
+    dt_min: float | None = None
+    grow_after: int = 2
+    checkpoint: str | None = None
+    checkpoint_every: int = 10
+
+    def min_level(self) -> int:
+        """Largest number of halvings of ``dt`` allowed by ``dt_min``."""
+        dt_min = self.dt / 64 if self.dt_min is None else self.dt_min
+        return max(0, int(math.floor(math.log2(self.dt / dt_min) + 1e-9)))
+
+    def validate(self) -> int:
+        """Raise ``ValueError`` naming the option if one is unusable; returns the number
+        of steps."""
+        n = steps_of(self.dt, self.t_end)
+
+        def real(name, lo=None, hi=None, lo_open=False, allow_none=False):
+            v = getattr(self, name)
+            if v is None and allow_none:
+                return
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                raise ValueError(f"SolverOptions.{name} = {v!r} must be a finite number")
+            if lo is not None and (v <= lo if lo_open else v < lo):
+                raise ValueError(f"SolverOptions.{name} = {v} must be "
+                                 f"{'>' if lo_open else '>='} {lo}")
+            if hi is not None and v > hi:
+                raise ValueError(f"SolverOptions.{name} = {v} must be <= {hi}")
+
+        def integer(name, lo):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+                raise ValueError(f"SolverOptions.{name} = {v!r} must be an integer >= {lo}")
+
+        if self.order not in BDF or isinstance(self.order, bool):
+            raise ValueError(f"SolverOptions.order = {self.order!r}: BDF order must be 1 or 2")
+        real("rtol", 0.0)
+        real("xtol", 0.0)
+        real("refresh_ratio", 0.0, 1.0, lo_open=True)
+        real("floor_tol", 0.0)
+        real("dt_min", 0.0, self.dt, lo_open=True, allow_none=True)
+        integer("max_iter", 1)
+        integer("grow_after", 1)
+        integer("checkpoint_every", 1)
+        if self.linear_solver not in ("auto", "superlu", "pardiso"):
+            raise ValueError(f"SolverOptions.linear_solver = {self.linear_solver!r}: use "
+                             "auto, superlu or pardiso")
+        for tt in self.output_times:
+            if isinstance(tt, bool) or not isinstance(tt, numbers.Real) \
+                    or not (math.isfinite(tt) and 0 <= tt <= self.t_end * (1 + STEP_TOL)):
+                raise ValueError(f"SolverOptions.output_times: {tt!r} is not a time in "
+                                 f"[0, t_end = {self.t_end:g}]")
+            if tt > 0:
+                steps_of(self.dt, tt, ("dt", f"output time {tt:g}"))
+        return n
+
+
+@dataclass
+class Stats:
+    """Counters and timings of a run (:attr:`skporo.post.results.Result.stats`).
+
+    Attributes
+    ----------
+    steps : int
+        Steps of ``dt`` taken.
+    newton_iterations : list of int
+        Linear solves (Newton iterations) per step of ``dt``, sub-steps included.
+    assembly_s, factor_s, solve_s : float
+        Wall time [s] in residual/Jacobian assembly, factorizations and linear solves.
+    factorizations : int
+        Jacobian factorizations.
+    retries : int
+        Steps cut back after a Newton failure.
+    substeps : int
+        Sub-steps of a cut-back step taken.
+    """
+
+    steps: int = 0
+    newton_iterations: list = field(default_factory=list)
+    assembly_s: float = 0.0
+    factor_s: float = 0.0
+    solve_s: float = 0.0
+    factorizations: int = 0
+    retries: int = 0
+    substeps: int = 0
+
+    def to_dict(self) -> dict:
+        """JSON-ready copy (a checkpoint stores it)."""
+        d = asdict(self)
+        d["newton_iterations"] = list(map(int, self.newton_iterations))
+        return d
