@@ -42,3 +42,145 @@ def test_no_test_imports_private_names():
                     "skporo", "mms"):
                 bad += [f"{f.name}: {a.name}" for a in node.names if a.name.startswith("_")]
     assert not bad, bad
+
+
+# -- Newton alone --------------------------------------------------------------------------
+class CubicSystem:
+    """``R(x) = A x + x^3 - b`` with a known root ``x*``; one dof fixed at its value."""
+
+    def __init__(self, fail_check=False):
+        import scipy.sparse as sps
+
+        rng = np.random.default_rng(3)
+        n = 6
+        self.A = sps.csr_matrix(np.diag(np.full(n, 4.0)) + np.diag(np.ones(n - 1), 1)
+                                + np.diag(np.ones(n - 1), -1))
+        self.x_star = rng.uniform(0.5, 1.5, n)
+        self.b = self.A @ self.x_star + self.x_star**3
+        self.t = 0.0
+        self.blocks = {"a": slice(0, 3), "b": slice(3, 6)}
+        self.fixed = np.array([5])
+        self.fail_check = fail_check
+        self.residuals = 0
+
+    def residual(self, x):
+        self.residuals += 1
+        return self.A @ x + x**3 - self.b
+
+    def jacobian(self, x):
+        import scipy.sparse as sps
+
+        K = (self.A + sps.diags(3 * x**2)).tolil()
+        K[5, :] = 0.0
+        K[:, 5] = 0.0
+        K[5, 5] = 1.0
+        return self.residual(x), K.tocsr()
+
+    def check(self, x):
+        from skporo.solver import NewtonError
+
+        if self.fail_check:
+            raise NewtonError("inadmissible state")
+
+
+def test_newton_alone_finds_the_known_root():
+    from skporo.fem.linsolve import make_solver
+    from skporo.solver import Newton, SolverOptions
+
+    sys_ = CubicSystem()
+    x0 = np.ones(6)
+    x0[5] = sys_.x_star[5]                 # the constraint value, as the runner sets it
+    # a fresh Jacobian whenever the contraction is slower than 1e-12 (i.e. every
+    # iteration): quadratic convergence, few iterations
+    full = Newton(SolverOptions(rtol=1e-12, xtol=0.0, refresh_ratio=1e-12),
+                  make_solver("superlu"))
+    x, nsolve = full.solve(sys_, x0)
+    assert np.abs(x - sys_.x_star).max() < 1e-12
+    assert nsolve <= 6 and full.stats.factorizations == nsolve
+    # the lagged Jacobian (the default policy) reaches the same root with fewer
+    # factorizations
+    newton = Newton(SolverOptions(rtol=1e-12, xtol=0.0), make_solver("superlu"))
+    x, nsolve = newton.solve(sys_, x0)
+    assert np.abs(x - sys_.x_star).max() < 1e-12
+    assert newton.factored and newton.stats.factorizations < nsolve
+    # from the root, the lagged factorization is reused: no new one, converged at once
+    f = newton.stats.factorizations
+    x2, n2 = newton.solve(sys_, x)
+    assert n2 == 0 and newton.stats.factorizations == f and np.array_equal(x2, x)
+
+
+def test_newton_alone_reports_failure():
+    import pytest
+
+    from skporo.fem.linsolve import make_solver
+    from skporo.solver import Newton, NewtonError, SolverOptions
+
+    x0 = np.ones(6)
+    with pytest.raises(NewtonError, match="inadmissible"):
+        Newton(SolverOptions(), make_solver("superlu")).solve(CubicSystem(True), x0)
+    with pytest.raises(NewtonError, match="did not converge .* after 1 iterations"):
+        Newton(SolverOptions(max_iter=1, rtol=1e-14, xtol=0.0),
+               make_solver("superlu")).solve(CubicSystem(), 5 * x0)
+
+
+# -- the time integrator alone -------------------------------------------------------------
+def _decay_error(order, dt, lam=2.0, T=1.0):
+    """``y' = -lam y``, ``y(0) = 1`` by BDF on :class:`History` (order 2 starts from the
+    exact value at ``-dt``); error at ``T``."""
+    from skporo.solver import BDF, History
+
+    y = lambda t: np.exp(-lam * t)   # noqa: E731
+    hist = History([(np.array([y(0.0)]), np.zeros(1))])
+    if order == 2:
+        hist.states.append((np.array([y(-dt)]), np.zeros(1)))
+    n = int(round(T / dt))
+    for k in range(1, n + 1):
+        level = hist.level(k * dt, dt, BDF[order] if len(hist) >= order else BDF[1],
+                           slice(0, 0))
+        x = -level.h_v / (level.c + lam)           # c y + h_v = -lam y
+        hist.push(x, np.zeros(1))
+    return abs(hist[0][0][0] - y(T))
+
+
+def _oscillator_error(dts, omega=3.0):
+    """``u'' = -omega^2 u`` through the displacement slice (``v_s = c u + h_vs``,
+    ``a_s = c v_s + h_as``), exact start at 0 and ``-dts[0]``, variable-step BDF2 over the
+    steps ``dts``; error in ``u`` at the end."""
+    from skporo.solver import History, bdf2_variable
+
+    u = lambda t: np.cos(omega * t)               # noqa: E731
+    v = lambda t: -omega * np.sin(omega * t)      # noqa: E731
+    us = slice(0, 1)
+    hist = History([(np.array([u(0.0)]), np.array([v(0.0)])),
+                    (np.array([u(-dts[0])]), np.array([v(-dts[0])]))])
+    t, prev = 0.0, dts[0]
+    for h in dts:
+        t += h
+        level = hist.level(t, h, bdf2_variable(h / prev), us)
+        c = level.c
+        x = -(c * level.h_vs + level.h_as) / (c * c + omega**2)
+        hist.push(x, hist.solid_velocity(x, level, us))
+        prev = h
+    return abs(hist[0][0][0] - u(t))
+
+
+def test_bdf_alone_orders_one_and_two():
+    dts = 0.1 / 2.0 ** np.arange(4)
+    for order in (1, 2):
+        e = [_decay_error(order, dt) for dt in dts]
+        slope = np.polyfit(np.log(dts), np.log(e), 1)[0]
+        assert abs(slope - order) < 0.1, (order, slope, e)
+
+
+def test_bdf2_variable_steps_keep_order_two():
+    """Steps alternating between h and h/2 (ratios 1/2 and 2, as the cut-back uses) on the
+    second-order oscillator: still second order in ``u``."""
+    errs, hs = [], []
+    for k in range(4):
+        h = 0.05 / 2**k
+        n = 8 * 2**k                      # t_end = 0.6 s on every level
+        dts = [h, h / 2] * n
+        errs.append(_oscillator_error(dts))
+        hs.append(h)
+    slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert abs(slope - 2) < 0.15, (slope, errs)

@@ -62,10 +62,11 @@ class SolverOptions:
         Times [s] at which to store the solution, each on the step grid; the final time
         is always stored.
     lag : bool
-        Keep the Jacobian's factorization across iterations and steps while Newton
-        contracts by at least ``refresh_ratio`` per iteration.
+        Keep the Jacobian's factorization from one step to the next (within a step it
+        is always kept while Newton contracts fast enough; see ``refresh_ratio``).
     refresh_ratio : float
-        See ``lag``.
+        The factorization is rebuilt when the scaled residual falls by less than this
+        factor in one iteration.
     floor_tol : float
         A scaled residual below it that stops decreasing with a fresh Jacobian is the
         round-off floor: accepted.
