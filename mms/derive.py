@@ -269,9 +269,6 @@ class Jets:
         """The defining expression of intermediate ``s``."""
         return self._defs[s]
 
-    def is_intermediate(self, s) -> bool:
-        return s in self._defs
-
     def code_value(self, s: sp.Symbol) -> sp.Expr:
         """A primitive jet as an expression of ``X, Y, t`` (reference) or ``x, y, t``
         (current fields, before composition with the motion)."""
@@ -430,8 +427,6 @@ class Kinematics:
         if expr.free_symbols & {X, Y}:
             return self.jets.field(name, compose(expr, self.u_expr))
         return self.jets.current_field(name, expr)
-
-    pull_back = current_field
 
     def define_matrix(self, name: str, M: sp.Matrix, symmetric=False) -> sp.Matrix:
         """Intermediates ``name_ij`` for the entries of ``M`` (``M_10 := M_01`` if

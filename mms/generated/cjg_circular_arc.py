@@ -11,7 +11,7 @@ from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
 from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-circular-arc'
-HASH = '5e7205dd6c38ed5b'
+HASH = 'e0b79559ce8220cc'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}

@@ -11,7 +11,7 @@ from numpy import pi, sin, cos, tan, exp, log, sqrt, cbrt
 from numpy import sinh, cosh, tanh, arcsin, arccos, arctan, arctan2
 
 CASE = 'cjg-two-squares-small'
-HASH = 'ede1db16369d3201'
+HASH = 'b61c8d26f58807c5'
 GENERATOR_VERSION = '2'
 SUBDOMAINS = ['A', 'B']
 INTERFACES = {'S': ('A', 'B')}
