@@ -205,7 +205,8 @@ class Discretization:
                         for k in self.subdomains}
         fields = [Field(Layout.DISPLACEMENT, P2V, np.arange(full_u.N))]
         for k in self.subdomains:
-            fields.append(Field(Layout.velocity(k), P2V, _compact(full_u.N, self.vol_basis[k].element_dofs)))
+            fields.append(Field(Layout.velocity(k), P2V,
+                                _compact(full_u.N, self.vol_basis[k].element_dofs)))
             fields.append(Field(Layout.pressure(k), P1, _compact(self.p_basis[k].N,
                                                        self.p_basis[k].element_dofs)))
         p1_full = Basis(mesh, P1, intorder=1)
@@ -245,7 +246,8 @@ class Discretization:
             if np.any(f2t[1] < 0):
                 raise ValueError(f"interface {s!r}: some facets lie on the outer boundary")
             names = np.array(list(mesh.subdomains))
-            sides = {frozenset(x) for x in zip(names[owner[f2t[0]]], names[owner[f2t[1]]])}
+            sides = {frozenset(x) for x in zip(names[owner[f2t[0]]], names[owner[f2t[1]]],
+                                               strict=True)}
             if sides != {frozenset(pair)}:
                 raise ValueError(f"interface {s!r}: facets are not all shared by "
                                  f"{pair[0]!r} and {pair[1]!r}")
@@ -274,13 +276,17 @@ class Discretization:
         return cache[key]
 
     def _volume_domain(self, k, vb=None, pb=None):
-        L = self.layout
         vb = self.vol_basis[k] if vb is None else vb
         pb = self.p_basis[k] if pb is None else pb
-        traces = {"u": Trace.from_basis(vb, L.fields["u"], L),
-                  "v": Trace.from_basis(vb, L.fields[L.velocity(k)], L),
-                  "p": Trace.from_basis(pb, L.fields[L.pressure(k)], L)}
-        return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()), traces)
+        return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()),
+                      self._subdomain_traces(vb, pb, k))
+
+    def _subdomain_traces(self, vb, pb, k):
+        """Traces of :data:`VOLUME_ROLES` (``u``, ``v``, ``p`` of subdomain ``k``)."""
+        L = self.layout
+        blocks = (L.DISPLACEMENT, L.velocity(k), L.pressure(k))
+        return {role: Trace.from_basis(basis, L.fields[name], L)
+                for role, basis, name in zip(VOLUME_ROLES, (vb, vb, pb), blocks, strict=True)}
 
     def _interface_domains(self, s, a, b, intorder=None):
         mesh, L = self.mesh, self.layout
@@ -296,15 +302,14 @@ class Discretization:
                                          intorder=intorder) for sd in (0, 1)}
             pb = {sd: InteriorFacetBasis(mesh, P1, facets=group, side=sd,
                                          intorder=intorder) for sd in (0, 1)}
-            traces = {
-                "u-": Trace.from_basis(fb[minus_side], L.fields["u"], L),
-                "u+": Trace.from_basis(fb[plus_side], L.fields["u"], L),
-                "v-": Trace.from_basis(fb[minus_side], L.fields[L.velocity(a)], L),
-                "v+": Trace.from_basis(fb[plus_side], L.fields[L.velocity(b)], L),
-                "p-": Trace.from_basis(pb[minus_side], L.fields[L.pressure(a)], L),
-                "p+": Trace.from_basis(pb[plus_side], L.fields[L.pressure(b)], L),
-                "iota": Trace.from_basis(pb[minus_side], L.fields[L.multiplier(s)], L),
-            }
+            lo, hi = minus_side, plus_side
+            sources = (  # (basis, block) for each of INTERFACE_ROLES
+                (fb[lo], L.DISPLACEMENT), (fb[hi], L.DISPLACEMENT),
+                (fb[lo], L.velocity(a)), (fb[hi], L.velocity(b)),
+                (pb[lo], L.pressure(a)), (pb[hi], L.pressure(b)),
+                (pb[lo], L.multiplier(s)))
+            traces = {role: Trace.from_basis(basis, L.fields[name], L)
+                      for role, (basis, name) in zip(INTERFACE_ROLES, sources, strict=True)}
             # reference normal from minus (A) into plus (B)
             n = fb[0].normals * (1.0 if minus_side == 0 else -1.0)
             x = np.asarray(fb[0].global_coordinates())
@@ -317,16 +322,14 @@ class Discretization:
 
     def boundary_domain(self, facets, k: str) -> Domain | None:
         """Outer ``facets`` adjacent to subdomain ``k`` as a domain (None if none)."""
-        mesh, L = self.mesh, self.layout
+        mesh = self.mesh
         facets = np.asarray(facets)
         facets = facets[self.owner[mesh.f2t[0, facets]] == self.subdomains.index(k)]
         if facets.size == 0:
             return None
         fb = FacetBasis(mesh, P2V, facets=facets, intorder=self.facet_intorder)
         pb = FacetBasis(mesh, P1, facets=facets, intorder=self.facet_intorder)
-        traces = {"u": Trace.from_basis(fb, L.fields["u"], L),
-                  "v": Trace.from_basis(fb, L.fields[L.velocity(k)], L),
-                  "p": Trace.from_basis(pb, L.fields[L.pressure(k)], L)}
+        traces = self._subdomain_traces(fb, pb, k)
         return Domain("boundary", k, fb.dx, np.asarray(fb.global_coordinates()), traces,
                       {"n_s": fb.normals, "subdomain": k, "facets": facets})
 

@@ -40,9 +40,10 @@ class Newton:
     """Newton with a consistent Jacobian whose factorization is kept across iterations
     while the iteration contracts fast, and across systems (steps) if ``opts.lag``; it
     is rebuilt (at the same iterate) when the scaled residual falls by less than
-    ``opts.refresh_ratio`` in an iteration. Converged when every block's residual is below ``opts.rtol`` times that
-    block's reference magnitude (:attr:`rscale`: its largest first residual so far) or
-    every block's increment is below ``opts.xtol`` relative to the block's size.
+    ``opts.refresh_ratio`` in an iteration. Converged when every block's residual is
+    below ``opts.rtol`` times that block's reference magnitude (:attr:`rscale`: its
+    largest first residual so far) or every block's increment is below ``opts.xtol``
+    relative to the block's size.
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
     (:mod:`skporo.fem.linsolve`); ``stats``: a :class:`~skporo.solver.options.Stats` to
