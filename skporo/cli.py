@@ -98,7 +98,8 @@ def _checkpoint_dir(args, command, params):
     """``(directory, resume)`` from ``--checkpoint`` / ``--resume`` (validated), or
     ``(None, False)``. A new checkpoint directory must not hold a checkpointed study
     already; a resumed one must hold one of this ``command`` with equal ``params``
-    (the mms study compares its own parameters, :func:`skporo.studies.verification.read_manifest`)."""
+    (the mms study compares its own parameters,
+    :func:`skporo.studies.verification.read_manifest`)."""
     from .io import check_output_dir
     from .studies.verification import MANIFEST, read_manifest
 
@@ -147,7 +148,7 @@ def cmd_mms(args) -> int:
 
     from .io import write_json
     from .solver import steps_of
-    from .studies.verification import format_table, plot_study, run_study
+    from .studies import verification as study
 
     case = mms.load(args.case)   # errors name the case before any long work
     steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
@@ -160,16 +161,16 @@ def cmd_mms(args) -> int:
             write_json(args.json, res.to_json())
 
     args.solving = True
-    res = run_study(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
+    res = study.run(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
                     linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
                     diagonal=args.diagonal, on_level=on_level, checkpoint_dir=ckdir,
                     checkpoint_every=args.checkpoint_every, resume=resume)
-    print(format_table(res))
+    print(study.format_table(res))
     if args.json:
         write_json(args.json, res.to_json())
         print(f"wrote {args.json}")
     if args.plot:
-        plot_study(res, args.plot)
+        study.plot(res, args.plot)
         print(f"wrote {args.plot}")
     bad = res.nonfinite()
     if bad:
@@ -182,10 +183,9 @@ def cmd_mms(args) -> int:
 def cmd_channel(args) -> int:
     from .io import write_json
     from .solver import checkpointing
-    from .studies.channel import channel_study, parse_h_interface
-    from .studies.channel_analytic import channel_figure
+    from .studies import channel as study
 
-    h_interface = parse_h_interface(args.h_interface)
+    h_interface = study.parse_h_interface(args.h_interface)
     if not args.grading_ratio > 1:
         raise ValueError(f"--grading-ratio {args.grading_ratio:g} must be > 1")
     _check_outputs(args)
@@ -196,18 +196,16 @@ def cmd_channel(args) -> int:
         _write_manifest(ckdir, "channel", params, False)
     args.solving = True
     with checkpointing(ckdir, 1, resume) if ckdir is not None else _nothing():
-        out = channel_study(args.H, args.eta, args.delta, args.gamma, n=args.n,
-                            h_interface=h_interface, grading_ratio=args.grading_ratio,
-                            progress=not args.quiet)
+        out = study.run(args.H, args.eta, args.delta, args.gamma, n=args.n,
+                        h_interface=h_interface, grading_ratio=args.grading_ratio,
+                        progress=not args.quiet)
     if ckdir is not None:
         _write_manifest(ckdir, "channel", params, True)
     if args.json:
         write_json(args.json, out)
         print(f"wrote {args.json}")
     if args.plot:
-        fem = {(c["H"], c["eta"], c["delta"]): (c["fem"]["Z"], c["fem"]["V"])
-               for c in out["cases"]}
-        channel_figure(args.H, args.eta, args.delta, args.gamma, args.plot, fem=fem)
+        study.plot(out, args.plot)
         print(f"wrote {args.plot}")
     return 0
 
@@ -222,14 +220,14 @@ def cmd_inclusion(args) -> int:
                           f"({exc}); install it with pip install 'skporo[gmsh]'",
                           name="gmsh") from None
     from .io import write_json
-    from .studies.inclusion import H_CIRCLE, LAYER, L, plot_sweep, sweep
+    from .studies import inclusion as study
 
     steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
     if args.layer and args.no_layer:
         raise ValueError("--layer and --no-layer exclude each other")
-    h = args.h if args.h is not None else L / 16
-    hc = args.h_circle if args.h_circle is not None else H_CIRCLE
-    layer = None if args.no_layer else tuple(args.layer) if args.layer else LAYER
+    h = args.h if args.h is not None else study.L / 16
+    hc = args.h_circle if args.h_circle is not None else study.H_CIRCLE
+    layer = None if args.no_layer else tuple(args.layer) if args.layer else study.LAYER
     _check_solver(args.solver)
     _check_outputs(args)
     params = {"mu_s": args.mu_s, "h": h, "h_circle": hc, "layer": layer and list(layer),
@@ -240,9 +238,9 @@ def cmd_inclusion(args) -> int:
     args.solving = True
     with (checkpointing(ckdir, args.checkpoint_every, resume) if ckdir is not None
           else _nothing()):
-        out = sweep(args.mu_s, h=h, dt=args.dt, t_end=args.t_end, linear_solver=args.solver,
-                    progress=not args.quiet, vtu_dir=args.vtu, h_circle=hc, layer=layer,
-                    order=args.order)
+        out = study.run(args.mu_s, h=h, dt=args.dt, t_end=args.t_end,
+                        linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
+                        h_circle=hc, layer=layer, order=args.order)
     if ckdir is not None:
         _write_manifest(ckdir, "inclusion", params, True)
     print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} "
@@ -255,7 +253,7 @@ def cmd_inclusion(args) -> int:
         write_json(args.json, out)
         print(f"wrote {args.json}")
     if args.plot:
-        plot_sweep(out, args.plot)
+        study.plot(out, args.plot)
         print(f"wrote {args.plot}")
     return 0
 

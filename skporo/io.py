@@ -131,6 +131,8 @@ def atomic_write(path, write) -> None:
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: :func:`atomic_write` (the one writer) with
+    ``f.write(data)``."""
     atomic_write(path, lambda f: f.write(data))
 
 

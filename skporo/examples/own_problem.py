@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 
+from skporo.fem.discretization import Layout
 from skporo.fem.geometry import stacked_rectangles
 from skporo.model.materials import Material
 from skporo.model.problem import Dirichlet, InterfaceSpec, Problem
@@ -74,7 +75,7 @@ def main(quick=False):
     result = solver.run(opts)
     jumps = result.jumps("S")                      # along the interface arc length
     norms = jump_norms(jumps)
-    p_B = result.field("p:B")
+    p_B = result.field(Layout.pressure("B"))      # the block "p:B"
     print(f"t = {result.times[-1]:.3g} s: max |p_B| = {np.abs(p_B).max():.3g} Pa, "
           f"||[[p]]|| = {norms['p']:.3g}, ||[[v_flt.t]]|| = {norms['vflt_t']:.3g}, "
           f"Newton/step = {np.mean(result.stats.newton_iterations):.1f}")

@@ -4,7 +4,8 @@ A streamwise-invariant strip ``0 < x < Lx`` of a pure-fluid channel B (``0 < y <
 over a rigid porous layer A (``-h2 < y < 0``), solved with the full solver:
 
 * rigid skeleton (``u_s = 0`` everywhere); channel ``phi_Rs = 0``, no drag, no Brinkman
-  term; porous layer with the groups' parameters (:func:`skporo.studies.channel_analytic.dimensional_parameters`);
+  term; porous layer with the groups' parameters
+  (:func:`skporo.studies.channel_analytic.dimensional_parameters`);
 * the constant pressure gradient ``dp/dx = -G`` is replaced by the fluid body force that
   has the same effect in the fluid momentum equation, ``b_f = phi_f G e_x`` (``phi_f = 1``
   in the channel), so ``p`` carries no streamwise gradient;
@@ -19,16 +20,21 @@ over a rigid porous layer A (``-h2 < y < 0``), solved with the full solver:
   ``delta h2`` (:func:`channel_grading`; default first row ``delta h2 / 16``, growth ratio
   1.1). A uniform mesh of ``4n`` rows across ``h2`` does not resolve them for small
   ``delta`` (``delta = 0.01``: 1e-4 m layers, 3e-4 m rows at ``n = 8``).
+
+Entry points, as in every study module: :func:`problem` (= :func:`channel_problem`),
+:func:`run` (= :func:`channel_study`), :func:`plot` (= :func:`plot_channel`, the paper-like
+figure of a study's result).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..fem.discretization import Layout
 from ..fem.geometry import stacked_rectangles
 from ..model.materials import Material
 from ..model.problem import Dirichlet, InterfaceSpec, Problem
-from ..solver.runner import Solver, SolverOptions
+from ..solver import Solver, SolverOptions
 from ..studies.channel_analytic import dimensional_parameters, dimensional_profile
 
 #: Default height of the rows next to the interface and the wall, as a fraction of the
@@ -62,8 +68,8 @@ def channel_grading(prm, n=8, h_interface="auto", grading_ratio=GRADING_RATIO):
     cells). Graded (``h`` below the uniform row height ``h2/(4n)``): as many rows as a
     geometric grading from ``h`` with ratio ``grading_ratio`` needs (towards both ends of
     the layer, towards the interface in the channel), never fewer than the uniform ones.
-    ``prm`` as from :func:`skporo.studies.channel_analytic.dimensional_parameters`; ``h_interface`` as in
-    :func:`channel_problem`."""
+    ``prm`` as from :func:`skporo.studies.channel_analytic.dimensional_parameters`;
+    ``h_interface`` as in :func:`channel_problem`."""
     h2, h1 = prm["h2"], prm["h1"]
     ny = [4 * int(n), max(1, int(round(4 * int(n) * h1 / h2)))]
     if h_interface is None:
@@ -109,8 +115,9 @@ def channel_problem(H, eta, delta, gamma, n=8, h2=1e-2, mu_f_hat=1e-2, phi_f=0.8
     Parameters
     ----------
     H, eta, delta, gamma : float
-        The dimensionless groups (:func:`skporo.studies.channel_analytic.dimensional_parameters`, with
-        ``h2`` [m], ``mu_f_hat`` [Pa s], ``phi_f``, ``G`` [Pa/m]).
+        The dimensionless groups
+        (:func:`skporo.studies.channel_analytic.dimensional_parameters`, with ``h2`` [m],
+        ``mu_f_hat`` [Pa s], ``phi_f``, ``G`` [Pa/m]).
     n : int
         Cells across ``Lx = h2/4``; a uniform mesh has ``4n`` rows across the layer and
         ``round(4n H)`` across the channel.
@@ -176,7 +183,7 @@ def solve_channel(H, eta, delta, gamma, n=8, h_interface="auto",
     Lx = pb.mesh.p[0].max()
     zs, vs, fl = [], [], []
     for k in ("A", "B"):
-        g, locs, comps = solver.disc.doflocs(f"v:{k}")
+        g, locs, comps = solver.disc.doflocs(Layout.velocity(k))
         sel = (np.abs(locs[0] - Lx / 2) < 1e-9 * Lx) & (comps == 0)
         z = locs[1, sel]
         v = x[g[sel]]
@@ -245,3 +252,26 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
                         H_INTERFACE_FRACTION if h_interface == "auto" else None,
                         "grading_ratio": grading_ratio},
             "cases": cases}
+
+
+def plot_channel(out, path):
+    """The paper-like figure (:func:`skporo.studies.channel_analytic.channel_figure`) of a
+    :func:`channel_study` result ``out``: one panel per (eta, H) of its cases, one colour
+    per delta, the analytic profiles and the FE flux profiles; written to ``path``
+    (format from the suffix). Returns the figure."""
+    from ..studies.channel_analytic import channel_figure
+
+    cases = out["cases"]
+
+    def values(key):   # in the order of the study's loops, each once
+        return list(dict.fromkeys(c[key] for c in cases))
+
+    fem = {(c["H"], c["eta"], c["delta"]): (c["fem"]["Z"], c["fem"]["V"]) for c in cases}
+    return channel_figure(values("H"), values("eta"), values("delta"), out["gamma"], path,
+                          fem=fem)
+
+
+#: The study's uniform entry points (as in :mod:`.verification` and :mod:`.inclusion`).
+problem = channel_problem
+run = channel_study
+plot = plot_channel

@@ -20,7 +20,7 @@ the derivation and for where the paper's stated group definitions are loose.
 
 Closed form (both interface models; ``C = cosh(1/delta)``, ``T = tanh(1/delta)``)::
 
-    V_u = -Z**2/2 + a Z + b,                   V_l = eta delta**2 + c cosh(Z/delta) + d sinh(Z/delta)
+    V_u = -Z**2/2 + a Z + b,   V_l = eta delta**2 + c cosh(Z/delta) + d sinh(Z/delta)
     a = (H**2/2 - eta delta**2 (1 - 1/C)) / (H + eta delta T + 2/gamma)
     b = H**2/2 - a H,   c = eta delta (a T - delta/C),   d = eta delta a
 

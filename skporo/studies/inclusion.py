@@ -22,6 +22,9 @@ permeabilities, are below any affordable isotropic size, and the unresolved laye
 is what put mesh-scale wiggles into the pressure-jump profile (measured in the README:
 their amplitude fell only as h^1.5 under isotropic refinement and sat in ``p+``; the ring
 removes them).
+
+Entry points, as in every study module: :func:`problem` (= :func:`inclusion_problem`),
+:func:`run` (= :func:`sweep`), :func:`plot` (= :func:`plot_sweep`).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from ..fem.geometry import inclusion_mesh
 from ..model.materials import Material
 from ..model.problem import Dirichlet, InterfaceSpec, Problem
 from ..post.results import jump_norms
-from ..solver.runner import Solver, SolverOptions
+from ..solver import Solver, SolverOptions
 
 L = 1e-2      # [m]
 U_O = 1e-3    # [m]
@@ -172,3 +175,9 @@ def plot_sweep(out, path) -> None:
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
+
+
+#: The study's uniform entry points (as in :mod:`.verification` and :mod:`.channel`).
+problem = inclusion_problem
+run = sweep
+plot = plot_sweep

@@ -2,8 +2,11 @@
 
 For each mesh level (divisions per L) the case's problem is solved with BDF2 to
 ``t_end`` and the relative errors in L2 and the H1 semi-norm are measured over each
-field's domain in the current configuration; observed rates are least-squares slopes
-(``np.polyfit`` on log-log data) between consecutive levels and over all levels.
+field's domain in the current configuration; observed rates are those of consecutive
+levels and the least-squares slope over all levels (:func:`skporo.post.rates.observed_rates`).
+
+Entry points, as in every study module: :func:`problem` (= :func:`mms_problem`),
+:func:`run` (= :func:`run_study`), :func:`plot` (= :func:`plot_study`).
 """
 
 from __future__ import annotations
@@ -17,15 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..solver.runner import Solver, SolverOptions, steps_of
+from ..post.rates import observed_rates
+from ..solver import Solver, SolverOptions, steps_of
 from ..studies.mms_problem import mms_problem
 
 #: File in a study's checkpoint directory that records its parameters and finished levels.
 MANIFEST = "study.json"
-
-FIELDS = ("u_s", "v_f_A", "v_f_B", "p_A", "p_B", "iota")
-OPTIMAL = {"u_s": {"L2": 3, "H1": 2}, "v_f": {"L2": 3, "H1": 2}, "p": {"L2": 2, "H1": 1},
-           "iota": {"L2": 2}}
 
 
 @dataclass
@@ -75,22 +75,13 @@ def _num(e):
     return float("nan") if e is None else float(e)
 
 
-def rates(levels, key="pairs"):
-    """Observed rates: per consecutive pair and the polyfit slope over all levels."""
-    out = {}
-    names = levels[0].errors.keys()
-    h = np.array([lv.h for lv in levels])
-    for f in names:
-        out[f] = {}
-        for norm in levels[0].errors[f]:
-            e = np.array([_num(lv.errors[f][norm]) for lv in levels])
-            with np.errstate(all="ignore"):
-                pair = [float(np.log(e[i] / e[i + 1]) / np.log(h[i] / h[i + 1]))
-                        for i in range(len(e) - 1)]
-                ok = len(e) > 1 and np.all(np.isfinite(np.log(e)))
-                fit = float(np.polyfit(np.log(h), np.log(e), 1)[0]) if ok else float("nan")
-            out[f][norm] = {"pairs": pair, "fit": fit}
-    return out
+def rates(levels):
+    """Observed rates ``{field: {norm: {"pairs": [...], "fit": slope}}}`` of the levels
+    (:func:`skporo.post.rates.observed_rates`)."""
+    h = [lv.h for lv in levels]
+    return {f: {norm: observed_rates(h, [_num(lv.errors[f][norm]) for lv in levels])
+                for norm in levels[0].errors[f]}
+            for f in levels[0].errors}
 
 
 def study_params(case, levels, dt, t_end, diagonal, geometry_order):
@@ -228,18 +219,14 @@ def format_table(res: StudyResult) -> str:
     head = f"{'n':>5} {'dofs':>8} " + " ".join(
         f"{f + ' ' + q:>14}" for f in names for q in res.levels[0].errors[f])
     lines.append(head)
-    prev = None
-    for lv in res.levels:
+    pairs = rates(res.levels)
+    for i, lv in enumerate(res.levels):
         cells = []
         for f in names:
             for q, e in lv.errors[f].items():
-                e = _num(e)
-                with np.errstate(all="ignore"):
-                    r = "" if prev is None else \
-                        f"({np.log(_num(prev.errors[f][q]) / e) / np.log(prev.h / lv.h):.2f})"
-                cells.append(f"{e:8.2e}{r:>6}")
+                r = "" if i == 0 else f"({pairs[f][q]['pairs'][i - 1]:.2f})"
+                cells.append(f"{_num(e):8.2e}{r:>6}")
         lines.append(f"{lv.n:>5} {lv.dofs:>8} " + " ".join(f"{c:>14}" for c in cells))
-        prev = lv
     lines.append("timing: " + ", ".join(
         f"n={lv.n}: {lv.wall_s:.1f} s (asm {lv.assembly_s:.1f}, fact {lv.factor_s:.1f} x"
         f"{lv.factorizations}, solve {lv.solve_s:.1f}; Newton/step "
