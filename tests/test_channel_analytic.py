@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from skporo import channel as ch
+from skporo.studies import channel_analytic as ch
 
 CASES = list(itertools.product((1.0, 0.25, 3.0), (1.0, 2.0, 0.5), (0.01, 0.1, 0.5, 2.0),
                                (1.0, 1e3)))
