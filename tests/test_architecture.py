@@ -11,26 +11,47 @@ import numpy as np
 DATA = Path(__file__).parent / "data"
 
 
-def test_identity_with_the_code_before_the_restructuring(paper_case):
-    """Paper case, n = 8, 10 steps (SuperLU): every dof and the nodal solid velocity equal to
-    the reference written by the code before the restructuring, to 1e-12 relative to each
-    block's largest value; the same Newton iterations per step."""
+def _paper_n8(paper_case):
     from skporo.solver import Solver, SolverOptions
     from skporo.studies.verification import problem
 
-    ref = np.load(DATA / "identity_paper_n8.npz")
     solver = Solver(problem(paper_case, 8))
     res = solver.run(SolverOptions(dt=1e-3, t_end=1e-2, linear_solver="superlu"))
+    return solver.layout, res
+
+
+def _block_differences(L, x, ref):
+    return {n: np.abs(x[L.slice(n)] - ref[L.slice(n)]).max() / np.abs(ref[L.slice(n)]).max()
+            for n in L.fields}
+
+
+def test_regression_every_dof(paper_case):
+    """Paper case, n = 8, 10 steps (SuperLU): every dof and the nodal solid velocity equal
+    to the stored reference of this engine (``engine_paper_n8.npz``, written by
+    ``tests/data/make_identity.py`` after the Newton changes of issue #11) to 1e-12
+    relative to each block's largest value; the same Newton iterations per step."""
+    ref = np.load(DATA / "engine_paper_n8.npz")
+    L, res = _paper_n8(paper_case)
     assert res.times[-1] == float(ref["t"])
-    L = solver.layout
-    for name in L.fields:
-        sl = L.slice(name)
-        scale = np.abs(ref["x"][sl]).max()
-        assert np.abs(res.states[-1][sl] - ref["x"][sl]).max() <= 1e-12 * scale, name
+    diff = _block_differences(L, res.states[-1], ref["x"])
+    assert max(diff.values()) <= 1e-12, diff
     sl = L.slice(L.DISPLACEMENT)
     assert np.abs(res.solid_velocities[-1][sl] - ref["vs"][sl]).max() \
         <= 1e-12 * np.abs(ref["vs"][sl]).max()
     assert res.stats.newton_iterations == ref["newton"].tolist()
+
+
+def test_same_solution_as_the_code_before_the_restructuring(paper_case):
+    """Against the reference written by the code before the restructuring of issue #10
+    (``identity_paper_n8.npz``; the restructuring itself reproduced it to 1e-12). Since
+    issue #11 Newton starts from an extrapolated predictor and stops on an estimate of
+    the remaining error (``xtol = 1e-10`` relative per block), so the converged iterates
+    differ by the Newton tolerance, not by round-off: measured 1.5e-10 at most (``p:B``);
+    asserted below 1e-9 per block over the 10 steps."""
+    ref = np.load(DATA / "identity_paper_n8.npz")
+    L, res = _paper_n8(paper_case)
+    diff = _block_differences(L, res.states[-1], ref["x"])
+    assert max(diff.values()) < 1e-9, diff
 
 
 def test_no_test_imports_private_names():

@@ -25,7 +25,8 @@ def _slots(ncomp):
 
 
 def _test_project(tr, cval, cgrad, dx):
-    """``sum_q`` integrand against test functions -> local (nloc, ne)."""
+    """The integrand against each local test function, per quadrature point (weighted):
+    ``(nloc, ne, nq)``."""
     out = 0.0
     if cval is not None:
         out = out + np.einsum("ceq,jceq->jeq", cval, tr.val)
@@ -69,10 +70,7 @@ class Assembler:
     def _scatter_vec(self, R, term, out):
         dx = term.domain.dx
         for role, (cval, cgrad) in out.items():
-            tr = term.domain.traces[role]
-            loc = _test_project(tr, cval, cgrad, dx).real.sum(axis=-1)  # (nloc, ne)
-            ok = tr.dofs >= 0
-            R += np.bincount(tr.dofs[ok], weights=loc[ok], minlength=R.size)
+            R += term.domain.traces[role].project(cval, cgrad, dx)
 
     # -- Jacobian -----------------------------------------------------------------------
     def _local_blocks(self, term, x, level):
@@ -82,7 +80,7 @@ class Assembler:
         C = term.coefficients(level)
         dx = term.domain.dx
         base = term.integrand(U, C, level)
-        blocks = {}
+        parts = {}    # (test role, trial role) -> [(W, phi)] over the input slots
         for role in term.inputs:
             tr = term.domain.traces[role]
             val, grad = U[role]
@@ -107,9 +105,14 @@ class Assembler:
                             (dgrad is not None and np.any(dgrad))):
                         continue
                     W = _test_project(term.domain.traces[trole], dval, dgrad, dx)
-                    K = np.einsum("ieq,jeq->eij", W, phi)
-                    key = (trole, role)
-                    blocks[key] = blocks[key] + K if key in blocks else K
+                    parts.setdefault((trole, role), []).append((W, phi))
+        blocks = {}
+        for key, ps in parts.items():
+            # K[e, i, j] = sum over slots and points of W[i, e, q] phi[j, e, q]: one batched
+            # matrix product with the slots stacked along the point axis
+            W = np.concatenate([w for w, _ in ps], axis=-1)        # (ni, ne, S nq)
+            P = np.concatenate([ph for _, ph in ps], axis=-1)      # (nj, ne, S nq)
+            blocks[key] = np.matmul(W.transpose(1, 0, 2), P.transpose(1, 2, 0))
         return blocks, base
 
     def _build_pattern(self, x, level):

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sps
 from skfem import Basis, ElementTriP1, ElementTriP2, ElementVector, FacetBasis, InteriorFacetBasis
 
 
@@ -123,28 +124,64 @@ class Layout:
 @dataclass
 class Trace:
     """A field's values on an integration domain: the skfem basis whose quadrature points
-    are the domain's, and the field it belongs to. Arrays ``val (nloc, ncomp, ne, nq)``,
-    ``grad (nloc, ncomp, 2, ne, nq)``, global dofs ``dofs (nloc, ne)``."""
+    are the domain's, and the field it belongs to. Global dofs ``dofs (nloc, ne)`` (``-1``:
+    not a dof of the field); the maps from the global vector to the quadrature points as
+    sparse operators, ``value_op`` (rows ``(c, e, q)``) and ``grad_op`` (rows ``(c, d, e,
+    q)``): evaluating a field is one sparse product, and the residual's projection onto
+    the test functions is the transposed product. The dense local basis values ``val
+    (nloc, ncomp, ne, nq)`` and ``grad (nloc, ncomp, 2, ne, nq)``, which the Jacobian's
+    element blocks need, are kept only if built with ``dense=True``."""
 
     field: str
-    val: np.ndarray
-    grad: np.ndarray
     dofs: np.ndarray
+    value_op: sps.csr_matrix
+    grad_op: sps.csr_matrix
+    val_shape: tuple
+    grad_shape: tuple
+    val: np.ndarray | None = None
+    grad: np.ndarray | None = None
 
     @classmethod
-    def from_basis(cls, basis, fld: Field, layout: Layout) -> Trace:
+    def from_basis(cls, basis, fld: Field, layout: Layout, dense: bool = True) -> Trace:
         val = np.array([np.asarray(b[0]) if fld.ncomp == 2 else np.asarray(b[0])[None]
                         for b in basis.basis])
         grad = np.array([b[0].grad if fld.ncomp == 2 else b[0].grad[None]
                          for b in basis.basis])
-        return cls(fld.name, val, grad, layout.global_dofs(fld.name, basis.element_dofs))
+        dofs = layout.global_dofs(fld.name, basis.element_dofs)
+        return cls(fld.name, dofs, _operator(val, dofs, layout.size),
+                   _operator(grad, dofs, layout.size), val.shape[1:], grad.shape[1:],
+                   val if dense else None, grad if dense else None)
 
     def evaluate(self, x):
         """Value ``(ncomp, ne, nq)`` and reference gradient ``(ncomp, 2, ne, nq)`` of the
         global vector ``x`` (real or complex)."""
-        xl = np.where(self.dofs >= 0, x[np.maximum(self.dofs, 0)], 0.0)
-        return (np.einsum("je,jceq->ceq", xl, self.val),
-                np.einsum("je,jcdeq->cdeq", xl, self.grad))
+        return ((self.value_op @ x).reshape(self.val_shape),
+                (self.grad_op @ x).reshape(self.grad_shape))
+
+    def project(self, cval, cgrad, dx):
+        """``sum_q dx (cval . phi_i + cgrad : Grad phi_i)`` for every global dof ``i``
+        (the real part; a vector of the global size)."""
+        out = 0.0
+        if cval is not None:
+            w = np.broadcast_to((cval * dx).real, self.val_shape)
+            out = self.value_op.T @ np.ascontiguousarray(w).ravel()
+        if cgrad is not None:
+            w = np.broadcast_to((cgrad * dx).real, self.grad_shape)
+            out = out + self.grad_op.T @ np.ascontiguousarray(w).ravel()
+        return out
+
+
+def _operator(phi, dofs, size):
+    """CSR of shape ``(prod(phi.shape[1:]), size)`` with ``op @ x = sum_j x[dofs[j, e]]
+    phi[j, ..., e, q]`` (entries where ``dofs < 0`` or ``phi == 0`` left out)."""
+    nloc = phi.shape[0]
+    ne, nq = phi.shape[-2:]
+    mid = int(np.prod(phi.shape[1:-2], dtype=int))
+    ph = phi.reshape(nloc, mid, ne, nq)
+    rows = np.broadcast_to(np.arange(mid * ne * nq).reshape(mid, ne, nq), ph.shape)
+    cols = np.broadcast_to(dofs[:, None, :, None], ph.shape)
+    keep = (cols >= 0) & (ph != 0)
+    return sps.csr_matrix((ph[keep], (rows[keep], cols[keep])), shape=(mid * ne * nq, size))
 
 
 @dataclass
@@ -261,34 +298,35 @@ class Discretization:
         error norms: the squared error of a P2 field against a smooth exact field is a
         polynomial of degree 4 times a smooth factor (and ``J``), so order 4 understates
         it; the default order 10 (volume) and 12 (interface) leave the norms converged to
-        well below 0.1 % (built once, cached)."""
+        well below 0.1 % (built once, cached; their traces hold only the sparse
+        evaluation operators)."""
         key = (intorder, facet_intorder)
         cache = self.__dict__.setdefault("_error_domains", {})
         if key not in cache:
             subs = self.mesh.subdomains
             doms = [self._volume_domain(
                 k, Basis(self.mesh, P2V, elements=subs[k], intorder=intorder),
-                Basis(self.mesh, P1, elements=subs[k], intorder=intorder))
+                Basis(self.mesh, P1, elements=subs[k], intorder=intorder), dense=False)
                 for k in self.subdomains]
             for s, (a, b) in self.interfaces.items():
-                doms.extend(self._interface_domains(s, a, b, facet_intorder))
+                doms.extend(self._interface_domains(s, a, b, facet_intorder, dense=False))
             cache[key] = doms
         return cache[key]
 
-    def _volume_domain(self, k, vb=None, pb=None):
+    def _volume_domain(self, k, vb=None, pb=None, dense=True):
         vb = self.vol_basis[k] if vb is None else vb
         pb = self.p_basis[k] if pb is None else pb
         return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()),
-                      self._subdomain_traces(vb, pb, k))
+                      self._subdomain_traces(vb, pb, k, dense))
 
-    def _subdomain_traces(self, vb, pb, k):
+    def _subdomain_traces(self, vb, pb, k, dense=True):
         """Traces of :data:`VOLUME_ROLES` (``u``, ``v``, ``p`` of subdomain ``k``)."""
         L = self.layout
         blocks = (L.DISPLACEMENT, L.velocity(k), L.pressure(k))
-        return {role: Trace.from_basis(basis, L.fields[name], L)
+        return {role: Trace.from_basis(basis, L.fields[name], L, dense)
                 for role, basis, name in zip(VOLUME_ROLES, (vb, vb, pb), blocks, strict=True)}
 
-    def _interface_domains(self, s, a, b, intorder=None):
+    def _interface_domains(self, s, a, b, intorder=None, dense=True):
         mesh, L = self.mesh, self.layout
         intorder = self.facet_intorder if intorder is None else intorder
         facets = mesh.boundaries[s]
@@ -308,7 +346,7 @@ class Discretization:
                 (fb[lo], L.velocity(a)), (fb[hi], L.velocity(b)),
                 (pb[lo], L.pressure(a)), (pb[hi], L.pressure(b)),
                 (pb[lo], L.multiplier(s)))
-            traces = {role: Trace.from_basis(basis, L.fields[name], L)
+            traces = {role: Trace.from_basis(basis, L.fields[name], L, dense)
                       for role, (basis, name) in zip(INTERFACE_ROLES, sources, strict=True)}
             # reference normal from minus (A) into plus (B)
             n = fb[0].normals * (1.0 if minus_side == 0 else -1.0)

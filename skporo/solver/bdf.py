@@ -63,10 +63,12 @@ class TimeLevel:
 
 
 class History:
-    """The last BDF history levels, newest first: ``states[j] = (x, vs)``."""
+    """The last history levels, newest first: ``states[j] = (x, vs)`` at ``times[j]``
+    [s]. BDF2 reads the first two; the third (``depth = 3``) serves the predictor."""
 
-    def __init__(self, states=(), depth: int = 2):
+    def __init__(self, states=(), times=None, depth: int = 3):
         self.states = list(states)
+        self.times = list(times) if times is not None else [None] * len(self.states)
         self.depth = depth
 
     def __len__(self):
@@ -75,8 +77,30 @@ class History:
     def __getitem__(self, j):
         return self.states[j]
 
-    def push(self, x, vs):
+    def push(self, x, vs, t=None):
         self.states = [(x, vs)] + self.states[:self.depth - 1]
+        self.times = [t] + self.times[:self.depth - 1]
+
+    def predict(self, t, order: int = 2):
+        """Predictor for the state at ``t``: the polynomial of degree ``min(order, known
+        levels - 1)`` through the stored states at their times (Lagrange form; constant
+        steps give ``3 x0 - 3 x1 + x2`` at degree 2); the newest state if times are not
+        known."""
+        k = 0
+        while k < min(order, len(self.states) - 1) and self.times[k + 1] is not None \
+                and self.times[0] is not None:
+            k += 1
+        if k == 0:
+            return self.states[0][0].copy()
+        ts = self.times[:k + 1]
+        out = np.zeros_like(self.states[0][0])
+        for j in range(k + 1):
+            w = 1.0
+            for m in range(k + 1):
+                if m != j:
+                    w *= (t - ts[m]) / (ts[j] - ts[m])
+            out += w * self.states[j][0]
+        return out
 
     def level(self, t: float, dt: float, a, displacement: slice) -> TimeLevel:
         """The :class:`TimeLevel` at ``t`` for a step ``dt`` with coefficients ``a`` (a

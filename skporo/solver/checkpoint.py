@@ -23,12 +23,13 @@ from ..model.problem import _element_points, _facet_points
 from .bdf import History, TimeLevel
 
 #: Format version of the checkpoint files (2: the lagged Jacobian's time level stored
-#: whole, ``jac_level``).
-CHECKPOINT_VERSION = 2
+#: whole, ``jac_level``; 3: three history levels with their times, Newton's rate).
+CHECKPOINT_VERSION = 3
 
 #: Options that must agree between a checkpoint and the run resuming from it.
 RESUME_OPTIONS = ("dt", "order", "rtol", "xtol", "max_iter", "lag", "refresh_ratio",
-                  "floor_tol", "retry", "dt_min", "grow_after")
+                  "floor_tol", "retry", "dt_min", "grow_after", "predictor",
+                  "max_rate")
 
 _F_PROBE = np.array([[1.1, 0.1], [0.05, 0.95]])[:, :, None]
 _J_PROBE = np.array([1.1 * 0.95 - 0.1 * 0.05])
@@ -141,7 +142,7 @@ def write(solver, opts, n, nsteps, hist, prev, level, successes, result):
         "options": {k: getattr(opts, k) for k in RESUME_OPTIONS},
         "t_end": opts.t_end, "linear_solver": opts.linear_solver,
         "n": int(n), "nsteps": int(nsteps), "t": n * opts.dt, "complete": n == nsteps,
-        "hist": len(hist), "prev": prev, "level": level, "successes": successes,
+        "hist": len(hist), "hist_times": list(hist.times), "prev": prev, "level": level, "successes": successes,
         "rscale": {k: float(v) for k, v in newton.rscale.items()},
         "factored": bool(newton.factored and opts.lag),
         "stats": st.to_dict(),
@@ -195,7 +196,7 @@ def load(solver, path, opts, nsteps, result):
         raise ValueError(f"resume: {str(path)!r} is at t = {meta['t']:g} s, beyond "
                          f"t_end = {opts.t_end:g} s")
     hist = History([(data[f"x{j}"].copy(), data[f"vs{j}"].copy())
-                    for j in range(meta["hist"])])
+                    for j in range(meta["hist"])], meta["hist_times"])
     newton = solver.nonlinear
     newton.rscale = dict(meta["rscale"])
     st = solver.stats

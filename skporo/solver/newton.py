@@ -40,10 +40,16 @@ class Newton:
     """Newton with a consistent Jacobian whose factorization is kept across iterations
     while the iteration contracts fast, and across systems (steps) if ``opts.lag``; it
     is rebuilt (at the same iterate) when the scaled residual falls by less than
-    ``opts.refresh_ratio`` in an iteration. Converged when every block's residual is
-    below ``opts.rtol`` times that block's reference magnitude (:attr:`rscale`: its
-    largest first residual so far) or every block's increment is below ``opts.xtol``
-    relative to the block's size.
+    ``opts.refresh_ratio`` in an iteration.
+
+    Converged when the error left after an update, estimated from the increments, is
+    below ``opts.xtol`` relative to each block's size: with ``inc`` the largest relative
+    block increment and ``rho`` the observed contraction (the ratio of the last two
+    increments, or the last measured one of the same factorization), ``rho / (1 - rho)
+    inc <= xtol`` (or ``inc <= xtol``). The update is then accepted without evaluating
+    the residual again. This test does not depend on how good the predictor was. Also
+    converged when every block's residual is below ``opts.rtol`` times that block's
+    reference magnitude (:attr:`rscale`: its largest first residual so far).
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
     (:mod:`skporo.fem.linsolve`); ``stats``: a :class:`~skporo.solver.options.Stats` to
@@ -58,6 +64,8 @@ class Newton:
     jac_point : tuple or None
         ``(x, level)`` of the last factorization (``level``: the system's ``level``
         attribute if it has one), so that a resumed run can rebuild the same matrix.
+    rate : float or None
+        Last contraction measured with the current factorization.
     """
 
     def __init__(self, opts, linear, stats: Stats | None = None):
@@ -66,10 +74,12 @@ class Newton:
         self.rscale: dict = {}
         self.factored = False
         self.jac_point = None
+        self.rate = None
 
     def invalidate(self):
         """Forget the factorization (the next solve builds a fresh Jacobian)."""
         self.factored = False
+        self.rate = None
 
     def factor(self, system, K, x):
         """Factorize ``K`` (the Jacobian of ``system`` at ``x``)."""
@@ -86,6 +96,7 @@ class Newton:
         level = getattr(system, "level", None)
         self.jac_point = (x.copy(), None if level is None else level.without_cache())
         self.factored = True
+        self.rate = None
 
     def solve(self, system: NonlinearSystem, x):
         """Solve ``system`` from ``x`` (constraint values already in ``x``); returns ``(x,
@@ -94,7 +105,7 @@ class Newton:
         blocks, fixed = system.blocks, system.fixed
         history, ref = [], None
         fresh = not opts.lag or not self.factored
-        nsolve, inc = 0, np.inf
+        nsolve, incs = 0, []
         just_fresh = False
         K = None
         for it in range(opts.max_iter + 1):
@@ -108,6 +119,10 @@ class Newton:
             R[fixed] = 0.0
             t1 = time.perf_counter()
             stats.assembly_s += t1 - t0
+            stats.residuals += 1
+            if fresh:
+                stats.jacobians += 1
+                stats.jacobian_s += t1 - t0
             norms = {n: np.abs(R[s]).max(initial=0.0) for n, s in blocks.items()}
             bad = [n for n, v in norms.items() if not np.isfinite(v)]
             if bad:
@@ -122,7 +137,7 @@ class Newton:
                 ref = dict(self.rscale)
             history.append(max(norms[n] / ref[n] for n in norms if ref[n] > 0)
                            if any(ref.values()) else 0.0)
-            if history[-1] <= opts.rtol or inc <= opts.xtol:
+            if history[-1] <= opts.rtol:
                 return x, nsolve
             if (len(history) > 2 and history[-1] <= opts.floor_tol
                     and history[-1] > 0.5 * min(history[-3:-1]) and just_fresh):
@@ -131,6 +146,7 @@ class Newton:
                 break
             if not fresh and len(history) > 1 and history[-1] > opts.refresh_ratio * history[-2]:
                 fresh = True          # contraction too slow: rebuild the Jacobian, redo
+                incs = []
                 continue
             just_fresh = fresh
             if fresh:
@@ -150,6 +166,15 @@ class Newton:
             system.check(x)
             inc = max(np.abs(dx[s]).max(initial=0.0) / max(np.abs(x[s]).max(initial=0.0), 1e-300)
                       for s in blocks.values() if s.stop > s.start)
+            incs.append(inc)
+            rho = incs[-1] / incs[-2] if len(incs) > 1 and incs[-2] > 0 else self.rate
+            if len(incs) > 1:
+                self.rate = rho
+            if inc <= opts.xtol or (rho is not None and rho < 1
+                                    and rho / (1 - rho) * inc <= opts.xtol):
+                if rho is not None and rho > opts.max_rate:
+                    self.factored = False     # aged: a fresh Jacobian for the next system
+                return x, nsolve
         raise NewtonError(f"Newton did not converge at t = {t:.6g} s after {opts.max_iter} "
                           f"iterations; scaled residual history: "
                           + ", ".join(f"{h:.2e}" for h in history))

@@ -67,6 +67,10 @@ class SolverOptions:
     refresh_ratio : float
         The factorization is rebuilt when the scaled residual falls by less than this
         factor in one iteration.
+    max_rate : float
+        A system that converged with a contraction slower than this (the ratio of
+        successive increments) leaves the factorization marked as aged: the next system
+        starts with a fresh Jacobian.
     floor_tol : float
         A scaled residual below it that stops decreasing with a fresh Jacobian is the
         round-off floor: accepted.
@@ -81,6 +85,12 @@ class SolverOptions:
         File for checkpoints (below).
     checkpoint_every : int
         Steps between checkpoints.
+    check_solves : bool
+        Check the residual of every linear solve (``RuntimeError`` above 1e-8 relative),
+        for debugging a solver or a matrix.
+    predictor : int
+        Degree of the polynomial extrapolation of the history that starts Newton
+        (0: the previous state; 2, the default: quadratic through three levels).
 
     Cut-back (``retry``): a step whose Newton fails is redone with half the step, and
     halved again on every further failure down to ``dt_min``; after ``grow_after``
@@ -108,12 +118,15 @@ class SolverOptions:
     output_times: tuple = ()
     lag: bool = True
     refresh_ratio: float = 0.1
+    max_rate: float = 0.1
     floor_tol: float = 1e-6
     retry: bool = True
     dt_min: float | None = None
     grow_after: int = 2
     checkpoint: str | None = None
     checkpoint_every: int = 10
+    predictor: int = 2
+    check_solves: bool = False
 
     def min_level(self) -> int:
         """Largest number of halvings of ``dt`` allowed by ``dt_min``."""
@@ -147,11 +160,13 @@ class SolverOptions:
         real("rtol", 0.0)
         real("xtol", 0.0)
         real("refresh_ratio", 0.0, 1.0, lo_open=True)
+        real("max_rate", 0.0, 1.0, lo_open=True)
         real("floor_tol", 0.0)
         real("dt_min", 0.0, self.dt, lo_open=True, allow_none=True)
         integer("max_iter", 1)
         integer("grow_after", 1)
         integer("checkpoint_every", 1)
+        integer("predictor", 0)
         if self.linear_solver not in ("auto", "superlu", "pardiso"):
             raise ValueError(f"SolverOptions.linear_solver = {self.linear_solver!r}: use "
                              "auto, superlu or pardiso")
@@ -179,6 +194,10 @@ class Stats:
         Wall time [s] in residual/Jacobian assembly, factorizations and linear solves.
     factorizations : int
         Jacobian factorizations.
+    residuals : int
+        Residual evaluations (with or without the Jacobian).
+    jacobians, jacobian_s : int, float
+        Jacobian assemblies and their wall time [s] (part of ``assembly_s``).
     retries : int
         Steps cut back after a Newton failure.
     substeps : int
@@ -191,6 +210,9 @@ class Stats:
     factor_s: float = 0.0
     solve_s: float = 0.0
     factorizations: int = 0
+    residuals: int = 0
+    jacobians: int = 0
+    jacobian_s: float = 0.0
     retries: int = 0
     substeps: int = 0
 

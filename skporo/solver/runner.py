@@ -181,12 +181,12 @@ class Solver:
         gives a history), constraint values applied."""
         times = (0.0, -dt) if self.problem.history is not None else (0.0,)
         return bdf.History([(self.dirichlet_values(self.initial_state(tj), tj),
-                             self.initial_solid_velocity(tj)) for tj in times])
+                             self.initial_solid_velocity(tj)) for tj in times], times)
 
     # -- time stepping ------------------------------------------------------------------
     def newton(self, x, t, opts, linear):
-        """Solve the system of the current time level (:attr:`level`, at ``t``) from
-        ``x``; returns ``(x, linear solves)``."""
+        """Solve the system of the current time level (:attr:`level`, at ``t``) from the
+        predictor ``x``; returns ``(x, linear solves)``."""
         x = self.dirichlet_values(x.copy(), t)
         return self.nonlinear.solve(LevelSystem(self, self.level), x)
 
@@ -194,7 +194,7 @@ class Solver:
         """One BDF step of size ``dt`` to ``t`` with coefficients ``a``; returns the state,
         the nodal solid velocity and the number of linear solves."""
         self.level = self.time_level(t, dt, a, history)
-        x, its = self.newton(history[0][0], t, opts, linear)
+        x, its = self.newton(history.predict(t, opts.predictor), t, opts, linear)
         vs = history.solid_velocity(x, self.level, self.layout.slice(self.layout.DISPLACEMENT))
         return x, vs, its
 
@@ -214,7 +214,7 @@ class Solver:
         opts, resume = checkpoint.automatic(self, opts, resume)
         if opts.checkpoint is not None:
             check_output_file(opts.checkpoint, what="checkpoint")
-        linear = make_solver(opts.linear_solver)
+        linear = make_solver(opts.linear_solver, debug=opts.check_solves)
         self.nonlinear = Newton(opts, linear, self.stats)
         J = opts.min_level()
         out_steps = {int(round(tt / opts.dt)) for tt in opts.output_times}
@@ -267,7 +267,7 @@ class Solver:
                 if tries:
                     tries.append(f"[{len(tries) + 1}] t = {t:.6g} s, dt = {h:.4g} s: converged "
                                  f"({k} solves)")
-                hist.push(xnew, vsnew)
+                hist.push(xnew, vsnew, t)
                 prev = level
                 pos = end
                 if level > 0:

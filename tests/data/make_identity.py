@@ -1,12 +1,15 @@
-"""Before/after identity reference for the restructuring of the engine (issue #10).
+"""Regression references of the engine: the paper case at n = 8, every dof.
+
+``identity_paper_n8.npz`` was written by the code before the restructuring of issue #10
+(commit 739dbe8); ``engine_paper_n8.npz`` by the code after the Newton changes of issue
+#11 (predictor and increment-based convergence test).
 
 The paper case (``cjg-two-squares``) at n = 8, 10 steps of dt = 1e-3 s with SuperLU (a
 deterministic linear solver: threaded Pardiso differs from run to run in the last bits);
-every dof and the nodal solid velocity after the last step. Produced with the code before
-the restructuring (commit 739dbe8, where the imports were ``skporo.mms_problem`` and
-``skporo.solver``); run from the repository root with that tree on ``sys.path``:
+every dof and the nodal solid velocity after the last step. Run from the repository root
+with the tree to record on ``sys.path``:
 
-    python tests/data/make_identity.py tests/data/identity_paper_n8.npz
+    python tests/data/make_identity.py tests/data/engine_paper_n8.npz
 """
 
 import sys
