@@ -112,8 +112,8 @@ def test_newton_never_accepts_nonfinite_residual():
 def test_newton_never_accepts_nonfinite_increment(monkeypatch):
     real = solver_mod.make_solver
 
-    def make(name):
-        lin = real(name)
+    def make(name, **kw):
+        lin = real(name, **kw)
         solve = lin.solve
         lin.solve = lambda b: solve(b) * np.where(np.arange(b.size) == 0, np.nan, 1.0)
         return lin
