@@ -45,7 +45,7 @@ def test_same_solution_as_the_code_before_the_restructuring(paper_case):
     """Against the reference written by the code before the restructuring of issue #10
     (``identity_paper_n8.npz``; the restructuring itself reproduced it to 1e-12). Since
     issue #11 Newton starts from an extrapolated predictor and stops on an estimate of
-    the remaining error (``xtol = 1e-10`` relative per block), so the converged iterates
+    the remaining error (``newton_xtol = 1e-10`` relative per block), so the converged iterates
     differ by the Newton tolerance, not by round-off: measured 1.5e-10 at most (``p:B``);
     asserted below 1e-9 per block over the 10 steps."""
     ref = np.load(DATA / "identity_paper_n8.npz")
@@ -113,14 +113,14 @@ def test_newton_alone_finds_the_known_root():
     x0[5] = sys_.x_star[5]                 # the constraint value, as the runner sets it
     # a fresh Jacobian whenever the contraction is slower than 1e-12 (i.e. every
     # iteration): quadratic convergence, few iterations
-    full = Newton(SolverOptions(rtol=1e-12, xtol=0.0, refresh_ratio=1e-12),
+    full = Newton(SolverOptions(newton_rtol=1e-12, newton_xtol=0.0, refresh_ratio=1e-12),
                   make_solver("superlu"))
     x, nsolve = full.solve(sys_, x0)
     assert np.abs(x - sys_.x_star).max() < 1e-12
     assert nsolve <= 6 and full.stats.factorizations == nsolve
     # the lagged Jacobian (the default policy) reaches the same root with fewer
     # factorizations
-    newton = Newton(SolverOptions(rtol=1e-12, xtol=0.0), make_solver("superlu"))
+    newton = Newton(SolverOptions(newton_rtol=1e-12, newton_xtol=0.0), make_solver("superlu"))
     x, nsolve = newton.solve(sys_, x0)
     assert np.abs(x - sys_.x_star).max() < 1e-12
     assert newton.factored and newton.stats.factorizations < nsolve
@@ -140,7 +140,7 @@ def test_newton_alone_reports_failure():
     with pytest.raises(NewtonError, match="inadmissible"):
         Newton(SolverOptions(), make_solver("superlu")).solve(CubicSystem(True), x0)
     with pytest.raises(NewtonError, match="did not converge .* after 1 iterations"):
-        Newton(SolverOptions(max_iter=1, rtol=1e-14, xtol=0.0),
+        Newton(SolverOptions(max_iter=1, newton_rtol=1e-14, newton_xtol=0.0),
                make_solver("superlu")).solve(CubicSystem(), 5 * x0)
 
 

@@ -342,7 +342,7 @@ def _resume_other(tmp, which):
         Solver(_pb(materials=mats(mu_Re=2e3))).run(SolverOptions(dt=1e-3, t_end=3e-3),
                                                    resume=path)
     else:
-        Solver(_pb()).run(SolverOptions(dt=1e-3, t_end=3e-3, rtol=1e-8), resume=path)
+        Solver(_pb()).run(SolverOptions(dt=1e-3, t_end=3e-3, newton_rtol=1e-8), resume=path)
 
 
 _REAL_NEWTON = Solver.newton
@@ -356,7 +356,7 @@ API_CASES = [
      ["t_end = 0.0015", "not a whole number of steps"]),
     ("opt-order", _run(t_end=1e-3, order=3), ValueError, ["order = 3"]),
     ("opt-max-iter", _run(t_end=1e-3, max_iter=0), ValueError, ["max_iter = 0"]),
-    ("opt-rtol-nan", _run(t_end=1e-3, rtol=bad), ValueError, ["rtol = nan"]),
+    ("opt-rtol-nan", _run(t_end=1e-3, newton_rtol=bad), ValueError, ["newton_rtol = nan"]),
     ("opt-linear-solver", _run(t_end=1e-3, linear_solver="lu"), ValueError,
      ["linear_solver = 'lu'"]),
     ("opt-output-time-off-grid", _run(t_end=2e-3, output_times=(1.5e-3,)), ValueError,
@@ -417,7 +417,7 @@ API_CASES = [
     ("resume-other-problem", lambda tmp: _resume_other(tmp, "problem"), ValueError,
      ["ck.npz", "different problem"]),
     ("resume-other-options", lambda tmp: _resume_other(tmp, "options"), ValueError,
-     ["ck.npz", "rtol = 1e-09, not 1e-08"]),
+     ["ck.npz", "newton_rtol = 1e-09, not 1e-08"]),
     ("resume-missing-file", lambda tmp: Solver(_pb()).run(
         SolverOptions(dt=1e-3, t_end=1e-3), resume=tmp / "none.npz"), ValueError,
      ["no checkpoint file", "none.npz"]),

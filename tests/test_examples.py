@@ -16,7 +16,7 @@ OWN_PROBLEM_QUICK = {"jump_p": 1.8641112179298063,        # ||[[p]]||_L2(S)
 #: The example uses the default linear solver, which is threaded MKL Pardiso when
 #: installed: its reductions may differ from run to run in the last bits (measured:
 #: Pardiso and SuperLU agree to 4e-15 relative on these numbers). 1e-9 is Newton's
-#: stopping tolerance (``SolverOptions.rtol``): rounding noise cannot move the numbers
+#: stopping tolerance (``SolverOptions.newton_rtol``): rounding noise cannot move the numbers
 #: near it, while any change of the discretization or the solve (a term, a rule, a
 #: stopping iterate) does.
 REL = 1e-9

@@ -55,3 +55,19 @@ def test_taylor_every_block(setup):
             assert slope == pytest.approx(2.0, abs=0.1), (test, trial, slope, rem)
             checked += 1
     assert checked >= 15
+
+
+def test_compiled_volume_jacobian_equals_complex_step(paper_case, setup):
+    """The assembled Jacobian with the compiled volume tangent (numba) equals the
+    complex-step one to 1e-12 relative (to the largest entry), residual included."""
+    pytest.importorskip("numba")
+    solver, x, rng, level = setup
+    compiled = Solver(mms_problem(paper_case, 3), compiled=True)
+    assert any(t.tangent is not None for t in compiled.terms)
+    assert all(t.tangent is None for t in solver.terms)   # "auto": too small to compile
+    lv = level                      # the same time level and histories
+    R0, K0 = solver.jacobian(x, lv)
+    R1, K1 = compiled.jacobian(x, lv)
+    assert np.abs(R1 - R0).max() <= 1e-12 * np.abs(R0).max()
+    D = (K1 - K0).tocsr()
+    assert np.abs(D.data).max(initial=0.0) <= 1e-12 * np.abs(K0.data).max()

@@ -40,11 +40,15 @@ class Term:
     cgrad)}``, a coefficient function ``coefficients(level) -> C`` (histories, sources,
     normals) and the trace roles it reads (``inputs``). ``level`` is the time level being
     solved for (:class:`skporo.solver.bdf.TimeLevel`: ``t``, ``c``, histories), passed
-    to both."""
+    to both. An optional ``tangent(U, C, level) -> (out, dout)`` gives the integrand and
+    its derivatives per input slot directly (a compiled kernel,
+    :mod:`skporo.model.kernels`; ``dout[(test role, trial role, slot)] = (dval, dgrad)``,
+    absent keys zero); without it the Jacobian is built by complex steps."""
 
-    def __init__(self, domain, integrand, coefficients, inputs):
+    def __init__(self, domain, integrand, coefficients, inputs, tangent=None):
         self.domain, self.integrand, self.coefficients = domain, integrand, coefficients
         self.inputs = list(inputs)
+        self.tangent = tangent
 
     def evaluate_inputs(self, x):
         return {r: self.domain.traces[r].evaluate(x) for r in self.inputs}
@@ -79,8 +83,16 @@ class Assembler:
         U = term.evaluate_inputs(x)
         C = term.coefficients(level)
         dx = term.domain.dx
-        base = term.integrand(U, C, level)
         parts = {}    # (test role, trial role) -> [(W, phi)] over the input slots
+        if term.tangent is not None:
+            base, dout = term.tangent(U, C, level)
+            for (trole, role, slot), (dval, dgrad) in dout.items():
+                tr = term.domain.traces[role]
+                phi = tr.val[:, slot[1]] if slot[0] == "val" else tr.grad[:, slot[1], slot[2]]
+                W = _test_project(term.domain.traces[trole], dval, dgrad, dx)
+                parts.setdefault((trole, role), []).append((W, phi))
+            return self._element_blocks(parts), base
+        base = term.integrand(U, C, level)
         for role in term.inputs:
             tr = term.domain.traces[role]
             val, grad = U[role]
@@ -106,6 +118,11 @@ class Assembler:
                         continue
                     W = _test_project(term.domain.traces[trole], dval, dgrad, dx)
                     parts.setdefault((trole, role), []).append((W, phi))
+        return self._element_blocks(parts), base
+
+    @staticmethod
+    def _element_blocks(parts):
+        """``{(test, trial): K (ne, ni, nj)}`` from the per-slot ``(W, phi)`` lists."""
         blocks = {}
         for key, ps in parts.items():
             # K[e, i, j] = sum over slots and points of W[i, e, q] phi[j, e, q]: one batched
@@ -113,7 +130,7 @@ class Assembler:
             W = np.concatenate([w for w, _ in ps], axis=-1)        # (ni, ne, S nq)
             P = np.concatenate([ph for _, ph in ps], axis=-1)      # (nj, ne, S nq)
             blocks[key] = np.matmul(W.transpose(1, 0, 2), P.transpose(1, 2, 0))
-        return blocks, base
+        return blocks
 
     def _build_pattern(self, x, level):
         """Find the structural couplings with a random probe state and build the CSR."""

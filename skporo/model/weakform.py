@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import check_finite
 from ..fem.assembly import Term
 from ..fem.discretization import INTERFACE_ROLES, VOLUME_ROLES
-from . import equations
+from . import equations, kernels
 
 #: The coefficient bag of each kind of domain: key -> meaning [unit].
 COEFFICIENTS = {
@@ -78,13 +78,27 @@ def _per_level(level, key, fun):
     return level.cache[key]
 
 
+#: ``compiled="auto"`` uses the compiled volume tangent from this many quadrature points
+#: of a subdomain on (its one-time derivation and compilation, 10-20 s, pays for itself
+#: over a run's Jacobians from about there).
+COMPILED_MIN_POINTS = 40_000
+
+
 class WeakForm:
     """The terms of ``problem`` on the domains of ``disc`` (a
     :class:`~skporo.fem.discretization.Discretization`), as a list of
-    :class:`~skporo.fem.assembly.Term` for the assembler (:attr:`terms`)."""
+    :class:`~skporo.fem.assembly.Term` for the assembler (:attr:`terms`).
 
-    def __init__(self, problem, disc):
+    ``compiled``: give volume terms the compiled tangent of :mod:`skporo.model.kernels`
+    (numba; materials with the default laws only, others keep complex steps): ``True``,
+    ``False``, or ``"auto"`` (subdomains with at least :data:`COMPILED_MIN_POINTS`
+    quadrature points)."""
+
+    def __init__(self, problem, disc, compiled="auto"):
         self.problem, self.disc = problem, disc
+        if compiled not in (True, False, "auto"):
+            raise ValueError(f"compiled = {compiled!r}: use True, False or 'auto'")
+        self.compiled = compiled
         self.terms: list[Term] = []
         for dom in disc.domains:
             if dom.kind == "volume":
@@ -151,12 +165,19 @@ class WeakForm:
                 C = {"s_mix": g["mixture_momentum"] + b["b_s"] + b["b_f"],
                      "s_fluid": g["fluid_momentum"] + b["b_f"], "s_mass": g["mass"]}
                 return _checked("volume", self.histories(dom, level, C))
-            return _per_level(level, ("volume", k), data)
+            return _per_level(level, ("volume", id(dom)), data)
 
         def integrand(U, C, level):
             return equations.volume(U, C, mat, level.c)
 
-        return Term(dom, integrand, coefficients, VOLUME_ROLES)
+        tangent = None
+        use = self.compiled is True or (self.compiled == "auto"
+                                        and dom.dx.size >= COMPILED_MIN_POINTS)
+        if use and kernels.has_compiled_volume(mat):
+            def tangent(U, C, level):
+                return kernels.volume_tangent(U, C, mat, level.c)
+
+        return Term(dom, integrand, coefficients, VOLUME_ROLES, tangent)
 
     def _interface_term(self, dom):
         pb, s = self.problem, dom.name

@@ -81,26 +81,43 @@ class History:
         self.states = [(x, vs)] + self.states[:self.depth - 1]
         self.times = [t] + self.times[:self.depth - 1]
 
-    def predict(self, t, order: int = 2):
-        """Predictor for the state at ``t``: the polynomial of degree ``min(order, known
-        levels - 1)`` through the stored states at their times (Lagrange form; constant
-        steps give ``3 x0 - 3 x1 + x2`` at degree 2); the newest state if times are not
-        known."""
+    def _weights(self, t, degree):
+        """Lagrange weights at ``t`` of the polynomial of degree ``min(degree, known
+        levels - 1)`` through the newest levels (``[1.0]``: the newest state alone)."""
         k = 0
-        while k < min(order, len(self.states) - 1) and self.times[k + 1] is not None \
+        while k < min(degree, len(self.states) - 1) and self.times[k + 1] is not None \
                 and self.times[0] is not None:
             k += 1
-        if k == 0:
-            return self.states[0][0].copy()
         ts = self.times[:k + 1]
-        out = np.zeros_like(self.states[0][0])
+        ws = []
         for j in range(k + 1):
             w = 1.0
             for m in range(k + 1):
                 if m != j:
                     w *= (t - ts[m]) / (ts[j] - ts[m])
-            out += w * self.states[j][0]
+            ws.append(w)
+        return ws
+
+    def predict(self, t, order: int = 2):
+        """Predictor for the state at ``t``: the polynomial of degree ``min(order, known
+        levels - 1)`` through the stored states at their times (Lagrange form; constant
+        steps give ``3 x0 - 3 x1 + x2`` at degree 2); the newest state if times are not
+        known."""
+        ws = self._weights(t, order)
+        if len(ws) == 1:
+            return self.states[0][0].copy()
+        out = np.zeros_like(self.states[0][0])
+        for w, (x, _) in zip(ws, self.states, strict=False):
+            out += w * x
         return out
+
+    def interpolate(self, t, degree: int = 2):
+        """``(x, vs)`` at ``t`` inside the stored range: the interpolant of degree
+        ``degree`` (dense output of the adaptive steps)."""
+        ws = self._weights(t, degree)
+        x = sum(w * xs for w, (xs, _) in zip(ws, self.states, strict=False))
+        vs = sum(w * v for w, (_, v) in zip(ws, self.states, strict=False))
+        return np.asarray(x, dtype=float), np.asarray(vs, dtype=float)
 
     def level(self, t: float, dt: float, a, displacement: slice) -> TimeLevel:
         """The :class:`TimeLevel` at ``t`` for a step ``dt`` with coefficients ``a`` (a

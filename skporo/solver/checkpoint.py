@@ -27,7 +27,7 @@ from .bdf import History, TimeLevel
 CHECKPOINT_VERSION = 3
 
 #: Options that must agree between a checkpoint and the run resuming from it.
-RESUME_OPTIONS = ("dt", "order", "rtol", "xtol", "max_iter", "lag", "refresh_ratio",
+RESUME_OPTIONS = ("dt", "order", "newton_rtol", "newton_xtol", "max_iter", "lag", "refresh_ratio",
                   "floor_tol", "retry", "dt_min", "grow_after", "predictor",
                   "max_rate")
 

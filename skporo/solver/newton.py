@@ -43,12 +43,12 @@ class Newton:
     ``opts.refresh_ratio`` in an iteration.
 
     Converged when the error left after an update, estimated from the increments, is
-    below ``opts.xtol`` relative to each block's size: with ``inc`` the largest relative
+    below ``opts.newton_xtol`` relative to each block's size: with ``inc`` the largest relative
     block increment and ``rho`` the observed contraction (the ratio of the last two
     increments, or the last measured one of the same factorization), ``rho / (1 - rho)
     inc <= xtol`` (or ``inc <= xtol``). The update is then accepted without evaluating
     the residual again. This test does not depend on how good the predictor was. Also
-    converged when every block's residual is below ``opts.rtol`` times that block's
+    converged when every block's residual is below ``opts.newton_rtol`` times that block's
     reference magnitude (:attr:`rscale`: its largest first residual so far).
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
@@ -137,7 +137,7 @@ class Newton:
                 ref = dict(self.rscale)
             history.append(max(norms[n] / ref[n] for n in norms if ref[n] > 0)
                            if any(ref.values()) else 0.0)
-            if history[-1] <= opts.rtol:
+            if history[-1] <= opts.newton_rtol:
                 return x, nsolve
             if (len(history) > 2 and history[-1] <= opts.floor_tol
                     and history[-1] > 0.5 * min(history[-3:-1]) and just_fresh):
@@ -170,8 +170,8 @@ class Newton:
             rho = incs[-1] / incs[-2] if len(incs) > 1 and incs[-2] > 0 else self.rate
             if len(incs) > 1:
                 self.rate = rho
-            if inc <= opts.xtol or (rho is not None and rho < 1
-                                    and rho / (1 - rho) * inc <= opts.xtol):
+            if inc <= opts.newton_xtol or (rho is not None and rho < 1
+                                    and rho / (1 - rho) * inc <= opts.newton_xtol):
                 if rho is not None and rho > opts.max_rate:
                     self.factored = False     # aged: a fresh Jacobian for the next system
                 return x, nsolve

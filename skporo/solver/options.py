@@ -47,11 +47,13 @@ class SolverOptions:
     order : int
         BDF order, 1 or 2 (the first step is BDF1 unless the problem gives an exact
         history at ``-dt``).
-    rtol : float
-        Newton converges when every block's residual is below ``rtol`` times the block's
-        reference magnitude (its largest predictor residual so far in the run) ...
-    xtol : float
-        ... or every block's increment is below ``xtol`` relative to the block's size.
+    newton_rtol : float
+        Newton converges when every block's residual is below ``newton_rtol`` times the
+        block's reference magnitude (its largest first residual so far in the run) ...
+    newton_xtol : float
+        ... or when the error left after an update, estimated from the increments, is
+        below ``newton_xtol`` relative to each block's size (see
+        :class:`~skporo.solver.newton.Newton`).
     max_iter : int
         Newton iterations per step before it counts as failed.
     linear_solver : str
@@ -105,13 +107,38 @@ class SolverOptions:
     lagged-Jacobian linearisation point, the snapshots so far, options, a hash of the
     problem) is written atomically every ``checkpoint_every`` steps and after the last;
     :meth:`Solver.run` with ``resume=path`` continues from such a file.
+
+    Adaptive steps (``adaptive=True``, :mod:`skporo.solver.adaptive`): ``dt`` is the first
+    step, ``t_end`` any time; variable-coefficient BDF of order 1, then up to
+    ``max_order`` (1 or 2); the local error of the differential unknowns (``u``, ``v``)
+    in the weighted RMS norm with ``rtol`` [-] and ``atol`` (a number, or a dict by block
+    kind ``"u"`` [m] / ``"v"`` [m/s] or block name; default ``rtol`` times each block's
+    largest value) decides acceptance and the next step, within ``[dt_min, dt_max]``
+    (defaults ``dt * 1e-6`` and ``t_end``) and at most doubling per step (BDF2 is
+    zero-stable for ratios below 2.414); a Newton failure shrinks the step by 4. Output
+    times need not be on any grid: the state there is the quadratic interpolant of the
+    accepted steps. The step history is ``Result.steps``. No checkpoints in this mode.
+    ``error_fields``: the block kinds in the error norm, ``("u",)`` by default: the solid
+    displacement is the differential unknown; where the fluid's inertia is small (Darcy
+    flow) ``v`` is algebraic like ``p``, and interpolated initial data are not
+    consistent with the discrete equations, so ``v`` jumps onto them in the first step
+    by the spatial error, which no step size reduces (measured on the paper's case:
+    with ``("u", "v")`` the first step is rejected down to any ``dt_min``). Add ``"v"``
+    where fluid inertia matters. From rest or after a sudden load the solution is not smooth
+    at the start (``sqrt(t)`` under a step load), and only an absolute tolerance lets the
+    first steps pass: give ``atol`` in the units of the blocks for such problems.
+    ``error_per``: ``"step"`` (the default: the local error of each step, as DAE codes
+    do; the error at ``t_end`` falls as ``tol^{2/3}`` with BDF2) or ``"unit step"`` (the
+    local error per unit step relative to ``t_end``: the error at ``t_end`` proportional
+    to the tolerance, for smooth solutions; a solution with a ``sqrt(t)`` start, as under
+    a step load, defeats it, since its error per unit step grows as the step shrinks).
     """
 
     dt: float = 1e-3
     t_end: float = 0.1
     order: int = 2
-    rtol: float = 1e-9
-    xtol: float = 1e-10
+    newton_rtol: float = 1e-9
+    newton_xtol: float = 1e-10
     max_iter: int = 12
     linear_solver: str = "auto"
     progress: bool = False
@@ -127,6 +154,13 @@ class SolverOptions:
     checkpoint_every: int = 10
     predictor: int = 2
     check_solves: bool = False
+    adaptive: bool = False
+    rtol: float = 1e-4
+    atol: object = None
+    dt_max: float | None = None
+    max_order: int = 2
+    error_fields: tuple = ("u",)
+    error_per: str = "step"
 
     def min_level(self) -> int:
         """Largest number of halvings of ``dt`` allowed by ``dt_min``."""
@@ -135,7 +169,9 @@ class SolverOptions:
 
     def validate(self) -> int:
         """Raise ``ValueError`` naming the option if one is unusable; returns the number
-        of steps."""
+        of steps (0 in adaptive mode)."""
+        if self.adaptive:
+            return self._validate_adaptive()
         n = steps_of(self.dt, self.t_end)
 
         def real(name, lo=None, hi=None, lo_open=False, allow_none=False):
@@ -157,8 +193,8 @@ class SolverOptions:
 
         if self.order not in BDF or isinstance(self.order, bool):
             raise ValueError(f"SolverOptions.order = {self.order!r}: BDF order must be 1 or 2")
-        real("rtol", 0.0)
-        real("xtol", 0.0)
+        real("newton_rtol", 0.0)
+        real("newton_xtol", 0.0)
         real("refresh_ratio", 0.0, 1.0, lo_open=True)
         real("max_rate", 0.0, 1.0, lo_open=True)
         real("floor_tol", 0.0)
@@ -179,6 +215,39 @@ class SolverOptions:
                 steps_of(self.dt, tt, ("dt", f"output time {tt:g}"))
         return n
 
+    def _validate_adaptive(self) -> int:
+        for name in ("dt", "t_end", "rtol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) \
+                    or not (math.isfinite(v) and v > 0):
+                raise ValueError(f"SolverOptions.{name} = {v!r} must be finite and > 0")
+        for name in ("dt_min", "dt_max"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
+                                  or not (math.isfinite(v) and v > 0)):
+                raise ValueError(f"SolverOptions.{name} = {v!r} must be finite and > 0")
+        if self.max_order not in (1, 2) or isinstance(self.max_order, bool):
+            raise ValueError(f"SolverOptions.max_order = {self.max_order!r}: 1 or 2")
+        atol = self.atol if isinstance(self.atol, dict) else {"atol": self.atol}
+        for k, v in atol.items():
+            if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
+                                  or not (math.isfinite(v) and v >= 0)):
+                raise ValueError(f"SolverOptions.atol[{k!r}] = {v!r} must be finite and >= 0")
+        if self.checkpoint is not None:
+            raise ValueError("SolverOptions.checkpoint: not available with adaptive=True")
+        if self.error_per not in ("step", "unit step"):
+            raise ValueError(f"SolverOptions.error_per = {self.error_per!r}: 'step' or "
+                             "'unit step'")
+        if not self.error_fields or any(f not in ("u", "v") for f in self.error_fields):
+            raise ValueError(f"SolverOptions.error_fields = {self.error_fields!r}: a non-empty "
+                             "selection of 'u' and 'v'")
+        for tt in self.output_times:
+            if isinstance(tt, bool) or not isinstance(tt, numbers.Real) \
+                    or not (math.isfinite(tt) and 0 <= tt <= self.t_end):
+                raise ValueError(f"SolverOptions.output_times: {tt!r} is not a time in "
+                                 f"[0, t_end = {self.t_end:g}]")
+        return 0
+
 
 @dataclass
 class Stats:
@@ -196,6 +265,8 @@ class Stats:
         Jacobian factorizations.
     residuals : int
         Residual evaluations (with or without the Jacobian).
+    rejections : int
+        Adaptive steps rejected (error estimate above the tolerance or Newton failure).
     jacobians, jacobian_s : int, float
         Jacobian assemblies and their wall time [s] (part of ``assembly_s``).
     retries : int
@@ -211,6 +282,7 @@ class Stats:
     solve_s: float = 0.0
     factorizations: int = 0
     residuals: int = 0
+    rejections: int = 0
     jacobians: int = 0
     jacobian_s: float = 0.0
     retries: int = 0

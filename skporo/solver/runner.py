@@ -24,7 +24,7 @@ from ..fem.linsolve import make_solver
 from ..fem.tensors import det
 from ..model.kinematics import deformation_gradient
 from ..model.weakform import WeakForm
-from . import bdf, checkpoint
+from . import adaptive, bdf, checkpoint
 from .constraints import Constraints
 from .newton import Newton
 from .options import SolverOptions, Stats
@@ -60,7 +60,9 @@ class Solver:
     space of ``[[v_flt]]·m`` and cost the paper case a factor 1.8 in the ``u_s`` error at
     n = 16). When both components of ``v`` are prescribed on the whole outer boundary
     nothing fixes the pressure level, and ``p`` is set to 0 at one node of the first
-    subdomain (:attr:`gauge`, its global dof).
+    subdomain (:attr:`gauge`, its global dof). ``compiled``: the volume Jacobian from the
+    compiled kernel (:class:`skporo.model.weakform.WeakForm`; ``"auto"``: on large
+    subdomains when numba is installed).
 
     Attributes
     ----------
@@ -78,14 +80,15 @@ class Solver:
         The Newton solver of the current (or last) run.
     """
 
-    def __init__(self, problem, intorder: int = 4, pin_multiplier_ends: bool = False):
+    def __init__(self, problem, intorder: int = 4, pin_multiplier_ends: bool = False,
+                 compiled="auto"):
         problem.check()
         self.problem = problem
         self.pin_multiplier_ends = pin_multiplier_ends
         itf = {s: (i.minus, i.plus) for s, i in problem.interfaces.items()}
         self.disc = d = Discretization(problem.mesh, itf, intorder=intorder)
         self.layout = d.layout
-        self.weakform = WeakForm(problem, d)
+        self.weakform = WeakForm(problem, d, compiled)
         self.terms = self.weakform.terms
         self.assembler = Assembler(self.terms, self.layout.size)
         self.constraints = Constraints(problem, d, pin_multiplier_ends)
@@ -211,6 +214,10 @@ class Solver:
         from ..post.results import Result
 
         nsteps = opts.validate()
+        if opts.adaptive:
+            if resume is not None:
+                raise ValueError("resume: not available with adaptive=True")
+            return self._run_adaptive(opts, callback)
         opts, resume = checkpoint.automatic(self, opts, resume)
         if opts.checkpoint is not None:
             check_output_file(opts.checkpoint, what="checkpoint")
@@ -292,6 +299,88 @@ class Solver:
             if callback is not None:
                 callback(n, t_n, xnew, vsnew)
         result.stats = self.stats
+        return result
+
+    def _run_adaptive(self, opts, callback=None):
+        """Variable-step BDF with local error control (see :class:`SolverOptions` and
+        :mod:`skporo.solver.adaptive`); ``callback(n, t, x, vs)`` after every accepted
+        step; ``Result.steps`` lists them (``t``, ``dt``, ``order``, ``newton`` linear
+        solves, ``error`` estimate, ``rejected`` tries before it)."""
+        from ..post.results import Result
+
+        linear = make_solver(opts.linear_solver, debug=opts.check_solves)
+        self.nonlinear = Newton(opts, linear, self.stats)
+        L, st = self.layout, self.stats
+        us = L.slice(L.DISPLACEMENT)
+        ctl = adaptive.StepController(
+            {n: L.slice(n) for n in L.fields if L.parse(n)[0] in opts.error_fields},
+            opts.rtol, opts.atol)
+        t_end = opts.t_end
+        dt_min = opts.dt * 1e-6 if opts.dt_min is None else opts.dt_min
+        dt_max = t_end if opts.dt_max is None else opts.dt_max
+        hist = self.initial_history(opts.dt)
+        result = Result(self)
+        result.steps = []
+        pending = sorted({float(tt) for tt in opts.output_times if tt > 0} | {t_end})
+        if 0 in opts.output_times:
+            result.add(0.0, *hist[0])
+        t, h = 0.0, min(opts.dt, dt_max)
+        h_prev = hist.times[0] - hist.times[1] if len(hist) > 1 else None
+        tries, n = [], 0
+        while t < t_end and t_end - t > 1e-12 * t_end:
+            if t + 1.1 * h >= t_end:
+                h = t_end - t                     # land on t_end (at most 10 % longer)
+            k = min(opts.max_order, len(hist) - 1, 2) if len(hist) > 1 else 1
+            a = adaptive.bdf_coefficients(k, h, h_prev)
+            t1 = t_end if h == t_end - t else t + h
+            x_pred = hist.predict(t1, k)
+            self.level = self.time_level(t1, h, a, hist)
+            try:
+                x, its = self.newton(x_pred, t1, opts, linear)
+            except DataError:
+                raise
+            except NewtonError as exc:
+                tries.append(f"t = {t1:.6g} s, dt = {h:.4g} s: {exc}")
+                st.rejections += 1
+                self.nonlinear.invalidate()
+                h *= 0.25
+                if h < dt_min:
+                    raise NewtonError(f"adaptive step at t = {t:.6g} s failed down to dt_min = "
+                                      f"{dt_min:.4g} s; tries: " + "; ".join(tries)) from None
+                continue
+            x_pred[self.fixed] = x[self.fixed]   # constraint data are not integration error
+            factor = adaptive.lte_factor([t1] + hist.times[:k + 1], a, k)
+            err = ctl.error(x, x_pred, factor)
+            if opts.error_per == "unit step":
+                err *= t_end / h                  # error per unit step, relative to t_end
+            if not err <= 1.0:
+                tries.append(f"t = {t1:.6g} s, dt = {h:.4g} s: error estimate {err:.3g}")
+                st.rejections += 1
+                h *= min(0.9, ctl.factor(err, k, opts.error_per))
+                if h < dt_min:
+                    raise NewtonError(f"adaptive step at t = {t:.6g} s: the error estimate "
+                                      f"stays above the tolerance down to dt_min = "
+                                      f"{dt_min:.4g} s") from None
+                continue
+            vs = hist.solid_velocity(x, self.level, us)
+            hist.push(x, vs, t1)
+            n += 1
+            st.steps += 1
+            st.newton_iterations.append(its)
+            result.steps.append({"t": t1, "dt": h, "order": k, "newton": its, "error": err,
+                                 "rejected": len(tries)})
+            tries = []
+            while pending and pending[0] <= t1 * (1 + 1e-12):
+                tt = pending.pop(0)
+                result.add(tt, *(hist.interpolate(tt) if tt < t1 else (x, vs)))
+            if opts.progress:
+                print(f"\r  t = {t1:.4g} s ({100 * t1 / t_end:.0f} %), dt = {h:.3g} s, order {k}"
+                      f", step {n}, Newton {its}", end="" if t1 < t_end else "\n", flush=True)
+            if callback is not None:
+                callback(n, t1, x, vs)
+            t, h_prev = t1, h
+            h = min(h * ctl.factor(err, k, opts.error_per), dt_max)
+        result.stats = st
         return result
 
     def problem_hash(self, dt=1e-3) -> str:

@@ -1,0 +1,137 @@
+"""The compiled tangent of the volume integrand (:mod:`skporo.model.kernels`, issue #11)
+against the complex-step reference (:func:`skporo.model.equations.volume`, differentiated
+exactly as :class:`skporo.fem.assembly.Assembler` does)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from skporo.fem.assembly import H  # noqa: E402
+from skporo.model import equations, kernels  # noqa: E402
+from skporo.model.materials import Material  # noqa: E402
+
+NE, NQ = 7, 6
+TRIALS = {"u": 2, "v": 2, "p": 1}
+MATERIALS = {"porous": Material(),   # the paper's material A (phi_Rs 0.4, mu_D > 0)
+             "porous-B": Material(phi_Rs=0.8, kappa_s=1e-11, mu_Re=1e4),   # and B
+             "fluid": Material(phi_Rs=0.0, mu_D=0.0, mu_Re=0.0)}
+
+
+def slots(ncomp):
+    """The assembler's scalar input slots of a trace."""
+    return [("val", c) for c in range(ncomp)] + [("grad", c, d) for c in range(ncomp)
+                                                 for d in range(2)]
+
+
+def state(seed=0):
+    """A large-deformation state (|Grad u| ~ 0.2), nonzero histories and sources."""
+    rng = np.random.default_rng(seed)
+
+    def r(*shape, s=1.0):
+        return s * rng.standard_normal(shape + (NE, NQ))
+
+    U = {"u": (r(2, s=0.05), r(2, 2, s=0.2)), "v": (r(2, s=0.1), r(2, 2, s=1.0)),
+         "p": (r(1, s=10.0), r(1, 2, s=1e3))}
+    C = {"h_vs": r(2, s=0.1), "h_Gvs": r(2, 2, s=1.0), "h_as": r(2, s=1.0),
+         "h_v": r(2, s=1.0), "s_mix": r(2, s=1e2), "s_fluid": r(2, s=1e2),
+         "s_mass": 0.1 * rng.standard_normal((NE, NQ))}
+    return U, C, 3.0
+
+
+def complex_step(U, C, mat, c):
+    """``{(test role, trial role, slot): (dval, dgrad)}`` by the assembler's rule."""
+    ref = {}
+    for role, ncomp in TRIALS.items():
+        val, grad = U[role]
+        for slot in slots(ncomp):
+            v2, g2 = val.astype(complex), grad.astype(complex)
+            if slot[0] == "val":
+                v2[slot[1]] += 1j * H
+            else:
+                g2[slot[1], slot[2]] += 1j * H
+            out = equations.volume({**U, role: (v2, g2)}, C, mat, c)
+            for trole, (cval, cgrad) in out.items():
+                ref[trole, role, slot] = (np.imag(cval) / H, np.imag(cgrad) / H)
+    return ref
+
+
+def close(a, b, tol=1e-12):
+    """``|a - b| <= tol max|b|`` (relative to the largest magnitude of the array)."""
+    a, b = np.broadcast_to(a, b.shape), np.asarray(b)
+    return np.abs(a - b).max() <= tol * np.abs(b).max()
+
+
+@pytest.mark.parametrize("name", sorted(MATERIALS))
+@pytest.mark.parametrize("scalar_sources", [False, True])
+def test_equals_volume_and_its_complex_step_derivatives(name, scalar_sources):
+    """``out`` equals :func:`equations.volume` and every ``dout`` entry the complex-step
+    derivative, to 1e-12 relative to the largest magnitude of each array; an omitted key
+    is one whose complex-step derivative is exactly zero."""
+    mat = MATERIALS[name]
+    assert kernels.has_compiled_volume(mat)
+    U, C, c = state()
+    if scalar_sources:
+        C.update(s_mix=0.0, s_fluid=0.0, s_mass=0.0)
+    out, dout = kernels.volume_tangent(U, C, mat, c)
+    base = equations.volume(U, C, mat, c)
+    assert out.keys() == base.keys()
+    for role, (cval, cgrad) in base.items():
+        assert out[role][0].shape == cval.shape and out[role][1].shape == cgrad.shape
+        assert close(out[role][0], cval) and close(out[role][1], cgrad), role
+    ref = complex_step(U, C, mat, c)
+    assert set(dout) <= set(ref)
+    for key, (dval, dgrad) in ref.items():
+        if key not in dout:
+            assert not np.any(dval) and not np.any(dgrad), key
+            continue
+        kval, kgrad = dout[key]
+        assert kval.shape == dval.shape and kgrad.shape == dgrad.shape, key
+        for k, r in ((kval, dval), (kgrad, dgrad)):
+            if np.any(r):
+                assert close(k, r), (key, np.abs(k - r).max() / np.abs(r).max())
+            else:
+                assert np.abs(k).max() <= 1e-12 * max(np.abs(x).max() for x in ref[key]), key
+
+
+@pytest.mark.parametrize("name", sorted(MATERIALS))
+def test_taylor(name):
+    """``|F(U + e dU) - F(U) - e dF|`` decays like ``e^2`` for every output array, ``dF``
+    assembled from ``dout`` (random directions in every input slot, also the unused value
+    of ``p``)."""
+    mat = MATERIALS[name]
+    U, C, c = state(2)
+    rng = np.random.default_rng(5)
+    dU = {r: tuple(0.5 * a.std() * rng.standard_normal(a.shape) for a in U[r]) for r in U}
+    out, dout = kernels.volume_tangent(U, C, mat, c)
+    dF = {t: [np.zeros_like(a) for a in out[t]] for t in out}
+    for (trole, role, slot), (dval, dgrad) in dout.items():
+        dx = dU[role][0][slot[1]] if slot[0] == "val" else dU[role][1][slot[1], slot[2]]
+        dF[trole][0] += dval * dx
+        dF[trole][1] += dgrad * dx
+    es = 2.0 ** -np.arange(4, 10)
+    rem = {(t, k): [] for t in out for k in range(2)}
+    for e in es:
+        Ue = {r: tuple(a + e * da for a, da in zip(U[r], dU[r], strict=True)) for r in U}
+        oute, _ = kernels.volume_tangent(Ue, C, mat, c)
+        for t, k in rem:
+            rem[t, k].append(np.abs(oute[t][k] - out[t][k] - e * dF[t][k]).max())
+    for key, r in rem.items():
+        slope = np.polyfit(np.log(es), np.log(r), 1)[0]
+        assert abs(slope - 2.0) <= 0.1, (key, slope, r)
+
+
+def test_user_laws_keep_the_complex_step_path():
+    assert kernels.has_compiled_volume(Material())
+    assert not kernels.has_compiled_volume(Material(mu_f_law=lambda phi: 2e-2 * phi**2))
+    assert not kernels.has_compiled_volume(Material(mu_B_law=lambda phi: 2e-2 * phi**2))
+    assert not kernels.has_compiled_volume(
+        Material(darcy_law=lambda phi, mu_D, kappa: mu_D / kappa * phi**3))
+    # a default partial, but with another material's coefficient
+    m = Material()
+    m.mu_f_bar = 5e-2
+    assert not kernels.has_compiled_volume(m)
+    with pytest.raises(ValueError, match="has_compiled_volume"):
+        kernels.volume_tangent(*state()[:2], Material(mu_f_law=lambda phi: phi), 1.0)
