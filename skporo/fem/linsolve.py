@@ -152,7 +152,8 @@ class Pardiso:
                         and np.array_equal(self._indices, indices))):
             if self._pattern is not None:
                 self.release()
-            self._indptr, self._indices = np.ascontiguousarray(indptr), np.ascontiguousarray(indices)
+            self._indptr = np.ascontiguousarray(indptr)
+            self._indices = np.ascontiguousarray(indices)
             self._n = As.shape[0]
             self._call(11, As.data)
             self._pattern = True
