@@ -151,7 +151,16 @@ def cmd_mms(args) -> int:
     from .studies import verification as study
 
     case = mms.load(args.case)   # errors name the case before any long work
-    steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
+    time_options = None
+    if args.adaptive:
+        from .solver import SolverOptions
+
+        atol = None if args.atol_u is None else {"u": args.atol_u}
+        time_options = {"adaptive": True, "rtol": args.rtol, "atol": atol,
+                        "error_per": args.error_per}
+        SolverOptions(dt=args.dt, t_end=args.t_end, **time_options).validate()
+    else:
+        steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
     _check_solver(args.solver)
     _check_outputs(args)
     ckdir, resume = _checkpoint_dir(args, "mms", None)
@@ -164,7 +173,8 @@ def cmd_mms(args) -> int:
     res = study.run(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
                     linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
                     diagonal=args.diagonal, on_level=on_level, checkpoint_dir=ckdir,
-                    checkpoint_every=args.checkpoint_every, resume=resume)
+                    checkpoint_every=args.checkpoint_every, resume=resume,
+                    time_options=time_options)
     print(study.format_table(res))
     if args.json:
         write_json(args.json, res.to_json())
@@ -309,6 +319,15 @@ def build_parser():
     s.add_argument("--plot", help="write the convergence figure (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per level")
     s.add_argument("--quiet", action="store_true", help="no progress output")
+    s.add_argument("--adaptive", action="store_true",
+                   help="adaptive BDF steps (docs/time.md); --dt is then the first step")
+    s.add_argument("--rtol", type=positive, default=1e-4,
+                   help="with --adaptive: relative local-error tolerance (default 1e-4)")
+    s.add_argument("--atol-u", type=positive, default=None,
+                   help="with --adaptive: absolute tolerance of u_s [m] (default: rtol "
+                   "times the largest |u_s|)")
+    s.add_argument("--error-per", choices=("step", "unit step"), default="step",
+                   help="with --adaptive: bound the error per step (default) or per unit step")
     _add_common(s)
     s.set_defaults(func=cmd_mms)
     s = sub.add_parser("channel", help="Poiseuille flow over a rigid porous layer",

@@ -44,6 +44,7 @@ class Level:
     solve_s: float = 0.0
     factorizations: int = 0
     peak_rss_mb: float = 0.0
+    steps: list | None = None
 
 
 @dataclass
@@ -129,13 +130,15 @@ def _write_manifest(directory, params, res):
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
               progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None,
               geometry_order=2, checkpoint_dir=None, checkpoint_every=10,
-              resume=False) -> StudyResult:
+              resume=False, time_options=None) -> StudyResult:
     """Run the convergence study of an :class:`mms.Case`; see the module docstring.
 
     ``diagonal`` is the direction of the cell diagonals (``"sw-ne"`` along (1, 1), the
     tables' default, or ``"nw-se"``); ``geometry_order`` meshes a curved interface with
     isoparametric (2) or straight-sided (1) triangles; ``on_level(result)`` is called
     after every level (``result.complete`` is True only after the last).
+    ``time_options``: further :class:`~skporo.solver.SolverOptions` (e.g. ``adaptive=True,
+    rtol=1e-5``: then ``dt`` is the first step and each level records its ``steps``).
 
     ``checkpoint_dir``: the study records its parameters and finished levels in
     ``checkpoint_dir/study.json`` after every level, and each level's solver writes
@@ -144,7 +147,12 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
     (not recomputed), the level in progress continues from its checkpoint; the
     parameters must equal the recorded ones (``ValueError`` naming the first that
     differs)."""
-    steps_of(dt, t_end)
+    if (time_options or {}).get("adaptive"):
+        SolverOptions(dt=dt, t_end=t_end, **time_options).validate()
+        if checkpoint_dir is not None:
+            raise ValueError("checkpoint_dir: not available with adaptive steps")
+    else:
+        steps_of(dt, t_end)
     levels = list(levels)
     for n in levels:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -184,7 +192,7 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         if progress:
             print(f"level n = {n}: {solver.layout.size} dofs")
         opts = SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
-                             progress=progress)
+                             progress=progress, **(time_options or {}))
         ck = None
         if checkpoint_dir is not None:
             ck = Path(checkpoint_dir) / f"n{n}.npz"
@@ -202,7 +210,8 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
             newton_iterations=st.newton_iterations, wall_s=time.perf_counter() - t0,
             assembly_s=st.assembly_s, factor_s=st.factor_s, solve_s=st.solve_s,
             factorizations=st.factorizations,
-            peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
+            peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            steps=getattr(r, "steps", None)))
         if vtu_dir is not None:
             from ..post.output import write_vtu
             write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
