@@ -118,3 +118,18 @@ def test_adaptive_gives_up_below_dt_min(paper_case):
     with pytest.raises(NewtonError, match="dt_min"):
         s.run(SolverOptions(dt=1e-3, t_end=0.01, adaptive=True, rtol=1e-14, atol=0.0,
                             dt_min=1e-4))
+
+
+def test_cli_adaptive_study(tmp_path):
+    """``skporo mms --adaptive`` runs, and the JSON records each level's steps."""
+    import json
+
+    from skporo.cli import main
+
+    out = tmp_path / "a.json"
+    assert main(["mms", "--levels", "2", "--t-end", "0.01", "--adaptive", "--rtol", "1e-3",
+                 "--atol-u", "1e-9", "--quiet", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    steps = d["levels"][0]["steps"]
+    assert steps and steps[-1]["t"] == pytest.approx(0.01) and d["complete"]
+    assert {"t", "dt", "order", "newton", "error", "rejected"} <= set(steps[0])

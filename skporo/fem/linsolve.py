@@ -45,6 +45,10 @@ class SuperLU:
         if self.debug:
             self.A = As
 
+    def release(self):
+        """Drop the factorization."""
+        self.lu = None
+
     def solve(self, b):
         rhs = self.r * b
         x = self.lu.solve(rhs)

@@ -298,8 +298,16 @@ class Solver:
                 checkpoint.write(self, opts, n, nsteps, hist, prev, level, successes, result)
             if callback is not None:
                 callback(n, t_n, xnew, vsnew)
+        self._release(linear)
         result.stats = self.stats
         return result
+
+    def _release(self, linear):
+        """Free the factorization at the end of a run (the largest allocation; error norms
+        and outputs come after it)."""
+        if hasattr(linear, "release"):
+            linear.release()
+        self.nonlinear.invalidate()
 
     def _run_adaptive(self, opts, callback=None):
         """Variable-step BDF with local error control (see :class:`SolverOptions` and
@@ -380,6 +388,7 @@ class Solver:
                 callback(n, t1, x, vs)
             t, h_prev = t1, h
             h = min(h * ctl.factor(err, k, opts.error_per), dt_max)
+        self._release(linear)
         result.stats = st
         return result
 
