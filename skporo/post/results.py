@@ -18,6 +18,7 @@ class Result:
         self.states: list[np.ndarray] = []
         self.solid_velocities: list[np.ndarray] = []
         self.stats = None
+        self.steps: list | None = None   # adaptive runs: one record per accepted step
 
     def add(self, t, x, vs=None):
         self.times.append(float(t))

@@ -43,13 +43,15 @@ class Newton:
     ``opts.refresh_ratio`` in an iteration.
 
     Converged when the error left after an update, estimated from the increments, is
-    below ``opts.newton_xtol`` relative to each block's size: with ``inc`` the largest relative
-    block increment and ``rho`` the observed contraction (the ratio of the last two
-    increments, or the last measured one of the same factorization), ``rho / (1 - rho)
-    inc <= xtol`` (or ``inc <= xtol``). The update is then accepted without evaluating
-    the residual again. This test does not depend on how good the predictor was. Also
-    converged when every block's residual is below ``opts.newton_rtol`` times that block's
-    reference magnitude (:attr:`rscale`: its largest first residual so far).
+    below ``opts.newton_xtol`` relative to each block's size: with ``inc`` the largest
+    relative block increment and ``rho`` the observed contraction (the ratio of the last
+    two increments, or the last measured one of the same factorization),
+    ``rho / (1 - rho) inc <= xtol`` (or ``inc <= xtol``). The update is then accepted
+    without evaluating the residual again. This test does not depend on how good the
+    predictor was. Also converged when every block's residual is below
+    ``opts.newton_rtol`` times that block's reference magnitude (:attr:`rscale`: its
+    largest first residual so far). A system that converged with ``rho > opts.max_rate``
+    leaves the factorization marked as aged: the next system starts with a fresh one.
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
     (:mod:`skporo.fem.linsolve`); ``stats``: a :class:`~skporo.solver.options.Stats` to
