@@ -133,3 +133,26 @@ def test_cli_adaptive_study(tmp_path):
     steps = d["levels"][0]["steps"]
     assert steps and steps[-1]["t"] == pytest.approx(0.01) and d["complete"]
     assert {"t", "dt", "order", "newton", "error", "rejected"} <= set(steps[0])
+
+
+@pytest.mark.parametrize("kw,piece", [
+    (dict(predictor=-1), "predictor"), (dict(max_rate=0.0), "max_rate"),
+    (dict(max_rate=1.5), "max_rate"), (dict(newton_xtol=float("nan")), "newton_xtol"),
+])
+def test_new_newton_options_are_checked(kw, piece):
+    with pytest.raises(ValueError, match=piece):
+        SolverOptions(dt=1e-3, t_end=0.01, **kw).validate()
+
+
+def test_compiled_option_is_checked(paper_case):
+    with pytest.raises(ValueError, match="compiled"):
+        Solver(mms_problem(paper_case, 2), compiled="yes")
+
+
+def test_cli_adaptive_bad_tolerance_writes_nothing(tmp_path, capsys):
+    from skporo.cli import main
+
+    out = tmp_path / "a.json"
+    assert main(["mms", "--levels", "2", "--adaptive", "--rtol", "-1", "--json",
+                 str(out)]) == 2
+    assert "--rtol" in capsys.readouterr().err and not out.exists()

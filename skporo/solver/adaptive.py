@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..fem.discretization import Layout
 from .bdf import BDF, bdf2_variable
 
 
@@ -89,7 +90,7 @@ class StepController:
     def _atol(self, name, x):
         a = self.atol
         if isinstance(a, dict):
-            kind = name.partition(":")[0]
+            kind = Layout.parse(name)[0]
             a = a.get(name, a.get(kind))
         if a is None:
             return self.rtol * max(np.abs(x).max(initial=0.0), 1e-300)
