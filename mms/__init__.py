@@ -7,6 +7,11 @@
 >>> case.exact("p", X, Y, t, "B")
 >>> case.sources(X, Y, t, "A")       # all sources of A in one pass: {key: array}
 >>> mms.loads(toml_text)             # a case from TOML text, generated in memory
+
+A case derived from a TOML file or text is cached (:mod:`mms.cache`, in
+``~/.cache/skporo/mms`` or ``$SKPORO_CACHE_DIR/mms``) and the next load of the same
+text takes the cached module (``case.from_cache``); ``mms.load(path, no_cache=True)`` or
+``SKPORO_NO_CACHE=1`` derives it again.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ except ModuleNotFoundError:  # Python < 3.11
 
 import sympy as sp
 
-from .derive import (CaseSpec, Interface, Material, SubdomainFields, X, Y, t, x, y)
+from .derive import CaseSpec, Interface, Material, SubdomainFields, X, Y, t, x, y
 from .expr import ExpressionError, parse_expression
 
 CASES_DIR = Path(__file__).parent / "cases"

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from . import cache
 from .case import CaseError, builtin_cases, case_path, read_case
-from .evaluate import build_module_text, generated_path
+from .evaluate import build_module_text, cached_module_text, generated_path
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -71,10 +73,15 @@ def cmd_show(args) -> int:
     return 0
 
 
-def _build(path):
+def _build(path, use_cache=False):
+    """``(module text, case name, seconds, cache entry used or None)`` of a case."""
     t0 = time.perf_counter()
-    text, der = build_module_text(path)
-    return text, der.spec.name, time.perf_counter() - t0
+    if use_cache:
+        text, name, cached = cached_module_text(path)
+    else:
+        text, der = build_module_text(path)
+        name, cached = der.spec.name, None
+    return text, name, time.perf_counter() - t0, cached
 
 
 def _default_out(path: Path, name: str) -> Path:
@@ -98,6 +105,8 @@ def cmd_generate(args) -> int:
     outs = [Path(args.out) if args.out else _default_out(p, read_case(p)[0].name)
             for p in paths]
     jobs = args.jobs if args.jobs is not None else min(len(paths), os.cpu_count() or 1)
+    # --check compares with a fresh generation: never from the cache
+    build = functools.partial(_build, use_cache=not (args.check or args.no_cache))
     results = None
     if jobs > 1 and len(paths) > 1:
         # the cases are independent: derive and print them in parallel processes
@@ -106,13 +115,16 @@ def cmd_generate(args) -> int:
 
         try:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
-                results = list(pool.map(_build, paths))
+                results = list(pool.map(build, paths))
         except (OSError, NotImplementedError, BrokenProcessPool):
             results = None     # no process pool here (sandbox, no semaphores): serially
     if results is None:
-        results = [_build(p) for p in paths]
+        results = [build(p) for p in paths]
     stale = 0
-    for case, out, (text, _name, dt) in zip(targets, outs, results, strict=True):
+    for case, out, (text, _name, dt, cached) in zip(targets, outs, results, strict=True):
+        if cached is not None and not args.quiet:
+            print(f"mms: {case}: using the cached module {cached} (--no-cache derives it "
+                  "again)", file=sys.stderr)
         if args.check:
             old = out.read_text() if out.is_file() else None
             if old != text:
@@ -124,6 +136,19 @@ def cmd_generate(args) -> int:
             _atomic_write(out, text)
             print(f"wrote  {out} ({len(text.splitlines())} lines, {dt:.1f} s)")
     return 1 if stale else 0
+
+
+def cmd_cache(args) -> int:
+    if args.clear:
+        n = cache.clear()
+        print(f"removed {n} file(s) from {cache.cache_dir()}")
+        return 0
+    files = cache.entries()
+    state = " (off: SKPORO_NO_CACHE is set)" if cache.disabled() else ""
+    print(f"{cache.cache_dir()}: {len(files)} cached module(s){state}")
+    for f in files:
+        print(f"  {f.name}  {f.stat().st_size / 1024:.0f} kB")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -151,7 +176,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-j", "--jobs", type=int, default=None,
                    help="parallel processes over cases (default: one per case, at most "
                    "the number of CPUs)")
+    s.add_argument("--no-cache", action="store_true",
+                   help="derive every case again: neither read nor write the derivation "
+                   "cache (also: SKPORO_NO_CACHE=1; --check never uses it)")
+    s.add_argument("-q", "--quiet", action="store_true",
+                   help="no message on stderr when a cached module is used")
     s.set_defaults(func=cmd_generate)
+    s = sub.add_parser("cache", help="show or clear the derivation cache",
+                       description="The cache of generated modules of derived cases "
+                       f"(${cache.ENV_DIR}/mms, else $XDG_CACHE_HOME/skporo/mms, else "
+                       "~/.cache/skporo/mms): print its directory and entries, or remove "
+                       "them with --clear.")
+    s.add_argument("--clear", action="store_true", help="remove every cached module")
+    s.set_defaults(func=cmd_cache)
     return p
 
 

@@ -1,18 +1,22 @@
-"""Loading a case for numerical evaluation (generated module, or generated in memory)."""
+"""Loading a case for numerical evaluation: the committed module of a built-in case, a
+cached module (:mod:`mms.cache`), or one derived and generated in memory."""
 
 from __future__ import annotations
 
 import importlib
+import logging
 import warnings
 from pathlib import Path
 
 import numpy as np
 
+from . import cache
 from .case import CaseError, case_hash, case_path, check_name, parse_case, read_case
-from .derive import (INTERFACE_FIELDS, INTERFACE_SOURCES, VOLUME_FIELDS, VOLUME_SOURCES,
-                     Derivation)
+from .derive import INTERFACE_FIELDS, INTERFACE_SOURCES, VOLUME_FIELDS, VOLUME_SOURCES, Derivation
 
 GENERATED_DIR = Path(__file__).parent / "generated"
+
+log = logging.getLogger("mms")
 
 
 def module_name(case_name: str) -> str:
@@ -46,6 +50,65 @@ def build_module_text(case) -> tuple[str, Derivation]:
     return _derive_and_print(spec, text, str(path))
 
 
+def _lookup(spec, text: str) -> tuple[str | None, Path]:
+    """The cached module text of a case (or None) and its cache entry's path.
+
+    The entry must pass :func:`mms.cache.read_entry` (key and digest), carry the case's
+    ``CASE`` and ``HASH`` (:func:`mms.case.case_hash`) and pass
+    :func:`mms.codegen.audit_module`; otherwise it is a miss (logged)."""
+    from .codegen import audit_module
+
+    key = cache.cache_key(text, spec.name)
+    path = cache.entry_path(spec.name, key)
+    src = cache.read_entry(path, key)
+    if src is None:
+        return None, path
+    if (f"\nHASH = {case_hash(text)!r}\n" not in src
+            or f"\nCASE = {spec.name!r}\n" not in src):
+        log.warning("mms cache: %s does not belong to case %r; deriving it again", path,
+                    spec.name)
+        return None, path
+    try:
+        audit_module(src)
+    except Exception as exc:       # a bad entry must never stop a load: a miss
+        log.warning("mms cache: %s fails the audit (%s: %s); deriving the case again", path,
+                    type(exc).__name__, exc)
+        return None, path
+    return src, path
+
+
+def cached_module_text(case, no_cache: bool = False) -> tuple[str, str, Path | None]:
+    """The numpy module of ``case`` (name or TOML path), from the cache when possible.
+
+    Parameters
+    ----------
+    case : str or pathlib.Path
+        Built-in case name or TOML path.
+    no_cache : bool
+        Neither read nor write the cache (as with ``SKPORO_NO_CACHE=1``).
+
+    Returns
+    -------
+    text : str
+        The module, as :func:`build_module_text` prints it.
+    name : str
+        The case's name.
+    cached : pathlib.Path or None
+        The cache entry the text was read from, None if it was derived.
+    """
+    path = case_path(case)
+    spec, text = read_case(path)
+    if cache.disabled(no_cache):
+        return _derive_and_print(spec, text, str(path))[0], spec.name, None
+    src, entry = _lookup(spec, text)
+    if src is not None:
+        log.info("mms cache: using %s for case %r", entry, spec.name)
+        return src, spec.name, entry
+    src = _derive_and_print(spec, text, str(path))[0]
+    cache.write_entry(entry, cache.cache_key(text, spec.name), src)
+    return src, spec.name, None
+
+
 class Case:
     """A manufactured-solution case ready for evaluation.
 
@@ -55,16 +118,29 @@ class Case:
         Fields, materials, interfaces, geometry and parameters.
     functions : dict
         ``(key, where) -> f(X, Y, t)``.
+    origin : str
+        Where the functions come from: ``"generated"`` (the committed module of a
+        built-in case), ``"cache"`` (a cached module, :mod:`mms.cache`) or ``"derived"``
+        (derived and generated in this process).
+    cache_path : pathlib.Path or None
+        The cache entry read or written, if any.
     """
 
-    def __init__(self, spec, functions, groups=None):
+    def __init__(self, spec, functions, groups=None, origin="derived", cache_path=None):
         self.spec = spec
         self.functions = functions
         self.groups = groups or {}
+        self.origin = origin
+        self.cache_path = cache_path
         self.name = spec.name
         self.subdomains = list(spec.subdomains)
         self.interfaces = {i.name: i for i in spec.interfaces}
         self.materials = spec.materials
+
+    @property
+    def from_cache(self) -> bool:
+        """Whether the functions were read from the cache (no derivation was run)."""
+        return self.origin == "cache"
 
     def _call(self, key, X, Y, t, where, allowed):
         if key not in allowed:
@@ -120,19 +196,70 @@ def _from_source(spec, src: str, label: str) -> Case:
     return Case(spec, namespace["FUNCTIONS"], namespace.get("GROUPS"))
 
 
-def loads(text: str, source: str = "<string>") -> Case:
-    """A case from the text of a TOML case file, derived and generated in memory
-    (a few seconds). Errors are :class:`mms.CaseError` naming ``source`` and the field."""
-    spec = parse_case(text, source=source)
+def _cached_case(spec, text: str) -> tuple[Case | None, Path]:
+    """The case from its cache entry (or None: a miss) and the entry's path."""
+    src, entry = _lookup(spec, text)
+    if src is None:
+        return None, entry
+    try:
+        case = _from_source(spec, src, f"{spec.name} (cached)")
+    except Exception as exc:       # a bad entry must never stop a load: a miss
+        log.warning("mms cache: %s cannot be executed (%s: %s); deriving the case again",
+                    entry, type(exc).__name__, exc)
+        return None, entry
+    case.origin, case.cache_path = "cache", entry
+    log.info("mms cache: using %s for case %r (derivation skipped)", entry, spec.name)
+    return case, entry
+
+
+def _derive(spec, text: str, source: str, no_cache: bool) -> Case:
+    """The case from the cache, else derived, generated and (unless off) cached."""
+    entry = None
+    if not cache.disabled(no_cache):
+        case, entry = _cached_case(spec, text)
+        if case is not None:
+            return case
     src, _ = _derive_and_print(spec, text, source)
-    return _from_source(spec, src, spec.name)
+    case = _from_source(spec, src, spec.name)
+    if entry is not None and cache.write_entry(entry, cache.cache_key(text, spec.name), src):
+        case.cache_path = entry
+    return case
 
 
-def load(case="cjg-two-squares") -> Case:
+def loads(text: str, source: str = "<string>", no_cache: bool = False) -> Case:
+    """A case from the text of a TOML case file.
+
+    Derived and generated in memory (seconds), or taken from the cache
+    (:mod:`mms.cache`) if this text was derived before; errors are
+    :class:`mms.CaseError` naming ``source`` and the field.
+
+    Parameters
+    ----------
+    text : str
+        The case file's text.
+    source : str
+        Its name in messages (and, for a text without ``name``, the case name's stem).
+    no_cache : bool
+        Neither read nor write the cache.
+    """
+    spec = parse_case(text, source=source)
+    return _derive(spec, text, source, no_cache)
+
+
+def load(case="cjg-two-squares", no_cache: bool = False) -> Case:
     """Load a case by built-in name or TOML path.
 
-    Uses the committed generated module when it is up to date; otherwise derives and
-    generates the module in memory (and warns, for built-in cases, that it is stale).
+    A built-in case uses its committed module in ``mms/generated`` when it is up to date
+    (and warns that it is stale otherwise). Any other case (and a stale built-in one) is
+    taken from the cache (:mod:`mms.cache`; logged on the ``"mms"`` logger) or derived,
+    generated in memory and cached. ``case.origin`` says which.
+
+    Parameters
+    ----------
+    case : str or pathlib.Path
+        Built-in case name or path to a TOML file.
+    no_cache : bool
+        Neither read nor write the cache (also: ``SKPORO_NO_CACHE=1``).
     """
     path = case_path(case)
     spec, text = read_case(path)
@@ -140,8 +267,8 @@ def load(case="cjg-two-squares") -> Case:
     if gen.is_file() and path.parent == GENERATED_DIR.parent / "cases":
         mod = importlib.import_module(f"mms.generated.{module_name(spec.name)}")
         if mod.HASH == case_hash(text):
-            return Case(spec, mod.FUNCTIONS, getattr(mod, "GROUPS", None))
-        warnings.warn(f"generated module for {spec.name!r} is stale; regenerating in memory "
-                      f"(run `mms generate {spec.name}`)", stacklevel=2)
-    src, _ = _derive_and_print(spec, text, str(path))
-    return _from_source(spec, src, spec.name)
+            return Case(spec, mod.FUNCTIONS, getattr(mod, "GROUPS", None), origin="generated")
+        warnings.warn(f"generated module for {spec.name!r} is stale; deriving it again "
+                      f"(or taking it from the derivation cache; run `mms generate "
+                      f"{spec.name}`)", stacklevel=2)
+    return _derive(spec, text, str(path), no_cache)

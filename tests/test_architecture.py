@@ -28,8 +28,8 @@ def _block_differences(L, x, ref):
 def test_regression_every_dof(paper_case):
     """Paper case, n = 8, 10 steps (SuperLU): every dof and the nodal solid velocity equal
     to the stored reference of this engine (``engine_paper_n8.npz``, written by
-    ``tests/data/make_identity.py`` after the Newton changes of issue #11) to 1e-12
-    relative to each block's largest value; the same Newton iterations per step."""
+    ``tests/data/make_identity.py`` after the Newton and memory changes of issue #11) to
+    1e-12 relative to each block's largest value; the same Newton iterations per step."""
     ref = np.load(DATA / "engine_paper_n8.npz")
     L, res = _paper_n8(paper_case)
     assert res.times[-1] == float(ref["t"])

@@ -135,3 +135,45 @@ def test_user_laws_keep_the_complex_step_path():
     assert not kernels.has_compiled_volume(m)
     with pytest.raises(ValueError, match="has_compiled_volume"):
         kernels.volume_tangent(*state()[:2], Material(mu_f_law=lambda phi: phi), 1.0)
+
+
+_CACHED_RUN = r"""
+import json, sys
+import numpy as np
+from skporo.model import kernels
+fn, keys, nrows, _ = kernels._kernel(True, True)
+X = np.linspace(0.1, 0.9, kernels._NX)[:, None] * np.ones((1, 3))
+X[2] = X[5] = 1.0
+OUT, D = np.zeros((15, 3)), np.zeros((nrows, 3))
+fn(X, np.linspace(1, 2, len(kernels._CONSTS)), OUT, D)
+print(json.dumps({"derive_s": kernels.BUILD_TIMES[(True, True)][0], "out": OUT.tolist(),
+                  "d": D.tolist()}))
+"""
+
+
+def test_generated_kernel_is_cached_on_disk(tmp_path):
+    """A second process takes the generated kernel from the cache (no derivation), with
+    the same numbers; a corrupted entry is derived again, not executed."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, SKPORO_CACHE_DIR=str(tmp_path))
+    env.pop("SKPORO_NO_CACHE", None)
+
+    def run():
+        p = subprocess.run([sys.executable, "-c", _CACHED_RUN], env=env, capture_output=True,
+                           text=True, timeout=600)
+        assert p.returncode == 0, p.stderr[-2000:]
+        return json.loads(p.stdout.splitlines()[-1])
+
+    first = run()
+    assert first["derive_s"] > 0
+    (entry,) = (tmp_path / "kernels").glob("volume_11-*.py")
+    second = run()
+    assert second["derive_s"] == 0.0
+    assert second["out"] == first["out"] and second["d"] == first["d"]
+    entry.write_text(entry.read_text().replace("NROWS", "NROWS = 0  #", 1))
+    third = run()
+    assert third["derive_s"] > 0 and third["d"] == first["d"]

@@ -64,3 +64,31 @@ def test_solve_is_repeatable_without_refactorization():
     x1, x2 = lin.solve(b), lin.solve(b)
     assert np.array_equal(x1, x2)
     assert np.abs(K @ x1 - b).max() < 1e-10
+
+
+@pytest.mark.parametrize("name", ["superlu", "pardiso"])
+def test_overwrite_keeps_the_pattern_and_frees(name):
+    """``factor(K, overwrite=True)`` (what Newton does) scales ``K`` in place but never
+    changes its pattern, which is the assembler's fixed one, even with explicit zeros;
+    the solution is the same as without overwrite; ``release_factor`` frees the
+    factors (a solve then raises or needs a new factor)."""
+    if name == "pardiso":
+        pytest.importorskip("pypardiso")
+    K = _saddle(seed=4)
+    off = np.nonzero(np.repeat(np.arange(K.shape[0]), np.diff(K.indptr)) != K.indices)[0]
+    K.data[off[::7]] = 0.0                             # explicit zeros in the pattern
+    indptr, indices = K.indptr.copy(), K.indices.copy()
+    b = np.linspace(1.0, 2.0, K.shape[0])
+    ref = make_solver(name)
+    ref.factor(K)
+    x_ref = ref.solve(b)
+    K0 = K.copy()
+    lin = make_solver(name)
+    lin.factor(K, overwrite=True)
+    assert np.array_equal(K.indptr, indptr) and np.array_equal(K.indices, indices)
+    x = lin.solve(b)
+    assert np.allclose(x, x_ref, rtol=1e-12, atol=1e-14 * np.abs(x_ref).max())
+    assert np.abs(K0 @ x - b).max() <= 1e-10 * np.abs(b).max()
+    lin.release_factor()
+    with pytest.raises((RuntimeError, AttributeError)):
+        lin.solve(b)

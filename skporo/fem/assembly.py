@@ -77,24 +77,24 @@ class Assembler:
             R += term.domain.traces[role].project(cval, cgrad, dx)
 
     # -- Jacobian -----------------------------------------------------------------------
-    def _local_blocks(self, term, x, level):
+    def _local_blocks(self, term, U, C, level, cells=slice(None)):
         """Local Jacobian blocks ``{(test role, trial role): K (ne, nloc_test, nloc_trial)}``
-        and the integrand's (real) output at ``x``."""
-        U = term.evaluate_inputs(x)
-        C = term.coefficients(level)
-        dx = term.domain.dx
+        and the integrand's (real) output on the elements ``cells`` of the domain, from
+        the inputs ``U`` and coefficients ``C`` restricted to them."""
+        dx = term.domain.dx[cells]
+        local = {r: _Local(tr, cells) for r, tr in term.domain.traces.items()}
         parts = {}    # (test role, trial role) -> [(W, phi)] over the input slots
         if term.tangent is not None:
             base, dout = term.tangent(U, C, level)
             for (trole, role, slot), (dval, dgrad) in dout.items():
-                tr = term.domain.traces[role]
+                tr = local[role]
                 phi = tr.val[:, slot[1]] if slot[0] == "val" else tr.grad[:, slot[1], slot[2]]
-                W = _test_project(term.domain.traces[trole], dval, dgrad, dx)
+                W = _test_project(local[trole], dval, dgrad, dx)
                 parts.setdefault((trole, role), []).append((W, phi))
             return self._element_blocks(parts), base
         base = term.integrand(U, C, level)
         for role in term.inputs:
-            tr = term.domain.traces[role]
+            tr = local[role]
             val, grad = U[role]
             ncomp = val.shape[0]
             for slot in _slots(ncomp):
@@ -116,7 +116,7 @@ class Assembler:
                     if not ((dval is not None and np.any(dval)) or
                             (dgrad is not None and np.any(dgrad))):
                         continue
-                    W = _test_project(term.domain.traces[trole], dval, dgrad, dx)
+                    W = _test_project(local[trole], dval, dgrad, dx)
                     parts.setdefault((trole, role), []).append((W, phi))
         return self._element_blocks(parts), base
 
@@ -132,58 +132,137 @@ class Assembler:
             blocks[key] = np.matmul(W.transpose(1, 0, 2), P.transpose(1, 2, 0))
         return blocks
 
+    def _chunked(self, term, x, level):
+        """``(cells, blocks, base)`` over chunks of :data:`CHUNK_POINTS` quadrature points
+        of the term's domain: the element blocks of a whole subdomain at n = 128 would
+        take gigabytes at once."""
+        U = term.evaluate_inputs(x)
+        C = term.coefficients(level)
+        shape = term.domain.dx.shape
+        for cells in _chunks(*shape):
+            Uc = {r: (_restrict(v, cells, shape), _restrict(g, cells, shape))
+                  for r, (v, g) in U.items()}
+            Cc = {k: _restrict(c, cells, shape) for k, c in C.items()}
+            blocks, base = self._local_blocks(term, Uc, Cc, level, cells)
+            yield cells, blocks, base
+
     def _build_pattern(self, x, level):
-        """Find the structural couplings with a random probe state and build the CSR."""
+        """Find the structural couplings with a random probe state and build the CSR:
+        ``indices``/``indptr`` (int32) and, per block key, the position in ``data`` of
+        every local entry (:attr:`_pos`, int32; entries of absent dofs go to a dummy
+        slot ``nnz``)."""
         rng = np.random.default_rng(0)
         r = rng.standard_normal(x.size)
         probe = x * (1 + 1e-3 * r) + 1e-9 * r
-        rows, cols, self._keys = [], [], []
+        present = set()
         for ti, term in enumerate(self.terms):
-            blocks, _ = self._local_blocks(term, probe, level)
-            for (trole, role) in sorted(blocks):
-                dt = term.domain.traces[trole].dofs   # (nloc_t, ne)
-                dr = term.domain.traces[role].dofs    # (nloc_r, ne)
-                r = np.broadcast_to(dt.T[:, :, None], (dt.shape[1], dt.shape[0], dr.shape[0]))
-                c = np.broadcast_to(dr.T[:, None, :], r.shape)
-                self._keys.append((ti, trole, role))
-                rows.append(r.ravel())
-                cols.append(c.ravel())
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        ok = (rows >= 0) & (cols >= 0)
-        diag = np.arange(self.size)
-        key = (np.concatenate([rows[ok], diag]).astype(np.int64) * self.size
-               + np.concatenate([cols[ok], diag]))
-        ukey, inv = np.unique(key, return_inverse=True)
-        self.indices = (ukey % self.size).astype(np.int32)
-        self.indptr = np.searchsorted(ukey // self.size, np.arange(self.size + 1)).astype(np.int32)
-        self._ok = ok
-        self._pos = inv[:ok.sum()]
-        self.nnz = ukey.size
+            for _, blocks, _ in self._chunked(term, probe, level):
+                present.update((ti, tr, ro) for tr, ro in blocks)
+        self._keys = sorted(present)
+        # the pattern: the union of every block's couplings and the diagonal, built block
+        # by block (one coordinate list of all blocks would take gigabytes at n = 128)
+        n = self.size
+        P = sps.identity(n, format="csr", dtype=np.int32)
+        self._offsets, start = {}, 0
+        for key in self._keys:
+            r, c, ok = self._block_coordinates(key)
+            P = P + sps.csr_matrix((np.ones(np.count_nonzero(ok), dtype=np.int32),
+                                    (r[ok], c[ok])), shape=(n, n))
+            self._offsets[key] = (start, r.size // self.terms[key[0]].domain.dx.shape[0])
+            start += r.size
+        P.sort_indices()
+        self.nnz = P.nnz
+        self.indices = P.indices.astype(np.int32)
+        self.indptr = P.indptr.astype(np.int32)
+        del P
+        # position in ``data`` of every local entry: a search among the sorted (row, col)
+        # keys of the pattern; absent dofs go to the dummy slot nnz
+        keys = (np.repeat(np.arange(n, dtype=np.int64), np.diff(self.indptr)) * n
+                + self.indices)
+        self._pos = np.empty(start, dtype=np.int32)
+        for key in self._keys:
+            r, c, ok = self._block_coordinates(key)
+            s0, _ = self._offsets[key]
+            pos = np.full(r.size, self.nnz, dtype=np.int32)
+            pos[ok] = np.searchsorted(keys, r[ok].astype(np.int64) * n + c[ok])
+            self._pos[s0:s0 + r.size] = pos
         self._pattern_built = True
+
+    def _block_coordinates(self, key):
+        """Global (row, column) of every local entry of a block, element-major like the
+        block ``(ne, ni, nj)``, and where both are dofs."""
+        term = self.terms[key[0]]
+        dt = term.domain.traces[key[1]].dofs   # (nloc_t, ne)
+        dr = term.domain.traces[key[2]].dofs   # (nloc_r, ne)
+        r = np.broadcast_to(dt.T[:, :, None], (dt.shape[1], dt.shape[0], dr.shape[0])).ravel()
+        c = np.broadcast_to(dr.T[:, None, :], (dt.shape[1], dt.shape[0], dr.shape[0])).ravel()
+        return r, c, (r >= 0) & (c >= 0)
 
     def jacobian(self, x, level):
         """Return ``(R, K)`` at the time level ``level``, ``K`` the CSR Jacobian (fixed
-        pattern)."""
+        pattern), assembled chunk by chunk of elements into one data array."""
         if not self._pattern_built:
             self._build_pattern(x, level)
         R = np.zeros(self.size)
-        blocks = {}
+        data = np.zeros(self.nnz + 1)          # the last slot collects absent dofs
         for ti, term in enumerate(self.terms):
-            b, base = self._local_blocks(term, x, level)
-            self._scatter_vec(R, term, base)
-            blocks.update({(ti, tr, ro): K for (tr, ro), K in b.items()})
-        missing = set(blocks) - set(self._keys)
-        if missing:
-            raise RuntimeError(f"Jacobian couplings outside the probed pattern: {sorted(missing)}")
-        parts = []
-        for key in self._keys:
-            K = blocks.get(key)
-            if K is None:
-                term = self.terms[key[0]]
-                dt, dr = term.domain.traces[key[1]].dofs, term.domain.traces[key[2]].dofs
-                K = np.zeros((dt.shape[1], dt.shape[0], dr.shape[0]))
-            parts.append(K.ravel())
-        vals = np.concatenate(parts)[self._ok]
-        data = np.bincount(self._pos, weights=vals, minlength=self.nnz)
-        K = sps.csr_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
+            bases = []
+            for cells, blocks, base in self._chunked(term, x, level):
+                bases.append((cells, base))
+                for (tr, ro), K in blocks.items():
+                    if (ti, tr, ro) not in self._offsets:
+                        raise RuntimeError(f"Jacobian coupling {(ti, tr, ro)} outside the "
+                                           "probed pattern")
+                    start, per = self._offsets[(ti, tr, ro)]
+                    pos = self._pos[start + cells.start * per:start + cells.stop * per]
+                    np.add.at(data, pos, K.ravel())
+            self._scatter_vec(R, term, _joined(term.domain, bases))
+        K = sps.csr_matrix((data[:self.nnz], self.indices, self.indptr),
+                           shape=(self.size, self.size))
         return R, K
+
+
+#: Quadrature points per chunk of the Jacobian assembly (memory ~ 1 kB per point).
+CHUNK_POINTS = 1 << 16
+
+
+def _chunks(ne, nq, points=None):
+    """Slices of whole elements with about ``points`` quadrature points each."""
+    step = max(1, (CHUNK_POINTS if points is None else points) // max(nq, 1))
+    return [slice(i, min(i + step, ne)) for i in range(0, ne, step)]
+
+
+def _restrict(a, cells, shape):
+    """``a`` on the elements ``cells`` if it is per quadrature point (trailing axes
+    ``shape = (ne, nq)``); constants pass through."""
+    if isinstance(a, np.ndarray) and a.ndim >= 2 and a.shape[-2:] == shape:
+        return a[..., cells, :]
+    return a
+
+
+class _Local:
+    """The dense basis values of a :class:`~skporo.fem.discretization.Trace` on some
+    elements."""
+
+    def __init__(self, trace, cells):
+        self.val, self.grad = trace.local(cells)
+
+
+def _joined(domain, bases):
+    """The integrand outputs of the chunks of a domain as one output over all elements
+    (``{role: (cval, cgrad)}``, each broadcast to the trace's full shape)."""
+    if len(bases) == 1:
+        return bases[0][1]
+    out = {}
+    for role in bases[0][1]:
+        tr = domain.traces[role]
+        joined = []
+        for i, shape in ((0, tr.val_shape), (1, tr.grad_shape)):
+            if bases[0][1][role][i] is None:
+                joined.append(None)
+                continue
+            joined.append(np.concatenate(
+                [np.broadcast_to(b[role][i], shape[:-2] + (c.stop - c.start, shape[-1]))
+                 for c, b in bases], axis=-2))
+        out[role] = tuple(joined)
+    return out

@@ -130,7 +130,8 @@ class Trace:
     q)``): evaluating a field is one sparse product, and the residual's projection onto
     the test functions is the transposed product. The dense local basis values ``val
     (nloc, ncomp, ne, nq)`` and ``grad (nloc, ncomp, 2, ne, nq)``, which the Jacobian's
-    element blocks need, are kept only if built with ``dense=True``."""
+    element blocks need, are kept (compactly, :meth:`local` expands them on some
+    elements) only if built with ``dense=True``."""
 
     field: str
     dofs: np.ndarray
@@ -138,8 +139,9 @@ class Trace:
     grad_op: sps.csr_matrix
     val_shape: tuple
     grad_shape: tuple
-    val: np.ndarray | None = None
-    grad: np.ndarray | None = None
+    basis_values: np.ndarray | None = None
+    basis_grads: np.ndarray | None = None
+    components: np.ndarray | None = None
 
     @classmethod
     def from_basis(cls, basis, fld: Field, layout: Layout, dense: bool = True) -> Trace:
@@ -148,9 +150,60 @@ class Trace:
         grad = np.array([b[0].grad if fld.ncomp == 2 else b[0].grad[None]
                          for b in basis.basis])
         dofs = layout.global_dofs(fld.name, basis.element_dofs)
-        return cls(fld.name, dofs, _operator(val, dofs, layout.size),
-                   _operator(grad, dofs, layout.size), val.shape[1:], grad.shape[1:],
-                   val if dense else None, grad if dense else None)
+        tr = cls(fld.name, dofs, _operator(val, dofs, layout.size),
+                 _operator(grad, dofs, layout.size), val.shape[1:], grad.shape[1:])
+        if dense:
+            tr._keep_dense(val, grad)
+        return tr
+
+    def _keep_dense(self, val, grad):
+        """Keep the local basis values compactly: each local function of a vector field
+        has one nonzero component (:attr:`components`), and the values at the
+        quadrature points are the same on every element when the basis is the
+        reference one mapped (volume H1 bases): kept once, broadcast."""
+        nloc = val.shape[0]
+        comp = np.argmax(np.abs(val).reshape(nloc, val.shape[1], -1).max(axis=2)
+                         + np.abs(grad).reshape(nloc, val.shape[1], -1).max(axis=2), axis=1)
+        j = np.arange(nloc)
+        v, g = val[j, comp], grad[j, comp]
+        full_v = np.zeros_like(val)
+        full_v[j, comp] = v
+        full_g = np.zeros_like(grad)
+        full_g[j, comp] = g
+        if not (np.array_equal(full_v, val) and np.array_equal(full_g, grad)):
+            v, g, comp = val, grad, None          # not one component per function
+        if v.shape[-2] > 1 and np.array_equal(v, np.broadcast_to(v[..., :1, :], v.shape)):
+            v = np.ascontiguousarray(v[..., :1, :])
+        self.basis_values, self.basis_grads, self.components = v, g, comp
+
+    def local(self, cells=slice(None)):
+        """The dense local basis values ``val (nloc, ncomp, nc, nq)`` and reference
+        gradients ``grad (nloc, ncomp, 2, nc, nq)`` on the elements ``cells`` (the
+        Jacobian's element blocks need them; built with ``dense=True`` only)."""
+        if self.basis_grads is None:
+            raise ValueError(f"trace of {self.field!r} was built without dense values")
+        g = self.basis_grads[..., cells, :]
+        v = self.basis_values
+        v = (v[..., cells, :] if v.shape[-2] > 1
+             else np.broadcast_to(v, v.shape[:-2] + (g.shape[-2], v.shape[-1])))
+        if self.components is None:
+            return v, g
+        nloc, j = v.shape[0], np.arange(v.shape[0])
+        val = np.zeros((nloc,) + self.val_shape[:-2] + v.shape[-2:])
+        val[j, self.components] = v
+        grad = np.zeros((nloc,) + self.grad_shape[:-2] + g.shape[-2:])
+        grad[j, self.components] = g
+        return val, grad
+
+    @property
+    def val(self):
+        """Dense basis values ``(nloc, ncomp, ne, nq)`` on every element."""
+        return self.local()[0]
+
+    @property
+    def grad(self):
+        """Dense reference gradients ``(nloc, ncomp, 2, ne, nq)`` on every element."""
+        return self.local()[1]
 
     def evaluate(self, x):
         """Value ``(ncomp, ne, nq)`` and reference gradient ``(ncomp, 2, ne, nq)`` of the
@@ -182,6 +235,10 @@ def _operator(phi, dofs, size):
     cols = np.broadcast_to(dofs[:, None, :, None], ph.shape)
     keep = (cols >= 0) & (ph != 0)
     return sps.csr_matrix((ph[keep], (rows[keep], cols[keep])), shape=(mid * ne * nq, size))
+
+
+#: Quadrature points per error domain (:meth:`Discretization.error_domains`).
+ERROR_CHUNK_POINTS = 1 << 18
 
 
 @dataclass
@@ -234,18 +291,21 @@ class Discretization:
         self.subdomains = list(subs)
         self._check_tags()
         self.intorder, self.facet_intorder = intorder, facet_intorder
-        full_u = Basis(mesh, P2V, intorder=intorder)
+        # the whole-mesh P2 basis gives dofs and dof locations only: one point per cell
+        full_u = Basis(mesh, P2V, intorder=1)
         self.u_basis = full_u
-        self.vol_basis = {k: Basis(mesh, P2V, elements=subs[k], intorder=intorder)
-                          for k in self.subdomains}
-        self.p_basis = {k: Basis(mesh, P1, elements=subs[k], intorder=intorder)
-                        for k in self.subdomains}
+        # subdomain bases at the solver's quadrature: the traces copy what they need, so
+        # the bases themselves are not kept (at n = 128 they would hold ~0.5 GB)
+        vol_basis = {k: Basis(mesh, P2V, elements=subs[k], intorder=intorder)
+                     for k in self.subdomains}
+        p_basis = {k: Basis(mesh, P1, elements=subs[k], intorder=intorder)
+                   for k in self.subdomains}
         fields = [Field(Layout.DISPLACEMENT, P2V, np.arange(full_u.N))]
         for k in self.subdomains:
             fields.append(Field(Layout.velocity(k), P2V,
-                                _compact(full_u.N, self.vol_basis[k].element_dofs)))
-            fields.append(Field(Layout.pressure(k), P1, _compact(self.p_basis[k].N,
-                                                       self.p_basis[k].element_dofs)))
+                                _compact(full_u.N, vol_basis[k].element_dofs)))
+            fields.append(Field(Layout.pressure(k), P1, _compact(p_basis[k].N,
+                                                       p_basis[k].element_dofs)))
         p1_full = Basis(mesh, P1, intorder=1)
         for s in self.interfaces:
             nodes = np.unique(mesh.facets[:, mesh.boundaries[s]])
@@ -253,7 +313,7 @@ class Discretization:
         self.layout = Layout(fields)
         self.domains: list[Domain] = []
         for k in self.subdomains:
-            self.domains.append(self._volume_domain(k))
+            self.domains.append(self._volume_domain(k, vol_basis.pop(k), p_basis.pop(k)))
         for s, (a, b) in self.interfaces.items():
             self.domains.extend(self._interface_domains(s, a, b))
 
@@ -293,29 +353,43 @@ class Discretization:
         check_mesh(mesh)   # degenerate or folded (inverted) elements, tag sanity
 
     # -- domains ------------------------------------------------------------------------
-    def error_domains(self, intorder: int = 10, facet_intorder: int = 12) -> list[Domain]:
+    def error_domains(self, intorder: int = 10, facet_intorder: int = 12):
         """Volume and interface domains on quadrature rules well above the solver's, for
-        error norms: the squared error of a P2 field against a smooth exact field is a
-        polynomial of degree 4 times a smooth factor (and ``J``), so order 4 understates
-        it; the default order 10 (volume) and 12 (interface) leave the norms converged to
-        well below 0.1 % (built once, cached; their traces hold only the sparse
-        evaluation operators)."""
+        error norms (an iterable of :class:`Domain`): the squared error of a P2 field
+        against a smooth exact field is a polynomial of degree 4 times a smooth factor
+        (and ``J``), so order 4 understates it; the default order 10 (volume) and 12
+        (interface) leave the norms converged to well below 0.1 %. Their traces hold only
+        the sparse evaluation operators. Norms are sums over the domains: a subdomain
+        with more than :data:`ERROR_CHUNK_POINTS` points comes as several domains of
+        whole elements, built one at a time while iterating and not kept (at n = 128 one
+        domain per subdomain would take 1.5 GB); on smaller meshes the list is built once
+        and cached."""
         key = (intorder, facet_intorder)
         cache = self.__dict__.setdefault("_error_domains", {})
-        if key not in cache:
-            subs = self.mesh.subdomains
-            doms = [self._volume_domain(
-                k, Basis(self.mesh, P2V, elements=subs[k], intorder=intorder),
-                Basis(self.mesh, P1, elements=subs[k], intorder=intorder), dense=False)
-                for k in self.subdomains]
-            for s, (a, b) in self.interfaces.items():
-                doms.extend(self._interface_domains(s, a, b, facet_intorder, dense=False))
-            cache[key] = doms
+        if key in cache:
+            return cache[key]
+        subs = self.mesh.subdomains
+        nq = Basis(self.mesh, P1, elements=np.asarray(subs[self.subdomains[0]])[:1],
+                   intorder=intorder).dx.shape[1]
+        step = max(1, ERROR_CHUNK_POINTS // nq)
+        if max(len(subs[k]) for k in self.subdomains) > step:
+            return self._iter_error_domains(intorder, facet_intorder, step)
+        cache[key] = list(self._iter_error_domains(intorder, facet_intorder, step))
         return cache[key]
 
-    def _volume_domain(self, k, vb=None, pb=None, dense=True):
-        vb = self.vol_basis[k] if vb is None else vb
-        pb = self.p_basis[k] if pb is None else pb
+    def _iter_error_domains(self, intorder, facet_intorder, step):
+        subs = self.mesh.subdomains
+        for k in self.subdomains:
+            els = np.asarray(subs[k])
+            for i in range(0, els.size, step):
+                part = els[i:i + step]
+                yield self._volume_domain(
+                    k, Basis(self.mesh, P2V, elements=part, intorder=intorder),
+                    Basis(self.mesh, P1, elements=part, intorder=intorder), dense=False)
+        for s, (a, b) in self.interfaces.items():
+            yield from self._interface_domains(s, a, b, facet_intorder, dense=False)
+
+    def _volume_domain(self, k, vb, pb, dense=True):
         return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()),
                       self._subdomain_traces(vb, pb, k, dense))
 

@@ -114,7 +114,7 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
     xs = np.linspace(x[0], x[1], int(n) + 1)
     ys = [y[:1]]
     nsub = len(names)
-    for j, (a, b) in enumerate(zip(y[:-1], y[1:])):
+    for j, (a, b) in enumerate(zip(y[:-1], y[1:], strict=False)):
         k = max(1, int(round(n * (b - a) / L))) if ny is None else int(ny[j])
         toward = (j > 0 or "bottom" in grade_walls,        # interface or graded wall below
                   j < nsub - 1 or "top" in grade_walls)    # ... and above
@@ -130,7 +130,7 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
         interface_names = ["S"] if len(names) == 2 else [f"S{i + 1}" for i in range(len(names) - 1)]
     mid = mesh.p[:, mesh.t].mean(axis=1)
     sub = {}
-    for name, a, b in zip(names, y[:-1], y[1:]):
+    for name, a, b in zip(names, y[:-1], y[1:], strict=False):
         sub[name] = np.nonzero((mid[1] > a) & (mid[1] < b))[0]
     tol = 1e-9 * max(L, y[-1] - y[0])
     bnd = {
@@ -139,7 +139,7 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
         "bottom": lambda p: np.abs(p[1] - y[0]) < tol,
         "top": lambda p: np.abs(p[1] - y[-1]) < tol,
     }
-    for iname, yi in zip(interface_names, y[1:-1]):
+    for iname, yi in zip(interface_names, y[1:-1], strict=False):
         bnd[iname] = lambda p, yi=yi: np.abs(p[1] - yi) < tol
     mesh = mesh.with_subdomains(sub)
     return mesh.with_boundaries(bnd, boundaries_only=False)

@@ -15,12 +15,21 @@ import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 
 
-def _equilibrate(A):
-    A = sps.csr_matrix(A)
-    r = 1.0 / np.maximum(abs(A).max(axis=1).toarray().ravel(), 1e-300)
-    Ar = sps.diags(r) @ A
-    c = 1.0 / np.maximum(abs(Ar).max(axis=0).toarray().ravel(), 1e-300)
-    return (Ar @ sps.diags(c)).tocsr(), r, c
+def _equilibrate(A, overwrite: bool = False):
+    """``(D_r A D_c, r, c)``: rows, then columns, scaled by their largest entry. With
+    ``overwrite`` a CSR ``A`` is scaled in place (no copy of the matrix; same numbers)."""
+    A = sps.csr_matrix(A) if not (overwrite and sps.isspmatrix_csr(A)) else A
+    if not overwrite:
+        A = A.copy()
+    a = np.abs(A.data)
+    r = 1.0 / np.maximum(np.maximum.reduceat(a, A.indptr[:-1]) if A.nnz else 0.0, 1e-300)
+    r[np.diff(A.indptr) == 0] = 1.0 / 1e-300
+    A.data *= np.repeat(r, np.diff(A.indptr))
+    cmax = np.zeros(A.shape[1])
+    np.maximum.at(cmax, A.indices, np.abs(A.data))
+    c = 1.0 / np.maximum(cmax, 1e-300)
+    A.data *= c[A.indices]
+    return A, r, c
 
 
 def _check_solution(A, x, b, name):
@@ -39,8 +48,13 @@ class SuperLU:
     def __init__(self, debug: bool = False):
         self.debug = debug
 
-    def factor(self, A):
-        As, self.r, self.c = _equilibrate(A)
+    def factor(self, A, overwrite: bool = False):
+        """Factorize ``A`` (``overwrite``: ``A`` may be scaled in place)."""
+        As, self.r, self.c = _equilibrate(A, overwrite)
+        # SuperLU's ordering sees explicit zeros as structure: drop them, in a copy (with
+        # overwrite, As shares its index arrays with the assembler's fixed pattern)
+        As = sps.csr_matrix((As.data, As.indices.copy(), As.indptr.copy()), shape=As.shape)
+        As.eliminate_zeros()
         self.lu = spla.splu(As.tocsc(), permc_spec="COLAMD")
         if self.debug:
             self.A = As
@@ -48,6 +62,8 @@ class SuperLU:
     def release(self):
         """Drop the factorization."""
         self.lu = None
+
+    release_factor = release
 
     def solve(self, b):
         rhs = self.r * b
@@ -101,6 +117,12 @@ class Pardiso:
     changes), the numeric factorization (phase 22) until the next :meth:`factor`; a
     :meth:`solve` is one back-substitution (phase 33) with no conversion.
 
+    Memory: :meth:`factor` with ``overwrite=True`` scales the caller's matrix in place
+    and keeps it (no copy); :meth:`release_factor` frees the numeric factors and keeps
+    the analysis. (Single-precision factors with iterative refinement in double,
+    ``iparm[27] = 1``, would halve the factors' memory, but the refinement diverged on
+    the paper case's Jacobian at n = 128; not offered.)
+
     ``iparm`` as in :data:`IPARM`; ``debug=True`` checks the matrix (``iparm[26]``) and
     the residual of every solution (a ``RuntimeError`` above ``1e-8`` relative).
     """
@@ -126,6 +148,7 @@ class Pardiso:
         if debug:
             self.iparm[26] = 1
         self._pattern = None
+        self._factored = False
         self._n = 0
         self.analyses = 0
         self.factorizations = 0
@@ -145,30 +168,39 @@ class Pardiso:
         if err.value != 0:
             raise RuntimeError(f"Pardiso error {err.value} in phase {phase}")
 
-    def factor(self, A):
-        As, self.r, self.c = _equilibrate(A)
+    def factor(self, A, overwrite: bool = False):
+        """Factorize ``A``; ``overwrite``: ``A`` (CSR) may be scaled in place and kept
+        (no copy of the matrix; the caller must not use it afterwards)."""
+        As, self.r, self.c = _equilibrate(A, overwrite)
         As.sort_indices()
         indptr = As.indptr.astype(np.int32, copy=False)
         indices = As.indices.astype(np.int32, copy=False)
-        if (self._pattern is None or self._indptr.shape != indptr.shape
-                or self._indices.shape != indices.shape
-                or not (np.array_equal(self._indptr, indptr)
-                        and np.array_equal(self._indices, indices))):
-            if self._pattern is not None:
-                self.release()
+        new_pattern = (self._pattern is None or self._indptr.shape != indptr.shape
+                       or self._indices.shape != indices.shape
+                       or not (np.array_equal(self._indptr, indptr)
+                               and np.array_equal(self._indices, indices)))
+        if new_pattern and self._pattern is not None:
+            self.release()
+        self.A = As
+        self.data = np.ascontiguousarray(As.data, dtype=np.float64)
+        if new_pattern:
             self._indptr = np.ascontiguousarray(indptr)
             self._indices = np.ascontiguousarray(indices)
             self._n = As.shape[0]
-            self._call(11, As.data)
-            self._pattern = True
-            self.analyses += 1
-        self.data = np.ascontiguousarray(As.data, dtype=np.float64)
+            self._analyse(As)
         self._call(22, self.data)
+        self._factored = True
         self.factorizations += 1
-        if self.debug:
-            self.A = As
+
+    def _analyse(self, As):
+        """Phase 11: ordering and symbolic factorization."""
+        self._call(11, self.data)
+        self._pattern = True
+        self.analyses += 1
 
     def solve(self, b):
+        if not self._factored:
+            raise RuntimeError("Pardiso.solve: no factorization (call factor first)")
         rhs = np.ascontiguousarray(self.r * b, dtype=np.float64)
         x = np.empty_like(rhs)
         self._call(33, self.data, rhs, x)
@@ -176,11 +208,22 @@ class Pardiso:
             _check_solution(self.A, x, rhs, "Pardiso")
         return self.c * x
 
+    def release_factor(self):
+        """Free the numeric factors (phase 0), keeping the analysis: call it before
+        assembling the next matrix, so that the old factors and the new matrix are not
+        held at the same time."""
+        if self._factored:
+            self._call(0, self.data)
+            self._factored = False
+
     def release(self):
-        """Free Pardiso's internal memory (phase -1)."""
+        """Free Pardiso's internal memory (phase -1) and the matrix."""
         if self._pattern is not None:
-            self._call(-1, self.data if hasattr(self, "data") else np.zeros(1))
+            self._call(-1, np.zeros(1))
+            self.pt[:] = 0
             self._pattern = None
+        self._factored = False
+        self.A = self.data = None
 
     def __del__(self):
         try:

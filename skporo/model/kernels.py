@@ -20,9 +20,12 @@ of intermediates; their 15 x 14 Jacobian is then taken by forward mode on that p
 identically zero derivatives dropped: much faster than ``diff`` on the full expression
 trees); a second ``sympy.cse`` shares the subexpressions of the outputs and all nonzero
 derivatives together, and the result is printed as the body of a numba
-``@njit(cache=False, fastmath=False)`` loop over the flattened ``ne * nq`` points.
-Derivation and compilation happen on first use, once per variant, and the compiled kernel
-is kept in a module-level cache. The variants are the two limits that the
+``@njit(cache=True, fastmath=False)`` loop over the flattened ``ne * nq`` points.
+Derivation and compilation happen on first use, once per variant; the generated module
+is kept in the user's cache directory (beside the ``mms`` derivation cache, keyed by a
+hash of this file and the sympy/numba/Python versions) and numba caches its compiled
+code there, so later runs load both (measured: 10-17 s the first time, well under 1 s
+after). The variants are the two limits that the
 numpy laws treat by a branch: ``phi_Rs == 0`` (pure fluid, no elastic stress:
 :func:`~.constitutive.neo_hookean_plane_strain` returns zero) and ``mu_D == 0`` (no drag:
 :func:`~.constitutive.darcy_coefficient` returns zero); in those the corresponding
@@ -44,6 +47,7 @@ from __future__ import annotations
 
 import functools
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -230,25 +234,81 @@ def _derive(solid: bool, drag: bool):
 
 
 def _kernel(solid: bool, drag: bool):
-    """The compiled kernel of a variant, derived and compiled on first use."""
+    """The compiled kernel of a variant: from the on-disk cache (:func:`_cached_module`)
+    or derived and compiled on first use, then kept for the process."""
     key = (solid, drag)
     if key not in _KERNELS:
-        import math
-
-        import numba
-
         t0 = time.perf_counter()
-        source, keys, nrows = _derive(solid, drag)
+        mod, source, derive_s = _cached_module(solid, drag)
         t1 = time.perf_counter()
-        ns = {"math": math}
-        exec(compile(source, f"<skporo.model.kernels volume {key}>", "exec"), ns)
-        fn = numba.njit(cache=False, fastmath=False)(ns["kernel"])
+        fn, keys, nrows = mod.kernel, [tuple(k) for k in mod.KEYS], mod.NROWS
         X = np.zeros((_NX, 1))
         X[2] = X[5] = 1.0                  # compile now (on a harmless point), not later
         fn(X, np.ones(len(_CONSTS)), np.empty((15, 1)), np.zeros((nrows, 1)))
-        BUILD_TIMES[key] = (t1 - t0, time.perf_counter() - t1)
+        BUILD_TIMES[key] = (derive_s, time.perf_counter() - t1 + (t1 - t0 - derive_s))
         _KERNELS[key] = (fn, keys, nrows, source)
     return _KERNELS[key]
+
+
+def _module_text(source, keys, nrows):
+    """The kernel as a Python module (numba caches what it compiles from a real file)."""
+    return ("import math\n\nimport numba\n\n"
+            f"KEYS = {[list(k) for k in keys]!r}\nNROWS = {nrows}\n\n\n"
+            "@numba.njit(cache=True, fastmath=False)\n" + source)
+
+
+def _cache_key(solid, drag) -> str:
+    """SHA-256 of what the generated kernel depends on: this module's source, the sympy,
+    numba and Python versions, and the variant."""
+    import hashlib
+    import sys
+
+    import numba
+    import sympy
+
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    for part in (sympy.__version__, numba.__version__, sys.version, solid, drag):
+        h.update(f"\0{part}".encode())
+    return h.hexdigest()
+
+
+def _cached_module(solid, drag):
+    """``(module, source, derive seconds)`` of a variant's kernel. The generated module is
+    kept in the user's cache (``<cache>/kernels``, the directory of :mod:`mms.cache`;
+    ``SKPORO_NO_CACHE=1`` turns it off), written atomically and imported only when its
+    key and digest match; numba keeps the compiled code beside it (``cache=True``), so a
+    later run skips both the derivation and the compilation."""
+    import importlib.util
+    import sys
+    import tempfile
+
+    from mms import cache
+
+    key = _cache_key(solid, drag)
+    text, derive_s = None, 0.0
+    path = cache.cache_dir().parent / "kernels" / f"volume_{int(solid)}{int(drag)}-{key}.py"
+    if not cache.disabled():
+        text = cache.read_entry(path, key)
+    if text is None:
+        t0 = time.perf_counter()
+        source, keys, nrows = _derive(solid, drag)
+        derive_s = time.perf_counter() - t0
+        text = _module_text(source, keys, nrows)
+        if cache.disabled() or not cache.write_entry(path, key, text):
+            path = Path(tempfile.mkdtemp(prefix="skporo-kernel-")) / path.name
+            path.write_text(text)
+    # registered under a stable name: numba's cache finds the module by it when it loads
+    name = f"skporo_kernel_volume_{int(solid)}{int(drag)}_{key[:16]}"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        try:
+            spec.loader.exec_module(mod)
+        except BaseException:
+            del sys.modules[name]
+            raise
+    return sys.modules[name], text, derive_s
 
 
 def kernel_source(mat) -> str:

@@ -33,6 +33,28 @@ class Result:
         """Block ``name`` (``u``, ``v:A``, ``p:A``, ``iota:S``) of snapshot ``i``."""
         return self.states[i][self.solver.layout.slice(name)]
 
+    def evaluate(self, field, points, t=None, **kw):
+        """Values of ``field`` (``u_s``, ``v_f``, ``p``, ``J``, ``phi_f``, ``v_flt``,
+        ``iota``, ...) at reference points ``(2, n)`` [m] of the snapshot at time ``t``
+        [s] (default the last); see :func:`skporo.post.probe.evaluate`."""
+        from .probe import evaluate
+
+        return evaluate(self, field, points, t, **kw)
+
+    def line(self, field, p0, p1, n=101, t=None, **kw):
+        """``(s, values)`` of ``field`` along the segment ``p0 -> p1`` [m], interface
+        crossings twice (one value per side); see :func:`skporo.post.probe.line`."""
+        from .probe import line
+
+        return line(self, field, p0, p1, n, t, **kw)
+
+    def write_series(self, path, fields=None, exact=None):
+        """Write the snapshots as a ParaView time series (PVD + quadratic VTU) into the
+        directory ``path``; returns the ``.pvd`` file (:func:`skporo.post.series.write_series`)."""
+        from .series import write_series
+
+        return write_series(self, path, fields=fields, exact=exact)
+
     # -- errors -------------------------------------------------------------------------
     def errors(self, case, i=-1, relative=True, intorder=10, facet_intorder=12):
         """Errors against an :class:`mms.Case`, each over its own domain in the current

@@ -55,7 +55,10 @@ class Newton:
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
     (:mod:`skporo.fem.linsolve`); ``stats``: a :class:`~skporo.solver.options.Stats` to
-    count into.
+    count into. Memory: the old factors are freed (``linear.release_factor()``, if it
+    has one) before a new Jacobian is assembled, and the Jacobian is handed over to
+    ``linear.factor(K, overwrite=True)`` (scaled in place, not copied), so a run holds
+    one matrix and one set of factors at a time.
 
     Attributes
     ----------
@@ -83,6 +86,13 @@ class Newton:
         self.factored = False
         self.rate = None
 
+    def _release_factor(self):
+        """Free the factors before the next Jacobian is assembled (they are stale)."""
+        release = getattr(self.linear, "release_factor", None)
+        if release is not None:
+            release()
+        self.factored = False
+
     def factor(self, system, K, x):
         """Factorize ``K`` (the Jacobian of ``system`` at ``x``)."""
         t = system.t
@@ -91,7 +101,7 @@ class Newton:
             raise NewtonError(f"Jacobian rows of block {_block_of(system, row)!r} are not "
                               f"finite at t = {t:.6g} s")
         try:
-            self.linear.factor(K)
+            self.linear.factor(K, overwrite=True)
         except (RuntimeError, ValueError) as exc:   # SuperLU: "Factor is exactly singular"
             raise NewtonError(f"factorization of the Jacobian failed at t = {t:.6g} s: "
                               f"{exc}") from None
@@ -115,6 +125,7 @@ class Newton:
             # non-finite values are detected below and reported as NewtonError
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                 if fresh:
+                    self._release_factor()
                     R, K = system.jacobian(x)
                 else:
                     R = system.residual(x)
@@ -153,6 +164,7 @@ class Newton:
             just_fresh = fresh
             if fresh:
                 self.factor(system, K, x)
+                K = None              # the solver owns (and has scaled) the matrix now
                 stats.factorizations += 1
                 stats.factor_s += time.perf_counter() - t1
                 fresh = False

@@ -220,57 +220,160 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
     return res
 
 
-def format_table(res: StudyResult) -> str:
-    """Text table of errors and pairwise rates."""
-    lines = [f"case {res.case}: BDF2, dt = {res.dt:g} s, t = {res.t_end:g} s, "
-             f"diagonals {res.diagonal}"]
-    names = list(res.levels[0].errors)
-    head = f"{'n':>5} {'dofs':>8} " + " ".join(
-        f"{f + ' ' + q:>14}" for f in names for q in res.levels[0].errors[f])
-    lines.append(head)
-    pairs = rates(res.levels)
-    for i, lv in enumerate(res.levels):
-        cells = []
-        for f in names:
-            for q, e in lv.errors[f].items():
-                r = "" if i == 0 else f"({pairs[f][q]['pairs'][i - 1]:.2f})"
-                cells.append(f"{_num(e):8.2e}{r:>6}")
-        lines.append(f"{lv.n:>5} {lv.dofs:>8} " + " ".join(f"{c:>14}" for c in cells))
-    lines.append("timing: " + ", ".join(
-        f"n={lv.n}: {lv.wall_s:.1f} s (asm {lv.assembly_s:.1f}, fact {lv.factor_s:.1f} x"
-        f"{lv.factorizations}, solve {lv.solve_s:.1f}; Newton/step "
-        f"{np.mean(lv.newton_iterations):.1f})" for lv in res.levels))
-    return "\n".join(lines)
+#: Formats of :func:`format_table`.
+TABLE_FORMATS = ("text", "markdown", "csv")
 
 
-def plot_study(res: StudyResult, path) -> None:
-    """Convergence figure like the paper's: L2 (left) and H1 semi-norm (right)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def table_rows(res: StudyResult) -> list[dict]:
+    """The results table's content, one entry per (field, norm).
 
+    Returns
+    -------
+    list of dict
+        ``{"field", "norm", "errors": [per level], "rates": [per consecutive pair],
+        "fit": least-squares slope}`` (NaN for a missing error or rate), in the order of
+        the first level's fields and norms; rates by :func:`rates`.
+    """
+    lvs = res.levels
+    pairs = rates(lvs) if len(lvs) > 1 else {}
+    rows = []
+    for f, norms in lvs[0].errors.items():
+        for q in norms:
+            r = pairs.get(f, {}).get(q, {"pairs": [], "fit": float("nan")})
+            rows.append({"field": f, "norm": q,
+                         "errors": [_num(lv.errors[f][q]) for lv in lvs],
+                         "rates": list(r["pairs"]), "fit": r["fit"]})
+    return rows
+
+
+def _header(res, fmt) -> list[str]:
+    """Column names: field, norm, then per level its errors and the rate to the next."""
+    ns = [lv.n for lv in res.levels]
+    cols = ["field", "norm"]
+    for i, n in enumerate(ns):
+        if i:
+            cols.append(f"rate_n{ns[i - 1]}_n{n}" if fmt == "csv" else "rate")
+        cols.append(f"e_n{n}" if fmt == "csv" else f"n = {n}")
+    return cols + ["fit"]
+
+
+def _interleave(values, rates_, value_cell, rate_cell) -> list[str]:
+    """``value_0, rate_0-1, value_1, ...``: cells of one row's levels."""
+    cells = []
+    for i, v in enumerate(values):
+        if i:
+            cells.append(rate_cell(rates_[i - 1]) if rates_ is not None else "")
+        cells.append(value_cell(v))
+    return cells
+
+
+def _cells(res, fmt) -> list[list[str]]:
+    """The table's rows as strings: ``h``, ``dofs``, then one per (field, norm); exact
+    (``repr``) numbers for csv, 3 significant digits and 2 decimals for the others."""
+    if fmt == "csv":
+        num, rate = repr, repr
+    else:
+        def num(e):
+            return f"{e:.2e}"
+
+        def rate(r):
+            return f"{r:.2f}"
+    lvs = res.levels
+    out = [["h [m]" if fmt == "csv" else "h [mm]", ""]
+           + _interleave([lv.h if fmt == "csv" else lv.h * 1e3 for lv in lvs], None,
+                         repr if fmt == "csv" else "{:.3g}".format, None) + [""],
+           ["dofs", ""] + _interleave([lv.dofs for lv in lvs], None, str, None) + [""]]
+    for row in table_rows(res):
+        out.append([row["field"], row["norm"]]
+                   + _interleave(row["errors"], row["rates"], num, rate) + [rate(row["fit"])])
+    return out
+
+
+def _caption(res) -> list[str]:
+    return [f"case {res.case}: BDF2, dt = {res.dt:g} s, t = {res.t_end:g} s, diagonals "
+            f"{res.diagonal}",
+            "relative errors; rate: observed between consecutive levels; fit: least-squares "
+            "slope over all levels"]
+
+
+def _aligned(rows) -> list[str]:
+    """Rows of cells as text columns: the first two left-aligned, the others right."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return ["  ".join(c.ljust(w) if i < 2 else c.rjust(w)
+                      for i, (c, w) in enumerate(zip(r, widths, strict=True))).rstrip()
+            for r in rows]
+
+
+def _timing(res) -> list[str]:
+    """One line per level: wall time, its parts and the Newton iterations per step."""
+    return [f"timing n = {lv.n}: {lv.wall_s:.1f} s (assembly {lv.assembly_s:.1f}, "
+            f"factorization {lv.factor_s:.1f} x {lv.factorizations}, solve "
+            f"{lv.solve_s:.1f}; Newton/step "
+            f"{np.mean(lv.newton_iterations) if lv.newton_iterations else float('nan'):.1f})"
+            for lv in res.levels]
+
+
+def format_table(res: StudyResult, fmt: str = "text") -> str:
+    """The results table: one row per (field, norm), a column per level and the observed
+    rate between consecutive levels in its own column, then the least-squares fit.
+
+    Parameters
+    ----------
+    res : StudyResult
+        A study with at least one level.
+    fmt : {"text", "markdown", "csv"}
+        ``text``: aligned columns under two caption lines, then a timing line per
+        level; ``markdown``: the caption lines and a pipe table; ``csv``: the table
+        only, exact numbers
+        (``repr``; ``nan`` where missing), columns ``field, norm, e_n<n>,
+        rate_n<n>_n<m>, ..., fit``.
+
+    Returns
+    -------
+    str
+        Without a trailing newline. The rows are ``h``, ``dofs`` and the fields.
+    """
+    if fmt not in TABLE_FORMATS:
+        raise ValueError(f"format_table: fmt = {fmt!r}; expected one of "
+                         f"{', '.join(TABLE_FORMATS)}")
+    if not res.levels:
+        raise ValueError("format_table: the study has no level")
+    rows = [_header(res, fmt)] + _cells(res, fmt)
+    if fmt == "csv":
+        import csv
+        import io
+
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows(rows)
+        return buf.getvalue().rstrip("\n")
+    if fmt == "markdown":
+        align = [":--", ":--"] + ["--:"] * (len(rows[0]) - 2)
+        lines = ["| " + " | ".join(r) + " |" for r in [rows[0], align] + rows[1:]]
+        return "\n".join(_caption(res) + [""] + lines)
+    return "\n".join(_caption(res) + _aligned(rows) + _timing(res))
+
+
+def figure(res: StudyResult, title: bool = False):
+    """The convergence figure of a study
+    (:func:`skporo.post.figures.convergence_figure`): L2 (left) and H1 semi-norm (right)
+    errors against h, legends with the study's fitted rates; ``title``: the case, t and
+    dt as a title (a paper's caption says them). Returns the Figure."""
+    from ..post.figures import convergence_figure
+
+    errors = {f: {q: [_num(lv.errors[f][q]) for lv in res.levels] for q in norms}
+              for f, norms in res.levels[0].errors.items()}
+    fits = {f: {q: r.get("fit") for q, r in d.items()} for f, d in res.rates.items()}
+    return convergence_figure([lv.h for lv in res.levels], errors, fits=fits,
+                              title=(f"{res.case}: t = {res.t_end:g} s, dt = {res.dt:g} s"
+                                     if title else None))
+
+
+def plot_study(res: StudyResult, path, title: bool = False) -> None:
+    """Write the convergence figure (:func:`figure`) to ``path``, atomically; its
+    suffix gives the format (``.png``, ``.pdf``, ``.svg``, ...)."""
     from ..io import save_figure
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-    h = np.array([lv.h for lv in res.levels])
-    for ax, norm in zip(axes, ("L2", "H1"), strict=True):
-        for f in res.levels[0].errors:
-            if norm not in res.levels[0].errors[f]:
-                continue
-            e = np.array([_num(lv.errors[f][norm]) for lv in res.levels])
-            rate = res.rates.get(f, {}).get(norm, {}).get("fit", float("nan"))
-            ax.loglog(h * 1e3, e, "o-", label=f"{f} ({rate:.2f})")
-        for order in ((3, 2) if norm == "L2" else (2, 1)):
-            ax.loglog(h * 1e3, e[0] * (h / h[0]) ** order * 0.5, "k:", lw=0.8)
-            ax.annotate(f"h^{order}", (h[-1] * 1e3, e[0] * (h[-1] / h[0]) ** order * 0.5),
-                        fontsize=8)
-        ax.set_xlabel("h [mm]")
-        ax.set_ylabel(f"relative error, {'L2' if norm == 'L2' else 'H1 semi-norm'}")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(f"{res.case}: t = {res.t_end:g} s, dt = {res.dt:g} s")
-    save_figure(fig, path)
-    plt.close(fig)
+    save_figure(figure(res, title=title), path)
 
 
 #: The study's uniform entry points (as in :mod:`.channel` and :mod:`.inclusion`).

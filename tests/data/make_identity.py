@@ -2,7 +2,11 @@
 
 ``identity_paper_n8.npz`` was written by the code before the restructuring of issue #10
 (commit 739dbe8); ``engine_paper_n8.npz`` by the code after the Newton changes of issue
-#11 (predictor and increment-based convergence test).
+#11 (predictor and increment-based convergence test), rewritten after the Jacobian was
+assembled chunk by chunk with ``np.add.at`` (issue #11, memory): the summation order of
+the Jacobian's entries changed (37 entries of the n = 8 matrix by 1 ulp), which moved the
+final iterates by 1.3e-12 at most (relative, block ``v:B``) against the previous file;
+the same Newton iterations per step.
 
 The paper case (``cjg-two-squares``) at n = 8, 10 steps of dt = 1e-3 s with SuperLU (a
 deterministic linear solver: threaded Pardiso differs from run to run in the last bits);
