@@ -136,6 +136,26 @@ def atomic_write_bytes(path, data: bytes) -> None:
     atomic_write(path, lambda f: f.write(data))
 
 
+def replace_directory(tmp, target) -> None:
+    """Put the finished directory ``tmp`` at ``target``, replacing what is there (the old
+    directory is moved aside first and restored if the swap fails), so that a reader
+    sees either the previous output or the new one, never a mix."""
+    import shutil
+
+    tmp, target = Path(tmp), Path(target)
+    if not target.exists():
+        os.replace(tmp, target)
+        return
+    old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
+    os.replace(target, old)   # onto the empty directory just made
+    try:
+        os.replace(tmp, target)
+    except BaseException:
+        os.replace(old, target)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
 def jsonable(obj):
     """``obj`` with numpy scalars and arrays as Python numbers and lists, tuples as
     lists, and every non-finite float as ``None`` (JSON ``null``: strict JSON has no NaN

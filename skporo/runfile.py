@@ -1331,7 +1331,7 @@ def write_outputs(run: Run, result, directory=None, wall_s=None) -> Path:
     Path
         The output directory.
     """
-    from .io import atomic_write_bytes, write_json
+    from .io import atomic_write_bytes, replace_directory, write_json
     from .post.results import jump_norms
     from .post.series import write_series
 
@@ -1357,26 +1357,11 @@ def write_outputs(run: Run, result, directory=None, wall_s=None) -> Path:
             "wall_s": wall_s, "stats": stats, "files": files,
             "interfaces": {s: jump_norms(result.jumps(s)) for s in run.problem.interfaces},
         })
-        _replace_directory(tmp, target)
+        replace_directory(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return target
-
-
-def _replace_directory(tmp: Path, target: Path) -> None:
-    """Put the finished directory ``tmp`` at ``target`` (replacing a previous output)."""
-    if not target.exists():
-        os.replace(tmp, target)
-        return
-    old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
-    os.replace(target, old)
-    try:
-        os.replace(tmp, target)
-    except BaseException:
-        os.replace(old, target)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
 
 
 # -- command line ---------------------------------------------------------------------------

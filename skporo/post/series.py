@@ -56,7 +56,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from skfem import ElementTriP2
 
-from ..io import check_output_dir, write_json
+from ..io import check_output_dir, replace_directory, write_json
 from .probe import QUANTITIES, PointEvaluator, bases
 
 FORMAT = "skporo-series"
@@ -326,21 +326,6 @@ def _pvd_text(entries, units):
     return "\n".join(lines)
 
 
-def _replace_directory(tmp: Path, target: Path):
-    """Put the finished directory ``tmp`` at ``target`` (replacing what is there)."""
-    if not target.exists():
-        os.replace(tmp, target)
-        return
-    old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
-    os.replace(target, old)   # onto the empty directory just made
-    try:
-        os.replace(tmp, target)
-    except BaseException:
-        os.replace(old, target)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
-
-
 # -- the writer ---------------------------------------------------------------------------
 def write_series(result, path, fields=None, exact=None):
     """Write every stored snapshot of ``result`` as a ParaView time series.
@@ -375,7 +360,7 @@ def write_series(result, path, fields=None, exact=None):
     tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
     try:
         _write_all(result, tmp, target.name, volume, interface, exact)
-        _replace_directory(tmp, target)
+        replace_directory(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..post.rates import observed_rates
+from ..progress import log
 from ..solver import Solver, SolverOptions, steps_of
 from ..studies.mms_problem import mms_problem
 
@@ -184,13 +185,13 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         if n in done:
             res.levels.append(Level(**done[n]))
             if progress:
-                print(f"level n = {n}: finished before, taken from {MANIFEST}")
+                log.info("level n = %d: finished before, taken from %s", n, MANIFEST)
             level_done(i)
             continue
         t0 = time.perf_counter()
         solver = Solver(mms_problem(case, n, diagonal=diagonal, geometry_order=geometry_order))
         if progress:
-            print(f"level n = {n}: {solver.layout.size} dofs")
+            log.info("level n = %d: %d dofs", n, solver.layout.size)
         opts = SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
                              progress=progress, **(time_options or {}))
         ck = None
@@ -199,7 +200,7 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
             opts.checkpoint, opts.checkpoint_every = str(ck), checkpoint_every
         if resume and ck is not None and ck.exists():
             if progress:
-                print(f"  continuing from {ck}")
+                log.info("level n = %d: continuing from %s", n, ck)
             r = solver.run(opts, resume=ck)
         else:
             r = solver.run(opts)
