@@ -73,14 +73,18 @@ positive_int = _number("an integer >= 1", 0, integer=True)
 def _check_outputs(args):
     """Every output path of the command is usable (before any solve)."""
     from .io import check_output_dir, check_output_file, figure_formats
+    from .post.steps import steps_plot_path
 
     files = {}
     if getattr(args, "json", None):
         files["--json"] = check_output_file(args.json, "--json")
     if getattr(args, "plot", None):
         files["--plot"] = check_output_file(args.plot, "--plot", formats=figure_formats())
+        if getattr(args, "adaptive", False):
+            files["the dt(t) figure"] = check_output_file(
+                steps_plot_path(args.plot), "--plot (its dt(t) figure)")
     if len(set(files.values())) < len(files):
-        raise ValueError("--json and --plot name the same file")
+        raise ValueError(" and ".join(files) + " name the same file")
     if getattr(args, "vtu", None):
         check_output_dir(args.vtu, "--vtu")
 
@@ -142,6 +146,49 @@ def _write_manifest(d, command, params, complete):
                               "params": params, "complete": complete})
 
 
+#: First step [s] and final time [s] of ``skporo channel --adaptive`` (the start-up from
+#: rest; the flow develops on the viscous time ``rho_f h^2 / mu`` ~ 1e-5 s).
+CHANNEL_DT, CHANNEL_T_END = 1e-8, 1e3
+
+
+def _time_options(args, dt, t_end, field="u"):
+    """The adaptive :class:`~skporo.solver.SolverOptions` of ``--adaptive``, ``--rtol``,
+    ``--atol-u`` (or ``--atol-v``: ``field``), ``--error-per``, ``--max-order``
+    (validated; ``ValueError`` naming the option), or None without ``--adaptive``."""
+    if not args.adaptive:
+        return None
+    from .solver import SolverOptions
+
+    if getattr(args, "checkpoint", None) or getattr(args, "resume", None):
+        raise ValueError("--checkpoint and --resume: not available with --adaptive")
+    atol = getattr(args, f"atol_{field}")
+    opts = {"adaptive": True, "rtol": args.rtol,
+            "atol": None if atol is None else {field: atol},
+            "error_per": args.error_per, "max_order": args.max_order}
+    try:
+        SolverOptions(dt=dt, t_end=t_end, **opts).validate()
+    except ValueError as exc:
+        names = {"dt": "--dt", "t_end": "--t-end", "rtol": "--rtol", "atol": f"--atol-{field}",
+                 "max_order": "--max-order", "error_per": "--error-per"}
+        msg = str(exc)
+        for k, v in names.items():
+            msg = msg.replace(f"SolverOptions.{k}", v)
+        raise ValueError(msg) from None
+    return opts
+
+
+def _plot_steps(args, series, title):
+    """With ``--adaptive`` and ``--plot``: the dt(t) figure of the runs ``series`` (label
+    -> step records) next to the study's figure (:func:`skporo.post.steps.plot_steps`)."""
+    if not args.adaptive:
+        return
+    from .post.steps import plot_steps, steps_plot_path
+
+    path = steps_plot_path(args.plot)
+    plot_steps({k: v for k, v in series.items() if v}, path, title)
+    print(f"wrote {path}")
+
+
 # -- commands ----------------------------------------------------------------------------
 def cmd_mms(args) -> int:
     import mms
@@ -151,15 +198,8 @@ def cmd_mms(args) -> int:
     from .studies import verification as study
 
     case = mms.load(args.case)   # errors name the case before any long work
-    time_options = None
-    if args.adaptive:
-        from .solver import SolverOptions
-
-        atol = None if args.atol_u is None else {"u": args.atol_u}
-        time_options = {"adaptive": True, "rtol": args.rtol, "atol": atol,
-                        "error_per": args.error_per}
-        SolverOptions(dt=args.dt, t_end=args.t_end, **time_options).validate()
-    else:
+    time_options = _time_options(args, args.dt, args.t_end)
+    if time_options is None:
         steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
     _check_solver(args.solver)
     _check_outputs(args)
@@ -182,6 +222,8 @@ def cmd_mms(args) -> int:
     if args.plot:
         study.plot(res, args.plot)
         print(f"wrote {args.plot}")
+        _plot_steps(args, {f"n = {lv.n}": lv.steps for lv in res.levels},
+                    f"{case.name}: adaptive BDF, rtol = {args.rtol:g}")
     bad = res.nonfinite()
     if bad:
         raise StudyFailed("non-finite errors: " + ", ".join(
@@ -198,6 +240,15 @@ def cmd_channel(args) -> int:
     h_interface = study.parse_h_interface(args.h_interface)
     if not args.grading_ratio > 1:
         raise ValueError(f"--grading-ratio {args.grading_ratio:g} must be > 1")
+    if not args.adaptive and (args.dt is not None or args.t_end is not None):
+        raise ValueError("--dt and --t-end set the adaptive start-up run (with --adaptive); "
+                         "without it the study takes one BDF1 step of 1e3 s to the steady "
+                         "state")
+    dt = CHANNEL_DT if args.dt is None else args.dt
+    t_end = CHANNEL_T_END if args.t_end is None else args.t_end
+    time_options = _time_options(args, dt, t_end, field="v")
+    if time_options is not None:
+        time_options.update(dt=dt, t_end=t_end, error_fields=("v",))
     _check_outputs(args)
     params = {k: getattr(args, k) for k in ("H", "eta", "delta", "gamma", "n",
                                             "h_interface", "grading_ratio")}
@@ -208,7 +259,7 @@ def cmd_channel(args) -> int:
     with checkpointing(ckdir, 1, resume) if ckdir is not None else _nothing():
         out = study.run(args.H, args.eta, args.delta, args.gamma, n=args.n,
                         h_interface=h_interface, grading_ratio=args.grading_ratio,
-                        progress=not args.quiet)
+                        progress=not args.quiet, time_options=time_options)
     if ckdir is not None:
         _write_manifest(ckdir, "channel", params, True)
     if args.json:
@@ -217,6 +268,9 @@ def cmd_channel(args) -> int:
     if args.plot:
         study.plot(out, args.plot)
         print(f"wrote {args.plot}")
+        _plot_steps(args, {f"H={c['H']:g} eta={c['eta']:g} delta={c['delta']:g}":
+                           c.get("steps") for c in out["cases"]},
+                    f"channel start-up: adaptive BDF, rtol = {args.rtol:g}")
     return 0
 
 
@@ -232,7 +286,9 @@ def cmd_inclusion(args) -> int:
     from .io import write_json
     from .studies import inclusion as study
 
-    steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
+    time_options = _time_options(args, args.dt, args.t_end)
+    if time_options is None:
+        steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
     if args.layer and args.no_layer:
         raise ValueError("--layer and --no-layer exclude each other")
     h = args.h if args.h is not None else study.L / 16
@@ -250,7 +306,8 @@ def cmd_inclusion(args) -> int:
           else _nothing()):
         out = study.run(args.mu_s, h=h, dt=args.dt, t_end=args.t_end,
                         linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
-                        h_circle=hc, layer=layer, order=args.order)
+                        h_circle=hc, layer=layer, order=args.order,
+                        time_options=time_options)
     if ckdir is not None:
         _write_manifest(ckdir, "inclusion", params, True)
     print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} "
@@ -265,6 +322,8 @@ def cmd_inclusion(args) -> int:
     if args.plot:
         study.plot(out, args.plot)
         print(f"wrote {args.plot}")
+        _plot_steps(args, {f"mu_S = {r['mu_S']:g}": r.get("steps") for r in out["runs"]},
+                    f"inclusion: adaptive BDF, rtol = {args.rtol:g}")
     return 0
 
 
@@ -289,6 +348,26 @@ def _add_common(s, dt=True):
                        help="steps between checkpoints (default 10; always after the last)")
     s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show the traceback of a failure")
+
+
+def _add_adaptive(s, atol_default, field="u", what="adaptive BDF steps; --dt is then "
+                  "the first step"):
+    """``--adaptive``, ``--rtol``, ``--atol-u`` (or ``--atol-v``), ``--error-per``,
+    ``--max-order`` (docs/time.md)."""
+    s.add_argument("--adaptive", action="store_true", help=f"{what} (docs/time.md); with "
+                   "--plot also the dt(t) figure, <plot>_steps.<suffix>")
+    s.add_argument("--rtol", type=positive, default=1e-4,
+                   help="with --adaptive: relative local-error tolerance (default 1e-4)")
+    unit = "u_s [m]" if field == "u" else "v_f [m/s]"
+    s.add_argument(f"--atol-{field}", type=positive, default=None,
+                   help=f"with --adaptive: absolute tolerance of {unit} (default: "
+                   f"{atol_default})")
+    s.add_argument("--error-per", choices=("step", "unit step"), default="step",
+                   help="with --adaptive: bound the error per step (default) or per unit step")
+    s.add_argument("--max-order", type=int, choices=range(1, 6), default=2, metavar="K",
+                   help="with --adaptive: highest BDF order, 1 to 5 (default 2; orders above "
+                   "2 are not A-stable and measured unstable on the paper's case at tight "
+                   "tolerances, docs/time.md)")
 
 
 def build_parser():
@@ -319,15 +398,7 @@ def build_parser():
     s.add_argument("--plot", help="write the convergence figure (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per level")
     s.add_argument("--quiet", action="store_true", help="no progress output")
-    s.add_argument("--adaptive", action="store_true",
-                   help="adaptive BDF steps (docs/time.md); --dt is then the first step")
-    s.add_argument("--rtol", type=positive, default=1e-4,
-                   help="with --adaptive: relative local-error tolerance (default 1e-4)")
-    s.add_argument("--atol-u", type=positive, default=None,
-                   help="with --adaptive: absolute tolerance of u_s [m] (default: rtol "
-                   "times the largest |u_s|)")
-    s.add_argument("--error-per", choices=("step", "unit step"), default="step",
-                   help="with --adaptive: bound the error per step (default) or per unit step")
+    _add_adaptive(s, "rtol times the largest |u_s|")
     _add_common(s)
     s.set_defaults(func=cmd_mms)
     s = sub.add_parser("channel", help="Poiseuille flow over a rigid porous layer",
@@ -348,6 +419,13 @@ def build_parser():
     s.add_argument("--json", help="write the sampled profiles and differences as JSON")
     s.add_argument("--plot", help="write the paper-like figure (.png, .pdf, .svg, ...)")
     s.add_argument("--quiet", action="store_true")
+    _add_adaptive(s, "rtol times the velocity scale G h2^2 / mu_f", field="v",
+                  what="the start-up from rest to --t-end with adaptive BDF steps instead "
+                  "of one BDF1 step to the steady state; the error is measured on v_f")
+    s.add_argument("--dt", type=positive, default=None,
+                   help=f"with --adaptive: first step [s] (default {CHANNEL_DT:g})")
+    s.add_argument("--t-end", type=positive, default=None,
+                   help=f"with --adaptive: final time [s] (default {CHANNEL_T_END:g})")
     _add_common(s, dt=False)
     s.set_defaults(func=cmd_channel)
     s = sub.add_parser("inclusion", help="role of interface viscosity: circular inclusion",
@@ -375,6 +453,7 @@ def build_parser():
     s.add_argument("--plot", help="write the paper's two figures (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per mu_S")
     s.add_argument("--quiet", action="store_true")
+    _add_adaptive(s, "rtol times the top displacement at --t-end")
     _add_common(s)
     s.set_defaults(func=cmd_inclusion)
     return p

@@ -133,3 +133,33 @@ def test_inclusion_sweep_quick(tmp_path):
         assert r["dofs"] > 0 and set(r["norms"]) == {"vflt_t", "p", "vflt_n"}
     assert_finite(d)
     assert png.stat().st_size > 0 and (tmp_path / "inclusion_curved.png").stat().st_size > 0
+
+
+def test_adaptive_study_quick(tmp_path):
+    out = tmp_path / "adaptive.json"
+    stdout = run_quick("adaptive_study.py", tmp_path, "--json", str(out))
+    assert f"wrote {out}" in stdout and "(match)" in stdout
+    d = json.loads(out.read_text())
+    assert d["quick"] is True and d["complete"] is True
+    m = d["mms"]
+    assert m["n"] == 2 and m["reference"]["steps"] == 50
+    const, *adaptive = m["runs"]
+    assert const["steps"] == 10 and "summary" not in const
+    assert len(adaptive) == 3 and all(r["summary"]["steps"] == r["steps"] for r in adaptive)
+    assert all(0 < r["time_error"]["max"] < 1 and 0 < r["u_s_L2_exact"] < 1
+               for r in m["runs"])
+    assert m["matched"]["rtol"] == pytest.approx(adaptive[-1]["rtol"])
+    assert 0 < m["matched"]["time_error_ratio"] < 10
+    inc = d["inclusion"]
+    assert [r["label"] for r in inc["runs"]] == ["constant dt = 0.005",
+                                                 "adaptive rtol = 0.001"]
+    assert all(set(r["jump_error"]) == {"vflt_t", "p"} for r in inc["runs"])
+    tz = d["terzaghi"]["runs"]
+    assert [r["steps"] for r in tz][0] == 50 and tz[1]["summary"]["steps"] == tz[1]["steps"]
+    assert all(0 <= r["p_error"] < 0.1 and 0 <= r["s_error"] < 0.1 for r in tz)
+    orders = d["orders"]
+    assert [(g["order"], g["dt"]) for g in orders["given"]] == [(2, 5e-3), (2, 2.5e-3),
+                                                                (4, 5e-3), (4, 2.5e-3)]
+    assert all(g["u"] is not None and g["u"] > 0 for g in orders["given"])
+    assert [a["max_order"] for a in orders["adaptive"]] == [2, 3]
+    assert_finite(d)

@@ -1,12 +1,14 @@
 r"""Backward differentiation formulas: the coefficient table, variable steps, the history of
 states and the time level a step solves for.
 
-A derivative at the new time level is ``dq/dt ~ (a[0] q^{n+1} + a[1] q^n + a[2] q^{n-1}) /
-h`` = ``c q^{n+1} + h_q`` with the leading coefficient ``c = a[0] / h`` [1/s] and the
-history part ``h_q``. The solid acceleration is the BDF of ``v_s``, itself the BDF of
-``u``, so a history level holds the state ``x`` and the nodal solid velocity ``vs``.
-Nothing here knows the model: the ``displacement`` slice says which part of ``x`` is a
-position whose derivative is kept as ``vs`` (the whole vector for an ODE).
+A derivative at the new time level is ``dq/dt ~ (a[0] q^{n+1} + a[1] q^n + a[2] q^{n-1}
++ ...) / h`` = ``c q^{n+1} + h_q`` with the leading coefficient ``c = a[0] / h`` [1/s] and
+the history part ``h_q`` (``order + 1`` coefficients: the table :data:`BDF` of constant
+steps, :func:`bdf2_variable` and :func:`bdf_variable` for variable ones). The solid
+acceleration is the BDF of ``v_s``, itself the BDF of ``u``, so a history level holds the
+state ``x`` and the nodal solid velocity ``vs``. Nothing here knows the model: the
+``displacement`` slice says which part of ``x`` is a position whose derivative is kept as
+``vs`` (the whole vector for an ODE).
 """
 
 from __future__ import annotations
@@ -19,12 +21,39 @@ import numpy as np
 #: BDF coefficients ``a`` of constant steps, by order.
 BDF = {1: (1.0, -1.0, 0.0), 2: (1.5, -2.0, 0.5)}
 
+#: Highest order of the variable-step BDF (BDF6 and above are not zero-stable).
+MAX_ORDER = 5
+
 
 def bdf2_variable(omega: float):
     """Variable-step BDF2 coefficients for a step ``h`` after a step ``h / omega``:
     ``dq/dt ~ (a[0] q^{n+1} + a[1] q^n + a[2] q^{n-1}) / h`` (``omega = 1``: ``BDF[2]``;
     zero-stable for ``omega < 1 + sqrt(2)``; the cut-back uses 1/2 and 2)."""
     return ((1 + 2 * omega) / (1 + omega), -(1 + omega), omega**2 / (1 + omega))
+
+
+def bdf_variable(times):
+    """Variable-coefficient BDF of order ``k = len(times) - 1`` for the step to
+    ``times[0]`` from ``times[1:]`` (newest first) [s]: ``a_j = h l_j'(t_{n+1})`` with
+    ``h = times[0] - times[1]`` and ``l_j`` the Lagrange basis through the ``k + 1``
+    times, so that ``dq/dt ~ sum_j a_j q^{n+1-j} / h`` is exact for polynomials of degree
+    ``k`` (constant steps: the classical BDF-k)."""
+    ts = [float(t) for t in times]
+    t1, k = ts[0], len(ts) - 1
+    if k < 1:
+        raise ValueError(f"bdf_variable: {len(ts)} time(s); at least two are needed")
+    h = t1 - ts[1]
+    a = [h * sum(1.0 / (t1 - ts[m]) for m in range(1, k + 1))]
+    for j in range(1, k + 1):
+        num = 1.0
+        den = 1.0
+        for m in range(k + 1):
+            if m != j:
+                den *= ts[j] - ts[m]
+                if m != 0:
+                    num *= t1 - ts[m]
+        a.append(h * num / den)
+    return tuple(a)
 
 
 def coefficients(order: int, level: int, prev: int | None):
@@ -36,8 +65,12 @@ def coefficients(order: int, level: int, prev: int | None):
 
 
 def order_of(a) -> int:
-    """Order of a coefficient triple (1 if its last entry is zero)."""
-    return 1 if len(a) < 3 or a[2] == 0.0 else 2
+    """Order of a coefficient tuple: the index of its last nonzero entry (at least 1; the
+    triple ``BDF[1]`` ends with a zero)."""
+    k = len(a) - 1
+    while k > 1 and a[k] == 0.0:
+        k -= 1
+    return k
 
 
 @dataclass(eq=False)
@@ -64,7 +97,8 @@ class TimeLevel:
 
 class History:
     """The last history levels, newest first: ``states[j] = (x, vs)`` at ``times[j]``
-    [s]. BDF2 reads the first two; the third (``depth = 3``) serves the predictor."""
+    [s]. BDF-k reads the first ``k``; one more serves the predictor of degree ``k``
+    (``depth = 3`` for BDF2; the adaptive run sets ``max_order + 1``)."""
 
     def __init__(self, states=(), times=None, depth: int = 3):
         self.states = list(states)
@@ -113,7 +147,7 @@ class History:
 
     def interpolate(self, t, degree: int = 2):
         """``(x, vs)`` at ``t`` inside the stored range: the interpolant of degree
-        ``degree`` (dense output of the adaptive steps)."""
+        ``degree`` (dense output of the adaptive steps; at most the stored levels - 1)."""
         ws = self._weights(t, degree)
         x = sum(w * xs for w, (xs, _) in zip(ws, self.states, strict=False))
         vs = sum(w * v for w, (_, v) in zip(ws, self.states, strict=False))
@@ -121,7 +155,7 @@ class History:
 
     def level(self, t: float, dt: float, a, displacement: slice) -> TimeLevel:
         """The :class:`TimeLevel` at ``t`` for a step ``dt`` with coefficients ``a`` (a
-        triple, or an int: the order of a constant step)."""
+        tuple of ``order + 1``, or an int: the order of a constant step)."""
         if isinstance(a, numbers.Integral):
             a = BDF[int(a)]
         us = displacement

@@ -6,7 +6,7 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, field
 
-from .bdf import BDF
+from .bdf import BDF, MAX_ORDER
 
 #: Relative tolerance for ``t_end / dt`` (and output times) to be a whole number of steps.
 STEP_TOL = 1e-9
@@ -110,14 +110,19 @@ class SolverOptions:
 
     Adaptive steps (``adaptive=True``, :mod:`skporo.solver.adaptive`): ``dt`` is the first
     step, ``t_end`` any time; variable-coefficient BDF of order 1, then up to
-    ``max_order`` (1 or 2); the local error of the differential unknowns (``u``, ``v``)
-    in the weighted RMS norm with ``rtol`` [-] and ``atol`` (a number, or a dict by block
-    kind ``"u"`` [m] / ``"v"`` [m/s] or block name; default ``rtol`` times each block's
-    largest value) decides acceptance and the next step, within ``[dt_min, dt_max]``
-    (defaults ``dt * 1e-6`` and ``t_end``) and at most doubling per step (BDF2 is
-    zero-stable for ratios below 2.414); a Newton failure shrinks the step by 4. Output
-    times need not be on any grid: the state there is the quadratic interpolant of the
-    accepted steps. The step history is ``Result.steps``. No checkpoints in this mode.
+    ``max_order`` (1 to 5; with 1 or 2 the order rises to ``max_order`` as soon as the
+    history holds ``max_order + 1`` levels, with 3 to 5 it is chosen after every ``k + 1``
+    steps at order ``k`` among ``k - 1, k, k + 1``, the one that allows the largest step;
+    see ``docs/time.md`` for what the higher orders measured); the local error of the
+    differential unknowns (``u``, ``v``) in the weighted RMS norm with ``rtol`` [-] and
+    ``atol`` (a number, or a dict by block kind ``"u"`` [m] / ``"v"`` [m/s] or block name;
+    default ``rtol`` times each block's largest value) decides acceptance and the next
+    step, within ``[dt_min, dt_max]`` (defaults ``dt * 1e-6`` and ``t_end``) and at most
+    doubling per step at orders 1 and 2 (BDF2 is zero-stable for ratios below 2.414; 1.5,
+    1.25 and 1.1 at orders 3, 4, 5, :data:`skporo.solver.adaptive.GROWTH_LIMIT`); a
+    Newton failure shrinks the step by 4. Output times need not be on any grid: the state
+    there is the interpolant (of degree ``max(2, order)``) of the accepted steps. The step
+    history is ``Result.steps``. No checkpoints in this mode.
     ``error_fields``: the block kinds in the error norm, ``("u",)`` by default: the solid
     displacement is the differential unknown; where the fluid's inertia is small (Darcy
     flow) ``v`` is algebraic like ``p``, and interpolated initial data are not
@@ -132,6 +137,17 @@ class SolverOptions:
     local error per unit step relative to ``t_end``: the error at ``t_end`` proportional
     to the tolerance, for smooth solutions; a solution with a ``sqrt(t)`` start, as under
     a step load, defeats it, since its error per unit step grows as the step shrinks).
+
+    Given steps (``time_steps``, with ``adaptive=False``): a sequence of step sizes [s],
+    positive, that sum to ``t_end`` (within :data:`STEP_TOL` relative), taken as they are
+    by the same variable-coefficient BDF as the adaptive mode, with no error control and
+    no cut-back (a Newton failure stops the run); for tests of the integrator on
+    non-uniform step sequences. The order rises from 1 (or from 2 with a problem's exact
+    history, given at ``0, -h_0, -2 h_0, ...`` with ``h_0 = time_steps[0]``) to
+    ``max_order`` as history levels accumulate; ``dt`` and ``order`` are not used, output
+    times need not be on the steps (interpolated as in adaptive mode), ``Result.steps``
+    records every step (its ``error`` is the estimate the adaptive mode would have used,
+    ``None`` while the history is too short for it). No checkpoints in this mode.
     """
 
     dt: float = 1e-3
@@ -161,6 +177,7 @@ class SolverOptions:
     max_order: int = 2
     error_fields: tuple = ("u",)
     error_per: str = "step"
+    time_steps: tuple | None = None
 
     def min_level(self) -> int:
         """Largest number of halvings of ``dt`` allowed by ``dt_min``."""
@@ -170,7 +187,7 @@ class SolverOptions:
     def validate(self) -> int:
         """Raise ``ValueError`` naming the option if one is unusable; returns the number
         of steps (0 in adaptive mode)."""
-        if self.adaptive:
+        if self.adaptive or self.time_steps is not None:
             return self._validate_adaptive()
         n = steps_of(self.dt, self.t_end)
 
@@ -215,6 +232,25 @@ class SolverOptions:
                 steps_of(self.dt, tt, ("dt", f"output time {tt:g}"))
         return n
 
+    def _validate_time_steps(self):
+        if self.adaptive:
+            raise ValueError("SolverOptions.time_steps: given steps have no error control; "
+                             "use adaptive=False with time_steps (or adaptive=True without)")
+        steps = self.time_steps
+        if isinstance(steps, (str, bytes)) or not hasattr(steps, "__len__") \
+                or len(steps) == 0:
+            raise ValueError(f"SolverOptions.time_steps = {steps!r}: a non-empty sequence of "
+                             "step sizes [s]")
+        for i, h in enumerate(steps):
+            if isinstance(h, bool) or not isinstance(h, numbers.Real) \
+                    or not (math.isfinite(h) and h > 0):
+                raise ValueError(f"SolverOptions.time_steps[{i}] = {h!r} must be finite and "
+                                 "> 0")
+        total = math.fsum(float(h) for h in steps)
+        if abs(total - self.t_end) > STEP_TOL * self.t_end:
+            raise ValueError(f"SolverOptions.time_steps sum to {total:.12g} s, not t_end = "
+                             f"{self.t_end:.12g} s")
+
     def _validate_adaptive(self) -> int:
         for name in ("dt", "t_end", "rtol"):
             v = getattr(self, name)
@@ -226,15 +262,20 @@ class SolverOptions:
             if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
                                   or not (math.isfinite(v) and v > 0)):
                 raise ValueError(f"SolverOptions.{name} = {v!r} must be finite and > 0")
-        if self.max_order not in (1, 2) or isinstance(self.max_order, bool):
-            raise ValueError(f"SolverOptions.max_order = {self.max_order!r}: 1 or 2")
+        if isinstance(self.max_order, bool) or not isinstance(self.max_order, numbers.Integral) \
+                or not 1 <= self.max_order <= MAX_ORDER:
+            raise ValueError(f"SolverOptions.max_order = {self.max_order!r}: an integer from 1 "
+                             f"to {MAX_ORDER}")
+        if self.time_steps is not None:
+            self._validate_time_steps()
         atol = self.atol if isinstance(self.atol, dict) else {"atol": self.atol}
         for k, v in atol.items():
             if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
                                   or not (math.isfinite(v) and v >= 0)):
                 raise ValueError(f"SolverOptions.atol[{k!r}] = {v!r} must be finite and >= 0")
         if self.checkpoint is not None:
-            raise ValueError("SolverOptions.checkpoint: not available with adaptive=True")
+            raise ValueError("SolverOptions.checkpoint: not available with adaptive=True or "
+                             "time_steps")
         if self.error_per not in ("step", "unit step"):
             raise ValueError(f"SolverOptions.error_per = {self.error_per!r}: 'step' or "
                              "'unit step'")

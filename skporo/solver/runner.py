@@ -30,6 +30,14 @@ from .newton import Newton
 from .options import SolverOptions, Stats
 
 
+def given_step_times(opts: SolverOptions):
+    """The end times [s] of the steps ``opts.time_steps`` (their running sums; the last is
+    ``t_end`` exactly)."""
+    ts = np.cumsum(np.asarray(opts.time_steps, dtype=float))
+    ts[-1] = opts.t_end
+    return [float(t) for t in ts]
+
+
 class LevelSystem:
     """The nonlinear system of one time level, in the shape :class:`Newton` takes
     (:class:`skporo.solver.newton.NonlinearSystem`)."""
@@ -179,10 +187,11 @@ class Solver:
         check_finite(vs[g], f"{word} value of 'v_s'", t, locs[0], locs[1])
         return vs
 
-    def initial_history(self, dt) -> bdf.History:
-        """The BDF history at the start: the state at 0 (and at ``-dt`` when the problem
-        gives a history), constraint values applied."""
-        times = (0.0, -dt) if self.problem.history is not None else (0.0,)
+    def initial_history(self, dt, levels: int = 2) -> bdf.History:
+        """The BDF history at the start: the state at 0 (and at ``-dt``, ..., ``-(levels -
+        1) dt`` when the problem gives a history), constraint values applied."""
+        times = ((0.0,) + tuple(-j * dt for j in range(1, levels))
+                 if self.problem.history is not None else (0.0,))
         return bdf.History([(self.dirichlet_values(self.initial_state(tj), tj),
                              self.initial_solid_velocity(tj)) for tj in times], times)
 
@@ -214,9 +223,9 @@ class Solver:
         from ..post.results import Result
 
         nsteps = opts.validate()
-        if opts.adaptive:
+        if opts.adaptive or opts.time_steps is not None:
             if resume is not None:
-                raise ValueError("resume: not available with adaptive=True")
+                raise ValueError("resume: not available with adaptive=True or time_steps")
             return self._run_adaptive(opts, callback)
         opts, resume = checkpoint.automatic(self, opts, resume)
         if opts.checkpoint is not None:
@@ -310,10 +319,11 @@ class Solver:
         self.nonlinear.invalidate()
 
     def _run_adaptive(self, opts, callback=None):
-        """Variable-step BDF with local error control (see :class:`SolverOptions` and
-        :mod:`skporo.solver.adaptive`); ``callback(n, t, x, vs)`` after every accepted
-        step; ``Result.steps`` lists them (``t``, ``dt``, ``order``, ``newton`` linear
-        solves, ``error`` estimate, ``rejected`` tries before it)."""
+        """Variable-step BDF (see :class:`SolverOptions` and :mod:`skporo.solver.adaptive`):
+        with local error control (``adaptive=True``) or on the given ``time_steps``;
+        ``callback(n, t, x, vs)`` after every accepted step; ``Result.steps`` lists them
+        (``t``, ``dt``, ``order``, ``newton`` linear solves, ``error`` estimate,
+        ``rejected`` tries before it and their step sizes ``rejected_dt``)."""
         from ..post.results import Result
 
         linear = make_solver(opts.linear_solver, debug=opts.check_solves)
@@ -323,24 +333,36 @@ class Solver:
         ctl = adaptive.StepController(
             {n: L.slice(n) for n in L.fields if L.parse(n)[0] in opts.error_fields},
             opts.rtol, opts.atol)
-        t_end = opts.t_end
+        given = opts.time_steps is not None
+        select = not given and opts.max_order > 2      # order selection
+        t_end, per = opts.t_end, opts.error_per
         dt_min = opts.dt * 1e-6 if opts.dt_min is None else opts.dt_min
         dt_max = t_end if opts.dt_max is None else opts.dt_max
-        hist = self.initial_history(opts.dt)
+        grid = given_step_times(opts) if given else None
+        h = grid[0] if given else min(opts.dt, dt_max)
+        hist = self.initial_history(h if given else opts.dt,
+                                    max(2, opts.max_order) if given or select else 2)
+        hist.depth = max(3, opts.max_order + 1)
         result = Result(self)
         result.steps = []
         pending = sorted({float(tt) for tt in opts.output_times if tt > 0} | {t_end})
         if 0 in opts.output_times:
             result.add(0.0, *hist[0])
-        t, h = 0.0, min(opts.dt, dt_max)
-        h_prev = hist.times[0] - hist.times[1] if len(hist) > 1 else None
-        tries, n = [], 0
+        t, n = 0.0, 0
+        k_next, at_order, fails = 1, 0, 0   # order selection: next order, steps at it
+        tries, rejected_dt = [], []
         while t < t_end and t_end - t > 1e-12 * t_end:
-            if t + 1.1 * h >= t_end:
-                h = t_end - t                     # land on t_end (at most 10 % longer)
-            k = min(opts.max_order, len(hist) - 1, 2) if len(hist) > 1 else 1
-            a = adaptive.bdf_coefficients(k, h, h_prev)
-            t1 = t_end if h == t_end - t else t + h
+            if given:
+                t1 = grid[n]
+                h = t1 - t
+                k = min(opts.max_order, len(hist))
+            else:
+                if t + 1.1 * h >= t_end:
+                    h = t_end - t                 # land on t_end (at most 10 % longer)
+                t1 = t_end if h == t_end - t else t + h
+                k = max(1, min(k_next if select else opts.max_order, len(hist) - 1))
+            times = [t1] + hist.times[:k + 1]
+            a = adaptive.bdf_coefficients(k, times)
             x_pred = hist.predict(t1, k)
             self.level = self.time_level(t1, h, a, hist)
             try:
@@ -348,8 +370,13 @@ class Solver:
             except DataError:
                 raise
             except NewtonError as exc:
+                if given:
+                    raise NewtonError(f"given step {n + 1} (t = {t1:.6g} s, dt = {h:.4g} s): "
+                                      f"{exc}") from None
                 tries.append(f"t = {t1:.6g} s, dt = {h:.4g} s: {exc}")
+                rejected_dt.append(h)
                 st.rejections += 1
+                fails += 1
                 self.nonlinear.invalidate()
                 h *= 0.25
                 if h < dt_min:
@@ -357,40 +384,68 @@ class Solver:
                                       f"{dt_min:.4g} s; tries: " + "; ".join(tries)) from None
                 continue
             x_pred[self.fixed] = x[self.fixed]   # constraint data are not integration error
-            factor = adaptive.lte_factor([t1] + hist.times[:k + 1], a, k)
-            err = ctl.error(x, x_pred, factor)
-            if opts.error_per == "unit step":
-                err *= t_end / h                  # error per unit step, relative to t_end
-            if not err <= 1.0:
+            err = None
+            if not given or len(hist) > k:
+                err = ctl.error(x, x_pred, adaptive.lte_factor(times, a, k))
+                if per == "unit step":
+                    err *= t_end / h              # error per unit step, relative to t_end
+            if not given and not err <= 1.0:
                 tries.append(f"t = {t1:.6g} s, dt = {h:.4g} s: error estimate {err:.3g}")
+                rejected_dt.append(h)
                 st.rejections += 1
-                h *= min(0.9, ctl.factor(err, k, opts.error_per))
+                fails += 1
+                h *= min(0.9, ctl.factor(err, k, per))
                 if h < dt_min:
                     raise NewtonError(f"adaptive step at t = {t:.6g} s: the error estimate "
                                       f"stays above the tolerance down to dt_min = "
                                       f"{dt_min:.4g} s") from None
+                if select and fails >= 2:        # repeated failures: lower the order
+                    k_next, at_order = max(1, k - 1), 0
                 continue
+            errs = (adaptive.order_errors(ctl, x, hist, t1, k, opts.max_order, self.fixed)
+                    if select else None)
             vs = hist.solid_velocity(x, self.level, us)
             hist.push(x, vs, t1)
             n += 1
             st.steps += 1
             st.newton_iterations.append(its)
             result.steps.append({"t": t1, "dt": h, "order": k, "newton": its, "error": err,
-                                 "rejected": len(tries)})
-            tries = []
+                                 "rejected": len(tries), "rejected_dt": rejected_dt})
+            tries, rejected_dt, fails = [], [], 0
             while pending and pending[0] <= t1 * (1 + 1e-12):
                 tt = pending.pop(0)
-                result.add(tt, *(hist.interpolate(tt) if tt < t1 else (x, vs)))
+                result.add(tt, *(hist.interpolate(tt, max(2, k)) if tt < t1 else (x, vs)))
             if opts.progress:
                 print(f"\r  t = {t1:.4g} s ({100 * t1 / t_end:.0f} %), dt = {h:.3g} s, order {k}"
                       f", step {n}, Newton {its}", end="" if t1 < t_end else "\n", flush=True)
             if callback is not None:
                 callback(n, t1, x, vs)
-            t, h_prev = t1, h
-            h = min(h * ctl.factor(err, k, opts.error_per), dt_max)
+            t = t1
+            if given:
+                continue
+            k_next, at_order, h = self._next_order_and_step(ctl, opts, k, at_order, err, errs,
+                                                            h, dt_max)
         self._release(linear)
         result.stats = st
         return result
+
+    @staticmethod
+    def _next_order_and_step(ctl, opts, k, at_order, err, errs, h, dt_max):
+        """``(order, steps at it, step [s])`` after an accepted step of order ``k`` and
+        size ``h`` with error estimate ``err``: the same order and ``h`` times the
+        controller's factor, or, with order selection (``errs``: the estimates by order,
+        :func:`skporo.solver.adaptive.order_errors`) after ``k + 1`` steps at ``k``, the
+        order that allows the largest step."""
+        per = opts.error_per
+        scale = opts.t_end / h if per == "unit step" else 1.0
+        at_order += 1
+        q, e = k, err
+        if errs and at_order >= k + 1:
+            scaled = {j: v * scale for j, v in errs.items()}
+            q = ctl.choose_order(scaled, k, per)
+            if q != k:
+                e, at_order = scaled[q], 0
+        return q, at_order, min(h * ctl.factor(e, q, per), dt_max)
 
     def problem_hash(self, dt=1e-3) -> str:
         """sha256 (hex) identifying the discrete problem (:func:`checkpoint.problem_hash`)."""

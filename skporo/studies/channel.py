@@ -13,7 +13,8 @@ over a rigid porous layer A (``-h2 < y < 0``), solved with the full solver:
   normal fluid traction (natural), which the unidirectional solution satisfies exactly;
 * inertia is irrelevant at steady state: ``rho_s = rho_f = 1e-3 kg/m^3`` so the dynamic
   pressure ``rho_f |v|^2 / 2`` stays far below ``G Lx``; one BDF1 step of ``dt = 1e3 s``
-  from rest gives the steady state;
+  from rest gives the steady state (``time_options``: the start-up from rest with
+  adaptive steps instead, :func:`solve_channel`);
 * mesh: ``n`` columns of right-triangle cells across ``Lx = h2/4``; the rows are graded
   geometrically towards the interface (both sides) and towards the wall ``y = -h2`` of
   the layer, where the porous velocity has boundary layers as thin as the Brinkman length
@@ -27,6 +28,8 @@ figure of a study's result).
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -162,23 +165,45 @@ def channel_problem(H, eta, delta, gamma, n=8, h2=1e-2, mu_f_hat=1e-2, phi_f=0.8
     return pb, prm
 
 
+def channel_time_options(time_options, prm) -> dict:
+    """The :class:`~skporo.solver.SolverOptions` of a channel run: one BDF1 step of 1e3 s
+    from rest to the steady state, updated with ``time_options``. With ``adaptive=True``
+    the skeleton is rigid (``u`` fixed), so the error is measured on the fluid velocity
+    (``error_fields = ("v",)`` unless given), and from rest only an absolute tolerance
+    lets the first steps pass: ``atol`` defaults to ``{"v": rtol U}`` with the velocity
+    scale ``U = G h2^2 / mu_f_hat`` [m/s]."""
+    from ..studies.channel_analytic import velocity_scale
+
+    opts = {"dt": 1e3, "t_end": 1e3, "order": 1, **(time_options or {})}
+    if opts.get("adaptive"):
+        opts.setdefault("error_fields", ("v",))
+        if opts.get("atol") is None:
+            rtol = opts.get("rtol", SolverOptions.rtol)
+            opts["atol"] = {"v": rtol * velocity_scale(prm["G"], prm["h2"], prm["mu_f_hat"])}
+    return opts
+
+
 def solve_channel(H, eta, delta, gamma, n=8, h_interface="auto",
-                  grading_ratio=GRADING_RATIO, **kw):
+                  grading_ratio=GRADING_RATIO, time_options=None, **kw):
     """Steady FE profile along the mid line ``x = Lx/2`` (``n``, ``h_interface``,
-    ``grading_ratio`` and ``kw`` as in :func:`channel_problem`).
+    ``grading_ratio`` and ``kw`` as in :func:`channel_problem`; ``time_options``:
+    further :class:`~skporo.solver.SolverOptions`, :func:`channel_time_options`).
 
     Returns a dict with ``z`` [m] (the P2 velocity nodes on the mid line: the row lines
     and the row mid-heights, graded or not), ``v`` (fluid velocity v_x [m/s]) and
     ``flux`` (``phi_f v`` in the layer, ``v`` in the channel: the paper's "fluid flux"),
     the analytic paper profile ``v_exact`` at the same points, the parameters, the DOF
     count and the grading used: ``h_interface`` [m] (None: uniform rows) and ``rows``
-    (layer, channel).
+    (layer, channel); ``steps``: the step records of an adaptive run (else None),
+    ``newton`` (linear solves) and ``wall_s`` [s] of the solve.
     """
     pb, prm = channel_problem(H, eta, delta, gamma, n=n, h_interface=h_interface,
                               grading_ratio=grading_ratio, **kw)
     hi, ny = channel_grading(prm, n, h_interface, grading_ratio)
     solver = Solver(pb)
-    res = solver.run(SolverOptions(dt=1e3, t_end=1e3, order=1))
+    t0 = time.perf_counter()
+    res = solver.run(SolverOptions(**channel_time_options(time_options, prm)))
+    wall = time.perf_counter() - t0
     x = res.states[-1]
     Lx = pb.mesh.p[0].max()
     zs, vs, fl = [], [], []
@@ -200,12 +225,14 @@ def solve_channel(H, eta, delta, gamma, n=8, h_interface="auto",
     v_ex = np.where(z < 0, exact.lower(np.minimum(z, 0)), exact.upper(np.maximum(z, 0)))
     return {"z": z, "v": v, "flux": flux, "v_exact": v_ex, "params": prm,
             "dofs": solver.layout.size, "n": n, "h_interface": hi, "rows": ny,
-            "grading_ratio": grading_ratio if hi is not None else None}
+            "grading_ratio": grading_ratio if hi is not None else None,
+            "steps": res.steps, "newton": int(sum(res.stats.newton_iterations)),
+            "wall_s": wall}
 
 
 def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1, 0.5),
                   gamma=1000.0, n=8, h_interface="auto", grading_ratio=GRADING_RATIO,
-                  progress=True):
+                  progress=True, time_options=None):
     """Analytic (paper), analytic (Hou) and FE profiles for every (H, eta, delta).
 
     ``n``, ``h_interface`` ([m], ``"auto"``: 1/16 of each case's Brinkman length
@@ -213,7 +240,9 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
     Returns a JSON-ready dict: per case the sampled profiles (dimensionless ``Z``,
     ``V`` = flux / U), ``max|FE - paper|`` relative to the largest flux, ``max|paper -
     Hou|``, the DOFs and the grading (``h_interface`` [m] or None, ``rows`` of layer and
-    channel, ``brinkman_length`` [m])."""
+    channel, ``brinkman_length`` [m]); with ``time_options`` (further
+    :class:`~skporo.solver.SolverOptions`, :func:`channel_time_options`) of an adaptive
+    run, each case's ``steps`` too."""
     from ..studies.channel_analytic import flux_profile, max_difference, velocity_scale
 
     cases = []
@@ -221,7 +250,7 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
         for eta in eta_list:
             for delta in delta_list:
                 r = solve_channel(H, eta, delta, gamma, n=n, h_interface=h_interface,
-                                  grading_ratio=grading_ratio)
+                                  grading_ratio=grading_ratio, time_options=time_options)
                 prm = r["params"]
                 U = velocity_scale(prm["G"], prm["h2"], prm["mu_f_hat"])
                 Z, V = r["z"] / prm["h2"], r["flux"] / U
@@ -238,7 +267,9 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
                      "hou": {k: v.tolist() for k, v in Q.items()},
                      "max_fem_minus_paper_rel": float(np.abs(V - flux_ex).max() / vmax),
                      "max_paper_minus_hou": float(max_difference(H, eta, delta, gamma)),
-                     "max_flux": float(vmax)}
+                     "max_flux": float(vmax), "newton": r["newton"], "wall_s": r["wall_s"]}
+                if r["steps"] is not None:
+                    c["steps"] = r["steps"]
                 cases.append(c)
                 if progress:
                     grading = ("uniform rows" if r["h_interface"] is None else

@@ -83,14 +83,31 @@ def inclusion_problem(mu_S: float, h: float = L / 16, permeability_factor: float
     )
 
 
+def inclusion_time_options(time_options, t_end: float) -> dict:
+    """``time_options`` (further :class:`~skporo.solver.SolverOptions`) of an inclusion
+    run: with ``adaptive=True`` and no ``atol``, ``{"u": rtol u_top(t_end)}`` with the
+    top displacement ``u_top(t_end) = U_O (t_end / T_O)^2`` [m] (the run starts from
+    rest, where only an absolute tolerance lets the first steps pass)."""
+    opts = dict(time_options or {})
+    if opts.get("adaptive") and opts.get("atol") is None:
+        rtol = opts.get("rtol", SolverOptions.rtol)
+        opts["atol"] = {"u": rtol * U_O * (t_end / T_O) ** 2}
+    return opts
+
+
 def run_inclusion(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
                   linear_solver: str = "auto", progress: bool = False, mesh=None,
-                  h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1):
-    """Solve for one ``mu_S``; returns ``(solver, result, jumps, norms)`` at ``t_end``."""
+                  h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1,
+                  time_options=None):
+    """Solve for one ``mu_S``; returns ``(solver, result, jumps, norms)`` at ``t_end``.
+    ``time_options``: further :class:`~skporo.solver.SolverOptions`
+    (:func:`inclusion_time_options`; e.g. ``adaptive=True, rtol=1e-4``: then ``dt`` is
+    the first step and ``result.steps`` the step history)."""
     solver = Solver(inclusion_problem(mu_S, h, mesh=mesh, h_circle=h_circle, layer=layer,
                                       order=order))
     res = solver.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=linear_solver,
-                                   progress=progress))
+                                   progress=progress,
+                                   **inclusion_time_options(time_options, t_end)))
     jumps = res.jumps("S")
     return solver, res, jumps, jump_norms(jumps)
 
@@ -114,19 +131,25 @@ def roughness(jumps, key="p", modes=12, perimeter=2 * np.pi * L / 4):
 
 def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
           linear_solver: str = "auto", progress: bool = True, vtu_dir=None,
-          h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1) -> dict:
+          h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1,
+          time_options=None) -> dict:
     """Run the sweep over ``mu_S_list``; JSON-ready dict with jumps along the arc length,
-    their L2 norms and the roughness of the profiles (:func:`roughness`) per ``mu_S``."""
+    their L2 norms and the roughness of the profiles (:func:`roughness`) per ``mu_S``,
+    the steps, linear solves and wall time [s] of each run, and with ``time_options``
+    of an adaptive run (:func:`run_inclusion`) each run's step history ``steps``."""
     mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
     out = {"h": h, "h_circle": h_circle, "layer": None if layer is None else list(layer),
-           "order": order, "dt": dt, "t_end": t_end, "runs": []}
+           "order": order, "dt": dt, "t_end": t_end,
+           "adaptive": bool((time_options or {}).get("adaptive")), "runs": []}
     t0 = time.perf_counter()
     for i, mu in enumerate(mu_S_list):
         if progress:
             print(f"[{i + 1}/{len(mu_S_list)}] mu_S = {mu:g} Pa s/m "
                   f"({time.perf_counter() - t0:.0f} s elapsed)")
+        t1 = time.perf_counter()
         solver, res, j, norms = run_inclusion(mu, h, dt, t_end, linear_solver, progress, mesh,
-                                              order=order)
+                                              order=order, time_options=time_options)
+        wall = time.perf_counter() - t1
         if vtu_dir is not None:
             from ..post.output import write_vtu
             write_vtu(solver, res, vtu_dir, prefix=f"inclusion_muS_{mu:g}")
@@ -136,7 +159,12 @@ def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
                             "jump_vflt_n": j["vflt_n"].tolist(),
                             "roughness": {"p": roughness(j, "p"),
                                           "vflt_t": roughness(j, "vflt_t")},
-                            "newton_per_step": float(np.mean(res.stats.newton_iterations))})
+                            "newton_per_step": float(np.mean(res.stats.newton_iterations)),
+                            "steps_taken": int(res.stats.steps),
+                            "newton": int(sum(res.stats.newton_iterations)),
+                            "wall_s": wall})
+        if res.steps is not None:
+            out["runs"][-1]["steps"] = res.steps
     out["wall_s"] = time.perf_counter() - t0
     return out
 

@@ -334,8 +334,9 @@ class Probe:
 def run_terzaghi(dt, t_end, n: int = ROWS, output_times=None, prm: Parameters | None = None,
                  columns: int = COLUMNS, h_top="auto", depths=DEPTHS, order: int = 2,
                  **solver_kw) -> dict:
-    """Solve the column with constant steps ``dt`` [s] to ``t_end`` [s] and compare with
-    the series solution.
+    """Solve the column with constant steps ``dt`` [s] to ``t_end`` [s] (or adaptive steps
+    from a first step ``dt``: ``adaptive=True, rtol=...`` among ``solver_kw``) and compare
+    with the series solution.
 
     ``output_times`` [s] (each a whole number of steps; default: those of
     ``DECADES * T_c`` up to ``t_end`` that lie on the step grid, plus ``t_end``);
@@ -348,8 +349,9 @@ def run_terzaghi(dt, t_end, n: int = ROWS, output_times=None, prm: Parameters | 
     ``p0``), settlement ``s`` [m], ``s_series``, ``s_err`` (relative to ``s_inf``), the
     centre-line pressure ``profile_p`` at ``profile_z`` [m] (the row lines); ``history``:
     ``t``, ``s``, ``p`` (depths) after every step; ``steps``, ``newton_iterations`` (total),
-    ``factorizations``, ``retries``, ``wall_s``, ``dofs``, mesh data and
-    ``params`` (:meth:`Parameters.to_dict`).
+    ``factorizations``, ``retries``, ``rejections``, ``wall_s``, ``dofs``, mesh data,
+    ``params`` (:meth:`Parameters.to_dict`) and ``step_history`` (``Result.steps`` of an
+    adaptive run, else None).
     """
     from ..solver import Solver, SolverOptions
     from ..solver.options import STEP_TOL
@@ -408,7 +410,8 @@ def run_terzaghi(dt, t_end, n: int = ROWS, output_times=None, prm: Parameters | 
     st = res.stats
     out.update({"steps": int(st.steps), "newton_iterations": int(sum(st.newton_iterations)),
                 "factorizations": int(st.factorizations), "retries": int(st.retries),
-                "wall_s": wall, "history": hist})
+                "rejections": int(st.rejections), "wall_s": wall, "history": hist,
+                "step_history": res.steps})
     return out
 
 
@@ -427,6 +430,8 @@ def plot_terzaghi(out, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from ..io import save_figure
 
     prm = Parameters(**{k: out["params"][k] for k in Parameters.__dataclass_fields__})
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4.2))
@@ -459,7 +464,7 @@ def plot_terzaghi(out, path):
     ax2.legend(fontsize=7)
     ax2.set_title("settlement of the top")
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     return fig
 
 
