@@ -24,6 +24,8 @@ import re
 import sys
 from pathlib import Path
 
+from .progress import configure_logging, log
+
 EXIT_INPUT, EXIT_SOLVER, EXIT_INTERRUPTED, EXIT_INTERNAL = 2, 3, 130, 1
 SOLVERS = ("auto", "pardiso", "superlu")
 
@@ -87,6 +89,8 @@ def _check_outputs(args):
         raise ValueError(" and ".join(files) + " name the same file")
     if getattr(args, "vtu", None):
         check_output_dir(args.vtu, "--vtu")
+    if getattr(args, "series", None):
+        check_output_dir(args.series, "--series")
 
 
 def _check_solver(name):
@@ -186,7 +190,7 @@ def _plot_steps(args, series, title):
 
     path = steps_plot_path(args.plot)
     plot_steps({k: v for k, v in series.items() if v}, path, title)
-    print(f"wrote {path}")
+    log.info("wrote %s", path)
 
 
 # -- commands ----------------------------------------------------------------------------
@@ -197,7 +201,10 @@ def cmd_mms(args) -> int:
     from .solver import steps_of
     from .studies import verification as study
 
-    case = mms.load(args.case)   # errors name the case before any long work
+    case = mms.load(args.case, no_cache=args.no_cache)   # errors name the case first
+    if getattr(case, "from_cache", False):
+        log.info("using the cached derivation %s (--no-cache derives it again)",
+                 case.cache_path)
     time_options = _time_options(args, args.dt, args.t_end)
     if time_options is None:
         steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
@@ -214,14 +221,14 @@ def cmd_mms(args) -> int:
                     linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
                     diagonal=args.diagonal, on_level=on_level, checkpoint_dir=ckdir,
                     checkpoint_every=args.checkpoint_every, resume=resume,
-                    time_options=time_options)
-    print(study.format_table(res))
+                    time_options=time_options, series_dir=args.series)
+    print(study.format_table(res, fmt=args.format))
     if args.json:
         write_json(args.json, res.to_json())
-        print(f"wrote {args.json}")
+        log.info("wrote %s", args.json)
     if args.plot:
         study.plot(res, args.plot)
-        print(f"wrote {args.plot}")
+        log.info("wrote %s", args.plot)
         _plot_steps(args, {f"n = {lv.n}": lv.steps for lv in res.levels},
                     f"{case.name}: adaptive BDF, rtol = {args.rtol:g}")
     bad = res.nonfinite()
@@ -264,10 +271,10 @@ def cmd_channel(args) -> int:
         _write_manifest(ckdir, "channel", params, True)
     if args.json:
         write_json(args.json, out)
-        print(f"wrote {args.json}")
+        log.info("wrote %s", args.json)
     if args.plot:
         study.plot(out, args.plot)
-        print(f"wrote {args.plot}")
+        log.info("wrote %s", args.plot)
         _plot_steps(args, {f"H={c['H']:g} eta={c['eta']:g} delta={c['delta']:g}":
                            c.get("steps") for c in out["cases"]},
                     f"channel start-up: adaptive BDF, rtol = {args.rtol:g}")
@@ -318,10 +325,10 @@ def cmd_inclusion(args) -> int:
     print(f"sweep: {out['wall_s']:.1f} s")
     if args.json:
         write_json(args.json, out)
-        print(f"wrote {args.json}")
+        log.info("wrote %s", args.json)
     if args.plot:
         study.plot(out, args.plot)
-        print(f"wrote {args.plot}")
+        log.info("wrote %s", args.plot)
         _plot_steps(args, {f"mu_S = {r['mu_S']:g}": r.get("steps") for r in out["runs"]},
                     f"inclusion: adaptive BDF, rtol = {args.rtol:g}")
     return 0
@@ -379,6 +386,8 @@ def build_parser():
                        "130 interrupted (docs/failure.md)")
     p.add_argument("--version", action="version", version=f"skporo {__version__}")
     p.add_argument("--debug", action="store_true", help="show the traceback of a failure")
+    p.add_argument("-v", "--verbose", action="count", default=0,
+                   help="debug messages of the library (logger 'skporo') on stderr")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("mms", help="manufactured-solution convergence study",
                        description="Convergence study on an mms case (the paper's by default): "
@@ -397,17 +406,29 @@ def build_parser():
                    "every level, \"complete\": false until the end)")
     s.add_argument("--plot", help="write the convergence figure (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per level")
-    s.add_argument("--quiet", action="store_true", help="no progress output")
+    s.add_argument("--series", metavar="DIR", help="directory for ParaView time series "
+                   "(PVD + quadratic VTU, exact and error fields), one per level")
+    s.add_argument("--format", choices=("text", "markdown", "csv"), default="text",
+                   help="results table: aligned text, a markdown pipe table, or csv with "
+                   "exact numbers (default: %(default)s)")
+    s.add_argument("--no-cache", action="store_true",
+                   help="derive a TOML case again instead of using the derivation cache "
+                   "(~/.cache/skporo/mms, or $SKPORO_CACHE_DIR/mms; also SKPORO_NO_CACHE=1)")
+    s.add_argument("--quiet", action="store_true", help="no progress or info on stderr")
     _add_adaptive(s, "rtol times the largest |u_s|")
     _add_common(s)
     s.set_defaults(func=cmd_mms)
     s = sub.add_parser("channel", help="Poiseuille flow over a rigid porous layer",
                        description="The classic problem: analytic profiles (paper, Hou et "
                        "al.) and the finite element solution.")
-    s.add_argument("--H", type=positive, nargs="+", default=[1.0, 0.25], help="h1/h2")
-    s.add_argument("--eta", type=positive, nargs="+", default=[1.0, 2.0])
-    s.add_argument("--delta", type=positive, nargs="+", default=[0.01, 0.1, 0.5])
-    s.add_argument("--gamma", type=positive, default=1000.0)
+    s.add_argument("--H", type=positive, nargs="+", default=[1.0, 0.25],
+                   help="channel to layer height ratios h1/h2 (default: 1 0.25)")
+    s.add_argument("--eta", type=positive, nargs="+", default=[1.0, 2.0],
+                   help="viscosity ratios mu_B/mu_f of the layer (default: 1 2)")
+    s.add_argument("--delta", type=positive, nargs="+", default=[0.01, 0.1, 0.5],
+                   help="Brinkman lengths sqrt(kappa/phi)/h2 (default: 0.01 0.1 0.5)")
+    s.add_argument("--gamma", type=positive, default=1000.0,
+                   help="interface parameter gamma of the analytic solution (default 1000)")
     s.add_argument("--n", type=positive_int, default=8, help="FE cells across Lx = h2/4 (4n "
                    "across h2 on a uniform mesh)")
     s.add_argument("--h-interface", default="auto",
@@ -418,7 +439,7 @@ def build_parser():
                    help="largest ratio of neighbouring row heights when graded (default 1.1)")
     s.add_argument("--json", help="write the sampled profiles and differences as JSON")
     s.add_argument("--plot", help="write the paper-like figure (.png, .pdf, .svg, ...)")
-    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--quiet", action="store_true", help="no progress or info on stderr")
     _add_adaptive(s, "rtol times the velocity scale G h2^2 / mu_f", field="v",
                   what="the start-up from rest to --t-end with adaptive BDF steps instead "
                   "of one BDF1 step to the steady state; the error is measured on v_f")
@@ -446,16 +467,20 @@ def build_parser():
     s.add_argument("--order", type=int, choices=(1, 2), default=1,
                    help="geometry: 1 straight-sided triangles (default), 2 curved "
                    "(isoparametric quadratic)")
-    s.add_argument("--dt", type=positive, default=1e-3)
-    s.add_argument("--t-end", type=positive, default=0.1)
-    s.add_argument("--solver", default="auto", choices=SOLVERS)
+    s.add_argument("--dt", type=positive, default=1e-3, help="time step [s] (default 1e-3)")
+    s.add_argument("--t-end", type=positive, default=0.1, help="final time [s] (default 0.1)")
+    s.add_argument("--solver", default="auto", choices=SOLVERS,
+                   help="linear solver: auto, pardiso, superlu (default auto)")
     s.add_argument("--json", help="write jumps along the arc length and norms as JSON")
     s.add_argument("--plot", help="write the paper's two figures (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per mu_S")
-    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--quiet", action="store_true", help="no progress or info on stderr")
     _add_adaptive(s, "rtol times the top displacement at --t-end")
     _add_common(s)
     s.set_defaults(func=cmd_inclusion)
+    from .runfile import add_run_command
+
+    add_run_command(sub)
     return p
 
 
@@ -475,12 +500,11 @@ def main(argv=None) -> int:
     except SystemExit as exc:   # --help, --version
         return exc.code if isinstance(exc.code, int) else 0
     debug = getattr(args, "debug", False)
+    configure_logging(verbosity=getattr(args, "verbose", 0), quiet=getattr(args, "quiet", False))
 
     def fail(code, msg):
         if debug:
             raise
-        if getattr(args, "solving", False) and not getattr(args, "quiet", True):
-            print(flush=True)   # end a progress line
         print(f"skporo: error: {msg}", file=sys.stderr)
         return code
 

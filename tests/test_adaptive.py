@@ -360,15 +360,12 @@ def test_cli_inclusion_adaptive(tmp_path):
     assert "steps" not in run and run["steps_taken"] == 2
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "Newton (skporo/solver/newton.py) scales each block's residual by its largest first "
-    "residual; in the unidirectional channel flow the mass (p) and multiplier residuals "
-    "stay at round-off (1e-21, 1e-29), so round-off reads as a scaled residual of ~0.1 "
-    "and Newton never converges once the flow develops (t ~ 1e-6 s); constant steps of "
-    "1e-7 s fail the same way"))
 def test_cli_channel_adaptive(tmp_path):
     """``skporo channel --adaptive``: the start-up from rest to the steady state with
-    adaptive steps, error on v_f; ends on the one-step steady state."""
+    adaptive steps, error on v_f; ends on the one-step steady state. (It failed in Newton
+    at t ~ 1e-6 s while the mass and multiplier residuals, exactly satisfied by this
+    flow, were compared with their own round-off: Newton now treats a block whose
+    residual is below its round-off level, ``Newton.rfloor``, as converged.)"""
     import json
 
     from skporo.cli import main

@@ -89,7 +89,8 @@ def test_channel_study_quick(tmp_path):
 def test_convergence_study_quick(tmp_path):
     out, png = tmp_path / "mms_paper.json", tmp_path / "mms_paper.png"
     stdout = run_quick("convergence_study.py", tmp_path, "--json", str(out), "--plot", str(png))
-    assert "u_s L2" in stdout   # the error table
+    assert any(line.split()[:2] == ["u_s", "L2"] for line in stdout.splitlines()
+               if line.strip())   # the error table: one row per field and norm
     d = json.loads(out.read_text())
     assert d["quick"] is True and d["complete"] is True
     assert d["case"] == "cjg-two-squares" and d["t_end"] == 2e-3

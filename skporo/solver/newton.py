@@ -11,9 +11,14 @@ import time
 from typing import Protocol
 
 import numpy as np
+import scipy.sparse as sps
 
 from ..errors import NewtonError
 from .options import Stats
+
+#: A block's residual below ``ROUNDOFF * max_i sum_j |K_ij| |x_j|`` (its rows) is at
+#: round-off (:meth:`Newton._roundoff`).
+ROUNDOFF = 1e3 * np.finfo(float).eps
 
 
 class NonlinearSystem(Protocol):
@@ -77,6 +82,7 @@ class Newton:
         self.opts, self.linear = opts, linear
         self.stats = Stats() if stats is None else stats
         self.rscale: dict = {}
+        self.rfloor: dict = {}
         self.factored = False
         self.jac_point = None
         self.rate = None
@@ -85,6 +91,17 @@ class Newton:
         """Forget the factorization (the next solve builds a fresh Jacobian)."""
         self.factored = False
         self.rate = None
+
+    def _roundoff(self, system, K, x):
+        """Each block's round-off level of the residual, :attr:`rfloor`: ``ROUNDOFF``
+        times the largest ``sum_j |K_ij| |x_j|`` over its rows (the size of the terms
+        that cancel in ``R_i``). A block whose residual is below it has converged as far
+        as arithmetic allows (e.g. the mass rows of a flow that satisfies them exactly,
+        whose residual is round-off from the start and would never fall relative to its
+        own first value)."""
+        s = sps.csr_matrix((np.abs(K.data), K.indices, K.indptr), shape=K.shape) @ np.abs(x)
+        for n, sl in system.blocks.items():
+            self.rfloor[n] = ROUNDOFF * s[sl].max(initial=0.0)
 
     def _release_factor(self):
         """Free the factors before the next Jacobian is assembled (they are stale)."""
@@ -144,12 +161,14 @@ class Newton:
                                   + ("; scaled residual history: "
                                      + ", ".join(f"{h:.2e}" for h in history) if history else "")
                                   + ")")
+            if fresh:
+                self._roundoff(system, K, x)
             if ref is None:
                 for n, v in norms.items():
                     self.rscale[n] = max(self.rscale.get(n, 0.0), v)
                 ref = dict(self.rscale)
-            history.append(max(norms[n] / ref[n] for n in norms if ref[n] > 0)
-                           if any(ref.values()) else 0.0)
+            live = [n for n in norms if ref[n] > 0 and norms[n] > self.rfloor.get(n, 0.0)]
+            history.append(max((norms[n] / ref[n] for n in live), default=0.0))
             if history[-1] <= opts.newton_rtol:
                 return x, nsolve
             if (len(history) > 2 and history[-1] <= opts.floor_tol

@@ -13,8 +13,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from ..errors import DataError, NewtonError, check_finite
@@ -24,6 +22,7 @@ from ..fem.linsolve import make_solver
 from ..fem.tensors import det
 from ..model.kinematics import deformation_gradient
 from ..model.weakform import WeakForm
+from ..progress import Progress
 from . import adaptive, bdf, checkpoint
 from .constraints import Constraints
 from .newton import Newton
@@ -235,6 +234,7 @@ class Solver:
         J = opts.min_level()
         out_steps = {int(round(tt / opts.dt)) for tt in opts.output_times}
         result = Result(self)
+        bar = Progress(opts.t_end, f"{self.layout.size} dofs", enabled=opts.progress)
         if resume is not None:
             ck = checkpoint.load(self, resume, opts, nsteps, result)
             n0, hist, prev, level, successes = (ck["n"], ck["hist"], ck["prev"], ck["level"],
@@ -245,7 +245,6 @@ class Solver:
             prev = 0 if len(hist) > 1 else None   # level of the step between hist[1] and [0]
             if 0 in out_steps:
                 result.add(0.0, *hist[0])
-        wall0 = time.perf_counter()
         full = 1 << J
         for n in range(n0 + 1, nsteps + 1):
             t_n = n * opts.dt
@@ -275,9 +274,8 @@ class Solver:
                     successes = 0
                     self.nonlinear.invalidate()
                     self.stats.retries += 1
-                    if opts.progress:
-                        print(f"\n  step {n}: Newton failed at t = {t:.6g} s with dt = {h:.4g} s;"
-                              f" cutting the step to {h / 2:.4g} s", flush=True)
+                    bar.note(f"step {n}: Newton failed at t = {t:.6g} s with dt = {h:.4g} s; "
+                             f"cutting the step to {h / 2:.4g} s")
                     continue
                 its += k
                 if tries:
@@ -298,15 +296,12 @@ class Solver:
             self.stats.newton_iterations.append(its)
             if n in out_steps or n == nsteps:
                 result.add(t_n, xnew, vsnew)
-            if opts.progress:
-                el = time.perf_counter() - wall0
-                bar = "#" * int(30 * n / nsteps)
-                print(f"\r  [{bar:<30s}] step {n}/{nsteps} t = {t_n:.4g} s, Newton {its}, "
-                      f"{el:.0f} s", end="" if n < nsteps else "\n", flush=True)
+            bar.update(t_n, f"step {n}/{nsteps}, Newton {its}")
             if opts.checkpoint is not None and (n % opts.checkpoint_every == 0 or n == nsteps):
                 checkpoint.write(self, opts, n, nsteps, hist, prev, level, successes, result)
             if callback is not None:
                 callback(n, t_n, xnew, vsnew)
+        bar.close()
         self._release(linear)
         result.stats = self.stats
         return result
@@ -345,6 +340,7 @@ class Solver:
         hist.depth = max(3, opts.max_order + 1)
         result = Result(self)
         result.steps = []
+        bar = Progress(t_end, f"{self.layout.size} dofs", enabled=opts.progress)
         pending = sorted({float(tt) for tt in opts.output_times if tt > 0} | {t_end})
         if 0 in opts.output_times:
             result.add(0.0, *hist[0])
@@ -415,9 +411,7 @@ class Solver:
             while pending and pending[0] <= t1 * (1 + 1e-12):
                 tt = pending.pop(0)
                 result.add(tt, *(hist.interpolate(tt, max(2, k)) if tt < t1 else (x, vs)))
-            if opts.progress:
-                print(f"\r  t = {t1:.4g} s ({100 * t1 / t_end:.0f} %), dt = {h:.3g} s, order {k}"
-                      f", step {n}, Newton {its}", end="" if t1 < t_end else "\n", flush=True)
+            bar.update(t1, f"dt = {h:.3g} s, order {k}, step {n}, Newton {its}")
             if callback is not None:
                 callback(n, t1, x, vs)
             t = t1
@@ -425,6 +419,7 @@ class Solver:
                 continue
             k_next, at_order, h = self._next_order_and_step(ctl, opts, k, at_order, err, errs,
                                                             h, dt_max)
+        bar.close()
         self._release(linear)
         result.stats = st
         return result

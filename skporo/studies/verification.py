@@ -129,7 +129,7 @@ def _write_manifest(directory, params, res):
 
 
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
-              progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None,
+              progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None, series_dir=None,
               geometry_order=2, checkpoint_dir=None, checkpoint_every=10,
               resume=False, time_options=None) -> StudyResult:
     """Run the convergence study of an :class:`mms.Case`; see the module docstring.
@@ -140,6 +140,8 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
     after every level (``result.complete`` is True only after the last).
     ``time_options``: further :class:`~skporo.solver.SolverOptions` (e.g. ``adaptive=True,
     rtol=1e-5``: then ``dt`` is the first step and each level records its ``steps``).
+    ``series_dir``: a ParaView time series of each level (``<case>_n<n>``, with exact and
+    error fields; :func:`skporo.post.series.write_series`).
 
     ``checkpoint_dir``: the study records its parameters and finished levels in
     ``checkpoint_dir/study.json`` after every level, and each level's solver writes
@@ -213,6 +215,10 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
             factorizations=st.factorizations,
             peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             steps=getattr(r, "steps", None)))
+        if series_dir is not None:
+            from ..post.series import write_series
+
+            write_series(r, Path(series_dir) / f"{case.name}_n{n}", exact=case)
         if vtu_dir is not None:
             from ..post.output import write_vtu
             write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
