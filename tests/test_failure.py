@@ -251,8 +251,12 @@ def test_cli_failure_is_one_line(exc, code, piece, tmp_path, capsys, monkeypatch
     out = tmp_path / "r.json"
     assert skporo_main(["mms", "--levels", "2", "--t-end", "1e-3", "--json", str(out)]) \
         == code
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("skporo: error: ") and piece in err, err
+    lines = capsys.readouterr().err.splitlines()
+    # the failure is one line, the last; the lines before it are the log's info lines
+    # ("skporo: level n = 2: 211 dofs"), never a traceback
+    assert lines and lines[-1].startswith("skporo: error: ") and piece in lines[-1], lines
+    assert all(ln.startswith("skporo: ") and not ln.startswith("skporo: error")
+               for ln in lines[:-1]), lines
     assert not out.exists()           # nothing finished: no partial result file
     assert not list(tmp_path.iterdir())
     with pytest.raises(type(exc)):
