@@ -99,9 +99,12 @@ class Newton:
         as arithmetic allows (e.g. the mass rows of a flow that satisfies them exactly,
         whose residual is round-off from the start and would never fall relative to its
         own first value)."""
-        s = sps.csr_matrix((np.abs(K.data), K.indices, K.indptr), shape=K.shape) @ np.abs(x)
+        with np.errstate(invalid="ignore", over="ignore"):
+            s = sps.csr_matrix((np.abs(K.data), K.indices, K.indptr), shape=K.shape) @ np.abs(x)
         for n, sl in system.blocks.items():
-            self.rfloor[n] = ROUNDOFF * s[sl].max(initial=0.0)
+            v = s[sl].max(initial=0.0)
+            # a non-finite Jacobian exempts nothing (it is reported when factorized)
+            self.rfloor[n] = ROUNDOFF * v if np.isfinite(v) else 0.0
 
     def _release_factor(self):
         """Free the factors before the next Jacobian is assembled (they are stale)."""
