@@ -55,10 +55,15 @@ class Term:
 
 
 class Assembler:
-    """Assembles ``R(x)`` and ``dR/dx`` over a list of :class:`Term` objects."""
+    """Assembles ``R(x)`` and ``dR/dx`` over a list of :class:`Term` objects.
 
-    def __init__(self, terms, size):
+    ``diagonal``: the pattern holds every diagonal entry (a direct solver wants them);
+    a distributed run (:mod:`skporo.parallel`) assembles only its part's couplings and
+    adds the diagonal of its own rows itself."""
+
+    def __init__(self, terms, size, diagonal: bool = True):
         self.terms, self.size = terms, size
+        self.diagonal = diagonal
         self._pattern_built = False
 
     # -- residual -----------------------------------------------------------------------
@@ -162,7 +167,8 @@ class Assembler:
         # the pattern: the union of every block's couplings and the diagonal, built block
         # by block (one coordinate list of all blocks would take gigabytes at n = 128)
         n = self.size
-        P = sps.identity(n, format="csr", dtype=np.int32)
+        P = (sps.identity(n, format="csr", dtype=np.int32) if self.diagonal
+             else sps.csr_matrix((n, n), dtype=np.int32))
         self._offsets, start = {}, 0
         for key in self._keys:
             r, c, ok = self._block_coordinates(key)

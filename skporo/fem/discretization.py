@@ -279,10 +279,14 @@ class Discretization:
         ``name -> (minus, plus)`` subdomain names; ``m`` points from minus into plus.
     intorder : int
         Volume quadrature order (>= 4: the integrands are rational in ``J``).
+    owned : array of bool, optional
+        The elements whose integrals this process assembles (a distributed run,
+        :mod:`skporo.parallel`): :attr:`domains` then covers only them, with the
+        interface and outer facets that go with them; the layout is always global.
     """
 
     def __init__(self, mesh, interfaces: dict[str, tuple[str, str]] | None = None,
-                 intorder: int = 4, facet_intorder: int = 5):
+                 intorder: int = 4, facet_intorder: int = 5, owned=None):
         self.mesh = mesh
         self.interfaces = dict(interfaces or {})
         subs = mesh.subdomains or {}
@@ -291,31 +295,61 @@ class Discretization:
         self.subdomains = list(subs)
         self._check_tags()
         self.intorder, self.facet_intorder = intorder, facet_intorder
-        # the whole-mesh P2 basis gives dofs and dof locations only: one point per cell
+        # the whole-mesh bases give dofs and dof locations only: one point per cell
         full_u = Basis(mesh, P2V, intorder=1)
         self.u_basis = full_u
-        # subdomain bases at the solver's quadrature: the traces copy what they need, so
-        # the bases themselves are not kept (at n = 128 they would hold ~0.5 GB)
-        vol_basis = {k: Basis(mesh, P2V, elements=subs[k], intorder=intorder)
-                     for k in self.subdomains}
-        p_basis = {k: Basis(mesh, P1, elements=subs[k], intorder=intorder)
-                   for k in self.subdomains}
+        p1_full = Basis(mesh, P1, intorder=1)
         fields = [Field(Layout.DISPLACEMENT, P2V, np.arange(full_u.N))]
         for k in self.subdomains:
+            els = np.asarray(subs[k])
             fields.append(Field(Layout.velocity(k), P2V,
-                                _compact(full_u.N, vol_basis[k].element_dofs)))
-            fields.append(Field(Layout.pressure(k), P1, _compact(p_basis[k].N,
-                                                       p_basis[k].element_dofs)))
-        p1_full = Basis(mesh, P1, intorder=1)
+                                _compact(full_u.N, full_u.element_dofs[:, els])))
+            fields.append(Field(Layout.pressure(k), P1,
+                                _compact(p1_full.N, p1_full.element_dofs[:, els])))
         for s in self.interfaces:
             nodes = np.unique(mesh.facets[:, mesh.boundaries[s]])
             fields.append(Field(Layout.multiplier(s), P1, _compact(p1_full.N, nodes)))
         self.layout = Layout(fields)
-        self.domains: list[Domain] = []
+        if owned is not None:
+            owned = np.asarray(owned, dtype=bool)
+            if owned.shape != (mesh.nelements,):
+                raise ValueError(f"owned: a mask of the {mesh.nelements} elements, not of "
+                                 f"shape {owned.shape}")
+        self.owned = owned
+        self.domains: list[Domain] = self._domains(owned)
+
+    def _domains(self, owned):
+        """Volume and interface domains of the elements ``owned`` (a mask; None: all).
+        An interface facet goes with its minus-side element, an outer facet with its
+        element (:meth:`boundary_domain`), so a partition of the elements partitions
+        every integral: each element, interface facet and boundary facet is in exactly
+        one part."""
+        subs = self.mesh.subdomains
+        domains = []
         for k in self.subdomains:
-            self.domains.append(self._volume_domain(k, vol_basis.pop(k), p_basis.pop(k)))
+            els = np.asarray(subs[k])
+            if owned is not None:
+                els = els[owned[els]]
+            if els.size == 0:
+                continue
+            # subdomain bases at the solver's quadrature: the traces copy what they
+            # need, so the bases themselves are not kept (at n = 128: ~0.5 GB)
+            domains.append(self._volume_domain(
+                k, Basis(self.mesh, P2V, elements=els, intorder=self.intorder),
+                Basis(self.mesh, P1, elements=els, intorder=self.intorder)))
         for s, (a, b) in self.interfaces.items():
-            self.domains.extend(self._interface_domains(s, a, b))
+            domains.extend(self._interface_domains(s, a, b, owned=owned))
+        return domains
+
+    @property
+    def all_domains(self) -> list[Domain]:
+        """The domains of every element, for post-processing (:attr:`domains` holds
+        only the :attr:`owned` elements' in a distributed run; built on first use)."""
+        if self.owned is None:
+            return self.domains
+        if "_all_domains" not in self.__dict__:
+            self._all_domains = self._domains(None)
+        return self._all_domains
 
     # -- checks -------------------------------------------------------------------------
     def _check_tags(self):
@@ -400,13 +434,15 @@ class Discretization:
         return {role: Trace.from_basis(basis, L.fields[name], L, dense)
                 for role, basis, name in zip(VOLUME_ROLES, (vb, vb, pb), blocks, strict=True)}
 
-    def _interface_domains(self, s, a, b, intorder=None, dense=True):
+    def _interface_domains(self, s, a, b, intorder=None, dense=True, owned=None):
         mesh, L = self.mesh, self.layout
         intorder = self.facet_intorder if intorder is None else intorder
         facets = mesh.boundaries[s]
         in_a = self.owner[mesh.f2t[0, facets]] == self.subdomains.index(a)
         out = []
         for group, minus_side in ((facets[in_a], 0), (facets[~in_a], 1)):
+            if owned is not None:     # the facet goes with its minus-side element
+                group = group[owned[mesh.f2t[minus_side, group]]]
             if group.size == 0:
                 continue
             plus_side = 1 - minus_side
@@ -437,6 +473,8 @@ class Discretization:
         mesh = self.mesh
         facets = np.asarray(facets)
         facets = facets[self.owner[mesh.f2t[0, facets]] == self.subdomains.index(k)]
+        if self.owned is not None:
+            facets = facets[self.owned[mesh.f2t[0, facets]]]
         if facets.size == 0:
             return None
         fb = FacetBasis(mesh, P2V, facets=facets, intorder=self.facet_intorder)

@@ -22,7 +22,7 @@ def energy_and_dissipation(solver, x, vs):
     """``(E, D)`` for the global state ``x`` with nodal solid velocity ``vs``."""
     pb = solver.problem
     E = D = 0.0
-    for dom in solver.disc.domains:
+    for dom in solver.disc.all_domains:
         if dom.kind == "volume":
             mat = pb.materials[dom.name]
             u, Gu = dom.traces["u"].evaluate(x)

@@ -170,7 +170,7 @@ def interface_jumps(solver, x, vs, interface):
     mesh = solver.problem.mesh
     keys = ("da", "vflt_n", "vflt_t", "p", "p_minus", "p_plus")
     cols = {k: [] for k in ("x",) + keys}
-    for dom in solver.disc.domains:
+    for dom in solver.disc.all_domains:
         if dom.kind != "interface" or dom.name != interface:
             continue
         vf, pp, N = interface_sides(solver, dom, x, vs)
@@ -190,7 +190,7 @@ def interface_jumps(solver, x, vs, interface):
     X = np.concatenate(cols["x"], axis=1)          # (2, nf, nq)
     data = {k: np.concatenate(cols[k], axis=0) for k in keys}
     # facets of the interface in the same order as the domains' quadrature rows
-    facets = np.concatenate([d.data["facets"] for d in solver.disc.domains
+    facets = np.concatenate([d.data["facets"] for d in solver.disc.all_domains
                              if d.kind == "interface" and d.name == interface])
     order, first = _arc_order(mesh, facets)
     lengths = np.linalg.norm(mesh.p[:, mesh.facets[1, facets]] - mesh.p[:, mesh.facets[0, facets]],

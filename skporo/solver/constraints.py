@@ -129,9 +129,11 @@ class Constraints:
                         + f" is {word} at t = {t:.6g} s ({int(bad.sum())} of {val.size} dofs, "
                         f"e.g. at X = {locs[0][i]:.6g}, Y = {locs[1][i]:.6g})")
 
-    def condense(self, K):
+    def condense(self, K, diagonal: float = 1.0):
         """Identity rows and columns at the fixed dofs of ``K`` (in place; the pattern is
-        the assembler's fixed one, so the mask is built once)."""
+        the assembler's fixed one, so the mask is built once). ``diagonal``: the value
+        put on their diagonal (0 for one part of a distributed matrix, whose owner of the
+        row puts the 1, :mod:`skporo.parallel`)."""
         if self._mask is None:
             rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
             isfix = np.zeros(K.shape[0], dtype=bool)
@@ -139,6 +141,6 @@ class Constraints:
             self._mask = ~(isfix[rows] | isfix[K.indices])
             self._diag_fixed = np.nonzero(isfix[rows] & (rows == K.indices))[0]
         K.data *= self._mask
-        K.data[self._diag_fixed] = 1.0
+        K.data[self._diag_fixed] = diagonal
         return K
 

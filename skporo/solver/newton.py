@@ -99,8 +99,7 @@ class Newton:
         as arithmetic allows (e.g. the mass rows of a flow that satisfies them exactly,
         whose residual is round-off from the start and would never fall relative to its
         own first value)."""
-        with np.errstate(invalid="ignore", over="ignore"):
-            s = sps.csr_matrix((np.abs(K.data), K.indices, K.indptr), shape=K.shape) @ np.abs(x)
+        s = _abs_product(K, np.abs(x))
         for n, sl in system.blocks.items():
             v = s[sl].max(initial=0.0)
             # a non-finite Jacobian exempts nothing (it is reported when factorized)
@@ -116,8 +115,8 @@ class Newton:
     def factor(self, system, K, x):
         """Factorize ``K`` (the Jacobian of ``system`` at ``x``)."""
         t = system.t
-        if not np.isfinite(K.data).all():
-            row = int(np.searchsorted(K.indptr, np.argmax(~np.isfinite(K.data)), "right") - 1)
+        row = _nonfinite_row(K)
+        if row is not None:
             raise NewtonError(f"Jacobian rows of block {_block_of(system, row)!r} are not "
                               f"finite at t = {t:.6g} s")
         try:
@@ -214,6 +213,23 @@ class Newton:
         raise NewtonError(f"Newton did not converge at t = {t:.6g} s after {opts.max_iter} "
                           f"iterations; scaled residual history: "
                           + ", ".join(f"{h:.2e}" for h in history))
+
+
+def _abs_product(K, v):
+    """``|K| v``: a CSR matrix, or a distributed one (:mod:`skporo.parallel.petsc`)."""
+    if hasattr(K, "abs_product"):
+        return K.abs_product(v)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return sps.csr_matrix((np.abs(K.data), K.indices, K.indptr), shape=K.shape) @ v
+
+
+def _nonfinite_row(K):
+    """A row of ``K`` with a non-finite entry, or None."""
+    if hasattr(K, "nonfinite_row"):
+        return K.nonfinite_row()
+    if np.isfinite(K.data).all():
+        return None
+    return int(np.searchsorted(K.indptr, np.argmax(~np.isfinite(K.data)), "right") - 1)
 
 
 def _block_of(system, i) -> str:

@@ -58,6 +58,11 @@ class SolverOptions:
         Newton iterations per step before it counts as failed.
     linear_solver : str
         ``auto`` (Pardiso if installed, else SuperLU), ``superlu`` or ``pardiso``.
+    backend : str
+        ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
+        the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
+        otherwise, and ``linear_solver`` is not used) or ``auto``: ``petsc`` when
+        started by ``mpirun`` with more than one rank, else ``serial``.
     progress : bool
         A progress line per step.
     output_times : tuple of float
@@ -157,6 +162,7 @@ class SolverOptions:
     newton_xtol: float = 1e-10
     max_iter: int = 12
     linear_solver: str = "auto"
+    backend: str = "auto"
     progress: bool = False
     output_times: tuple = ()
     lag: bool = True
@@ -187,6 +193,9 @@ class SolverOptions:
     def validate(self) -> int:
         """Raise ``ValueError`` naming the option if one is unusable; returns the number
         of steps (0 in adaptive mode)."""
+        from ..parallel.mpi import resolve_backend
+
+        resolve_backend(self.backend)           # ValueError naming the option
         if self.adaptive or self.time_steps is not None:
             return self._validate_adaptive()
         n = steps_of(self.dt, self.t_end)

@@ -22,6 +22,7 @@ from ..fem.linsolve import make_solver
 from ..fem.tensors import det
 from ..model.kinematics import deformation_gradient
 from ..model.weakform import WeakForm
+from ..parallel.mpi import resolve_backend
 from ..progress import Progress
 from . import adaptive, bdf, checkpoint
 from .constraints import Constraints
@@ -48,11 +49,10 @@ class LevelSystem:
         self.fixed = solver.constraints.fixed
 
     def residual(self, x):
-        return self.solver.assembler.residual(x, self.level)
+        return self.solver.residual(x, self.level)
 
     def jacobian(self, x):
-        R, K = self.solver.assembler.jacobian(x, self.level)
-        return R, self.solver.constraints.condense(K)
+        return self.solver.jacobian(x, self.level, constrained=True)
 
     def check(self, x):
         self.solver.check_admissible(x, self.t)
@@ -71,6 +71,12 @@ class Solver:
     compiled kernel (:class:`skporo.model.weakform.WeakForm`; ``"auto"``: on large
     subdomains when numba is installed).
 
+    ``backend``: ``"serial"``, ``"petsc"`` (distributed over the MPI ranks,
+    :mod:`skporo.parallel`) or ``"auto"`` (petsc under ``mpirun`` with several ranks);
+    ``partition``: how the petsc backend splits the elements (``"bisection"``, ``"x"``
+    or ``"y"`` strips, or an array of element ranks). A run whose
+    ``SolverOptions.backend`` names another backend rebuilds the discretization for it.
+
     Attributes
     ----------
     problem, disc, layout : Problem, Discretization, Layout
@@ -88,34 +94,74 @@ class Solver:
     """
 
     def __init__(self, problem, intorder: int = 4, pin_multiplier_ends: bool = False,
-                 compiled="auto"):
+                 compiled="auto", backend: str = "auto", partition="bisection"):
         problem.check()
         self.problem = problem
         self.pin_multiplier_ends = pin_multiplier_ends
-        itf = {s: (i.minus, i.plus) for s, i in problem.interfaces.items()}
-        self.disc = d = Discretization(problem.mesh, itf, intorder=intorder)
-        self.layout = d.layout
-        self.weakform = WeakForm(problem, d, compiled)
-        self.terms = self.weakform.terms
-        self.assembler = Assembler(self.terms, self.layout.size)
-        self.constraints = Constraints(problem, d, pin_multiplier_ends)
-        self.fixed = self.constraints.fixed
-        self.gauge = self.constraints.gauge
+        self.intorder, self.compiled, self.partition = intorder, compiled, partition
         self.stats = Stats()
         self.level: bdf.TimeLevel | None = None
         self.nonlinear: Newton | None = None
+        self._setup(resolve_backend(backend))
+
+    def _setup(self, backend):
+        """Discretization, weak form, assembler and constraints for ``backend``."""
+        problem = self.problem
+        self.backend, self.dist, owned = backend, None, None
+        if backend == "petsc":
+            from ..parallel import mpi
+            from ..parallel.partition import make_partition
+
+            comm = mpi.comm()
+            part = make_partition(problem.mesh, comm.size, self.partition)
+            owned = part == comm.rank
+        itf = {s: (i.minus, i.plus) for s, i in problem.interfaces.items()}
+        self.disc = d = Discretization(problem.mesh, itf, intorder=self.intorder,
+                                       owned=owned)
+        self.layout = d.layout
+        self.weakform = WeakForm(problem, d, self.compiled)
+        self.terms = self.weakform.terms
+        self.assembler = Assembler(self.terms, self.layout.size, diagonal=owned is None)
+        self.constraints = Constraints(problem, d, self.pin_multiplier_ends)
+        self.fixed = self.constraints.fixed
+        self.gauge = self.constraints.gauge
+        if backend == "petsc":
+            from ..parallel.partition import dof_owners
+            from ..parallel.petsc import Distribution
+
+            self.dist = Distribution(comm, dof_owners(d, part))
+
+    def _linear_solver(self, opts):
+        """The linear solver of a run (and the discretization rebuilt if ``opts``
+        names another backend)."""
+        backend = resolve_backend(opts.backend)
+        if backend != self.backend:
+            self._setup(backend)
+        if self.dist is not None:
+            from ..parallel.petsc import PetscSolver
+
+            return PetscSolver(self.dist, debug=opts.check_solves)
+        return make_solver(opts.linear_solver, debug=opts.check_solves)
 
     # -- the discrete equations ---------------------------------------------------------
     def residual(self, x, level: bdf.TimeLevel | None = None):
         """Global residual ``R(x)`` at a time level (default: the last one solved);
-        unconstrained (rows of fixed dofs included)."""
-        return self.assembler.residual(x, self._level(level))
+        unconstrained (rows of fixed dofs included). Distributed: summed over the ranks,
+        the same on every rank."""
+        R = self.assembler.residual(x, self._level(level))
+        return R if self.dist is None else self.dist.reduce(R)
 
     def jacobian(self, x, level: bdf.TimeLevel | None = None, constrained: bool = False):
         """``(R, K)`` at ``x``: the residual and its consistent Jacobian (CSR), with
         identity rows and columns at the fixed dofs if ``constrained``."""
         R, K = self.assembler.jacobian(x, self._level(level))
-        return (R, self.constraints.condense(K)) if constrained else (R, K)
+        if self.dist is None:
+            return (R, self.constraints.condense(K)) if constrained else (R, K)
+        # distributed: this rank's part, summed into the global PETSc matrix
+        if constrained:
+            K = self.constraints.condense(K, diagonal=0.0)
+        fixed = self.fixed if constrained else np.zeros(0, dtype=int)
+        return self.dist.reduce(R), self.dist.matrix(K, fixed)
 
     def _level(self, level):
         level = self.level if level is None else level
@@ -137,7 +183,9 @@ class Solver:
         return self.constraints.apply(x, t)
 
     def check_admissible(self, x, t):
-        """:class:`NewtonError` if ``J <= 0`` at a quadrature point of a subdomain."""
+        """:class:`NewtonError` if ``J <= 0`` at a quadrature point of a subdomain
+        (distributed: on any rank's elements, raised on every rank)."""
+        msg = None
         for term in self.terms:
             if term.domain.kind != "volume":
                 continue
@@ -145,9 +193,14 @@ class Solver:
             J = det(deformation_gradient(Gu))
             if J.min() <= 0:
                 e = np.unravel_index(np.argmin(J), J.shape)[0]
-                raise NewtonError(f"J = {J.min():.3g} <= 0 in subdomain {term.domain.name!r} "
-                                  f"at t = {t:.6g} s (element {e} of the subdomain): the "
-                                  "solid motion is no longer invertible")
+                msg = (f"J = {J.min():.3g} <= 0 in subdomain {term.domain.name!r} at t = "
+                       f"{t:.6g} s (element {e} of the subdomain): the solid motion is no "
+                       "longer invertible")
+                break
+        if self.dist is not None:
+            msg = self.dist.first(msg)
+        if msg is not None:
+            raise NewtonError(msg)
 
     # -- initial state ------------------------------------------------------------------
     def _initial_data(self, t):
@@ -227,9 +280,12 @@ class Solver:
                 raise ValueError("resume: not available with adaptive=True or time_steps")
             return self._run_adaptive(opts, callback)
         opts, resume = checkpoint.automatic(self, opts, resume)
+        if resolve_backend(opts.backend) == "petsc" and (opts.checkpoint or resume):
+            raise ValueError("SolverOptions.checkpoint / resume: not available with the "
+                             "petsc backend")
         if opts.checkpoint is not None:
             check_output_file(opts.checkpoint, what="checkpoint")
-        linear = make_solver(opts.linear_solver, debug=opts.check_solves)
+        linear = self._linear_solver(opts)
         self.nonlinear = Newton(opts, linear, self.stats)
         J = opts.min_level()
         out_steps = {int(round(tt / opts.dt)) for tt in opts.output_times}
@@ -321,7 +377,7 @@ class Solver:
         ``rejected`` tries before it and their step sizes ``rejected_dt``)."""
         from ..post.results import Result
 
-        linear = make_solver(opts.linear_solver, debug=opts.check_solves)
+        linear = self._linear_solver(opts)
         self.nonlinear = Newton(opts, linear, self.stats)
         L, st = self.layout, self.stats
         us = L.slice(L.DISPLACEMENT)
