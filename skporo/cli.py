@@ -20,6 +20,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -500,7 +501,13 @@ def main(argv=None) -> int:
     except SystemExit as exc:   # --help, --version
         return exc.code if isinstance(exc.code, int) else 0
     debug = getattr(args, "debug", False)
-    configure_logging(verbosity=getattr(args, "verbose", 0), quiet=getattr(args, "quiet", False))
+    from .io import is_writer
+
+    writer = is_writer()     # under mpirun: rank 0 reports and writes, the others are quiet
+    configure_logging(verbosity=getattr(args, "verbose", 0),
+                      quiet=getattr(args, "quiet", False) or not writer)
+    if not writer:
+        sys.stdout = open(os.devnull, "w")  # kept for the life of the process
 
     def fail(code, msg):
         if debug:

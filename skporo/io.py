@@ -8,6 +8,10 @@ files are replaced: an existing directory, device, FIFO or socket at the path is
 receives the temporary file) and the link itself is kept; a symlink whose target is not
 a regular file is refused like that target. Missing parent directories are created by
 the writer; :func:`check_output_file` (used by the CLI before any solve) requires them.
+
+In a distributed run (``mpirun``, :mod:`skporo.parallel`) every rank holds the same
+solution, and only rank 0 writes (:func:`is_writer`): on the other ranks
+:func:`atomic_write` does nothing and :func:`replace_directory` discards its directory.
 """
 
 from __future__ import annotations
@@ -103,11 +107,22 @@ def check_output_dir(path, what="output directory") -> Path:
     return p
 
 
+def is_writer() -> bool:
+    """Whether this process writes output files: always, except on the ranks other than
+    0 of a run started by ``mpirun`` with several ranks."""
+    from .parallel.mpi import launched_size, rank
+
+    return launched_size() <= 1 or rank() == 0
+
+
 def atomic_write(path, write) -> None:
     """Write a file atomically: ``write(f)`` fills a temporary binary file next to the
     target, which then replaces the target (see the module docstring for the policy on
     symlinks and non-regular files). A new file gets the usual ``0666 & ~umask``
-    permissions, a replaced one keeps its mode."""
+    permissions, a replaced one keeps its mode. Nothing on a rank that is not the
+    writer (:func:`is_writer`)."""
+    if not is_writer():
+        return
     real = _target(path)
     real.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
@@ -143,6 +158,9 @@ def replace_directory(tmp, target) -> None:
     import shutil
 
     tmp, target = Path(tmp), Path(target)
+    if not is_writer():
+        shutil.rmtree(tmp, ignore_errors=True)
+        return
     if not target.exists():
         os.replace(tmp, target)
         return
