@@ -211,6 +211,7 @@ def cmd_mms(args) -> int:
         steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
     _check_solver(args.solver)
     _check_outputs(args)
+    tasks_dir = _check_tasks(args, ("--vtu", "--series", "--checkpoint", "--resume"))
     ckdir, resume = _checkpoint_dir(args, "mms", None)
 
     def on_level(res):
@@ -218,11 +219,19 @@ def cmd_mms(args) -> int:
             write_json(args.json, res.to_json())
 
     args.solving = True
-    res = study.run(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
-                    linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
-                    diagonal=args.diagonal, on_level=on_level, checkpoint_dir=ckdir,
-                    checkpoint_every=args.checkpoint_every, resume=resume,
-                    time_options=time_options, series_dir=args.series)
+    if tasks_dir is not None:
+        from .studies import sweeps
+
+        tasks = sweeps.level_tasks(args.case, args.levels, args.dt, args.t_end,
+                                   args.diagonal, time_options=time_options)
+        res = sweeps.level_study(tasks, sweeps.run_tasks(
+            tasks, tasks_dir, args.scheduler, args.workers, progress=not args.quiet))
+    else:
+        res = study.run(case, levels=args.levels, dt=args.dt, t_end=args.t_end,
+                        linear_solver=args.solver, progress=not args.quiet,
+                        vtu_dir=args.vtu, diagonal=args.diagonal, on_level=on_level,
+                        checkpoint_dir=ckdir, checkpoint_every=args.checkpoint_every,
+                        resume=resume, time_options=time_options, series_dir=args.series)
     print(study.format_table(res, fmt=args.format))
     if args.json:
         write_json(args.json, res.to_json())
@@ -304,18 +313,28 @@ def cmd_inclusion(args) -> int:
     layer = None if args.no_layer else tuple(args.layer) if args.layer else study.LAYER
     _check_solver(args.solver)
     _check_outputs(args)
+    tasks_dir = _check_tasks(args, ("--vtu", "--checkpoint", "--resume"))
     params = {"mu_s": args.mu_s, "h": h, "h_circle": hc, "layer": layer and list(layer),
               "order": args.order, "dt": args.dt, "t_end": args.t_end}
     ckdir, resume = _checkpoint_dir(args, "inclusion", params)
     if ckdir is not None and not resume:
         _write_manifest(ckdir, "inclusion", params, False)
     args.solving = True
-    with (checkpointing(ckdir, args.checkpoint_every, resume) if ckdir is not None
-          else _nothing()):
-        out = study.run(args.mu_s, h=h, dt=args.dt, t_end=args.t_end,
-                        linear_solver=args.solver, progress=not args.quiet, vtu_dir=args.vtu,
-                        h_circle=hc, layer=layer, order=args.order,
-                        time_options=time_options)
+    if tasks_dir is not None:
+        from .studies import sweeps
+
+        tasks = sweeps.inclusion_tasks(args.mu_s, h, args.dt, args.t_end, hc,
+                                       False if layer is None else layer, args.order,
+                                       time_options)
+        out = sweeps.inclusion_sweep(tasks, sweeps.run_tasks(
+            tasks, tasks_dir, args.scheduler, args.workers, progress=not args.quiet))
+    else:
+        with (checkpointing(ckdir, args.checkpoint_every, resume) if ckdir is not None
+              else _nothing()):
+            out = study.run(args.mu_s, h=h, dt=args.dt, t_end=args.t_end,
+                            linear_solver=args.solver, progress=not args.quiet,
+                            vtu_dir=args.vtu, h_circle=hc, layer=layer, order=args.order,
+                            time_options=time_options)
     if ckdir is not None:
         _write_manifest(ckdir, "inclusion", params, True)
     print(f"{'mu_S [Pa s/m]':>14} {'||[[v_flt.t]]||':>16} {'||[[p]]||':>12} "
@@ -356,6 +375,31 @@ def _add_common(s, dt=True):
                        help="steps between checkpoints (default 10; always after the last)")
     s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show the traceback of a failure")
+
+
+def _add_tasks(s, what):
+    """``--tasks DIR``, ``--scheduler``, ``--workers``: the study as independent tasks
+    (:mod:`skporo.studies.sweeps`)."""
+    s.add_argument("--tasks", metavar="DIR",
+                   help=f"run each {what} as an independent task writing DIR/<task>.json "
+                   "as soon as it finishes; the same command again resumes (finished "
+                   "tasks are not rerun)")
+    s.add_argument("--scheduler", default="local", metavar="WHERE",
+                   help="with --tasks: 'local' (a Dask LocalCluster, default), 'serial' "
+                   "(this process), or a Dask scheduler address (tcp://host:8786)")
+    s.add_argument("--workers", type=positive_int, default=2,
+                   help="with --tasks --scheduler local: worker processes (default 2)")
+
+
+def _check_tasks(args, excluded):
+    """``--tasks`` excludes per-run outputs and checkpoints (each task writes its own
+    result); ``--scheduler``/``--workers`` need it."""
+    if not getattr(args, "tasks", None):
+        return None
+    for opt in excluded:
+        if getattr(args, opt.lstrip("-").replace("-", "_"), None):
+            raise ValueError(f"{opt}: not available with --tasks")
+    return args.tasks
 
 
 def _add_adaptive(s, atol_default, field="u", what="adaptive BDF steps; --dt is then "
@@ -417,6 +461,7 @@ def build_parser():
                    "(~/.cache/skporo/mms, or $SKPORO_CACHE_DIR/mms; also SKPORO_NO_CACHE=1)")
     s.add_argument("--quiet", action="store_true", help="no progress or info on stderr")
     _add_adaptive(s, "rtol times the largest |u_s|")
+    _add_tasks(s, "level")
     _add_common(s)
     s.set_defaults(func=cmd_mms)
     s = sub.add_parser("channel", help="Poiseuille flow over a rigid porous layer",
@@ -477,12 +522,48 @@ def build_parser():
     s.add_argument("--vtu", help="directory for VTU output of the final state per mu_S")
     s.add_argument("--quiet", action="store_true", help="no progress or info on stderr")
     _add_adaptive(s, "rtol times the top displacement at --t-end")
+    _add_tasks(s, "mu_S")
     _add_common(s)
     s.set_defaults(func=cmd_inclusion)
     from .runfile import add_run_command
 
     add_run_command(sub)
+    s = sub.add_parser("sweep", help="many run files as independent tasks (Dask)",
+                       description="Solve each run file (docs/runfile.md) as an independent "
+                       "task, on a Dask cluster or one after another; each writes its own "
+                       "outputs and DIR/<file stem>.json; the same command resumes.")
+    s.add_argument("files", metavar="FILE", nargs="+", help="run files (TOML)")
+    s.add_argument("--set", metavar="TABLE.KEY=VALUE", action="append", default=[],
+                   help="override a value of every run file (repeatable)")
+    s.add_argument("--json", help="write the runs' summaries as JSON")
+    s.add_argument("--quiet", action="store_true", help="no progress or info on stderr")
+    _add_tasks(s, "run file")
+    s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show the traceback of a failure")
+    s.set_defaults(func=cmd_sweep)
     return p
+
+
+def cmd_sweep(args) -> int:
+    from .io import write_json
+    from .runfile import load_run, parse_set
+    from .studies import sweeps
+
+    overrides = parse_set(args.set)
+    if not args.tasks:
+        raise ValueError("--tasks DIR: skporo sweep needs a directory for the task results")
+    for f in args.files:                  # every file validated before any solve
+        load_run(f, overrides=overrides, quiet=True)
+    tasks = sweeps.run_file_tasks(args.files, overrides)
+    args.solving = True
+    out = sweeps.run_file_sweep(tasks, sweeps.run_tasks(
+        tasks, args.tasks, args.scheduler, args.workers, progress=not args.quiet))
+    for key, r in out.items():
+        print(f"{key}: t = {r['summary']['times'][-1]:.6g} s; wrote {r['output_directory']}")
+    if args.json:
+        write_json(args.json, out)
+        log.info("wrote %s", args.json)
+    return 0
 
 
 def _oserror(exc: OSError) -> str:

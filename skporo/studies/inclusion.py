@@ -129,42 +129,61 @@ def roughness(jumps, key="p", modes=12, perimeter=2 * np.pi * L / 4):
     return float(np.sqrt(np.sum(w * r**2) / max(np.sum(w * dev**2), 1e-300)))
 
 
+def run_record(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
+               linear_solver: str = "auto", progress: bool = False, mesh=None,
+               h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1,
+               time_options=None, vtu_dir=None) -> dict:
+    """One run of the sweep as a JSON-ready record: the jumps along the arc length, their
+    L2 norms, the roughness of the profiles (:func:`roughness`), the steps, linear solves
+    and wall time [s] (and an adaptive run's step history ``steps``). ``mesh``: the
+    inclusion mesh, if already built for these ``h``, ``h_circle``, ``layer``,
+    ``order``. A sweep is a list of them (:func:`sweep`, or one task each on a cluster,
+    :mod:`skporo.studies.sweeps`)."""
+    if mesh is None:
+        mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
+    t1 = time.perf_counter()
+    solver, res, j, norms = run_inclusion(mu_S, h, dt, t_end, linear_solver, progress, mesh,
+                                          order=order, time_options=time_options)
+    wall = time.perf_counter() - t1
+    if vtu_dir is not None:
+        from ..post.output import write_vtu
+        write_vtu(solver, res, vtu_dir, prefix=f"inclusion_muS_{mu_S:g}")
+    rec = {"mu_S": mu_S, "dofs": solver.layout.size,
+           "norms": norms, "s": j["s"].tolist(),
+           "jump_vflt_t": j["vflt_t"].tolist(), "jump_p": j["p"].tolist(),
+           "jump_vflt_n": j["vflt_n"].tolist(),
+           "roughness": {"p": roughness(j, "p"), "vflt_t": roughness(j, "vflt_t")},
+           "newton_per_step": float(np.mean(res.stats.newton_iterations)),
+           "steps_taken": int(res.stats.steps),
+           "newton": int(sum(res.stats.newton_iterations)),
+           "wall_s": wall}
+    if res.steps is not None:
+        rec["steps"] = res.steps
+    return rec
+
+
+def sweep_header(h, dt, t_end, h_circle, layer, order, time_options) -> dict:
+    """The parameters a sweep's JSON starts with (its ``runs`` follow)."""
+    return {"h": h, "h_circle": h_circle, "layer": None if layer is None else list(layer),
+            "order": order, "dt": dt, "t_end": t_end,
+            "adaptive": bool((time_options or {}).get("adaptive")), "runs": []}
+
+
 def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
           linear_solver: str = "auto", progress: bool = True, vtu_dir=None,
           h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1,
           time_options=None) -> dict:
-    """Run the sweep over ``mu_S_list``; JSON-ready dict with jumps along the arc length,
-    their L2 norms and the roughness of the profiles (:func:`roughness`) per ``mu_S``,
-    the steps, linear solves and wall time [s] of each run, and with ``time_options``
-    of an adaptive run (:func:`run_inclusion`) each run's step history ``steps``."""
+    """Run the sweep over ``mu_S_list``, one after another; JSON-ready dict with the
+    parameters and one :func:`run_record` per ``mu_S`` (``runs``), and the wall time."""
     mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
-    out = {"h": h, "h_circle": h_circle, "layer": None if layer is None else list(layer),
-           "order": order, "dt": dt, "t_end": t_end,
-           "adaptive": bool((time_options or {}).get("adaptive")), "runs": []}
+    out = sweep_header(h, dt, t_end, h_circle, layer, order, time_options)
     t0 = time.perf_counter()
     for i, mu in enumerate(mu_S_list):
         if progress:
             print(f"[{i + 1}/{len(mu_S_list)}] mu_S = {mu:g} Pa s/m "
                   f"({time.perf_counter() - t0:.0f} s elapsed)")
-        t1 = time.perf_counter()
-        solver, res, j, norms = run_inclusion(mu, h, dt, t_end, linear_solver, progress, mesh,
-                                              order=order, time_options=time_options)
-        wall = time.perf_counter() - t1
-        if vtu_dir is not None:
-            from ..post.output import write_vtu
-            write_vtu(solver, res, vtu_dir, prefix=f"inclusion_muS_{mu:g}")
-        out["runs"].append({"mu_S": mu, "dofs": solver.layout.size,
-                            "norms": norms, "s": j["s"].tolist(),
-                            "jump_vflt_t": j["vflt_t"].tolist(), "jump_p": j["p"].tolist(),
-                            "jump_vflt_n": j["vflt_n"].tolist(),
-                            "roughness": {"p": roughness(j, "p"),
-                                          "vflt_t": roughness(j, "vflt_t")},
-                            "newton_per_step": float(np.mean(res.stats.newton_iterations)),
-                            "steps_taken": int(res.stats.steps),
-                            "newton": int(sum(res.stats.newton_iterations)),
-                            "wall_s": wall})
-        if res.steps is not None:
-            out["runs"][-1]["steps"] = res.steps
+        out["runs"].append(run_record(mu, h, dt, t_end, linear_solver, progress, mesh,
+                                      h_circle, layer, order, time_options, vtu_dir))
     out["wall_s"] = time.perf_counter() - t0
     return out
 
