@@ -18,10 +18,10 @@ import scipy.sparse as sps
 H = 1e-30
 
 
-def _slots(ncomp):
-    """Scalar input slots of a trace: ('val', c) and ('grad', c, d)."""
+def _slots(ncomp, dim):
+    """Scalar input slots of a trace: ('val', c) and ('grad', c, d), ``d < dim``."""
     return [("val", c) for c in range(ncomp)] + [("grad", c, d) for c in range(ncomp)
-                                                 for d in range(2)]
+                                                 for d in range(dim)]
 
 
 def _test_project(tr, cval, cgrad, dx):
@@ -102,7 +102,7 @@ class Assembler:
             tr = local[role]
             val, grad = U[role]
             ncomp = val.shape[0]
-            for slot in _slots(ncomp):
+            for slot in _slots(ncomp, grad.shape[1]):
                 Uc = dict(U)
                 v2, g2 = val.astype(complex), grad.astype(complex)
                 if slot[0] == "val":

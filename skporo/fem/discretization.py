@@ -13,7 +13,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sps
-from skfem import Basis, ElementTriP1, ElementTriP2, ElementVector, FacetBasis, InteriorFacetBasis
+from skfem import (
+    Basis,
+    ElementTetP1,
+    ElementTetP2,
+    ElementTriP1,
+    ElementTriP2,
+    ElementVector,
+    FacetBasis,
+    InteriorFacetBasis,
+)
 
 
 @dataclass
@@ -32,7 +41,8 @@ class Field:
 
     @property
     def ncomp(self) -> int:
-        return 2 if isinstance(self.element, ElementVector) else 1
+        """Components: the dimension for a vector field, 1 for a scalar one."""
+        return self.element.dim if isinstance(self.element, ElementVector) else 1
 
 
 #: Trace roles (the names under which an integrand sees a field on a domain), shared by
@@ -145,9 +155,9 @@ class Trace:
 
     @classmethod
     def from_basis(cls, basis, fld: Field, layout: Layout, dense: bool = True) -> Trace:
-        val = np.array([np.asarray(b[0]) if fld.ncomp == 2 else np.asarray(b[0])[None]
+        val = np.array([np.asarray(b[0]) if fld.ncomp > 1 else np.asarray(b[0])[None]
                         for b in basis.basis])
-        grad = np.array([b[0].grad if fld.ncomp == 2 else b[0].grad[None]
+        grad = np.array([b[0].grad if fld.ncomp > 1 else b[0].grad[None]
                          for b in basis.basis])
         dofs = layout.global_dofs(fld.name, basis.element_dofs)
         tr = cls(fld.name, dofs, _operator(val, dofs, layout.size),
@@ -237,6 +247,9 @@ def _operator(phi, dofs, size):
     return sps.csr_matrix((ph[keep], (rows[keep], cols[keep])), shape=(mid * ne * nq, size))
 
 
+#: The highest quadrature order scikit-fem has on tetrahedra (45 points).
+TET_MAX_INTORDER = 9
+
 #: Quadrature points per error domain (:meth:`Discretization.error_domains`).
 ERROR_CHUNK_POINTS = 1 << 18
 
@@ -258,6 +271,14 @@ class Domain:
 
 P2V = ElementVector(ElementTriP2())
 P1 = ElementTriP1()
+
+
+def elements(mesh):
+    """``(P2 vector, P1)`` elements of the mesh's cells: triangles in 2D, tetrahedra in
+    3D (one code path otherwise; the dimension is the mesh's)."""
+    if mesh.dim() == 3:
+        return ElementVector(ElementTetP2()), ElementTetP1()
+    return P2V, P1
 
 
 def _compact(all_dofs, used):
@@ -295,6 +316,8 @@ class Discretization:
         self.subdomains = list(subs)
         self._check_tags()
         self.intorder, self.facet_intorder = intorder, facet_intorder
+        self.dim = mesh.dim()
+        self.P2V, self.P1 = P2V, P1 = elements(mesh)
         # the whole-mesh bases give dofs and dof locations only: one point per cell
         full_u = Basis(mesh, P2V, intorder=1)
         self.u_basis = full_u
@@ -335,8 +358,8 @@ class Discretization:
             # subdomain bases at the solver's quadrature: the traces copy what they
             # need, so the bases themselves are not kept (at n = 128: ~0.5 GB)
             domains.append(self._volume_domain(
-                k, Basis(self.mesh, P2V, elements=els, intorder=self.intorder),
-                Basis(self.mesh, P1, elements=els, intorder=self.intorder)))
+                k, Basis(self.mesh, self.P2V, elements=els, intorder=self.intorder),
+                Basis(self.mesh, self.P1, elements=els, intorder=self.intorder)))
         for s, (a, b) in self.interfaces.items():
             domains.extend(self._interface_domains(s, a, b, owned=owned))
         return domains
@@ -397,13 +420,16 @@ class Discretization:
         with more than :data:`ERROR_CHUNK_POINTS` points comes as several domains of
         whole elements, built one at a time while iterating and not kept (at n = 128 one
         domain per subdomain would take 1.5 GB); on smaller meshes the list is built once
-        and cached."""
+        and cached. On tetrahedra the volume order is capped at
+        :data:`TET_MAX_INTORDER` (scikit-fem's highest rule)."""
+        if self.dim == 3:
+            intorder = min(intorder, TET_MAX_INTORDER)
         key = (intorder, facet_intorder)
         cache = self.__dict__.setdefault("_error_domains", {})
         if key in cache:
             return cache[key]
         subs = self.mesh.subdomains
-        nq = Basis(self.mesh, P1, elements=np.asarray(subs[self.subdomains[0]])[:1],
+        nq = Basis(self.mesh, self.P1, elements=np.asarray(subs[self.subdomains[0]])[:1],
                    intorder=intorder).dx.shape[1]
         step = max(1, ERROR_CHUNK_POINTS // nq)
         if max(len(subs[k]) for k in self.subdomains) > step:
@@ -418,8 +444,8 @@ class Discretization:
             for i in range(0, els.size, step):
                 part = els[i:i + step]
                 yield self._volume_domain(
-                    k, Basis(self.mesh, P2V, elements=part, intorder=intorder),
-                    Basis(self.mesh, P1, elements=part, intorder=intorder), dense=False)
+                    k, Basis(self.mesh, self.P2V, elements=part, intorder=intorder),
+                    Basis(self.mesh, self.P1, elements=part, intorder=intorder), dense=False)
         for s, (a, b) in self.interfaces.items():
             yield from self._interface_domains(s, a, b, facet_intorder, dense=False)
 
@@ -446,9 +472,9 @@ class Discretization:
             if group.size == 0:
                 continue
             plus_side = 1 - minus_side
-            fb = {sd: InteriorFacetBasis(mesh, P2V, facets=group, side=sd,
+            fb = {sd: InteriorFacetBasis(mesh, self.P2V, facets=group, side=sd,
                                          intorder=intorder) for sd in (0, 1)}
-            pb = {sd: InteriorFacetBasis(mesh, P1, facets=group, side=sd,
+            pb = {sd: InteriorFacetBasis(mesh, self.P1, facets=group, side=sd,
                                          intorder=intorder) for sd in (0, 1)}
             lo, hi = minus_side, plus_side
             sources = (  # (basis, block) for each of INTERFACE_ROLES
@@ -477,8 +503,8 @@ class Discretization:
             facets = facets[self.owned[mesh.f2t[0, facets]]]
         if facets.size == 0:
             return None
-        fb = FacetBasis(mesh, P2V, facets=facets, intorder=self.facet_intorder)
-        pb = FacetBasis(mesh, P1, facets=facets, intorder=self.facet_intorder)
+        fb = FacetBasis(mesh, self.P2V, facets=facets, intorder=self.facet_intorder)
+        pb = FacetBasis(mesh, self.P1, facets=facets, intorder=self.facet_intorder)
         traces = self._subdomain_traces(fb, pb, k)
         return Domain("boundary", k, fb.dx, np.asarray(fb.global_coordinates()), traces,
                       {"n_s": fb.normals, "subdomain": k, "facets": facets})
@@ -486,7 +512,7 @@ class Discretization:
     # -- dofs ---------------------------------------------------------------------------
     def dirichlet_dofs(self, field: str, facets, component: int | None = None) -> np.ndarray:
         """Global indices of the dofs of ``field`` on ``facets`` (a vector component or all)."""
-        base = self.u_basis if self.layout.fields[field].ncomp == 2 else Basis(self.mesh, P1)
+        base = self.u_basis if self.layout.fields[field].ncomp > 1 else Basis(self.mesh, self.P1)
         d = base.get_dofs(np.asarray(facets))
         if component is None:
             full = d.all()
@@ -498,10 +524,10 @@ class Discretization:
     def doflocs(self, field: str):
         """Coordinates of every dof of ``field`` and its component (global indices)."""
         f = self.layout.fields[field]
-        base = self.u_basis if f.ncomp == 2 else Basis(self.mesh, P1)
+        base = self.u_basis if f.ncomp > 1 else Basis(self.mesh, self.P1)
         full = np.nonzero(f.compact >= 0)[0]
         comp = np.zeros(base.N, dtype=int)
-        if f.ncomp == 2:
+        if f.ncomp > 1:
             for c, idx in enumerate(base.split_indices()):
                 comp[idx] = c
         return f.offset + f.compact[full], base.doflocs[:, full], comp[full]

@@ -644,6 +644,9 @@ def check_mesh(mesh, require_ccw=False):
     nt = mesh.nelements
     t = mesh.t
     p = mesh.p
+    if mesh.dim() == 3:
+        _check_tetrahedra(mesh, name, require_ccw)
+        return _check_tags(mesh, name, nt)
     # Jacobian at vertices (and, for curved elements, at interior quadrature points)
     X = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     curved = not getattr(mesh, "affine", True) or p.shape[1] > t.max() + 1
@@ -696,7 +699,11 @@ def check_mesh(mesh, require_ccw=False):
     if dup.size:
         raise ValueError(f"check_mesh: {dup.size} vertices share coordinates with another "
                          f"(non-conforming mesh); first: {dup[:5].tolist()}")
+    return _check_tags(mesh, name, nt)
 
+
+def _check_tags(mesh, name, nt):
+    """The subdomain and boundary checks of :func:`check_mesh`."""
     subs = mesh.subdomains
     if not subs:
         raise ValueError(f"check_mesh: {name} has no subdomains")
@@ -725,3 +732,98 @@ def check_mesh(mesh, require_ccw=False):
             raise ValueError(f"check_mesh: boundary tag {bname!r} has facet indices outside "
                              f"[0, {mesh.nfacets})")
     return mesh
+
+
+def _check_tetrahedra(mesh, name, require_ccw=False):
+    """The geometric checks of :func:`check_mesh` for (affine) tetrahedra: degenerate
+    elements (``|det J| <= 1e-10 h^3``, ``h`` the longest edge), folded elements (the two
+    elements of an interior facet on the same side of its plane) and, with
+    ``require_ccw``, negatively oriented elements."""
+    p, t = mesh.p, mesh.t
+    a, b, c, d = (p[:, t[k]] for k in range(4))
+    det = np.einsum("ie,ie->e", np.cross(b - a, c - a, axis=0), d - a)
+    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    h = np.max([np.linalg.norm(p[:, t[i]] - p[:, t[j]], axis=0) for i, j in pairs], axis=0)
+    degenerate = np.nonzero(np.abs(det) <= 1e-10 * h**3)[0]
+    if degenerate.size:
+        raise ValueError(f"check_mesh: {degenerate.size} degenerate element(s) (zero volume) "
+                         f"in {name}; first: {degenerate[:5].tolist()}")
+    f2t = mesh.f2t
+    interior = np.nonzero(f2t[1] >= 0)[0]
+    fa, fb, fc = mesh.facets[:, interior]
+    nrm = np.cross(p[:, fb] - p[:, fa], p[:, fc] - p[:, fa], axis=0)
+
+    def side(e):
+        opp = np.sum(t[:, e], axis=0) - fa - fb - fc  # vertex of e not on the facet
+        return np.sign(np.einsum("ie,ie->e", nrm, p[:, opp] - p[:, fa]))
+
+    folded = interior[side(f2t[0, interior]) * side(f2t[1, interior]) >= 0]
+    if folded.size:
+        elems = np.unique(f2t[:, folded])
+        raise ValueError(f"check_mesh: {elems.size} inverted (folded) element(s) in {name}: "
+                         f"neighbours on the same side of {folded.size} facet(s); first "
+                         f"elements: {elems[:5].tolist()}")
+    if require_ccw:
+        neg = np.nonzero(det < 0)[0]
+        if neg.size:
+            raise ValueError(f"check_mesh: {neg.size} negatively oriented element(s) in "
+                             f"{name}; first: {neg[:5].tolist()}")
+
+
+def stacked_boxes(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), z=(0.0, 1e-2), n=4, names=("A", "B"),
+                  interface_names=None):
+    """Boxes stacked in Y (the 3D twin of :func:`stacked_rectangles`: the same subdomains
+    extruded over ``z``), meshed with tetrahedra (scikit-fem's ``MeshTet.init_tensor``,
+    six per cell).
+
+    Parameters
+    ----------
+    x, z : (x0, x1), (z0, z1)
+        Extents [m].
+    y : (y0, y1, ..., yk)
+        Planes bounding the k subdomains, bottom to top [m].
+    n : int
+        Divisions per unit of ``x1 - x0`` along each axis.
+    names, interface_names
+        As :func:`stacked_rectangles`.
+
+    Returns
+    -------
+    MeshTet
+        With subdomains ``names`` and boundaries ``left``, ``right`` (X), ``bottom``,
+        ``top`` (Y), ``back``, ``front`` (Z = z0, z1) and the interfaces ``Y = y[j]``.
+    """
+    from skfem import MeshTet
+
+    y = np.asarray(y, dtype=float)
+    if len(names) != len(y) - 1:
+        raise ValueError(f"stacked_boxes: {len(names)} names for {len(y) - 1} subdomains")
+    if np.any(np.diff(y) <= 0) or x[1] <= x[0] or z[1] <= z[0]:
+        raise ValueError("stacked_boxes: coordinates must increase")
+    if int(n) < 1:
+        raise ValueError(f"stacked_boxes: n = {n} must be a positive integer")
+    L = x[1] - x[0]
+
+    def ticks(a, b):
+        return np.linspace(a, b, max(1, int(round(n * (b - a) / L))) + 1)
+
+    ys = np.unique(np.concatenate([ticks(a, b) for a, b in zip(y[:-1], y[1:], strict=True)]))
+    mesh = MeshTet.init_tensor(ticks(*x), ys, ticks(*z))
+    if interface_names is None:
+        interface_names = ["S"] if len(names) == 2 else [f"S{i + 1}" for i in range(len(names) - 1)]
+    mid = mesh.p[:, mesh.t].mean(axis=1)
+    sub = {name: np.nonzero((mid[1] > a) & (mid[1] < b))[0]
+           for name, a, b in zip(names, y[:-1], y[1:], strict=True)}
+    tol = 1e-9 * max(L, y[-1] - y[0], z[1] - z[0])
+    bnd = {
+        "left": lambda p: np.abs(p[0] - x[0]) < tol,
+        "right": lambda p: np.abs(p[0] - x[1]) < tol,
+        "bottom": lambda p: np.abs(p[1] - y[0]) < tol,
+        "top": lambda p: np.abs(p[1] - y[-1]) < tol,
+        "back": lambda p: np.abs(p[2] - z[0]) < tol,
+        "front": lambda p: np.abs(p[2] - z[1]) < tol,
+    }
+    for iname, yi in zip(interface_names, y[1:-1], strict=True):
+        bnd[iname] = lambda p, yi=yi: np.abs(p[1] - yi) < tol
+    mesh = mesh.with_subdomains(sub)
+    return mesh.with_boundaries(bnd, boundaries_only=False)

@@ -12,7 +12,7 @@ Units: stresses [Pa], viscosities [Pa s], permeability [m^2], drag coefficient [
 
 :func:`mms.laws.isotropic_cauchy_stress` differentiates a symbolic energy; it has no numpy
 twin here (the stress of the energy used is written in closed form in
-:func:`neo_hookean_plane_strain`).
+:func:`neo_hookean`).
 """
 
 from __future__ import annotations
@@ -26,23 +26,32 @@ def neo_hookean_energy(I1, J, mu_Re):
     return 0.5 * mu_Re * (J ** (-2.0 / 3.0) * I1 - 3.0)
 
 
-def neo_hookean_plane_strain(F, phi_Rs, mu_Re, J=None):
-    r"""Elastic Cauchy stress of the solid in the mixture, plane strain
-    (`eq: 1PK and Cauchy stress`):
+def neo_hookean(F, phi_Rs, mu_Re, J=None):
+    r"""Elastic Cauchy stress of the solid in the mixture (`eq: 1PK and Cauchy stress`) of
+    the neo-Hookean energy :math:`\hat\Psi = \tfrac12 \mu_{Re} (\bar I_1 - 3)`,
+    :math:`\bar I_1 = J^{-2/3} I_1`:
 
     .. math::
-        T_s^e = \phi_{Rs} \mu_{Re} J^{-5/3} \bigl(B - \tfrac13 (\operatorname{tr} B + 1)
-        I\bigr), \qquad B = F F^T
+        T_s^e = \phi_{Rs} \mu_{Re} J^{-5/3} \bigl(B - \tfrac13 I_1 I\bigr), \qquad
+        B = F F^T
 
-    (out-of-plane stretch one, so ``I1 = tr B + 1``; no volumetric term: the mixture is
-    incompressible through the pore pressure). Zero for a pure fluid (``phi_Rs = 0``).
-    ``J`` may be passed when ``det F`` is already known.
+    with :math:`I_1 = \operatorname{tr} B` in 3D (the theory as written) and
+    :math:`I_1 = \operatorname{tr} B + 1` for a 2 x 2 ``F`` (plane strain: out-of-plane
+    stretch one). No volumetric term: the mixture is incompressible through the pore
+    pressure. Zero for a pure fluid (``phi_Rs = 0``). ``J`` may be passed when ``det F``
+    is already known.
     """
     if phi_Rs == 0:
         return 0.0 * F
     J = det(F) if J is None else J
     B = matmul(F, transpose(F))
-    return phi_Rs * mu_Re * J ** (-5.0 / 3.0) * (B - (trace(B) + 1.0) / 3.0 * eye_like(J))
+    dim = F.shape[0]
+    I1 = trace(B) + (3.0 - dim)
+    return phi_Rs * mu_Re * J ** (-5.0 / 3.0) * (B - I1 / 3.0 * eye_like(J, dim))
+
+
+#: The name of :func:`neo_hookean` before 3D (it is plane strain for a 2 x 2 ``F``).
+neo_hookean_plane_strain = neo_hookean
 
 
 def fluid_viscosity(phi_f, mu_f_bar):

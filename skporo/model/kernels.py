@@ -27,7 +27,7 @@ hash of this file and the sympy/numba/Python versions) and numba caches its comp
 code there, so later runs load both (measured: 10-17 s the first time, well under 1 s
 after). The variants are the two limits that the
 numpy laws treat by a branch: ``phi_Rs == 0`` (pure fluid, no elastic stress:
-:func:`~.constitutive.neo_hookean_plane_strain` returns zero) and ``mu_D == 0`` (no drag:
+:func:`~.constitutive.neo_hookean` returns zero) and ``mu_D == 0`` (no drag:
 :func:`~.constitutive.darcy_coefficient` returns zero); in those the corresponding
 constant is set to zero *before* differentiation, so the kernel has no such term at all
 (in particular no ``J^{-5/3}``).
@@ -111,7 +111,7 @@ def has_compiled_volume(mat) -> bool:
                 and _default_partial(mat.mu_B_law, constitutive.brinkman_viscosity,
                                      "mu_B_bar", mat.mu_B_bar)
                 and mat.darcy_law is constitutive.darcy_coefficient
-                and mat.stress_law is constitutive.neo_hookean_plane_strain)
+                and mat.stress_law is constitutive.neo_hookean)
     except AttributeError:
         return False
 

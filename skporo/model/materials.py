@@ -45,7 +45,7 @@ class Material:
         :func:`~skporo.model.constitutive.darcy_coefficient`.
     stress_law : callable, optional
         ``(F, phi_Rs, mu_Re, J) -> elastic Cauchy stress`` [Pa]; default
-        :func:`~skporo.model.constitutive.neo_hookean_plane_strain`.
+        :func:`~skporo.model.constitutive.neo_hookean`.
 
     Every law must accept complex arrays (the Jacobian is built by complex-step
     differentiation: no ``abs``, ``conj`` or branches on values).
@@ -62,7 +62,7 @@ class Material:
     mu_f_law: Callable | None = None
     mu_B_law: Callable | None = None
     darcy_law: Callable = constitutive.darcy_coefficient
-    stress_law: Callable = constitutive.neo_hookean_plane_strain
+    stress_law: Callable = constitutive.neo_hookean
 
     def __post_init__(self):
         if self.mu_f_law is None:

@@ -26,7 +26,9 @@ class InterfaceSpec:
 class Dirichlet:
     """Prescribed ``u`` (solid displacement [m]) or ``v`` (fluid velocity [m/s]) on tags.
 
-    ``value(X, Y, t, subdomain)`` returns ``(2, n)`` (or ``(n,)`` for one component);
+    ``value(X, Y, t, subdomain)`` (in 3D ``value(X, Y, Z, t, subdomain)``: every data
+    callback takes the coordinates first) returns ``(d, n)`` (or ``(n,)`` for one
+    component);
     ``component`` is ``None`` (both), ``0`` (x) or ``1`` (y). ``subdomains`` limits a ``v``
     condition to some subdomains (default: all adjacent)."""
 
@@ -247,10 +249,10 @@ class Problem:
                 for k in wheres:
                     sel = facets if k is None else facets[owner[mesh.f2t[0, facets]]
                                                            == names.index(k)]
-                    X, Y = _facet_points(mesh, sel)
+                    P = _facet_points(mesh, sel)
                     _probe(f"Dirichlet value of {bc.field!r} on {tag!r}"
                            + ("" if k is None else f" (subdomain {k!r})"),
-                           lambda X, Y, k=k, bc=bc: bc.value(X, Y, 0.0, k), X, Y,
+                           lambda P, k=k, bc=bc: bc.value(*P, 0.0, k), P,
                            ("", "n", "2n"))
         for bc in self.tractions:
             if bc.value is None:
@@ -260,9 +262,9 @@ class Problem:
                 facets = facets[mesh.f2t[1, facets] < 0] if facets.size else facets
                 for k in adjacent(facets) if facets.size else []:
                     sel = facets[owner[mesh.f2t[0, facets]] == names.index(k)]
-                    X, Y = _facet_points(mesh, sel)
+                    P = _facet_points(mesh, sel)
                     _probe(f"{bc.kind} traction on {tag!r} (subdomain {k!r})",
-                           lambda X, Y, k=k, bc=bc: bc.value(X, Y, 0.0, k), X, Y,
+                           lambda P, k=k, bc=bc: bc.value(*P, 0.0, k), P,
                            ("2n", "22n"))
         for name in ("body_force_solid", "body_force_fluid"):
             fun = getattr(self, name)
@@ -271,9 +273,9 @@ class Problem:
             if not callable(fun):
                 raise ValueError(f"{name} must be a callable or None, got {fun!r}")
             for k, els in mesh.subdomains.items():
-                X, Y = _element_points(mesh, els)
+                P = _element_points(mesh, els)
                 _probe(f"{name} in subdomain {k!r}",
-                       lambda X, Y, k=k, fun=fun: fun(X, Y, 0.0, k), X, Y, ("2n",))
+                       lambda P, k=k, fun=fun: fun(*P, 0.0, k), P, ("2n",))
         for name in ("initial", "history", "iota_value"):
             if getattr(self, name) is not None and not callable(getattr(self, name)):
                 raise ValueError(f"{name} must be a callable or None, "
@@ -282,34 +284,34 @@ class Problem:
             if fun is None:
                 continue
 
-            def call(key, X, Y, where, fun=fun, name=name):
+            def call(key, P, where, fun=fun, name=name):
                 if name == "history":
-                    return fun(key, X, Y, where, 0.0)
-                return fun(key, X, Y, where)
+                    return fun(key, *P, where, 0.0)
+                return fun(key, *P, where)
 
             allpts = _element_points(mesh, np.arange(mesh.nelements))
-            _probe(f"{name} value of 'u_s'", lambda X, Y: call("u_s", X, Y, None), *allpts,
+            _probe(f"{name} value of 'u_s'", lambda P: call("u_s", P, None), allpts,
                    ("", "n", "2n"))
-            _probe(f"{name} value of 'v_s'", lambda X, Y: call("v_s", X, Y, None), *allpts,
+            _probe(f"{name} value of 'v_s'", lambda P: call("v_s", P, None), allpts,
                    ("2n",))
             for k, els in mesh.subdomains.items():
-                X, Y = _element_points(mesh, els)
+                P = _element_points(mesh, els)
                 for key, shapes in (("v_f", ("", "n", "2n")), ("p", ("", "n"))):
                     _probe(f"{name} value of {key!r} in subdomain {k!r}",
-                           lambda X, Y, key=key, k=k: call(key, X, Y, k), X, Y, shapes)
+                           lambda P, key=key, k=k: call(key, P, k), P, shapes)
             for s in self.interfaces:
                 facets = np.asarray(tags.get(s, []), dtype=int)
                 if facets.size:
-                    X, Y = _facet_points(mesh, facets)
+                    P = _facet_points(mesh, facets)
                     _probe(f"{name} value of 'iota' on interface {s!r}",
-                           lambda X, Y, s=s: call("iota", X, Y, s), X, Y, ("", "n"))
+                           lambda P, s=s: call("iota", P, s), P, ("", "n"))
         if self.iota_value is not None:
             for s in self.interfaces:
                 facets = np.asarray(tags.get(s, []), dtype=int)
                 if facets.size:
-                    X, Y = _facet_points(mesh, facets)
+                    P = _facet_points(mesh, facets)
                     _probe(f"iota_value on interface {s!r}",
-                           lambda X, Y, s=s: self.iota_value(X, Y, 0.0, s), X, Y, ("", "n"))
+                           lambda P, s=s: self.iota_value(*P, 0.0, s), P, ("", "n"))
 
 
 def _spread(items, k=5):
@@ -320,30 +322,33 @@ def _spread(items, k=5):
 
 
 def _facet_points(mesh, facets, k=5):
-    """End points and midpoints of up to ``k`` facets spread over ``facets``."""
+    """First vertices, centroids and other vertices of up to ``k`` facets spread over
+    ``facets`` (in 2D: end point, midpoint, end point): a list of the coordinate arrays
+    ``X, Y[, Z]``."""
     f = mesh.facets[:, _spread(facets, k)]
-    a, b = mesh.p[:, f[0]], mesh.p[:, f[1]]
-    P = np.hstack([a, 0.5 * (a + b), b])
-    return P[0].copy(), P[1].copy()
+    corners = [mesh.p[:, f[i]] for i in range(f.shape[0])]
+    P = np.hstack([corners[0], sum(corners) / len(corners)] + corners[1:])
+    return [c.copy() for c in P]
 
 
 def _element_points(mesh, elements, k=5):
     """Centroids and vertices of up to ``k`` elements spread over ``elements``; the
     vertices are pulled 1 % towards the centroid (inside the element's subdomain)."""
-    t = mesh.t[:3, _spread(elements, k)]
+    t = mesh.t[:mesh.dim() + 1, _spread(elements, k)]
     c = mesh.p[:, t].mean(axis=1)
-    P = np.hstack([c] + [0.99 * mesh.p[:, t[i]] + 0.01 * c for i in range(3)])
-    return P[0].copy(), P[1].copy()
+    P = np.hstack([c] + [0.99 * mesh.p[:, t[i]] + 0.01 * c for i in range(t.shape[0])])
+    return [x.copy() for x in P]
 
 
-def _probe(what, fun, X, Y, shapes):
-    """Evaluate ``fun(X, Y)`` at ``n`` points; shapes allowed: ``""`` (a scalar), ``"n"``,
-    ``"2n"`` (2, n), ``"22n"`` (2, 2, n). Raise ``ValueError`` naming ``what``."""
-    n = X.size
-    allowed = {"": (), "n": (n,), "2n": (2, n), "22n": (2, 2, n)}
+def _probe(what, fun, P, shapes):
+    """Evaluate ``fun(P)`` at ``n`` points ``P`` (the coordinate arrays ``X, Y[, Z]``);
+    shapes allowed: ``""`` (a scalar), ``"n"``, ``"2n"`` (d, n: a vector), ``"22n"`` (d, d,
+    n: a tensor), ``d`` the dimension. Raise ``ValueError`` naming ``what``."""
+    n, d = P[0].size, len(P)
+    allowed = {"": (), "n": (n,), "2n": (d, n), "22n": (d, d, n)}
     try:
         with np.errstate(all="ignore"):
-            val = np.asarray(fun(X, Y))
+            val = np.asarray(fun(P))
     except Exception as exc:   # noqa: BLE001 - any failure of user code is reported
         raise ValueError(f"{what} raised {type(exc).__name__} at t = 0: {exc}") from None
     if val.dtype.kind not in "biuf":
@@ -356,4 +361,5 @@ def _probe(what, fun, X, Y, shapes):
     if not finite.all():
         i = np.unravel_index(np.argmin(finite), val.shape)[-1] if val.ndim else 0
         word = "NaN" if np.isnan(val).any() else "infinite"
-        raise ValueError(f"{what} is {word} at t = 0 (X = {X[i]:.6g}, Y = {Y[i]:.6g})")
+        at = ", ".join(f"{c} = {x[i]:.6g}" for c, x in zip("XYZ", P, strict=False))
+        raise ValueError(f"{what} is {word} at t = 0 ({at})")

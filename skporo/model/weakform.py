@@ -51,7 +51,7 @@ COEFFICIENTS = {
         "h_Gvs": "its reference gradient [1/s]",
         "h_as": "history part of a_s [m/s^2]",
         "n_s": "outward reference unit normal [-]",
-        "t_f": "fluid partial traction per current area [Pa] (or a stress (2, 2, ...))",
+        "t_f": "fluid partial traction per current area [Pa] (or a stress (d, d, ...))",
         "t": "total traction per current area [Pa] (or a stress)",
     },
 }
@@ -68,6 +68,12 @@ def _checked(kind, C):
     if C.keys() != COEFFICIENTS[kind].keys():
         raise AssertionError(f"{kind} coefficients {sorted(C)} != {sorted(COEFFICIENTS[kind])}")
     return C
+
+
+def _coordinates(dom):
+    """The domain's quadrature points as a list of flat coordinate arrays ``X, Y[, Z]``
+    [m], the leading arguments of every data callback."""
+    return [c.ravel() for c in dom.x]
 
 
 def _per_level(level, key, fun):
@@ -114,32 +120,32 @@ class WeakForm:
         src = self.problem.sources
         if src is None:
             return dict.fromkeys(keys, 0.0)
-        X = dom.x
+        X = _coordinates(dom)
         if hasattr(src, "sources"):
-            vals = src.sources(X[0].ravel(), X[1].ravel(), t, where)
+            vals = src.sources(*X, t, where)
         else:
-            vals = {k: src.source(k, X[0].ravel(), X[1].ravel(), t, where) for k in keys}
+            vals = {k: src.source(k, *X, t, where) for k in keys}
         shape = dom.dx.shape
         out = {}
         for k in keys:
             check_finite(vals[k], f"source {k!r} of {getattr(src, 'name', 'the sources')!r}"
-                         f" on {where!r}", t, X[0], X[1])
+                         f" on {where!r}", t, *X)
             out[k] = np.asarray(vals[k]).reshape(np.shape(vals[k])[:-1] + shape)
         return out
 
     def body_forces(self, dom, k, t):
         """``{"b_s": ..., "b_f": ...}`` [N/m^3] on a volume domain of subdomain ``k``."""
         pb = self.problem
-        X = dom.x
+        X = _coordinates(dom)
         out = {}
         for name, fun, label in (("b_s", pb.body_force_solid, "body_force_solid"),
                                  ("b_f", pb.body_force_fluid, "body_force_fluid")):
             if fun is None:
                 out[name] = 0.0
                 continue
-            val = np.asarray(fun(X[0].ravel(), X[1].ravel(), t, k))
-            check_finite(val, f"{label} in subdomain {k!r}", t, X[0], X[1])
-            out[name] = val.reshape((2,) + X.shape[1:])
+            val = np.asarray(fun(*X, t, k))
+            check_finite(val, f"{label} in subdomain {k!r}", t, *X)
+            out[name] = val.reshape(dom.x.shape)
         return out
 
     @staticmethod
@@ -173,7 +179,7 @@ class WeakForm:
         tangent = None
         use = self.compiled is True or (self.compiled == "auto"
                                         and dom.dx.size >= COMPILED_MIN_POINTS)
-        if use and kernels.has_compiled_volume(mat):
+        if use and dom.x.shape[0] == 2 and kernels.has_compiled_volume(mat):
             def tangent(U, C, level):
                 return kernels.volume_tangent(U, C, mat, level.c)
 
@@ -233,12 +239,12 @@ class WeakForm:
 
         def traction(bc, t):
             if bc is None or bc.value is None:
-                return np.zeros((2,) + dom.dx.shape)
-            X = dom.x
-            val = np.asarray(bc.value(X[0].ravel(), X[1].ravel(), t, k))
+                return np.zeros(dom.x.shape)
+            X = _coordinates(dom)
+            val = np.asarray(bc.value(*X, t, k))
             check_finite(val, f"{bc.kind} traction on {', '.join(map(repr, bc.tags))} "
-                         f"(subdomain {k!r})", t, X[0], X[1])
-            return val.reshape(val.shape[:-1] + X.shape[1:])
+                         f"(subdomain {k!r})", t, *X)
+            return val.reshape(val.shape[:-1] + dom.dx.shape)
 
         def coefficients(level):
             def data():

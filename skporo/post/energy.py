@@ -31,7 +31,9 @@ def energy_and_dissipation(solver, x, vs):
             kin = Kinematics(u, Gu, 0.0, v_s, Gvs)
             s = MixtureState(kin, mat, v, Gv, 0.0, 0.0 * v)
             J = kin.J
-            psi = neo_hookean_energy(trace(matmul(transpose(kin.F), kin.F)) + 1.0, J, mat.mu_Re)
+            dim = kin.F.shape[0]
+            psi = neo_hookean_energy(trace(matmul(transpose(kin.F), kin.F)) + (3.0 - dim), J,
+                                     mat.mu_Re)
             e = (0.5 * s.rho_s * dot(v_s, v_s) + 0.5 * s.rho_f * dot(v, v)) * J \
                 + mat.phi_Rs * psi
             dD = s.D_f - s.D_s

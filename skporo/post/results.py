@@ -72,13 +72,13 @@ class Result:
         L = disc.layout
         acc = {}
         for dom in disc.error_domains(intorder, facet_intorder):
-            X = dom.x
-            Xf, Yf = X[0].ravel(), X[1].ravel()
+            P = [c.ravel() for c in dom.x]
+            d = len(P)
             shp = dom.dx.shape
             if dom.kind == "volume":
                 k = dom.name
-                J_ex = case.exact("J", Xf, Yf, t, k).reshape(shp)
-                G_ex = case.exact("grad_u_s", Xf, Yf, t, k).reshape((2, 2) + shp)
+                J_ex = case.exact("J", *P, t, k).reshape(shp)
+                G_ex = case.exact("grad_u_s", *P, t, k).reshape((d, d) + shp)
                 Finv_ex = transpose(cofactor(deformation_gradient(G_ex))) / J_ex
                 u_h, Gu_h = dom.traces["u"].evaluate(x)
                 Finv_h = inv(deformation_gradient(Gu_h))
@@ -87,8 +87,8 @@ class Result:
                     fname, key = L.label(block), MMS_KEYS[L.parse(block)[0]]
                     gkey = f"grad_{key}"
                     val_h, G_h = dom.traces[role].evaluate(x)
-                    val_e = case.exact(key, Xf, Yf, t, k).reshape((-1,) + shp)
-                    Ge = case.exact(gkey, Xf, Yf, t, k).reshape((val_h.shape[0], 2) + shp)
+                    val_e = case.exact(key, *P, t, k).reshape((-1,) + shp)
+                    Ge = case.exact(gkey, *P, t, k).reshape((val_h.shape[0], d) + shp)
                     g_h = np.einsum("cKeq,Kjeq->cjeq", G_h, Finv_h)
                     g_e = np.einsum("cKeq,Kjeq->cjeq", Ge, Finv_ex)
                     w = dom.dx * J_ex
@@ -99,11 +99,11 @@ class Result:
             elif dom.kind == "interface":
                 s = dom.name
                 k = dom.data["minus"]
-                G_ex = case.exact("grad_u_s", Xf, Yf, t, k).reshape((2, 2) + shp)
+                G_ex = case.exact("grad_u_s", *P, t, k).reshape((d, d) + shp)
                 N = nanson(deformation_gradient(G_ex), dom.data["m_s"])
                 da = norm(N) * dom.dx
                 ih = dom.traces["iota"].evaluate(x)[0][0]
-                ie = case.exact("iota", Xf, Yf, t, s).reshape(shp)
+                ie = case.exact("iota", *P, t, s).reshape(shp)
                 a = acc.setdefault(L.label(L.multiplier(s)), np.zeros(4))
                 a += [np.sum(da * (ih - ie) ** 2), np.sum(da * ie**2), 0.0, 0.0]
         out = {}

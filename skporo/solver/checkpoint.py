@@ -110,15 +110,15 @@ def problem_hash(solver, dt) -> str:
     add("dirichlet data", solver.dirichlet_values(np.zeros(solver.layout.size), t))
     add("initial", solver.initial_state(0.0), solver.initial_solid_velocity(0.0))
     for k, els in mesh.subdomains.items():
-        X, Y = _element_points(mesh, els)
+        P = _element_points(mesh, els)
         for fun in (pb.body_force_solid, pb.body_force_fluid):
             if fun is not None:
-                add("body force", k, np.asarray(fun(X, Y, t, k), dtype=float))
+                add("body force", k, np.asarray(fun(*P, t, k), dtype=float))
         src = pb.sources
         if src is not None:
             keys = ("mixture_momentum", "fluid_momentum", "mass")
-            vals = src.sources(X, Y, t, k) if hasattr(src, "sources") else {
-                q: src.source(q, X, Y, t, k) for q in keys}
+            vals = src.sources(*P, t, k) if hasattr(src, "sources") else {
+                q: src.source(q, *P, t, k) for q in keys}
             for q in keys:
                 add("source", k, q, np.asarray(vals[q], dtype=float))
     for bc in pb.tractions:
@@ -128,8 +128,8 @@ def problem_hash(solver, dt) -> str:
             f = np.asarray(mesh.boundaries[tag])
             for k in np.unique(solver.disc.owner[mesh.f2t[0, f]]):
                 sub = solver.disc.subdomains[k]
-                X, Y = _facet_points(mesh, f[solver.disc.owner[mesh.f2t[0, f]] == k])
-                add("traction data", tag, sub, np.asarray(bc.value(X, Y, t, sub), dtype=float))
+                P = _facet_points(mesh, f[solver.disc.owner[mesh.f2t[0, f]] == k])
+                add("traction data", tag, sub, np.asarray(bc.value(*P, t, sub), dtype=float))
     return h.hexdigest()
 
 

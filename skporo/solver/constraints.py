@@ -90,7 +90,7 @@ class Constraints:
         value raises :class:`DataError` naming the condition and its tag."""
         for dofs, locs, comps, bc, k in self._bcs:
             if callable(bc.value):
-                val = np.asarray(bc.value(locs[0], locs[1], t, k), dtype=float)
+                val = np.asarray(bc.value(*locs, t, k), dtype=float)
                 if val.ndim == 2:
                     val = val[comps, np.arange(comps.size)]
             else:
@@ -103,8 +103,8 @@ class Constraints:
             if fun is None:
                 x[dofs] = 0.0
                 continue
-            val = np.asarray(fun(p[0], p[1], t, s), dtype=float)
-            check_finite(val, f"iota_value on interface {s!r}", t, p[0], p[1])
+            val = np.asarray(fun(*p, t, s), dtype=float)
+            check_finite(val, f"iota_value on interface {s!r}", t, *p)
             x[dofs] = val
         return x
 
@@ -127,7 +127,9 @@ class Constraints:
         raise DataError(f"Dirichlet value of {bc.field!r} on {tag!r}"
                         + ("" if k is None else f" (subdomain {k!r})")
                         + f" is {word} at t = {t:.6g} s ({int(bad.sum())} of {val.size} dofs, "
-                        f"e.g. at X = {locs[0][i]:.6g}, Y = {locs[1][i]:.6g})")
+                        "e.g. at " + ", ".join(f"{c} = {x[i]:.6g}"
+                                               for c, x in zip("XYZ", locs, strict=False))
+                        + ")")
 
     def condense(self, K, diagonal: float = 1.0):
         """Identity rows and columns at the fixed dofs of ``K`` (in place; the pattern is

@@ -204,10 +204,10 @@ class Solver:
 
     # -- initial state ------------------------------------------------------------------
     def _initial_data(self, t):
-        """``(function(key, X, Y, where), word)`` giving the data at ``t <= 0``."""
+        """``(function(key, X, Y[, Z], where), word)`` giving the data at ``t <= 0``."""
         pb = self.problem
         if pb.history is not None:
-            return (lambda key, X, Y, where: pb.history(key, X, Y, where, t)), "history"
+            return (lambda key, *args: pb.history(key, *args, t)), "history"
         return pb.initial, "initial"
 
     def initial_state(self, t=0.0):
@@ -221,10 +221,9 @@ class Solver:
             kind, where = L.parse(name)
             key = MMS_KEYS[kind]
             g, locs, comps = self.disc.doflocs(name)
-            val = np.asarray(init(key, locs[0], locs[1], where), dtype=float)
+            val = np.asarray(init(key, *locs, where), dtype=float)
             x[g] = val[comps, np.arange(comps.size)] if val.ndim == 2 else val
-            check_finite(x[g], f"{word} value of {key!r} for block {name!r}", t, locs[0],
-                         locs[1])
+            check_finite(x[g], f"{word} value of {key!r} for block {name!r}", t, *locs)
         return x
 
     def initial_solid_velocity(self, t=0.0):
@@ -234,9 +233,9 @@ class Solver:
         if init is None:
             return vs
         g, locs, comps = self.disc.doflocs(self.layout.DISPLACEMENT)
-        val = init("v_s", locs[0], locs[1], None)
+        val = init("v_s", *locs, None)
         vs[g] = np.asarray(val, dtype=float)[comps, np.arange(comps.size)]
-        check_finite(vs[g], f"{word} value of 'v_s'", t, locs[0], locs[1])
+        check_finite(vs[g], f"{word} value of 'v_s'", t, *locs)
         return vs
 
     def initial_history(self, dt, levels: int = 2) -> bdf.History:

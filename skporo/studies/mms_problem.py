@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fem.geometry import bend_interfaces, stacked_rectangles
+from ..fem.geometry import bend_interfaces, stacked_boxes, stacked_rectangles
 from ..model.materials import Material
 from ..model.problem import Dirichlet, InterfaceSpec, Problem, Traction
 
@@ -46,7 +46,9 @@ def interface_curves(case):
 
 def mms_problem(case, n: int, diagonal: str = "sw-ne", geometry_order: int = 2) -> Problem:
     """Problem for an :class:`mms.Case` on stacked rectangles with ``n`` divisions per L,
-    cell diagonals along ``diagonal`` (:func:`skporo.fem.geometry.stacked_rectangles`).
+    cell diagonals along ``diagonal`` (:func:`skporo.fem.geometry.stacked_rectangles`);
+    a 3D case (``case.dim == 3``, or an :class:`Extruded` 2D one) on stacked boxes
+    (:func:`mms_problem_3d`).
 
     Interfaces whose level set is not a horizontal line are meshed by moving the rows
     onto the curve (:func:`skporo.fem.geometry.bend_interfaces`): ``geometry_order = 2`` gives
@@ -60,6 +62,8 @@ def mms_problem(case, n: int, diagonal: str = "sw-ne", geometry_order: int = 2) 
     (``iota_value`` gives the exact data only for a solver built with
     ``pin_multiplier_ends=True``).
     """
+    if getattr(case, "dim", 2) == 3:
+        return mms_problem_3d(case, n)
     g = case.spec.geometry
     subs = g["subdomains"]
     mesh = stacked_rectangles(x=g["x"], y=g["y"], n=n, names=subs,
@@ -102,3 +106,120 @@ def mms_problem(case, n: int, diagonal: str = "sw-ne", geometry_order: int = 2) 
         sources=case, history=history,
         iota_value=lambda X, Y, t, s: case.exact("iota", X, Y, t, s),
     )
+
+
+def mms_problem_3d(case, n: int) -> Problem:
+    """The 3D twin of :func:`mms_problem`: stacked boxes in Y
+    (:func:`skporo.fem.geometry.stacked_boxes`, ``n`` divisions per L, tetrahedra), planar
+    interfaces ``Y = y[j]``. ``u_s`` prescribed on the whole outer boundary, ``v_f`` on the
+    four lateral sides (X and Z), the fluid's partial traction ``T_f n`` on the bottom and
+    top; the exact history at t = 0 and -dt. All data callbacks take ``(X, Y, Z, t,
+    where)``."""
+    g = case.spec.geometry
+    subs = g["subdomains"]
+    y = np.asarray(g["y"], dtype=float)
+    z = g.get("z", (0.0, g["x"][1] - g["x"][0]))
+    for s, itf in case.interfaces.items():
+        if not _is_plane(itf.level_set, y):
+            raise ValueError(f"mms case {case.name!r}: interface {s!r} is not a plane Y = "
+                             "const; 3D meshes have planar interfaces only")
+    mesh = stacked_boxes(x=g["x"], y=y, z=z, n=n, names=subs,
+                         interface_names=list(case.interfaces))
+    materials = {k: Material.from_mms(case.materials[k]) for k in subs}
+    interfaces = {s: InterfaceSpec(i.minus, i.plus, i.mu_S) for s, i in case.interfaces.items()}
+
+    def exact(key):
+        return lambda X, Y, Z, t, k: case.exact(key, X, Y, Z, t, k)
+
+    def global_exact(key):
+        def f(X, Y, Z, t, k):
+            out = np.empty((3, np.size(X)))
+            for j, name in enumerate(subs):
+                sel = (Y >= y[j]) & (Y <= y[j + 1])
+                if sel.any():
+                    out[:, sel] = case.exact(key, X[sel], Y[sel], Z[sel], t, name)
+            return out
+        return f
+
+    def history(key, X, Y, Z, where, t):
+        if key in ("u_s", "v_s"):
+            return global_exact(key)(X, Y, Z, t, None)
+        return case.exact(key, X, Y, Z, t, where)
+
+    return Problem(
+        mesh=mesh, materials=materials, interfaces=interfaces,
+        dirichlet=[Dirichlet("u", ("left", "right", "bottom", "top", "back", "front"),
+                             global_exact("u_s")),
+                   Dirichlet("v", ("left", "right", "back", "front"), exact("v_f"))],
+        tractions=[Traction("fluid", ("bottom", "top"), exact("T_f"))],
+        sources=case, history=history,
+        iota_value=lambda X, Y, Z, t, s: case.exact("iota", X, Y, Z, t, s),
+    )
+
+
+def _is_plane(level_set, y) -> bool:
+    """Whether a level set is ``a (Y - y_j)`` for one of the planes ``y``."""
+    import sympy as sp
+
+    from mms.derive import X as SX
+    from mms.derive import Y as SY
+
+    syms = {str(v) for v in level_set.free_symbols}
+    if syms - {"X", "Y", "Z"} or sp.diff(level_set, SX) != 0 or sp.diff(level_set, SY, 2) != 0:
+        return False
+    return any(sp.diff(level_set, v) == 0 for v in level_set.free_symbols
+               if str(v) == "Z") or "Z" not in syms
+
+
+class Extruded:
+    """A 2D :class:`mms.Case` as a 3D one, extruded over ``0 <= Z <= depth``: the same
+    plane-strain fields, independent of ``Z``, with ``u_Z = v_z = 0``. With ``F33 = 1``
+    the 3D neo-Hookean stress (``I_1 = tr B``) has the plane-strain in-plane part, and the
+    z components of every momentum source vanish, so the 2D case's sources, padded with
+    zero z components, are the 3D sources: the 3D code on this case reproduces the
+    verified plane-strain solution (the extrusion cross-check of issue #15).
+
+    ``exact``, ``source``, ``sources`` take ``(X, Y, Z, t, where)``; vectors come as
+    ``(3, n)`` and tensors ``(3, 3, n)`` (zero z row and column: ``F33 = 1`` enters through
+    the identity)."""
+
+    dim = 3
+
+    def __init__(self, case, depth=None):
+        self.case = case
+        self.name = f"{case.name}-extruded"
+        self.interfaces, self.materials = case.interfaces, case.materials
+        g = dict(case.spec.geometry)
+        g["z"] = (0.0, g["x"][1] - g["x"][0]) if depth is None else (0.0, float(depth))
+        self.spec = _Spec(g, case.spec)
+
+    @staticmethod
+    def _pad(a):
+        a = np.asarray(a, dtype=float)
+        n = a.shape[-1]
+        if a.ndim == 2 and a.shape[0] == 2:
+            return np.vstack([a, np.zeros((1, n))])
+        if a.ndim == 3 and a.shape[:2] == (2, 2):
+            out = np.zeros((3, 3, n))
+            out[:2, :2] = a
+            return out
+        return a
+
+    def exact(self, key, X, Y, Z, t, where):
+        return self._pad(self.case.exact(key, X, Y, t, where))
+
+    def source(self, key, X, Y, Z, t, where):
+        return self._pad(self.case.source(key, X, Y, t, where))
+
+    def sources(self, X, Y, Z, t, where):
+        return {k: self._pad(v) for k, v in self.case.sources(X, Y, t, where).items()}
+
+
+class _Spec:
+    """The geometry of an :class:`Extruded` case, the rest of its 2D spec."""
+
+    def __init__(self, geometry, spec):
+        self.geometry, self._spec = geometry, spec
+
+    def __getattr__(self, name):
+        return getattr(self._spec, name)
