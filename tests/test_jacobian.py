@@ -1,4 +1,6 @@
-"""Taylor test of the consistent Jacobian, block by block, at a non-trivial state.
+"""Taylor test of the consistent Jacobian, block by block, at a non-trivial state, in 2D
+(the paper case) and in 3D (the paper case extruded on tetrahedra, and the genuinely 3D
+``cjg-two-cubes``).
 
 For every (test block, trial block) pair, with a direction ``d`` supported on the trial
 block, the remainder ``|R_b(x + e d) - R_b(x) - e (K d)_b|`` must decay as ``e^2``.
@@ -8,13 +10,25 @@ import numpy as np
 import pytest
 
 from skporo.solver import Solver
-from skporo.studies.mms_problem import mms_problem
+from skporo.studies.mms_problem import extruded_problem, mms_problem
 
 
-@pytest.fixture(scope="module")
-def setup(paper_case):
-    case = paper_case
-    solver = Solver(mms_problem(case, 3))
+def _problem(kind, paper_case):
+    if kind == "2d":
+        return mms_problem(paper_case, 3)
+    if kind == "3d-extruded":
+        return extruded_problem(paper_case, 2)
+    import mms
+    return mms_problem(mms.load("cjg-two-cubes"), 2)
+
+
+@pytest.fixture(scope="module", params=["2d", "3d-extruded", "3d-cubes"])
+def setup(request, paper_case):
+    if request.param == "3d-cubes":
+        import mms
+        if "cjg-two-cubes" not in mms.cases():
+            pytest.skip("no 3D mms case")
+    solver = Solver(_problem(request.param, paper_case))
     dt, t = 1e-3, 0.08
     hist = [(solver.initial_state(t - dt), solver.initial_solid_velocity(t - dt)),
             (solver.initial_state(t - 2 * dt), solver.initial_solid_velocity(t - 2 * dt))]
@@ -25,11 +39,11 @@ def setup(paper_case):
     for name in L.fields:   # perturb so the state is not the exact one
         s = L.slice(name)
         x[s] *= 1 + 0.05 * rng.standard_normal(x[s].size)
-    return solver, x, rng, level
+    return solver, x, rng, level, request.param
 
 
 def test_taylor_every_block(setup):
-    solver, x, rng, level = setup
+    solver, x, rng, level, _ = setup
     L = solver.layout
     R0, K = solver.jacobian(x, level)
     eps = np.logspace(-1, -3, 5)
@@ -61,7 +75,9 @@ def test_compiled_volume_jacobian_equals_complex_step(paper_case, setup):
     """The assembled Jacobian with the compiled volume tangent (numba) equals the
     complex-step one to 1e-12 relative (to the largest entry), residual included."""
     pytest.importorskip("numba")
-    solver, x, rng, level = setup
+    solver, x, rng, level, kind = setup
+    if kind != "2d":
+        pytest.skip("the compiled kernel is 2D; 3D Jacobians are complex-step")
     compiled = Solver(mms_problem(paper_case, 3), compiled=True)
     assert any(t.tangent is not None for t in compiled.terms)
     assert all(t.tangent is None for t in solver.terms)   # "auto": too small to compile

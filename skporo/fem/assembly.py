@@ -12,6 +12,8 @@ Jacobian fills the same CSR data array.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import scipy.sparse as sps
 
@@ -161,7 +163,9 @@ class Assembler:
         probe = x * (1 + 1e-3 * r) + 1e-9 * r
         present = set()
         for ti, term in enumerate(self.terms):
-            for _, blocks, _ in self._chunked(term, probe, level):
+            # the couplings are the integrand's, the same on every element: the first
+            # chunk shows them (a coupling outside the pattern would be an error below)
+            for _, blocks, _ in itertools.islice(self._chunked(term, probe, level), 1):
                 present.update((ti, tr, ro) for tr, ro in blocks)
         self._keys = sorted(present)
         # the pattern: the union of every block's couplings and the diagonal, built block

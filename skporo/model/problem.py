@@ -29,7 +29,8 @@ class Dirichlet:
     ``value(X, Y, t, subdomain)`` (in 3D ``value(X, Y, Z, t, subdomain)``: every data
     callback takes the coordinates first) returns ``(d, n)`` (or ``(n,)`` for one
     component);
-    ``component`` is ``None`` (both), ``0`` (x) or ``1`` (y). ``subdomains`` limits a ``v``
+    ``component`` is ``None`` (all), ``0`` (x), ``1`` (y) or, in 3D, ``2`` (z).
+    ``subdomains`` limits a ``v``
     condition to some subdomains (default: all adjacent)."""
 
     field: str
@@ -162,8 +163,10 @@ class Problem:
         for bc in self.dirichlet:
             if bc.field not in ("u", "v"):
                 raise ValueError(f"Dirichlet: field must be 'u' or 'v', got {bc.field!r}")
-            if bc.component not in (None, 0, 1):
-                raise ValueError(f"Dirichlet: component must be None, 0 or 1, got {bc.component!r}")
+            comps = tuple(range(self.mesh.dim()))
+            if bc.component not in (None,) + comps:
+                raise ValueError(f"Dirichlet: component must be None or one of "
+                                 f"{', '.join(map(str, comps))}, got {bc.component!r}")
             if bc.subdomains is not None:
                 for k in bc.subdomains:
                     if k not in subs:

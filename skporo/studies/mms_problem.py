@@ -108,6 +108,24 @@ def mms_problem(case, n: int, diagonal: str = "sw-ne", geometry_order: int = 2) 
     )
 
 
+def extruded_problem(case, n: int, layers: int = 1) -> Problem:
+    """A 2D :class:`mms.Case` extruded ``layers`` cells in Z (depth ``layers L / n``) with
+    symmetry conditions on the planes Z = const: ``u_Z = 0``, ``v_z = 0`` and zero
+    tangential tractions (natural). The other conditions are those of
+    :func:`mms_problem` on the 2D sides (``u_s`` on all four, ``v_f`` on the lateral
+    ones, ``T_f n`` on the bottom and top). The exact solution is the plane-strain one
+    (:class:`Extruded`): the 3D code on it is compared with the verified 2D code."""
+    L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
+    ext = case if isinstance(case, Extruded) else Extruded(case, depth=layers * L / n)
+    pb = mms_problem_3d(ext, n)
+    sides = ("left", "right", "bottom", "top")
+    u_exact, v_exact = pb.dirichlet[0].value, pb.dirichlet[1].value
+    pb.dirichlet = [Dirichlet("u", sides, u_exact), Dirichlet("v", ("left", "right"), v_exact),
+                    Dirichlet("u", ("back", "front"), 0.0, component=2),
+                    Dirichlet("v", ("back", "front"), 0.0, component=2)]
+    return pb
+
+
 def mms_problem_3d(case, n: int) -> Problem:
     """The 3D twin of :func:`mms_problem`: stacked boxes in Y
     (:func:`skporo.fem.geometry.stacked_boxes`, ``n`` divisions per L, tetrahedra), planar
