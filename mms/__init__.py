@@ -7,6 +7,8 @@
 >>> case.exact("p", X, Y, t, "B")
 >>> case.sources(X, Y, t, "A")       # all sources of A in one pass: {key: array}
 >>> mms.loads(toml_text)             # a case from TOML text, generated in memory
+>>> cube = mms.load("cjg-two-cubes")     # a 3D case: cube.dim == 3
+>>> cube.source("mixture_momentum", X, Y, Z, t, "A")   # (3, n): coordinates, t, where
 
 A case derived from a TOML file or text is cached (:mod:`mms.cache`, in
 ``~/.cache/skporo/mms`` or ``$SKPORO_CACHE_DIR/mms``) and the next load of the same

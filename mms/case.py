@@ -11,6 +11,13 @@ Expressions are parsed by :func:`mms.expr.parse_expression` (a whitelist, no ``e
   (composed with ``x = X + u_X``), and ``X, Y, t``;
 * ``level_set``: ``X, Y`` only.
 
+**Dimension.** A case is 3D when its ``[geometry]`` has a ``z = [z0, z1]`` entry (the
+stacked boxes ``[x0, x1] x [y_j, y_j+1] x [z0, z1]``: the subdomains stacked in ``Y`` as in
+2D and extruded in ``Z``). It then has the reference coordinate ``Z`` and the current
+``z = Z + u_Z`` as well, the displacement ``u_Z``, the explicit fluid velocity ``v_f_z``,
+and level sets in ``X, Y, Z`` (surfaces); ``X, Y, Z, x, y, z`` are reserved. Otherwise
+it is plane strain (2D) and ``u_Z``, ``v_f_z`` are refused.
+
 Names (the case name, subdomain, interface and parameter names) are checked against
 :data:`NAME_RULES` before anything else is done with them, and every number must be
 finite: the names end up in the generated module (as string literals, and inside
@@ -31,7 +38,15 @@ except ModuleNotFoundError:  # Python < 3.11
 
 import sympy as sp
 
-from .derive import CaseSpec, Interface, Material, SubdomainFields, X, Y, t, x, y
+from .derive import (
+    CaseSpec,
+    Interface,
+    Material,
+    SubdomainFields,
+    current_coords,
+    reference_coords,
+    t,
+)
 from .expr import ExpressionError, parse_expression
 
 CASES_DIR = Path(__file__).parent / "cases"
@@ -172,7 +187,10 @@ def _build(d: dict, source: str) -> CaseSpec:
         raise CaseError(f"description: expected a string, got {type(description).__name__}")
     params: dict[str, sp.Expr] = {}
     values: dict[str, float] = {}
-    reserved = {"X", "Y", "x", "y", "t", "pi"}
+    geo_raw = d.get("geometry")
+    dim = 3 if isinstance(geo_raw, dict) and "z" in geo_raw else 2
+    coords, ccoords = reference_coords(dim), current_coords(dim)
+    reserved = {str(c) for c in coords + ccoords} | {"t", "pi"}
     for k, v in _dict(d.get("parameters", {}), "parameters").items():
         if k in reserved:
             raise CaseError(f"parameters.{k}: reserved name")
@@ -196,6 +214,14 @@ def _build(d: dict, source: str) -> CaseSpec:
     }
     if len(geometry["x"]) != 2 or len(geometry["y"]) != len(subs) + 1:
         raise CaseError("geometry: need x = [x0, x1] and len(y) == len(subdomains) + 1")
+    if dim == 3:
+        geometry["z"] = [_number(v, params, f"geometry.z[{i}]")
+                         for i, v in enumerate(_list(geo["z"], "geometry.z"))]
+        if len(geometry["z"]) != 2:
+            raise CaseError(f"geometry.z: need z = [z0, z1] (a 3D case), got "
+                            f"{len(geometry['z'])} value(s)")
+        if not geometry["z"][0] < geometry["z"][1]:
+            raise CaseError(f"geometry.z = {geometry['z']}: need z0 < z1")
 
     mats = _table(d, "materials", source)
     materials = {}
@@ -224,13 +250,18 @@ def _build(d: dict, source: str) -> CaseSpec:
             raise CaseError(f"materials.{show(s)}: {show(s)} is not a subdomain "
                             f"({', '.join(subs)})")
 
-    ref = dict(params, X=X, Y=Y, t=t)
-    cur = dict(ref, x=x, y=y)
+    ref = dict(params, t=t, **{str(c): c for c in coords})
+    cur = dict(ref, **{str(c): c for c in ccoords})
     fields = _table(d, "fields", source)
-    for k in ("u_X", "u_Y"):
+    u_keys = tuple(f"u_{c}" for c in coords)
+    v_keys = tuple(f"v_f_{c}" for c in ccoords)
+    if dim == 2 and "u_Z" in fields:
+        raise CaseError("fields.u_Z: given, but the case is 2D (plane strain); add "
+                        "geometry.z = [z0, z1] for a 3D case")
+    for k in u_keys:
         if not isinstance(fields.get(k), str):
             raise CaseError(f"fields.{k}: missing displacement expression")
-    u = tuple(parse_expression(fields[k], ref, field=f"fields.{k}") for k in ("u_X", "u_Y"))
+    u = tuple(parse_expression(fields[k], ref, field=f"fields.{k}") for k in u_keys)
     subfields = {}
     for s in subs:
         f = fields.get(s)
@@ -245,8 +276,11 @@ def _build(d: dict, source: str) -> CaseSpec:
             kappa = None if kappa is None else _number(kappa, params, f"fields.{s}.darcy_kappa")
             subfields[s] = SubdomainFields(p=p, darcy_kappa=kappa)
         elif vf == "explicit":
+            if dim == 2 and "v_f_z" in f:
+                raise CaseError(f"fields.{s}.v_f_z: given, but the case is 2D (plane "
+                                "strain); add geometry.z = [z0, z1] for a 3D case")
             comps = tuple(parse_expression(f.get(k, ""), cur, field=f"fields.{s}.{k}")
-                          for k in ("v_f_x", "v_f_y"))
+                          for k in v_keys)
             subfields[s] = SubdomainFields(p=p, v_f=comps)
         else:
             raise CaseError(f"fields.{s}.v_f: expected 'darcy' or 'explicit', got {vf!r}")
@@ -264,11 +298,12 @@ def _build(d: dict, source: str) -> CaseSpec:
                 and all(b in subs for b in between) and between[0] != between[1]):
             raise CaseError(f"{w}.between: expected two different subdomain names out of "
                             f"{subs}")
-        ls = parse_expression(it.get("level_set", ""), dict(params, X=X, Y=Y),
+        ls = parse_expression(it.get("level_set", ""),
+                              dict(params, **{str(c): c for c in coords}),
                               field=f"{w}.level_set")
-        if not ls.free_symbols & {X, Y}:
-            raise CaseError(f"{w}.level_set: must depend on X or Y (its gradient gives the "
-                            "normal)")
+        if not ls.free_symbols & set(coords):
+            raise CaseError(f"{w}.level_set: must depend on {' or '.join(map(str, coords))} "
+                            "(its gradient gives the normal)")
         mu_S = _number(it.get("mu_S", 0.0), params, f"{w}.mu_S")
         if mu_S < 0:
             raise CaseError(f"{w}.mu_S = {mu_S} must be >= 0")

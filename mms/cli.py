@@ -44,12 +44,13 @@ def cmd_show(args) -> int:
 
     spec, _ = read_case(args.case)
     fmt = sp.latex if args.latex else (lambda e: sp.pretty(e, use_unicode=True))
-    print(f"case {spec.name}: {spec.description}\n")
+    print(f"case {spec.name} ({spec.dim}D): {spec.description}\n")
     print("parameters:", ", ".join(f"{k} = {v:g}" for k, v in spec.parameters.items()))
     for s, m in spec.materials.items():
         print(f"material {s}:", ", ".join(f"{k} = {v:g}" for k, v in vars(m).items()))
-    print("\nu_X =", fmt(spec.u[0]))
-    print("u_Y =", fmt(spec.u[1]))
+    print()
+    for V, u in zip("XYZ"[:spec.dim], spec.u, strict=True):
+        print(f"u_{V} =", fmt(u))
     for s, f in spec.subdomains.items():
         print(f"p [{s}] =", fmt(f.p))
         if f.v_f is None:
@@ -65,8 +66,13 @@ def cmd_show(args) -> int:
         for (key, where), e in list(der.volume.items()) + list(der.interface.items()):
             if key in args.sources:
                 comps = list(e) if isinstance(e, sp.MatrixBase) else [e]
-                print(f"\n{key} [{where}] in jets (f__abc = d^(a+b+c) f / dX^a dY^b dt^c; "
-                      "P__cabc: x, y, t partials of a current field) and intermediates:")
+                if spec.dim == 2:
+                    jets = ("f__abc = d^(a+b+c) f / dX^a dY^b dt^c; P__cabc: x, y, t "
+                            "partials of a current field")
+                else:
+                    jets = ("f__abcd = d^(a+b+c+d) f / dX^a dY^b dZ^c dt^d; P__cabcd: "
+                            "x, y, z, t partials of a current field")
+                print(f"\n{key} [{where}] in jets ({jets}) and intermediates:")
                 print(fmt(e))
                 for s in der.jets.intermediates(comps):
                     print(f"  {s} = {der.jets.definition(s)}")

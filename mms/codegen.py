@@ -9,7 +9,9 @@ and the expression, with common subexpressions eliminated over all of them
 (``sympy.cse``). The work is done in chunks of :data:`CHUNK` points so that the
 temporaries stay in cache. Functions broadcast over their array arguments and return
 arrays of shape ``(n,)``, ``(2, n)`` or ``(2, 2, n)`` (``n`` standing for the broadcast
-shape of ``X, Y, t``).
+shape of ``X, Y, t``). A 3D case (:attr:`mms.derive.CaseSpec.dim` = 3) gives functions
+of ``X, Y, Z, t`` (current coordinates ``x, y, z``) returning ``(n,)``, ``(3, n)`` or
+``(3, 3, n)``; the 2D text is unchanged.
 
 User text reaches the module only as names checked against :data:`mms.case.NAME_RULES`
 (checked again here): as ``repr()`` string literals, and inside identifiers and
@@ -33,7 +35,7 @@ from sympy.core.function import Application
 from sympy.printing.numpy import NumPyPrinter
 
 from .case import CaseError, check_name
-from .derive import INTERFACE_SOURCES, VOLUME_SOURCES, Derivation, X, Y, x, y
+from .derive import INTERFACE_SOURCES, VOLUME_SOURCES, Derivation, current_coords, reference_coords
 from .expr import is_finite_expression
 
 GENERATOR_VERSION = "2"
@@ -152,10 +154,10 @@ def _problem(e) -> str | None:
 
 def _field_labels(spec) -> dict[str, str]:
     """Primitive fields of the derivation (see :mod:`mms.derive`) -> case-file field."""
-    labels = {"uX": "fields.u_X", "uY": "fields.u_Y"}
+    labels = {f"u{V}": f"fields.u_{V}" for V in reference_coords(spec.dim)}
     for s in spec.subdomains:
-        labels.update({f"p_{s}": f"fields.{s}.p", f"vx_{s}": f"fields.{s}.v_f_x",
-                       f"vy_{s}": f"fields.{s}.v_f_y"})
+        labels[f"p_{s}"] = f"fields.{s}.p"
+        labels.update({f"v{c}_{s}": f"fields.{s}.v_f_{c}" for c in current_coords(spec.dim)})
     for i in spec.interfaces:
         labels[f"iota_{i.name}"] = f"interfaces.{i.name}.iota"
     return labels
@@ -175,7 +177,8 @@ def check_expressions(der: Derivation) -> None:
         why = _problem(jets.code_value(s))
         if why:
             name, order = jets.jet_info(s)
-            vars_ = "x, y, t" if jets.is_current(s) else "X, Y, t"
+            vars_ = ", ".join(map(str, (jets.current_coords if jets.is_current(s)
+                                        else jets.coords) + ("t",)))
             what = ("its value" if not any(order) else
                     f"its derivative of order {order} in ({vars_})")
             raise CaseError(f"{labels.get(name, name)}: {what} {why}")
@@ -272,19 +275,24 @@ def _assignments(der: Derivation, comps):
     jets = der.jets
     inters = jets.intermediates(comps)
     prims = jets.used(comps)
-    uX, uY = jets.motion
     current = any(jets.is_current(s) for s in prims)
     if current:
-        prims = sorted(set(prims) | {uX, uY}, key=lambda s: s.name)
+        prims = sorted(set(prims) | set(jets.motion), key=lambda s: s.name)
     nodes = [(s, jets.code_value(s)) for s in prims]
-    if current:
-        nodes += [(x, X + uX), (y, Y + uY)]
+    if current:     # x_i = X_i + u_i
+        nodes += [(c, V + u_i) for c, V, u_i in zip(jets.current_coords, jets.coords,
+                                                   jets.motion, strict=True)]
     nodes += [(s, jets.definition(s)) for s in inters]
     return nodes
 
 
+def _arguments(der: Derivation) -> str:
+    """``"X, Y, t"`` (2D) or ``"X, Y, Z, t"`` (3D): the arguments of the functions."""
+    return ", ".join(str(v) for v in der.jets.VARS)
+
+
 def _kernel(der: Derivation, name: str, comps, rows) -> list[str]:
-    """Lines of ``_name(X, Y, t, out)`` writing ``comps[i]`` into ``out[rows[i]]``."""
+    """Lines of ``_name(X, Y[, Z], t, out)`` writing ``comps[i]`` into ``out[rows[i]]``."""
     nodes = _assignments(der, comps)
     exprs = [_integer_exponents(_cube_roots(sp.sympify(e)))
              for e in [e for _, e in nodes] + list(comps)]
@@ -303,7 +311,7 @@ def _kernel(der: Derivation, name: str, comps, rows) -> list[str]:
     dead = [[] for _ in stmts]
     for r, i in last.items():
         dead[i].append(r)
-    lines = [f"def _{name}(X, Y, t, out):"]
+    lines = [f"def _{name}({_arguments(der)}, out):"]
     for i, (s, e) in enumerate(stmts):
         target = f"out[{s}]" if isinstance(s, str) else _PRINTER.doprint(s)
         lines.append(f"    {target} = {_PRINTER.doprint(e)}")
@@ -327,9 +335,10 @@ def _function(der: Derivation, key: str, where: str) -> str:
     obj = der.expressions(key, where)
     shape = _shape(obj)
     name = function_name(key, where)
-    lines = [f"def {name}(X, Y, t):",
+    args = _arguments(der)
+    lines = [f"def {name}({args}):",
              f'    """{key} on {where}; shape {shape + ("n",)}."""',
-             f"    return _evaluate(_{name}, {shape!r}, X, Y, t)", "", ""]
+             f"    return _evaluate(_{name}, {shape!r}, {args})", "", ""]
     return "\n".join(lines + _kernel(der, name, _flat(obj), _rows(shape)))
 
 
@@ -347,9 +356,10 @@ def _group(der: Derivation, where: str, keys) -> tuple[str, tuple]:
         layout.append((key, shape, row))
         row += len(flat)
     name = f"sources__{where}"
-    lines = [f"def {name}(X, Y, t):",
+    args = _arguments(der)
+    lines = [f"def {name}({args}):",
              f'    """All sources on {where}, stacked: {layout!r} as (key, shape, first row)."""',
-             f"    return _evaluate(_{name}, ({row},), X, Y, t)", "", ""]
+             f"    return _evaluate(_{name}, ({row},), {args})", "", ""]
     return "\n".join(lines + _kernel(der, name, comps, rows)), tuple(layout)
 
 
@@ -357,7 +367,7 @@ HEADER = '''"""Generated by `mms generate {name}` — do not edit.
 
 Manufactured-solution case {name!r}: sources (left-hand sides of the strong equations,
 body forces omitted, per unit current volume or area) and exact fields, as functions of
-the reference coordinates X, Y [m] and time t [s]. Regenerate with
+the reference coordinates {coords} [m] and time t [s]. Regenerate with
 `mms generate {name}`; CI runs `mms generate --check`.
 """
 
@@ -374,10 +384,10 @@ INTERFACES = {interfaces!r}
 CHUNK = {chunk}
 
 
-def _evaluate(kernel, shape, X, Y, t):
+def _evaluate(kernel, shape, {args}):
     # A scalar argument (typically t) stays a scalar, so that subexpressions in it alone
     # are computed once; array arguments are broadcast and cut into chunks.
-    args = [np.asarray(a, dtype=float) for a in (X, Y, t)]
+    args = [np.asarray(a, dtype=float) for a in ({args})]
     points = np.broadcast_shapes(*(a.shape for a in args))
     n = int(np.prod(points))
     args = [np.float64(a) if a.ndim == 0 else np.broadcast_to(a, points).reshape(-1) for a in args]
@@ -406,6 +416,8 @@ def generate_module(der: Derivation, case_hash: str) -> str:
     check_expressions(der)
     parts = [HEADER.format(name=spec.name, hash=case_hash, version=GENERATOR_VERSION,
                            subdomains=list(spec.subdomains), chunk=CHUNK,
+                           args=_arguments(der),
+                           coords=", ".join(map(str, der.jets.coords)),
                            interfaces={i.name: (i.minus, i.plus) for i in spec.interfaces})]
     table = []
     for key, where in list(der.volume) + list(der.interface):

@@ -1,7 +1,9 @@
 """The strong equations of the model on manufactured fields, in sympy.
 
-Everything here is a function of the reference coordinates ``X, Y`` and time ``t``;
-spatial derivatives in the current configuration follow from the chain rule,
+Everything here is a function of the reference coordinates ``X, Y`` (plane strain) or
+``X, Y, Z`` (3D; the dimension is the number of displacement components of the case,
+:attr:`CaseSpec.dim`) and time ``t``; one code path serves both dimensions. Spatial
+derivatives in the current configuration follow from the chain rule,
 ``grad_x q = Grad q F^{-1}``; the fluid acceleration is the ALE one,
 ``a_f = d_t v|_X + (Grad v F^{-1})(v - v_s)``. See ``DESIGN.md`` §1 for the equations.
 
@@ -28,8 +30,29 @@ import sympy as sp
 from . import laws
 from .parameters import check_material
 
-X, Y, t = sp.symbols("X Y t", real=True)
-x, y = sp.symbols("x y", real=True)
+X, Y, Z, t = sp.symbols("X Y Z t", real=True)
+x, y, z = sp.symbols("x y z", real=True)
+#: reference and current coordinates, up to three
+REFERENCE_COORDS = (X, Y, Z)
+CURRENT_COORDS = (x, y, z)
+DIMENSIONS = (2, 3)
+
+
+def reference_coords(dim: int) -> tuple[sp.Symbol, ...]:
+    """``(X, Y)`` or ``(X, Y, Z)`` for ``dim`` = 2 or 3."""
+    return REFERENCE_COORDS[:check_dim(dim)]
+
+
+def current_coords(dim: int) -> tuple[sp.Symbol, ...]:
+    """``(x, y)`` or ``(x, y, z)`` for ``dim`` = 2 or 3."""
+    return CURRENT_COORDS[:check_dim(dim)]
+
+
+def check_dim(dim) -> int:
+    """``dim`` if it is 2 or 3, else ``ValueError``."""
+    if dim not in DIMENSIONS:
+        raise ValueError(f"dimension {dim!r}: only 2 (plane strain) and 3 are supported")
+    return dim
 
 
 def _bump(order, k):
@@ -38,11 +61,13 @@ def _bump(order, k):
     return tuple(o)
 
 
-#: Derivative operators: total derivatives in the reference frame (``X``, ``Y``, ``t`` at
-#: fixed ``X``) and partial derivatives in current coordinates (``x``, ``y`` at fixed t).
-#: Within each family they commute; across families they do not.
-REFERENCE_OPS = "XYt"
-CURRENT_OPS = "xy"
+#: Derivative operators: total derivatives in the reference frame (``X``, ``Y``, ``Z``,
+#: ``t`` at fixed ``X``) and partial derivatives in current coordinates (``x``, ``y``,
+#: ``z`` at fixed t). Within each family they commute; across families they do not. A
+#: 2D case uses the operators without ``Z`` and ``z`` (:attr:`Jets.ref_ops`,
+#: :attr:`Jets.cur_ops`).
+REFERENCE_OPS = "XYZt"
+CURRENT_OPS = "xyz"
 
 
 def _normalize(ops):
@@ -58,6 +83,10 @@ def _normalize(ops):
 
 class Jets:
     """Primitive fields, their derivatives ("jets") and named intermediates, as symbols.
+
+    In 2D (``dim = 2``) the coordinates are ``X, Y`` and ``x, y``; in 3D ``X, Y, Z`` and
+    ``x, y, z``, and every derivative order below has one more entry (``f__abcd`` for
+    ``d^(a+b+c+d) f / dX^a dY^b dZ^c dt^d``).
 
     * A *reference* field ``f(X, Y, t)`` (the displacement components, and fields that
       depend explicitly on ``X, Y``) has jets ``f__abc`` for
@@ -84,19 +113,27 @@ class Jets:
     ``X, Y, t`` and :meth:`definition` an intermediate's defining expression.
     """
 
-    VARS = (X, Y, t)
-
-    def __init__(self):
+    def __init__(self, dim: int = 2):
+        #: number of space dimensions (2 or 3)
+        self.dim = check_dim(dim)
+        #: reference coordinates and time, the variables of the jets' derivative orders
+        self.VARS = reference_coords(dim) + (t,)
+        self.coords = reference_coords(dim)
+        self.current_coords = current_coords(dim)
+        #: the operators of this dimension (``"XYt"`` and ``"xy"`` in 2D)
+        self.ref_ops = REFERENCE_OPS[:dim] + "t"
+        self.cur_ops = CURRENT_OPS[:dim]
         self.base: dict[str, sp.Expr] = {}
         self.kind: dict[str, str] = {}
-        self._info: dict[sp.Symbol, tuple[str, tuple[int, int, int]]] = {}
+        self._info: dict[sp.Symbol, tuple[str, tuple[int, ...]]] = {}
         self._defs: dict[sp.Symbol, sp.Expr] = {}
         self._inter: dict[sp.Symbol, tuple[str, tuple[str, ...]]] = {}
         self._known: dict[tuple, sp.Expr] = {}
         self._names: set[str] = set()
-        #: displacement jets ``(uX, uY)``, for the chain rule of current fields
-        self.motion: tuple[sp.Symbol, sp.Symbol] | None = None
-        #: ``F^{-1}`` (2x2 of intermediates), for current derivatives of reference fields
+        #: displacement jets ``(uX, uY[, uZ])``, for the chain rule of current fields
+        self.motion: tuple[sp.Symbol, ...] | None = None
+        #: ``F^{-1}`` (dim x dim of intermediates), for current derivatives of reference
+        #: fields
         self.finv: sp.Matrix | None = None
 
     # -- registration ------------------------------------------------------------------
@@ -106,28 +143,36 @@ class Jets:
         self._names.add(name)
 
     def field(self, name: str, expr) -> sp.Symbol:
-        """Register reference field ``name`` with expression ``expr(X, Y, t)``."""
+        """Register reference field ``name`` with expression ``expr(X, Y[, Z], t)``."""
         self._new_name(name)
         self.base[name] = sp.sympify(expr)
         self.kind[name] = "reference"
-        return self.symbol(name, (0, 0, 0))
+        return self.symbol(name, self._zero)
+
+    @property
+    def _zero(self) -> tuple[int, ...]:
+        return (0,) * len(self.VARS)
 
     def current_field(self, name: str, expr) -> sp.Symbol:
-        """Register field ``name`` given as ``expr(x, y, t)`` in current coordinates."""
+        """Register field ``name`` given as ``expr(x, y[, z], t)`` in current coordinates."""
         if self.motion is None:
             raise ValueError("current-coordinate fields need the motion (set Jets.motion)")
         self._new_name(name)
         self.base[name] = sp.sympify(expr)
         self.kind[name] = "current"
-        return self.symbol(name, (0, 0, 0))
+        return self.symbol(name, self._zero)
 
     def symbol(self, name, order) -> sp.Symbol:
-        """The jet of primitive field ``name`` of derivative order ``(a, b, c)``."""
+        """The jet of primitive field ``name`` of derivative order ``(a, b[, c], d)``
+        (one entry per coordinate, then time)."""
         order = tuple(order)
+        if len(order) != len(self.VARS):
+            raise ValueError(f"jet {name!r}: derivative order {order} has {len(order)} "
+                             f"entries, expected {len(self.VARS)} ({self.dim}D)")
         s = self._known.get(("jet", name, order))
         if s is None:
             c = "c" if self.kind[name] == "current" else ""
-            s = sp.Symbol(f"{name}__{c}{order[0]}{order[1]}{order[2]}", real=True)
+            s = sp.Symbol(f"{name}__{c}{''.join(str(o) for o in order)}", real=True)
             self._info[s] = (name, order)
             self._known[("jet", name, order)] = s
         return s
@@ -176,7 +221,7 @@ class Jets:
     def is_current(self, s) -> bool:
         return s in self._info and self.kind[self._info[s][0]] == "current"
 
-    def jet_info(self, s) -> tuple[str, tuple[int, int, int]]:
+    def jet_info(self, s) -> tuple[str, tuple[int, ...]]:
         """``(field name, derivative order)`` of the primitive jet ``s``."""
         return self._info[s]
 
@@ -191,36 +236,45 @@ class Jets:
             return self._derived(name, _normalize(ops + (op,)))
         name, o = self._info[s]
         kind = self.kind[name]
+        dim = self.dim
         if op in CURRENT_OPS:
-            j = CURRENT_OPS.index(op)
+            j = self._op_index(op, self.cur_ops)
             if kind == "current":
                 return self.symbol(name, _bump(o, j))
             if self.finv is None:
                 raise ValueError("current derivatives need F^-1 (set Jets.finv)")
-            return sum(self.symbol(name, _bump(o, K)) * self.finv[K, j] for K in range(2))
-        k = REFERENCE_OPS.index(op)
+            return sum(self.symbol(name, _bump(o, K)) * self.finv[K, j] for K in range(dim))
+        k = self._op_index(op, self.ref_ops)
         if kind == "reference":
             return self.symbol(name, _bump(o, k))
-        uX, uY = self.motion
-        dx = (1 if k == 0 else 0) + self._D_symbol(uX, op)
-        dy = (1 if k == 1 else 0) + self._D_symbol(uY, op)
-        out = self.symbol(name, _bump(o, 0)) * dx + self.symbol(name, _bump(o, 1)) * dy
-        if k == 2:
-            out += self.symbol(name, _bump(o, 2))
+        # chain rule through x_i = X_i + u_i(X, t): D_k P = sum_i P_,i D_k x_i (+ P_,t)
+        out = sp.Integer(0)
+        for i, u_i in enumerate(self.motion):
+            dx_i = (1 if k == i else 0) + self._D_symbol(u_i, op)
+            out += self.symbol(name, _bump(o, i)) * dx_i
+        if k == dim:
+            out += self.symbol(name, _bump(o, dim))
         return out
+
+    def _op_index(self, op, ops) -> int:
+        if op not in ops:
+            raise ValueError(f"derivative {op!r} does not exist in {self.dim}D "
+                             f"(operators {ops!r})")
+        return ops.index(op)
 
     def _apply(self, expr, op):
         if isinstance(expr, sp.MatrixBase):
             return expr.applyfunc(lambda e: self._apply(e, op))
         expr = sp.sympify(expr)
         if op in REFERENCE_OPS:
-            out = sp.diff(expr, self.VARS[REFERENCE_OPS.index(op)])
+            out = sp.diff(expr, self.VARS[self._op_index(op, self.ref_ops)])
         else:
-            # explicit X, Y dependence (e.g. a level set): d/dx_j = Finv_Kj d/dX_K
+            # explicit X, Y (, Z) dependence (e.g. a level set): d/dx_j = Finv_Kj d/dX_K
+            j = self._op_index(op, self.cur_ops)
             out = sp.Integer(0)
-            for K, V in enumerate((X, Y)):
+            for K, V in enumerate(self.coords):
                 if expr.has(V):
-                    out += sp.diff(expr, V) * self.finv[K, CURRENT_OPS.index(op)]
+                    out += sp.diff(expr, V) * self.finv[K, j]
         syms = [s for s in expr.free_symbols if s in self._info or s in self._inter]
         for s in sorted(syms, key=lambda s: s.name):
             ds = self._D_symbol(s, op)
@@ -229,14 +283,17 @@ class Jets:
         return out
 
     def D(self, expr, var):
-        """Total derivative of ``expr`` (scalar or matrix) with respect to X, Y or t
+        """Total derivative of ``expr`` (scalar or matrix) with respect to X, Y, (Z,) or t
         (the latter at fixed reference point)."""
-        return self._apply(expr, REFERENCE_OPS[self.VARS.index(var)])
+        if var not in self.VARS:
+            raise ValueError(f"D: {var} is not a variable of a {self.dim}D case "
+                             f"({', '.join(map(str, self.VARS))})")
+        return self._apply(expr, self.ref_ops[self.VARS.index(var)])
 
     def Dx(self, expr, j):
         """Derivative of ``expr`` with respect to the current coordinate ``x_j`` at
-        fixed time."""
-        return self._apply(expr, CURRENT_OPS[j])
+        fixed time (``j`` in ``range(dim)``)."""
+        return self._apply(expr, self.cur_ops[j])
 
     # -- inspection --------------------------------------------------------------------
     def intermediates(self, exprs) -> list[sp.Symbol]:
@@ -270,22 +327,22 @@ class Jets:
         return self._defs[s]
 
     def code_value(self, s: sp.Symbol) -> sp.Expr:
-        """A primitive jet as an expression of ``X, Y, t`` (reference) or ``x, y, t``
-        (current fields, before composition with the motion)."""
-        name, (a, b, c) = self._info[s]
+        """A primitive jet as an expression of ``X, Y[, Z], t`` (reference) or
+        ``x, y[, z], t`` (current fields, before composition with the motion)."""
+        name, order = self._info[s]
         e = self.base[name]
-        vars_ = (X, Y, t) if self.kind[name] == "reference" else (x, y, t)
-        for var, n in zip(vars_, (a, b, c)):
+        vars_ = self.VARS if self.kind[name] == "reference" else self.current_coords + (t,)
+        for var, n in zip(vars_, order, strict=True):
             if n:
                 e = sp.diff(e, var, n)
         return e
 
     def value(self, s: sp.Symbol) -> sp.Expr:
-        """The primitive jet ``s`` as an expression of ``X, Y, t``."""
+        """The primitive jet ``s`` as an expression of ``X, Y[, Z], t``."""
         e = self.code_value(s)
         if self.kind[self._info[s][0]] == "current":
-            uX, uY = (self.base[self._info[m][0]] for m in self.motion)
-            e = e.subs({x: X + uX, y: Y + uY}, simultaneous=True)
+            u = [self.base[self._info[m][0]] for m in self.motion]
+            e = compose(e, u)
         return e
 
 #: Keys of volume sources (per subdomain) and of interface sources.
@@ -324,17 +381,19 @@ class Material:
 class SubdomainFields:
     """Manufactured fields of one subdomain: pressure (current coordinates allowed) and
     fluid velocity, either ``darcy`` (``v_f = v_s - kappa/(mu_D phi_f) grad p`` as in
-    `eq: mms vfe`, with its own ``kappa``) or explicit components (current coords allowed)."""
+    `eq: mms vfe`, with its own ``kappa``) or explicit components, one per dimension
+    (current coords allowed)."""
 
     p: sp.Expr
-    v_f: tuple[sp.Expr, sp.Expr] | None = None
+    v_f: tuple[sp.Expr, ...] | None = None
     darcy_kappa: float | None = None
 
 
 @dataclass
 class Interface:
     """An interface between subdomains ``minus`` (A) and ``plus`` (B): the zero level set of
-    ``level_set(X, Y)``, negative on the minus side; ``m_s = Grad ls / |Grad ls|``."""
+    ``level_set(X, Y)`` (a curve; ``level_set(X, Y, Z)``, a surface, in 3D), negative on
+    the minus side; ``m_s = Grad ls / |Grad ls|``."""
 
     name: str
     minus: str
@@ -345,10 +404,13 @@ class Interface:
 
 @dataclass
 class CaseSpec:
-    """Everything that defines a manufactured-solution case, in sympy form."""
+    """Everything that defines a manufactured-solution case, in sympy form.
+
+    ``u`` has one component per space dimension: ``(u_X, u_Y)`` for a plane-strain case,
+    ``(u_X, u_Y, u_Z)`` for a 3D one; :attr:`dim` is their number."""
 
     name: str
-    u: tuple[sp.Expr, sp.Expr]
+    u: tuple[sp.Expr, ...]
     subdomains: dict[str, SubdomainFields]
     materials: dict[str, Material]
     interfaces: list[Interface]
@@ -357,10 +419,19 @@ class CaseSpec:
     parameters: dict[str, float] = field(default_factory=dict)
     geometry: dict = field(default_factory=dict)
 
+    @property
+    def dim(self) -> int:
+        """Number of space dimensions: 2 (plane strain) or 3."""
+        return len(self.u)
+
 
 def compose(expr, u):
-    """Pull a field given in current coordinates back to the solid reference."""
-    return sp.sympify(expr).subs({x: X + u[0], y: Y + u[1]}, simultaneous=True)
+    """Pull a field given in current coordinates back to the solid reference
+    (``x_i = X_i + u_i``; ``len(u)`` is the dimension)."""
+    dim = check_dim(len(u))
+    sub = {c: V + u_i for c, V, u_i in zip(current_coords(dim), reference_coords(dim), u,
+                                             strict=True)}
+    return sp.sympify(expr).subs(sub, simultaneous=True)
 
 
 def sym(A):
@@ -368,51 +439,61 @@ def sym(A):
 
 
 class Kinematics:
-    """Kinematics of the solid motion ``x = X + u(X, t)`` (`sec: Basics`), on jets."""
+    """Kinematics of the solid motion ``x = X + u(X, t)`` (`sec: Basics`), on jets.
+
+    The dimension is ``len(u)`` (2 or 3) and ``jets.dim``; vectors are ``dim x 1`` and
+    tensors ``dim x dim`` sympy matrices."""
 
     def __init__(self, jets: Jets, u):
         self.jets = J_ = jets
+        self.dim = dim = jets.dim
+        if len(u) != dim:
+            raise ValueError(f"the displacement has {len(u)} components, expected {dim} "
+                             f"for a {dim}D case")
         self.u_expr = tuple(sp.sympify(c) for c in u)
-        self.u = sp.Matrix([J_.field("uX", u[0]), J_.field("uY", u[1])])
-        J_.motion = (self.u[0], self.u[1])
-        self.F = sp.eye(2) + self.grad_vec(self.u)
+        self.u = sp.Matrix([J_.field(f"u{V}", c) for V, c in zip(jets.coords, u, strict=True)])
+        J_.motion = tuple(self.u)
+        self.F = sp.eye(dim) + self.grad_vec(self.u)
         self.J = J_.define("J", self.F.det())
         self.Jinv = J_.define("Jinv", 1 / self.J)
         adj = self.F.adjugate()
-        self.Finv = sp.Matrix(2, 2, lambda i, j: J_.define(f"Finv{i}{j}", adj[i, j] * self.Jinv))
+        self.Finv = sp.Matrix(dim, dim,
+                              lambda i, j: J_.define(f"Finv{i}{j}", adj[i, j] * self.Jinv))
         J_.finv = self.Finv
         self.v_s = self.dt(self.u)
         self.a_s = self.dt(self.v_s)
         G = self.grad_x_vec(self.v_s)
-        self.L_s = sp.Matrix(2, 2, lambda i, j: J_.define(f"Ls{i}{j}", G[i, j]))
+        self.L_s = sp.Matrix(dim, dim, lambda i, j: J_.define(f"Ls{i}{j}", G[i, j]))
 
     def dt(self, q):
         """Time derivative at fixed reference point X."""
         return self.jets.D(q, t)
 
     def grad_vec(self, q) -> sp.Matrix:
-        """``Grad q`` of a 2-vector: ``G[i, K] = dq_i/dX_K``."""
-        D = self.jets.D
-        return sp.Matrix(2, 2, lambda i, K: D(q[i], (X, Y)[K]))
+        """``Grad q`` of a vector: ``G[i, K] = dq_i/dX_K``."""
+        D, V = self.jets.D, self.jets.coords
+        return sp.Matrix(self.dim, self.dim, lambda i, K: D(q[i], V[K]))
 
     def grad(self, f) -> sp.Matrix:
         """``Grad f`` of a scalar (reference gradient)."""
-        return sp.Matrix([self.jets.D(f, X), self.jets.D(f, Y)])
+        return sp.Matrix([self.jets.D(f, V) for V in self.jets.coords])
 
     def grad_x(self, f) -> sp.Matrix:
         """Current-configuration gradient of a scalar (``F^{-T} Grad f``)."""
-        return sp.Matrix([self.jets.Dx(f, 0), self.jets.Dx(f, 1)])
+        return sp.Matrix([self.jets.Dx(f, j) for j in range(self.dim)])
 
     def grad_x_vec(self, q) -> sp.Matrix:
         """Current-configuration gradient of a vector (``Grad q F^{-1}``)."""
-        return sp.Matrix(2, 2, lambda i, j: self.jets.Dx(q[i], j))
+        return sp.Matrix(self.dim, self.dim, lambda i, j: self.jets.Dx(q[i], j))
 
     def div_x_vec(self, q):
-        return sum(self.jets.Dx(q[j], j) for j in range(2))
+        """``div_x q = dq_j/dx_j``."""
+        return sum(self.jets.Dx(q[j], j) for j in range(self.dim))
 
     def div_x_tensor(self, T: sp.Matrix) -> sp.Matrix:
         """``(div_x T)_i = dT_ij/dx_j``."""
-        return sp.Matrix([sum(self.jets.Dx(T[i, j], j) for j in range(2)) for i in range(2)])
+        n = self.dim
+        return sp.Matrix([sum(self.jets.Dx(T[i, j], j) for j in range(n)) for i in range(n)])
 
     def nanson(self, m_s: sp.Matrix) -> sp.Matrix:
         """``J F^{-T} m_s = cof(F) m_s``: current area vector per unit reference area
@@ -420,23 +501,24 @@ class Kinematics:
         return self.F.adjugate().T * m_s
 
     def current_field(self, name: str, expr) -> sp.Symbol:
-        """Register a field given in current coordinates (``x, y``, ``t``) as a jet;
-        one that also depends explicitly on ``X, Y`` is composed with the motion and
+        """Register a field given in current coordinates (``x, y[, z]``, ``t``) as a jet;
+        one that also depends explicitly on ``X, Y[, Z]`` is composed with the motion and
         registered as a reference field."""
         expr = sp.sympify(expr)
-        if expr.free_symbols & {X, Y}:
+        if expr.free_symbols & set(self.jets.coords):
             return self.jets.field(name, compose(expr, self.u_expr))
         return self.jets.current_field(name, expr)
 
     def define_matrix(self, name: str, M: sp.Matrix, symmetric=False) -> sp.Matrix:
-        """Intermediates ``name_ij`` for the entries of ``M`` (``M_10 := M_01`` if
-        ``symmetric``)."""
+        """Intermediates ``name_ij`` for the entries of ``M`` (``M_ji := M_ij`` for
+        ``i < j`` if ``symmetric``)."""
         d = self.jets.define
+        n = self.dim
         if symmetric:
-            m00, m01, m11 = (d(f"{name}_{ij}", M[int(ij[0]), int(ij[1])])
-                             for ij in ("00", "01", "11"))
-            return sp.Matrix([[m00, m01], [m01, m11]])
-        return sp.Matrix(2, 2, lambda i, j: d(f"{name}_{i}{j}", M[i, j]))
+            upper = {(i, j): d(f"{name}_{i}{j}", M[i, j])
+                     for i in range(n) for j in range(i, n)}
+            return sp.Matrix(n, n, lambda i, j: upper[min(i, j), max(i, j)])
+        return sp.Matrix(n, n, lambda i, j: d(f"{name}_{i}{j}", M[i, j]))
 
 
 class Subdomain:
@@ -457,12 +539,16 @@ class Subdomain:
             # `eq: mms vfe`: v_f = v_s - (phi_f / gamma) grad p, gamma = mu_D phi_f^2 / kappa
             c = d(f"kd_{name}", kappa / (mat.mu_D * self.phi_f))
             v = k.v_s - c * self.grad_x_p
-            self.v = sp.Matrix([d(f"v{i}_{name}", v[i]) for i in range(2)])
+            self.v = sp.Matrix([d(f"v{i}_{name}", v[i]) for i in range(k.dim)])
         else:
+            if len(fields.v_f) != k.dim:
+                raise ValueError(f"subdomain {name!r}: the explicit fluid velocity has "
+                                 f"{len(fields.v_f)} components, expected {k.dim}")
             self.v = sp.Matrix([k.current_field(f"v{c}_{name}", e)
-                                for c, e in zip("xy", fields.v_f)])
+                                for c, e in zip("xyz"[:k.dim], fields.v_f, strict=True)])
         self.w = self.v - k.v_s
-        self.v_flt = sp.Matrix([d(f"vflt{i}_{name}", self.phi_f * self.w[i]) for i in range(2)])
+        self.v_flt = sp.Matrix([d(f"vflt{i}_{name}", self.phi_f * self.w[i])
+                                for i in range(k.dim)])
         self.rho_s = mat.rho_s * self.phi_s
         self.rho_f = mat.rho_f * self.phi_f
         self.L_f = k.define_matrix(f"Lf_{name}", k.grad_x_vec(self.v))
@@ -471,7 +557,7 @@ class Subdomain:
         mu_f = d(f"muf_{name}", laws.fluid_viscosity(self.phi_f, mat.mu_f_bar))
         mu_B = d(f"muB_{name}", laws.brinkman_viscosity(self.phi_f, mat.mu_B_bar))
         self.T_e = k.define_matrix(
-            f"Te_{name}", laws.neo_hookean_plane_strain(k.F, mat.phi_Rs, mat.mu_Re, J=k.J),
+            f"Te_{name}", laws.neo_hookean(k.F, mat.phi_Rs, mat.mu_Re, J=k.J),
             symmetric=True)
         # T_fv = 2 mu_f D_f + 2 mu_B (D_f - D_s) and T_sv = -2 mu_B (D_f - D_s): the
         # Brinkman stresses are internal to the mixture, T_sv + T_fv = 2 mu_f D_f.
@@ -482,7 +568,7 @@ class Subdomain:
         gamma = d(f"gam_{name}", laws.darcy_coefficient(self.phi_f, mat.mu_D, mat.kappa_s))
         self.f_f = -gamma * self.w
         self.a_f = k.dt(self.v) + self.L_f * self.w
-        I = sp.eye(2)
+        I = sp.eye(k.dim)
         self.T_s = -self.phi_s * self.p * I + self.T_e + self.T_sv
         self.T_f = -self.phi_f * self.p * I + self.T_fv
         # extra stress of the mixture, T_e + T_sv + T_fv
@@ -510,15 +596,17 @@ class Derivation:
     (see :class:`Jets`).
 
     ``volume[(key, subdomain)]`` and ``interface[(key, interface)]`` hold sympy matrices
-    (vectors as 2x1, tensors as 2x2) or scalars; ``jets.value`` turns the primitive jets
-    into expressions of ``X, Y, t`` and ``jets.definition`` gives the intermediates.
+    (vectors as dim x 1, tensors as dim x dim, dim = ``spec.dim``) or scalars;
+    ``jets.value`` turns the primitive jets into expressions of ``X, Y[, Z], t`` and
+    ``jets.definition`` gives the intermediates.
     """
 
     def __init__(self, spec: CaseSpec):
         self.spec = spec
+        self.dim = check_dim(spec.dim)
         for name, mat in spec.materials.items():
             mat.check(name)
-        self.jets = Jets()
+        self.jets = Jets(self.dim)
         self.kin = k = Kinematics(self.jets, spec.u)
         self.sub = {name: Subdomain(name, k, f, spec.materials[name])
                     for name, f in spec.subdomains.items()}
@@ -541,12 +629,17 @@ class Derivation:
         k = self.kin
         d = self.jets.define
         n = itf.name
-        g = sp.Matrix([sp.diff(itf.level_set, X), sp.diff(itf.level_set, Y)])
+        stray = itf.level_set.free_symbols & (set(REFERENCE_COORDS) - set(self.jets.coords))
+        if stray:
+            raise ValueError(f"interface {n!r}: the level set depends on "
+                             f"{', '.join(sorted(map(str, stray)))}, not a coordinate of "
+                             f"a {self.dim}D case")
+        g = sp.Matrix([sp.diff(itf.level_set, V) for V in self.jets.coords])
         m_s = g / sp.sqrt(g.dot(g))
         N = k.nanson(m_s)
-        N = sp.Matrix([d(f"N{i}_{n}", N[i]) for i in range(2)])
+        N = sp.Matrix([d(f"N{i}_{n}", N[i]) for i in range(self.dim)])
         inv_norm = d(f"Ninv_{n}", 1 / sp.sqrt(N.dot(N)))
-        m = sp.Matrix([d(f"m{i}_{n}", N[i] * inv_norm) for i in range(2)])
+        m = sp.Matrix([d(f"m{i}_{n}", N[i] * inv_norm) for i in range(self.dim)])
         iota = k.current_field(f"iota_{n}", self.spec.iota[n])
         A, B = self.sub[itf.minus], self.sub[itf.plus]
         jump_vflt = B.v_flt - A.v_flt
@@ -554,7 +647,7 @@ class Derivation:
         def mixture_flux(s):
             # (rho_f w (x) w - T_s - T_f) m, with T_s + T_f = -p I + T_e + 2 mu_f D_f
             # (phi_s + phi_f = 1; the Brinkman stresses cancel)
-            return s.rho_f * s.w * s.w.dot(m) - (-s.p * sp.eye(2) + s.T_extra) * m
+            return s.rho_f * s.w * s.w.dot(m) - (-s.p * sp.eye(self.dim) + s.T_extra) * m
 
         def fluid_condition(s):
             # `eq: final abstract form of the jump condition of the fluid momentum`

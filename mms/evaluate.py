@@ -112,12 +112,24 @@ def cached_module_text(case, no_cache: bool = False) -> tuple[str, str, Path | N
 class Case:
     """A manufactured-solution case ready for evaluation.
 
+    Every evaluation takes the reference coordinates first (``X, Y`` for a plane-strain
+    case, ``X, Y, Z`` for a 3D one: :attr:`dim` of them, [m]), then the time ``t`` [s],
+    then the subdomain or interface name ``where``::
+
+        case.source(key, X, Y, t, where)        # 2D
+        case.source(key, X, Y, Z, t, where)     # 3D
+
+    Coordinates and time broadcast against each other; vectors come back as
+    ``(dim, n)``, tensors as ``(dim, dim, n)`` (``n`` the broadcast shape).
+
     Attributes
     ----------
     spec : mms.derive.CaseSpec
         Fields, materials, interfaces, geometry and parameters.
+    dim : int
+        Number of space dimensions: 2 (plane strain) or 3.
     functions : dict
-        ``(key, where) -> f(X, Y, t)``.
+        ``(key, where) -> f(X, Y, t)`` (2D) or ``f(X, Y, Z, t)`` (3D).
     origin : str
         Where the functions come from: ``"generated"`` (the committed module of a
         built-in case), ``"cache"`` (a cached module, :mod:`mms.cache`) or ``"derived"``
@@ -133,6 +145,7 @@ class Case:
         self.origin = origin
         self.cache_path = cache_path
         self.name = spec.name
+        self.dim = spec.dim
         self.subdomains = list(spec.subdomains)
         self.interfaces = {i.name: i for i in spec.interfaces}
         self.materials = spec.materials
@@ -142,7 +155,28 @@ class Case:
         """Whether the functions were read from the cache (no derivation was run)."""
         return self.origin == "cache"
 
-    def _call(self, key, X, Y, t, where, allowed):
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        """Names of the reference coordinates the functions take: ``("X", "Y")`` or
+        ``("X", "Y", "Z")``."""
+        return ("X", "Y", "Z")[:self.dim]
+
+    def _points(self, what: str, args) -> tuple[list, str]:
+        """Split ``(*coords, t, where)`` into float arrays and ``where``; a
+        :class:`TypeError` naming ``what`` and the expected arguments unless there are
+        exactly :attr:`dim` coordinates."""
+        expected = ", ".join(self.coordinates + ("t", "where"))
+        if len(args) != self.dim + 2:
+            got = len(args) - 2
+            hint = (f" ({max(got, 0)} coordinate(s) given)" if got >= 0 else "")
+            raise TypeError(f"{what}: case {self.name!r} is {self.dim}D and takes "
+                            f"({expected}); got {len(args)} argument(s) after the key"
+                            f"{hint}")
+        *points, where = args
+        return [np.asarray(a, float) for a in points], where
+
+    def _call(self, what, key, args, allowed):
+        points, where = self._points(what, args)
         if key not in allowed:
             raise KeyError(f"unknown quantity {key!r}; expected one of {', '.join(allowed)}")
         f = self.functions.get((key, where))
@@ -150,29 +184,33 @@ class Case:
             names = self.interfaces if key in INTERFACE_SOURCES + INTERFACE_FIELDS \
                 else self.subdomains
             raise KeyError(f"{key!r} is not defined on {where!r}; use one of {', '.join(names)}")
-        return f(np.asarray(X, float), np.asarray(Y, float), np.asarray(t, float))
+        return f(*points)
 
-    def source(self, key, X, Y, t, where):
-        """Source ``key`` at reference points (X, Y) [m] and time t [s] on ``where``.
+    def source(self, key, *args):
+        """Source ``key`` at reference points and time on ``where``:
+        ``source(key, X, Y, t, where)`` (2D) or ``source(key, X, Y, Z, t, where)`` (3D),
+        coordinates [m], t [s].
 
-        Volume keys (``mixture_momentum`` (2, n) [N/m^3], ``fluid_momentum`` (2, n),
+        Volume keys (``mixture_momentum`` (dim, n) [N/m^3], ``fluid_momentum`` (dim, n),
         ``mass`` (n,) [1/s]) take a subdomain name; interface keys (``interface_mass``
-        [m/s], ``interface_mixture``, ``interface_fluid_minus``, ``interface_fluid_plus``
-        (2, n) [Pa]) an interface name.
+        (n,) [m/s], ``interface_mixture``, ``interface_fluid_minus``,
+        ``interface_fluid_plus`` (dim, n) [Pa]) an interface name.
         """
-        return self._call(key, X, Y, t, where, VOLUME_SOURCES + INTERFACE_SOURCES)
+        return self._call("source", key, args, VOLUME_SOURCES + INTERFACE_SOURCES)
 
-    def sources(self, X, Y, t, where) -> dict:
+    def sources(self, *args) -> dict:
         """All sources on subdomain or interface ``where`` at once, as ``{key: array}``
-        with the shapes of :meth:`source`. One pass shares the common subexpressions
+        with the shapes of :meth:`source`: ``sources(X, Y, t, where)`` (2D) or
+        ``sources(X, Y, Z, t, where)`` (3D). One pass shares the common subexpressions
         (kinematics, stresses, velocity gradients): about twice as fast as calling
         :meth:`source` for every key."""
+        points, where = self._points("sources", args)
         group = self.groups.get(where)
         if group is None:
             keys = INTERFACE_SOURCES if where in self.interfaces else VOLUME_SOURCES
-            return {k: self.source(k, X, Y, t, where) for k in keys}
+            return {k: self.source(k, *args) for k in keys}
         f, layout = group
-        out = f(np.asarray(X, float), np.asarray(Y, float), np.asarray(t, float))
+        out = f(*points)
         res = {}
         for key, shape, row in layout:
             size = int(np.prod(shape, dtype=int))
@@ -180,12 +218,16 @@ class Case:
                 shape + out.shape[1:])
         return res
 
-    def exact(self, field, X, Y, t, where):
-        """Exact field at reference points: ``u_s``, ``v_s``, ``v_f`` (fluid velocity at the
-        solid particle), ``p``, reference gradients ``grad_u_s``, ``grad_v_f``, ``grad_p``,
-        ``J``, partial stresses ``T_f``, ``T_s`` (2, 2, n) on a subdomain; ``iota`` and the
-        current normal ``m`` on an interface."""
-        return self._call(field, X, Y, t, where, VOLUME_FIELDS + INTERFACE_FIELDS)
+    def exact(self, field, *args):
+        """Exact field at reference points: ``exact(field, X, Y, t, where)`` (2D) or
+        ``exact(field, X, Y, Z, t, where)`` (3D), coordinates [m], t [s].
+
+        On a subdomain: ``u_s``, ``v_s``, ``v_f`` (fluid velocity at the solid particle)
+        (dim, n) [m, m/s], ``p`` (n,) [Pa], reference gradients ``grad_u_s``,
+        ``grad_v_f`` (dim, dim, n) and ``grad_p`` (dim, n), ``J`` (n,), partial stresses
+        ``T_f``, ``T_s`` (dim, dim, n) [Pa]; on an interface: ``iota`` (n,) [Pa] and the
+        current unit normal ``m`` (dim, n)."""
+        return self._call("exact", field, args, VOLUME_FIELDS + INTERFACE_FIELDS)
 
 
 def _from_source(spec, src: str, label: str) -> Case:
