@@ -178,3 +178,21 @@ def test_vtu_of_a_3d_run_holds_the_p2_data(paper_case, tmp_path):
     assert np.allclose(p[conn[A, 4]], 0.5 * (p[conn[A, 0]] + p[conn[A, 1]]), rtol=1e-14)
     B_only = np.setdiff1d(conn[np.asarray(s.problem.mesh.subdomains["B"])], conn[A])
     assert np.isnan(p[B_only]).all() and not np.isnan(p[conn[A]]).any()
+
+
+def test_cli_runs_the_3d_case(tmp_path):
+    """``skporo mms --case cjg-two-cubes`` runs (n = 2, 2 steps) and writes its JSON and a
+    3D VTU; ``--series`` on a 3D case is refused before any solve, naming the option."""
+    import json
+
+    from skporo.cli import main
+
+    out = tmp_path / "cubes.json"
+    assert main(["mms", "--case", "cjg-two-cubes", "--levels", "2", "--t-end", "0.002",
+                 "--quiet", "--json", str(out), "--vtu", str(tmp_path / "vtu")]) == 0
+    d = json.loads(out.read_text())
+    assert d["levels"][0]["dofs"] == 1488 and d["complete"] is True
+    assert list((tmp_path / "vtu").glob("*.vtu"))
+    assert main(["mms", "--case", "cjg-two-cubes", "--levels", "2", "--t-end", "0.002",
+                 "--series", str(tmp_path / "s")]) == 2
+    assert not (tmp_path / "s").exists()

@@ -164,3 +164,42 @@ def test_adaptive_study_quick(tmp_path):
     assert all(g["u"] is not None and g["u"] > 0 for g in orders["given"])
     assert [a["max_order"] for a in orders["adaptive"]] == [2, 3]
     assert_finite(d)
+
+
+def test_bench_3d_quick(tmp_path):
+    out = tmp_path / "3d.json"
+    stdout = run_quick("bench_3d.py", tmp_path, "--json", str(out))
+    d = json.loads(out.read_text())
+    assert [lv["n"] for lv in d["levels"]] == [2, 4] and "rates" in d["levels"][1]
+    assert d["levels"][0]["dofs"] == 1488
+    assert_finite(d)
+    assert "wrote" in stdout
+
+
+def test_inclusion3d_sweep_quick(tmp_path):
+    out = tmp_path / "sphere.json"
+    run_quick("inclusion3d_sweep.py", tmp_path, "--json", str(out))
+    d = json.loads(out.read_text())
+    assert d["quick"] is True and [r["mu_S"] for r in d["runs"]] == [1.0, 1e6]
+    assert_finite(d)
+    # the tangential jump falls with mu_S, the pressure jump does not vanish
+    a, b = d["runs"]
+    assert b["norms"]["vflt_t"] < a["norms"]["vflt_t"] and b["norms"]["p"] > 0
+
+
+def test_bench_mpi_quick(tmp_path):
+    """Needs mpirun, mpi4py and petsc4py (CI runs it in the MPI environment)."""
+    import shutil
+
+    pytest.importorskip("mpi4py")
+    pytest.importorskip("petsc4py")
+    if shutil.which("mpirun") is None:
+        pytest.skip("no mpirun")
+    out = tmp_path / "mpi.json"
+    run_quick("bench_mpi.py", tmp_path, "--json", str(out))
+    d = json.loads(out.read_text())
+    rows = [(r["backend"], r["ranks"]) for r in d["results"]]
+    assert rows == [("serial", 1), ("petsc", 1), ("petsc", 2)]
+    errs = {r["u_s_L2"] for r in d["results"]}
+    assert max(errs) - min(errs) <= 1e-9 * max(errs)     # the same solution
+    assert_finite(d)

@@ -202,6 +202,9 @@ def _check_result(result):
         raise TypeError(f"result: expected a skporo Result, got {type(result).__name__}")
     if not result.states:
         raise ValueError("result has no stored states: nothing to write")
+    if solver.disc.dim != 2:
+        raise ValueError("write_series: 2D meshes only; for a 3D run use "
+                         "skporo.post.output.write_vtu (tetra10 cells with the P2 data)")
     size = solver.layout.size
     for i, (t, x) in enumerate(zip(result.times, result.states, strict=True)):
         if np.shape(x) != (size,):

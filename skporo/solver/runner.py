@@ -153,7 +153,9 @@ class Solver:
 
     def jacobian(self, x, level: bdf.TimeLevel | None = None, constrained: bool = False):
         """``(R, K)`` at ``x``: the residual and its consistent Jacobian (CSR), with
-        identity rows and columns at the fixed dofs if ``constrained``."""
+        identity rows and columns at the fixed dofs if ``constrained``. Distributed:
+        ``R`` summed over the ranks and ``K`` the global PETSc matrix
+        (:class:`skporo.parallel.petsc.DistributedJacobian`)."""
         R, K = self.assembler.jacobian(x, self._level(level))
         if self.dist is None:
             return (R, self.constraints.condense(K)) if constrained else (R, K)

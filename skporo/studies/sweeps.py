@@ -181,8 +181,12 @@ def _on_dask(todo, directory, scheduler, workers, done):
     if scheduler == "local":
         import logging
 
+        # one thread per worker, BLAS and Pardiso included: the workers share the cores
+        one = {v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")}
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+                               dashboard_address=":0", silence_logs=logging.CRITICAL,
+                               env=one)
         client = Client(cluster)
     else:
         client = Client(scheduler)
