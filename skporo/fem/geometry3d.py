@@ -93,9 +93,10 @@ def sphere_inclusion_mesh(L=1e-2, radius=None, h=None, h_sphere=None, quiet=True
     remap = np.full(points.shape[1], -1)
     remap[used] = np.arange(used.size)
     mesh = MeshTet(np.ascontiguousarray(points[:, used]), np.ascontiguousarray(t))
+    # gmsh's volumes give the subdomains (skfem sorts the vertices of each element, not
+    # the elements); element centroids would misplace the matrix's elements between the
+    # polyhedral ball and the true sphere
     sub = {"A": np.nonzero(~in_b)[0], "B": np.nonzero(in_b)[0]}
-    # elements may have been sorted: locate them again by their vertex sets
-    sub = _subdomains_by_centroid(mesh, L, R)
     facets = _facets_of(mesh, remap[np.concatenate(tris)].T)
     tol = 1e-9 * L
     bnd = {"S": facets}
@@ -104,14 +105,6 @@ def sphere_inclusion_mesh(L=1e-2, radius=None, h=None, h_sphere=None, quiet=True
     for name, (axis, side) in FACES.items():
         bnd[name] = bf[np.abs(mid[axis] - side * L) < tol]
     return mesh.with_subdomains(sub).with_boundaries(bnd)
-
-
-def _subdomains_by_centroid(mesh, L, R):
-    """``A``/``B`` by the distance of the element centroids from the centre (every
-    tetrahedron lies on one side of the sphere's polyhedral approximation)."""
-    c = mesh.p[:, mesh.t].mean(axis=1)
-    inside = np.linalg.norm(c - L / 2, axis=0) < R
-    return {"A": np.nonzero(~inside)[0], "B": np.nonzero(inside)[0]}
 
 
 def _facets_of(mesh, tri):
