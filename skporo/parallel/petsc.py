@@ -9,9 +9,12 @@ once, from every rank's counts (an upper bound where two ranks touch one entry),
 each later Jacobian only zeroes and adds values (new nonzeros are an error).
 
 The solver (:class:`PetscSolver`) is a KSP, ``preonly`` + LU with MUMPS by default, set
-up after the defaults from the PETSc options database: ``PETSC_OPTIONS="-pc_type
-fieldsplit ..."`` or ``-ksp_type gmres -pc_factor_mat_solver_type superlu_dist`` replace
-it without code (README, 'Distributed runs').
+up after the defaults from the PETSc options database: ``PETSC_OPTIONS="-ksp_type gmres
+-pc_factor_mat_solver_type superlu_dist"`` or a field split replace it without code. With
+``-pc_type fieldsplit`` the solver defines two splits: ``momentum`` (the ``u`` and ``v``
+blocks) and ``constraint`` (``p`` and ``iota``), so ``-pc_fieldsplit_type schur`` and
+``-fieldsplit_momentum_...`` / ``-fieldsplit_constraint_...`` options apply
+(docs/distributed.md).
 """
 
 from __future__ import annotations
@@ -46,6 +49,15 @@ class Distribution:
         #: global dofs of this rank's rows, in PETSc order
         self.rows = self.numbering.order[self.start:self.stop]
         self._mat = None
+        self.splits = {}
+
+    def set_splits(self, blocks: dict):
+        """The field splits for ``-pc_type fieldsplit``: split name -> global dof ranges
+        (slices); kept as this rank's rows in the PETSc numbering."""
+        for name, slices in blocks.items():
+            g = np.concatenate([np.arange(s.start, s.stop) for s in slices])
+            rows = np.sort(self.numbering.index[g])
+            self.splits[name] = rows[(rows >= self.start) & (rows < self.stop)]
 
     # -- vectors ------------------------------------------------------------------------
     def reduce(self, R):
@@ -176,6 +188,10 @@ class PetscSolver:
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         ksp.setFromOptions()
+        if pc.getType() == "fieldsplit":
+            for name, rows in dist.splits.items():
+                pc.setFieldSplitIS((name, PETSc.IS().createGeneral(
+                    rows.astype(PETSc.IntType), comm=dist.comm)))
         self.ksp = ksp
         self.A = None
         self.factorizations = 0

@@ -130,6 +130,11 @@ class Solver:
             from ..parallel.petsc import Distribution
 
             self.dist = Distribution(comm, dof_owners(d, part))
+            L = self.layout
+            kinds = {n: L.parse(n)[0] for n in L.fields}
+            self.dist.set_splits({
+                "momentum": [L.slice(n) for n, k in kinds.items() if k in ("u", "v")],
+                "constraint": [L.slice(n) for n, k in kinds.items() if k in ("p", "iota")]})
 
     def _linear_solver(self, opts):
         """The linear solver of a run (and the discretization rebuilt if ``opts``

@@ -119,3 +119,44 @@ def test_partition_edge_cases(paper_case):
     L = dist.layout
     iota = L.slice(L.multiplier("S"))
     assert set(owner[iota]) == set(range(comm.size))
+
+
+FIELDSPLIT = {"ksp_type": "fgmres", "ksp_rtol": "1e-12", "ksp_atol": "0",
+              "pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
+              "pc_fieldsplit_schur_fact_type": "full",
+              "pc_fieldsplit_schur_precondition": "selfp",
+              "fieldsplit_momentum_ksp_type": "preonly",
+              "fieldsplit_momentum_pc_type": "lu",
+              "fieldsplit_momentum_pc_factor_mat_solver_type": "mumps",
+              "fieldsplit_constraint_ksp_type": "gmres",
+              "fieldsplit_constraint_ksp_rtol": "1e-10",
+              "fieldsplit_constraint_pc_type": "jacobi"}
+
+
+def test_fieldsplit_schur_gives_the_lu_solution(paper_case):
+    """The options database replaces MUMPS by a Schur-complement field split on the
+    solver's two splits (momentum: u, v; constraint: p, iota), FGMRES to 1e-12: the
+    same dofs as the LU run to 1e-9 relative per block, the same Newton iterations."""
+    from petsc4py import PETSc
+
+    from skporo.solver import SolverOptions
+
+    serial, lu = _solvers(paper_case, "bisection")
+    opts = SolverOptions(dt=1e-3, t_end=3e-3, backend="petsc")
+    ref = lu.run(opts)
+    db = PETSc.Options()
+    for k, v in FIELDSPLIT.items():
+        db.setValue(k, v)
+    try:
+        _, fs = _solvers(paper_case, "bisection")
+        res = fs.run(opts)
+        assert fs.nonlinear.linear.ksp.getPC().getType() == "fieldsplit"
+    finally:
+        for k in FIELDSPLIT:
+            db.delValue(k)
+    L = lu.layout
+    x, xr = res.states[-1], ref.states[-1]
+    for n in L.fields:
+        s = L.slice(n)
+        assert np.abs(x[s] - xr[s]).max() <= 1e-9 * np.abs(xr[s]).max(), n
+    assert res.stats.newton_iterations == ref.stats.newton_iterations
