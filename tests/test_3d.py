@@ -196,3 +196,41 @@ def test_cli_runs_the_3d_case(tmp_path):
     assert main(["mms", "--case", "cjg-two-cubes", "--levels", "2", "--t-end", "0.002",
                  "--series", str(tmp_path / "s")]) == 2
     assert not (tmp_path / "s").exists()
+
+
+def test_read_mesh_takes_gmsh_physical_volumes_and_surfaces(tmp_path):
+    """A 3D ``.msh`` (tetra cells in physical volumes A and B, triangles in physical
+    surfaces) reads back as a MeshTet with those subdomains, boundaries and the interior
+    interface; a tagged triangle that is no facet is refused by name."""
+    import meshio
+
+    from skporo.fem.geometry import read_mesh, stacked_boxes
+
+    ref = stacked_boxes(n=2)
+    tags = np.zeros(ref.nelements, dtype=int)
+    tags[ref.subdomains["B"]] = 2
+    tags[ref.subdomains["A"]] = 1
+    surf = ["bottom", "top", "S"]
+    tri = np.vstack([ref.facets[:, ref.boundaries[s]].T for s in surf])
+    ttags = np.concatenate([np.full(len(ref.boundaries[s]), 10 + i) for i, s in enumerate(surf)])
+    field_data = {"A": np.array([1, 3]), "B": np.array([2, 3])}
+    field_data.update({s: np.array([10 + i, 2]) for i, s in enumerate(surf)})
+    path = tmp_path / "boxes.msh"
+    meshio.write(path, meshio.Mesh(ref.p.T, [("tetra", ref.t.T), ("triangle", tri)],
+                                   cell_data={"gmsh:physical": [tags, ttags]},
+                                   field_data=field_data), file_format="gmsh22", binary=False)
+    m = read_mesh(path)
+    assert m.dim() == 3 and m.nelements == ref.nelements
+    assert {k: len(v) for k, v in m.subdomains.items()} == {"A": 48, "B": 48}
+    for s in surf:
+        got = np.sort(np.sort(m.facets[:, m.boundaries[s]], axis=0), axis=1)
+        want = np.sort(np.sort(ref.facets[:, ref.boundaries[s]], axis=0), axis=1)
+        assert np.array_equal(got, want), s
+    assert np.all(m.f2t[1, m.boundaries["S"]] >= 0)     # the interface is interior
+    bad = tri.copy()
+    bad[0] = [0, 1, ref.nvertices - 1]
+    meshio.write(path, meshio.Mesh(ref.p.T, [("tetra", ref.t.T), ("triangle", bad)],
+                                   cell_data={"gmsh:physical": [tags, ttags]},
+                                   field_data=field_data), file_format="gmsh22", binary=False)
+    with pytest.raises(ValueError, match="surface 'bottom'.*triangle 0 .*not a facet"):
+        read_mesh(path)

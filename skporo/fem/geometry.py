@@ -539,6 +539,10 @@ def read_mesh(path):
     Tag 0 means untagged (such cells are ignored). Points, vertex cells and untagged lines
     are ignored; all triangles are made counter-clockwise.
 
+    A file with ``tetra`` cells is a 3D mesh (:class:`skfem.MeshTet`): tagged tetrahedra
+    (gmsh physical volumes) become the subdomains and tagged triangles (physical
+    surfaces) the boundaries and interfaces, matched to the mesh facets by their vertices.
+
     Raises
     ------
     FileNotFoundError
@@ -562,6 +566,8 @@ def read_mesh(path):
                          f"{type(err).__name__}: {err}") from err
 
     types = [blk.type for blk in m.cells]
+    if "tetra" in types:
+        return _read_tetrahedra(m, path)
     tri_types = {"triangle", "triangle6"} & set(types)
     unsupported = sorted(set(types) - {"vertex", "line", "line3", "triangle", "triangle6"})
     if not tri_types:
@@ -827,3 +833,48 @@ def stacked_boxes(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), z=(0.0, 1e-2), n=4, names=
         bnd[iname] = lambda p, yi=yi: np.abs(p[1] - yi) < tol
     mesh = mesh.with_subdomains(sub)
     return mesh.with_boundaries(bnd, boundaries_only=False)
+
+
+def _read_tetrahedra(m, path):
+    """The 3D branch of :func:`read_mesh`: a meshio mesh with ``tetra`` cells."""
+    from skfem import MeshTet
+
+    from .geometry3d import facets_of
+
+    unsupported = sorted({b.type for b in m.cells} - {"vertex", "line", "triangle", "tetra"})
+    if unsupported:
+        raise ValueError(f"read_mesh: unsupported cell types {unsupported} in {path!r} "
+                         "(a 3D mesh: linear tetra with triangle boundary cells)")
+    key = next((k for k in ("gmsh:physical", "medit:ref") if k in m.cell_data), None)
+    if key is None:
+        raise ValueError(f"read_mesh: {path!r} has no physical tags (gmsh:physical)")
+    names = {(int(d[1]), int(d[0])): n for n, d in (m.field_data or {}).items()
+             if np.size(d) >= 2}
+    tets, tet_tags, tris = [], [], {}
+    for i, blk in enumerate(m.cells):
+        tags = np.asarray(m.cell_data[key][i], dtype=np.int64).ravel()
+        if blk.type == "tetra":
+            tets.append(np.asarray(blk.data, dtype=np.int64))
+            tet_tags.append(tags)
+        elif blk.type == "triangle":
+            for tag in np.unique(tags[tags != 0]):
+                name = names.get((2, int(tag)), f"tag{tag}")
+                tris[name] = np.concatenate([tris.get(name, np.zeros((0, 3), np.int64)),
+                                             np.asarray(blk.data, np.int64)[tags == tag]])
+    tet, tet_tags = np.concatenate(tets), np.concatenate(tet_tags)
+    used, t = np.unique(tet, return_inverse=True)
+    new = np.full(len(m.points), -1, dtype=np.int64)
+    new[used] = np.arange(used.size)
+    mesh = MeshTet(np.ascontiguousarray(np.asarray(m.points, float)[used].T),
+                   np.ascontiguousarray(t.reshape(tet.shape).T))
+    sub = {names.get((3, int(tag)), f"tag{tag}"): np.nonzero(tet_tags == tag)[0]
+           for tag in np.unique(tet_tags[tet_tags != 0])}
+    bnd = {}
+    for name, tri in tris.items():
+        if np.any(new[tri] < 0):
+            raise ValueError(f"read_mesh: surface {name!r} in {path!r} has nodes on no "
+                             "tetrahedron")
+        bnd[name] = facets_of(mesh, new[tri].T, f"read_mesh({path!r}): surface {name!r}")
+    mesh = mesh.with_subdomains(sub).with_boundaries(bnd)
+    check_mesh(mesh)
+    return mesh

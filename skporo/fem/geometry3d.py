@@ -97,7 +97,7 @@ def sphere_inclusion_mesh(L=1e-2, radius=None, h=None, h_sphere=None, quiet=True
     # the elements); element centroids would misplace the matrix's elements between the
     # polyhedral ball and the true sphere
     sub = {"A": np.nonzero(~in_b)[0], "B": np.nonzero(in_b)[0]}
-    facets = _facets_of(mesh, remap[np.concatenate(tris)].T)
+    facets = facets_of(mesh, remap[np.concatenate(tris)].T, "sphere_inclusion_mesh")
     tol = 1e-9 * L
     bnd = {"S": facets}
     bf = mesh.boundary_facets()
@@ -107,8 +107,9 @@ def sphere_inclusion_mesh(L=1e-2, radius=None, h=None, h_sphere=None, quiet=True
     return mesh.with_subdomains(sub).with_boundaries(bnd)
 
 
-def _facets_of(mesh, tri):
-    """Mesh facet indices of the triangles ``tri (3, n)`` (vertex indices)."""
+def facets_of(mesh, tri, what="mesh"):
+    """Mesh facet indices of the triangles ``tri (3, n)`` (vertex indices); ``ValueError``
+    naming ``what`` if one is not a facet."""
     key = np.sort(mesh.facets, axis=0)
     want = np.sort(tri, axis=0)
     n = mesh.nvertices
@@ -117,5 +118,8 @@ def _facets_of(mesh, tri):
     order = np.argsort(k1)
     pos = np.searchsorted(k1[order], k2)
     if np.any(pos >= k1.size) or np.any(k1[order][np.minimum(pos, k1.size - 1)] != k2):
-        raise ValueError("sphere_inclusion_mesh: a sphere triangle is not a mesh facet")
+        bad = int(np.argmax((pos >= k1.size)
+                            | (k1[order][np.minimum(pos, k1.size - 1)] != k2)))
+        raise ValueError(f"{what}: triangle {bad} (vertices {tri[:, bad].tolist()}) is not "
+                         "a facet of the tetrahedra")
     return np.sort(order[pos])
