@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,3 +122,30 @@ def test_bad_sweeps_are_refused(tmp_path):
         sweeps.run_file_tasks([tmp_path / "missing.toml"])
     with pytest.raises(ValueError, match="workers = 0"):
         sweeps.run_tasks(_tasks(), tmp_path, workers=0, progress=False)
+
+
+def test_run_files_as_tasks(tmp_path):
+    """Two copies of the own-problem run file (quick variant) as tasks: each writes its
+    own outputs and summary; the summaries equal a plain ``run_file`` of the same file."""
+    import shutil
+
+    from skporo.runfile import run_file
+
+    src = Path(__file__).parents[1] / "skporo" / "examples" / "own_problem.toml"
+    quick = {"mesh.n": 4, "time.dt": 1e-2, "time.t_end": 0.03, "output.times": [],
+             "time.linear_solver": "superlu"}
+    files = []
+    for name in ("one", "two"):
+        f = tmp_path / f"{name}.toml"
+        shutil.copy(src, f)
+        files.append(f)
+    tasks = sweeps.run_file_tasks(files, quick)
+    out = sweeps.run_file_sweep(tasks, sweeps.run_tasks(tasks, tmp_path / "tasks",
+                                                        progress=False))
+    assert set(out) == {"one", "two"}
+    ref = run_file(files[0], quiet=True, output=tmp_path / "ref", overrides=quick)
+    refsum = json.loads((ref.output_directory / "summary.json").read_text())
+    for key, r in out.items():
+        assert Path(r["output_directory"]).is_dir()
+        assert r["summary"]["interfaces"]["S"]["p"] == pytest.approx(
+            refsum["interfaces"]["S"]["p"], rel=1e-12), key
