@@ -76,12 +76,16 @@ def _coordinates(dom):
     return [c.ravel() for c in dom.x]
 
 
-def _per_level(level, key, fun):
+def _per_level(level, key, fun, dom):
     """``fun()`` once per time level (sources, boundary data, BDF histories at the
-    quadrature points), reused by every Newton iteration of that level."""
-    if key not in level.cache:
-        level.cache[key] = fun()
-    return level.cache[key]
+    quadrature points) and domain ``dom``, reused by every Newton iteration of that
+    level. The entry keeps ``dom`` and is used only for that very object: ``id(dom)`` in
+    ``key`` can be reused by another domain once ``dom`` is gone (a level evaluated on
+    several discretizations, e.g. the parts of a partition)."""
+    entry = level.cache.get(key)
+    if entry is None or entry[0] is not dom:
+        entry = level.cache[key] = (dom, fun())
+    return entry[1]
 
 
 #: ``compiled="auto"`` uses the compiled volume tangent from this many quadrature points
@@ -171,7 +175,7 @@ class WeakForm:
                 C = {"s_mix": g["mixture_momentum"] + b["b_s"] + b["b_f"],
                      "s_fluid": g["fluid_momentum"] + b["b_f"], "s_mass": g["mass"]}
                 return _checked("volume", self.histories(dom, level, C))
-            return _per_level(level, ("volume", id(dom)), data)
+            return _per_level(level, ("volume", id(dom)), data, dom)
 
         def integrand(U, C, level):
             return equations.volume(U, C, mat, level.c)
@@ -196,7 +200,7 @@ class WeakForm:
                 C = {c: g[key] for c, key in INTERFACE_SOURCES.items()}
                 C["m_s"] = dom.data["m_s"]
                 return _checked("interface", self.histories(dom, level, C, "u-", None))
-            return _per_level(level, ("interface", id(dom)), data)
+            return _per_level(level, ("interface", id(dom)), data, dom)
 
         def integrand(U, C, level):
             return equations.interface(U, C, ma, mb, mu_S, level.c)
@@ -251,7 +255,7 @@ class WeakForm:
                 C = {"n_s": dom.data["n_s"], "t_f": traction(fluid, level.t),
                      "t": traction(mix, level.t)}
                 return _checked("boundary", self.histories(dom, level, C, "u", None))
-            return _per_level(level, ("boundary", id(dom)), data)
+            return _per_level(level, ("boundary", id(dom)), data, dom)
 
         def integrand(U, C, level):
             return equations.boundary(U, C, mat, level.c)
