@@ -149,3 +149,20 @@ def test_run_files_as_tasks(tmp_path):
         assert Path(r["output_directory"]).is_dir()
         assert r["summary"]["interfaces"]["S"]["p"] == pytest.approx(
             refsum["interfaces"]["S"]["p"], rel=1e-12), key
+
+
+def test_bad_task_options_are_refused_before_any_solve(tmp_path, capsys):
+    """``--tasks`` with a per-run output, and ``skporo sweep`` without ``--tasks``: exit
+    2, the message names the option, no task directory written."""
+    from skporo.cli import main
+
+    assert main(["inclusion", "--mu-s", "1", "--tasks", str(tmp_path / "t"),
+                 "--vtu", str(tmp_path / "v")]) == 2
+    assert "--vtu: not available with --tasks" in capsys.readouterr().err
+    assert main(["mms", "--levels", "2", "--tasks", str(tmp_path / "t"),
+                 "--series", str(tmp_path / "s")]) == 2
+    assert "--series: not available with --tasks" in capsys.readouterr().err
+    toml = Path(__file__).parents[1] / "skporo" / "examples" / "own_problem.toml"
+    assert main(["sweep", str(toml)]) == 2
+    assert "--tasks DIR" in capsys.readouterr().err
+    assert not (tmp_path / "t").exists() and not (tmp_path / "v").exists()
