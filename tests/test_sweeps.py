@@ -3,6 +3,7 @@ study; a worker killed mid-sweep loses no finished result; a rerun resumes."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -86,6 +87,10 @@ def test_rerun_resumes_and_checks_parameters(tmp_path):
     ran = []
     sweeps.run_tasks(tasks, tmp_path, progress=False, on_result=lambda k, r, c: ran.append(k))
     assert ran == [tasks[1].key]
+    assert (tmp_path / f"{tasks[0].key}.json").read_bytes() == before
+    # a worker asked again for a finished task (Dask recomputes a result lost with its
+    # worker) returns the file as it is, without solving or rewriting it
+    sweeps.execute(dataclasses.asdict(tasks[0]), str(tmp_path))
     assert (tmp_path / f"{tasks[0].key}.json").read_bytes() == before
     other = sweeps.inclusion_tasks(MU[:1], layer=False, **{**SMALL, "t_end": 2e-3})
     with pytest.raises(ValueError, match=r"task 'muS_0' .* t_end = 0.003"):

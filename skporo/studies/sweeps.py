@@ -92,13 +92,17 @@ KINDS = {"inclusion": _inclusion, "mms-level": _level, "run-file": _run_file}
 
 def execute(task: dict, directory: str) -> str:
     """Run one task (a :class:`Task` as a dict) and write its result file atomically;
-    returns the file's path. This is what a worker runs."""
+    returns the file's path. This is what a worker runs. A task whose result file
+    already exists is not rerun: Dask may run a task again when the worker holding its
+    result dies, and a finished result must stay as it was."""
     from ..io import jsonable, write_json
 
     t = Task(**task)
+    path = Path(directory) / f"{t.key}.json"
+    if finished(t, directory) is not None:
+        return str(path)
     t0 = time.perf_counter()
     result = KINDS[t.kind](**t.params)
-    path = Path(directory) / f"{t.key}.json"
     write_json(path, {"format": FORMAT, "task": jsonable(asdict(t)), "result": result,
                       "host": socket.gethostname(), "pid": os.getpid(),
                       "wall_s": time.perf_counter() - t0})
@@ -194,9 +198,11 @@ def _on_dask(todo, directory, scheduler, workers, done):
         futures = {client.submit(execute, asdict(t), str(directory.resolve()), pure=False,
                                  key=f"skporo-task-{t.key}-{time.time_ns()}"): t
                    for t in todo}
-        for fut in as_completed(futures):
+        for fut in as_completed(list(futures)):
             fut.result()            # a task's exception is raised here, by name
-            done(futures[fut], client)
+            t = futures.pop(fut)
+            fut.release()           # its file is written: the scheduler may forget it
+            done(t, client)
     finally:
         client.close()
         if cluster is not None:
