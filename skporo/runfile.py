@@ -15,6 +15,9 @@ Tables (``?`` = optional)::
                                   interface_names?, diagonal?, h_interface?, ny?)
                                   or geometry = "inclusion" (L?, radius?, h?, h_circle?,
                                   order?; needs gmsh)
+                                  or, in 3D, geometry = "stacked_boxes" (x, y, z, n?,
+                                  names?, interface_names?) or "sphere_inclusion" (L?,
+                                  radius?, h?, h_sphere?; needs gmsh)
     [materials.<subdomain>]       rho_s, rho_f, mu_D, mu_B_bar, mu_f_bar, phi_Rs, kappa_s,
                                   mu_Re (all required), one table per mesh subdomain
     [interfaces.<tag>]?           minus, plus (subdomains; m from minus into plus),
@@ -36,11 +39,15 @@ Tables (``?`` = optional)::
     [[output.points]]?            name, at = [X, Y] or [[X, Y], ...], fields?
     [[output.lines]]?             name, from, to, n? = 101, fields?
 
+The mesh sets the dimension: triangles 2D, tetrahedra 3D. In 3D every vector above has
+three components (``[x, y, z]``), a stress is 3 x 3, a point is ``[X, Y, Z]`` and ``Z`` a
+coordinate.
+
 Expressions (boundary values, body forces, initial data, and any number) are parsed by
 :func:`mms.expr.parse_expression`, the whitelist of the ``mms`` case files (numbers,
 ``+ - * / **``, ``sin cos tan exp log sqrt sinh cosh tanh asin acos atan atan2 abs Min
 Max``, ``pi``; never ``eval``), then compiled with sympy's ``lambdify``. Names: the
-reference coordinates ``X``, ``Y`` [m], the time ``t`` [s] (not in ``[initial]``), the
+reference coordinates ``X``, ``Y`` (and ``Z``) [m], the time ``t`` [s] (not in ``[initial]``), the
 ``[parameters]``, and in ``[body_force]`` and the subdomain fields of ``[initial]`` the
 material parameters of the subdomain where it is evaluated (``rho_f``, ``phi_Rs``, ...).
 
@@ -101,15 +108,23 @@ GEOMETRY_KEYS = {
     "stacked_rectangles": ("x", "y", "n", "names", "interface_names", "diagonal",
                            "h_interface", "ny"),
     "inclusion": ("L", "radius", "h", "h_circle", "order"),
+    "stacked_boxes": ("x", "y", "z", "n", "names", "interface_names"),
+    "sphere_inclusion": ("L", "radius", "h", "h_sphere"),
 }
+#: Dimension of the meshes of each built-in geometry (a mesh file's is its cells').
+GEOMETRY_DIM = {"stacked_rectangles": 2, "inclusion": 2, "stacked_boxes": 3,
+                "sphere_inclusion": 3}
 BOUNDARY_KEYS = {
     "dirichlet": ("kind", "field", "tags", "components", "value", "subdomains"),
     "traction": ("kind", "of", "tags", "value", "stress"),
     "impermeable": ("kind", "tags", "subdomains"),
 }
 DIRICHLET_FIELDS = {"u": "solid displacement [m]", "v": "fluid velocity [m/s]"}
-COMPONENTS = {"x": 0, "y": 1}
-INITIAL_FIELDS = {"u_s": 2, "v_s": 2, "v_f": 2, "p": 1, "iota": 1}
+#: Component names of vectors (the first ``dim`` of them).
+AXES = "xyz"
+#: Initial fields: vector or scalar.
+INITIAL_FIELDS = {"u_s": "vector", "v_s": "vector", "v_f": "vector", "p": "scalar",
+                  "iota": "scalar"}
 INITIAL_SUBDOMAIN_FIELDS = ("v_f", "p")
 INITIAL_INTERFACE_FIELDS = ("iota",)
 #: ``[time]`` key -> kind of value (checked here; ranges and cross-checks by
@@ -127,7 +142,7 @@ NAME_RULE = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 PARAMETER_RULE = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 #: Names a parameter may not have (besides the material parameters and the functions of
 #: :mod:`mms.expr`).
-RESERVED = {"X", "Y", "x", "y", "t", "pi", "E"}
+RESERVED = {"X", "Y", "Z", "x", "y", "z", "t", "pi", "E"}
 #: A rate of ``kind = "impermeable"`` is evaluated at ``t (1 - LEFT)``: the derivative
 #: from the left at a kink of the prescribed history (robust to a few ulp in ``n dt``).
 LEFT = 1e-12
@@ -209,22 +224,23 @@ def material_parameters() -> dict:
     return MATERIAL_PARAMETERS
 
 
-def symbol_groups() -> dict:
-    """Name groups of run-file expressions: ``coords`` (``X``, ``Y``), ``time``
-    (``t``), ``materials`` (the material parameters)."""
-    return {"coords": ("X", "Y"), "time": ("t",), "materials": tuple(material_parameters())}
+def symbol_groups(dim: int = 2) -> dict:
+    """Name groups of run-file expressions: ``coords`` (``X``, ``Y``, and ``Z`` in 3D),
+    ``time`` (``t``), ``materials`` (the material parameters)."""
+    return {"coords": ("X", "Y", "Z")[:dim], "time": ("t",),
+            "materials": tuple(material_parameters())}
 
 
 @functools.cache
 def _all_symbols() -> dict:
     import sympy as sp
 
-    return {k: sp.Symbol(k, real=True) for g in symbol_groups().values() for k in g}
+    return {k: sp.Symbol(k, real=True) for g in symbol_groups(3).values() for k in g}
 
 
-def symbols(*groups) -> dict:
+def symbols(*groups, dim: int = 2) -> dict:
     """The real sympy symbols of the name ``groups`` of :func:`symbol_groups`."""
-    s, g = _all_symbols(), symbol_groups()
+    s, g = _all_symbols(), symbol_groups(dim)
     return {k: s[k] for name in groups for k in g[name]}
 
 
@@ -241,8 +257,9 @@ def _printer():
     return ExactFloats
 
 
-def compile_expressions(exprs):
-    """``f(X, Y, t) -> list`` of the values of the sympy expressions ``exprs`` (numpy).
+def compile_expressions(exprs, dim: int = 2):
+    """``f(X, Y, t)`` (``f(X, Y, Z, t)`` for ``dim = 3``) ``-> list`` of the values of
+    the sympy expressions ``exprs`` (numpy).
 
     ``lambdify`` prints the expressions, which passed the :mod:`mms.expr` whitelist, as
     numpy code; floats are printed exactly."""
@@ -250,27 +267,29 @@ def compile_expressions(exprs):
 
     printer = _printer()({"fully_qualified_modules": False, "inline": True,
                           "allow_unknown_functions": False, "user_functions": {}})
-    s = symbols("coords", "time")
-    return sp.lambdify((s["X"], s["Y"], s["t"]), list(exprs), modules="numpy",
-                       printer=printer)
+    s = symbols("coords", "time", dim=dim)
+    return sp.lambdify(tuple(s.values()), list(exprs), modules="numpy", printer=printer)
 
 
 class DataField:
     """Problem data (a Dirichlet value, traction, body force, initial field) compiled
-    from whitelisted expressions.
+    from whitelisted expressions, in ``dim`` = 2 or 3 dimensions.
 
     ``exprs``: flat list of sympy expressions (components in C order of ``shape``:
-    ``()`` scalar, ``(2,)`` vector, ``(2, 2)`` stress). Called as ``(X, Y, t, where)`` it
-    returns an array of shape ``shape + X.shape``. Expressions with material parameters
-    are compiled once per subdomain ``where`` with that subdomain's values. ``left``:
-    evaluate at ``t (1 - LEFT)`` (a rate taken from the left at kinks)."""
+    ``()`` scalar, ``(dim,)`` vector, ``(dim, dim)`` stress). Called as ``(X, Y, t,
+    where)`` (``(X, Y, Z, t, where)`` in 3D, the signature of every data callback of
+    :class:`Problem`) it returns an array of shape ``shape + X.shape``. Expressions with
+    material parameters are compiled once per subdomain ``where`` with that subdomain's
+    values. ``left``: evaluate at ``t (1 - LEFT)`` (a rate taken from the left at
+    kinks)."""
 
-    def __init__(self, exprs, shape, materials=None, left=False, label="data"):
+    def __init__(self, exprs, shape, materials=None, left=False, label="data", dim=2):
         self.exprs = list(exprs)
         self.shape = tuple(shape)
         self.materials = materials or {}
         self.left = left
         self.label = label
+        self.dim = dim
         mats = set(symbols("materials").values())
         self.uses_materials = any(e.free_symbols & mats for e in self.exprs)
         self._compiled: dict = {}
@@ -293,33 +312,38 @@ class DataField:
                 values = {s: sp.Float(float(getattr(mat, k)))
                           for k, s in symbols("materials").items()}
                 exprs = [e.subs(values) for e in exprs]
-            self._compiled[key] = compile_expressions(exprs)
+            self._compiled[key] = compile_expressions(exprs, self.dim)
         return self._compiled[key]
 
-    def __call__(self, X, Y, t=0.0, where=None):
-        X = np.asarray(X, dtype=float)
-        Y = np.asarray(Y, dtype=float)
-        t = float(t)
+    def __call__(self, *args):
+        if not self.dim <= len(args) <= self.dim + 2:
+            raise TypeError(f"{self.label}: called with {len(args)} arguments; expected "
+                            f"the {self.dim} coordinates, then t and where (optional)")
+        coords = [np.asarray(c, dtype=float) for c in args[:self.dim]]
+        t = float(args[self.dim]) if len(args) > self.dim else 0.0
+        where = args[self.dim + 1] if len(args) > self.dim + 1 else None
         if self.left:
             t -= LEFT * abs(t)
         fun = self._function(where)
-        out = np.empty((len(self.exprs),) + X.shape)
+        shape = np.broadcast_shapes(*(c.shape for c in coords))
+        out = np.empty((len(self.exprs),) + shape)
         with np.errstate(all="ignore"):   # non-finite values are reported by the caller
-            for i, v in enumerate(fun(X, Y, t)):
-                out[i] = np.broadcast_to(np.asarray(v, dtype=float), X.shape)
-        return out.reshape(self.shape + X.shape)
+            for i, v in enumerate(fun(*coords, t)):
+                out[i] = np.broadcast_to(np.asarray(v, dtype=float), shape)
+        return out.reshape(self.shape + shape)
 
 
-def _initial_function(fields):
-    """``initial(key, X, Y, where)`` of :class:`Problem` from ``{(key, where): DataField}``
-    (``where`` None: everywhere); zero for fields not given."""
+def _initial_function(fields, dim=2):
+    """``initial(key, X, Y, [Z,] where)`` of :class:`Problem` from ``{(key, where):
+    DataField}`` (``where`` None: everywhere); zero for fields not given."""
 
-    def initial(key, X, Y, where):
+    def initial(key, *args):
+        coords, where = args[:-1], args[-1]
         fun = fields.get((key, where), fields.get((key, None)))
         if fun is None:
-            ncomp = INITIAL_FIELDS.get(key, 1)
-            return np.zeros((ncomp,) + np.shape(X) if ncomp > 1 else np.shape(X))
-        return fun(X, Y, 0.0, where)
+            shape = np.shape(coords[0])
+            return np.zeros((dim,) + shape if INITIAL_FIELDS.get(key) == "vector" else shape)
+        return fun(*coords, 0.0, where)
 
     return initial
 
@@ -348,6 +372,7 @@ class _Reader:
         self.source = source
         self.base = base
         self.params = {}   # name -> sympy Float
+        self.dim = 2       # the mesh's, known once [mesh] is read
 
     def error(self, table: str, key: str | None, message: str) -> RunFileError:
         where = f"{table} {key}" if key else table
@@ -438,10 +463,21 @@ class _Reader:
             raise self.error(table, key, f"{dup[0]!r} is listed twice")
         return list(value)
 
+    @property
+    def axes(self) -> str:
+        """The component names of vectors: ``x, y`` (and ``z`` in 3D)."""
+        return AXES[:self.dim]
+
+    @property
+    def coords(self) -> str:
+        """The reference coordinates: ``X, Y`` (and ``Z`` in 3D)."""
+        return ", ".join(self.axes.upper())
+
     def point(self, value, table, key):
-        """``[X, Y]`` [m]."""
-        if not isinstance(value, list) or len(value) != 2:
-            raise self.error(table, key, f"expected a point [X, Y] [m], got {_show(value)}")
+        """``[X, Y]`` (``[X, Y, Z]`` in 3D) [m]."""
+        if not isinstance(value, list) or len(value) != self.dim:
+            raise self.error(table, key, f"expected a point [{self.coords}] [m], got "
+                             f"{_show(value)}")
         return np.array([self.number(v, table, f"{key}[{i}]") for i, v in enumerate(value)])
 
     def expression(self, value, table, key, symbols):
@@ -458,17 +494,18 @@ class _Reader:
         except ExpressionError as exc:
             msg = str(exc)
             hint = ""
-            if re.search(r"unknown name '[xy]'", msg):
-                hint = " (coordinates are the reference X, Y [m])"
+            if re.search(r"unknown name '[xyzZ]'", msg):
+                hint = f" (coordinates are the reference {self.coords} [m])"
             elif "unknown name 't'" in msg:
                 hint = " (initial data are at t = 0: no t)"
             raise RunFileError(f"{self.source}: {msg}{hint}") from None
 
-    def expressions(self, value, table, key, symbols, n):
-        """A list of ``n`` expressions (components)."""
+    def expressions(self, value, table, key, symbols):
+        """A list of ``dim`` expressions (the components of a vector)."""
+        n = self.dim
         if not isinstance(value, list) or len(value) != n:
             raise self.error(table, key, f"expected a list of {n} expressions "
-                             f"(components x, y), got {_show(value)}")
+                             f"(components {', '.join(self.axes)}), got {_show(value)}")
         return [self.expression(v, table, f"{key}[{i}]", symbols) for i, v in enumerate(value)]
 
 
@@ -503,12 +540,16 @@ def parse_parameters(r: _Reader, d) -> None:
 
 @dataclass
 class MeshSpec:
-    """How to get the mesh: ``kind`` ``"file"`` (``path``) or a geometry of
-    :mod:`skporo.fem.geometry` with keyword arguments ``args``."""
+    """How to get the mesh: ``kind`` ``"file"`` (``path``; the file is read when the
+    table is, for its dimension, into ``mesh``) or a geometry of
+    :mod:`skporo.fem.geometry` / :mod:`skporo.fem.geometry3d` with keyword arguments
+    ``args``. ``dim``: 2 (triangles) or 3 (tetrahedra)."""
 
     kind: str
     path: Path | None = None
     args: dict = field(default_factory=dict)
+    dim: int = 2
+    mesh: object = None
 
 
 def parse_mesh(r: _Reader, d) -> MeshSpec:
@@ -525,24 +566,32 @@ def parse_mesh(r: _Reader, d) -> MeshSpec:
         if not path.is_file():
             raise r.error(t, "file", f"no such mesh file {name!r} (looked for "
                           f"{str(path)!r}; a relative path is relative to the run file)")
-        return MeshSpec("file", path=path)
+        from .fem.geometry import read_mesh
+
+        try:
+            mesh = read_mesh(path)
+        except (ValueError, OSError) as exc:
+            raise r.error(t, "file", str(exc)) from None
+        r.dim = mesh.dim()
+        return MeshSpec("file", path=path, dim=r.dim, mesh=mesh)
     kind = r.string(m["geometry"], t, "geometry", choices=tuple(GEOMETRY_KEYS))
     r.keys(m, t, ("geometry",) + GEOMETRY_KEYS[kind])
+    r.dim = GEOMETRY_DIM[kind]
     args = {}
-    if kind == "stacked_rectangles":
-        for k in ("x", "y"):
+    if kind in ("stacked_rectangles", "stacked_boxes"):
+        for k in ("x", "y", "z")[:r.dim]:
             if k not in m:
                 raise r.error(t, k, "missing")
             v = m[k]
-            if not isinstance(v, list) or len(v) < 2 or (k == "x" and len(v) != 2):
-                raise r.error(t, k, f"expected {'[x0, x1]' if k == 'x' else '[y0, y1, ...]'}"
+            if not isinstance(v, list) or len(v) < 2 or (k != "y" and len(v) != 2):
+                raise r.error(t, k, f"expected {'[y0, y1, ...]' if k == 'y' else f'[{k}0, {k}1]'}"
                               f" [m], got {_show(v)}")
             vals = [r.number(e, t, f"{k}[{i}]") for i, e in enumerate(v)]
             if any(b <= a for a, b in zip(vals[:-1], vals[1:], strict=False)):
                 raise r.error(t, k, f"coordinates must increase, got {_show(v)}")
             args[k] = tuple(vals)
         nsub = len(args["y"]) - 1
-        args["n"] = r.integer(m.get("n", 8), t, "n", lo=1)
+        args["n"] = r.integer(m.get("n", 8 if r.dim == 2 else 4), t, "n", lo=1)
         names = m.get("names", [chr(ord("A") + i) for i in range(nsub)])
         args["names"] = tuple(r.strings(names, t, "names", single=False))
         if len(args["names"]) != nsub:
@@ -564,12 +613,12 @@ def parse_mesh(r: _Reader, d) -> MeshSpec:
                 raise r.error(t, "ny", f"expected {nsub} row counts, got {_show(ny)}")
             args["ny"] = tuple(r.integer(v, t, f"ny[{i}]", lo=1) for i, v in enumerate(ny))
     else:
-        for k in ("L", "radius", "h", "h_circle"):
+        for k in ("L", "radius", "h", "h_circle", "h_sphere"):
             if k in m:
                 args[k] = r.number(m[k], t, k, 0.0, True)
         if "order" in m:
             args["order"] = r.integer(m["order"], t, "order", lo=1, hi=2)
-    return MeshSpec(kind, args=args)
+    return MeshSpec(kind, args=args, dim=r.dim)
 
 
 def parse_materials(r: _Reader, d) -> dict:
@@ -633,7 +682,7 @@ class BoundarySpec:
     kind: str
     tags: tuple
     quantity: str | None = None
-    components: tuple = (0, 1)
+    components: tuple = ()
     values: list = field(default_factory=list)
     of: str | None = None
     stress: bool = False
@@ -667,35 +716,39 @@ def parse_boundary(r: _Reader, d) -> list[BoundarySpec]:
             if b.subdomains is not None and b.quantity != "v":
                 raise r.error(t, "subdomains", "only for field = \"v\" (u is one field over "
                               "all subdomains)")
-            comps = r.strings(e.get("components", ["x", "y"]), t, "components")
+            comps = r.strings(e.get("components", list(r.axes)), t, "components")
             for c in comps:
-                if c not in COMPONENTS:
-                    raise r.error(t, "components", f"{c!r} is not a component (x, y)")
-            b.components = tuple(COMPONENTS[c] for c in comps)
+                if c not in r.axes:
+                    raise r.error(t, "components", f"{c!r} is not a component "
+                                  f"({', '.join(r.axes)})")
+            b.components = tuple(r.axes.index(c) for c in comps)
             value = e["value"]
+            names = symbols("coords", "time", dim=r.dim)
             if isinstance(value, list):
                 if len(value) != len(comps):
                     raise r.error(t, "value", f"{len(value)} expressions for {len(comps)} "
                                   f"component(s) {_names(comps)}")
-                b.values = [r.expression(v, t, f"value[{j}]", symbols("coords", "time"))
+                b.values = [r.expression(v, t, f"value[{j}]", names)
                             for j, v in enumerate(value)]
             else:   # one expression for every component
-                b.values = [r.expression(value, t, "value", symbols("coords", "time"))] * len(comps)
+                b.values = [r.expression(value, t, "value", names)] * len(comps)
         elif kind == "traction":
             b.of = r.string(e["of"], t, "of", ("fluid", "mixture"))
+            vec = "[" + ", ".join(f"t{a}" for a in r.axes) + "]"
+            mat = "[" + ", ".join("[" + ", ".join(f"s{a}{c}" for c in r.axes) + "]"
+                                  for a in r.axes) + "]"
             if ("value" in e) == ("stress" in e):
-                raise r.error(t, "value", "give either value = [tx, ty] (a traction [Pa]) "
-                              "or stress = [[sxx, sxy], [syx, syy]] [Pa], not both or neither")
+                raise r.error(t, "value", f"give either value = {vec} (a traction [Pa]) "
+                              f"or stress = {mat} [Pa], not both or neither")
+            names = symbols("coords", "time", dim=r.dim)
             if "value" in e:
-                b.values = r.expressions(e["value"], t, "value", symbols("coords", "time"), 2)
+                b.values = r.expressions(e["value"], t, "value", names)
             else:
                 s = e["stress"]
-                if not isinstance(s, list) or len(s) != 2:
-                    raise r.error(t, "stress", f"expected [[sxx, sxy], [syx, syy]], got "
-                                  f"{_show(s)}")
-                names = symbols("coords", "time")
+                if not isinstance(s, list) or len(s) != r.dim:
+                    raise r.error(t, "stress", f"expected {mat}, got {_show(s)}")
                 b.values = [v for j, row in enumerate(s)
-                            for v in r.expressions(row, t, f"stress[{j}]", names, 2)]
+                            for v in r.expressions(row, t, f"stress[{j}]", names)]
                 b.stress = True
         out.append(b)
     return out
@@ -707,8 +760,8 @@ def parse_body_force(r: _Reader, d, materials) -> dict:
     t = "[body_force]"
     bf = r.table(d, t, "body_force")
     r.keys(bf, t, ("solid", "fluid"))
-    names = symbols("coords", "time", "materials")
-    return {k: DataField(r.expressions(v, t, k, names, 2), (2,), materials,
+    names = symbols("coords", "time", "materials", dim=r.dim)
+    return {k: DataField(r.expressions(v, t, k, names), (r.dim,), materials, dim=r.dim,
                          label=f"{t} {k}") for k, v in bf.items()}
 
 
@@ -720,12 +773,12 @@ def parse_initial(r: _Reader, d, materials) -> dict:
     out = {}
 
     def one(key, value, table, where):
-        ncomp = INITIAL_FIELDS[key]
+        vector = INITIAL_FIELDS[key] == "vector"
         names = symbols("coords", *(("materials",) if key in INITIAL_SUBDOMAIN_FIELDS
-                                     else ()))
-        exprs = (r.expressions(value, table, key, names, 2) if ncomp == 2
+                                     else ()), dim=r.dim)
+        exprs = (r.expressions(value, table, key, names) if vector
                  else [r.expression(value, table, key, names)])
-        out[(key, where)] = DataField(exprs, (2,) if ncomp == 2 else (), materials,
+        out[(key, where)] = DataField(exprs, (r.dim,) if vector else (), materials, dim=r.dim,
                                       label=f"{table} {key}")
 
     for k, v in ini.items():
@@ -848,17 +901,24 @@ def build_mesh(r: _Reader, spec: MeshSpec):
     key = "file" if spec.kind == "file" else "geometry"
     try:
         if spec.kind == "file":
-            mesh = geometry.read_mesh(spec.path)
+            mesh = spec.mesh if spec.mesh is not None else geometry.read_mesh(spec.path)
         elif spec.kind == "stacked_rectangles":
             mesh = geometry.stacked_rectangles(**spec.args)
+        elif spec.kind == "stacked_boxes":
+            mesh = geometry.stacked_boxes(**spec.args)
         else:
             try:
                 import gmsh  # noqa: F401
             except ImportError as exc:
-                raise r.error("[mesh]", key, f"geometry 'inclusion' meshes with gmsh, which "
-                              f"is not usable here ({exc}); install it with pip install "
-                              "'skporo[gmsh]'") from None
-            mesh = geometry.inclusion_mesh(**spec.args)
+                raise r.error("[mesh]", key, f"geometry {spec.kind!r} meshes with gmsh, "
+                              f"which is not usable here ({exc}); install it with pip "
+                              "install 'skporo[gmsh]'") from None
+            if spec.kind == "inclusion":
+                mesh = geometry.inclusion_mesh(**spec.args)
+            else:
+                from .fem.geometry3d import sphere_inclusion_mesh
+
+                mesh = sphere_inclusion_mesh(**spec.args)
         return geometry.check_mesh(mesh)
     except (ValueError, OSError) as exc:
         if isinstance(exc, RunFileError):
@@ -950,10 +1010,13 @@ def check_outputs(r, mesh, interfaces, out: OutputSpec):
     def inside(P):
         for j in range(P.shape[1]):
             try:
-                finder(P[0, j:j + 1], P[1, j:j + 1])
+                finder(*P[:, j:j + 1])
             except ValueError:
                 return j
         return None
+
+    def shown(p):
+        return "(" + ", ".join(f"{c:g}" for c in p) + ")"
 
     for i, s in enumerate(out.points, start=1):
         t = f"[[output.points]] #{i}"
@@ -961,15 +1024,14 @@ def check_outputs(r, mesh, interfaces, out: OutputSpec):
             check_field_name(r, f, t, "fields", subs, itfs)
         j = inside(s.points)
         if j is not None:
-            raise r.error(t, "at", f"point ({s.points[0, j]:g}, {s.points[1, j]:g}) lies "
-                          "outside the mesh")
+            raise r.error(t, "at", f"point {shown(s.points[:, j])} lies outside the mesh")
     for i, s in enumerate(out.lines, start=1):
         t = f"[[output.lines]] #{i}"
         for f in s.fields:
             check_field_name(r, f, t, "fields", subs, itfs)
         for key, p in (("from", s.start), ("to", s.end)):
             if inside(p[:, None]) is not None:
-                raise r.error(t, key, f"point ({p[0]:g}, {p[1]:g}) lies outside the mesh")
+                raise r.error(t, key, f"point {shown(p)} lies outside the mesh")
 
 
 def check_output_directory(path: Path, source: str, label: str) -> None:
@@ -998,13 +1060,14 @@ def is_run_output(directory) -> bool:
 
 # -- boundary conditions -----------------------------------------------------------------
 def normal_component(mesh, tag):
-    """0 if every facet of ``tag`` is vertical (normal along x), 1 if every one is
-    horizontal (normal along y), else None."""
+    """The axis (0: x, 1: y, 2: z) along which the normal of every facet of ``tag``
+    lies (the facets have no extent along it), else None."""
     f = np.asarray(mesh.boundaries[tag], dtype=int)
-    d = mesh.p[:, mesh.facets[1, f]] - mesh.p[:, mesh.facets[0, f]]
-    length = np.linalg.norm(d, axis=0)
-    for comp in (0, 1):   # normal along x: no x extent of the facets, and vice versa
-        if np.all(np.abs(d[comp]) <= 1e-9 * length):
+    v = mesh.p[:, mesh.facets[:, f]]                  # (dim, vertices per facet, nf)
+    extent = v.max(axis=1) - v.min(axis=1)            # (dim, nf)
+    size = np.linalg.norm(extent, axis=0)
+    for comp in range(mesh.dim()):
+        if np.all(extent[comp] <= 1e-9 * size):
             return comp
     return None
 
@@ -1025,7 +1088,7 @@ def impermeable_rates(r, mesh, b: BoundarySpec, boundary):
         source = next((u for u in boundary if u.kind == "dirichlet" and u.quantity == "u"
                        and tag in u.tags and comp in u.components), None)
         if source is None:
-            axis = "xy"[comp]
+            axis = AXES[comp]
             raise r.error(b.label, "tags", f"impermeable on {tag!r}: the normal component "
                           f"({axis}) of u is not prescribed there, so v_s.n is unknown; "
                           f"prescribe u ({axis}) on {tag!r} with a dirichlet entry, or give "
@@ -1039,35 +1102,39 @@ def impermeable_rates(r, mesh, b: BoundarySpec, boundary):
     return out
 
 
-def _dirichlet_value(exprs, shape, label, left=False):
+def _dirichlet_value(exprs, shape, label, dim, left=False):
     """A float when every component is the same constant (as in the Python API), else a
     :class:`DataField`."""
     if all(not e.free_symbols for e in exprs) and len({float(e) for e in exprs}) == 1:
         return float(exprs[0])
-    return DataField(exprs, shape, left=left, label=label)
+    return DataField(exprs, shape, left=left, label=label, dim=dim)
 
 
 def build_conditions(r, mesh, boundary):
     """:class:`Dirichlet` and :class:`Traction` lists of the ``[[boundary]]`` entries."""
     from .model.problem import Dirichlet, Traction
 
+    dim = mesh.dim()
     dirichlet, tractions = [], []
     for b in boundary:
         if b.kind == "dirichlet":
-            comp = None if len(b.components) == 2 else b.components[0]
-            shape = (2,) if comp is None else ()
-            if comp is None and b.components != (0, 1):   # ["y", "x"]: reorder
-                b.values = [b.values[b.components.index(c)] for c in (0, 1)]
-                b.components = (0, 1)
-            dirichlet.append(Dirichlet(b.quantity, b.tags, _dirichlet_value(
-                b.values, shape, f"{b.label} value"), comp, b.subdomains))
+            if len(b.components) == dim:   # every component, as a vector in axis order
+                b.values = [b.values[b.components.index(c)] for c in range(dim)]
+                b.components = tuple(range(dim))
+                dirichlet.append(Dirichlet(b.quantity, b.tags, _dirichlet_value(
+                    b.values, (dim,), f"{b.label} value", dim), None, b.subdomains))
+                continue
+            for c, v in zip(b.components, b.values, strict=True):   # one per component
+                dirichlet.append(Dirichlet(b.quantity, b.tags, _dirichlet_value(
+                    [v], (), f"{b.label} value ({AXES[c]})", dim), c, b.subdomains))
         elif b.kind == "traction":
             tractions.append(Traction(b.of, b.tags, DataField(
-                b.values, (2, 2) if b.stress else (2,), label=f"{b.label} value")))
+                b.values, (dim, dim) if b.stress else (dim,), label=f"{b.label} value",
+                dim=dim)))
         else:
             for tag, comp, rate in impermeable_rates(r, mesh, b, boundary):
                 dirichlet.append(Dirichlet("v", (tag,), _dirichlet_value(
-                    [rate], (), f"{b.label} (rate on {tag!r})", left=True), comp,
+                    [rate], (), f"{b.label} (rate on {tag!r})", dim, left=True), comp,
                     b.subdomains))
     return dirichlet, tractions
 
@@ -1176,7 +1243,7 @@ def load_run(path, output=None, overrides=None, quiet=False) -> Run:
     dirichlet, tractions = build_conditions(r, mesh, boundary)
     problem = Problem(mesh, materials, interfaces, dirichlet=dirichlet, tractions=tractions,
                       body_force_solid=body.get("solid"), body_force_fluid=body.get("fluid"),
-                      initial=_initial_function(initial) if initial else None,
+                      initial=_initial_function(initial, r.dim) if initial else None,
                       rigid_skeleton=rigid)
     try:
         problem.check()
@@ -1213,17 +1280,17 @@ def _columns(name, values):
     values = np.asarray(values)
     if values.ndim == 1:
         return [name], values[None]
-    return [f"{name}_{c}" for c in "xy"[:values.shape[0]]], values
+    return [f"{name}_{c}" for c in AXES[:values.shape[0]]], values
 
 
 def sample_points(result, s: PointSample):
-    """``{field: ndarray (ntimes, [2,] n)}`` at every stored time."""
+    """``{field: ndarray (ntimes, [dim,] n)}`` at every stored time."""
     return {f: np.array([result.evaluate(f, s.points, t) for t in result.times])
             for f in s.fields}
 
 
 def sample_line(result, s: LineSample):
-    """``(s, X (2, m), {field: ndarray (ntimes, [2,] m)})`` along the line at every stored
+    """``(s, X (dim, m), {field: ndarray (ntimes, [dim,] m)})`` along the line at every stored
     time; interface crossings only when every field is unrestricted (the same positions
     for all of them)."""
     from .post.probe import QUANTITIES
@@ -1283,9 +1350,10 @@ def write_samples(result, out: OutputSpec, d: Path) -> dict:
         vals = sample_points(result, s)
         units = _units(s.fields)
         doc["units"].update(units)
-        doc["points"][s.name] = {"X": s.points[0], "Y": s.points[1],
+        coords = AXES[:s.points.shape[0]].upper()
+        doc["points"][s.name] = {**dict(zip(coords, s.points, strict=True)),
                                  "fields": {f: v for f, v in vals.items()}}
-        header = ["t [s]", "point", "X [m]", "Y [m]"]
+        header = ["t [s]", "point"] + [f"{c} [m]" for c in coords]
         cols = [_columns(f, vals[f][0]) for f in s.fields]
         header += [f"{c} [{units[f]}]" for f, (names, _) in zip(s.fields, cols, strict=True)
                    for c in names]
@@ -1293,24 +1361,25 @@ def write_samples(result, out: OutputSpec, d: Path) -> dict:
         for i, t in enumerate(times):
             blocks = [_columns(f, vals[f][i])[1] for f in s.fields]
             for j in range(s.points.shape[1]):
-                rows.append([t, j, s.points[0, j], s.points[1, j]]
+                rows.append([t, j, *s.points[:, j]]
                             + [float(v) for b in blocks for v in b[:, j]])
         atomic_write_bytes(d / f"points_{s.name}.csv", _csv_text(header, rows))
     for s in out.lines:
         dist, P, vals = sample_line(result, s)
         units = _units(s.fields)
         doc["units"].update(units)
-        doc["lines"][s.name] = {"from": s.start, "to": s.end, "s": dist, "X": P[0],
-                                "Y": P[1], "fields": vals}
+        coords = AXES[:P.shape[0]].upper()
+        doc["lines"][s.name] = {"from": s.start, "to": s.end, "s": dist,
+                                **dict(zip(coords, P, strict=True)), "fields": vals}
         cols = [_columns(f, vals[f][0]) for f in s.fields]
-        header = ["t [s]", "s [m]", "X [m]", "Y [m]"] + [
+        header = ["t [s]", "s [m]"] + [f"{c} [m]" for c in coords] + [
             f"{c} [{units[f]}]" for f, (names, _) in zip(s.fields, cols, strict=True)
             for c in names]
         rows = []
         for i, t in enumerate(times):
             blocks = [_columns(f, vals[f][i])[1] for f in s.fields]
             for j in range(dist.size):
-                rows.append([t, dist[j], P[0, j], P[1, j]]
+                rows.append([t, dist[j], *P[:, j]]
                             + [float(v) for b in blocks for v in b[:, j]])
         atomic_write_bytes(d / f"line_{s.name}.csv", _csv_text(header, rows))
     if out.points or out.lines:
@@ -1332,7 +1401,7 @@ def write_outputs(run: Run, result, directory=None, wall_s=None) -> Path:
         The output directory.
     """
     from .io import atomic_write_bytes, replace_directory, write_json
-    from .post.results import jump_norms
+    from .post.results import interface_jump_norms
     from .post.series import write_series
 
     target = Path(directory) if directory is not None else run.output.directory
@@ -1355,7 +1424,9 @@ def write_outputs(run: Run, result, directory=None, wall_s=None) -> Path:
             "format": FORMAT, "version": 1, "title": run.title,
             "run_file": str(Path(run.path).resolve()), "times": result.times,
             "wall_s": wall_s, "stats": stats, "files": files,
-            "interfaces": {s: jump_norms(result.jumps(s)) for s in run.problem.interfaces},
+            "interfaces": {s: interface_jump_norms(result.solver, result.states[-1],
+                                                   result.solid_velocities[-1], s)
+                           for s in run.problem.interfaces},
         })
         replace_directory(tmp, target)
     except BaseException:

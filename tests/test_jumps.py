@@ -4,7 +4,7 @@ solution does; the normal filtration velocity is continuous in the multiplier's 
 import numpy as np
 import pytest
 
-from skporo.post.results import jump_norms
+from skporo.post.results import interface_jump_norms, jump_norms
 from skporo.solver import Solver, SolverOptions
 from skporo.studies.mms_problem import mms_problem
 
@@ -49,6 +49,18 @@ def test_pressure_and_tangential_velocity_jump(runs, paper_case):
     # the computed jumps converge to the exact (non-zero) jumps
     for k in ("p", "vflt_t", "vflt_n"):
         assert errs[1][k] < errs[0][k] < 0.5, (k, errs)
+
+
+def test_jump_norms_without_the_profile_equal_the_profile_norms(runs):
+    """:func:`interface_jump_norms` (any dimension: the tangential jump as a vector) is
+    the norm of the 2D arc-length profile (the tangential jump as a scalar)."""
+    for s, res in runs.values():
+        ref = jump_norms(res.jumps("S"))
+        got = interface_jump_norms(s, res.states[-1], res.solid_velocities[-1], "S")
+        for k in ("vflt_n", "vflt_t", "p"):
+            assert got[k] == pytest.approx(ref[k], rel=1e-12), k
+    with pytest.raises(ValueError, match="no interface named 'T'"):
+        interface_jump_norms(s, res.states[-1], res.solid_velocities[-1], "T")
 
 
 def test_normal_filtration_velocity_weakly_continuous():

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 
 from skporo.fem.discretization import Layout
-from skporo.fem.geometry import stacked_rectangles
+from skporo.fem.geometry import stacked_boxes, stacked_rectangles
 from skporo.model.materials import Material
 from skporo.model.problem import Dirichlet, InterfaceSpec, Problem
 from skporo.post.results import jump_norms
@@ -65,6 +65,42 @@ def build(n=16):
 
     return Problem(mesh, materials, interfaces, dirichlet=dirichlet,
                    body_force_solid=gravity_solid, body_force_fluid=gravity_fluid)
+
+
+def build_3d(n=4):
+    """The same sample as a 1 cm block in 3D (``own_problem_3d.toml``): boxes stacked in
+    Y with the interface at Y = 5 mm, tetrahedra; every callback takes ``(X, Y, Z, t,
+    k)`` and vectors have three components. Conditions and loads as in :func:`build`,
+    with u_Z = 0 on the platen too."""
+    mesh = stacked_boxes(x=(0.0, 1e-2), y=(0.0, 5e-3, 1e-2), z=(0.0, 1e-2), n=n,
+                         names=("A", "B"))
+    base = build(n=2)
+    materials = base.materials
+
+    def squeeze(X, Y, Z, t, k):
+        return np.full(np.size(X), -1e-4 * min(t / 0.1, 1.0))
+
+    def squeeze_rate(X, Y, Z, t, k):
+        return np.full(np.size(X), -1e-3 if t <= 0.1 else 0.0)
+
+    dirichlet = [
+        Dirichlet("u", ("bottom",), 0.0),
+        Dirichlet("v", ("bottom",), 0.0, component=1),
+        Dirichlet("u", ("top",), 0.0, component=0),
+        Dirichlet("u", ("top",), squeeze, component=1),
+        Dirichlet("u", ("top",), 0.0, component=2),
+        Dirichlet("v", ("top",), squeeze_rate, component=1),
+    ]
+
+    def gravity(rho, frac):
+        def force(X, Y, Z, t, k):
+            m = materials[k]
+            return np.array([0 * X, -9.81 * getattr(m, rho) * frac(m) + 0 * X, 0 * X])
+        return force
+
+    return Problem(mesh, materials, base.interfaces, dirichlet=dirichlet,
+                   body_force_solid=gravity("rho_s", lambda m: m.phi_Rs),
+                   body_force_fluid=gravity("rho_f", lambda m: 1 - m.phi_Rs))
 
 
 def main(quick=False):

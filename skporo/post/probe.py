@@ -1,8 +1,11 @@
 """Values of a result's fields at points and along segments.
 
-Points are in the **reference configuration** (the mesh, which never moves) [m]; a field
-is evaluated with its finite element basis at the point, in the element that contains
-it, on the stored snapshot (frame) whose time is ``t`` (default: the last one).
+Points are in the **reference configuration** (the mesh, which never moves) [m], arrays
+``(dim, n)`` with ``dim`` the mesh's dimension: 2 (triangles, affine or isoparametric P2)
+or 3 (tetrahedra); one code path serves both. A field is evaluated with its finite
+element basis at the point, in the element that contains it, on the stored snapshot
+(frame) whose time is ``t`` (default: the last one). Vector fields have ``dim``
+components (:func:`ncomp`).
 
 Field names (:data:`QUANTITIES`; the same names as in :func:`skporo.post.series.write_series`):
 ``u_s`` (or ``u``), ``v_s``, ``v_f``, ``p``, ``J``, ``phi_f``, ``v_flt`` in the volume,
@@ -21,7 +24,10 @@ Conventions
   value. :func:`line` inserts each crossing of an interface twice, once per side, so a
   profile shows the jump exactly at the interface.
 * ``J``, ``phi_f`` and ``v_flt`` involve ``Grad u_s``, which is discontinuous between
-  elements: at an element edge the value is that of the element found first.
+  elements: at an element edge (face) the value is that of the element found first.
+* Interface crossings of a segment (:func:`interface_crossings`): in 2D with the facets as
+  quadratic curves (curved interfaces exact), in 3D with the facets as plane triangles
+  (the 3D meshes are affine).
 
 Evaluation uses scikit-fem's element basis functions the way ``Basis.probes`` does
 (inverse element map, ``gbasis`` at the reference point), but with the element chosen
@@ -36,25 +42,37 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sps
-from skfem import Basis, ElementTriP1, ElementTriP2
+from skfem import Basis
 from skfem.mapping import MappingAffine
 
+from ..fem.discretization import elements
 from ..fem.tensors import det
 from ..model.kinematics import deformation_gradient, fluid_fraction
 
 
 @dataclass(frozen=True)
 class Quantity:
-    """A field that can be evaluated: SI ``unit``, number of components, where it lives
-    (``volume`` or ``interface``) and a description."""
+    """A field that can be evaluated: SI ``unit``, ``ncomp`` (1: a scalar, 2: a vector,
+    whose components are the mesh's dimension: :meth:`components`, :func:`ncomp`), where
+    it lives (``volume`` or ``interface``) and a description."""
 
     unit: str
     ncomp: int
     where: str
     description: str
 
+    @property
+    def vector(self) -> bool:
+        """Whether the quantity is a vector (``dim`` components)."""
+        return self.ncomp != 1
 
-#: Fields by name (the names of :func:`skporo.post.series.write_series`'s arrays).
+    def components(self, dim: int) -> int:
+        """Number of components on a mesh of dimension ``dim``: ``dim`` or 1."""
+        return int(dim) if self.vector else 1
+
+
+#: Fields by name (the names of :func:`skporo.post.series.write_series`'s arrays);
+#: ``ncomp`` 2 marks a vector (``dim`` components in ``dim`` dimensions, :func:`ncomp`).
 QUANTITIES = {
     "u_s": Quantity("m", 2, "volume", "solid displacement u_s"),
     "v_s": Quantity("m/s", 2, "volume", "solid velocity v_s = du_s/dt (BDF)"),
@@ -74,6 +92,17 @@ _BLOCK_QUANTITY = {"u": "u_s", "v": "v_f", "p": "p", "iota": "iota"}
 TOL = 1e-10
 
 _BASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def ncomp(q, dim) -> int:
+    """Components of quantity ``q`` (a name of :data:`QUANTITIES`) in ``dim`` dimensions:
+    ``dim`` for a vector, 1 for a scalar."""
+    return QUANTITIES[q].components(dim)
+
+
+def mesh_dim(disc) -> int:
+    """The dimension of ``disc``'s mesh (2 or 3)."""
+    return int(disc.mesh.dim())
 
 
 # -- names, frames ------------------------------------------------------------------------
@@ -143,23 +172,26 @@ def frame_index(result, t=None) -> int:
 # -- bases and point location -------------------------------------------------------------
 def bases(disc) -> dict:
     """Full-mesh bases of ``disc`` by name, built once: ``P2V`` (the displacement basis),
-    ``P2`` (scalar P2: node numbering and coordinates of quadratic cells), ``P1``."""
+    ``P2`` (scalar P2: node numbering and coordinates of quadratic cells), ``P1``; on
+    the mesh's cells (:func:`skporo.fem.discretization.elements`: triangles in 2D,
+    tetrahedra in 3D)."""
     if disc not in _BASES:
+        p2v, p1 = elements(disc.mesh)
         _BASES[disc] = {"P2V": disc.u_basis,
-                        "P2": Basis(disc.mesh, ElementTriP2(), intorder=1),
-                        "P1": Basis(disc.mesh, ElementTriP1(), intorder=1)}
+                        "P2": Basis(disc.mesh, p2v.elem, intorder=1),
+                        "P1": Basis(disc.mesh, p1, intorder=1)}
     return _BASES[disc]
 
 
 def reference_coordinates(mapping, points, cells):
-    """Reference coordinates ``(2, n)`` of ``points (2, n)`` [m] in elements ``cells (n,)``:
-    the inverse affine map, or (isoparametric elements) Newton's method clipped to a box
-    around the reference triangle (a point far outside never raises; check the result
-    with :func:`inside`)."""
+    """Reference coordinates ``(dim, n)`` of ``points (dim, n)`` [m] in elements
+    ``cells (n,)``: the inverse affine map, or (isoparametric elements) Newton's method
+    clipped to a box around the reference simplex (a point far outside never raises;
+    check the result with :func:`inside`)."""
     x = np.asarray(points, dtype=float)[:, :, None]
     if isinstance(mapping, MappingAffine):
         return mapping.invF(x, tind=cells)[:, :, 0]
-    X = np.full(x.shape, 1.0 / 3.0)
+    X = np.full(x.shape, 1.0 / (x.shape[0] + 1))
     todo = np.arange(cells.size)
     for _ in range(40):
         c, xt, Xt = cells[todo], x[:, todo], X[:, todo]
@@ -171,27 +203,35 @@ def reference_coordinates(mapping, points, cells):
     return X[:, :, 0]
 
 
+def barycentric(X):
+    """Barycentric coordinates ``(dim + 1, n)`` of reference coordinates ``X (dim, n)``:
+    ``1 - sum X``, then ``X`` (vertex 0 at the origin, vertex ``i`` on axis ``i``)."""
+    return np.vstack([1.0 - X.sum(axis=0), X])
+
+
 def _near(mesh, points, cells, reach=0.5):
     """Whether each point is near its element: barycentric coordinates of the straight
-    triangle through its vertices >= ``-reach`` (a cheap filter before Newton's method
+    simplex through its vertices >= ``-reach`` (a cheap filter before Newton's method
     on curved elements)."""
-    v = mesh.p[:, mesh.t[:3, cells]]                       # (2, 3, n)
-    e1, e2, d = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0], points - v[:, 0]
-    det_ = e1[0] * e2[1] - e1[1] * e2[0]
-    a = (d[0] * e2[1] - d[1] * e2[0]) / det_
-    b = (e1[0] * d[1] - e1[1] * d[0]) / det_
-    return np.minimum(np.minimum(a, b), 1.0 - a - b) >= -reach
+    dim = points.shape[0]
+    v = mesh.p[:, mesh.t[:dim + 1, cells]]                 # (dim, dim + 1, n)
+    E = np.moveaxis(v[:, 1:] - v[:, :1], -1, 0)            # (n, dim, dim): edge columns
+    d = (points - v[:, 0]).T[:, :, None]                   # (n, dim, 1)
+    lam = np.linalg.solve(E, d)[:, :, 0].T                 # (dim, n)
+    return barycentric(lam).min(axis=0) >= -reach
 
 
 def inside(mapping, points, cells, X, tol=TOL):
     """Whether each point lies in its element: barycentric coordinates >= ``-tol`` and the
-    element map sends ``X`` to the point (to ``tol`` of the element's size)."""
-    lam = np.array([1.0 - X[0] - X[1], X[0], X[1]])
-    ok = np.all(lam >= -tol, axis=0)
+    element map sends ``X`` to the point (to ``tol`` of the element's size, the
+    ``dim``-th root of its Jacobian determinant [m])."""
+    ok = np.all(barycentric(X) >= -tol, axis=0)
     if isinstance(mapping, MappingAffine) or not ok.any():
         return ok
+    dim = X.shape[0]
     back = mapping.F(X[:, :, None], tind=cells)[:, :, 0]
-    size = np.sqrt(np.abs(mapping.detDF(np.full((2, cells.size, 1), 1.0 / 3.0), tind=cells)))
+    centre = np.full((dim, cells.size, 1), 1.0 / (dim + 1))
+    size = np.abs(mapping.detDF(centre, tind=cells)) ** (1.0 / dim)
     return ok & (np.linalg.norm(back - points, axis=0) <= tol * size[:, 0])
 
 
@@ -201,8 +241,8 @@ def locate(disc, points, elements=None, tol=TOL):
     Parameters
     ----------
     disc : Discretization
-    points : ndarray (2, n)
-        Reference-configuration points [m].
+    points : ndarray (dim, n)
+        Reference-configuration points [m] (``dim`` the mesh's dimension).
     elements : array of int, optional
         Elements to search (default: all), e.g. one subdomain's.
 
@@ -210,8 +250,9 @@ def locate(disc, points, elements=None, tol=TOL):
     -------
     cells : ndarray (n,)
         Element index, ``-1`` where no element of ``elements`` contains the point.
-    X : ndarray (2, n)
-        Reference coordinates (clipped onto the reference triangle; NaN outside).
+    X : ndarray (dim, n)
+        Reference coordinates (clipped onto the reference triangle or tetrahedron; NaN
+        outside).
     """
     from scipy.spatial import cKDTree
 
@@ -220,7 +261,7 @@ def locate(disc, points, elements=None, tol=TOL):
     els = np.arange(mesh.nelements) if elements is None else np.asarray(elements, dtype=int)
     n = P.shape[1]
     cells = -np.ones(n, dtype=int)
-    X = np.full((2, n), np.nan)
+    X = np.full((P.shape[0], n), np.nan)
     if els.size == 0 or n == 0:
         return cells, X
     centroids = mesh.p[:, mesh.t[:, els]].mean(axis=1)
@@ -256,20 +297,22 @@ def _accept(disc, P, cand, idx, cells, X, tol):
     ok = np.nonzero(inside(mapping, P[:, idx], cand, Xc, tol))[0]
     pts, first = np.unique(idx[ok], return_index=True)
     cells[pts] = cand[ok[first]]
-    X[:, pts] = _clip_to_triangle(Xc[:, ok[first]])
+    X[:, pts] = _clip_to_simplex(Xc[:, ok[first]])
 
 
-def _clip_to_triangle(X):
+def _clip_to_simplex(X):
+    """Reference coordinates ``(dim, n)`` moved onto the reference simplex (a point found
+    within the tolerance just outside its element)."""
     X = np.clip(X, 0.0, 1.0)
     s = X.sum(axis=0)
     return np.where(s > 1.0, X / np.maximum(s, 1.0), X)
 
 
 def _boxes(disc, els, tol):
-    """Bounding boxes ``(2, ne)`` of elements (their six P2 nodes), widened by ``tol``
-    times their size."""
+    """Bounding boxes ``(dim, ne)`` of elements (their P2 nodes: six on a triangle, ten on
+    a tetrahedron), widened by ``tol`` times their size."""
     b2 = bases(disc)["P2"]
-    nodes = b2.doflocs[:, b2.element_dofs[:, els]]   # (2, 6, ne)
+    nodes = b2.doflocs[:, b2.element_dofs[:, els]]   # (dim, nloc, ne)
     lo, hi = nodes.min(axis=1), nodes.max(axis=1)
     pad = tol * (hi - lo).max(axis=0)
     return lo - pad, hi + pad
@@ -278,7 +321,7 @@ def _boxes(disc, els, tol):
 # -- evaluation at (element, reference point) pairs ----------------------------------------
 class PointEvaluator:
     """Sparse maps from the global vector to field values at points given by their
-    elements ``cells (n,)`` and reference coordinates ``X (2, n)``: one product per field
+    elements ``cells (n,)`` and reference coordinates ``X (dim, n)``: one product per field
     and snapshot (built once per block, reused for every snapshot)."""
 
     def __init__(self, solver, cells, X):
@@ -290,6 +333,11 @@ class PointEvaluator:
     @property
     def n(self) -> int:
         return self.cells.size
+
+    @property
+    def dim(self) -> int:
+        """The dimension of the points (and of vector fields)."""
+        return self.X.shape[0]
 
     def _operator(self, block, grad):
         key = (block, grad)
@@ -303,13 +351,13 @@ class PointEvaluator:
         return (op @ x).reshape(-1, self.n)
 
     def grad(self, block, x):
-        """Reference gradient ``(ncomp, 2, n)`` of block ``block`` of ``x`` [unit/m]."""
+        """Reference gradient ``(ncomp, dim, n)`` of block ``block`` of ``x`` [unit/m]."""
         op = self._operator(block, True)
-        return (op @ x).reshape(-1, 2, self.n)
+        return (op @ x).reshape(-1, self.dim, self.n)
 
     def quantity(self, q, k, x, vs, where=None):
         """Quantity ``q`` of :data:`QUANTITIES` at the points, all in subdomain ``k``
-        (or, for ``iota``, on interface ``where``): ``(ncomp, n)``."""
+        (or, for ``iota``, on interface ``where``): ``(ncomp, n)`` (:func:`ncomp`)."""
         L = self.solver.layout
         if q == "iota":
             return self.value(L.multiplier(where), x)
@@ -333,11 +381,11 @@ class PointEvaluator:
 
 
 def _point_operator(solver, block, cells, X, grad):
-    """CSR ``(ncomp * n, size)`` (``(ncomp * 2 * n, size)`` for the gradient) evaluating
+    """CSR ``(ncomp * n, size)`` (``(ncomp * dim * n, size)`` for the gradient) evaluating
     block ``block`` at the points, from the full-mesh basis of its element."""
     L = solver.layout
     fld = L.fields[block]
-    basis = bases(solver.disc)["P2V" if fld.ncomp == 2 else "P1"]
+    basis = bases(solver.disc)["P2V" if fld.ncomp > 1 else "P1"]
     n = cells.size
     Xq = X[:, :, None]
     rows, cols, vals = [], [], []
@@ -350,7 +398,7 @@ def _point_operator(solver, block, cells, X, grad):
         rows.append(r[keep])
         cols.append(np.broadcast_to(dofs, w.shape)[keep])
         vals.append(w[keep])
-    size = fld.ncomp * (2 if grad else 1) * n
+    size = fld.ncomp * (X.shape[0] if grad else 1) * n
     return sps.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(size, L.size))
 
@@ -364,8 +412,9 @@ def evaluate(result, field, points, t=None, subdomain=None, outside="nan"):
     result : skporo.post.results.Result
     field : str
         A name of :data:`QUANTITIES`, optionally restricted (``p_A``, ``p:A``, ``iota_S``).
-    points : array_like (2, n) or (2,)
-        Points of the reference configuration [m].
+    points : array_like (dim, n) or (dim,)
+        Points of the reference configuration [m]; ``dim`` is the mesh's dimension (2 or
+        3).
     t : float, optional
         Time [s] of a stored snapshot (default: the last).
     subdomain : str, optional
@@ -378,8 +427,8 @@ def evaluate(result, field, points, t=None, subdomain=None, outside="nan"):
     Returns
     -------
     ndarray
-        ``(n,)`` for a scalar field, ``(2, n)`` for a vector field (``()`` and ``(2,)``
-        for a single point), in the field's SI unit (:data:`QUANTITIES`).
+        ``(n,)`` for a scalar field, ``(dim, n)`` for a vector field (``()`` and
+        ``(dim,)`` for a single point), in the field's SI unit (:data:`QUANTITIES`).
     """
     solver = result.solver
     q, where = parse_field(solver, field)
@@ -393,14 +442,14 @@ def evaluate(result, field, points, t=None, subdomain=None, outside="nan"):
         where = subdomain
     if outside not in ("nan", "raise"):
         raise ValueError(f"outside = {outside!r}: use 'nan' or 'raise'")
-    P, single = _points(points)
+    P, single = _points(points, mesh_dim(solver.disc))
     i = frame_index(result, t)
     x, vs = result.states[i], result.solid_velocities[i]
     values = _interface_values if QUANTITIES[q].where == "interface" else _volume_values
     out, found = values(solver, q, where, P, x, vs)
     bad = np.nonzero(~found)[0]
     if outside == "raise" and bad.size:
-        pts = ", ".join(f"({P[0, j]:.6g}, {P[1, j]:.6g})" for j in bad[:3])
+        pts = ", ".join(_show_point(P[:, j]) for j in bad[:3])
         what = {"interface": "on no interface" + ("" if where is None else f" {where!r}"),
                 "volume": "outside the mesh" if where is None
                 else f"outside subdomain {where!r}"}[QUANTITIES[q].where]
@@ -411,18 +460,25 @@ def evaluate(result, field, points, t=None, subdomain=None, outside="nan"):
     return out[..., 0] if single else out
 
 
-def _points(points):
-    """Points as ``(2, n)`` floats and whether a single point was given."""
+def _show_point(p):
+    """``(x, y)`` or ``(x, y, z)`` of one point for a message."""
+    return "(" + ", ".join(f"{c:.6g}" for c in p) + ")"
+
+
+def _points(points, dim=2):
+    """Points as ``(dim, n)`` floats and whether a single point was given; ``ValueError``
+    naming the expected shape otherwise."""
     try:
         P = np.asarray(points, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"points: expected an array (2, n) of coordinates [m], got "
+        raise ValueError(f"points: expected an array ({dim}, n) of coordinates [m], got "
                          f"{points!r}") from None
     single = P.ndim == 1
     if single:
         P = P[:, None]
-    if P.ndim != 2 or P.shape[0] != 2:
-        raise ValueError(f"points: expected shape (2, n) or (2,), got {np.shape(points)}")
+    if P.ndim != 2 or P.shape[0] != dim:
+        raise ValueError(f"points: expected shape ({dim}, n) or ({dim},) on this "
+                         f"{dim}D mesh, got {np.shape(points)}")
     if not np.all(np.isfinite(P)):
         raise ValueError("points: some coordinates are not finite")
     return P, single
@@ -432,7 +488,7 @@ def _volume_values(solver, q, where, P, x, vs):
     """``(ncomp, n)`` values of a volume quantity (NaN outside the subdomain) and which
     points were found."""
     disc = solver.disc
-    out = np.full((QUANTITIES[q].ncomp, P.shape[1]), np.nan)
+    out = np.full((ncomp(q, P.shape[0]), P.shape[1]), np.nan)
     hit = np.zeros(P.shape[1], dtype=bool)
     todo = np.arange(P.shape[1])
     for k in [where] if where is not None else disc.subdomains:
@@ -448,9 +504,23 @@ def _volume_values(solver, q, where, P, x, vs):
     return out, hit
 
 
+def opposite_vertices(mesh, cells):
+    """Local vertex ``(nfacets, n)`` of each element ``cells (n,)`` opposite each of its
+    facets ``mesh.t2f[:, cells]`` (row ``r``: the vertex not on facet ``t2f[r]``), found
+    by comparing the vertex sets, so it holds for any ``t2f`` ordering (triangles: edges
+    0-1, 1-2, 0-2 give 2, 0, 1; tetrahedra: faces 012, 013, 023, 123 give 3, 2, 1, 0)."""
+    nv = mesh.facets.shape[0] + 1
+    verts = mesh.t[:nv, cells]                                  # (nv, n)
+    fverts = mesh.facets[:, mesh.t2f[:, cells]]                 # (nv - 1, nfacets, n)
+    on = (verts[None, :, None, :] == fverts[:, None]).any(axis=0)   # (nv, nfacets, n)
+    return np.argmin(on, axis=0)
+
+
 def _interface_values(solver, q, where, P, x, vs):
-    """``(1, n)`` multiplier values at points on interface facets (NaN elsewhere) and
-    which points were on one."""
+    """``(1, n)`` multiplier values at points on interface facets (edges in 2D, triangles
+    in 3D; NaN elsewhere) and which points were on one: a located point is on facet
+    ``t2f[r]`` of its element when the barycentric coordinate of the opposite vertex is
+    <= :data:`TOL`."""
     disc, mesh = solver.disc, solver.disc.mesh
     out = np.full((1, P.shape[1]), np.nan)
     hit = np.zeros(P.shape[1], dtype=bool)
@@ -458,15 +528,13 @@ def _interface_values(solver, q, where, P, x, vs):
     found = np.nonzero(cells >= 0)[0]
     if found.size == 0:
         return out, hit
-    lam = np.array([1.0 - X[0, found] - X[1, found], X[0, found], X[1, found]])
+    lam = barycentric(X[:, found])
     t2f = mesh.t2f[:, cells[found]]
-    opposite = (2, 0, 1)   # t2f rows: edges (0, 1), (1, 2), (0, 2)
+    off = lam[opposite_vertices(mesh, cells[found]), np.arange(found.size)] <= TOL
     for s in [where] if where is not None else list(disc.interfaces):
-        on_s = np.zeros(found.size, dtype=bool)
         tagged = np.zeros(mesh.facets.shape[1], dtype=bool)
         tagged[mesh.boundaries[s]] = True
-        for r, v in enumerate(opposite):
-            on_s |= tagged[t2f[r]] & (lam[v] <= TOL)
+        on_s = np.any(tagged[t2f] & off, axis=0)
         sel = found[on_s & ~hit[found]]
         if sel.size:
             ev = PointEvaluator(solver, cells[sel], X[:, sel])
@@ -489,12 +557,13 @@ def line(result, field, p0, p1, n=101, t=None, crossings=True, outside="nan"):
     -------
     s : ndarray (m,)
         Distance from ``p0`` [m], non-decreasing.
-    values : ndarray (m,) or (2, m)
+    values : ndarray (m,) or (dim, m)
         As :func:`evaluate` (NaN outside the mesh unless ``outside="raise"``).
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise ValueError(f"n = {n!r}: need an integer >= 2 points")
-    a, b = (_points(p)[0][:, 0] for p in (p0, p1))
+    dim = mesh_dim(result.solver.disc)
+    a, b = (_points(p, dim)[0][:, 0] for p in (p0, p1))
     length = float(np.linalg.norm(b - a))
     if length == 0.0:
         raise ValueError("line: p0 and p1 coincide")
@@ -523,33 +592,71 @@ def line(result, field, p0, p1, n=101, t=None, crossings=True, outside="nan"):
 
 
 def interface_crossings(disc, a, b):
-    """Distances from ``a`` [m] at which the segment ``a``-``b`` crosses an interface facet
-    (facets as quadratic curves through their P2 mid-side node, so curved interfaces are
-    exact), sorted and without repeats. A segment running along a facet has no crossing
+    """Distances from ``a`` [m] at which the segment ``a``-``b`` crosses an interface facet,
+    sorted and without repeats. In 2D the facets are quadratic curves through their P2
+    mid-side node (curved interfaces are exact), in 3D plane triangles (the 3D meshes are
+    affine). A segment running along a facet (in 3D: lying in its plane) has no crossing
     there."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    length = float(np.linalg.norm(b - a))
+    crossings = _triangle_crossings if mesh_dim(disc) == 3 else _curve_crossings
+    out = []
+    for s in disc.interfaces:
+        out.extend(crossings(disc, np.asarray(disc.mesh.boundaries[s], dtype=int), a, b))
+    out = np.sort(np.array(out))
+    if out.size:
+        out = out[np.concatenate([[True], np.diff(out) > 1e-9 * length])]
+    return out
+
+
+def _curve_crossings(disc, f, a, b):
+    """Distances from ``a`` [m] at which the 2D segment ``a``-``b`` crosses the quadratic
+    curves of facets ``f`` (with repeats)."""
     mesh = disc.mesh
     b2 = bases(disc)["P2"]
     d = b - a
     length = float(np.linalg.norm(d))
     nu = np.array([-d[1], d[0]]) / length
     out = []
-    for s in disc.interfaces:
-        f = np.asarray(mesh.boundaries[s], dtype=int)
-        A, B = mesh.p[:, mesh.facets[0, f]], mesh.p[:, mesh.facets[1, f]]
-        M = b2.doflocs[:, b2.facet_dofs[0, f]]
-        # c(xi) = A + xi (4M - 3A - B) + xi^2 (2A + 2B - 4M); nu . (c - a) = 0
-        c2, c1, c0 = (nu @ (2 * A + 2 * B - 4 * M), nu @ (4 * M - 3 * A - B), nu @ (A - a[:, None]))
-        for q2, q1, q0, j in zip(c2, c1, c0, range(f.size), strict=True):
-            for xi in _roots(q2, q1, q0, length):
-                pt = A[:, j] + xi * (4 * M[:, j] - 3 * A[:, j] - B[:, j]) \
-                    + xi**2 * (2 * A[:, j] + 2 * B[:, j] - 4 * M[:, j])
-                sc = float(d @ (pt - a)) / length
-                if -1e-12 * length <= sc <= length * (1 + 1e-12):
-                    out.append(min(max(sc, 0.0), length))
-    out = np.sort(np.array(out))
-    if out.size:
-        out = out[np.concatenate([[True], np.diff(out) > 1e-9 * length])]
+    A, B = mesh.p[:, mesh.facets[0, f]], mesh.p[:, mesh.facets[1, f]]
+    M = b2.doflocs[:, b2.facet_dofs[0, f]]
+    # c(xi) = A + xi (4M - 3A - B) + xi^2 (2A + 2B - 4M); nu . (c - a) = 0
+    c2, c1, c0 = (nu @ (2 * A + 2 * B - 4 * M), nu @ (4 * M - 3 * A - B), nu @ (A - a[:, None]))
+    for q2, q1, q0, j in zip(c2, c1, c0, range(f.size), strict=True):
+        for xi in _roots(q2, q1, q0, length):
+            pt = A[:, j] + xi * (4 * M[:, j] - 3 * A[:, j] - B[:, j]) \
+                + xi**2 * (2 * A[:, j] + 2 * B[:, j] - 4 * M[:, j])
+            sc = float(d @ (pt - a)) / length
+            if -1e-12 * length <= sc <= length * (1 + 1e-12):
+                out.append(min(max(sc, 0.0), length))
     return out
+
+
+def _triangle_crossings(disc, f, a, b, tol=1e-9):
+    """Distances from ``a`` [m] at which the 3D segment ``a``-``b`` meets the plane
+    triangles of facets ``f`` (with repeats: a crossing on a shared edge or vertex is
+    found in every facet there). Moeller-Trumbore, all facets at once; a facet parallel
+    to the segment (``|cos| <= tol`` between the segment and the facet's normal), one
+    the segment lies in included, has no crossing; barycentric and segment parameters
+    within ``tol`` of the bounds count."""
+    mesh = disc.mesh
+    A, B, C = (mesh.p[:, mesh.facets[i, f]] for i in range(3))      # (3, nf) [m]
+    d = b - a
+    length = float(np.linalg.norm(d))
+    e1, e2 = B - A, C - A
+    h = np.cross(d[:, None], e2, axis=0)
+    det_ = np.einsum("ij,ij->j", e1, h)                                 # = -d . (e1 x e2)
+    normal = np.linalg.norm(np.cross(e1, e2, axis=0), axis=0)
+    ok = np.abs(det_) > tol * length * normal
+    inv = np.where(ok, 1.0 / np.where(ok, det_, 1.0), 0.0)
+    r = a[:, None] - A
+    u = np.einsum("ij,ij->j", r, h) * inv
+    qv = np.cross(r, e1, axis=0)
+    v = (d @ qv) * inv
+    w = np.einsum("ij,ij->j", e2, qv) * inv                             # along a-b, in [0, 1]
+    hit = ok & (u >= -tol) & (v >= -tol) & (u + v <= 1 + tol) & (w >= -1e-12) \
+        & (w <= 1 + 1e-12)
+    return list(np.clip(w[hit], 0.0, 1.0) * length)
 
 
 def _roots(q2, q1, q0, scale):

@@ -168,6 +168,9 @@ def interface_jumps(solver, x, vs, interface):
     ``p_minus``, ``p_plus`` [Pa]; ``[[q]] = q+ - q-``.
     """
     mesh = solver.problem.mesh
+    if solver.disc.dim != 2:
+        raise ValueError("interface_jumps: profiles along the arc length are 2D; in 3D "
+                         "use interface_jump_norms")
     keys = ("da", "vflt_n", "vflt_t", "p", "p_minus", "p_plus")
     cols = {k: [] for k in ("x",) + keys}
     for dom in solver.disc.all_domains:
@@ -203,6 +206,32 @@ def interface_jumps(solver, x, vs, interface):
     out = {"s": s.ravel()[idx], "x": X.reshape(2, -1)[:, idx]}
     out.update({k: v.ravel()[idx] for k, v in data.items()})
     return out
+
+
+def interface_jump_norms(solver, x, vs, interface=None) -> dict:
+    """L2 norms over the current interface ``interface`` (None: every interface) of the
+    jumps ``[[v_flt . m]]`` [m/s], ``|[[v_flt]]_t|`` [m/s] (the tangential part, a vector
+    in 3D) and ``[[p]]`` [Pa]: ``{vflt_n, vflt_t, p}``, in 2D and 3D (in 2D equal to
+    :func:`jump_norms` of :func:`interface_jumps`)."""
+    names = solver.disc.interfaces
+    if interface is not None and interface not in names:
+        raise ValueError(f"no interface named {interface!r} (interfaces: "
+                         f"{', '.join(names) or 'none'})")
+    out = {"vflt_n": 0.0, "vflt_t": 0.0, "p": 0.0}
+    for dom in solver.disc.all_domains:
+        if dom.kind != "interface" or interface not in (None, dom.name):
+            continue
+        vf, pp, N = interface_sides(solver, dom, x, vs)
+        absN = norm(N)
+        m = N / absN
+        jump = vf["+"] - vf["-"]
+        jn = dot(jump, m)
+        jt = jump - jn * m
+        da = absN * dom.dx
+        out["vflt_n"] += np.sum(da * jn**2)
+        out["vflt_t"] += np.sum(da * dot(jt, jt))
+        out["p"] += np.sum(da * (pp["+"] - pp["-"]) ** 2)
+    return {k: float(np.sqrt(v)) for k, v in out.items()}
 
 
 def jump_norms(jumps):

@@ -1,4 +1,5 @@
-"""Time series for ParaView: a PVD collection of VTU files with P2 data on quadratic cells.
+"""Time series for ParaView: a PVD collection of VTU files with P2 data on quadratic cells,
+in 2D (triangles) and 3D (tetrahedra), one code path.
 
 :func:`write_series` writes a directory ``<dir>/`` holding
 
@@ -6,33 +7,34 @@
   One ``DataSet`` per frame and part with the frame's time (``timestep``): part 0 the
   volume, part 1 the interfaces.
 * ``frames/<name>_volume_<i>.vtu``: every subdomain as its own block of VTK quadratic
-  triangles (meshio ``triangle6``), nodes duplicated on the interfaces, so a field that
-  jumps there (``p``, ``v_f``, ...) keeps both values and ParaView draws the jump. Point
-  data at the P2 nodes (vertices and mid-side nodes, curved ones included):
+  cells, triangles in 2D (meshio ``triangle6``), tetrahedra in 3D (``tetra10``), nodes
+  duplicated on the interfaces, so a field that jumps there (``p``, ``v_f``, ...) keeps
+  both values and ParaView draws the jump. Point data at the P2 nodes (vertices and
+  mid-edge nodes, curved ones included):
 
   - ``u_s``, ``v_s``, ``v_f``: the P2 dofs themselves (exactly);
-  - ``p``: the P1 dofs at the vertices, their mean at the mid-side nodes (the P1 field
-    exactly, as VTK interpolates a quadratic triangle);
-  - ``J``, ``phi_f``, ``v_flt``: evaluated in each element at its six nodes and averaged
-    over the subdomain's elements sharing a node (``Grad u_s`` jumps between elements;
-    exact where ``u_s`` is affine);
-  - with ``exact=`` an mms case: ``<field>_exact`` and ``<field>_error`` (numerical minus
-    exact) at the same nodes.
+  - ``p``: the P1 dofs at the vertices, their mean at the mid-edge nodes (the P1 field
+    exactly, as VTK interpolates a quadratic cell);
+  - ``J``, ``phi_f``, ``v_flt``: evaluated in each element at its P2 nodes (six on a
+    triangle, ten on a tetrahedron) and averaged over the subdomain's elements sharing
+    a node (``Grad u_s`` jumps between elements; exact where ``u_s`` is affine);
+  - with ``exact=`` an mms case (of the mesh's dimension): ``<field>_exact`` and
+    ``<field>_error`` (numerical minus exact) at the same nodes.
 
-  Vectors have three components (z = 0), so ParaView's *Warp By Vector* with ``u_s``
-  shows the current configuration (points are the reference configuration). Cell data
-  ``subdomain`` (integer); field data ``TimeValue`` (the frame's time [s]) and
+  Vectors have three components (in 2D z = 0), so ParaView's *Warp By Vector* with
+  ``u_s`` shows the current configuration (points are the reference configuration).
+  Cell data ``subdomain`` (integer); field data ``TimeValue`` (the frame's time [s]) and
   ``subdomain:<name>`` (the integer of each subdomain).
-* ``frames/<name>_interface_<i>.vtu``: the interfaces as quadratic lines (``line3``) with
-  ``iota`` (and ``iota_exact``, ``iota_error``), cell data ``interface``, field data
-  ``interface:<name>``.
+* ``frames/<name>_interface_<i>.vtu``: the interfaces as quadratic lines (``line3``) in
+  2D, quadratic triangles (``triangle6``) in 3D, with ``iota`` (and ``iota_exact``,
+  ``iota_error``), cell data ``interface``, field data ``interface:<name>``.
 * ``<name>.json``: ``format = "skporo-series"``, the times, the files of every frame,
   each array's unit, description, location and part, and the subdomain and interface
   numbers. ParaView shows the plain array names (``p``, ``v_flt``); VTU has no place for
   units, so they are in this file (and in a comment of the PVD file).
 
 Why PVD + VTU and not XDMF: meshio's XDMF time series needs h5py (not a dependency) and
-holds one mesh per file, so the interface's ``line3`` cells (a second point set) would
+holds one mesh per file, so the interface's cells (a second point set) would
 need a second series; a PVD holds both parts per time, the VTU files are plain VTK
 read by ParaView, VisIt, pyvista and meshio, and quadratic cells are native to VTK.
 
@@ -54,24 +56,33 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
-from skfem import ElementTriP2
 
 from ..io import check_output_dir, replace_directory, write_json
-from .probe import QUANTITIES, PointEvaluator, bases
+from .probe import QUANTITIES, PointEvaluator, bases, mesh_dim, ncomp
 
 FORMAT = "skporo-series"
 VOLUME_FIELDS = ("u_s", "v_s", "v_f", "p", "J", "phi_f", "v_flt")
 INTERFACE_FIELDS = ("iota",)
+
+#: meshio cell types of the volume and of the interfaces by dimension.
+VOLUME_CELLS = {2: "triangle6", 3: "tetra10"}
+INTERFACE_CELLS = {2: "line3", 3: "triangle6"}
+
+#: Vertex pairs of the mid-edge nodes of VTK's quadratic cells, after the vertices
+#: (``VTK_QUADRATIC_TRIANGLE``: 0-1, 1-2, 2-0; ``VTK_QUADRATIC_TETRA``: 0-1, 1-2, 2-0,
+#: 0-3, 1-3, 2-3), by the cell's dimension.
+VTK_EDGES = {1: ((0, 1),), 2: ((0, 1), (1, 2), (2, 0)),
+             3: ((0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3))}
 
 
 @dataclass
 class SubdomainNodes:
     """The quadratic cells of one subdomain with their own node numbering.
 
-    ``nodes``: scalar P2 dof (node) of each local node; ``conn (ne, 6)``: local nodes of
-    every element in VTK's quadratic-triangle order (vertices, then the mid-side nodes of
-    edges 0-1, 1-2, 2-0, which is scikit-fem's P2 order); ``points (2, nn)`` [m];
-    ``evaluator`` at the six nodes of every element (element by element)."""
+    ``nodes``: scalar P2 dof (node) of each local node; ``conn (ne, nloc)``: local nodes
+    of every element in VTK's quadratic-cell order (vertices, then the mid-edge nodes of
+    :data:`VTK_EDGES`; :func:`vtk_order`); ``points (dim, nn)`` [m]; ``evaluator`` at the
+    ``nloc`` nodes of every element (element by element, in the order of ``conn``)."""
 
     name: str
     elements: np.ndarray
@@ -83,31 +94,74 @@ class SubdomainNodes:
 
 @dataclass
 class InterfaceNodes:
-    """One interface as quadratic lines: ``vertices`` (mesh vertices), ``conn (nf, 3)``
-    (end, end, middle), ``points (2, nn)`` [m] (vertices, then the facets' mid-side
-    nodes)."""
+    """One interface as quadratic cells (lines in 2D, triangles in 3D): ``vertices`` (mesh
+    vertices), ``conn (nf, nloc)`` (the facet's vertices, then its mid-edge nodes in VTK's
+    order: one on a line, three on a triangle, :data:`VTK_EDGES`), ``points (dim, nn)``
+    [m] (vertices, then the mid-edge nodes), ``mid_ends (nmid, 2)``: the local vertices
+    at the ends of every mid-edge node's edge."""
 
     name: str
     vertices: np.ndarray
     facets: np.ndarray
     conn: np.ndarray
     points: np.ndarray
+    mid_ends: np.ndarray
+
+
+def vtk_order(elem) -> np.ndarray:
+    """Permutation ``perm`` of a scalar P2 element's local dofs into VTK's quadratic-cell
+    order (``dofs[perm]``: vertices, then mid-edge nodes of :data:`VTK_EDGES`), matched on
+    the reference node coordinates (scikit-fem's P2 orders are VTK's: identity); a
+    ``ValueError`` if the element's nodes are not those of a P2 simplex."""
+    ref = np.asarray(elem.doflocs, dtype=float)             # (nloc, dim)
+    dim = ref.shape[1]
+    vert = np.vstack([np.zeros(dim), np.eye(dim)])
+    want = np.vstack([vert] + [0.5 * (vert[i] + vert[j]) for i, j in VTK_EDGES[dim]])
+    dist = np.linalg.norm(want[:, None] - ref[None], axis=2)
+    perm = np.argmin(dist, axis=1)
+    if want.shape != ref.shape or dist[np.arange(perm.size), perm].max() > 1e-12 \
+            or np.unique(perm).size != perm.size:
+        raise ValueError(f"{type(elem).__name__}: not a P2 simplex element")
+    return perm
 
 
 def subdomain_nodes(solver) -> list[SubdomainNodes]:
     """:class:`SubdomainNodes` of every subdomain, in ``mesh.subdomains`` order."""
     disc = solver.disc
     b2 = bases(disc)["P2"]
-    ref = np.asarray(ElementTriP2().doflocs, dtype=float).T   # (2, 6), P2 node order
+    perm = vtk_order(b2.elem)
+    ref = np.asarray(b2.elem.doflocs, dtype=float)[perm].T   # (dim, nloc), VTK order
     out = []
     for k in disc.subdomains:
         els = np.asarray(disc.mesh.subdomains[k], dtype=int)
-        ed = b2.element_dofs[:, els]
+        ed = b2.element_dofs[perm][:, els]
         nodes, inv = np.unique(ed, return_inverse=True)
         conn = inv.reshape(ed.shape).T
-        ev = PointEvaluator(solver, np.repeat(els, 6), np.tile(ref, (1, els.size)))
+        ev = PointEvaluator(solver, np.repeat(els, perm.size), np.tile(ref, (1, els.size)))
         out.append(SubdomainNodes(k, els, nodes, conn, b2.doflocs[:, nodes], ev))
     return out
+
+
+def facet_mid_nodes(disc, f) -> tuple[np.ndarray, np.ndarray]:
+    """Scalar P2 nodes ``(nedges, nf)`` on the edges of facets ``f`` and their end
+    vertices ``(2, nedges, nf)``: in 2D the facet's own mid-side node, in 3D those of the
+    triangle's edges in VTK's order (:data:`VTK_EDGES`) of ``mesh.facets``' vertices."""
+    mesh = disc.mesh
+    b2 = bases(disc)["P2"]
+    fv = mesh.facets[:, f]                                   # (dim, nf)
+    ends = np.array([[fv[i], fv[j]] for i, j in VTK_EDGES[fv.shape[0] - 1]])
+    ends = np.moveaxis(ends, 1, 0)                           # (2, nedges, nf)
+    if mesh_dim(disc) == 2:
+        return b2.facet_dofs[:1, f], ends
+    lo, hi = np.minimum(ends[0], ends[1]), np.maximum(ends[0], ends[1])
+    nv = mesh.nvertices
+    edge_keys = np.minimum(mesh.edges[0], mesh.edges[1]) * nv \
+        + np.maximum(mesh.edges[0], mesh.edges[1])
+    order = np.argsort(edge_keys)
+    pos = np.searchsorted(edge_keys, lo * nv + hi, sorter=order)
+    edges = order[np.minimum(pos, order.size - 1)]
+    assert np.all(edge_keys[edges] == lo * nv + hi), "facet edge missing from mesh.edges"
+    return b2.edge_dofs[0, edges], ends
 
 
 def interface_nodes(solver) -> list[InterfaceNodes]:
@@ -117,24 +171,30 @@ def interface_nodes(solver) -> list[InterfaceNodes]:
     out = []
     for s in disc.interfaces:
         f = np.asarray(mesh.boundaries[s], dtype=int)
-        ends = mesh.facets[:, f]
-        verts, inv = np.unique(ends, return_inverse=True)
-        conn = np.column_stack([inv.reshape(ends.shape).T, verts.size + np.arange(f.size)])
-        pts = np.hstack([mesh.p[:, verts], b2.doflocs[:, b2.facet_dofs[0, f]]])
-        out.append(InterfaceNodes(s, verts, f, conn, pts))
+        fv = mesh.facets[:, f]
+        verts, vinv = np.unique(fv, return_inverse=True)
+        mids, ends = facet_mid_nodes(disc, f)
+        mid_nodes, first, minv = np.unique(mids, return_index=True, return_inverse=True)
+        conn = np.column_stack([vinv.reshape(fv.shape).T,
+                                verts.size + minv.reshape(mids.shape).T])
+        mid_ends = np.searchsorted(verts, ends.reshape(2, -1)[:, first]).T
+        pts = np.hstack([mesh.p[:, verts], b2.doflocs[:, mid_nodes]])
+        out.append(InterfaceNodes(s, verts, f, conn, pts, mid_ends))
     return out
 
 
 # -- values at the nodes ------------------------------------------------------------------
 def _p2_block(solver, block, x, nodes):
-    """``(2, nn)`` values of a P2 vector block at scalar P2 nodes: its dofs."""
+    """``(dim, nn)`` values of a P2 vector block at scalar P2 nodes: its dofs (scikit-fem
+    numbers the vector dofs ``dim * node + component``)."""
     L = solver.layout
-    return np.array([x[L.global_dofs(block, 2 * nodes + c)] for c in range(2)])
+    dim = mesh_dim(solver.disc)
+    return np.array([x[L.global_dofs(block, dim * nodes + c)] for c in range(dim)])
 
 
 def _element_node_mean(sub, vals):
     """Mean over the elements sharing each node of per-element node values
-    ``(ncomp, 6 ne)``: ``(ncomp, nn)``."""
+    ``(ncomp, nloc ne)``: ``(ncomp, nn)``."""
     idx = sub.conn.ravel()
     count = np.bincount(idx, minlength=sub.nodes.size)
     return np.array([np.bincount(idx, weights=v, minlength=sub.nodes.size) / count
@@ -161,35 +221,37 @@ def subdomain_values(solver, sub, q, x, vs):
 
 def interface_values(solver, itf, x):
     """``iota`` at the nodes of :class:`InterfaceNodes` ``itf``: the P1 dofs at the
-    vertices, their mean at the mid-side nodes; ``(1, nn)`` [Pa]."""
+    vertices, at a mid-edge node the mean of its edge's two vertex values; ``(1, nn)``
+    [Pa]."""
     L = solver.layout
     v = x[L.global_dofs(L.multiplier(itf.name), itf.vertices)]
-    ends = itf.conn[:, :2]
+    ends = itf.mid_ends
     return np.concatenate([v, 0.5 * (v[ends[:, 0]] + v[ends[:, 1]])])[None]
 
 
 def exact_values(solver, case, q, where, points, t):
-    """Exact quantity ``q`` of an mms ``case`` at ``points (2, n)`` at time ``t`` on
-    subdomain (or interface) ``where``: ``(ncomp, n)``."""
-    X, Y = points
-    ncomp = QUANTITIES[q].ncomp
+    """Exact quantity ``q`` of an mms ``case`` at ``points (dim, n)`` [m] at time ``t``
+    [s] on subdomain (or interface) ``where``: ``(ncomp, n)``; the case is called as
+    ``case.exact(key, X, Y, t, where)`` in 2D, ``case.exact(key, X, Y, Z, t, where)`` in
+    3D."""
+    dim, n = points.shape
 
     def ex(key):
-        val = np.asarray(case.exact(key, X, Y, t, where), dtype=float)
-        return np.broadcast_to(val, (2, X.size) if key in ("u_s", "v_s", "v_f")
-                               else (X.size,)).reshape(-1, X.size)
+        val = np.asarray(case.exact(key, *points, t, where), dtype=float)
+        return np.broadcast_to(val, (ncomp(key, dim), n)).reshape(-1, n) \
+            if QUANTITIES[key].vector else np.broadcast_to(val, (n,)).reshape(-1, n)
 
     if q in ("u_s", "v_s", "v_f", "p", "J", "iota"):
         return ex(q)
     phi_f = 1.0 - solver.problem.materials[where].phi_Rs / ex("J")
     if q == "phi_f":
         return phi_f
-    assert q == "v_flt" and ncomp == 2
+    assert q == "v_flt"
     return phi_f * (ex("v_f") - ex("v_s"))
 
 
 def _as3(v):
-    """Point data for VTK: ``(n,)`` scalars, vectors ``(n, 3)`` (z = 0)."""
+    """Point data for VTK: ``(n,)`` scalars, vectors ``(n, 3)`` (in 2D z = 0)."""
     if v.shape[0] == 1:
         return np.ascontiguousarray(v[0])
     return np.ascontiguousarray(np.vstack([v, np.zeros((3 - v.shape[0], v.shape[1]))]).T)
@@ -202,9 +264,8 @@ def _check_result(result):
         raise TypeError(f"result: expected a skporo Result, got {type(result).__name__}")
     if not result.states:
         raise ValueError("result has no stored states: nothing to write")
-    if solver.disc.dim != 2:
-        raise ValueError("write_series: 2D meshes only; for a 3D run use "
-                         "skporo.post.output.write_vtu (tetra10 cells with the P2 data)")
+    if mesh_dim(solver.disc) not in VOLUME_CELLS:
+        raise ValueError(f"write_series: a {mesh_dim(solver.disc)}D mesh; 2D and 3D only")
     size = solver.layout.size
     for i, (t, x) in enumerate(zip(result.times, result.states, strict=True)):
         if np.shape(x) != (size,):
@@ -242,6 +303,10 @@ def _check_exact(solver, case, volume, interface, t0):
                         f"{type(case).__name__}")
     label = getattr(case, "name", repr(case))
     disc = solver.disc
+    dim = getattr(case, "dim", None)
+    if isinstance(dim, (int, np.integer)) and dim != mesh_dim(disc):
+        raise ValueError(f"exact: mms case {label!r} is {dim}D, the mesh "
+                         f"{mesh_dim(disc)}D")
     places = [(k, disc.mesh.p[:, disc.mesh.t[:1, disc.mesh.subdomains[k][0]]], volume)
               for k in disc.subdomains]
     places += [(s, disc.mesh.p[:, disc.mesh.facets[:1, disc.mesh.boundaries[s][0]]],
@@ -253,7 +318,7 @@ def _check_exact(solver, case, volume, interface, t0):
             except Exception as exc:   # noqa: BLE001 - any failure names the field
                 raise ValueError(f"exact: mms case {label!r} cannot give {q!r} on "
                                  f"{where!r}: {type(exc).__name__}: {exc}") from None
-            if val.shape != (QUANTITIES[q].ncomp, 1):
+            if val.shape != (ncomp(q, mesh_dim(disc)), 1):
                 raise ValueError(f"exact: mms case {label!r} gives {q!r} on {where!r} "
                                  f"with shape {val.shape}")
 
@@ -289,12 +354,13 @@ def is_series(directory) -> bool:
 
 # -- files --------------------------------------------------------------------------------
 def write_frame(path, points, cells, point_data, cell_data, field_data):
-    """One VTU file: ``points (2, n)`` [m], ``cells`` a list of ``(meshio type, conn)``,
-    point and cell data as for meshio, ``field_data`` ``name -> 1-d array`` written as
-    VTK field data (meshio's VTU writer drops field data, so it is added to the XML)."""
+    """One VTU file: ``points (dim, n)`` [m] (2D points get z = 0), ``cells`` a list of
+    ``(meshio type, conn)``, point and cell data as for meshio, ``field_data``
+    ``name -> 1-d array`` written as VTK field data (meshio's VTU writer drops field data,
+    so it is added to the XML)."""
     import meshio
 
-    pts = np.vstack([points, np.zeros((1, points.shape[1]))]).T
+    pts = np.vstack([points, np.zeros((3 - points.shape[0], points.shape[1]))]).T
     meshio.write(path, meshio.Mesh(pts, cells, point_data=point_data, cell_data=cell_data),
                  file_format="vtu")
     _add_field_data(path, field_data)
@@ -342,7 +408,9 @@ def write_series(result, path, fields=None, exact=None):
         Some of ``u_s, v_s, v_f, p, J, phi_f, v_flt, iota`` (default: all; ``iota`` only
         with interfaces).
     exact : mms.Case, optional
-        Adds ``<field>_exact`` and ``<field>_error`` (numerical minus exact) arrays.
+        Adds ``<field>_exact`` and ``<field>_error`` (numerical minus exact) arrays; a
+        case of the mesh's dimension (``exact(key, X, Y, t, where)`` in 2D,
+        ``exact(key, X, Y, Z, t, where)`` in 3D).
 
     Returns
     -------
@@ -421,8 +489,9 @@ def _write_all(result, d, name, volume, interface, exact):
     itfs = interface_nodes(solver) if interface else []
     sub_ids = {s.name: i for i, s in enumerate(subs)}
     itf_ids = {s.name: i for i, s in enumerate(itfs)}
-    vol = _part_mesh(subs, "triangle6", sub_ids, "subdomain")
-    itf = _part_mesh(itfs, "line3", itf_ids, "interface") if itfs else None
+    dim = mesh_dim(solver.disc)
+    vol = _part_mesh(subs, VOLUME_CELLS[dim], sub_ids, "subdomain")
+    itf = _part_mesh(itfs, INTERFACE_CELLS[dim], itf_ids, "interface") if itfs else None
     (d / "frames").mkdir()
     width = max(4, len(str(len(result.states) - 1)))
     entries, frames = [], []
@@ -466,7 +535,7 @@ def _field_table(vol_names, itf_names, has_itf):
             desc = qd.description + {"": "", "exact": " (exact, mms case)",
                                      "error": " (numerical minus exact)"}[kind]
             out[k] = {"unit": qd.unit, "description": desc, "location": "point",
-                      "part": part, "components": 3 if qd.ncomp == 2 else 1}
+                      "part": part, "components": 3 if qd.vector else 1}
     out["subdomain"] = {"unit": "1", "description": "subdomain number (names: "
                         "'subdomains' here, field data subdomain:<name>)", "location": "cell",
                         "part": "volume", "components": 1}

@@ -28,7 +28,7 @@ import numpy as np
 from ..fem.geometry3d import sphere_inclusion_mesh
 from ..model.materials import Material
 from ..model.problem import Dirichlet, InterfaceSpec, Problem
-from ..post.results import interface_sides
+from ..post.results import interface_jump_norms
 from ..solver import Solver, SolverOptions
 from .inclusion import T_O, U_O, L
 
@@ -71,24 +71,9 @@ def sphere_problem(mu_S: float, h: float = L / 6, h_sphere: float | None = L / 1
 
 def sphere_jump_norms(solver, x, vs) -> dict:
     """L2 norms over the current sphere of the jumps ``[[v_flt . n]]``, ``|[[v_flt]]_t|``
-    (the tangential part, a vector in 3D) and ``[[p]]``: ``{vflt_n, vflt_t, p}``."""
-    from ..fem.tensors import dot, norm
-
-    out = {"vflt_n": 0.0, "vflt_t": 0.0, "p": 0.0}
-    for dom in solver.disc.all_domains:
-        if dom.kind != "interface":
-            continue
-        vf, pp, N = interface_sides(solver, dom, x, vs)
-        absN = norm(N)
-        m = N / absN
-        jump = vf["+"] - vf["-"]
-        jn = dot(jump, m)
-        jt = jump - jn * m
-        da = absN * dom.dx
-        out["vflt_n"] += np.sum(da * jn**2)
-        out["vflt_t"] += np.sum(da * dot(jt, jt))
-        out["p"] += np.sum(da * (pp["+"] - pp["-"]) ** 2)
-    return {k: float(np.sqrt(v)) for k, v in out.items()}
+    (the tangential part, a vector in 3D) and ``[[p]]``: ``{vflt_n, vflt_t, p}``
+    (:func:`skporo.post.results.interface_jump_norms`)."""
+    return interface_jump_norms(solver, x, vs, "S")
 
 
 def sphere_sweep(mu_S_list, h: float = L / 6, h_sphere: float | None = L / 12,
