@@ -203,9 +203,6 @@ def cmd_mms(args) -> int:
     from .studies import verification as study
 
     case = mms.load(args.case, no_cache=args.no_cache)   # errors name the case first
-    if getattr(case, "dim", 2) == 3 and args.series:
-        raise ValueError(f"--series: ParaView series are 2D only; case {case.name!r} is 3D "
-                         "(use --vtu: tetra10 cells with the P2 data)")
     if getattr(case, "from_cache", False):
         log.info("using the cached derivation %s (--no-cache derives it again)",
                  case.cache_path)

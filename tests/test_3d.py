@@ -182,7 +182,8 @@ def test_vtu_of_a_3d_run_holds_the_p2_data(paper_case, tmp_path):
 
 def test_cli_runs_the_3d_case(tmp_path):
     """``skporo mms --case cjg-two-cubes`` runs (n = 2, 2 steps) and writes its JSON and a
-    3D VTU; ``--series`` on a 3D case is refused before any solve, naming the option."""
+    3D VTU, and with ``--series`` a ParaView series of quadratic tetrahedra with the
+    exact fields and the errors."""
     import json
 
     from skporo.cli import main
@@ -194,8 +195,14 @@ def test_cli_runs_the_3d_case(tmp_path):
     assert d["levels"][0]["dofs"] == 1488 and d["complete"] is True
     assert list((tmp_path / "vtu").glob("*.vtu"))
     assert main(["mms", "--case", "cjg-two-cubes", "--levels", "2", "--t-end", "0.002",
-                 "--series", str(tmp_path / "s")]) == 2
-    assert not (tmp_path / "s").exists()
+                 "--quiet", "--series", str(tmp_path / "s")]) == 0
+    import meshio
+
+    (pvd,) = (tmp_path / "s").rglob("*.pvd")
+    frames = sorted(pvd.parent.glob("frames/*_volume_*.vtu"))
+    m = meshio.read(frames[-1])
+    assert {c.type for c in m.cells} == {"tetra10"}
+    assert m.point_data["u_s"].shape[1] == 3 and "p_error" in m.point_data
 
 
 def test_read_mesh_takes_gmsh_physical_volumes_and_surfaces(tmp_path):

@@ -49,31 +49,26 @@ def iota_field(X, Y, Z):
     return 7e2 - 3e4 * X + 5e4 * Z + 0.0 * Y
 
 
-def J_field(X, Y, Z):
-    F = np.eye(3)[:, :, None] + grad_u(X, Y, Z)
+def J_field(X, Y, Z, scale=1.0):
+    F = np.eye(3)[:, :, None] + scale * grad_u(X, Y, Z)
     return np.linalg.det(np.moveaxis(F, -1, 0))
 
 
-def exact(key, k, X, Y, Z):
-    """The field ``key`` of subdomain (interface) ``k`` at points."""
-    if key == "u_s":
-        return u_field(X, Y, Z)
-    if key == "v_s":
-        return vs_field(X, Y, Z)
-    if key == "v_f":
-        return vf_field(k, X, Y, Z)
-    if key == "p":
-        return p_field(k, X, Y, Z)
-    if key == "iota":
-        return iota_field(X, Y, Z)
-    J = J_field(X, Y, Z)
+def exact(key, k, X, Y, Z, scale=1.0):
+    """The field ``key`` of subdomain (interface) ``k`` at points, of the state whose
+    primary fields are ``scale`` times those above."""
+    primary = {"u_s": u_field, "v_s": vs_field, "iota": iota_field,
+               "v_f": lambda *P: vf_field(k, *P), "p": lambda *P: p_field(k, *P)}
+    if key in primary:
+        return scale * primary[key](X, Y, Z)
+    J = J_field(X, Y, Z, scale)
     if key == "J":
         return J
     phi_f = 1.0 - PHI_RS[k] / J
     if key == "phi_f":
         return phi_f
     assert key == "v_flt"
-    return phi_f * (vf_field(k, X, Y, Z) - vs_field(X, Y, Z))
+    return phi_f * scale * (vf_field(k, X, Y, Z) - vs_field(X, Y, Z))
 
 
 def _set(solver, block, fn):
@@ -142,7 +137,7 @@ def test_evaluate_reproduces_the_p2_and_p1_fields_at_random_points(res):
 def test_points_outside_and_wrong_shapes(res):
     """Outside the boxes: NaN, ``outside="raise"`` names the point with three
     coordinates; points with two coordinates are refused naming the shape (3, n)."""
-    P = np.array([[5e-3, 1.1e-2, 5e-3], [5e-3, 5e-3, 2.5e-2], [5e-3, 5e-3, 5e-3]])
+    P = np.array([[5e-3, 5e-3, 5e-3], [5e-3, 1.5e-2, 5e-3], [5e-3, 2.5e-2, 5e-3]]).T
     v = evaluate(res, "p", P)
     assert np.isfinite(v[[0, 1]]).all() and np.isnan(v[2])
     assert np.isnan(evaluate(res, "v_f", P)[:, 2]).all()
@@ -172,6 +167,30 @@ def test_iota_on_the_interface_triangles(res):
         evaluate(res, "iota_S", off, outside="raise")
 
 
+def test_iota_where_the_element_found_first_touches_the_interface_at_an_edge(
+        res, monkeypatch):
+    """A point on an edge of S located first in a tetrahedron that meets S only along
+    that edge (no facet on S) is located again among the elements with a facet on S:
+    ``iota`` is still the multiplier there."""
+    from skporo.post import probe
+
+    disc = res.solver.disc
+    mesh = disc.mesh
+    f = mesh.boundaries["S"]
+    away = np.setdiff1d(np.arange(mesh.nelements), mesh.f2t[:, f])
+    V = mesh.p[:, mesh.facets[:, f]]
+    P = np.hstack([0.5 * (V[:, i] + V[:, j]) for i, j in ((0, 1), (1, 2), (0, 2))])
+    P = P[:, probe.locate(disc, P, away)[0] >= 0]
+    assert P.shape[1] > 0
+    real = probe.locate
+
+    def away_first(disc, points, elements=None, tol=probe.TOL):
+        return real(disc, points, away if elements is None else elements, tol)
+
+    monkeypatch.setattr(probe, "locate", away_first)
+    assert _close(evaluate(res, "iota", P), iota_field(*P))
+
+
 def test_line_across_the_interface_inserts_both_sides(res):
     """A segment through S: the crossing is in ``s`` twice, first with A's then B's
     value of ``p`` (which jumps) and ``v_f``; ``u_s`` has one value there. Elsewhere
@@ -194,8 +213,8 @@ def test_line_across_the_interface_inserts_both_sides(res):
             assert _close(v[:, sel], np.atleast_2d(exact(q, k, *pts[:, sel]))), (q, k)
     s, v = line(res, "p", a, b, 9)
     assert abs(v[4] - v[5]) > 1e2   # the pressures differ by ~1e3 Pa at pc
-    s, v = line(res, "u_s", a, b, 9)
-    assert np.array_equal(v[:, 4], v[:, 5])
+    s, v = line(res, "u_s", a, b, 9)   # continuous: the same value from two elements
+    assert _close(v[:, 4], v[:, 5], 1e-14)
 
     a2, b2 = np.array([1e-3, 2e-3, 2e-3]), np.array([9e-3, 1.8e-2, 8e-3])   # S at (5, 10, 5) mm
     (sc,) = interface_crossings(res.solver.disc, a2, b2)
@@ -232,17 +251,20 @@ def test_write_series_in_3d(res, tmp_path):
         name, dim = "set-fields", 3
 
         def exact(self, key, X, Y, Z, t, where):
-            return exact(key, where, X, Y, Z) * (0.5 if t == 1.0 else 1.0)
+            return exact(key, where, X, Y, Z, 0.5 if t == 1.0 else 1.0)
 
     pvd = write_series(res, tmp_path / "s3", exact=Case3D())
     meta = json.loads((tmp_path / "s3" / "s3.json").read_text())
     assert meta["times"] == [1.0, 2.0] and pvd.exists()
     assert meta["fields"]["u_s"]["components"] == 3
-    m = meshio.read(tmp_path / "s3" / meta["frames"][-1]["volume"])
-    assert [c.type for c in m.cells] == ["tetra10", "tetra10"]
-    assert [len(c.data) for c in m.cells] == [48, 48]
+    m = meshio.read(tmp_path / "s3" / meta["frames"][-1]["volume"])   # blocks merged
+    assert {c.type for c in m.cells} == {"tetra10"}
     sub = np.concatenate(m.cell_data["subdomain"])
     conn = np.vstack([c.data for c in m.cells])
+    assert np.bincount(sub).tolist() == [48, 48]
+    # per box of 2 x 2 x 2 cubes (6 tetrahedra each): 27 vertices, 98 edges (54 along the
+    # axes, 36 face and 8 cube diagonals); the nodes on S are in both boxes
+    assert m.points.shape[0] == 2 * (27 + 98)
     edges = ((0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3))
     _check_quadratic_cells(m.points, conn, edges)
     for k, i in meta["subdomains"].items():

@@ -164,3 +164,75 @@ def test_3d_mesh_file_gives_the_built_in_solution(tmp_path):
                  overrides={**QUICK, "output.series": False})
     assert a.solver.disc.dim == 3
     assert np.abs(a.states[-1] - b.states[-1]).max() <= 1e-12 * np.abs(b.states[-1]).max()
+
+
+@pytest.fixture(scope="module")
+def run_3d(tmp_path_factory):
+    """The 3D example through ``skporo run`` (n = 2, 3 steps, every output)."""
+    from skporo.cli import main
+
+    out = tmp_path_factory.mktemp("run3d") / "out"
+    args = ["run", str(EXAMPLE_3D), "--output", str(out), "--quiet"]
+    for k, v in {**QUICK, "output.times": [0.01]}.items():
+        args += ["--set", f"{k}={json.dumps(v)}"]
+    assert main(args) == 0
+    res = run_file(EXAMPLE_3D, quiet=True, output=out.parent / "again",
+                   overrides={**QUICK, "output.times": [0.01], "output.series": False})
+    return out, res
+
+
+def _csv(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_3d_outputs_hold_three_components(run_3d):
+    """Point and line CSVs have X, Y, Z and the x, y, z components; the point values are
+    :meth:`Result.evaluate`; the line crosses the interface once, inserted twice with
+    each side's pressure; the series holds tetra10 cells with 3-component vectors; the
+    summary has the interface's jump norms."""
+    import meshio
+
+    out, res = run_3d
+    head, rows = _csv(out / "points_centres.csv")
+    assert head[:5] == ["t [s]", "point", "X [m]", "Y [m]", "Z [m]"]
+    assert head[5:8] == ["u_s_x [m]", "u_s_y [m]", "u_s_z [m]"] and head[8] == "p [Pa]"
+    last = rows[rows[:, 0] == res.times[-1]]
+    P = last[:, 2:5].T
+    assert np.allclose(last[:, 5:8].T, res.evaluate("u_s", P), rtol=0, atol=1e-15)
+    assert np.allclose(last[:, 8], res.evaluate("p", P), rtol=1e-12)
+    assert np.all(last[:, 6] < 0)                      # squeezed down
+    head, rows = _csv(out / "line_vertical.csv")
+    assert head[:5] == ["t [s]", "s [m]", "X [m]", "Y [m]", "Z [m]"]
+    last = rows[rows[:, 0] == res.times[-1]]
+    s, p = last[:, 1], last[:, head.index("p [Pa]")]
+    (k,) = np.nonzero(np.diff(s) == 0)[0]
+    assert s[k] == pytest.approx(5e-3)
+    A = float(res.evaluate("p", last[k, 2:5], subdomain="A"))
+    B = float(res.evaluate("p", last[k, 2:5], subdomain="B"))
+    assert (p[k], p[k + 1]) == pytest.approx((A, B), rel=1e-12) and abs(A - B) > 0
+    pvd = out / "series" / "series.pvd"
+    frames = sorted((out / "series" / "frames").glob("*_volume_*.vtu"))
+    assert pvd.is_file() and len(frames) == 3          # t = 0, 0.01, 0.03
+    m = meshio.read(frames[-1])
+    assert {c.type for c in m.cells} == {"tetra10"}
+    assert m.point_data["u_s"].shape[1] == 3 and m.point_data["v_flt"].shape[1] == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["times"] == pytest.approx([0.0, 0.01, 0.03])
+    assert set(summary["interfaces"]["S"]) == {"vflt_n", "vflt_t", "p"}
+    assert summary["interfaces"]["S"]["p"] > 0
+
+
+def test_sphere_inclusion_geometry(tmp_path):
+    """``geometry = "sphere_inclusion"`` (gmsh): a 3D mesh with the ball B, the matrix A
+    and the interface S; :func:`load_run` (what ``--check`` does) builds it, no solve."""
+    pytest.importorskip("gmsh")
+    text = EXAMPLE_3D.read_text()
+    mesh_table = text[text.index("[mesh]"):text.index("# 2. Materials")]
+    text = text.replace(mesh_table, '[mesh]\ngeometry = "sphere_inclusion"\nL = 1e-2\n'
+                        'h = 3e-3\n\n')
+    run = load_run(write(tmp_path, text), output=tmp_path / "out")
+    mesh = run.problem.mesh
+    assert mesh.dim() == 3 and set(mesh.subdomains) == {"A", "B"}
+    assert "S" in mesh.boundaries and np.all(mesh.f2t[1, mesh.boundaries["S"]] >= 0)

@@ -3,7 +3,7 @@ data named by :meth:`skporo.fem.discretization.Layout.label`: ``u_s``, ``v_f_A``
 
 This is the CLI's ``--vtu`` format: linear triangles, no mid-side values, no times. For
 ParaView prefer :func:`skporo.post.series.write_series` (a PVD time series with the P2
-data on quadratic cells, derived fields, ``iota``, units and subdomain names; 2D).
+data on quadratic cells, derived fields, ``iota``, units and subdomain names; 2D and 3D).
 
 On tetrahedra (3D) the files hold quadratic cells (``tetra10``, VTK's node order, which is
 scikit-fem's P2 order): the P2 fields at every P2 node, the P1 pressures interpolated to

@@ -516,11 +516,22 @@ def opposite_vertices(mesh, cells):
     return np.argmin(on, axis=0)
 
 
+def on_facets(mesh, cells, X, facets):
+    """Whether each point, at reference coordinates ``X (dim, n)`` in element ``cells
+    (n,)``, lies on one of ``facets`` (facet indices): on facet ``t2f[r]`` of its element
+    when the barycentric coordinate of the vertex opposite it is <= :data:`TOL`."""
+    tagged = np.zeros(mesh.facets.shape[1], dtype=bool)
+    tagged[facets] = True
+    lam = barycentric(X)
+    on = lam[opposite_vertices(mesh, cells), np.arange(cells.size)] <= TOL   # (nfacets, n)
+    return np.any(tagged[mesh.t2f[:, cells]] & on, axis=0)
+
+
 def _interface_values(solver, q, where, P, x, vs):
     """``(1, n)`` multiplier values at points on interface facets (edges in 2D, triangles
-    in 3D; NaN elsewhere) and which points were on one: a located point is on facet
-    ``t2f[r]`` of its element when the barycentric coordinate of the opposite vertex is
-    <= :data:`TOL`."""
+    in 3D; NaN elsewhere) and which points were on one (:func:`on_facets`). A point is
+    located in the whole mesh first; one whose element touches the interface only at an
+    edge or a vertex there is located again among the elements with a facet on it."""
     disc, mesh = solver.disc, solver.disc.mesh
     out = np.full((1, P.shape[1]), np.nan)
     hit = np.zeros(P.shape[1], dtype=bool)
@@ -528,19 +539,29 @@ def _interface_values(solver, q, where, P, x, vs):
     found = np.nonzero(cells >= 0)[0]
     if found.size == 0:
         return out, hit
-    lam = barycentric(X[:, found])
-    t2f = mesh.t2f[:, cells[found]]
-    off = lam[opposite_vertices(mesh, cells[found]), np.arange(found.size)] <= TOL
-    for s in [where] if where is not None else list(disc.interfaces):
-        tagged = np.zeros(mesh.facets.shape[1], dtype=bool)
-        tagged[mesh.boundaries[s]] = True
-        on_s = np.any(tagged[t2f] & off, axis=0)
-        sel = found[on_s & ~hit[found]]
-        if sel.size:
-            ev = PointEvaluator(solver, cells[sel], X[:, sel])
-            out[:, sel] = ev.quantity(q, None, x, vs, where=s)
-            hit[sel] = True
+    names = [where] if where is not None else list(disc.interfaces)
+    for s in names:
+        on_s = on_facets(mesh, cells[found], X[:, found], mesh.boundaries[s])
+        _put_iota(solver, q, s, found[on_s & ~hit[found]], cells, X, x, vs, out, hit)
+    for s in names:
+        rest = found[~hit[found]]
+        if rest.size == 0:
+            break
+        f = np.asarray(mesh.boundaries[s], dtype=int)
+        c2, X2 = locate(disc, P[:, rest], np.unique(mesh.f2t[:, f]))
+        ok = np.nonzero(c2 >= 0)[0]
+        ok = ok[on_facets(mesh, c2[ok], X2[:, ok], f)]
+        cells[rest[ok]], X[:, rest[ok]] = c2[ok], X2[:, ok]
+        _put_iota(solver, q, s, rest[ok], cells, X, x, vs, out, hit)
     return out, hit
+
+
+def _put_iota(solver, q, s, sel, cells, X, x, vs, out, hit):
+    """``out[:, sel]``: quantity ``q`` of interface ``s`` at points ``sel``; marks them hit."""
+    if sel.size:
+        ev = PointEvaluator(solver, cells[sel], X[:, sel])
+        out[:, sel] = ev.quantity(q, None, x, vs, where=s)
+        hit[sel] = True
 
 
 def line(result, field, p0, p1, n=101, t=None, crossings=True, outside="nan"):
@@ -635,10 +656,10 @@ def _curve_crossings(disc, f, a, b):
 def _triangle_crossings(disc, f, a, b, tol=1e-9):
     """Distances from ``a`` [m] at which the 3D segment ``a``-``b`` meets the plane
     triangles of facets ``f`` (with repeats: a crossing on a shared edge or vertex is
-    found in every facet there). Moeller-Trumbore, all facets at once; a facet parallel
-    to the segment (``|cos| <= tol`` between the segment and the facet's normal), one
-    the segment lies in included, has no crossing; barycentric and segment parameters
-    within ``tol`` of the bounds count."""
+    found in every facet there). Moeller-Trumbore, all facets at once. A facet parallel
+    to the segment (``|cos| <= tol`` between the segment and the facet's normal), in
+    particular one whose plane holds the segment, has no crossing; barycentric
+    coordinates within ``tol`` of the triangle's bounds count."""
     mesh = disc.mesh
     A, B, C = (mesh.p[:, mesh.facets[i, f]] for i in range(3))      # (3, nf) [m]
     d = b - a

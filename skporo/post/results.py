@@ -35,7 +35,7 @@ class Result:
 
     def evaluate(self, field, points, t=None, **kw):
         """Values of ``field`` (``u_s``, ``v_f``, ``p``, ``J``, ``phi_f``, ``v_flt``,
-        ``iota``, ...) at reference points ``(2, n)`` [m] of the snapshot at time ``t``
+        ``iota``, ...) at reference points ``(dim, n)`` [m] of the snapshot at time ``t``
         [s] (default the last); see :func:`skporo.post.probe.evaluate`."""
         from .probe import evaluate
 
