@@ -1,6 +1,6 @@
 """The compiled tangent of the volume integrand (:mod:`skporo.model.kernels`, issue #11)
 against the complex-step reference (:func:`skporo.model.equations.volume`, differentiated
-exactly as :class:`skporo.fem.assembly.Assembler` does)."""
+exactly as :class:`skporo.fem.assembly.Assembler` does), in 2D and 3D."""
 
 from __future__ import annotations
 
@@ -9,44 +9,47 @@ import pytest
 
 pytest.importorskip("numba")
 
-from skporo.fem.assembly import H  # noqa: E402
+from skporo.fem.assembly import H, _slots  # noqa: E402
 from skporo.model import equations, kernels  # noqa: E402
 from skporo.model.materials import Material  # noqa: E402
 
 NE, NQ = 7, 6
-TRIALS = {"u": 2, "v": 2, "p": 1}
+DIMS = (2, 3)
 MATERIALS = {"porous": Material(),   # the paper's material A (phi_Rs 0.4, mu_D > 0)
              "porous-B": Material(phi_Rs=0.8, kappa_s=1e-11, mu_Re=1e4),   # and B
              "fluid": Material(phi_Rs=0.0, mu_D=0.0, mu_Re=0.0)}
 
 
-def slots(ncomp):
+def slots(ncomp, dim=2):
     """The assembler's scalar input slots of a trace."""
     return [("val", c) for c in range(ncomp)] + [("grad", c, d) for c in range(ncomp)
-                                                 for d in range(2)]
+                                                 for d in range(dim)]
 
 
-def state(seed=0):
-    """A large-deformation state (|Grad u| ~ 0.2), nonzero histories and sources."""
+def state(seed=0, dim=2):
+    """A large-deformation state (|Grad u| ~ 0.2), nonzero histories and sources, in
+    ``dim`` dimensions."""
     rng = np.random.default_rng(seed)
+    d = dim
 
     def r(*shape, s=1.0):
         return s * rng.standard_normal(shape + (NE, NQ))
 
-    U = {"u": (r(2, s=0.05), r(2, 2, s=0.2)), "v": (r(2, s=0.1), r(2, 2, s=1.0)),
-         "p": (r(1, s=10.0), r(1, 2, s=1e3))}
-    C = {"h_vs": r(2, s=0.1), "h_Gvs": r(2, 2, s=1.0), "h_as": r(2, s=1.0),
-         "h_v": r(2, s=1.0), "s_mix": r(2, s=1e2), "s_fluid": r(2, s=1e2),
+    U = {"u": (r(d, s=0.05), r(d, d, s=0.2)), "v": (r(d, s=0.1), r(d, d, s=1.0)),
+         "p": (r(1, s=10.0), r(1, d, s=1e3))}
+    C = {"h_vs": r(d, s=0.1), "h_Gvs": r(d, d, s=1.0), "h_as": r(d, s=1.0),
+         "h_v": r(d, s=1.0), "s_mix": r(d, s=1e2), "s_fluid": r(d, s=1e2),
          "s_mass": 0.1 * rng.standard_normal((NE, NQ))}
     return U, C, 3.0
 
 
 def complex_step(U, C, mat, c):
-    """``{(test role, trial role, slot): (dval, dgrad)}`` by the assembler's rule."""
+    """``{(test role, trial role, slot): (dval, dgrad)}`` by the assembler's rule (the
+    dimension that of ``U``)."""
     ref = {}
-    for role, ncomp in TRIALS.items():
+    for role in ("u", "v", "p"):
         val, grad = U[role]
-        for slot in slots(ncomp):
+        for slot in slots(val.shape[0], grad.shape[1]):
             v2, g2 = val.astype(complex), grad.astype(complex)
             if slot[0] == "val":
                 v2[slot[1]] += 1j * H
@@ -64,15 +67,30 @@ def close(a, b, tol=1e-12):
     return np.abs(a - b).max() <= tol * np.abs(b).max()
 
 
+def test_slots_are_the_assemblers():
+    """The kernel's input slots are the assembler's (:func:`_slots`), without the value of
+    ``p``; ``VOLUME_SLOTS`` is the 2D set."""
+    for dim in DIMS:
+        sl = kernels.volume_slots(dim)
+        assert sl["u"] == sl["v"] == _slots(dim, dim) == slots(dim, dim)
+        assert sl["p"] == [("grad", 0, d) for d in range(dim)]
+    assert kernels.VOLUME_SLOTS == kernels.volume_slots(2)
+    assert sum(map(len, kernels.volume_slots(3).values())) == 27
+    with pytest.raises(ValueError, match="1D"):
+        kernels.volume_tangent({"u": (np.zeros((1, 2, 3)), np.zeros((1, 1, 2, 3)))}, {},
+                               Material(), 1.0)
+
+
+@pytest.mark.parametrize("dim", DIMS)
 @pytest.mark.parametrize("name", sorted(MATERIALS))
 @pytest.mark.parametrize("scalar_sources", [False, True])
-def test_equals_volume_and_its_complex_step_derivatives(name, scalar_sources):
+def test_equals_volume_and_its_complex_step_derivatives(name, scalar_sources, dim):
     """``out`` equals :func:`equations.volume` and every ``dout`` entry the complex-step
     derivative, to 1e-12 relative to the largest magnitude of each array; an omitted key
     is one whose complex-step derivative is exactly zero."""
     mat = MATERIALS[name]
     assert kernels.has_compiled_volume(mat)
-    U, C, c = state()
+    U, C, c = state(dim=dim)
     if scalar_sources:
         C.update(s_mix=0.0, s_fluid=0.0, s_mass=0.0)
     out, dout = kernels.volume_tangent(U, C, mat, c)
@@ -82,6 +100,7 @@ def test_equals_volume_and_its_complex_step_derivatives(name, scalar_sources):
         assert out[role][0].shape == cval.shape and out[role][1].shape == cgrad.shape
         assert close(out[role][0], cval) and close(out[role][1], cgrad), role
     ref = complex_step(U, C, mat, c)
+    assert len(ref) == 3 * (2 * dim * (dim + 1) + dim + 1)
     assert set(dout) <= set(ref)
     for key, (dval, dgrad) in ref.items():
         if key not in dout:
@@ -96,13 +115,14 @@ def test_equals_volume_and_its_complex_step_derivatives(name, scalar_sources):
                 assert np.abs(k).max() <= 1e-12 * max(np.abs(x).max() for x in ref[key]), key
 
 
+@pytest.mark.parametrize("dim", DIMS)
 @pytest.mark.parametrize("name", sorted(MATERIALS))
-def test_taylor(name):
+def test_taylor(name, dim):
     """``|F(U + e dU) - F(U) - e dF|`` decays like ``e^2`` for every output array, ``dF``
     assembled from ``dout`` (random directions in every input slot, also the unused value
     of ``p``)."""
     mat = MATERIALS[name]
-    U, C, c = state(2)
+    U, C, c = state(2, dim)
     rng = np.random.default_rng(5)
     dU = {r: tuple(0.5 * a.std() * rng.standard_normal(a.shape) for a in U[r]) for r in U}
     out, dout = kernels.volume_tangent(U, C, mat, c)
@@ -141,12 +161,13 @@ _CACHED_RUN = r"""
 import json, sys
 import numpy as np
 from skporo.model import kernels
-fn, keys, nrows, _ = kernels._kernel(True, True)
-X = np.linspace(0.1, 0.9, kernels._NX)[:, None] * np.ones((1, 3))
+fn, keys, nrows, _ = kernels._kernel(2, True, True)
+L = kernels._layout(2)
+X = np.linspace(0.1, 0.9, L.nx)[:, None] * np.ones((1, 3))
 X[2] = X[5] = 1.0
-OUT, D = np.zeros((15, 3)), np.zeros((nrows, 3))
+OUT, D = np.zeros((L.nouts, 3)), np.zeros((nrows, 3))
 fn(X, np.linspace(1, 2, len(kernels._CONSTS)), OUT, D)
-print(json.dumps({"derive_s": kernels.BUILD_TIMES[(True, True)][0], "out": OUT.tolist(),
+print(json.dumps({"derive_s": kernels.BUILD_TIMES[(2, True, True)][0], "out": OUT.tolist(),
                   "d": D.tolist()}))
 """
 
@@ -170,7 +191,7 @@ def test_generated_kernel_is_cached_on_disk(tmp_path):
 
     first = run()
     assert first["derive_s"] > 0
-    (entry,) = (tmp_path / "kernels").glob("volume_11-*.py")
+    (entry,) = (tmp_path / "kernels").glob("volume_2d_11-*.py")
     second = run()
     assert second["derive_s"] == 0.0
     assert second["out"] == first["out"] and second["d"] == first["d"]

@@ -2,30 +2,33 @@ r"""Compiled pointwise tangent of the volume integrand (issue #11, lever 3).
 
 The assembler builds the consistent Jacobian by complex-step differentiation of
 :func:`skporo.model.equations.volume`: one complex numpy evaluation per scalar input slot
-(14 non-trivial slots, plus the unused value of ``p`` and the real base evaluation: 16
-evaluations). :func:`volume_tangent` returns the same numbers from one compiled loop over
-the points: the 15 test coefficients of the three volume terms and their derivatives
-with respect to every input slot.
+(in 2D 14 non-trivial slots, plus the unused value of ``p`` and the real base evaluation:
+16 evaluations; in 3D 27 + 2 = 29). :func:`volume_tangent` returns the same numbers from
+one compiled loop over the points: the test coefficients of the three volume terms (15 in
+2D, 28 in 3D) and their derivatives with respect to every input slot.
 
 How it is built. The pointwise physics of :mod:`skporo.model.equations` (mixture
 momentum, fluid momentum, mass, with the kinematics of :mod:`.kinematics` and the
 *default* laws of :mod:`.constitutive`) is written once more, in sympy, on the symbols of
-one point: the 14 input slots ``u`` (2), ``Grad u`` (4), ``v`` (2), ``Grad v`` (4),
-``Grad p`` (2), the 15 coefficient values of :data:`skporo.model.weakform.COEFFICIENTS`
-``["volume"]``, the BDF coefficient ``c`` and the material constants ``rho_s``,
-``rho_f``, ``phi_Rs``, ``mu_Re``, ``mu_f_bar``, ``mu_B_bar`` and ``drag = mu_D /
-kappa_s``. The 15 outputs are first reduced by ``sympy.cse`` to a straight-line program
-of intermediates; their 15 x 14 Jacobian is then taken by forward mode on that program
+one point, for one dimension ``d`` (2 or 3: one code path, vectors of ``d`` components,
+``d x d`` tensors): the input slots ``u`` (d), ``Grad u`` (d^2), ``v`` (d), ``Grad v``
+(d^2), ``Grad p`` (d) (14 in 2D, 27 in 3D), the coefficient values of
+:data:`skporo.model.weakform.COEFFICIENTS` ``["volume"]`` (15 in 2D, 25 in 3D), the BDF
+coefficient ``c`` and the material constants ``rho_s``, ``rho_f``, ``phi_Rs``, ``mu_Re``,
+``mu_f_bar``, ``mu_B_bar`` and ``drag = mu_D / kappa_s``. The outputs (15 in 2D, 28 in
+3D) are first reduced by ``sympy.cse`` to a straight-line program of intermediates; their
+Jacobian (15 x 14, 28 x 27) is then taken by forward mode on that program
 (every intermediate differentiated by the chain rule through its own few free symbols,
 identically zero derivatives dropped: much faster than ``diff`` on the full expression
 trees); a second ``sympy.cse`` shares the subexpressions of the outputs and all nonzero
 derivatives together, and the result is printed as the body of a numba
 ``@njit(cache=True, fastmath=False)`` loop over the flattened ``ne * nq`` points.
-Derivation and compilation happen on first use, once per variant; the generated module
-is kept in the user's cache directory (beside the ``mms`` derivation cache, keyed by a
-hash of this file and the sympy/numba/Python versions) and numba caches its compiled
-code there, so later runs load both (measured: 10-17 s the first time, well under 1 s
-after). The variants are the two limits that the
+Derivation and compilation happen on first use, once per variant (dimension, solid,
+drag); the generated module is kept in the user's cache directory (beside the ``mms``
+derivation cache, keyed by a hash of this file, the sympy/numba/Python versions and the
+variant) and numba caches its compiled code there, so later runs load both (measured:
+DERIVE2D the first time in 2D, DERIVE3D in 3D; LOADTIME after). The variants are the two
+limits that the
 numpy laws treat by a branch: ``phi_Rs == 0`` (pure fluid, no elastic stress:
 :func:`~.constitutive.neo_hookean` returns zero) and ``mu_D == 0`` (no drag:
 :func:`~.constitutive.darcy_coefficient` returns zero); in those the corresponding
@@ -51,31 +54,57 @@ from pathlib import Path
 
 import numpy as np
 
+from ..fem.assembly import _slots
 from . import constitutive
 
-__all__ = ["VOLUME_SLOTS", "has_compiled_volume", "volume_tangent"]
+__all__ = ["DIMS", "VOLUME_SLOTS", "has_compiled_volume", "volume_slots", "volume_tangent"]
 
-#: The input slots the volume integrand depends on, per trial role, in the convention of
-#: :func:`skporo.fem.assembly._slots` (``("val", comp)``, ``("grad", comp, d)``); the value
-#: of ``p`` is not used (its derivative is zero, it has no slot here).
-VOLUME_SLOTS = {
-    "u": [("val", 0), ("val", 1), ("grad", 0, 0), ("grad", 0, 1), ("grad", 1, 0),
-          ("grad", 1, 1)],
-    "v": [("val", 0), ("val", 1), ("grad", 0, 0), ("grad", 0, 1), ("grad", 1, 0),
-          ("grad", 1, 1)],
-    "p": [("grad", 0, 0), ("grad", 0, 1)],
-}
+#: The dimensions the kernel is derived for.
+DIMS = (2, 3)
 _ROLES = ("u", "v", "p")
-_NCOMP = {"u": 2, "v": 2, "p": 1}
-_NOUT = {r: 3 * n for r, n in _NCOMP.items()}          # cval (n) + cgrad (2 n) per point
-_OUT0 = {"u": 0, "v": 6, "p": 12}                      # first output row of a test role
-_NIN = 14                                              # input slots
-_COEFFS = (("h_vs", (2,)), ("h_Gvs", (2, 2)), ("h_as", (2,)), ("h_v", (2,)),
-           ("s_mix", (2,)), ("s_fluid", (2,)), ("s_mass", ()))   # name, shape at a point
-_NX = _NIN + sum(int(np.prod(s)) for _, s in _COEFFS)  # 29 rows of packed point data
 _CONSTS = ("c", "rho_s", "rho_f", "phi_Rs", "mu_Re", "mu_f_bar", "mu_B_bar", "drag")
 
-#: Derivation and compilation times of the variants built so far, ``{(solid, drag):
+
+def volume_slots(dim: int) -> dict:
+    """The input slots the volume integrand depends on in ``dim`` dimensions, per trial
+    role, in the convention (and order) of :func:`skporo.fem.assembly._slots`
+    (``("val", comp)``, ``("grad", comp, d)``); the value of ``p`` is not used (its
+    derivative is zero, it has no slot here)."""
+    return {"u": _slots(dim, dim), "v": _slots(dim, dim), "p": _slots(1, dim)[1:]}
+
+
+#: :func:`volume_slots` in 2D.
+VOLUME_SLOTS = volume_slots(2)
+
+
+class _Layout:
+    """The packed point data of the kernel in ``dim`` dimensions: ``ncomp`` and ``nout``
+    (cval ``n`` + cgrad ``n dim`` rows per point) per test role, ``out0`` its first output
+    row, ``nouts`` all output rows; ``nin`` input slots, then the coefficients ``coeffs``
+    (name, shape at a point), ``nx`` rows of point data in all (29 in 2D, 52 in 3D)."""
+
+    def __init__(self, dim: int):
+        self.dim = dim
+        self.slots = volume_slots(dim)
+        self.ncomp = {"u": dim, "v": dim, "p": 1}
+        self.nout = {r: n * (1 + dim) for r, n in self.ncomp.items()}
+        self.out0 = {"u": 0, "v": self.nout["u"], "p": self.nout["u"] + self.nout["v"]}
+        self.nouts = sum(self.nout.values())
+        self.nin = sum(len(s) for s in self.slots.values())
+        self.coeffs = (("h_vs", (dim,)), ("h_Gvs", (dim, dim)), ("h_as", (dim,)),
+                       ("h_v", (dim,)), ("s_mix", (dim,)), ("s_fluid", (dim,)),
+                       ("s_mass", ()))
+        self.nx = self.nin + sum(int(np.prod(s)) for _, s in self.coeffs)
+
+
+@functools.lru_cache(maxsize=None)
+def _layout(dim: int) -> _Layout:
+    if dim not in DIMS:
+        raise ValueError(f"no compiled volume kernel in {dim}D (only {DIMS})")
+    return _Layout(dim)
+
+
+#: Derivation and compilation times of the variants built so far, ``{(dim, solid, drag):
 #: (derive_s, compile_s)}`` (for reporting).
 BUILD_TIMES: dict = {}
 _KERNELS: dict = {}
@@ -117,17 +146,20 @@ def has_compiled_volume(mat) -> bool:
 
 
 # -- the pointwise physics in sympy ---------------------------------------------------------
-def _physics(sp, solid: bool, drag: bool):
-    """``(inputs, outputs)``: the 14 slot symbols (in :data:`VOLUME_SLOTS` order) and the 15
-    output expressions (per test role: cval components, then cgrad ``(comp, d)``), written
-    as :func:`skporo.model.equations.volume` computes them."""
+def _physics(sp, solid: bool, drag: bool, dim: int = 2):
+    """``(inputs, outputs, names)`` in ``dim`` dimensions: the slot symbols (in
+    :func:`volume_slots` order), the output expressions (per test role: cval components,
+    then cgrad ``(comp, d)``), written as :func:`skporo.model.equations.volume` computes
+    them, and the names of the point data (:class:`_Layout` order)."""
     M = sp.Matrix
+    r = range(dim)
 
     def vec(name):
-        return M(sp.symbols(f"{name}0 {name}1", real=True))
+        return M(sp.symbols(" ".join(f"{name}{i}" for i in r), real=True))
 
     def ten(name):
-        return M(2, 2, sp.symbols(f"{name}00 {name}01 {name}10 {name}11", real=True))
+        return M(dim, dim, sp.symbols(" ".join(f"{name}{i}{j}" for i in r for j in r),
+                                      real=True))
 
     u, Gu, v, Gv = vec("u"), ten("Gu"), vec("v"), ten("Gv")
     Gp = vec("Gp")
@@ -142,7 +174,7 @@ def _physics(sp, solid: bool, drag: bool):
     inputs = list(u) + list(Gu) + list(v) + list(Gv) + list(Gp)
 
     # kinematics (`Kinematics`)
-    F = sp.eye(2) + Gu
+    F = sp.eye(dim) + Gu
     J = F.det()
     Finv = F.adjugate() / J
     v_s = c * u + h_vs
@@ -160,7 +192,9 @@ def _physics(sp, solid: bool, drag: bool):
     T_sv = 2 * mu_B * (D_s - D_f)
     T_fv = 2 * mu_f * D_f + 2 * mu_B * (D_f - D_s)
     B = F * F.T
-    T_e = phi_Rs * mu_Re * J ** sp.Rational(-5, 3) * (B - (B.trace() + 1) / 3 * sp.eye(2))
+    # `constitutive.neo_hookean`: I1 = tr B + (3 - dim) (plane strain in 2D)
+    I1 = B.trace() + (3 - dim)
+    T_e = phi_Rs * mu_Re * J ** sp.Rational(-5, 3) * (B - I1 / 3 * sp.eye(dim))
     gamma = k_drag * phi_f**2
     f_f = -gamma * w
     a_f = (c * v + h_v) + Lf * w
@@ -178,14 +212,15 @@ def _physics(sp, solid: bool, drag: bool):
     return inputs, outputs, names
 
 
-def _derive(solid: bool, drag: bool):
+def _derive(solid: bool, drag: bool, dim: int = 2):
     """Source of the kernel and the layout of its derivative rows: ``(source, keys,
     nrows)``, ``keys`` the present ``(test role, trial role, slot)`` in row-block order,
-    each block :data:`_NOUT` ``[test role]`` rows."""
+    each block ``_layout(dim).nout[test role]`` rows."""
     import sympy as sp
     from sympy.printing.pycode import PythonCodePrinter
 
-    inputs, outputs, names = _physics(sp, solid, drag)
+    L = _layout(dim)
+    inputs, outputs, names = _physics(sp, solid, drag, dim)
     # forward mode on the reduced graph: share the outputs' subexpressions first, then
     # differentiate every intermediate a_k = e_k(inputs, a_<k) by the chain rule,
     # d a_k / d x_j = sum_s (d e_k / d s) (d s / d x_j) (s the free symbols of e_k), keeping
@@ -204,20 +239,20 @@ def _derive(solid: bool, drag: bool):
                 tangent[j][a] = d
     # input slot index of each (trial role, slot)
     slot_index = {(role, slot): j for j, (role, slot) in enumerate(
-        (role, slot) for role in _ROLES for slot in VOLUME_SLOTS[role])}
+        (role, slot) for role in _ROLES for slot in L.slots[role])}
     # present keys (a derivative not identically zero) and the rows of their nonzero entries
     keys, entries, nrows = [], [], 0          # entries: (row in D, expression)
     for trole in _ROLES:
-        o0 = _OUT0[trole]
+        o0 = L.out0[trole]
         for role in _ROLES:
-            for slot in VOLUME_SLOTS[role]:
+            for slot in L.slots[role]:
                 j = slot_index[role, slot]
-                derivs = [forward(red[o0 + m], j) for m in range(_NOUT[trole])]
+                derivs = [forward(red[o0 + m], j) for m in range(L.nout[trole])]
                 if all(d == 0 for d in derivs):
                     continue
                 keys.append((trole, role, slot))
                 entries += [(nrows + m, d) for m, d in enumerate(derivs) if d != 0]
-                nrows += _NOUT[trole]
+                nrows += L.nout[trole]
     # one more elimination over the outputs and all derivatives together
     repl, red = sp.cse(list(red) + [e for _, e in entries], symbols=sp.numbered_symbols("t_"))
     repl = list(prog) + list(repl)
@@ -233,18 +268,20 @@ def _derive(solid: bool, drag: bool):
     return "\n".join(lines) + "\n", keys, nrows
 
 
-def _kernel(solid: bool, drag: bool):
+def _kernel(dim: int, solid: bool, drag: bool):
     """The compiled kernel of a variant: from the on-disk cache (:func:`_cached_module`)
     or derived and compiled on first use, then kept for the process."""
-    key = (solid, drag)
+    key = (dim, solid, drag)
     if key not in _KERNELS:
+        L = _layout(dim)
         t0 = time.perf_counter()
-        mod, source, derive_s = _cached_module(solid, drag)
+        mod, source, derive_s = _cached_module(dim, solid, drag)
         t1 = time.perf_counter()
         fn, keys, nrows = mod.kernel, [tuple(k) for k in mod.KEYS], mod.NROWS
-        X = np.zeros((_NX, 1))
-        X[2] = X[5] = 1.0                  # compile now (on a harmless point), not later
-        fn(X, np.ones(len(_CONSTS)), np.empty((15, 1)), np.zeros((nrows, 1)))
+        X = np.zeros((L.nx, 1))
+        X[[dim + (dim + 1) * d for d in range(dim)]] = 1.0   # Grad u = I: compile now (on
+        fn(X, np.ones(len(_CONSTS)), np.empty((L.nouts, 1)),  # a harmless point), not later
+           np.zeros((nrows, 1)))
         BUILD_TIMES[key] = (derive_s, time.perf_counter() - t1 + (t1 - t0 - derive_s))
         _KERNELS[key] = (fn, keys, nrows, source)
     return _KERNELS[key]
@@ -257,7 +294,7 @@ def _module_text(source, keys, nrows):
             "@numba.njit(cache=True, fastmath=False)\n" + source)
 
 
-def _cache_key(solid, drag) -> str:
+def _cache_key(dim, solid, drag) -> str:
     """SHA-256 of what the generated kernel depends on: this module's source, the sympy,
     numba and Python versions, and the variant."""
     import hashlib
@@ -267,12 +304,12 @@ def _cache_key(solid, drag) -> str:
     import sympy
 
     h = hashlib.sha256(Path(__file__).read_bytes())
-    for part in (sympy.__version__, numba.__version__, sys.version, solid, drag):
+    for part in (sympy.__version__, numba.__version__, sys.version, solid, drag, dim):
         h.update(f"\0{part}".encode())
     return h.hexdigest()
 
 
-def _cached_module(solid, drag):
+def _cached_module(dim, solid, drag):
     """``(module, source, derive seconds)`` of a variant's kernel. The generated module is
     kept in the user's cache (``<cache>/kernels``, the directory of :mod:`mms.cache`;
     ``SKPORO_NO_CACHE=1`` turns it off), written atomically and imported only when its
@@ -284,21 +321,22 @@ def _cached_module(solid, drag):
 
     from mms import cache
 
-    key = _cache_key(solid, drag)
+    key = _cache_key(dim, solid, drag)
     text, derive_s = None, 0.0
-    path = cache.cache_dir().parent / "kernels" / f"volume_{int(solid)}{int(drag)}-{key}.py"
+    variant = f"volume_{dim}d_{int(solid)}{int(drag)}"
+    path = cache.cache_dir().parent / "kernels" / f"{variant}-{key}.py"
     if not cache.disabled():
         text = cache.read_entry(path, key)
     if text is None:
         t0 = time.perf_counter()
-        source, keys, nrows = _derive(solid, drag)
+        source, keys, nrows = _derive(solid, drag, dim)
         derive_s = time.perf_counter() - t0
         text = _module_text(source, keys, nrows)
         if cache.disabled() or not cache.write_entry(path, key, text):
             path = Path(tempfile.mkdtemp(prefix="skporo-kernel-")) / path.name
             path.write_text(text)
     # registered under a stable name: numba's cache finds the module by it when it loads
-    name = f"skporo_kernel_volume_{int(solid)}{int(drag)}_{key[:16]}"
+    name = f"skporo_kernel_{variant}_{key[:16]}"
     if name not in sys.modules:
         spec = importlib.util.spec_from_file_location(name, path)
         mod = importlib.util.module_from_spec(spec)
@@ -311,9 +349,10 @@ def _cached_module(solid, drag):
     return sys.modules[name], text, derive_s
 
 
-def kernel_source(mat) -> str:
-    """The generated kernel source for ``mat`` (derived on first use; for inspection)."""
-    return _kernel(mat.phi_Rs != 0, mat.mu_D != 0)[3]
+def kernel_source(mat, dim: int = 2) -> str:
+    """The generated kernel source for ``mat`` in ``dim`` dimensions (derived on first use;
+    for inspection)."""
+    return _kernel(dim, mat.phi_Rs != 0, mat.mu_D != 0)[3]
 
 
 # -- evaluation ----------------------------------------------------------------------------
@@ -322,22 +361,28 @@ def volume_tangent(U, C, mat, c):
 
     Returns ``(out, dout)``: ``out`` as :func:`skporo.model.equations.volume` ``(U, C, mat,
     c)`` (``{"u": (r_u, P_u), "v": (r_v, P_v), "p": (r_p, G_p)}``, shapes ``(n, ne, nq)``
-    and ``(n, 2, ne, nq)``); ``dout[(test role, trial role, slot)] = (dval, dgrad)``, the
+    and ``(n, dim, ne, nq)``); ``dout[(test role, trial role, slot)] = (dval, dgrad)``, the
     derivative of the test role's ``(cval, cgrad)`` with respect to the scalar input
-    ``slot`` of the trial role (:data:`VOLUME_SLOTS`, the convention of
+    ``slot`` of the trial role (:func:`volume_slots` ``(dim)``, the convention of
     :func:`skporo.fem.assembly._slots`) at every point, what the complex-step loop of
     :meth:`skporo.fem.assembly.Assembler._local_blocks` computes as ``Im(...) / h``.
     **An omitted key is a zero derivative.** The arrays are views into two buffers
     allocated per call. ``mat`` must satisfy :func:`has_compiled_volume`; inputs are real.
+    The dimension (:data:`DIMS`) is that of the arrays: ``U["u"] = (value (dim, ne, nq),
+    grad (dim, dim, ne, nq))``.
     """
     if not has_compiled_volume(mat):
         raise ValueError("volume_tangent needs numba and a material with the default laws "
                          "(has_compiled_volume); use the complex-step path")
-    fn, keys, nrows, _ = _kernel(mat.phi_Rs != 0, mat.mu_D != 0)
-    val_u = U["u"][0]
-    ne, nq = val_u.shape[1:]
+    grad_u = U["u"][1]
+    dim = grad_u.shape[0]
+    if grad_u.ndim != 4 or grad_u.shape[1] != dim:
+        raise ValueError(f"Grad u of shape {grad_u.shape}: expected (dim, dim, ne, nq)")
+    L = _layout(dim)
+    fn, keys, nrows, _ = _kernel(dim, mat.phi_Rs != 0, mat.mu_D != 0)
+    ne, nq = grad_u.shape[2:]
     n = ne * nq
-    X = np.empty((_NX, n))
+    X = np.empty((L.nx, n))
     r = 0
     for role, part in (("u", 0), ("u", 1), ("v", 0), ("v", 1), ("p", 1)):
         a = U[role][part]
@@ -346,7 +391,7 @@ def volume_tangent(U, C, mat, c):
         m = a.size // n
         X[r:r + m].reshape(a.shape)[...] = a
         r += m
-    for name, shape in _COEFFS:
+    for name, shape in L.coeffs:
         a = C[name]                        # an array, or a scalar broadcast to all points
         if np.iscomplexobj(a):
             raise TypeError("volume_tangent takes real inputs")
@@ -355,17 +400,17 @@ def volume_tangent(U, C, mat, c):
         r += m
     P = np.array([float(c), mat.rho_s, mat.rho_f, mat.phi_Rs, mat.mu_Re, mat.mu_f_bar,
                   mat.mu_B_bar, mat.mu_D / mat.kappa_s if mat.mu_D != 0 else 0.0])
-    OUT = np.empty((15, n))
+    OUT = np.empty((L.nouts, n))
     D = np.zeros((nrows, n))
     fn(X, P, OUT, D)
 
     def split(A, r0, nc):
         return (A[r0:r0 + nc].reshape(nc, ne, nq),
-                A[r0 + nc:r0 + 3 * nc].reshape(nc, 2, ne, nq))
+                A[r0 + nc:r0 + (1 + dim) * nc].reshape(nc, dim, ne, nq))
 
-    out = {t: split(OUT, _OUT0[t], _NCOMP[t]) for t in _ROLES}
+    out = {t: split(OUT, L.out0[t], L.ncomp[t]) for t in _ROLES}
     dout, b = {}, 0
     for key in keys:
-        dout[key] = split(D, b, _NCOMP[key[0]])
-        b += _NOUT[key[0]]
+        dout[key] = split(D, b, L.ncomp[key[0]])
+        b += L.nout[key[0]]
     return out, dout

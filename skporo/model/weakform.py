@@ -183,7 +183,7 @@ class WeakForm:
         tangent = None
         use = self.compiled is True or (self.compiled == "auto"
                                         and dom.dx.size >= COMPILED_MIN_POINTS)
-        if use and dom.x.shape[0] == 2 and kernels.has_compiled_volume(mat):
+        if use and dom.x.shape[0] in kernels.DIMS and kernels.has_compiled_volume(mat):
             def tangent(U, C, level):
                 return kernels.volume_tangent(U, C, mat, level.c)
 
