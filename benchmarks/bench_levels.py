@@ -92,7 +92,8 @@ def main(argv=None):
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--t-end", type=float, default=0.1)
     ap.add_argument("--case", default="cjg-two-squares")
-    ap.add_argument("--solver", default="auto", choices=["auto", "pardiso", "superlu"])
+    ap.add_argument("--solver", default="auto",
+                    choices=["auto", "pardiso", "pardiso-mixed", "superlu"])
     ap.add_argument("--baseline", type=Path, help="another checkout to time beside this one")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--quick", action="store_true", help="levels 4 and 8, 5 steps")

@@ -28,7 +28,7 @@ from pathlib import Path
 from .progress import configure_logging, log
 
 EXIT_INPUT, EXIT_SOLVER, EXIT_INTERRUPTED, EXIT_INTERNAL = 2, 3, 130, 1
-SOLVERS = ("auto", "pardiso", "superlu")
+SOLVERS = ("auto", "pardiso", "pardiso-mixed", "superlu")
 
 
 class UsageError(Exception):
@@ -95,11 +95,11 @@ def _check_outputs(args):
 
 
 def _check_solver(name):
-    if name == "pardiso":
+    if name in ("pardiso", "pardiso-mixed"):
         try:
             importlib.import_module("pypardiso")
         except ImportError:
-            raise ImportError("--solver pardiso needs pypardiso (pip install "
+            raise ImportError(f"--solver {name} needs pypardiso (pip install "
                               "'skporo[fast]')", name="pypardiso") from None
 
 
@@ -444,7 +444,8 @@ def build_parser():
     s.add_argument("--t-end", type=positive, default=0.1,
                    help="final time [s], a whole number of steps (default 0.1)")
     s.add_argument("--solver", default="auto", choices=SOLVERS,
-                   help="linear solver: auto, pardiso, superlu")
+                   help="linear solver: auto, pardiso, pardiso-mixed (single-precision "
+                   "factors refined in double), superlu")
     s.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"),
                    help="cell diagonals along (1, 1) (sw-ne, default) or (1, -1) (nw-se)")
     s.add_argument("--json", help="write levels, errors, rates and timings as JSON (after "
@@ -516,7 +517,7 @@ def build_parser():
     s.add_argument("--dt", type=positive, default=1e-3, help="time step [s] (default 1e-3)")
     s.add_argument("--t-end", type=positive, default=0.1, help="final time [s] (default 0.1)")
     s.add_argument("--solver", default="auto", choices=SOLVERS,
-                   help="linear solver: auto, pardiso, superlu (default auto)")
+                   help="linear solver: auto, pardiso, pardiso-mixed, superlu (default auto)")
     s.add_argument("--json", help="write jumps along the arc length and norms as JSON")
     s.add_argument("--plot", help="write the paper's two figures (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per mu_S")

@@ -826,7 +826,9 @@ def parse_time(r: _Reader, d) -> dict:
         elif kind == "error_per":
             kw[k] = r.string(v, t, k, ("step", "unit step"))
         elif kind == "linear_solver":
-            kw[k] = r.string(v, t, k, ("auto", "superlu", "pardiso"))
+            from .fem.linsolve import SOLVERS
+
+            kw[k] = r.string(v, t, k, SOLVERS)
     return kw
 
 

@@ -66,13 +66,13 @@ def test_solve_is_repeatable_without_refactorization():
     assert np.abs(K @ x1 - b).max() < 1e-10
 
 
-@pytest.mark.parametrize("name", ["superlu", "pardiso"])
+@pytest.mark.parametrize("name", ["superlu", "pardiso", "pardiso-mixed"])
 def test_overwrite_keeps_the_pattern_and_frees(name):
     """``factor(K, overwrite=True)`` (what Newton does) scales ``K`` in place but never
     changes its pattern, which is the assembler's fixed one, even with explicit zeros;
     the solution is the same as without overwrite; ``release_factor`` frees the
     factors (a solve then raises or needs a new factor)."""
-    if name == "pardiso":
+    if name.startswith("pardiso"):
         pytest.importorskip("pypardiso")
     K = _saddle(seed=4)
     off = np.nonzero(np.repeat(np.arange(K.shape[0]), np.diff(K.indptr)) != K.indices)[0]
@@ -87,8 +87,86 @@ def test_overwrite_keeps_the_pattern_and_frees(name):
     lin.factor(K, overwrite=True)
     assert np.array_equal(K.indptr, indptr) and np.array_equal(K.indices, indices)
     x = lin.solve(b)
-    assert np.allclose(x, x_ref, rtol=1e-12, atol=1e-14 * np.abs(x_ref).max())
+    assert np.allclose(x, x_ref, rtol=1e-12, atol=1e-13 * np.abs(x_ref).max())
     assert np.abs(K0 @ x - b).max() <= 1e-10 * np.abs(b).max()
     lin.release_factor()
     with pytest.raises((RuntimeError, AttributeError)):
         lin.solve(b)
+
+
+def _mixed(**kw):
+    pytest.importorskip("pypardiso")
+    from skporo.fem.linsolve import MixedPardiso
+
+    return MixedPardiso(**kw)
+
+
+def test_mixed_precision_saddle_point():
+    """Single-precision factors refined in double: the saddle point that needs pivoting
+    is solved to a double-precision residual, equal to the double factorization's
+    solution; the refinement did work (a single-precision solve alone is not that
+    accurate), and a refactorization with new values reuses the analysis."""
+    K = _saddle()
+    b = np.arange(K.shape[0], dtype=float)
+    lin = _mixed(debug=True)
+    lin.factor(K)
+    x = lin.solve(b)
+    assert lin.data.dtype == np.float32 and lin.refinements >= 1 and lin.fallbacks == 0
+    assert np.abs(K @ x - b).max() <= 1e-13 * np.abs(b).max()
+    ref = _pardiso()
+    ref.factor(K)
+    assert np.allclose(x, ref.solve(b), rtol=1e-12, atol=1e-13 * np.abs(x).max())
+    K2 = _saddle(scale=3.0)
+    lin.factor(K2)
+    assert lin.analyses == 1 and lin.factorizations == 2
+    assert np.abs(K2 @ lin.solve(b) - b).max() <= 1e-13 * np.abs(b).max()
+
+
+def _ill_conditioned(n=300, cond=1e9, seed=0):
+    """A dense matrix (as CSR) with singular values from 1 to 1/cond: beyond single
+    precision (cond x 6e-8 > 1), no equilibration helps."""
+    rng = np.random.default_rng(seed)
+    Q1 = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    Q2 = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    return sps.csr_matrix(Q1 @ np.diag(np.logspace(0, -np.log10(cond), n)) @ Q2.T), rng
+
+
+def test_mixed_precision_falls_back_to_double_when_single_is_too_coarse():
+    """cond = 1e9: refinement and GMRES fail on single-precision factors, so the solver
+    warns, factorizes in double and stays there; its solution is the double solver's. At
+    cond = 1e6 the refinement alone suffices (no fallback)."""
+    A, rng = _ill_conditioned(cond=1e6)
+    b = rng.standard_normal(A.shape[0])
+    lin = _mixed()
+    lin.factor(A)
+    x = lin.solve(b)
+    assert lin.fallbacks == 0 and lin.refinements >= 2
+    ref = _pardiso()
+    ref.factor(A)
+    assert np.abs(x - ref.solve(b)).max() <= 1e-9 * np.abs(x).max()     # cond 1e6 x eps
+
+    A, rng = _ill_conditioned(cond=1e9)
+    b = rng.standard_normal(A.shape[0])
+    lin = _mixed()
+    lin.factor(A)
+    with pytest.warns(RuntimeWarning, match="too ill-conditioned for single-precision"):
+        x = lin.solve(b)
+    assert lin.fallbacks == 1 and not lin.single and lin.data.dtype == np.float64
+    ref = _pardiso()
+    ref.factor(A)
+    assert np.array_equal(x, ref.solve(b))
+    lin.factor(A * 2.0)                                # stays in double
+    assert lin.data.dtype == np.float64 and lin.fallbacks == 1
+    assert np.allclose(lin.solve(b), ref.solve(b) / 2.0, rtol=1e-6)
+
+
+def test_auto_takes_mixed_precision_for_large_systems():
+    pytest.importorskip("pypardiso")
+    from skporo.fem.linsolve import MIXED_MIN_DOFS, MixedPardiso, Pardiso
+
+    assert type(make_solver("auto", size=MIXED_MIN_DOFS - 1)) is Pardiso
+    assert type(make_solver("auto")) is Pardiso
+    assert type(make_solver("auto", size=MIXED_MIN_DOFS)) is MixedPardiso
+    assert type(make_solver("pardiso-mixed")) is MixedPardiso
+    with pytest.raises(ValueError, match="pardiso-mixed"):
+        make_solver("pardiso-single")

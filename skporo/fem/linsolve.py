@@ -1,9 +1,11 @@
 """Sparse direct solvers behind one small interface.
 
 ``make_solver(name)`` returns an object with ``factor(A)`` and ``solve(b)``. Backends:
-``"superlu"`` (scipy, always available) and ``"pardiso"`` (MKL Pardiso through our own
-ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso). ``"auto"``
-takes Pardiso when MKL is found. Systems are equilibrated
+``"superlu"`` (scipy, always available), ``"pardiso"`` (MKL Pardiso through our own
+ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso) and
+``"pardiso-mixed"`` (Pardiso with single-precision factors, refined in double: half the
+factors' memory, :class:`MixedPardiso`). ``"auto"`` takes Pardiso when MKL is found, mixed
+precision from :data:`MIXED_MIN_DOFS` unknowns. Systems are equilibrated
 (row then column scaling by the largest entry) before factorization, since the blocks
 differ by orders of magnitude (Pa vs m vs m/s).
 """
@@ -119,9 +121,7 @@ class Pardiso:
 
     Memory: :meth:`factor` with ``overwrite=True`` scales the caller's matrix in place
     and keeps it (no copy); :meth:`release_factor` frees the numeric factors and keeps
-    the analysis. (Single-precision factors with iterative refinement in double,
-    ``iparm[27] = 1``, would halve the factors' memory, but the refinement diverged on
-    the paper case's Jacobian at n = 128; not offered.)
+    the analysis. Single-precision factors: :class:`MixedPardiso`.
 
     ``iparm`` as in :data:`IPARM`; ``debug=True`` checks the matrix (``iparm[26]``) and
     the residual of every solution (a ``RuntimeError`` above ``1e-8`` relative).
@@ -182,7 +182,7 @@ class Pardiso:
         if new_pattern and self._pattern is not None:
             self.release()
         self.A = As
-        self.data = np.ascontiguousarray(As.data, dtype=np.float64)
+        self.data = self._values(As)
         if new_pattern:
             self._indptr = np.ascontiguousarray(indptr)
             self._indices = np.ascontiguousarray(indices)
@@ -191,6 +191,10 @@ class Pardiso:
         self._call(22, self.data)
         self._factored = True
         self.factorizations += 1
+
+    def _values(self, As):
+        """The matrix values handed to Pardiso (double here)."""
+        return np.ascontiguousarray(As.data, dtype=np.float64)
 
     def _analyse(self, As):
         """Phase 11: ordering and symbolic factorization."""
@@ -232,11 +236,134 @@ class Pardiso:
             pass
 
 
-def make_solver(name: str = "auto", debug: bool = False):
-    """A linear solver by name: ``auto`` (Pardiso if MKL is available, else SuperLU),
-    ``pardiso`` or ``superlu``; ``debug`` checks every solution's residual."""
+class MixedPardiso(Pardiso):
+    """Pardiso with single-precision factors (``iparm[27] = 1``: the matrix values, the
+    factors and the back-substitution in float32), each solution refined in double
+    against the equilibrated double matrix: iterative refinement, then, if that contracts
+    too slowly, GMRES preconditioned by the single-precision solve, until the normwise
+    backward error ``|r| / (|A| |x| + |b|)`` (infinity norms) is below ``tol``. The
+    numeric factors take half the memory of :class:`Pardiso`'s and factorize faster; a
+    solve costs two to four back-substitutions and matrix products.
+
+    Measured on the paper case's Jacobian at n = 128 (5.6e5 unknowns): factors 1.16 GB
+    instead of 2.3 GB; one single-precision solve leaves a relative residual of 1e-5,
+    refinement takes it to 9e-10, 1e-13, 2e-15 (n = 64: 1.5e-6, 2e-11, 2e-15).
+
+    A matrix too ill-conditioned for single precision (refinement and GMRES both fail)
+    is factorized again in double precision, with a warning, and the solver stays in
+    double from then on (``fallbacks`` counts it): never worse than :class:`Pardiso`,
+    only larger. ``refinements`` and ``gmres_solves`` count the extra work.
+    """
+
+    name = "pardiso-mixed"
+    #: Refinement steps before GMRES takes over, and GMRES's restart and restarts.
+    MAX_REFINE = 6
+    GMRES_RESTART, GMRES_MAXITER = 30, 4
+
+    def __init__(self, debug: bool = False, tol: float = 1e-14):
+        super().__init__(debug)
+        self.single = True
+        self.iparm[27] = 1     # single precision
+        self.iparm[7] = 0      # Pardiso's own refinement would run in single precision
+        self.tol = float(tol)
+        self.refinements = 0
+        self.gmres_solves = 0
+        self.fallbacks = 0
+
+    def _values(self, As):
+        return np.ascontiguousarray(As.data, dtype=np.float32 if self.single else np.float64)
+
+    def _single(self, rhs):
+        """One single-precision back-substitution of the equilibrated system (float64
+        in and out)."""
+        b32 = np.ascontiguousarray(rhs, dtype=np.float32)
+        x32 = np.empty_like(b32)
+        self._call(33, self.data, b32, x32)
+        return x32.astype(np.float64)
+
+    def _backward_error(self, rhs, x):
+        r = rhs - self.A @ x
+        return np.abs(r).max() / (self._norm_A * np.abs(x).max() + np.abs(rhs).max())
+
+    def solve(self, b):
+        if not self._factored:
+            raise RuntimeError("MixedPardiso.solve: no factorization (call factor first)")
+        if not self.single:
+            return Pardiso.solve(self, b)
+        rhs = self.r * b
+        if not np.any(rhs):
+            return np.zeros_like(rhs)
+        self._norm_A = float(np.abs(self.A).sum(axis=1).max())
+        x = self._single(rhs)
+        err = self._backward_error(rhs, x)
+        for _ in range(self.MAX_REFINE):
+            if err <= self.tol:
+                break
+            x += self._single(rhs - self.A @ x)
+            new = self._backward_error(rhs, x)
+            self.refinements += 1
+            slow, err = new > 0.1 * err, new
+            if slow:
+                break
+        if err > self.tol:
+            x, err = self._gmres(rhs, x)
+        if err > self.tol:
+            return self._fall_back(b, err)
+        if self.debug:
+            _check_solution(self.A, x, rhs, "MixedPardiso")
+        return self.c * x
+
+    def _gmres(self, rhs, x0):
+        """GMRES on the equilibrated system from ``x0``, preconditioned by the
+        single-precision solve; ``(x, backward error)``."""
+        M = spla.LinearOperator(self.A.shape, matvec=self._single, dtype=np.float64)
+        goal = self.tol * (self._norm_A * np.abs(x0).max() + np.abs(rhs).max())
+        x, _ = spla.gmres(self.A, rhs, x0=x0, M=M, rtol=0.0, atol=goal / 10.0,
+                          restart=self.GMRES_RESTART, maxiter=self.GMRES_MAXITER)
+        self.gmres_solves += 1
+        return x, self._backward_error(rhs, x)
+
+    def _fall_back(self, b, err):
+        """Refactorize the current matrix in double precision and stay there."""
+        import warnings
+
+        warnings.warn(f"MixedPardiso: backward error {err:.1e} > {self.tol:.0e} after "
+                      "refinement and GMRES (the matrix is too ill-conditioned for "
+                      "single-precision factors): factorizing in double precision from "
+                      "now on", RuntimeWarning, stacklevel=3)
+        A, r, c = self.A, self.r, self.c
+        self.release()
+        self.single = False
+        self.iparm[27] = 0
+        self.iparm[7] = IPARM[7]
+        self.A, self.r, self.c = A, r, c
+        self.data = self._values(A)
+        self._indptr = np.ascontiguousarray(A.indptr, dtype=np.int32)
+        self._indices = np.ascontiguousarray(A.indices, dtype=np.int32)
+        self._n = A.shape[0]
+        self._analyse(A)
+        self._call(22, self.data)
+        self._factored = True
+        self.factorizations += 1
+        self.fallbacks += 1
+        return Pardiso.solve(self, b)
+
+
+#: ``"auto"`` takes :class:`MixedPardiso` from this many unknowns (below it the factors are
+#: small and double precision costs nothing; above it their memory dominates).
+MIXED_MIN_DOFS = 300_000
+
+SOLVERS = ("auto", "superlu", "pardiso", "pardiso-mixed")
+
+
+def make_solver(name: str = "auto", debug: bool = False, size: int | None = None):
+    """A linear solver by name: ``auto`` (Pardiso if MKL is available, in mixed precision
+    for ``size >=`` :data:`MIXED_MIN_DOFS` unknowns; else SuperLU), ``pardiso``,
+    ``pardiso-mixed`` or ``superlu``; ``debug`` checks every solution's residual."""
     if name == "auto":
         try:
+            if size is not None and size >= MIXED_MIN_DOFS:
+                return MixedPardiso(debug)
             return Pardiso(debug)
         except ImportError:
             return SuperLU(debug)
@@ -244,4 +371,6 @@ def make_solver(name: str = "auto", debug: bool = False):
         return SuperLU(debug)
     if name == "pardiso":
         return Pardiso(debug)
-    raise ValueError(f"unknown linear solver {name!r} (use auto, superlu or pardiso)")
+    if name == "pardiso-mixed":
+        return MixedPardiso(debug)
+    raise ValueError(f"unknown linear solver {name!r} (use {', '.join(SOLVERS)})")

@@ -6,6 +6,7 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, field
 
+from ..fem.linsolve import SOLVERS
 from .bdf import BDF, MAX_ORDER
 
 #: Relative tolerance for ``t_end / dt`` (and output times) to be a whole number of steps.
@@ -57,7 +58,9 @@ class SolverOptions:
     max_iter : int
         Newton iterations per step before it counts as failed.
     linear_solver : str
-        ``auto`` (Pardiso if installed, else SuperLU), ``superlu`` or ``pardiso``.
+        ``auto`` (Pardiso if installed, with single-precision factors refined in double
+        from 3e5 unknowns, else SuperLU), ``superlu``, ``pardiso`` or ``pardiso-mixed``
+        (:mod:`skporo.fem.linsolve`).
     backend : str
         ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
         the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
@@ -229,9 +232,9 @@ class SolverOptions:
         integer("grow_after", 1)
         integer("checkpoint_every", 1)
         integer("predictor", 0)
-        if self.linear_solver not in ("auto", "superlu", "pardiso"):
+        if self.linear_solver not in SOLVERS:
             raise ValueError(f"SolverOptions.linear_solver = {self.linear_solver!r}: use "
-                             "auto, superlu or pardiso")
+                             f"{', '.join(SOLVERS)}")
         for tt in self.output_times:
             if isinstance(tt, bool) or not isinstance(tt, numbers.Real) \
                     or not (math.isfinite(tt) and 0 <= tt <= self.t_end * (1 + STEP_TOL)):
