@@ -281,9 +281,15 @@ class MixedPardiso(Pardiso):
         self._call(33, self.data, b32, x32)
         return x32.astype(np.float64)
 
-    def _backward_error(self, rhs, x):
-        r = rhs - self.A @ x
+    def _backward_error(self, rhs, x, r):
+        """Normwise backward error of ``x`` with residual ``r = rhs - A x``."""
         return np.abs(r).max() / (self._norm_A * np.abs(x).max() + np.abs(rhs).max())
+
+    def factor(self, A, overwrite: bool = False):
+        super().factor(A, overwrite)
+        # infinity norm of the equilibrated matrix, for the backward error
+        self._norm_A = float(np.add.reduceat(np.abs(self.A.data), self.A.indptr[:-1]).max()) \
+            if self.A.nnz else 0.0
 
     def solve(self, b):
         if not self._factored:
@@ -293,14 +299,15 @@ class MixedPardiso(Pardiso):
         rhs = self.r * b
         if not np.any(rhs):
             return np.zeros_like(rhs)
-        self._norm_A = float(np.abs(self.A).sum(axis=1).max())
         x = self._single(rhs)
-        err = self._backward_error(rhs, x)
+        r = rhs - self.A @ x
+        err = self._backward_error(rhs, x, r)
         for _ in range(self.MAX_REFINE):
             if err <= self.tol:
                 break
-            x += self._single(rhs - self.A @ x)
-            new = self._backward_error(rhs, x)
+            x += self._single(r)
+            r = rhs - self.A @ x
+            new = self._backward_error(rhs, x, r)
             self.refinements += 1
             slow, err = new > 0.1 * err, new
             if slow:
@@ -321,7 +328,7 @@ class MixedPardiso(Pardiso):
         x, _ = spla.gmres(self.A, rhs, x0=x0, M=M, rtol=0.0, atol=goal / 10.0,
                           restart=self.GMRES_RESTART, maxiter=self.GMRES_MAXITER)
         self.gmres_solves += 1
-        return x, self._backward_error(rhs, x)
+        return x, self._backward_error(rhs, x, rhs - self.A @ x)
 
     def _fall_back(self, b, err):
         """Refactorize the current matrix in double precision and stay there."""
