@@ -71,19 +71,34 @@ def test_taylor_every_block(setup):
     assert checked >= 15
 
 
-def test_compiled_volume_jacobian_equals_complex_step(paper_case, setup):
-    """The assembled Jacobian with the compiled volume tangent (numba) equals the
-    complex-step one to 1e-12 relative (to the largest entry), residual included."""
-    pytest.importorskip("numba")
-    solver, x, rng, level, kind = setup
-    if kind != "2d":
-        pytest.skip("the compiled kernel is 2D; 3D Jacobians are complex-step")
-    compiled = Solver(mms_problem(paper_case, 3), compiled=True)
+def _compiled_equals_complex_step(solver, x, level):
+    """The assembled Jacobian of ``solver``'s problem with the compiled volume tangent
+    (numba) equals the complex-step one to 1e-12 relative (to the largest entry),
+    residual included."""
+    compiled = Solver(solver.problem, compiled=True)
     assert any(t.tangent is not None for t in compiled.terms)
     assert all(t.tangent is None for t in solver.terms)   # "auto": too small to compile
-    lv = level                      # the same time level and histories
-    R0, K0 = solver.jacobian(x, lv)
-    R1, K1 = compiled.jacobian(x, lv)
+    R0, K0 = solver.jacobian(x, level)     # the same time level and histories
+    R1, K1 = compiled.jacobian(x, level)
     assert np.abs(R1 - R0).max() <= 1e-12 * np.abs(R0).max()
     D = (K1 - K0).tocsr()
     assert np.abs(D.data).max(initial=0.0) <= 1e-12 * np.abs(K0.data).max()
+
+
+def test_compiled_volume_jacobian_equals_complex_step(setup):
+    """2D (the 3D problems: the slow test below, for the kernels' compilation time)."""
+    pytest.importorskip("numba")
+    solver, x, rng, level, kind = setup
+    if kind != "2d":
+        pytest.skip("3D: test_compiled_volume_jacobian_equals_complex_step_3d (slow)")
+    _compiled_equals_complex_step(solver, x, level)
+
+
+@pytest.mark.slow
+def test_compiled_volume_jacobian_equals_complex_step_3d(setup):
+    """The 3D problems (the extruded paper case, cjg-two-cubes)."""
+    pytest.importorskip("numba")
+    solver, x, rng, level, kind = setup
+    if kind == "2d":
+        pytest.skip("2D: test_compiled_volume_jacobian_equals_complex_step")
+    _compiled_equals_complex_step(solver, x, level)

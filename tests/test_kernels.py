@@ -9,12 +9,16 @@ import pytest
 
 pytest.importorskip("numba")
 
-from skporo.fem.assembly import H, _slots  # noqa: E402
+from skporo.fem.assembly import H  # noqa: E402
 from skporo.model import equations, kernels  # noqa: E402
 from skporo.model.materials import Material  # noqa: E402
 
 NE, NQ = 7, 6
+#: The 3D kernels take 30-60 s each to compile with numba on a cold cache (CI's and every
+#: fresh session's), so their tests are ``slow``: CI runs them in a step of their own
+#: (``.ci/run``); the 2D ones stay in the default suite.
 DIMS = (2, 3)
+DIM_PARAMS = (2, pytest.param(3, marks=pytest.mark.slow))
 MATERIALS = {"porous": Material(),   # the paper's material A (phi_Rs 0.4, mu_D > 0)
              "porous-B": Material(phi_Rs=0.8, kappa_s=1e-11, mu_Re=1e4),   # and B
              "fluid": Material(phi_Rs=0.0, mu_D=0.0, mu_Re=0.0)}
@@ -68,11 +72,11 @@ def close(a, b, tol=1e-12):
 
 
 def test_slots_are_the_assemblers():
-    """The kernel's input slots are the assembler's (:func:`_slots`), without the value of
-    ``p``; ``VOLUME_SLOTS`` is the 2D set."""
+    """The kernel's input slots follow the assembler's rule (:func:`slots`), without the
+    value of ``p``; ``VOLUME_SLOTS`` is the 2D set."""
     for dim in DIMS:
         sl = kernels.volume_slots(dim)
-        assert sl["u"] == sl["v"] == _slots(dim, dim) == slots(dim, dim)
+        assert sl["u"] == sl["v"] == slots(dim, dim)
         assert sl["p"] == [("grad", 0, d) for d in range(dim)]
     assert kernels.VOLUME_SLOTS == kernels.volume_slots(2)
     assert sum(map(len, kernels.volume_slots(3).values())) == 27
@@ -81,7 +85,7 @@ def test_slots_are_the_assemblers():
                                Material(), 1.0)
 
 
-@pytest.mark.parametrize("dim", DIMS)
+@pytest.mark.parametrize("dim", DIM_PARAMS)
 @pytest.mark.parametrize("name", sorted(MATERIALS))
 @pytest.mark.parametrize("scalar_sources", [False, True])
 def test_equals_volume_and_its_complex_step_derivatives(name, scalar_sources, dim):
@@ -115,7 +119,7 @@ def test_equals_volume_and_its_complex_step_derivatives(name, scalar_sources, di
                 assert np.abs(k).max() <= 1e-12 * max(np.abs(x).max() for x in ref[key]), key
 
 
-@pytest.mark.parametrize("dim", DIMS)
+@pytest.mark.parametrize("dim", DIM_PARAMS)
 @pytest.mark.parametrize("name", sorted(MATERIALS))
 def test_taylor(name, dim):
     """``|F(U + e dU) - F(U) - e dF|`` decays like ``e^2`` for every output array, ``dF``
@@ -198,3 +202,36 @@ def test_generated_kernel_is_cached_on_disk(tmp_path):
     entry.write_text(entry.read_text().replace("NROWS", "NROWS = 0  #", 1))
     third = run()
     assert third["derive_s"] > 0 and third["d"] == first["d"]
+
+
+@pytest.mark.slow
+def test_3d_solve_with_the_kernel_equals_the_complex_step_solve():
+    """``cjg-two-cubes`` at n = 2, 3 steps of 1e-3 s: the solve with the compiled volume
+    tangent (``compiled=True``) takes the same Newton iterations as the complex-step one
+    and gives the same states, every field to 1e-10 relative to its largest value."""
+    import warnings
+
+    import mms
+    from skporo.solver import Solver, SolverOptions
+    from skporo.studies.mms_problem import mms_problem
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        case = mms.load("cjg-two-cubes")
+    runs = {}
+    for compiled in (True, False):
+        solver = Solver(mms_problem(case, 2), compiled=compiled)
+        assert solver.layout.size == 1488
+        assert [t.tangent is not None for t in solver.terms
+                if t.domain.kind == "volume"] == [compiled] * 2
+        states = []
+        solver.run(SolverOptions(dt=1e-3, t_end=3e-3),
+                   callback=lambda n, t, x, vs, states=states: states.append(x.copy()))
+        runs[compiled] = solver, states
+    (s1, x1), (s0, x0) = runs[True], runs[False]
+    assert len(x1) == len(x0) == 3
+    assert s1.stats.newton_iterations == s0.stats.newton_iterations
+    for a, b in zip(x1, x0, strict=True):
+        for name in s0.layout.fields:
+            sl = s0.layout.slice(name)
+            assert np.abs(a[sl] - b[sl]).max() <= 1e-10 * np.abs(b[sl]).max(), name

@@ -141,4 +141,5 @@ def test_unknown_keys_and_places():
     with pytest.raises(KeyError, match="not defined on 'A'"):
         case.source("interface_mass", 0.0, 0.0, 0.0, "A")
     assert mms.cases() == ["cjg-circular-arc", "cjg-two-cubes", "cjg-two-squares",
-                           "cjg-two-squares-small", "cjg-two-squares-viscous"]
+                           "cjg-two-squares-small", "cjg-two-squares-viscous",
+                           "cjg-wavy-cubes"]

@@ -835,6 +835,98 @@ def stacked_boxes(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), z=(0.0, 1e-2), n=4, names=
     return mesh.with_boundaries(bnd, boundaries_only=False)
 
 
+def bend_interfaces_3d(mesh, y, surfaces, order=2):
+    """Move the interface planes ``Y = y[j]`` of a :func:`stacked_boxes` mesh onto
+    surfaces ``Y = f_j(X, Z)`` (the 3D twin of :func:`bend_interfaces`).
+
+    Every node of subdomain ``j`` (between ``y[j]`` and ``y[j+1]``) moves in ``Y`` by the
+    blend ``Y -> lo + (Y - y[j]) / (y[j+1] - y[j]) (hi - lo)``, with ``lo = f_{j-1}(X, Z)``
+    and ``hi = f_j(X, Z)`` the surfaces below and above (or the planar outer faces
+    ``Y = y[0]``, ``y[-1]``): the interface nodes land on ``Y = surfaces[j-1](X, Z)``, the
+    outer faces stay planar, ``X`` and ``Z`` are unchanged (so the lateral faces stay put
+    and a surface meets them where it crosses them), tags and element numbering are
+    unchanged.
+
+    Parameters
+    ----------
+    mesh : MeshTet
+        From :func:`stacked_boxes` with the same ``y``.
+    y : sequence of float
+        Subdomain bounds bottom to top [m].
+    surfaces : sequence of callables
+        ``f_j(X, Z) -> Y`` [m] for the interfaces ``y[1], ..., y[k-1]``, vectorised; each
+        must stay strictly between its neighbours' planes (at every node).
+    order : {1, 2}
+        1: straight-sided tetrahedra through the moved vertices (:class:`skfem.MeshTet`;
+        the interface is the piecewise planar interpolant of the surface); 2:
+        isoparametric quadratic tetrahedra (:class:`skfem.MeshTet2`, mid-edge nodes moved
+        too, so the interface is the piecewise quadratic interpolant of the surface).
+
+    Returns
+    -------
+    MeshTet or MeshTet2
+
+    Raises ``ValueError`` if a surface leaves its strip, or (order 2) if the Jacobian of
+    the quadratic map changes sign in an element (a surface too steep for the mesh).
+    """
+    from skfem import MeshTet, MeshTet2
+    from skfem.quadrature import get_quadrature
+
+    y = np.asarray(y, dtype=float)
+    if mesh.dim() != 3:
+        raise ValueError("bend_interfaces_3d: needs a tetrahedral mesh (stacked_boxes); "
+                         "use bend_interfaces for triangles")
+    if len(surfaces) != len(y) - 2:
+        raise ValueError(f"bend_interfaces_3d: {len(surfaces)} surfaces for {len(y) - 2} "
+                         "interfaces")
+    if order not in (1, 2):
+        raise ValueError(f"bend_interfaces_3d: order = {order} must be 1 or 2")
+    pts = np.array(MeshTet2.from_mesh(mesh).doflocs if order == 2 else mesh.p, dtype=float)
+    tol = 1e-9 * (y[-1] - y[0])
+    X, Y, Z = pts
+    k = len(y) - 1                      # subdomains
+    strip = [(Y >= y[j] - tol) & (Y <= y[j + 1] + tol) for j in range(k)]
+    # each surface at the nodes of the two strips it bounds: finite, strictly between
+    # the planes below and above its own
+    at = []
+    for i, f in enumerate(surfaces):
+        sel = strip[i] | strip[i + 1]
+        v = np.full(Y.shape, np.nan)
+        v[sel] = np.broadcast_to(np.asarray(f(X[sel], Z[sel]), dtype=float), (int(sel.sum()),))
+        w = v[sel]
+        if not (np.all(np.isfinite(w)) and np.all(w > y[i]) and np.all(w < y[i + 2])):
+            raise ValueError(f"bend_interfaces_3d: the surface of interface {i} leaves the "
+                             f"strip between its neighbouring planes Y = {y[i]:g} and "
+                             f"Y = {y[i + 2]:g} (or is not finite)")
+        at.append(v)
+    out = Y.copy()
+    for j in range(k):
+        sel = strip[j]
+        lo = at[j - 1][sel] if j > 0 else np.full(int(sel.sum()), y[0])
+        hi = at[j][sel] if j < k - 1 else np.full(int(sel.sum()), y[-1])
+        if np.any(lo >= hi):
+            raise ValueError(f"bend_interfaces_3d: the surfaces of interfaces {j - 1} and {j} "
+                             "cross")
+        out[sel] = lo + (Y[sel] - y[j]) / (y[j + 1] - y[j]) * (hi - lo)
+    pts[1] = out
+    kw = {"_boundaries": mesh.boundaries, "_subdomains": mesh.subdomains, "sort_t": False}
+    if order == 1:
+        return MeshTet(pts, mesh.t, **kw)
+    bent = MeshTet2(pts, mesh.t, **kw)
+    # the quadratic map must keep its orientation inside every element (vertices and
+    # interior quadrature points)
+    Xr = np.hstack([np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
+                              [0.0, 0.0, 0.0, 1.0]]), get_quadrature(bent.refdom, 4)[0]])
+    det = bent.mapping().detDF(Xr)
+    folded = np.nonzero(np.any(np.sign(det) != np.sign(det[:, :1]), axis=1)
+                        | np.any(np.abs(det) <= 1e-12 * np.abs(det).max(), axis=1))[0]
+    if folded.size:
+        raise ValueError(f"bend_interfaces_3d: {folded.size} curved element(s) fold (the "
+                         "Jacobian of the quadratic map changes sign); first: "
+                         f"{folded[:5].tolist()}")
+    return bent
+
+
 def _read_tetrahedra(m, path):
     """The 3D branch of :func:`read_mesh`: a meshio mesh with ``tetra`` cells."""
     from skfem import MeshTet

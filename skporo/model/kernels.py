@@ -26,9 +26,11 @@ derivatives together, and the result is printed as the body of a numba
 Derivation and compilation happen on first use, once per variant (dimension, solid,
 drag); the generated module is kept in the user's cache directory (beside the ``mms``
 derivation cache, keyed by a hash of this file, the sympy/numba/Python versions and the
-variant) and numba caches its compiled code there, so later runs load both (measured:
-DERIVE2D the first time in 2D, DERIVE3D in 3D; LOADTIME after). The variants are the two
-limits that the
+variant) and numba caches its compiled code there, so later runs load both (measured on
+2 cores: in 2D 2 s of derivation and 7 s of compilation the first time, in 3D 5-12 s and
+25-55 s (the numba compilation of the ~1700-line body dominates); after, about 1.5 s to
+import numba and load the first kernel, well under 0.1 s each further one). The variants
+are the two limits that the
 numpy laws treat by a branch: ``phi_Rs == 0`` (pure fluid, no elastic stress:
 :func:`~.constitutive.neo_hookean` returns zero) and ``mu_D == 0`` (no drag:
 :func:`~.constitutive.darcy_coefficient` returns zero); in those the corresponding
@@ -97,7 +99,7 @@ class _Layout:
         self.nx = self.nin + sum(int(np.prod(s)) for _, s in self.coeffs)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _layout(dim: int) -> _Layout:
     if dim not in DIMS:
         raise ValueError(f"no compiled volume kernel in {dim}D (only {DIMS})")
@@ -146,7 +148,7 @@ def has_compiled_volume(mat) -> bool:
 
 
 # -- the pointwise physics in sympy ---------------------------------------------------------
-def _physics(sp, solid: bool, drag: bool, dim: int = 2):
+def _physics(sp, solid: bool, drag: bool, dim: int):
     """``(inputs, outputs, names)`` in ``dim`` dimensions: the slot symbols (in
     :func:`volume_slots` order), the output expressions (per test role: cval components,
     then cgrad ``(comp, d)``), written as :func:`skporo.model.equations.volume` computes
@@ -212,7 +214,7 @@ def _physics(sp, solid: bool, drag: bool, dim: int = 2):
     return inputs, outputs, names
 
 
-def _derive(solid: bool, drag: bool, dim: int = 2):
+def _derive(solid: bool, drag: bool, dim: int):
     """Source of the kernel and the layout of its derivative rows: ``(source, keys,
     nrows)``, ``keys`` the present ``(test role, trial role, slot)`` in row-block order,
     each block ``_layout(dim).nout[test role]`` rows."""
@@ -278,10 +280,10 @@ def _kernel(dim: int, solid: bool, drag: bool):
         mod, source, derive_s = _cached_module(dim, solid, drag)
         t1 = time.perf_counter()
         fn, keys, nrows = mod.kernel, [tuple(k) for k in mod.KEYS], mod.NROWS
+        # compile now (on a harmless point: Grad u = I), not later
         X = np.zeros((L.nx, 1))
-        X[[dim + (dim + 1) * d for d in range(dim)]] = 1.0   # Grad u = I: compile now (on
-        fn(X, np.ones(len(_CONSTS)), np.empty((L.nouts, 1)),  # a harmless point), not later
-           np.zeros((nrows, 1)))
+        X[[dim + (dim + 1) * d for d in range(dim)]] = 1.0
+        fn(X, np.ones(len(_CONSTS)), np.empty((L.nouts, 1)), np.zeros((nrows, 1)))
         BUILD_TIMES[key] = (derive_s, time.perf_counter() - t1 + (t1 - t0 - derive_s))
         _KERNELS[key] = (fn, keys, nrows, source)
     return _KERNELS[key]

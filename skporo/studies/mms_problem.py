@@ -4,40 +4,64 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fem.geometry import bend_interfaces, stacked_boxes, stacked_rectangles
+from ..fem.geometry import (
+    bend_interfaces,
+    bend_interfaces_3d,
+    stacked_boxes,
+    stacked_rectangles,
+)
 from ..model.materials import Material
 from ..model.problem import Dirichlet, InterfaceSpec, Problem, Traction
 
 
 def interface_curves(case):
-    """The interfaces of a stacked-rectangles :class:`mms.Case` as graphs ``Y = f(X)``.
+    """The interfaces of a stacked-rectangles :class:`mms.Case` as graphs ``Y = f(X)``,
+    or of a stacked-boxes (3D) case as graphs ``Y = f(X, Z)``.
 
     Returns ``(curves, straight)``: one vectorised callable per interface (bottom to
-    top) that finds the zero of the case's level set in ``Y`` between the neighbouring
-    lines by bisection (the level set is negative below, on the minus side), and whether
-    every level set is a horizontal line ``Y = y[j]``."""
+    top), ``f(X)`` in 2D and ``f(X, Z)`` in 3D, that finds the zero of the case's level
+    set in ``Y`` between the neighbouring lines (planes) by bisection (the level set is
+    negative below, on the minus side), and whether every level set is a horizontal
+    line (plane) ``Y = y[j]``."""
     import sympy as sp
 
     from mms.derive import X as SX
     from mms.derive import Y as SY
+    from mms.derive import Z as SZ
 
+    dim = getattr(case, "dim", 2)
     y = case.spec.geometry["y"]
     curves, straight = [], True
     for j, itf in enumerate(case.interfaces.values()):
         ls = itf.level_set
-        if sp.diff(ls, SX) != 0 or sp.diff(ls, SY, 2) != 0:
-            straight = False
-        fun = sp.lambdify((SX, SY), ls, "numpy")
+        if dim == 3:
+            if not _is_plane(ls, y):
+                straight = False
+            fun3 = sp.lambdify((SX, SY, SZ), ls, "numpy")
 
-        def f(X, fun=fun, lo=y[j], hi=y[j + 2]):
+            def fun(X, Yv, Z, fun3=fun3):
+                return np.broadcast_to(np.asarray(fun3(X, Yv, Z), dtype=float), Yv.shape)
+        else:
+            if sp.diff(ls, SX) != 0 or sp.diff(ls, SY, 2) != 0:
+                straight = False
+            fun2 = sp.lambdify((SX, SY), ls, "numpy")
+
+            def fun(X, Yv, Z, fun2=fun2):
+                return np.asarray(fun2(X, Yv))
+
+        def f(X, *Z, fun=fun, lo=y[j], hi=y[j + 2]):
             X = np.asarray(X, dtype=float)
+            if Z:
+                X, Zv = np.broadcast_arrays(X, np.asarray(Z[0], dtype=float))
+            else:
+                Zv = None
             a, b = np.full(X.shape, float(lo)), np.full(X.shape, float(hi))
-            if np.any(np.asarray(fun(X, a)) >= 0) or np.any(np.asarray(fun(X, b)) <= 0):
+            if np.any(fun(X, a, Zv) >= 0) or np.any(fun(X, b, Zv) <= 0):
                 raise ValueError(f"mms case {case.name!r}: the level set of an interface "
                                  "does not change sign between its neighbouring lines")
             for _ in range(80):
                 mid = 0.5 * (a + b)
-                neg = np.asarray(fun(X, mid)) < 0
+                neg = fun(X, mid, Zv) < 0
                 a, b = np.where(neg, mid, a), np.where(neg, b, mid)
             return 0.5 * (a + b)
         curves.append(f)
@@ -63,7 +87,7 @@ def mms_problem(case, n: int, diagonal: str = "sw-ne", geometry_order: int = 2) 
     ``pin_multiplier_ends=True``).
     """
     if getattr(case, "dim", 2) == 3:
-        return mms_problem_3d(case, n)
+        return mms_problem_3d(case, n, geometry_order=geometry_order)
     g = case.spec.geometry
     subs = g["subdomains"]
     mesh = stacked_rectangles(x=g["x"], y=g["y"], n=n, names=subs,
@@ -126,10 +150,14 @@ def extruded_problem(case, n: int, layers: int = 1) -> Problem:
     return pb
 
 
-def mms_problem_3d(case, n: int) -> Problem:
+def mms_problem_3d(case, n: int, geometry_order: int = 2) -> Problem:
     """The 3D twin of :func:`mms_problem`: stacked boxes in Y
-    (:func:`skporo.fem.geometry.stacked_boxes`, ``n`` divisions per L, tetrahedra), planar
-    interfaces ``Y = y[j]``. ``u_s`` prescribed on the whole outer boundary, ``v_f`` on the
+    (:func:`skporo.fem.geometry.stacked_boxes`, ``n`` divisions per L, tetrahedra).
+    Interfaces are planes ``Y = y[j]`` or surfaces ``Y = f(X, Z)`` (a level set that is
+    a graph over ``(X, Z)`` between the neighbouring planes, :func:`interface_curves`):
+    the mesh is then bent onto them (:func:`skporo.fem.geometry.bend_interfaces_3d`),
+    ``geometry_order = 2`` giving isoparametric quadratic tetrahedra (the default), ``1``
+    straight-sided ones. ``u_s`` prescribed on the whole outer boundary, ``v_f`` on the
     four lateral sides (X and Z), the fluid's partial traction ``T_f n`` on the bottom and
     top; the exact history at t = 0 and -dt. All data callbacks take ``(X, Y, Z, t,
     where)``."""
@@ -137,12 +165,11 @@ def mms_problem_3d(case, n: int) -> Problem:
     subs = g["subdomains"]
     y = np.asarray(g["y"], dtype=float)
     z = g.get("z", (0.0, g["x"][1] - g["x"][0]))
-    for s, itf in case.interfaces.items():
-        if not _is_plane(itf.level_set, y):
-            raise ValueError(f"mms case {case.name!r}: interface {s!r} is not a plane Y = "
-                             "const; 3D meshes have planar interfaces only")
+    surfaces, planar = interface_curves(case) if case.interfaces else ([], True)
     mesh = stacked_boxes(x=g["x"], y=y, z=z, n=n, names=subs,
                          interface_names=list(case.interfaces))
+    if not planar:
+        mesh = bend_interfaces_3d(mesh, y, surfaces, order=geometry_order)
     materials = {k: Material.from_mms(case.materials[k]) for k in subs}
     interfaces = {s: InterfaceSpec(i.minus, i.plus, i.mu_S) for s, i in case.interfaces.items()}
 
@@ -151,9 +178,15 @@ def mms_problem_3d(case, n: int) -> Problem:
 
     def global_exact(key):
         def f(X, Y, Z, t, k):
+            # u_s and v_s are global; evaluate each point with the subdomain containing it
             out = np.empty((3, np.size(X)))
             for j, name in enumerate(subs):
-                sel = (Y >= y[j]) & (Y <= y[j + 1])
+                if planar:
+                    lo, hi = y[j], y[j + 1]
+                else:
+                    lo = y[j] if j == 0 else surfaces[j - 1](X, Z)
+                    hi = y[j + 1] if j == len(subs) - 1 else surfaces[j](X, Z)
+                sel = (Y >= lo) & (Y <= hi)
                 if sel.any():
                     out[:, sel] = case.exact(key, X[sel], Y[sel], Z[sel], t, name)
             return out
