@@ -160,13 +160,11 @@ def test_mixed_precision_falls_back_to_double_when_single_is_too_coarse():
     assert np.allclose(lin.solve(b), ref.solve(b) / 2.0, rtol=1e-6)
 
 
-def test_auto_takes_mixed_precision_for_large_systems():
+def test_solver_names():
     pytest.importorskip("pypardiso")
-    from skporo.fem.linsolve import MIXED_MIN_DOFS, MixedPardiso, Pardiso
+    from skporo.fem.linsolve import MixedPardiso, Pardiso
 
-    assert type(make_solver("auto", size=MIXED_MIN_DOFS - 1)) is Pardiso
     assert type(make_solver("auto")) is Pardiso
-    assert type(make_solver("auto", size=MIXED_MIN_DOFS)) is MixedPardiso
     assert type(make_solver("pardiso-mixed")) is MixedPardiso
     with pytest.raises(ValueError, match="pardiso-mixed"):
         make_solver("pardiso-single")

@@ -4,8 +4,8 @@
 ``"superlu"`` (scipy, always available), ``"pardiso"`` (MKL Pardiso through our own
 ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso) and
 ``"pardiso-mixed"`` (Pardiso with single-precision factors, refined in double: half the
-factors' memory, :class:`MixedPardiso`). ``"auto"`` takes Pardiso when MKL is found, mixed
-precision from :data:`MIXED_MIN_DOFS` unknowns. Systems are equilibrated
+factors' memory, :class:`MixedPardiso`). ``"auto"`` takes Pardiso (double) when MKL is
+found. Systems are equilibrated
 (row then column scaling by the largest entry) before factorization, since the blocks
 differ by orders of magnitude (Pa vs m vs m/s).
 """
@@ -247,7 +247,11 @@ class MixedPardiso(Pardiso):
 
     Measured on the paper case's Jacobian at n = 128 (5.6e5 unknowns): factors 1.16 GB
     instead of 2.3 GB; one single-precision solve leaves a relative residual of 1e-5,
-    refinement takes it to 9e-10, 1e-13, 2e-15 (n = 64: 1.5e-6, 2e-11, 2e-15).
+    refinement takes it to 9e-10, 1e-13, 2e-15 (n = 64: 1.5e-6, 2e-11, 2e-15). On the
+    whole n = 128 study (100 steps, ``benchmarks/bench_levels.py``) the peak fell from
+    5 084 to 4 260 MB with identical errors, but the run took 840 s instead of 648 s: the
+    factorizations were 23 % faster, the solves (three back-substitutions each) 3.3x
+    slower. Hence an option, not the default.
 
     A matrix too ill-conditioned for single precision (refinement and GMRES both fail)
     is factorized again in double precision, with a warning, and the solver stays in
@@ -356,21 +360,15 @@ class MixedPardiso(Pardiso):
         return Pardiso.solve(self, b)
 
 
-#: ``"auto"`` takes :class:`MixedPardiso` from this many unknowns (below it the factors are
-#: small and double precision costs nothing; above it their memory dominates).
-MIXED_MIN_DOFS = 300_000
-
 SOLVERS = ("auto", "superlu", "pardiso", "pardiso-mixed")
 
 
-def make_solver(name: str = "auto", debug: bool = False, size: int | None = None):
-    """A linear solver by name: ``auto`` (Pardiso if MKL is available, in mixed precision
-    for ``size >=`` :data:`MIXED_MIN_DOFS` unknowns; else SuperLU), ``pardiso``,
-    ``pardiso-mixed`` or ``superlu``; ``debug`` checks every solution's residual."""
+def make_solver(name: str = "auto", debug: bool = False):
+    """A linear solver by name: ``auto`` (Pardiso if MKL is available, else SuperLU),
+    ``pardiso``, ``pardiso-mixed`` (:class:`MixedPardiso`) or ``superlu``; ``debug``
+    checks every solution's residual."""
     if name == "auto":
         try:
-            if size is not None and size >= MIXED_MIN_DOFS:
-                return MixedPardiso(debug)
             return Pardiso(debug)
         except ImportError:
             return SuperLU(debug)

@@ -58,9 +58,9 @@ class SolverOptions:
     max_iter : int
         Newton iterations per step before it counts as failed.
     linear_solver : str
-        ``auto`` (Pardiso if installed, with single-precision factors refined in double
-        from 3e5 unknowns, else SuperLU), ``superlu``, ``pardiso`` or ``pardiso-mixed``
-        (:mod:`skporo.fem.linsolve`).
+        ``auto`` (Pardiso if installed, else SuperLU), ``superlu``, ``pardiso`` or
+        ``pardiso-mixed`` (single-precision factors refined in double: 0.8 GB less at
+        n = 128, 1.3x slower; :mod:`skporo.fem.linsolve`).
     backend : str
         ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
         the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says

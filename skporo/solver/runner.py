@@ -146,7 +146,7 @@ class Solver:
             from ..parallel.petsc import PetscSolver
 
             return PetscSolver(self.dist, debug=opts.check_solves)
-        return make_solver(opts.linear_solver, debug=opts.check_solves, size=self.layout.size)
+        return make_solver(opts.linear_solver, debug=opts.check_solves)
 
     # -- the discrete equations ---------------------------------------------------------
     def residual(self, x, level: bdf.TimeLevel | None = None):
