@@ -23,7 +23,8 @@ Tables (``?`` = optional)::
     [interfaces.<tag>]?           minus, plus (subdomains; m from minus into plus),
                                   mu_S? = 0 [Pa s/m]
     [[boundary]]?                 kind = "dirichlet": field = "u" | "v", tags, components?
-                                  = ["x", "y"], value (one expression per component),
+                                  = all of "x", "y" (, "z"), value (one expression per
+                                  component),
                                   subdomains? (v only)
                                   kind = "traction": of = "fluid" | "mixture", tags,
                                   value = [tx, ty] or stress = [[sxx, sxy], [syx, syy]]
