@@ -236,3 +236,20 @@ def test_sphere_inclusion_geometry(tmp_path):
     mesh = run.problem.mesh
     assert mesh.dim() == 3 and set(mesh.subdomains) == {"A", "B"}
     assert "S" in mesh.boundaries and np.all(mesh.f2t[1, mesh.boundaries["S"]] >= 0)
+
+
+def test_bad_sphere_inclusion_is_refused_before_any_solve(tmp_path):
+    """A ball that does not fit in the cube is refused naming ``[mesh] geometry``, and no
+    output directory is written."""
+    pytest.importorskip("gmsh")
+    text = EXAMPLE_3D.read_text()
+    mesh_table = text[text.index("[mesh]"):text.index("# 2. Materials")]
+    text = text.replace(mesh_table, '[mesh]\ngeometry = "sphere_inclusion"\nL = 1e-2\n'
+                        'radius = 6e-3\n\n')
+    with pytest.raises(RunFileError, match=r"\[mesh\] geometry: .*radius = 0.006 must lie "
+                                           r"in \(0, L/2"):
+        load_run(write(tmp_path, text), output=tmp_path / "out")
+    with pytest.raises(RunFileError, match=r"\[mesh\] h_sphere: expected a positive"):
+        load_run(write(tmp_path, text.replace("radius = 6e-3", "h_sphere = 0")),
+                 output=tmp_path / "out")
+    assert not (tmp_path / "out").exists()

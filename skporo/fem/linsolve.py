@@ -173,6 +173,11 @@ class Pardiso:
         (no copy of the matrix; the caller must not use it afterwards)."""
         As, self.r, self.c = _equilibrate(A, overwrite)
         As.sort_indices()
+        self._factor_equilibrated(As)
+
+    def _factor_equilibrated(self, As):
+        """Factorize the equilibrated, index-sorted CSR ``As`` (kept as :attr:`A`): a new
+        analysis only when its pattern differs from the last one."""
         indptr = As.indptr.astype(np.int32, copy=False)
         indices = As.indices.astype(np.int32, copy=False)
         new_pattern = (self._pattern is None or self._indptr.shape != indptr.shape
@@ -342,20 +347,12 @@ class MixedPardiso(Pardiso):
                       "refinement and GMRES (the matrix is too ill-conditioned for "
                       "single-precision factors): factorizing in double precision from "
                       "now on", RuntimeWarning, stacklevel=3)
-        A, r, c = self.A, self.r, self.c
-        self.release()
+        A = self.A
+        self.release()                  # the single-precision analysis and factors
         self.single = False
         self.iparm[27] = 0
         self.iparm[7] = IPARM[7]
-        self.A, self.r, self.c = A, r, c
-        self.data = self._values(A)
-        self._indptr = np.ascontiguousarray(A.indptr, dtype=np.int32)
-        self._indices = np.ascontiguousarray(A.indices, dtype=np.int32)
-        self._n = A.shape[0]
-        self._analyse(A)
-        self._call(22, self.data)
-        self._factored = True
-        self.factorizations += 1
+        self._factor_equilibrated(A)    # same scaling (r, c), now in double
         self.fallbacks += 1
         return Pardiso.solve(self, b)
 
