@@ -444,8 +444,8 @@ def build_parser():
     s.add_argument("--t-end", type=positive, default=0.1,
                    help="final time [s], a whole number of steps (default 0.1)")
     s.add_argument("--solver", default="auto", choices=SOLVERS,
-                   help="linear solver: auto, pardiso, pardiso-mixed (single-precision "
-                   "factors refined in double), superlu")
+                   help="linear solver: auto (Pardiso; mixed precision from 2e5 unknowns), "
+                   "pardiso, pardiso-mixed (single-precision factors), superlu")
     s.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"),
                    help="cell diagonals along (1, 1) (sw-ne, default) or (1, -1) (nw-se)")
     s.add_argument("--json", help="write levels, errors, rates and timings as JSON (after "

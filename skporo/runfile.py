@@ -35,7 +35,7 @@ Tables (``?`` = optional)::
     [time]                        dt, t_end, order?, adaptive?, rtol?, atol?, dt_min?,
                                   dt_max?, max_order?, error_fields?, error_per?,
                                   newton_rtol?, newton_xtol?, max_iter?, linear_solver?,
-                                  retry?
+                                  linear_rtol?, retry?
     [output]?                     directory?, series? = true, fields?, times?, initial? = true
     [[output.points]]?            name, at = [X, Y] or [[X, Y], ...], fields?
     [[output.lines]]?             name, from, to, n? = 101, fields?
@@ -134,7 +134,7 @@ TIME_KEYS = {"dt": "positive", "t_end": "positive", "order": "int", "adaptive": 
              "rtol": "positive", "atol": "atol", "dt_min": "positive", "dt_max": "positive",
              "max_order": "int", "error_fields": "error_fields", "error_per": "error_per",
              "newton_rtol": "positive", "newton_xtol": "nonnegative", "max_iter": "int",
-             "linear_solver": "linear_solver", "retry": "bool"}
+             "linear_solver": "linear_solver", "linear_rtol": "nonnegative", "retry": "bool"}
 OUTPUT_KEYS = ("directory", "series", "fields", "times", "initial", "points", "lines")
 POINT_KEYS = ("name", "at", "fields")
 LINE_KEYS = ("name", "from", "to", "n", "fields")

@@ -362,6 +362,8 @@ API_CASES = [
     ("opt-rtol-nan", _run(t_end=1e-3, newton_rtol=bad), ValueError, ["newton_rtol = nan"]),
     ("opt-linear-solver", _run(t_end=1e-3, linear_solver="lu"), ValueError,
      ["linear_solver = 'lu'"]),
+    ("opt-linear-rtol", _run(t_end=1e-3, linear_rtol=0.5), ValueError,
+     ["linear_rtol = 0.5", "<= 0.1"]),
     ("opt-output-time-off-grid", _run(t_end=2e-3, output_times=(1.5e-3,)), ValueError,
      ["output time 0.0015", "whole number of steps"]),
     ("opt-output-time-late", _run(t_end=2e-3, output_times=(3e-3,)), ValueError,

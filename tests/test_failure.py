@@ -115,7 +115,8 @@ def test_newton_never_accepts_nonfinite_increment(monkeypatch):
     def make(name, **kw):
         lin = real(name, **kw)
         solve = lin.solve
-        lin.solve = lambda b: solve(b) * np.where(np.arange(b.size) == 0, np.nan, 1.0)
+        lin.solve = lambda b, **kw: solve(b, **kw) * np.where(np.arange(b.size) == 0, np.nan,
+                                                               1.0)
         return lin
 
     monkeypatch.setattr(solver_mod, "make_solver", make)

@@ -164,7 +164,94 @@ def test_solver_names():
     pytest.importorskip("pypardiso")
     from skporo.fem.linsolve import MixedPardiso, Pardiso
 
+    from skporo.fem.linsolve import MIXED_MIN_DOFS
+
     assert type(make_solver("auto")) is Pardiso
+    assert type(make_solver("auto", size=MIXED_MIN_DOFS - 1)) is Pardiso
+    assert type(make_solver("auto", size=MIXED_MIN_DOFS)) is MixedPardiso
     assert type(make_solver("pardiso-mixed")) is MixedPardiso
     with pytest.raises(ValueError, match="pardiso-mixed"):
         make_solver("pardiso-single")
+
+
+def test_mixed_precision_inexact_solves_measure_their_accuracy():
+    """``solve(b, rtol)`` (what Newton asks for): the first solve after a factorization
+    is a full one and measures the accuracy of one single-precision solve; later solves
+    refine just as far as ``rtol`` needs (none for a loose ``rtol``, some for a tight
+    one), and their error against the double solver's solution is within ``rtol``. A new
+    factorization measures again; ``rtol = 0`` always solves in full."""
+    K = _saddle(seed=5)
+    b1, b2 = np.linspace(1.0, 2.0, K.shape[0]), np.cos(np.arange(K.shape[0]))
+    ref = _pardiso()
+    ref.factor(K)
+    lin = _mixed()
+    lin.factor(K)
+    assert lin.accuracy is None
+    x1 = lin.solve(b1, rtol=1e-3)                     # full: measures the accuracy
+    assert lin.inexact_solves == 0 and lin.refinements >= 1
+    assert np.abs(x1 - ref.solve(b1)).max() <= 1e-12 * np.abs(x1).max()
+    acc = lin.accuracy
+    assert 1e-9 < acc < 1e-3                          # float32 (6e-8) times growth
+    work = lin.refinements
+    x2 = lin.solve(b2, rtol=1e-3)                     # one back-substitution
+    assert lin.inexact_solves == 1 and lin.refinements == work
+    err = np.abs(x2 - ref.solve(b2)).max() / np.abs(x2).max()
+    assert 1e-12 < err <= 1e-3                        # inexact, within rtol
+    x3 = lin.solve(b2, rtol=acc ** 2 / 2)             # accuracy**3: two refinement steps
+    assert lin.inexact_solves == 2 and lin.refinements == work + 2
+    assert np.abs(x3 - ref.solve(b2)).max() <= max(acc ** 2, 1e-13) * np.abs(x3).max()
+    lin.solve(b2, rtol=0.0)                           # full
+    assert lin.inexact_solves == 2
+    lin.factor(K * 2.0)                               # a new factorization: measure again
+    assert lin.accuracy is None
+    lin.solve(b2, rtol=1e-3)
+    assert lin.inexact_solves == 2 and lin.accuracy is not None
+
+
+def test_newton_with_inexact_mixed_precision_solves(paper_case):
+    """Paper case, n = 8, 10 steps: Pardiso in double and mixed precision with Newton's
+    default forcing (``linear_rtol = 1e-3``, most increments one single-precision
+    back-substitution) give the same solution to 1e-9 relative per block and the same
+    Newton iterations to within one per step; ``linear_rtol = 0`` (every solve refined
+    to double precision) too."""
+    pytest.importorskip("pypardiso")
+    from skporo.solver import Solver, SolverOptions
+    from skporo.studies.verification import problem
+
+    runs = {}
+    for name, rtol in (("pardiso", 1e-3), ("pardiso-mixed", 1e-3), ("pardiso-mixed", 0.0)):
+        solver = Solver(problem(paper_case, 8))
+        res = solver.run(SolverOptions(dt=1e-3, t_end=1e-2, linear_solver=name,
+                                       linear_rtol=rtol))
+        runs[name, rtol] = (solver.layout, res, solver.nonlinear.linear)
+    L, ref, _ = runs["pardiso", 1e-3]
+    for key in (("pardiso-mixed", 1e-3), ("pardiso-mixed", 0.0)):
+        _, res, lin = runs[key]
+        for n in L.fields:
+            s = L.slice(n)
+            assert np.abs(res.states[-1][s] - ref.states[-1][s]).max() \
+                <= 1e-9 * np.abs(ref.states[-1][s]).max(), (key, n)
+        assert np.abs(np.subtract(res.stats.newton_iterations,
+                                  ref.stats.newton_iterations)).max() <= 1, key
+        assert lin.fallbacks == 0
+    _, res, lin = runs["pardiso-mixed", 1e-3]
+    assert lin.inexact_solves > res.stats.factorizations     # most solves are inexact
+    assert runs["pardiso-mixed", 0.0][2].inexact_solves == 0
+
+
+def test_mixed_precision_non_finite_single_solve_falls_back_at_once():
+    """A single-precision solve that is not finite (a zero pivot in float32) goes to the
+    double-precision factorization at once: no refinement or GMRES on NaNs, and never a
+    NaN returned (also not from an inexact solve)."""
+    K = _saddle(seed=6)
+    b = np.linspace(1.0, 2.0, K.shape[0])
+    lin = _mixed()
+    lin.factor(K)
+    lin.solve(b, rtol=1e-3)                           # measures the accuracy
+    lin._single = lambda rhs: np.full_like(rhs, np.nan)
+    with pytest.warns(RuntimeWarning, match="too ill-conditioned"):
+        x = lin.solve(b, rtol=1e-3)
+    assert lin.fallbacks == 1 and lin.gmres_solves == 0 and not lin.single
+    ref = _pardiso()
+    ref.factor(K)
+    assert np.array_equal(x, ref.solve(b))

@@ -206,6 +206,8 @@ MALFORMED = [
      "is not a whole number of steps", True),
     ("time-order", "t_end = 2e-2", "t_end = 2e-2\norder = 3", "[time] order",
      "BDF order must be 1 or 2", True),
+    ("time-linear-rtol", "t_end = 2e-2", "t_end = 2e-2\nlinear_rtol = 0.5",
+     "[time] linear_rtol", "must be <= 0.1", True),
     ("output-series", "series = true", 'series = "yes"', "[output] series",
      "expected true or false", True),
     ("output-times", "times = [1e-2]", "times = [1.5e-2]", "[output] times",

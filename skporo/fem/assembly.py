@@ -156,8 +156,7 @@ class Assembler:
     def _build_pattern(self, x, level):
         """Find the structural couplings with a random probe state and build the CSR:
         ``indices``/``indptr`` (int32) and, per block key, the position in ``data`` of
-        every local entry (:attr:`_pos`, int32; entries of absent dofs go to a dummy
-        slot ``nnz``)."""
+        every local entry (:meth:`_positions`)."""
         rng = np.random.default_rng(0)
         r = rng.standard_normal(x.size)
         probe = x * (1 + 1e-3 * r) + 1e-9 * r
@@ -185,18 +184,42 @@ class Assembler:
         self.indices = P.indices.astype(np.int32)
         self.indptr = P.indptr.astype(np.int32)
         del P
-        # position in ``data`` of every local entry: a search among the sorted (row, col)
-        # keys of the pattern; absent dofs go to the dummy slot nnz
+        # position in ``data`` of every local entry, kept as its offset in its row (the
+        # smallest unsigned type that holds the longest row: uint8 here, a quarter of
+        # int32 positions, 0.14 GB less at n = 128): a search among the sorted (row,
+        # col) keys of the pattern
         keys = (np.repeat(np.arange(n, dtype=np.int64), np.diff(self.indptr)) * n
                 + self.indices)
-        self._pos = np.empty(start, dtype=np.int32)
+        longest = int(np.diff(self.indptr).max(initial=0))
+        dtype = next(t for t in (np.uint8, np.uint16, np.uint32) if longest <= np.iinfo(t).max)
+        self._off = np.zeros(start, dtype=dtype)
+        self._complete = {}
         for key in self._keys:
             r, c, ok = self._block_coordinates(key)
             s0, _ = self._offsets[key]
-            pos = np.full(r.size, self.nnz, dtype=np.int32)
-            pos[ok] = np.searchsorted(keys, r[ok].astype(np.int64) * n + c[ok])
-            self._pos[s0:s0 + r.size] = pos
+            pos = np.searchsorted(keys, r[ok].astype(np.int64) * n + c[ok])
+            off = np.zeros(r.size, dtype=np.int64)
+            off[ok] = pos - self.indptr[r[ok]]
+            self._off[s0:s0 + r.size] = off
+            self._complete[key] = bool(ok.all())
+        del keys
         self._pattern_built = True
+
+    def _positions(self, key, cells):
+        """Positions in the CSR ``data`` of the local entries of block ``key`` on the
+        elements ``cells`` (element-major, as the block ``(nc, ni, nj)``): the row's
+        start plus the stored offset; entries of absent dofs go to the dummy slot
+        ``nnz``."""
+        start, per = self._offsets[key]
+        off = self._off[start + cells.start * per:start + cells.stop * per]
+        term = self.terms[key[0]]
+        dt = term.domain.traces[key[1]].dofs[:, cells]     # (ni, nc)
+        rows = dt.T[:, :, None]                              # (nc, ni, 1)
+        pos = self.indptr[np.maximum(rows, 0)] + off.reshape(rows.shape[0], rows.shape[1], -1)
+        if not self._complete[key]:
+            dr = term.domain.traces[key[2]].dofs[:, cells]
+            pos[(rows < 0) | (dr.T[:, None, :] < 0)] = self.nnz
+        return pos.ravel()
 
     def _block_coordinates(self, key):
         """Global (row, column) of every local entry of a block, element-major like the
@@ -223,9 +246,7 @@ class Assembler:
                     if (ti, tr, ro) not in self._offsets:
                         raise RuntimeError(f"Jacobian coupling {(ti, tr, ro)} outside the "
                                            "probed pattern")
-                    start, per = self._offsets[(ti, tr, ro)]
-                    pos = self._pos[start + cells.start * per:start + cells.stop * per]
-                    np.add.at(data, pos, K.ravel())
+                    np.add.at(data, self._positions((ti, tr, ro), cells), K.ravel())
             self._scatter_vec(R, term, _joined(term.domain, bases))
         K = sps.csr_matrix((data[:self.nnz], self.indices, self.indptr),
                            shape=(self.size, self.size))

@@ -3,11 +3,11 @@
 ``make_solver(name)`` returns an object with ``factor(A)`` and ``solve(b)``. Backends:
 ``"superlu"`` (scipy, always available), ``"pardiso"`` (MKL Pardiso through our own
 ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso) and
-``"pardiso-mixed"`` (Pardiso with single-precision factors, refined in double: half the
-factors' memory, :class:`MixedPardiso`). ``"auto"`` takes Pardiso (double) when MKL is
-found. Systems are equilibrated
-(row then column scaling by the largest entry) before factorization, since the blocks
-differ by orders of magnitude (Pa vs m vs m/s).
+``"pardiso-mixed"`` (Pardiso with single-precision factors, refined in double as far as
+asked: half the factors' memory, :class:`MixedPardiso`). ``"auto"`` takes Pardiso when
+MKL is found, in mixed precision for large systems (:data:`MIXED_MIN_DOFS`). Systems are
+equilibrated (row then column scaling by the largest entry) before factorization, since
+the blocks differ by orders of magnitude (Pa vs m vs m/s).
 """
 
 from __future__ import annotations
@@ -244,27 +244,42 @@ class Pardiso:
 class MixedPardiso(Pardiso):
     """Pardiso with single-precision factors (``iparm[27] = 1``: the matrix values, the
     factors and the back-substitution in float32), each solution refined in double
-    against the equilibrated double matrix: iterative refinement, then, if that contracts
-    too slowly, GMRES preconditioned by the single-precision solve, until the normwise
-    backward error ``|r| / (|A| |x| + |b|)`` (infinity norms) is below ``tol``. The
-    numeric factors take half the memory of :class:`Pardiso`'s and factorize faster; a
-    solve costs two to four back-substitutions and matrix products.
+    against the equilibrated double matrix.
 
-    Measured on the paper case's Jacobian at n = 128 (5.6e5 unknowns): factors 1.16 GB
-    instead of 2.3 GB; one single-precision solve leaves a relative residual of 1e-5,
-    refinement takes it to 9e-10, 1e-13, 2e-15 (n = 64: 1.5e-6, 2e-11, 2e-15). On the
-    whole n = 128 study (100 steps, ``benchmarks/bench_levels.py``) the peak fell from
-    5 084 to 4 260 MB with identical errors, but the run took 840 s instead of 648 s: the
-    factorizations were 23 % faster, the solves (three back-substitutions each) 3.3x
-    slower. Hence an option, not the default.
+    Two kinds of solve:
+
+    * ``solve(b)``: iterative refinement, then, if that contracts too slowly, GMRES
+      preconditioned by the single-precision solve, until the normwise backward error
+      ``|r| / (|A| |x| + |b|)`` (infinity norms) is below ``tol``: a double-precision
+      solution (two to four back-substitutions and matrix products).
+    * ``solve(b, rtol)``: a solution whose relative error (infinity norm, equilibrated
+      unknowns) may be up to ``rtol``, as a Newton increment's may (inexact Newton:
+      an increment with relative error ``d`` only adds ``d`` to Newton's contraction).
+      The first solve after each factorization is a full one, and its first refinement
+      correction measures the relative error of one single-precision solve
+      (:attr:`accuracy`); later solves do just the refinement steps that this accuracy
+      needs to reach ``rtol`` (none when ``accuracy <= rtol``), with no residual
+      check. If ``accuracy`` is above 0.1, every solve is a full one (and so is every
+      solve in ``debug`` mode, or with ``rtol = 0``).
+
+    Measured on the paper case's Jacobian, the relative error of one single-precision
+    solve against the double solver's is 1.7e-5 at n = 64 (backward error 1.5e-7) and
+    5.1e-4 at n = 128 (backward error 4.4e-6); each refinement step multiplies it by
+    about that much (n = 128: 2.5e-8, 7.2e-12, 1.4e-14). So at Newton's default
+    ``linear_rtol = 1e-3`` an increment is one single-precision back-substitution
+    (0.19 s at n = 128, against 0.34 s for one in double). The numeric factors take
+    half the memory of :class:`Pardiso`'s (1.16 against 2.3 GB at n = 128).
 
     A matrix too ill-conditioned for single precision (refinement and GMRES both fail)
     is factorized again in double precision, with a warning, and the solver stays in
     double from then on (``fallbacks`` counts it): never worse than :class:`Pardiso`,
-    only larger. ``refinements`` and ``gmres_solves`` count the extra work.
+    only larger. ``refinements``, ``gmres_solves`` and ``inexact_solves`` count the
+    work.
     """
 
     name = "pardiso-mixed"
+    #: ``solve`` takes ``rtol`` (Newton passes its forcing tolerance).
+    inexact = True
     #: Refinement steps before GMRES takes over, and GMRES's restart and restarts.
     MAX_REFINE = 6
     GMRES_RESTART, GMRES_MAXITER = 30, 4
@@ -277,7 +292,9 @@ class MixedPardiso(Pardiso):
         self.tol = float(tol)
         self.refinements = 0
         self.gmres_solves = 0
+        self.inexact_solves = 0
         self.fallbacks = 0
+        self.accuracy = None
 
     def _values(self, As):
         return np.ascontiguousarray(As.data, dtype=np.float32 if self.single else np.float64)
@@ -299,8 +316,11 @@ class MixedPardiso(Pardiso):
         # infinity norm of the equilibrated matrix, for the backward error
         self._norm_A = float(np.add.reduceat(np.abs(self.A.data), self.A.indptr[:-1]).max()) \
             if self.A.nnz else 0.0
+        self.accuracy = None     # measured by the next full solve
 
-    def solve(self, b):
+    def solve(self, b, rtol: float | None = None):
+        """``A^-1 b``: to the backward error :attr:`tol`, or (``rtol``) to a relative
+        error ``rtol`` (class docstring)."""
         if not self._factored:
             raise RuntimeError("MixedPardiso.solve: no factorization (call factor first)")
         if not self.single:
@@ -308,26 +328,50 @@ class MixedPardiso(Pardiso):
         rhs = self.r * b
         if not np.any(rhs):
             return np.zeros_like(rhs)
+        if (rtol is not None and rtol > 0 and not self.debug and self.accuracy is not None
+                and self.accuracy <= 0.1):
+            x = self._inexact(rhs, rtol)
+            if np.isfinite(x).all():
+                return self.c * x
         x = self._single(rhs)
         r = rhs - self.A @ x
         err = self._backward_error(rhs, x, r)
-        for _ in range(self.MAX_REFINE):
+        if not np.isfinite(err):           # zero or tiny pivots in single precision
+            return self._fall_back(b, err)
+        for k in range(self.MAX_REFINE):
             if err <= self.tol:
                 break
-            x += self._single(r)
+            d = self._single(r)
+            if k == 0:
+                self.accuracy = np.abs(d).max() / max(np.abs(x + d).max(), 1e-300)
+            x += d
             r = rhs - self.A @ x
             new = self._backward_error(rhs, x, r)
             self.refinements += 1
-            slow, err = new > 0.1 * err, new
+            slow, err = not new <= 0.1 * err, new
             if slow:
                 break
-        if err > self.tol:
+        if not err <= self.tol:              # (a NaN too)
             x, err = self._gmres(rhs, x)
-        if err > self.tol:
+        if not err <= self.tol:
             return self._fall_back(b, err)
         if self.debug:
             _check_solution(self.A, x, rhs, "MixedPardiso")
         return self.c * x
+
+    def _inexact(self, rhs, rtol):
+        """The refinement steps that take a single-precision solve of accuracy
+        :attr:`accuracy` to a relative error ``rtol``, without residual checks."""
+        x = self._single(rhs)
+        err = self.accuracy
+        for _ in range(self.MAX_REFINE):
+            if err <= rtol:
+                break
+            x += self._single(rhs - self.A @ x)
+            self.refinements += 1
+            err *= self.accuracy
+        self.inexact_solves += 1
+        return x
 
     def _gmres(self, rhs, x0):
         """GMRES on the equilibrated system from ``x0``, preconditioned by the
@@ -359,13 +403,21 @@ class MixedPardiso(Pardiso):
 
 SOLVERS = ("auto", "superlu", "pardiso", "pardiso-mixed")
 
+#: ``auto`` takes :class:`MixedPardiso` from this many unknowns (where the factors'
+#: memory matters and single-precision back-substitutions are faster), double
+#: :class:`Pardiso` below.
+MIXED_MIN_DOFS = 200_000
 
-def make_solver(name: str = "auto", debug: bool = False):
-    """A linear solver by name: ``auto`` (Pardiso if MKL is available, else SuperLU),
-    ``pardiso``, ``pardiso-mixed`` (:class:`MixedPardiso`) or ``superlu``; ``debug``
-    checks every solution's residual."""
+
+def make_solver(name: str = "auto", debug: bool = False, size: int | None = None):
+    """A linear solver by name: ``auto`` (with MKL: :class:`MixedPardiso` for systems of
+    ``size >=`` :data:`MIXED_MIN_DOFS` unknowns, :class:`Pardiso` otherwise; without
+    MKL: SuperLU), ``pardiso``, ``pardiso-mixed`` or ``superlu``; ``debug`` checks every
+    solution's residual."""
     if name == "auto":
         try:
+            if size is not None and size >= MIXED_MIN_DOFS:
+                return MixedPardiso(debug)
             return Pardiso(debug)
         except ImportError:
             return SuperLU(debug)

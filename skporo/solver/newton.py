@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from ..errors import NewtonError
+from ..memory import trim_heap
 from .options import Stats
 
 #: A block's residual below ``ROUNDOFF * max_i sum_j |K_ij| |x_j|`` (its rows) is at
@@ -59,11 +60,13 @@ class Newton:
     leaves the factorization marked as aged: the next system starts with a fresh one.
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
-    (:mod:`skporo.fem.linsolve`); ``stats``: a :class:`~skporo.solver.options.Stats` to
-    count into. Memory: the old factors are freed (``linear.release_factor()``, if it
-    has one) before a new Jacobian is assembled, and the Jacobian is handed over to
-    ``linear.factor(K, overwrite=True)`` (scaled in place, not copied), so a run holds
-    one matrix and one set of factors at a time.
+    (:mod:`skporo.fem.linsolve`); one marked ``inexact`` is asked for increments to the
+    relative error ``opts.linear_rtol`` only (``solve(b, rtol=...)``, inexact Newton);
+    ``stats``: a :class:`~skporo.solver.options.Stats` to count into. Memory: the old
+    factors are freed (``linear.release_factor()``, if it has one) before a new
+    Jacobian is assembled, the heap is trimmed (:func:`skporo.memory.trim_heap`), and
+    the Jacobian is handed over to ``linear.factor(K, overwrite=True)`` (scaled in
+    place, not copied), so a run holds one matrix and one set of factors at a time.
 
     Attributes
     ----------
@@ -119,6 +122,7 @@ class Newton:
         if row is not None:
             raise NewtonError(f"Jacobian rows of block {_block_of(system, row)!r} are not "
                               f"finite at t = {t:.6g} s")
+        trim_heap()           # the assembly's freed temporaries, before the peak
         try:
             self.linear.factor(K, overwrite=True)
         except (RuntimeError, ValueError) as exc:   # SuperLU: "Factor is exactly singular"
@@ -190,7 +194,8 @@ class Newton:
                 stats.factor_s += time.perf_counter() - t1
                 fresh = False
             t2 = time.perf_counter()
-            dx = self.linear.solve(-R)
+            dx = (self.linear.solve(-R, rtol=opts.linear_rtol)
+                  if getattr(self.linear, "inexact", False) else self.linear.solve(-R))
             stats.solve_s += time.perf_counter() - t2
             nsolve += 1
             if not np.isfinite(dx).all():

@@ -58,9 +58,16 @@ class SolverOptions:
     max_iter : int
         Newton iterations per step before it counts as failed.
     linear_solver : str
-        ``auto`` (Pardiso if installed, else SuperLU), ``superlu``, ``pardiso`` or
-        ``pardiso-mixed`` (single-precision factors refined in double: 0.8 GB less at
-        n = 128, 1.3x slower; :mod:`skporo.fem.linsolve`).
+        ``auto`` (Pardiso if installed, in mixed precision from 2e5 unknowns; else
+        SuperLU), ``superlu``, ``pardiso`` or ``pardiso-mixed`` (single-precision
+        factors, refined in double as far as ``linear_rtol`` asks: half the factors'
+        memory; :mod:`skporo.fem.linsolve`).
+    linear_rtol : float
+        Relative error [-] a Newton increment's linear solve may leave (inexact
+        Newton: it adds at most this much to Newton's contraction). Used by
+        ``pardiso-mixed`` only, whose single-precision solves are refined just as far
+        as it says; the double-precision solvers are exact to round-off. ``0``: every
+        solve refined to double precision.
     backend : str
         ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
         the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
@@ -165,6 +172,7 @@ class SolverOptions:
     newton_xtol: float = 1e-10
     max_iter: int = 12
     linear_solver: str = "auto"
+    linear_rtol: float = 1e-3
     backend: str = "auto"
     progress: bool = False
     output_times: tuple = ()
@@ -227,6 +235,7 @@ class SolverOptions:
         real("refresh_ratio", 0.0, 1.0, lo_open=True)
         real("max_rate", 0.0, 1.0, lo_open=True)
         real("floor_tol", 0.0)
+        real("linear_rtol", 0.0, 0.1)
         real("dt_min", 0.0, self.dt, lo_open=True, allow_none=True)
         integer("max_iter", 1)
         integer("grow_after", 1)
@@ -264,6 +273,9 @@ class SolverOptions:
                              f"{self.t_end:.12g} s")
 
     def _validate_adaptive(self) -> int:
+        v = self.linear_rtol
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0 <= v <= 0.1:
+            raise ValueError(f"SolverOptions.linear_rtol = {v!r} must be in [0, 0.1]")
         for name in ("dt", "t_end", "rtol"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) \

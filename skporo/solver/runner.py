@@ -20,6 +20,7 @@ from ..fem.assembly import Assembler
 from ..fem.discretization import MMS_KEYS, Discretization
 from ..fem.linsolve import make_solver
 from ..fem.tensors import det
+from ..memory import trim_heap
 from ..model.kinematics import deformation_gradient
 from ..model.weakform import WeakForm
 from ..parallel.mpi import resolve_backend
@@ -103,6 +104,7 @@ class Solver:
         self.level: bdf.TimeLevel | None = None
         self.nonlinear: Newton | None = None
         self._setup(resolve_backend(backend))
+        trim_heap()           # the setup's freed temporaries (skporo.memory)
 
     def _setup(self, backend):
         """Discretization, weak form, assembler and constraints for ``backend``."""
@@ -146,7 +148,7 @@ class Solver:
             from ..parallel.petsc import PetscSolver
 
             return PetscSolver(self.dist, debug=opts.check_solves)
-        return make_solver(opts.linear_solver, debug=opts.check_solves)
+        return make_solver(opts.linear_solver, debug=opts.check_solves, size=self.layout.size)
 
     # -- the discrete equations ---------------------------------------------------------
     def residual(self, x, level: bdf.TimeLevel | None = None):
