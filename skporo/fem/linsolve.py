@@ -1,6 +1,8 @@
 """Sparse direct solvers behind one small interface.
 
-``make_solver(name)`` returns an object with ``factor(A)`` and ``solve(b)``. Backends:
+``make_solver(name)`` returns an object with ``factor(A)`` and ``solve(b, rtol=None)``
+(``rtol``: the relative error the solution may keep, as a Newton increment's may; the
+double-precision solvers are exact to round-off and ignore it). Backends:
 ``"superlu"`` (scipy, always available), ``"pardiso"`` (MKL Pardiso through our own
 ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso) and
 ``"pardiso-mixed"`` (Pardiso with single-precision factors, refined in double as far as
@@ -67,7 +69,7 @@ class SuperLU:
 
     release_factor = release
 
-    def solve(self, b):
+    def solve(self, b, rtol=None):
         rhs = self.r * b
         x = self.lu.solve(rhs)
         if self.debug:
@@ -207,7 +209,7 @@ class Pardiso:
         self._pattern = True
         self.analyses += 1
 
-    def solve(self, b):
+    def solve(self, b, rtol=None):
         if not self._factored:
             raise RuntimeError("Pardiso.solve: no factorization (call factor first)")
         rhs = np.ascontiguousarray(self.r * b, dtype=np.float64)
@@ -278,8 +280,6 @@ class MixedPardiso(Pardiso):
     """
 
     name = "pardiso-mixed"
-    #: ``solve`` takes ``rtol`` (Newton passes its forcing tolerance).
-    inexact = True
     #: Refinement steps before GMRES takes over, and GMRES's restart and restarts.
     MAX_REFINE = 6
     GMRES_RESTART, GMRES_MAXITER = 30, 4

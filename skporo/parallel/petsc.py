@@ -207,7 +207,8 @@ class PetscSolver:
         self.factorizations += 1
         self._vecs = K.mat.createVecs()
 
-    def solve(self, b):
+    def solve(self, b, rtol=None):
+        """``K^-1 b`` (``rtol`` is not used: the KSP's own tolerances apply)."""
         x, rhs = self._vecs
         rhs.setArray(np.ascontiguousarray(b[self.dist.rows], dtype=float))
         self.ksp.solve(rhs, x)

@@ -59,9 +59,9 @@ class Newton:
     largest first residual so far). A system that converged with ``rho > opts.max_rate``
     leaves the factorization marked as aged: the next system starts with a fresh one.
 
-    ``linear``: a linear solver with ``factor(K)`` and ``solve(b)``
-    (:mod:`skporo.fem.linsolve`); one marked ``inexact`` is asked for increments to the
-    relative error ``opts.linear_rtol`` only (``solve(b, rtol=...)``, inexact Newton);
+    ``linear``: a linear solver with ``factor(K)`` and ``solve(b, rtol)``
+    (:mod:`skporo.fem.linsolve`), asked for increments to the relative error
+    ``opts.linear_rtol`` only (inexact Newton; the mixed-precision solver uses it);
     ``stats``: a :class:`~skporo.solver.options.Stats` to count into. Memory: the old
     factors are freed (``linear.release_factor()``, if it has one) before a new
     Jacobian is assembled, the heap is trimmed (:func:`skporo.memory.trim_heap`), and
@@ -194,8 +194,7 @@ class Newton:
                 stats.factor_s += time.perf_counter() - t1
                 fresh = False
             t2 = time.perf_counter()
-            dx = (self.linear.solve(-R, rtol=opts.linear_rtol)
-                  if getattr(self.linear, "inexact", False) else self.linear.solve(-R))
+            dx = self.linear.solve(-R, rtol=opts.linear_rtol)
             stats.solve_s += time.perf_counter() - t2
             nsolve += 1
             if not np.isfinite(dx).all():

@@ -201,6 +201,19 @@ class SolverOptions:
         dt_min = self.dt / 64 if self.dt_min is None else self.dt_min
         return max(0, int(math.floor(math.log2(self.dt / dt_min) + 1e-9)))
 
+    def _real(self, name, lo=None, hi=None, lo_open=False, allow_none=False):
+        """``ValueError`` naming the option unless it is a finite number in range."""
+        v = getattr(self, name)
+        if v is None and allow_none:
+            return
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            raise ValueError(f"SolverOptions.{name} = {v!r} must be a finite number")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise ValueError(f"SolverOptions.{name} = {v} must be "
+                             f"{'>' if lo_open else '>='} {lo}")
+        if hi is not None and v > hi:
+            raise ValueError(f"SolverOptions.{name} = {v} must be <= {hi}")
+
     def validate(self) -> int:
         """Raise ``ValueError`` naming the option if one is unusable; returns the number
         of steps (0 in adaptive mode)."""
@@ -210,18 +223,7 @@ class SolverOptions:
         if self.adaptive or self.time_steps is not None:
             return self._validate_adaptive()
         n = steps_of(self.dt, self.t_end)
-
-        def real(name, lo=None, hi=None, lo_open=False, allow_none=False):
-            v = getattr(self, name)
-            if v is None and allow_none:
-                return
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise ValueError(f"SolverOptions.{name} = {v!r} must be a finite number")
-            if lo is not None and (v <= lo if lo_open else v < lo):
-                raise ValueError(f"SolverOptions.{name} = {v} must be "
-                                 f"{'>' if lo_open else '>='} {lo}")
-            if hi is not None and v > hi:
-                raise ValueError(f"SolverOptions.{name} = {v} must be <= {hi}")
+        real = self._real
 
         def integer(name, lo):
             v = getattr(self, name)
@@ -273,9 +275,7 @@ class SolverOptions:
                              f"{self.t_end:.12g} s")
 
     def _validate_adaptive(self) -> int:
-        v = self.linear_rtol
-        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0 <= v <= 0.1:
-            raise ValueError(f"SolverOptions.linear_rtol = {v!r} must be in [0, 0.1]")
+        self._real("linear_rtol", 0.0, 0.1)
         for name in ("dt", "t_end", "rtol"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) \
