@@ -4,9 +4,11 @@ numpy's large temporaries come from the C heap: after the first large array is f
 glibc raises its mmap threshold (up to 32 MB), so later arrays of that size are carved
 from the heap, and once freed that memory stays in the process's resident set until the
 heap is trimmed. Measured on the paper case at n = 128: the solver's setup left 1 062 MB
-resident for 690 MB of live data, 803 MB after a trim. :func:`trim_heap` is called where
-a run's peak would otherwise carry such garbage: after the setup, and before each
-factorization (after the Jacobian's assembly temporaries are freed).
+resident for 690 MB of live data, 803 MB after a trim. :func:`trim_heap` is called after
+the setup and before each factorization, so that a run's resident set between those
+phases is its live data. It does not lower the peak, which is inside Pardiso's
+factorization: Pardiso reuses the free heap (n = 128, 8 steps: 4 121 MB with the trims,
+4 126 MB without).
 """
 
 from __future__ import annotations

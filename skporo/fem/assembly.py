@@ -186,7 +186,7 @@ class Assembler:
         del P
         # position in ``data`` of every local entry, kept as its offset in its row (the
         # smallest unsigned type that holds the longest row: uint8 here, a quarter of
-        # int32 positions, 0.14 GB less at n = 128): a search among the sorted (row,
+        # int32 positions, 182 -> 46 MB at n = 128): a search among the sorted (row,
         # col) keys of the pattern
         keys = (np.repeat(np.arange(n, dtype=np.int64), np.diff(self.indptr)) * n
                 + self.indices)

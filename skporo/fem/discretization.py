@@ -139,7 +139,7 @@ class BasisData:
     (``used``), the sparse operators from their values to the quadrature points,
     ``value_op`` (rows ``(c, e, q)``) and ``grad_op`` (rows ``(c, d, e, q)``), and, if
     built ``dense``, the compact local basis values (:meth:`Trace.local`). Shared, they
-    are stored once: 0.23 GB less at n = 128 on the paper case."""
+    are stored once: the setup's live arrays 592 -> 374 MB at n = 128 on the paper case."""
 
     used: np.ndarray
     value_op: sps.csr_matrix
