@@ -162,9 +162,7 @@ def test_mixed_precision_falls_back_to_double_when_single_is_too_coarse():
 
 def test_solver_names():
     pytest.importorskip("pypardiso")
-    from skporo.fem.linsolve import MixedPardiso, Pardiso
-
-    from skporo.fem.linsolve import MIXED_MIN_DOFS
+    from skporo.fem.linsolve import MIXED_MIN_DOFS, MixedPardiso, Pardiso
 
     assert type(make_solver("auto")) is Pardiso
     assert type(make_solver("auto", size=MIXED_MIN_DOFS - 1)) is Pardiso
