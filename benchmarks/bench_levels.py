@@ -48,6 +48,9 @@ r = s.run(SolverOptions(dt=dt, t_end=t_end, linear_solver=solver_name))
 t2 = time.perf_counter()
 st = r.stats
 err = r.errors(case)
+lin = getattr(getattr(s, "nonlinear", None), "linear", None)
+lin = {k: getattr(lin, k, None) for k in ("name", "refinements", "inexact_solves",
+                                           "gmres_solves", "fallbacks")}
 out = {"n": n, "dofs": int(s.layout.size), "setup_s": t1 - t0, "run_s": t2 - t1,
        "wall_s": time.perf_counter() - t_start,
        "assembly_s": st.assembly_s, "jacobian_s": getattr(st, "jacobian_s", None),
@@ -58,7 +61,7 @@ out = {"n": n, "dofs": int(s.layout.size), "setup_s": t1 - t0, "run_s": t2 - t1,
        "solves_per_step": sum(st.newton_iterations) / max(len(st.newton_iterations), 1),
        "newton_iterations": list(map(int, st.newton_iterations)),
        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-       "errors": err}
+       "linear_solver": lin, "errors": err}
 print("RESULT " + json.dumps(out))
 '''
 

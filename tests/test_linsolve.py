@@ -172,38 +172,41 @@ def test_solver_names():
         make_solver("pardiso-single")
 
 
-def test_mixed_precision_inexact_solves_measure_their_accuracy():
-    """``solve(b, rtol)`` (what Newton asks for): the first solve after a factorization
-    is a full one and measures the accuracy of one single-precision solve; later solves
-    refine just as far as ``rtol`` needs (none for a loose ``rtol``, some for a tight
-    one), and their error against the double solver's solution is within ``rtol``. A new
-    factorization measures again; ``rtol = 0`` always solves in full."""
+def test_mixed_precision_inexact_solves_check_their_residual():
+    """``solve(b, rtol)`` (what Newton asks for) returns a solution whose relative
+    residual ``|b - A x| / |b|`` (equilibrated rows, infinity norms) is at most
+    ``rtol``: for a loose ``rtol`` one single-precision back-substitution, for a tight
+    one the refinement steps it needs, each right-hand side checked on its own;
+    ``rtol = 0`` is a full solve to the backward error ``tol``."""
     K = _saddle(seed=5)
-    b1, b2 = np.linspace(1.0, 2.0, K.shape[0]), np.cos(np.arange(K.shape[0]))
+    rng = np.random.default_rng(3)
+    B = [np.linspace(1.0, 2.0, K.shape[0]), np.cos(np.arange(K.shape[0])),
+         rng.standard_normal(K.shape[0])]
     ref = _pardiso()
     ref.factor(K)
     lin = _mixed()
     lin.factor(K)
-    assert lin.accuracy is None
-    x1 = lin.solve(b1, rtol=1e-3)                     # full: measures the accuracy
-    assert lin.inexact_solves == 0 and lin.refinements >= 1
-    assert np.abs(x1 - ref.solve(b1)).max() <= 1e-12 * np.abs(x1).max()
-    acc = lin.accuracy
-    assert 1e-9 < acc < 1e-3                          # float32 (6e-8) times growth
-    work = lin.refinements
-    x2 = lin.solve(b2, rtol=1e-3)                     # one back-substitution
-    assert lin.inexact_solves == 1 and lin.refinements == work
-    err = np.abs(x2 - ref.solve(b2)).max() / np.abs(x2).max()
-    assert 1e-12 < err <= 1e-3                        # inexact, within rtol
-    x3 = lin.solve(b2, rtol=acc ** 2 / 2)             # accuracy**3: two refinement steps
-    assert lin.inexact_solves == 2 and lin.refinements == work + 2
-    assert np.abs(x3 - ref.solve(b2)).max() <= max(acc ** 2, 1e-13) * np.abs(x3).max()
-    lin.solve(b2, rtol=0.0)                           # full
-    assert lin.inexact_solves == 2
-    lin.factor(K * 2.0)                               # a new factorization: measure again
-    assert lin.accuracy is None
-    lin.solve(b2, rtol=1e-3)
-    assert lin.inexact_solves == 2 and lin.accuracy is not None
+
+    def relres(x, b):
+        return np.abs(lin.r * (b - K @ x)).max() / np.abs(lin.r * b).max()
+
+    for b in B:
+        work = lin.refinements
+        x = lin.solve(b, rtol=1e-2)
+        assert lin.refinements == work                   # one back-substitution
+        assert relres(x, b) <= 1e-2
+        err = np.abs(x - ref.solve(b)).max() / np.abs(x).max()
+        assert 1e-13 < err < 1e-2                        # inexact, not double
+    single = max(relres(lin.c * lin._single(lin.r * b), b) for b in B)
+    assert 1e-9 < single < 1e-3                          # float32 (6e-8) times growth
+    tight = single ** 2 / 10                             # needs refinement for some b
+    work, count = lin.refinements, lin.inexact_solves
+    for b in B:
+        assert relres(lin.solve(b, rtol=tight), b) <= tight
+    assert lin.refinements > work and lin.inexact_solves == count + 3
+    x = lin.solve(B[0], rtol=0.0)                        # full
+    assert lin.inexact_solves == count + 3
+    assert np.abs(x - ref.solve(B[0])).max() <= 1e-12 * np.abs(x).max()
 
 
 def test_newton_with_inexact_mixed_precision_solves(paper_case):
@@ -245,7 +248,6 @@ def test_mixed_precision_non_finite_single_solve_falls_back_at_once():
     b = np.linspace(1.0, 2.0, K.shape[0])
     lin = _mixed()
     lin.factor(K)
-    lin.solve(b, rtol=1e-3)                           # measures the accuracy
     lin._single = lambda rhs: np.full_like(rhs, np.nan)
     with pytest.warns(RuntimeWarning, match="too ill-conditioned"):
         x = lin.solve(b, rtol=1e-3)

@@ -254,23 +254,22 @@ class MixedPardiso(Pardiso):
       preconditioned by the single-precision solve, until the normwise backward error
       ``|r| / (|A| |x| + |b|)`` (infinity norms) is below ``tol``: a double-precision
       solution (two to four back-substitutions and matrix products).
-    * ``solve(b, rtol)``: a solution whose relative error (infinity norm, equilibrated
-      unknowns) may be up to ``rtol``, as a Newton increment's may (inexact Newton:
-      an increment with relative error ``d`` only adds ``d`` to Newton's contraction).
-      The first solve after each factorization is a full one, and its first refinement
-      correction measures the relative error of one single-precision solve
-      (:attr:`accuracy`); later solves do just the refinement steps that this accuracy
-      needs to reach ``rtol`` (none when ``accuracy <= rtol``), with no residual
-      check. If ``accuracy`` is above 0.1, every solve is a full one (and so is every
-      solve in ``debug`` mode, or with ``rtol = 0``).
+    * ``solve(b, rtol)``: a solution whose relative residual
+      ``|b - A x| <= rtol |b|`` (infinity norms, equilibrated rows): the forcing
+      condition of inexact Newton, under which an increment adds at most about
+      ``rtol`` to Newton's contraction. Each such solve is one single-precision
+      back-substitution and one product with the double matrix to check it, plus
+      refinement steps only while the check fails; a solve whose refinement stalls
+      goes the full way. In ``debug`` mode, and with ``rtol = 0``, every solve is a
+      full one.
 
-    Measured on the paper case's Jacobian, the relative error of one single-precision
-    solve against the double solver's is 1.7e-5 at n = 64 (backward error 1.5e-7) and
-    5.1e-4 at n = 128 (backward error 4.4e-6); each refinement step multiplies it by
-    about that much (n = 128: 2.5e-8, 7.2e-12, 1.4e-14). So at Newton's default
-    ``linear_rtol = 1e-3`` an increment is one single-precision back-substitution
-    (0.19 s at n = 128, against 0.34 s for one in double). The numeric factors take
-    half the memory of :class:`Pardiso`'s (1.16 against 2.3 GB at n = 128).
+    Measured on the paper case's Jacobians within a run (n = 64, right-hand sides
+    Newton's residuals), one single-precision solve leaves a relative residual of 8e-4
+    to 4e-2 and a relative error of 7e-4 to 2e-2 (equilibrated unknowns), varying from
+    one right-hand side to the next; one refinement step takes the residual to 2e-7 to
+    7e-6. The error of a solve cannot be told from the previous one's, so each
+    inexact solve checks its own residual. The numeric factors take half the memory
+    of :class:`Pardiso`'s (1.16 against 2.3 GB at n = 128).
 
     A matrix too ill-conditioned for single precision (refinement and GMRES both fail)
     is factorized again in double precision, with a warning, and the solver stays in
@@ -294,7 +293,6 @@ class MixedPardiso(Pardiso):
         self.gmres_solves = 0
         self.inexact_solves = 0
         self.fallbacks = 0
-        self.accuracy = None
 
     def _values(self, As):
         return np.ascontiguousarray(As.data, dtype=np.float32 if self.single else np.float64)
@@ -316,11 +314,10 @@ class MixedPardiso(Pardiso):
         # infinity norm of the equilibrated matrix, for the backward error
         self._norm_A = float(np.add.reduceat(np.abs(self.A.data), self.A.indptr[:-1]).max()) \
             if self.A.nnz else 0.0
-        self.accuracy = None     # measured by the next full solve
 
     def solve(self, b, rtol: float | None = None):
         """``A^-1 b``: to the backward error :attr:`tol`, or (``rtol``) to a relative
-        error ``rtol`` (class docstring)."""
+        residual ``rtol`` (class docstring)."""
         if not self._factored:
             raise RuntimeError("MixedPardiso.solve: no factorization (call factor first)")
         if not self.single:
@@ -328,23 +325,19 @@ class MixedPardiso(Pardiso):
         rhs = self.r * b
         if not np.any(rhs):
             return np.zeros_like(rhs)
-        if (rtol is not None and rtol > 0 and not self.debug and self.accuracy is not None
-                and self.accuracy <= 0.1):
+        if rtol is not None and rtol > 0 and not self.debug:
             x = self._inexact(rhs, rtol)
-            if np.isfinite(x).all():
+            if x is not None:
                 return self.c * x
         x = self._single(rhs)
         r = rhs - self.A @ x
         err = self._backward_error(rhs, x, r)
         if not np.isfinite(err):           # zero or tiny pivots in single precision
             return self._fall_back(b, err)
-        for k in range(self.MAX_REFINE):
+        for _ in range(self.MAX_REFINE):
             if err <= self.tol:
                 break
-            d = self._single(r)
-            if k == 0:
-                self.accuracy = np.abs(d).max() / max(np.abs(x + d).max(), 1e-300)
-            x += d
+            x += self._single(r)
             r = rhs - self.A @ x
             new = self._backward_error(rhs, x, r)
             self.refinements += 1
@@ -360,18 +353,24 @@ class MixedPardiso(Pardiso):
         return self.c * x
 
     def _inexact(self, rhs, rtol):
-        """The refinement steps that take a single-precision solve of accuracy
-        :attr:`accuracy` to a relative error ``rtol``, without residual checks."""
+        """A single-precision solve, refined until its relative residual is at most
+        ``rtol``; ``None`` if it is not finite or its refinement stalls (the caller
+        then solves in full)."""
+        bound = rtol * np.abs(rhs).max()
         x = self._single(rhs)
-        err = self.accuracy
-        for _ in range(self.MAX_REFINE):
-            if err <= rtol:
-                break
-            x += self._single(rhs - self.A @ x)
+        res = np.inf
+        for _ in range(self.MAX_REFINE + 1):
+            r = rhs - self.A @ x
+            new = np.abs(r).max()
+            if not new <= 0.5 * res:          # stalled, or not finite
+                return None
+            if new <= bound:
+                self.inexact_solves += 1
+                return x
+            res = new
+            x += self._single(r)
             self.refinements += 1
-            err *= self.accuracy
-        self.inexact_solves += 1
-        return x
+        return None
 
     def _gmres(self, rhs, x0):
         """GMRES on the equilibrated system from ``x0``, preconditioned by the

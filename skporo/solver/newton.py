@@ -60,7 +60,7 @@ class Newton:
     leaves the factorization marked as aged: the next system starts with a fresh one.
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b, rtol)``
-    (:mod:`skporo.fem.linsolve`), asked for increments to the relative error
+    (:mod:`skporo.fem.linsolve`), asked for increments to the relative residual
     ``opts.linear_rtol`` only (inexact Newton; the mixed-precision solver uses it);
     ``stats``: a :class:`~skporo.solver.options.Stats` to count into. Memory: the old
     factors are freed (``linear.release_factor()``, if it has one) before a new

@@ -63,11 +63,12 @@ class SolverOptions:
         factors, refined in double as far as ``linear_rtol`` asks: half the factors'
         memory; :mod:`skporo.fem.linsolve`).
     linear_rtol : float
-        Relative error [-] a Newton increment's linear solve may leave (inexact
-        Newton: it adds at most this much to Newton's contraction). Used by
-        ``pardiso-mixed`` only, whose single-precision solves are refined just as far
-        as it says; the double-precision solvers are exact to round-off. ``0``: every
-        solve refined to double precision.
+        Relative residual [-] a Newton increment's linear solve may leave,
+        ``|R + K dx| <= linear_rtol |R|`` (inexact Newton's forcing term: it adds about
+        this much to Newton's contraction). Used by ``pardiso-mixed`` only, whose
+        single-precision solves are checked against it and refined while it fails;
+        the double-precision solvers are exact to round-off. ``0``: every solve
+        refined to double precision.
     backend : str
         ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
         the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
