@@ -267,8 +267,9 @@ class MixedPardiso(Pardiso):
     Newton's residuals), one single-precision solve leaves a relative residual of 8e-4
     to 4e-2 and a relative error of 7e-4 to 2e-2 (equilibrated unknowns), varying from
     one right-hand side to the next; one refinement step takes the residual to 2e-7 to
-    7e-6. The error of a solve cannot be told from the previous one's, so each
-    inexact solve checks its own residual. The numeric factors take half the memory
+    7e-6. At n = 128 one solve leaves 3e-6 to 5e-4 (first three steps), so there an
+    increment is one back-substitution. The error of a solve cannot be told from the
+    previous one's, so each inexact solve checks its own residual. The numeric factors take half the memory
     of :class:`Pardiso`'s (1.16 against 2.3 GB at n = 128).
 
     A matrix too ill-conditioned for single precision (refinement and GMRES both fail)
