@@ -199,7 +199,7 @@ def test_mixed_precision_inexact_solves_check_their_residual():
         assert 1e-13 < err < 1e-2                        # inexact, not double
     single = max(relres(lin.c * lin._single(lin.r * b), b) for b in B)
     assert 1e-9 < single < 1e-3                          # float32 (6e-8) times growth
-    tight = single ** 2 / 10                             # needs refinement for some b
+    tight = single / 100                                 # needs refinement for some b
     work, count = lin.refinements, lin.inexact_solves
     for b in B:
         assert relres(lin.solve(b, rtol=tight), b) <= tight

@@ -269,8 +269,8 @@ class MixedPardiso(Pardiso):
     one right-hand side to the next; one refinement step takes the residual to 2e-7 to
     7e-6. At n = 128 one solve leaves 3e-6 to 5e-4 (first three steps), so there an
     increment is one back-substitution. The error of a solve cannot be told from the
-    previous one's, so each inexact solve checks its own residual. The numeric factors take half the memory
-    of :class:`Pardiso`'s (1.16 against 2.3 GB at n = 128).
+    previous one's, so each inexact solve checks its own residual. The numeric factors
+    take half the memory of :class:`Pardiso`'s (1.16 against 2.3 GB at n = 128).
 
     A matrix too ill-conditioned for single precision (refinement and GMRES both fail)
     is factorized again in double precision, with a warning, and the solver stays in
