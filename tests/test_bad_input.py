@@ -364,6 +364,8 @@ API_CASES = [
      ["linear_solver = 'lu'"]),
     ("opt-linear-rtol", _run(t_end=1e-3, linear_rtol=0.5), ValueError,
      ["linear_rtol = 0.5", "<= 0.1"]),
+    ("opt-linear-rtol-adaptive", _run(t_end=1e-3, adaptive=True, linear_rtol=-1e-3),
+     ValueError, ["linear_rtol = -0.001", ">= 0"]),
     ("opt-output-time-off-grid", _run(t_end=2e-3, output_times=(1.5e-3,)), ValueError,
      ["output time 0.0015", "whole number of steps"]),
     ("opt-output-time-late", _run(t_end=2e-3, output_times=(3e-3,)), ValueError,
