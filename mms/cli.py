@@ -13,6 +13,7 @@ from pathlib import Path
 from . import cache
 from .case import CaseError, builtin_cases, case_path, read_case
 from .evaluate import build_module_text, cached_module_text, generated_path
+from .pipes import quiet_broken_pipe
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -201,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with quiet_broken_pipe():      # mms list | head: no BrokenPipeError traceback
+            return args.func(args)
     except CaseError as exc:
         print(f"mms: error: {exc}", file=sys.stderr)
         return 2

@@ -599,8 +599,11 @@ def main(argv=None) -> int:
 
     from .solver import DataError, NewtonError
 
+    from mms.pipes import quiet_broken_pipe
+
     try:
-        return args.func(args)
+        with quiet_broken_pipe():      # skporo mms --format csv | head: the study goes on
+            return args.func(args)
     except KeyboardInterrupt:
         d = getattr(args, "resume", None) or getattr(args, "checkpoint", None)
         hint = (f"; continue with the same command and --resume {d}" if d else "")

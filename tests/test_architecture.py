@@ -28,16 +28,29 @@ def _block_differences(L, x, ref):
 def test_regression_every_dof(paper_case):
     """Paper case, n = 8, 10 steps (SuperLU): every dof and the nodal solid velocity equal
     to the stored reference of this engine (``engine_paper_n8.npz``, written by
-    ``tests/data/make_identity.py`` after the Newton and memory changes of issue #11) to
-    1e-12 relative to each block's largest value; the same Newton iterations per step."""
+    ``tests/data/make_identity.py`` after the Newton and memory changes of issue #11), and
+    the same Newton iterations per step.
+
+    Tolerance: the Newton tolerance, ``newton_xtol = 1e-10`` relative to each block's
+    largest value. Each step stops once the error left in its iterate is estimated below
+    that bound, so two runs of this code that differ only in round-off (another CPU's SIMD
+    width, BLAS threads, summation order) agree to it and no further: the scaled condition
+    number at n = 8 is 2.5e2 (DESIGN.md), so one solve's round-off is ~1e-13, and the
+    stopping test turns it into differences up to the tolerance. Measured: 1.22e-12
+    (``v:B``, ``p:B``) on one machine of this kind against the machine that wrote the
+    reference; a change of any term of the method moves the solution by far more
+    (the discretization error here is ~1e-4)."""
+    from skporo.solver import SolverOptions
+
+    tol = SolverOptions().newton_xtol
     ref = np.load(DATA / "engine_paper_n8.npz")
     L, res = _paper_n8(paper_case)
     assert res.times[-1] == float(ref["t"])
     diff = _block_differences(L, res.states[-1], ref["x"])
-    assert max(diff.values()) <= 1e-12, diff
+    assert max(diff.values()) <= tol, diff
     sl = L.slice(L.DISPLACEMENT)
     assert np.abs(res.solid_velocities[-1][sl] - ref["vs"][sl]).max() \
-        <= 1e-12 * np.abs(ref["vs"][sl]).max()
+        <= tol * np.abs(ref["vs"][sl]).max()
     assert res.stats.newton_iterations == ref["newton"].tolist()
 
 

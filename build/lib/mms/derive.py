@@ -1,0 +1,674 @@
+"""The strong equations of the model on manufactured fields, in sympy.
+
+Everything here is a function of the reference coordinates ``X, Y`` (plane strain) or
+``X, Y, Z`` (3D; the dimension is the number of displacement components of the case,
+:attr:`CaseSpec.dim`) and time ``t``; one code path serves both dimensions. Spatial
+derivatives in the current configuration follow from the chain rule,
+``grad_x q = Grad q F^{-1}``; the fluid acceleration is the ALE one,
+``a_f = d_t v|_X + (Grad v F^{-1})(v - v_s)``. See ``DESIGN.md`` §1 for the equations.
+
+Sign conventions (written down once, used by the solver too):
+
+* ``m`` points from the minus subdomain (A) into the plus one (B); ``[[q]] = q+ - q-``.
+* Sources are the *left-hand sides* of the strong equations with the body forces
+  omitted, per unit current volume (per unit current area on the interface). A solver
+  adds them as body forces: ``b_s + b_f = mixture_momentum``, ``b_f = fluid_momentum``.
+
+Representation (see :class:`Jets`): the expressions are written in *jets* -- symbols for
+the primitive fields and their partial derivatives -- and in named *intermediates*
+(``J``, ``Finv01``, ``Te_A_00``, ...) whose derivatives are themselves intermediates, so
+that nothing is ever expanded into one huge expression. The generated code evaluates the
+jets, then the intermediates in dependency order, then the source.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from . import laws
+from .parameters import check_material
+
+X, Y, Z, t = sp.symbols("X Y Z t", real=True)
+x, y, z = sp.symbols("x y z", real=True)
+#: reference and current coordinates, up to three
+REFERENCE_COORDS = (X, Y, Z)
+CURRENT_COORDS = (x, y, z)
+DIMENSIONS = (2, 3)
+
+
+def reference_coords(dim: int) -> tuple[sp.Symbol, ...]:
+    """``(X, Y)`` or ``(X, Y, Z)`` for ``dim`` = 2 or 3."""
+    return REFERENCE_COORDS[:check_dim(dim)]
+
+
+def current_coords(dim: int) -> tuple[sp.Symbol, ...]:
+    """``(x, y)`` or ``(x, y, z)`` for ``dim`` = 2 or 3."""
+    return CURRENT_COORDS[:check_dim(dim)]
+
+
+def check_dim(dim) -> int:
+    """``dim`` if it is 2 or 3, else ``ValueError``."""
+    if dim not in DIMENSIONS:
+        raise ValueError(f"dimension {dim!r}: only 2 (plane strain) and 3 are supported")
+    return dim
+
+
+def _bump(order, k):
+    o = list(order)
+    o[k] += 1
+    return tuple(o)
+
+
+#: Derivative operators: total derivatives in the reference frame (``X``, ``Y``, ``Z``,
+#: ``t`` at fixed ``X``) and partial derivatives in current coordinates (``x``, ``y``,
+#: ``z`` at fixed t). Within each family they commute; across families they do not. A
+#: 2D case uses the operators without ``Z`` and ``z`` (:attr:`Jets.ref_ops`,
+#: :attr:`Jets.cur_ops`).
+REFERENCE_OPS = "XYZt"
+CURRENT_OPS = "xyz"
+
+
+def _normalize(ops):
+    """Sort each maximal run of commuting operators (same family)."""
+    out, run = [], []
+    for o in ops:
+        if run and (o in REFERENCE_OPS) != (run[-1] in REFERENCE_OPS):
+            out += sorted(run)
+            run = []
+        run.append(o)
+    return tuple(out + sorted(run))
+
+
+class Jets:
+    """Primitive fields, their derivatives ("jets") and named intermediates, as symbols.
+
+    In 2D (``dim = 2``) the coordinates are ``X, Y`` and ``x, y``; in 3D ``X, Y, Z`` and
+    ``x, y, z``, and every derivative order below has one more entry (``f__abcd`` for
+    ``d^(a+b+c+d) f / dX^a dY^b dZ^c dt^d``).
+
+    * A *reference* field ``f(X, Y, t)`` (the displacement components, and fields that
+      depend explicitly on ``X, Y``) has jets ``f__abc`` for
+      ``d^(a+b+c) f / dX^a dY^b dt^c``.
+    * A *current* field ``P(x, y, t)`` (pressure, multiplier, explicit fluid velocity,
+      given in current coordinates) has jets ``P__cabc`` for the partial derivatives
+      ``d^(a+b+c) P / dx^a dy^b dt^c`` evaluated at ``x = X + u_X(X, Y, t)``,
+      ``y = Y + u_Y``. Their total derivatives follow from the chain rule,
+      ``D_X P_abc = P_(a+1)bc (1 + uX_X) + P_a(b+1)c uY_X`` (and likewise for ``Y``),
+      ``D_t P_abc = P_ab(c+1) + P_(a+1)bc uX_t + P_a(b+1)c uY_t``; composing first and
+      differentiating afterwards would make the third derivatives explode.
+    * An *intermediate* ``q = define(name, expr)`` stands for ``expr`` (in jets, other
+      intermediates and ``X, Y, t``). Its derivatives are intermediates too, named by the
+      operators applied (``J__XY``, ``Te_A_00__x``): ``X, Y, t`` for total derivatives in
+      the reference frame, ``x, y`` for current-coordinate derivatives at fixed ``t``.
+      Each is defined on first use from its canonical predecessor (the same operator
+      list without its last entry, after sorting runs of commuting operators), so every
+      definition is independent of the order in which derivatives are requested.
+
+    :meth:`D` differentiates with respect to ``X``, ``Y`` or ``t`` (at fixed ``X``),
+    :meth:`Dx` with respect to the current coordinate ``x_j`` (``d/dx_j = Finv_Kj
+    d/dX_K``, exact on the jets of current fields); :meth:`used` and :meth:`intermediates`
+    list what an expression needs; :meth:`value` gives a primitive jet as an expression of
+    ``X, Y, t`` and :meth:`definition` an intermediate's defining expression.
+    """
+
+    def __init__(self, dim: int = 2):
+        #: number of space dimensions (2 or 3)
+        self.dim = check_dim(dim)
+        #: reference coordinates and time, the variables of the jets' derivative orders
+        self.VARS = reference_coords(dim) + (t,)
+        self.coords = reference_coords(dim)
+        self.current_coords = current_coords(dim)
+        #: the operators of this dimension (``"XYt"`` and ``"xy"`` in 2D)
+        self.ref_ops = REFERENCE_OPS[:dim] + "t"
+        self.cur_ops = CURRENT_OPS[:dim]
+        self.base: dict[str, sp.Expr] = {}
+        self.kind: dict[str, str] = {}
+        self._info: dict[sp.Symbol, tuple[str, tuple[int, ...]]] = {}
+        self._defs: dict[sp.Symbol, sp.Expr] = {}
+        self._inter: dict[sp.Symbol, tuple[str, tuple[str, ...]]] = {}
+        self._known: dict[tuple, sp.Expr] = {}
+        self._names: set[str] = set()
+        #: displacement jets ``(uX, uY[, uZ])``, for the chain rule of current fields
+        self.motion: tuple[sp.Symbol, ...] | None = None
+        #: ``F^{-1}`` (dim x dim of intermediates), for current derivatives of reference
+        #: fields
+        self.finv: sp.Matrix | None = None
+
+    # -- registration ------------------------------------------------------------------
+    def _new_name(self, name):
+        if name in self._names:
+            raise ValueError(f"jet {name!r} registered twice")
+        self._names.add(name)
+
+    def field(self, name: str, expr) -> sp.Symbol:
+        """Register reference field ``name`` with expression ``expr(X, Y[, Z], t)``."""
+        self._new_name(name)
+        self.base[name] = sp.sympify(expr)
+        self.kind[name] = "reference"
+        return self.symbol(name, self._zero)
+
+    @property
+    def _zero(self) -> tuple[int, ...]:
+        return (0,) * len(self.VARS)
+
+    def current_field(self, name: str, expr) -> sp.Symbol:
+        """Register field ``name`` given as ``expr(x, y[, z], t)`` in current coordinates."""
+        if self.motion is None:
+            raise ValueError("current-coordinate fields need the motion (set Jets.motion)")
+        self._new_name(name)
+        self.base[name] = sp.sympify(expr)
+        self.kind[name] = "current"
+        return self.symbol(name, self._zero)
+
+    def symbol(self, name, order) -> sp.Symbol:
+        """The jet of primitive field ``name`` of derivative order ``(a, b[, c], d)``
+        (one entry per coordinate, then time)."""
+        order = tuple(order)
+        if len(order) != len(self.VARS):
+            raise ValueError(f"jet {name!r}: derivative order {order} has {len(order)} "
+                             f"entries, expected {len(self.VARS)} ({self.dim}D)")
+        s = self._known.get(("jet", name, order))
+        if s is None:
+            c = "c" if self.kind[name] == "current" else ""
+            s = sp.Symbol(f"{name}__{c}{''.join(str(o) for o in order)}", real=True)
+            self._info[s] = (name, order)
+            self._known[("jet", name, order)] = s
+        return s
+
+    def define(self, name: str, expr):
+        """Intermediate ``name`` standing for ``expr``; numbers are returned as they are."""
+        expr = sp.sympify(expr)
+        if expr.is_Number or self._is_affine_alias(expr):
+            return expr
+        self._new_name(name)
+        return self._intermediate(name, (), expr)
+
+    def _is_affine_alias(self, expr) -> bool:
+        """``a*s + b`` of one jet or intermediate ``s``: kept inline (no numpy op saved
+        by naming it, and its constants fold into the expressions that use it)."""
+        free = expr.free_symbols
+        if len(free) != 1:
+            return False
+        (s,) = free
+        return (s in self._info or s in self._defs) and sp.diff(expr, s).is_Number
+
+    def _intermediate(self, name, ops, expr):
+        if expr.is_Number:
+            self._known[("def", name, ops)] = expr
+            return expr
+        s = sp.Symbol(f"{name}__{''.join(ops)}" if ops else name, real=True)
+        self._defs[s] = expr
+        self._inter[s] = (name, ops)
+        self._known[("def", name, ops)] = s
+        return s
+
+    def _derived(self, name, ops):
+        """Intermediate ``name`` differentiated by ``ops`` (created on first use)."""
+        got = self._known.get(("def", name, ops))
+        if got is not None:
+            return got
+        base = self._derived(name, ops[:-1])
+        op = ops[-1]
+        if base not in self._defs:
+            expr = sp.Integer(0)
+        else:
+            expr = self._apply(self._defs[base], op)
+        return self._intermediate(name, ops, expr)
+
+    # -- differentiation ---------------------------------------------------------------
+    def is_current(self, s) -> bool:
+        return s in self._info and self.kind[self._info[s][0]] == "current"
+
+    def jet_info(self, s) -> tuple[str, tuple[int, ...]]:
+        """``(field name, derivative order)`` of the primitive jet ``s``."""
+        return self._info[s]
+
+    def partial_x(self, s, i):
+        """``d s / dx_i`` (current-coordinate partial) of a current jet ``s``."""
+        name, o = self._info[s]
+        return self.symbol(name, _bump(o, i))
+
+    def _D_symbol(self, s, op):
+        if s in self._inter:
+            name, ops = self._inter[s]
+            return self._derived(name, _normalize(ops + (op,)))
+        name, o = self._info[s]
+        kind = self.kind[name]
+        dim = self.dim
+        if op in CURRENT_OPS:
+            j = self._op_index(op, self.cur_ops)
+            if kind == "current":
+                return self.symbol(name, _bump(o, j))
+            if self.finv is None:
+                raise ValueError("current derivatives need F^-1 (set Jets.finv)")
+            return sum(self.symbol(name, _bump(o, K)) * self.finv[K, j] for K in range(dim))
+        k = self._op_index(op, self.ref_ops)
+        if kind == "reference":
+            return self.symbol(name, _bump(o, k))
+        # chain rule through x_i = X_i + u_i(X, t): D_k P = sum_i P_,i D_k x_i (+ P_,t)
+        out = sp.Integer(0)
+        for i, u_i in enumerate(self.motion):
+            dx_i = (1 if k == i else 0) + self._D_symbol(u_i, op)
+            out += self.symbol(name, _bump(o, i)) * dx_i
+        if k == dim:
+            out += self.symbol(name, _bump(o, dim))
+        return out
+
+    def _op_index(self, op, ops) -> int:
+        if op not in ops:
+            raise ValueError(f"derivative {op!r} does not exist in {self.dim}D "
+                             f"(operators {ops!r})")
+        return ops.index(op)
+
+    def _apply(self, expr, op):
+        if isinstance(expr, sp.MatrixBase):
+            return expr.applyfunc(lambda e: self._apply(e, op))
+        expr = sp.sympify(expr)
+        if op in REFERENCE_OPS:
+            out = sp.diff(expr, self.VARS[self._op_index(op, self.ref_ops)])
+        else:
+            # explicit X, Y (, Z) dependence (e.g. a level set): d/dx_j = Finv_Kj d/dX_K
+            j = self._op_index(op, self.cur_ops)
+            out = sp.Integer(0)
+            for K, V in enumerate(self.coords):
+                if expr.has(V):
+                    out += sp.diff(expr, V) * self.finv[K, j]
+        syms = [s for s in expr.free_symbols if s in self._info or s in self._inter]
+        for s in sorted(syms, key=lambda s: s.name):
+            ds = self._D_symbol(s, op)
+            if ds != 0:
+                out += sp.diff(expr, s) * ds
+        return out
+
+    def D(self, expr, var):
+        """Total derivative of ``expr`` (scalar or matrix) with respect to X, Y, (Z,) or t
+        (the latter at fixed reference point)."""
+        if var not in self.VARS:
+            raise ValueError(f"D: {var} is not a variable of a {self.dim}D case "
+                             f"({', '.join(map(str, self.VARS))})")
+        return self._apply(expr, self.ref_ops[self.VARS.index(var)])
+
+    def Dx(self, expr, j):
+        """Derivative of ``expr`` with respect to the current coordinate ``x_j`` at
+        fixed time (``j`` in ``range(dim)``)."""
+        return self._apply(expr, self.cur_ops[j])
+
+    # -- inspection --------------------------------------------------------------------
+    def intermediates(self, exprs) -> list[sp.Symbol]:
+        """Intermediates that ``exprs`` need, each after the ones its definition uses."""
+        order, seen = [], set()
+
+        def visit(s):
+            if s in seen:
+                return
+            seen.add(s)
+            for r in sorted(self._defs[s].free_symbols & self._defs.keys(), key=lambda r: r.name):
+                visit(r)
+            order.append(s)
+
+        for e in exprs:
+            for s in sorted(sp.sympify(e).free_symbols & self._defs.keys(), key=lambda s: s.name):
+                visit(s)
+        return order
+
+    def used(self, exprs) -> list[sp.Symbol]:
+        """Primitive jet symbols that ``exprs`` need (also through intermediates), sorted."""
+        exprs = [sp.sympify(e) for e in exprs]
+        exprs += [self._defs[s] for s in self.intermediates(exprs)]
+        syms = set()
+        for e in exprs:
+            syms |= {s for s in e.free_symbols if s in self._info}
+        return sorted(syms, key=lambda s: s.name)
+
+    def definition(self, s: sp.Symbol) -> sp.Expr:
+        """The defining expression of intermediate ``s``."""
+        return self._defs[s]
+
+    def code_value(self, s: sp.Symbol) -> sp.Expr:
+        """A primitive jet as an expression of ``X, Y[, Z], t`` (reference) or
+        ``x, y[, z], t`` (current fields, before composition with the motion)."""
+        name, order = self._info[s]
+        e = self.base[name]
+        vars_ = self.VARS if self.kind[name] == "reference" else self.current_coords + (t,)
+        for var, n in zip(vars_, order, strict=True):
+            if n:
+                e = sp.diff(e, var, n)
+        return e
+
+    def value(self, s: sp.Symbol) -> sp.Expr:
+        """The primitive jet ``s`` as an expression of ``X, Y[, Z], t``."""
+        e = self.code_value(s)
+        if self.kind[self._info[s][0]] == "current":
+            u = [self.base[self._info[m][0]] for m in self.motion]
+            e = compose(e, u)
+        return e
+
+#: Keys of volume sources (per subdomain) and of interface sources.
+VOLUME_SOURCES = ("mixture_momentum", "fluid_momentum", "mass")
+INTERFACE_SOURCES = ("interface_mass", "interface_mixture",
+                     "interface_fluid_minus", "interface_fluid_plus")
+#: Exact fields available per subdomain (reference gradients ``grad_*``).
+VOLUME_FIELDS = ("u_s", "v_s", "v_f", "p", "grad_u_s", "grad_v_f", "grad_p", "J", "T_f", "T_s")
+INTERFACE_FIELDS = ("iota", "m")
+
+
+@dataclass
+class Material:
+    """Per-subdomain parameters (`tab:mms-properties`), SI units.
+
+    rho_s, rho_f: true densities [kg/m^3]; mu_D, mu_B_bar, mu_f_bar: viscosities [Pa s];
+    phi_Rs: referential solid volume fraction [-]; kappa_s: permeability [m^2];
+    mu_Re: shear modulus [Pa].
+    """
+
+    rho_s: float
+    rho_f: float
+    mu_D: float
+    mu_B_bar: float
+    mu_f_bar: float
+    phi_Rs: float
+    kappa_s: float
+    mu_Re: float
+
+    def check(self, where: str) -> None:
+        """:func:`mms.parameters.check_material` (the check ``skporo`` uses too)."""
+        check_material(self, where)
+
+
+@dataclass
+class SubdomainFields:
+    """Manufactured fields of one subdomain: pressure (current coordinates allowed) and
+    fluid velocity, either ``darcy`` (``v_f = v_s - kappa/(mu_D phi_f) grad p`` as in
+    `eq: mms vfe`, with its own ``kappa``) or explicit components, one per dimension
+    (current coords allowed)."""
+
+    p: sp.Expr
+    v_f: tuple[sp.Expr, ...] | None = None
+    darcy_kappa: float | None = None
+
+
+@dataclass
+class Interface:
+    """An interface between subdomains ``minus`` (A) and ``plus`` (B): the zero level set of
+    ``level_set(X, Y)`` (a curve; ``level_set(X, Y, Z)``, a surface, in 3D), negative on
+    the minus side; ``m_s = Grad ls / |Grad ls|``."""
+
+    name: str
+    minus: str
+    plus: str
+    level_set: sp.Expr
+    mu_S: float
+
+
+@dataclass
+class CaseSpec:
+    """Everything that defines a manufactured-solution case, in sympy form.
+
+    ``u`` has one component per space dimension: ``(u_X, u_Y)`` for a plane-strain case,
+    ``(u_X, u_Y, u_Z)`` for a 3D one; :attr:`dim` is their number."""
+
+    name: str
+    u: tuple[sp.Expr, ...]
+    subdomains: dict[str, SubdomainFields]
+    materials: dict[str, Material]
+    interfaces: list[Interface]
+    iota: dict[str, sp.Expr] = field(default_factory=dict)
+    description: str = ""
+    parameters: dict[str, float] = field(default_factory=dict)
+    geometry: dict = field(default_factory=dict)
+
+    @property
+    def dim(self) -> int:
+        """Number of space dimensions: 2 (plane strain) or 3."""
+        return len(self.u)
+
+
+def compose(expr, u):
+    """Pull a field given in current coordinates back to the solid reference
+    (``x_i = X_i + u_i``; ``len(u)`` is the dimension)."""
+    dim = check_dim(len(u))
+    sub = {c: V + u_i for c, V, u_i in zip(current_coords(dim), reference_coords(dim), u,
+                                             strict=True)}
+    return sp.sympify(expr).subs(sub, simultaneous=True)
+
+
+def sym(A):
+    return (A + A.T) / 2
+
+
+class Kinematics:
+    """Kinematics of the solid motion ``x = X + u(X, t)`` (`sec: Basics`), on jets.
+
+    The dimension is ``len(u)`` (2 or 3) and ``jets.dim``; vectors are ``dim x 1`` and
+    tensors ``dim x dim`` sympy matrices."""
+
+    def __init__(self, jets: Jets, u):
+        self.jets = J_ = jets
+        self.dim = dim = jets.dim
+        if len(u) != dim:
+            raise ValueError(f"the displacement has {len(u)} components, expected {dim} "
+                             f"for a {dim}D case")
+        self.u_expr = tuple(sp.sympify(c) for c in u)
+        self.u = sp.Matrix([J_.field(f"u{V}", c) for V, c in zip(jets.coords, u, strict=True)])
+        J_.motion = tuple(self.u)
+        self.F = sp.eye(dim) + self.grad_vec(self.u)
+        self.J = J_.define("J", self.F.det())
+        self.Jinv = J_.define("Jinv", 1 / self.J)
+        adj = self.F.adjugate()
+        self.Finv = sp.Matrix(dim, dim,
+                              lambda i, j: J_.define(f"Finv{i}{j}", adj[i, j] * self.Jinv))
+        J_.finv = self.Finv
+        self.v_s = self.dt(self.u)
+        self.a_s = self.dt(self.v_s)
+        G = self.grad_x_vec(self.v_s)
+        self.L_s = sp.Matrix(dim, dim, lambda i, j: J_.define(f"Ls{i}{j}", G[i, j]))
+
+    def dt(self, q):
+        """Time derivative at fixed reference point X."""
+        return self.jets.D(q, t)
+
+    def grad_vec(self, q) -> sp.Matrix:
+        """``Grad q`` of a vector: ``G[i, K] = dq_i/dX_K``."""
+        D, V = self.jets.D, self.jets.coords
+        return sp.Matrix(self.dim, self.dim, lambda i, K: D(q[i], V[K]))
+
+    def grad(self, f) -> sp.Matrix:
+        """``Grad f`` of a scalar (reference gradient)."""
+        return sp.Matrix([self.jets.D(f, V) for V in self.jets.coords])
+
+    def grad_x(self, f) -> sp.Matrix:
+        """Current-configuration gradient of a scalar (``F^{-T} Grad f``)."""
+        return sp.Matrix([self.jets.Dx(f, j) for j in range(self.dim)])
+
+    def grad_x_vec(self, q) -> sp.Matrix:
+        """Current-configuration gradient of a vector (``Grad q F^{-1}``)."""
+        return sp.Matrix(self.dim, self.dim, lambda i, j: self.jets.Dx(q[i], j))
+
+    def div_x_vec(self, q):
+        """``div_x q = dq_j/dx_j``."""
+        return sum(self.jets.Dx(q[j], j) for j in range(self.dim))
+
+    def div_x_tensor(self, T: sp.Matrix) -> sp.Matrix:
+        """``(div_x T)_i = dT_ij/dx_j``."""
+        n = self.dim
+        return sp.Matrix([sum(self.jets.Dx(T[i, j], j) for j in range(n)) for i in range(n)])
+
+    def nanson(self, m_s: sp.Matrix) -> sp.Matrix:
+        """``J F^{-T} m_s = cof(F) m_s``: current area vector per unit reference area
+        (Nanson)."""
+        return self.F.adjugate().T * m_s
+
+    def current_field(self, name: str, expr) -> sp.Symbol:
+        """Register a field given in current coordinates (``x, y[, z]``, ``t``) as a jet;
+        one that also depends explicitly on ``X, Y[, Z]`` is composed with the motion and
+        registered as a reference field."""
+        expr = sp.sympify(expr)
+        if expr.free_symbols & set(self.jets.coords):
+            return self.jets.field(name, compose(expr, self.u_expr))
+        return self.jets.current_field(name, expr)
+
+    def define_matrix(self, name: str, M: sp.Matrix, symmetric=False) -> sp.Matrix:
+        """Intermediates ``name_ij`` for the entries of ``M`` (``M_ji := M_ij`` for
+        ``i < j`` if ``symmetric``)."""
+        d = self.jets.define
+        n = self.dim
+        if symmetric:
+            upper = {(i, j): d(f"{name}_{i}{j}", M[i, j])
+                     for i in range(n) for j in range(i, n)}
+            return sp.Matrix(n, n, lambda i, j: upper[min(i, j), max(i, j)])
+        return sp.Matrix(n, n, lambda i, j: d(f"{name}_{i}{j}", M[i, j]))
+
+
+class Subdomain:
+    """All strong-form quantities of one subdomain on the manufactured fields."""
+
+    def __init__(self, name: str, kin: Kinematics, fields: SubdomainFields, mat: Material):
+        self.kin, self.mat = kin, mat
+        k = kin
+        d = k.jets.define
+        self.phi_s = d(f"phis_{name}", mat.phi_Rs * k.Jinv)
+        self.phi_f = d(f"phif_{name}", 1 - self.phi_s)
+        self.p = k.current_field(f"p_{name}", fields.p)
+        self.grad_x_p = k.grad_x(self.p)
+        if fields.v_f is None:
+            kappa = fields.darcy_kappa if fields.darcy_kappa is not None else mat.kappa_s
+            if mat.mu_D == 0:
+                raise ValueError(f"subdomain {name!r}: darcy fluid velocity needs mu_D > 0")
+            # `eq: mms vfe`: v_f = v_s - (phi_f / gamma) grad p, gamma = mu_D phi_f^2 / kappa
+            c = d(f"kd_{name}", kappa / (mat.mu_D * self.phi_f))
+            v = k.v_s - c * self.grad_x_p
+            self.v = sp.Matrix([d(f"v{i}_{name}", v[i]) for i in range(k.dim)])
+        else:
+            if len(fields.v_f) != k.dim:
+                raise ValueError(f"subdomain {name!r}: the explicit fluid velocity has "
+                                 f"{len(fields.v_f)} components, expected {k.dim}")
+            self.v = sp.Matrix([k.current_field(f"v{c}_{name}", e)
+                                for c, e in zip("xyz"[:k.dim], fields.v_f, strict=True)])
+        self.w = self.v - k.v_s
+        self.v_flt = sp.Matrix([d(f"vflt{i}_{name}", self.phi_f * self.w[i])
+                                for i in range(k.dim)])
+        self.rho_s = mat.rho_s * self.phi_s
+        self.rho_f = mat.rho_f * self.phi_f
+        self.L_f = k.define_matrix(f"Lf_{name}", k.grad_x_vec(self.v))
+        D_s = sym(k.L_s)
+        D_f = sym(self.L_f)
+        mu_f = d(f"muf_{name}", laws.fluid_viscosity(self.phi_f, mat.mu_f_bar))
+        mu_B = d(f"muB_{name}", laws.brinkman_viscosity(self.phi_f, mat.mu_B_bar))
+        self.T_e = k.define_matrix(
+            f"Te_{name}", laws.neo_hookean(k.F, mat.phi_Rs, mat.mu_Re, J=k.J),
+            symmetric=True)
+        # T_fv = 2 mu_f D_f + 2 mu_B (D_f - D_s) and T_sv = -2 mu_B (D_f - D_s): the
+        # Brinkman stresses are internal to the mixture, T_sv + T_fv = 2 mu_f D_f.
+        T_mf = k.define_matrix(f"Tmf_{name}", 2 * mu_f * D_f, symmetric=True)
+        T_B = k.define_matrix(f"TB_{name}", 2 * mu_B * (D_f - D_s), symmetric=True)
+        self.T_sv = -T_B
+        self.T_fv = k.define_matrix(f"Tfv_{name}", T_mf + T_B, symmetric=True)
+        gamma = d(f"gam_{name}", laws.darcy_coefficient(self.phi_f, mat.mu_D, mat.kappa_s))
+        self.f_f = -gamma * self.w
+        self.a_f = k.dt(self.v) + self.L_f * self.w
+        I = sp.eye(k.dim)
+        self.T_s = -self.phi_s * self.p * I + self.T_e + self.T_sv
+        self.T_f = -self.phi_f * self.p * I + self.T_fv
+        # extra stress of the mixture, T_e + T_sv + T_fv
+        self.T_extra = k.define_matrix(f"Tx_{name}", self.T_e + T_mf, symmetric=True)
+
+    # -- strong equations -------------------------------------------------------------
+    def mixture_momentum(self) -> sp.Matrix:
+        """`eq: balance of momentum mixture from variation`, with T_s + T_f = -p I + extra."""
+        k = self.kin
+        return (self.rho_s * k.a_s + self.rho_f * self.a_f + self.grad_x_p
+                - k.div_x_tensor(self.T_extra))
+
+    def fluid_momentum(self) -> sp.Matrix:
+        """`eq: balance of momentum fluid from variation` with `eq: pf and ff full form`."""
+        return (self.rho_f * self.a_f + self.phi_f * self.grad_x_p
+                - self.kin.div_x_tensor(self.T_fv) - self.f_f)
+
+    def mass(self):
+        """`eq: div vvavg constraint expanded`: ``div(v_s + v_flt)``."""
+        return self.kin.L_s.trace() + self.kin.div_x_vec(self.v_flt)
+
+
+class Derivation:
+    """Sources and exact fields of a case, as sympy expressions in jets and intermediates
+    (see :class:`Jets`).
+
+    ``volume[(key, subdomain)]`` and ``interface[(key, interface)]`` hold sympy matrices
+    (vectors as dim x 1, tensors as dim x dim, dim = ``spec.dim``) or scalars;
+    ``jets.value`` turns the primitive jets into expressions of ``X, Y[, Z], t`` and
+    ``jets.definition`` gives the intermediates.
+    """
+
+    def __init__(self, spec: CaseSpec):
+        self.spec = spec
+        self.dim = check_dim(spec.dim)
+        for name, mat in spec.materials.items():
+            mat.check(name)
+        self.jets = Jets(self.dim)
+        self.kin = k = Kinematics(self.jets, spec.u)
+        self.sub = {name: Subdomain(name, k, f, spec.materials[name])
+                    for name, f in spec.subdomains.items()}
+        self.volume: dict[tuple[str, str], object] = {}
+        self.interface: dict[tuple[str, str], object] = {}
+        for name, s in self.sub.items():
+            self.volume.update({
+                ("mixture_momentum", name): s.mixture_momentum(),
+                ("fluid_momentum", name): s.fluid_momentum(),
+                ("mass", name): s.mass(),
+                ("u_s", name): k.u, ("v_s", name): k.v_s, ("v_f", name): s.v,
+                ("p", name): s.p, ("grad_u_s", name): k.grad_vec(k.u),
+                ("grad_v_f", name): k.grad_vec(s.v), ("grad_p", name): k.grad(s.p),
+                ("J", name): k.J, ("T_f", name): s.T_f, ("T_s", name): s.T_s,
+            })
+        for itf in spec.interfaces:
+            self.interface.update(self._interface(itf))
+
+    def _interface(self, itf: Interface):
+        k = self.kin
+        d = self.jets.define
+        n = itf.name
+        stray = itf.level_set.free_symbols & (set(REFERENCE_COORDS) - set(self.jets.coords))
+        if stray:
+            raise ValueError(f"interface {n!r}: the level set depends on "
+                             f"{', '.join(sorted(map(str, stray)))}, not a coordinate of "
+                             f"a {self.dim}D case")
+        g = sp.Matrix([sp.diff(itf.level_set, V) for V in self.jets.coords])
+        m_s = g / sp.sqrt(g.dot(g))
+        N = k.nanson(m_s)
+        N = sp.Matrix([d(f"N{i}_{n}", N[i]) for i in range(self.dim)])
+        inv_norm = d(f"Ninv_{n}", 1 / sp.sqrt(N.dot(N)))
+        m = sp.Matrix([d(f"m{i}_{n}", N[i] * inv_norm) for i in range(self.dim)])
+        iota = k.current_field(f"iota_{n}", self.spec.iota[n])
+        A, B = self.sub[itf.minus], self.sub[itf.plus]
+        jump_vflt = B.v_flt - A.v_flt
+
+        def mixture_flux(s):
+            # (rho_f w (x) w - T_s - T_f) m, with T_s + T_f = -p I + T_e + 2 mu_f D_f
+            # (phi_s + phi_f = 1; the Brinkman stresses cancel)
+            return s.rho_f * s.w * s.w.dot(m) - (-s.p * sp.eye(self.dim) + s.T_extra) * m
+
+        def fluid_condition(s):
+            # `eq: final abstract form of the jump condition of the fluid momentum`
+            k_f = s.rho_f * s.v.dot(s.v) / 2
+            dd = s.rho_f * s.w.dot(m)
+            return (k_f * m - dd * s.v + s.phi_f * iota * m + s.T_f * m
+                    - s.phi_f * itf.mu_S * jump_vflt / 2)
+
+        return {
+            ("interface_mass", n): jump_vflt.dot(m),
+            ("interface_mixture", n): mixture_flux(B) - mixture_flux(A),
+            ("interface_fluid_minus", n): fluid_condition(A),
+            ("interface_fluid_plus", n): fluid_condition(B),
+            ("iota", n): iota,
+            ("m", n): m,
+        }
+
+    def expressions(self, key: str, where: str):
+        """The sympy object for ``key`` on subdomain or interface ``where``."""
+        table = self.interface if (key, where) in self.interface else self.volume
+        try:
+            return table[(key, where)]
+        except KeyError:
+            raise KeyError(f"no quantity {key!r} on {where!r}") from None

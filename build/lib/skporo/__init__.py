@@ -1,0 +1,32 @@
+"""skporo: large-deformation poroelastic flow across permeable interfaces.
+
+Reference implementation of Costanzo, Jannesari, Ghitti, "Poroelastic flow across a
+permeable interface" on scikit-fem. SI units throughout.
+
+The names most scripts need are importable from here (loaded on first use, so that
+``skporo --version`` stays fast): :class:`Problem`, :class:`Material`, :class:`Dirichlet`,
+:class:`Traction`, :class:`InterfaceSpec`, :class:`Solver`, :class:`SolverOptions`,
+:class:`Result`. The layers: :mod:`skporo.fem`, :mod:`skporo.model`,
+:mod:`skporo.solver`, :mod:`skporo.post`, :mod:`skporo.studies`.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+_PUBLIC = {
+    "Problem": "skporo.model.problem", "Dirichlet": "skporo.model.problem",
+    "Traction": "skporo.model.problem", "InterfaceSpec": "skporo.model.problem",
+    "Material": "skporo.model.materials", "Solver": "skporo.solver",
+    "SolverOptions": "skporo.solver", "Result": "skporo.post.results",
+}
+
+__all__ = ["__version__", *_PUBLIC]
+
+
+def __getattr__(name):
+    if name in _PUBLIC:
+        import importlib
+
+        return getattr(importlib.import_module(_PUBLIC[name]), name)
+    raise AttributeError(f"module 'skporo' has no attribute {name!r}")

@@ -1,0 +1,368 @@
+"""Problem definition: mesh, materials, interfaces, boundary and initial data (SI units)."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.materials import Material
+
+
+@dataclass
+class InterfaceSpec:
+    """A permeable interface: facet tag between subdomains ``minus`` and ``plus``
+    (``m`` from minus into plus) with interface viscosity ``mu_S`` [Pa s/m]."""
+
+    minus: str
+    plus: str
+    mu_S: float = 0.0
+
+
+@dataclass
+class Dirichlet:
+    """Prescribed ``u`` (solid displacement [m]) or ``v`` (fluid velocity [m/s]) on tags.
+
+    ``value(X, Y, t, subdomain)`` (in 3D ``value(X, Y, Z, t, subdomain)``: every data
+    callback takes the coordinates first) returns ``(d, n)`` (or ``(n,)`` for one
+    component);
+    ``component`` is ``None`` (all), ``0`` (x), ``1`` (y) or, in 3D, ``2`` (z).
+    ``subdomains`` limits a ``v``
+    condition to some subdomains (default: all adjacent)."""
+
+    field: str
+    tags: tuple[str, ...]
+    value: Callable | float = 0.0
+    component: int | None = None
+    subdomains: tuple[str, ...] | None = None
+
+
+@dataclass
+class Traction:
+    """Natural condition on tags: the fluid's partial traction ``(-phi_f p I + T_f^v) n``
+    (``kind="fluid"``) or the mixture's total traction ``(T_s + T_f) n`` (``"mixture"``),
+    per unit current area [Pa]. ``value(X, Y, t, subdomain)`` returns a traction ``(2, n)``
+    or a stress ``(2, 2, n)`` (then ``T n`` with the current normal). Zero by default."""
+
+    kind: str
+    tags: tuple[str, ...]
+    value: Callable | None = None
+
+
+@dataclass
+class Problem:
+    """A poroelastic interface problem.
+
+    Parameters
+    ----------
+    mesh : skfem.MeshTri
+        Reference configuration with ``subdomains`` and ``boundaries`` tags [m].
+    materials : dict
+        Subdomain name -> :class:`Material`.
+    interfaces : dict
+        Facet tag -> :class:`InterfaceSpec`.
+    dirichlet, tractions : lists
+        Boundary conditions by tag. Untreated outer boundary parts carry zero traction
+        (mixture and fluid).
+    sources : object, optional
+        Anything with ``source(key, X, Y, t, where)`` (an :class:`mms.Case`): volume and
+        interface residual sources, added as body forces.
+    body_force_solid, body_force_fluid : callable, optional
+        ``(X, Y, t, subdomain) -> (2, n)`` [N/m^3] per unit current volume.
+    initial : callable, optional
+        ``(field, X, Y, where) -> values`` for ``u_s``, ``v_f``, ``p``, ``iota`` at t = 0;
+        default: quiescent (zero).
+    history : callable, optional
+        ``(field, X, Y, where, t) -> values`` (``u_s``, ``v_s``, ``v_f``, ``p``, ``iota``)
+        for ``t <= 0``: with it, BDF2 starts from the exact history at ``0`` and ``-dt``
+        (manufactured solutions); without it the first step is BDF1.
+    iota_value : callable, optional
+        ``(X, Y, t, interface) -> (n,)`` data for the multiplier dofs that are condensed
+        (interface end points on a Dirichlet boundary of ``v``); default zero.
+    rigid_skeleton : bool
+        Prescribe ``u_s = 0`` everywhere (a rigid porous skeleton; `subsec: A classic
+        problem`). Required when a subdomain is a pure fluid (``phi_Rs = 0``), whose
+        displacement has no stiffness of its own.
+    """
+
+    mesh: object
+    materials: dict[str, Material]
+    interfaces: dict[str, InterfaceSpec] = field(default_factory=dict)
+    dirichlet: list[Dirichlet] = field(default_factory=list)
+    tractions: list[Traction] = field(default_factory=list)
+    sources: object | None = None
+    body_force_solid: Callable | None = None
+    body_force_fluid: Callable | None = None
+    initial: Callable | None = None
+    history: Callable | None = None
+    iota_value: Callable | None = None
+    rigid_skeleton: bool = False
+
+    def check(self) -> None:
+        """Validate names, tags, parameters and data before any long computation.
+
+        Raises ``ValueError`` naming the item: non-finite mesh coordinates; materials
+        (non-finite or out-of-range numbers, with the subdomain); interfaces (``mu_S``
+        finite and >= 0); two subdomains sharing facets with no interface given for them
+        (their fluids would silently be separated by an impermeable wall); boundary
+        condition specs; and every callable (Dirichlet values, tractions, body forces,
+        ``initial``, ``history``, ``iota_value``), evaluated once at ``t = 0`` on a few
+        points of where it applies (vertices and midpoints of some facets of its tags,
+        vertices and centroids of some elements of its subdomain): one that raises,
+        returns the wrong shape or a non-finite value is named."""
+        subs = self.mesh.subdomains or {}
+        tags = self.mesh.boundaries or {}
+        p = np.asarray(self.mesh.p)
+        if not np.all(np.isfinite(p)):
+            bad = np.nonzero(~np.all(np.isfinite(p), axis=0))[0]
+            raise ValueError(f"mesh: {bad.size} vertex coordinate(s) are not finite; first "
+                             f"vertices: {bad[:5].tolist()}")
+        for bc in list(self.dirichlet) + list(self.tractions):
+            if isinstance(bc.tags, str) or not all(isinstance(t, str) for t in bc.tags):
+                raise ValueError(f"{type(bc).__name__}: tags must be a tuple of tag names, "
+                                 f"got {bc.tags!r}" + (f" (write ({bc.tags!r},))"
+                                                       if isinstance(bc.tags, str) else ""))
+        for k in subs:
+            if k not in self.materials:
+                raise ValueError(f"subdomain {k!r} has no material")
+        for k, m in self.materials.items():
+            if k not in subs:
+                raise ValueError(f"material given for unknown subdomain {k!r} "
+                                 f"(subdomains: {', '.join(subs)})")
+            m.check(k)
+            if m.phi_Rs == 0 and not self.rigid_skeleton:
+                raise ValueError(f"subdomain {k!r} is a pure fluid (phi_Rs = 0): its solid "
+                                 "displacement has no stiffness; use rigid_skeleton=True")
+        for s, itf in self.interfaces.items():
+            if isinstance(itf.mu_S, bool) or not isinstance(itf.mu_S, numbers.Real):
+                raise ValueError(f"interface {s!r}: mu_S = {itf.mu_S!r} is not a real number")
+            if not math.isfinite(itf.mu_S):
+                raise ValueError(f"interface {s!r}: mu_S = {itf.mu_S} is not finite")
+            if itf.mu_S < 0:
+                raise ValueError(f"interface {s!r}: mu_S = {itf.mu_S} must be >= 0")
+            for side in (itf.minus, itf.plus):
+                if side not in subs:
+                    raise ValueError(f"interface {s!r}: unknown subdomain {side!r} "
+                                     f"(subdomains: {', '.join(subs)})")
+            if s not in tags:
+                raise ValueError(f"interface {s!r}: no facet tag {s!r} in the mesh "
+                                 f"(tags: {', '.join(tags)})")
+            if len(tags[s]) == 0:
+                raise ValueError(f"interface {s!r} has no facets")
+            if itf.minus == itf.plus:
+                raise ValueError(f"interface {s!r}: minus and plus are both {itf.minus!r}")
+        self._check_shared_facets()
+        for bc in list(self.dirichlet) + list(self.tractions):
+            for tag in bc.tags:
+                if tag not in tags:
+                    raise ValueError(f"{type(bc).__name__}: unknown boundary tag {tag!r} "
+                                     f"(tags: {', '.join(tags)})")
+        for bc in self.dirichlet:
+            if bc.field not in ("u", "v"):
+                raise ValueError(f"Dirichlet: field must be 'u' or 'v', got {bc.field!r}")
+            comps = tuple(range(self.mesh.dim()))
+            if bc.component not in (None,) + comps:
+                raise ValueError(f"Dirichlet: component must be None or one of "
+                                 f"{', '.join(map(str, comps))}, got {bc.component!r}")
+            if bc.subdomains is not None:
+                for k in bc.subdomains:
+                    if k not in subs:
+                        raise ValueError(f"Dirichlet on {', '.join(bc.tags)}: unknown "
+                                         f"subdomain {k!r}")
+            if not callable(bc.value):
+                try:
+                    val = float(bc.value)
+                except (TypeError, ValueError):
+                    raise ValueError(f"Dirichlet value of {bc.field!r} on "
+                                     f"{', '.join(map(repr, bc.tags))} must be a number or a "
+                                     f"callable, got {bc.value!r}") from None
+                if not math.isfinite(val):
+                    raise ValueError(f"Dirichlet value of {bc.field!r} on "
+                                     f"{', '.join(map(repr, bc.tags))} is {val}, not finite")
+        for bc in self.tractions:
+            if bc.kind not in ("fluid", "mixture"):
+                raise ValueError(f"Traction: kind must be 'fluid' or 'mixture', got {bc.kind!r}")
+            if bc.value is not None and not callable(bc.value):
+                raise ValueError(f"{bc.kind} traction on {', '.join(map(repr, bc.tags))}: "
+                                 f"value must be a callable or None, got {bc.value!r}")
+        self._check_callables()
+
+    # -- checks of the data ---------------------------------------------------------------
+    def _owner(self):
+        owner = -np.ones(self.mesh.nelements, dtype=int)
+        for i, els in enumerate(self.mesh.subdomains.values()):
+            owner[np.asarray(els, dtype=int)] = i
+        return owner
+
+    def _check_shared_facets(self):
+        """Two subdomains sharing facets must have an interface there."""
+        mesh = self.mesh
+        names = list(mesh.subdomains)
+        if len(names) < 2:
+            return
+        owner = self._owner()
+        f2t = mesh.f2t
+        inner = np.nonzero(f2t[1] >= 0)[0]
+        a, b = owner[f2t[0, inner]], owner[f2t[1, inner]]
+        shared = inner[(a != b) & (a >= 0) & (b >= 0)]
+        covered = np.zeros(mesh.facets.shape[1], dtype=bool)
+        for s in self.interfaces:
+            f = np.asarray((mesh.boundaries or {}).get(s, []), dtype=int)
+            covered[f] = True
+        bare = shared[~covered[shared]]
+        if bare.size == 0:
+            return
+        i, j = sorted((owner[f2t[0, bare[0]]], owner[f2t[1, bare[0]]]))
+        pair = (names[i], names[j])
+        tag = next((t for t, f in (mesh.boundaries or {}).items()
+                    if np.isin(bare[0], np.asarray(f)).any()), None)
+        where = f" (facet tag {tag!r})" if tag else ""
+        hint = tag or "<tag of those facets>"
+        raise ValueError(f"subdomains {pair[0]!r} and {pair[1]!r} share {bare.size} facet(s)"
+                         f"{where} with no interface given: without one the solver would "
+                         "silently separate their fluids by an impermeable, traction-free "
+                         f"wall; add interfaces={{{hint!r}: InterfaceSpec({pair[0]!r}, "
+                         f"{pair[1]!r}, mu_S)}}")
+
+    def _check_callables(self):
+        """Evaluate every callable once at t = 0 on a few points (see :meth:`check`)."""
+        mesh = self.mesh
+        owner = self._owner()
+        names = list(mesh.subdomains)
+        tags = mesh.boundaries or {}
+
+        def adjacent(facets):
+            return [names[i] for i in np.unique(owner[mesh.f2t[0, facets]])]
+
+        for bc in self.dirichlet:
+            if not callable(bc.value):
+                continue
+            for tag in bc.tags:
+                facets = np.asarray(tags[tag], dtype=int)
+                if facets.size == 0:
+                    continue
+                if bc.field == "u":
+                    wheres = [None]
+                else:
+                    wheres = [k for k in adjacent(facets)
+                              if bc.subdomains is None or k in bc.subdomains]
+                for k in wheres:
+                    sel = facets if k is None else facets[owner[mesh.f2t[0, facets]]
+                                                           == names.index(k)]
+                    P = _facet_points(mesh, sel)
+                    _probe(f"Dirichlet value of {bc.field!r} on {tag!r}"
+                           + ("" if k is None else f" (subdomain {k!r})"),
+                           lambda P, k=k, bc=bc: bc.value(*P, 0.0, k), P,
+                           ("", "n", "2n"))
+        for bc in self.tractions:
+            if bc.value is None:
+                continue
+            for tag in bc.tags:
+                facets = np.asarray(tags[tag], dtype=int)
+                facets = facets[mesh.f2t[1, facets] < 0] if facets.size else facets
+                for k in adjacent(facets) if facets.size else []:
+                    sel = facets[owner[mesh.f2t[0, facets]] == names.index(k)]
+                    P = _facet_points(mesh, sel)
+                    _probe(f"{bc.kind} traction on {tag!r} (subdomain {k!r})",
+                           lambda P, k=k, bc=bc: bc.value(*P, 0.0, k), P,
+                           ("2n", "22n"))
+        for name in ("body_force_solid", "body_force_fluid"):
+            fun = getattr(self, name)
+            if fun is None:
+                continue
+            if not callable(fun):
+                raise ValueError(f"{name} must be a callable or None, got {fun!r}")
+            for k, els in mesh.subdomains.items():
+                P = _element_points(mesh, els)
+                _probe(f"{name} in subdomain {k!r}",
+                       lambda P, k=k, fun=fun: fun(*P, 0.0, k), P, ("2n",))
+        for name in ("initial", "history", "iota_value"):
+            if getattr(self, name) is not None and not callable(getattr(self, name)):
+                raise ValueError(f"{name} must be a callable or None, "
+                                 f"got {getattr(self, name)!r}")
+        for name, fun in (("initial", self.initial), ("history", self.history)):
+            if fun is None:
+                continue
+
+            def call(key, P, where, fun=fun, name=name):
+                if name == "history":
+                    return fun(key, *P, where, 0.0)
+                return fun(key, *P, where)
+
+            allpts = _element_points(mesh, np.arange(mesh.nelements))
+            _probe(f"{name} value of 'u_s'", lambda P: call("u_s", P, None), allpts,
+                   ("", "n", "2n"))
+            _probe(f"{name} value of 'v_s'", lambda P: call("v_s", P, None), allpts,
+                   ("2n",))
+            for k, els in mesh.subdomains.items():
+                P = _element_points(mesh, els)
+                for key, shapes in (("v_f", ("", "n", "2n")), ("p", ("", "n"))):
+                    _probe(f"{name} value of {key!r} in subdomain {k!r}",
+                           lambda P, key=key, k=k: call(key, P, k), P, shapes)
+            for s in self.interfaces:
+                facets = np.asarray(tags.get(s, []), dtype=int)
+                if facets.size:
+                    P = _facet_points(mesh, facets)
+                    _probe(f"{name} value of 'iota' on interface {s!r}",
+                           lambda P, s=s: call("iota", P, s), P, ("", "n"))
+        if self.iota_value is not None:
+            for s in self.interfaces:
+                facets = np.asarray(tags.get(s, []), dtype=int)
+                if facets.size:
+                    P = _facet_points(mesh, facets)
+                    _probe(f"iota_value on interface {s!r}",
+                           lambda P, s=s: self.iota_value(*P, 0.0, s), P, ("", "n"))
+
+
+def _spread(items, k=5):
+    items = np.asarray(items, dtype=int)
+    if items.size <= k:
+        return items
+    return items[np.unique(np.linspace(0, items.size - 1, k).round().astype(int))]
+
+
+def _facet_points(mesh, facets, k=5):
+    """First vertices, centroids and other vertices of up to ``k`` facets spread over
+    ``facets`` (in 2D: end point, midpoint, end point): a list of the coordinate arrays
+    ``X, Y[, Z]``."""
+    f = mesh.facets[:, _spread(facets, k)]
+    corners = [mesh.p[:, f[i]] for i in range(f.shape[0])]
+    P = np.hstack([corners[0], sum(corners) / len(corners)] + corners[1:])
+    return [c.copy() for c in P]
+
+
+def _element_points(mesh, elements, k=5):
+    """Centroids and vertices of up to ``k`` elements spread over ``elements``; the
+    vertices are pulled 1 % towards the centroid (inside the element's subdomain)."""
+    t = mesh.t[:mesh.dim() + 1, _spread(elements, k)]
+    c = mesh.p[:, t].mean(axis=1)
+    P = np.hstack([c] + [0.99 * mesh.p[:, t[i]] + 0.01 * c for i in range(t.shape[0])])
+    return [x.copy() for x in P]
+
+
+def _probe(what, fun, P, shapes):
+    """Evaluate ``fun(P)`` at ``n`` points ``P`` (the coordinate arrays ``X, Y[, Z]``);
+    shapes allowed: ``""`` (a scalar), ``"n"``, ``"2n"`` (d, n: a vector), ``"22n"`` (d, d,
+    n: a tensor), ``d`` the dimension. Raise ``ValueError`` naming ``what``."""
+    n, d = P[0].size, len(P)
+    allowed = {"": (), "n": (n,), "2n": (d, n), "22n": (d, d, n)}
+    try:
+        with np.errstate(all="ignore"):
+            val = np.asarray(fun(P))
+    except Exception as exc:   # noqa: BLE001 - any failure of user code is reported
+        raise ValueError(f"{what} raised {type(exc).__name__} at t = 0: {exc}") from None
+    if val.dtype.kind not in "biuf":
+        raise ValueError(f"{what} returned {val.dtype} values at t = 0; expected real numbers")
+    if val.shape not in [allowed[s] for s in shapes]:
+        want = " or ".join(str(allowed[s]) for s in shapes)
+        raise ValueError(f"{what} returned shape {val.shape} for {n} points at t = 0; "
+                         f"expected {want}")
+    finite = np.isfinite(val)
+    if not finite.all():
+        i = np.unravel_index(np.argmin(finite), val.shape)[-1] if val.ndim else 0
+        word = "NaN" if np.isnan(val).any() else "infinite"
+        at = ", ".join(f"{c} = {x[i]:.6g}" for c, x in zip("XYZ", P, strict=False))
+        raise ValueError(f"{what} is {word} at t = 0 ({at})")

@@ -1,0 +1,49 @@
+"""Energy and dissipation (`prop: formal energy estimate`, `eq: Interior rate of dissipation`,
+`eq: Surface Dissipation potential`), integrated on the reference configuration.
+
+``E = int_{B(t)} (k_s + k_f + psi_s) dv`` [J/m] (per unit depth, plane strain) with
+``k_a = 1/2 rho_a |v_a|^2`` and ``int psi_s dv = int phi_Rs Psi_hat dV``;
+``D = int_{B(t)} (2 mu_f |D_f|^2 + 2 mu_B |D_f - D_s|^2 + mu_D phi_f^2/kappa_s |w|^2) dv
++ int_{S(t)} 1/2 mu_S |[[v_flt]]|^2 da`` [W/m].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..fem.tensors import ddot, dot, matmul, norm, trace, transpose
+from ..model.constitutive import neo_hookean_energy
+from ..model.equations import MixtureState
+from ..model.kinematics import Kinematics
+from .results import interface_sides
+
+
+def energy_and_dissipation(solver, x, vs):
+    """``(E, D)`` for the global state ``x`` with nodal solid velocity ``vs``."""
+    pb = solver.problem
+    E = D = 0.0
+    for dom in solver.disc.all_domains:
+        if dom.kind == "volume":
+            mat = pb.materials[dom.name]
+            u, Gu = dom.traces["u"].evaluate(x)
+            v_s, Gvs = dom.traces["u"].evaluate(vs)
+            v, Gv = dom.traces["v"].evaluate(x)
+            kin = Kinematics(u, Gu, 0.0, v_s, Gvs)
+            s = MixtureState(kin, mat, v, Gv, 0.0, 0.0 * v)
+            J = kin.J
+            dim = kin.F.shape[0]
+            psi = neo_hookean_energy(trace(matmul(transpose(kin.F), kin.F)) + (3.0 - dim), J,
+                                     mat.mu_Re)
+            e = (0.5 * s.rho_s * dot(v_s, v_s) + 0.5 * s.rho_f * dot(v, v)) * J \
+                + mat.phi_Rs * psi
+            dD = s.D_f - s.D_s
+            d = (2 * s.mu_f * ddot(s.D_f, s.D_f) + 2 * s.mu_B * ddot(dD, dD)
+                 + s.gamma * dot(s.w, s.w)) * J
+            E += np.sum(e * dom.dx)
+            D += np.sum(d * dom.dx)
+        elif dom.kind == "interface":
+            mu_S = pb.interfaces[dom.name].mu_S
+            vflt, _, N = interface_sides(solver, dom, x, vs)
+            jump = vflt["+"] - vflt["-"]
+            D += np.sum(0.5 * mu_S * dot(jump, jump) * norm(N) * dom.dx)
+    return float(E), float(D)

@@ -1,0 +1,109 @@
+"""VTU output with meshio (vertex values of the P2/P1 fields, one file per snapshot; point
+data named by :meth:`skporo.fem.discretization.Layout.label`: ``u_s``, ``v_f_A``, ``p_A``).
+
+This is the CLI's ``--vtu`` format: linear triangles, no mid-side values, no times. For
+ParaView prefer :func:`skporo.post.series.write_series` (a PVD time series with the P2
+data on quadratic cells, derived fields, ``iota``, units and subdomain names; 2D and 3D).
+
+On tetrahedra (3D) the files hold quadratic cells (``tetra10``, VTK's node order, which is
+scikit-fem's P2 order): the P2 fields at every P2 node, the P1 pressures interpolated to
+the mid-edge nodes (NaN off their subdomain)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..io import atomic_write_bytes, check_output_dir
+
+
+def vertex_values(solver, x, name):
+    """Vertex values of block ``name`` (P2 and P1 dofs at vertices); NaN off its support."""
+    f = solver.layout.fields[name]
+    nv = solver.problem.mesh.nvertices
+    g, locs, comps = solver.disc.doflocs(name)
+    out = np.full((f.ncomp, nv), np.nan)
+    full = np.nonzero(f.compact >= 0)[0]
+    if f.ncomp > 1:
+        node = full // f.ncomp   # skfem interleaves vector dofs: d*i + component at node i
+        sel = node < nv
+        out[comps[sel], node[sel]] = x[g[sel]]
+    else:
+        sel = full < nv
+        out[0, full[sel]] = x[g[sel]]
+    return out
+
+
+def node_values(solver, x, name, b2):
+    """Values of block ``name`` at every node of the scalar P2 basis ``b2`` (its dofs for
+    a P2 block; a P1 block's vertex values, and at a mid-edge node the mean of the
+    edge's two vertex values); NaN off the block's support: ``(ncomp, nnodes)``."""
+    f = solver.layout.fields[name]
+    mesh = solver.problem.mesh
+    nv = mesh.nvertices
+    g, _, comps = solver.disc.doflocs(name)
+    full = np.nonzero(f.compact >= 0)[0]
+    out = np.full((f.ncomp, b2.N), np.nan)
+    if f.ncomp > 1:                                # the P2 vector blocks
+        out[comps, full // f.ncomp] = x[g]
+        return out
+    vert = np.full(nv, np.nan)                     # a P1 block: vertex dofs
+    vert[full] = x[g]
+    ed = b2.element_dofs                           # (nloc, ne): vertices, then edges
+    ref = np.asarray(b2.elem.doflocs, dtype=float)
+    nvert = mesh.t.shape[0]
+    out[0, ed[:nvert].ravel()] = vert[mesh.t].ravel()
+    for j in range(nvert, ed.shape[0]):            # the edge of node j, from the doflocs
+        a, b = next((a, b) for a in range(nvert) for b in range(a + 1, nvert)
+                    if np.allclose(ref[j], 0.5 * (ref[a] + ref[b])))
+        out[0, ed[j]] = 0.5 * (vert[mesh.t[a]] + vert[mesh.t[b]])
+    return out
+
+
+def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
+    """Write ``prefix_<i>.vtu`` for every stored snapshot of ``result``; returns paths.
+    ``quadratic``: P2 cells with the values at every P2 node (default: in 3D only)."""
+    import meshio
+
+    mesh = solver.problem.mesh
+    d = Path(directory)
+    check_output_dir(d, "VTU directory")   # a file or device there: a clear OSError
+    d.mkdir(parents=True, exist_ok=True)
+    dim = mesh.dim()
+    if quadratic is None:
+        quadratic = dim == 3
+    if quadratic:
+        from skfem import Basis, ElementTetP2, ElementTriP2
+
+        b2 = Basis(mesh, ElementTetP2() if dim == 3 else ElementTriP2(), intorder=1)
+        cells = [("tetra10" if dim == 3 else "triangle6", b2.element_dofs.T)]
+        points = b2.doflocs
+    else:
+        cells = [("tetra" if dim == 3 else "triangle", mesh.t.T)]
+        points = mesh.p
+    sub = np.zeros(mesh.nelements, dtype=int)
+    for i, els in enumerate(mesh.subdomains.values()):
+        sub[els] = i
+    paths = []
+    for i, x in enumerate(result.states):
+        pdata = {}
+        L = solver.layout
+        for name in L.fields:
+            if L.is_multiplier(name):
+                continue
+            val = node_values(solver, x, name, b2) if quadratic else vertex_values(solver, x, name)
+            key = L.label(name)
+            pdata[key] = (np.vstack([val, np.zeros((3 - val.shape[0], val.shape[1]))]).T
+                          if val.shape[0] > 1 else val[0])
+        pts = np.vstack([points, np.zeros((3 - dim, points.shape[1]))]).T
+        m = meshio.Mesh(pts, cells, point_data=pdata, cell_data={"subdomain": [sub]})
+        path = d / f"{prefix}_{i:04d}.vtu"
+        tmp = d / f".{path.name}.tmp.vtu"
+        try:
+            meshio.write(tmp, m)
+            atomic_write_bytes(path, tmp.read_bytes())
+        finally:
+            tmp.unlink(missing_ok=True)
+        paths.append(path)
+    return paths

@@ -1,0 +1,195 @@
+r"""Local error control for variable-step BDF (orders 1 to :data:`~.bdf.MAX_ORDER`).
+
+The step is the variable-coefficient BDF (:func:`skporo.solver.bdf.bdf2_variable`,
+:func:`skporo.solver.bdf.bdf_variable`), the predictor the polynomial extrapolation of the
+history of the same order (:meth:`~skporo.solver.bdf.History.predict`). Their difference
+estimates the local truncation error (Milne's device): for a step to ``t_{n+1}`` both
+errors are multiples of ``y^{(k+1)}`` for a solution of degree ``k + 1``, so
+
+.. math:: \mathrm{LTE} \approx \frac{e_c}{e_c - e_p}\,(x_{n+1} - x^P_{n+1}),
+
+with ``e_c`` and ``e_p`` the corrector's and the predictor's errors on ``y = (t -
+t_n)^{k+1}`` with exact history (:func:`lte_factor`; ``1/3`` for backward Euler and
+``2/11`` for BDF2 at constant steps). The error is measured in the weighted RMS norm of
+the differential unknowns only, ``u`` and every ``v`` block; the algebraic ones (``p``,
+``iota``) are excluded, as DAE codes do:
+``err = sqrt(mean(((LTE_i) / (rtol |x_i| + atol_b))^2))``, with ``atol_b`` per block kind
+(default ``rtol`` times the block's largest value). A step with ``err <= 1`` is accepted;
+the next step is ``h * clip(safety * err^{-1/(k+1)}, shrink, grow_k)``, with the growth
+limit ``grow_k`` of the order (:data:`GROWTH_LIMIT`).
+
+Error per step or per unit step: the local error of one step bounded by the tolerance
+(``error_per = "step"``, the default) gives a global error that falls as
+``tol^{k/(k+1)}`` (2/3 for BDF2; measured 0.60 on the paper's case); bounding the error
+per unit step, ``err * t_end / h <= 1`` (``"unit step"``), makes it proportional to the
+tolerance (measured slope 0.98) for smooth solutions, but fails on a ``sqrt(t)`` start.
+
+Order selection (``max_order >= 3``): after ``k + 1`` accepted steps at order ``k`` the
+local errors the step would have had at orders ``k - 1``, ``k`` and ``k + 1`` are
+estimated from the same new state, ``est_q = e_c(q) / (-e_p(q)) (x_{n+1} - P_q(t_{n+1}))``
+(:func:`difference_factor`: the scaled divided difference of order ``q + 1`` of the
+solution, which a state of order ``k >= q`` or a smooth global error leaves intact), and
+the next step uses the order that allows the largest step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..fem.discretization import Layout
+from .bdf import BDF, MAX_ORDER, bdf2_variable, bdf_variable
+
+#: Largest ratio of consecutive steps, by order. Variable-step BDF2 is zero-stable for
+#: ratios below ``1 + sqrt(2)``; the limits of orders 3 to 5 are conservative choices
+#: (the zero-stability bounds of variable-step BDF shrink with the order).
+GROWTH_LIMIT = {1: 2.0, 2: 2.0, 3: 1.5, 4: 1.25, 5: 1.1}
+
+
+def bdf_coefficients(order: int, times):
+    """BDF coefficients of order ``order`` for the step to ``times[0]`` from the history
+    times ``times[1:]`` (newest first) [s]: ``BDF[1]`` at order 1, :func:`bdf2_variable`
+    at order 2 (``BDF[2]`` if the earlier step is unknown), :func:`bdf_variable` above."""
+    if order == 1:
+        return BDF[1]
+    if order == 2:
+        if len(times) < 3 or times[2] is None:
+            return BDF[2]
+        return bdf2_variable((times[0] - times[1]) / (times[1] - times[2]))
+    if len(times) < order + 1 or any(t is None for t in times[:order + 1]):
+        raise ValueError(f"BDF{order} needs {order} history times, got {times[1:]!r}")
+    return bdf_variable(times[:order + 1])
+
+
+def step_errors(times, a, order: int):
+    """``(e_c, e_p)``: the corrector's and the predictor's errors on ``y = (t -
+    t_n)^{order+1}`` for the step to ``times[0]`` from ``times[1:]`` (newest first; the
+    predictor of degree ``order`` needs ``order + 1`` of them) with BDF coefficients
+    ``a``, with exact history (fewer times: the predictor of their degree, as at the first
+    step from a single state). With ``order + 1`` times ``-e_p`` is the product of
+    ``t_{n+1} - t_j`` over them."""
+    t1, past = times[0], list(times[1:order + 2])
+    tn = past[0]
+    k = order
+
+    def y(t):
+        return (t - tn) ** (k + 1)
+
+    def dy(t):
+        return (k + 1) * (t - tn) ** k
+
+    h = t1 - tn
+    # corrector with exact history: sum_j a_j y_{n+1-j} = h y'(t_{n+1})
+    rest = sum(a[j] * y(past[j - 1]) for j in range(1, k + 1))
+    e_c = (h * dy(t1) - rest) / a[0] - y(t1)
+    pred = 0.0
+    pts = past[:k + 1]
+    for j, tj in enumerate(pts):
+        w = 1.0
+        for m, tm in enumerate(pts):
+            if m != j:
+                w *= (t1 - tm) / (tj - tm)
+        pred += w * y(tj)
+    e_p = pred - y(t1)
+    return e_c, e_p
+
+
+def lte_factor(times, a, order: int) -> float:
+    """``e_c / (e_c - e_p)`` for the step to ``times[0]`` from ``times[1:]`` (newest
+    first) with BDF coefficients ``a`` of order ``order`` and the predictor of degree
+    ``order`` (:func:`step_errors`): Milne's factor, for a state computed at that
+    order from exact history."""
+    e_c, e_p = step_errors(times, a, order)
+    return e_c / (e_c - e_p)
+
+
+def difference_factor(times, a, order: int) -> float:
+    """``e_c / (-e_p)`` (:func:`step_errors`): times ``x - P_order(t_{n+1})`` the local
+    error of order ``order`` from a state of order ``>= order`` (``1/2`` for backward
+    Euler, ``2/9`` for BDF2 at constant steps: the error constants); used to compare
+    orders."""
+    e_c, e_p = step_errors(times, a, order)
+    return e_c / (-e_p)
+
+
+@dataclass
+class StepController:
+    """Weighted-RMS error control of the differential blocks (see the module text).
+
+    ``blocks``: name -> slice of the differential unknowns; ``rtol`` [-]; ``atol``: a
+    number, or a dict by block kind (``"u"`` [m], ``"v"`` [m/s]) or block name, or
+    ``None`` (``rtol`` times the block's largest value). ``grow``: the largest step ratio
+    by order (:data:`GROWTH_LIMIT`)."""
+
+    blocks: dict
+    rtol: float
+    atol: object = None
+    safety: float = 0.9
+    shrink: float = 0.2
+    grow: dict = field(default_factory=lambda: dict(GROWTH_LIMIT))
+
+    def _atol(self, name, x):
+        a = self.atol
+        if isinstance(a, dict):
+            kind = Layout.parse(name)[0]
+            a = a.get(name, a.get(kind))
+        if a is None:
+            return self.rtol * max(np.abs(x).max(initial=0.0), 1e-300)
+        return float(a)
+
+    def error(self, x, x_pred, factor) -> float:
+        """Weighted RMS norm of ``factor (x - x_pred)`` over the differential blocks."""
+        sq, n = 0.0, 0
+        for name, s in self.blocks.items():
+            xb = x[s]
+            if xb.size == 0:
+                continue
+            w = np.maximum(self.rtol * np.abs(xb) + self._atol(name, xb), 1e-300)
+            sq += float(np.sum((factor * (xb - x_pred[s]) / w) ** 2))
+            n += xb.size
+        return math.sqrt(sq / max(n, 1))
+
+    def raw_factor(self, err: float, order: int, per: str = "step") -> float:
+        """Unclipped step-size factor ``safety err^(-1/p)`` (``inf`` for ``err = 0``): the
+        local error scales as ``h^(order+1)``, per unit step as ``h^order``."""
+        if err <= 0:
+            return math.inf
+        p = order + 1 if per == "step" else order
+        return self.safety * err ** (-1.0 / p)
+
+    def factor(self, err: float, order: int, per: str = "step") -> float:
+        """Step-size factor after an error ``err`` at order ``order``, within
+        ``[shrink, grow[order]]``."""
+        grow = self.grow.get(order, min(self.grow.values()))
+        return min(grow, max(self.shrink, self.raw_factor(err, order, per)))
+
+    def choose_order(self, errors: dict, order: int, per: str = "step") -> int:
+        """The order among ``errors`` (order -> error estimate of the last step) that
+        allows the largest next step (:meth:`raw_factor`; ties keep ``order``)."""
+        best, best_f = order, self.raw_factor(errors[order], order, per)
+        for q in sorted(errors):
+            f = self.raw_factor(errors[q], q, per)
+            if f > best_f:
+                best, best_f = q, f
+        return best
+
+
+def order_errors(ctl: StepController, x, hist, t1: float, order: int, max_order: int,
+                 fixed) -> dict:
+    """Error estimates ``{q: est_q}`` of the step to ``t1`` with the new state ``x`` at
+    the orders ``q`` in ``order - 1 .. order + 1`` (within ``1 .. max_order``) that the
+    history ``hist`` (:class:`~skporo.solver.bdf.History`, before the new state is
+    pushed) can support (``q + 1`` levels), each ``difference_factor * (x - P_q(t1))``
+    (constraint dofs excluded, ``fixed``)."""
+    out = {}
+    for q in range(max(1, order - 1), min(max_order, MAX_ORDER, order + 1) + 1):
+        if len(hist) < q + 1 or any(t is None for t in hist.times[:q + 1]):
+            continue
+        times = [t1] + hist.times[:q + 1]
+        a = bdf_coefficients(q, times)
+        pred = hist.predict(t1, q)
+        pred[fixed] = x[fixed]
+        out[q] = ctl.error(x, pred, difference_factor(times, a, q))
+    return out

@@ -1,0 +1,148 @@
+"""Constraints: Dirichlet data, the multiplier at interface ends, the pressure gauge, and
+their condensation into the Jacobian by identity rows.
+
+The fixed dofs (:attr:`Constraints.fixed`) get their values from :meth:`Constraints.apply`
+at every time level; Newton zeroes their residual rows and the Jacobian has identity rows
+and columns there (:meth:`Constraints.condense`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import DataError, check_finite
+from ..model.problem import Dirichlet
+
+
+class Constraints:
+    """The constraints of ``problem`` on ``disc``.
+
+    Dirichlet conditions of ``u`` (all subdomains) and ``v`` (per subdomain); with
+    ``pin_multiplier_ends`` the multiplier dofs at interface end points on a
+    ``v``-Dirichlet wall are set to ``problem.iota_value`` (by default they are unknowns);
+    when both components of ``v`` are prescribed on the whole outer boundary nothing fixes
+    the pressure level, and ``p`` is set to 0 at one node of the first subdomain
+    (:attr:`gauge`, its global dof); a rigid skeleton fixes all of ``u``.
+
+    Attributes
+    ----------
+    fixed : ndarray
+        Sorted global indices of every constrained dof.
+    gauge : int or None
+        The pressure-gauge dof, if one was needed.
+    """
+
+    def __init__(self, problem, disc, pin_multiplier_ends: bool = False):
+        self.problem, self.disc, self.pin_multiplier_ends = problem, disc, pin_multiplier_ends
+        self._mask = self._diag_fixed = None
+        pb, d, mesh, L = problem, disc, problem.mesh, disc.layout
+        self._bcs = []  # (global dofs, locations, components, bc, subdomain)
+        v_dirichlet_facets = []
+        for bc in pb.dirichlet:
+            facets = np.concatenate([mesh.boundaries[t] for t in bc.tags])
+            if bc.field == "u":
+                targets = [(L.DISPLACEMENT, None)]
+            else:
+                subs = bc.subdomains or d.subdomains
+                targets = [(L.velocity(k), k) for k in subs]
+                v_dirichlet_facets.append(facets)
+            for fname, k in targets:
+                fac = facets if k is None else facets[d.owner[mesh.f2t[0, facets]]
+                                                      == d.subdomains.index(k)]
+                if fac.size == 0:
+                    continue
+                dofs = d.dirichlet_dofs(fname, fac, bc.component)
+                gd, locs, comps = d.doflocs(fname)
+                lookup = dict(zip(gd.tolist(), range(gd.size), strict=True))
+                idx = np.array([lookup[g] for g in dofs.tolist()], dtype=int)
+                self._bcs.append((dofs, locs[:, idx], comps[idx], bc, k))
+        # multiplier dofs at interface ends on a v-Dirichlet boundary: free unless pinned
+        self._iota_fixed = []
+        if v_dirichlet_facets and self.pin_multiplier_ends:
+            vf = np.concatenate(v_dirichlet_facets)
+            vnodes = np.unique(mesh.facets[:, vf])
+            for s in pb.interfaces:
+                f = L.fields[L.multiplier(s)]
+                nodes = vnodes[f.compact[vnodes] >= 0]
+                if nodes.size:
+                    self._iota_fixed.append((f.offset + f.compact[nodes], mesh.p[:, nodes], s))
+        # pressure gauge: with both components of v prescribed on the whole outer boundary
+        # nothing fixes the pressure level (a constant added to every p and iota changes
+        # no equation); then p = 0 at one node of the first subdomain
+        full = [np.concatenate([mesh.boundaries[t] for t in bc.tags])
+                for bc in pb.dirichlet
+                if bc.field == "v" and bc.component is None and bc.subdomains is None]
+        self.gauge = None
+        if (full and not self.pin_multiplier_ends and not pb.rigid_skeleton
+                and np.isin(mesh.boundary_facets(), np.concatenate(full)).all()):
+            name = L.pressure(d.subdomains[0])
+            g, locs, comps = d.doflocs(name)
+            self.gauge = int(g[0])
+            self._bcs.append((g[:1], locs[:, :1], comps[:1], Dirichlet("v", (), 0.0), None))
+        if pb.rigid_skeleton:
+            g, locs, comps = d.doflocs(L.DISPLACEMENT)
+            self._bcs.append((g, locs, comps, Dirichlet("u", (), 0.0), None))
+        alld = [b[0] for b in self._bcs] + [i[0] for i in self._iota_fixed]
+        self.fixed = np.unique(np.concatenate(alld)) if alld else np.zeros(0, dtype=int)
+
+    def apply(self, x, t):
+        """Write the Dirichlet data at time ``t`` into ``x`` (in place); a non-finite
+        value raises :class:`DataError` naming the condition and its tag."""
+        for dofs, locs, comps, bc, k in self._bcs:
+            if callable(bc.value):
+                val = np.asarray(bc.value(*locs, t, k), dtype=float)
+                if val.ndim == 2:
+                    val = val[comps, np.arange(comps.size)]
+            else:
+                val = np.full(dofs.size, float(bc.value))
+            if not np.isfinite(val).all():
+                self._dirichlet_error(val, dofs, locs, bc, k, t)
+            x[dofs] = val
+        for dofs, p, s in self._iota_fixed:
+            fun = self.problem.iota_value
+            if fun is None:
+                x[dofs] = 0.0
+                continue
+            val = np.asarray(fun(*p, t, s), dtype=float)
+            check_finite(val, f"iota_value on interface {s!r}", t, *p)
+            x[dofs] = val
+        return x
+
+    def _dirichlet_error(self, val, dofs, locs, bc, k, t):
+        val = np.broadcast_to(val, dofs.shape)
+        bad = ~np.isfinite(val)
+        i = int(np.argmax(bad))
+        mesh, d = self.problem.mesh, self.disc
+        L = d.layout
+        fname = L.DISPLACEMENT if k is None else L.velocity(k)
+        tag = bc.tags[0] if len(bc.tags) == 1 else None
+        for tg in bc.tags if tag is None else ():
+            fac = np.asarray(mesh.boundaries[tg])
+            if k is not None:
+                fac = fac[d.owner[mesh.f2t[0, fac]] == d.subdomains.index(k)]
+            if fac.size and np.isin(dofs[i], d.dirichlet_dofs(fname, fac, bc.component)):
+                tag = tg
+                break
+        word = "NaN" if np.isnan(val[i]) else "infinite"
+        raise DataError(f"Dirichlet value of {bc.field!r} on {tag!r}"
+                        + ("" if k is None else f" (subdomain {k!r})")
+                        + f" is {word} at t = {t:.6g} s ({int(bad.sum())} of {val.size} dofs, "
+                        "e.g. at " + ", ".join(f"{c} = {x[i]:.6g}"
+                                               for c, x in zip("XYZ", locs, strict=False))
+                        + ")")
+
+    def condense(self, K, diagonal: float = 1.0):
+        """Identity rows and columns at the fixed dofs of ``K`` (in place; the pattern is
+        the assembler's fixed one, so the mask is built once). ``diagonal``: the value
+        put on their diagonal (0 for one part of a distributed matrix, whose owner of the
+        row puts the 1, :mod:`skporo.parallel`)."""
+        if self._mask is None:
+            rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+            isfix = np.zeros(K.shape[0], dtype=bool)
+            isfix[self.fixed] = True
+            self._mask = ~(isfix[rows] | isfix[K.indices])
+            self._diag_fixed = np.nonzero(isfix[rows] & (rows == K.indices))[0]
+        K.data *= self._mask
+        K.data[self._diag_fixed] = diagonal
+        return K
+

@@ -1,0 +1,243 @@
+"""Newton's method for ``R(x) = 0`` with a lagged, factorized consistent Jacobian.
+
+It sees the problem only through a small interface (:class:`NonlinearSystem`), so it runs
+on any system of that shape (a test solves one with a known solution). The solver's
+system at one time level is :class:`skporo.solver.runner.LevelSystem`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..errors import NewtonError
+from ..memory import trim_heap
+from .options import Stats
+
+#: A block's residual below ``ROUNDOFF * max_i sum_j |K_ij| |x_j|`` (its rows) is at
+#: round-off (:meth:`Newton._roundoff`).
+ROUNDOFF = 1e3 * np.finfo(float).eps
+
+
+class NonlinearSystem(Protocol):
+    """What Newton needs of a system.
+
+    ``t`` [s] (for messages); ``blocks``: block name -> slice of the unknowns (per-block
+    norms and messages); ``fixed``: constrained dofs (their residual rows are zeroed; the
+    Jacobian has identity rows there); ``residual(x)``; ``jacobian(x) -> (R, K)`` with
+    ``K`` sparse, the constraints applied; ``check(x)``: raise :class:`NewtonError` if
+    ``x`` is not admissible (e.g. ``J <= 0``)."""
+
+    t: float
+    blocks: dict
+    fixed: np.ndarray
+
+    def residual(self, x) -> np.ndarray: ...
+
+    def jacobian(self, x) -> tuple: ...
+
+    def check(self, x) -> None: ...
+
+
+class Newton:
+    """Newton with a consistent Jacobian whose factorization is kept across iterations
+    while the iteration contracts fast, and across systems (steps) if ``opts.lag``; it
+    is rebuilt (at the same iterate) when the scaled residual falls by less than
+    ``opts.refresh_ratio`` in an iteration.
+
+    Converged when the error left after an update, estimated from the increments, is
+    below ``opts.newton_xtol`` relative to each block's size: with ``inc`` the largest
+    relative block increment and ``rho`` the observed contraction (the ratio of the last
+    two increments, or the last measured one of the same factorization),
+    ``rho / (1 - rho) inc <= xtol`` (or ``inc <= xtol``). The update is then accepted
+    without evaluating the residual again. This test does not depend on how good the
+    predictor was. Also converged when every block's residual is below
+    ``opts.newton_rtol`` times that block's reference magnitude (:attr:`rscale`: its
+    largest first residual so far). A system that converged with ``rho > opts.max_rate``
+    leaves the factorization marked as aged: the next system starts with a fresh one.
+
+    ``linear``: a linear solver with ``factor(K)`` and ``solve(b, rtol)``
+    (:mod:`skporo.fem.linsolve`), asked for increments to the relative residual
+    ``opts.linear_rtol`` only (inexact Newton; the mixed-precision solver uses it);
+    ``stats``: a :class:`~skporo.solver.options.Stats` to count into. Memory: the old
+    factors are freed (``linear.release_factor()``, if it has one) before a new
+    Jacobian is assembled, the heap is trimmed (:func:`skporo.memory.trim_heap`), and
+    the Jacobian is handed over to ``linear.factor(K, overwrite=True)`` (scaled in
+    place, not copied), so a run holds one matrix and one set of factors at a time.
+
+    Attributes
+    ----------
+    rscale : dict
+        Block name -> reference residual magnitude.
+    factored : bool
+        Whether ``linear`` holds a usable factorization.
+    jac_point : tuple or None
+        ``(x, level)`` of the last factorization (``level``: the system's ``level``
+        attribute if it has one), so that a resumed run can rebuild the same matrix.
+    rate : float or None
+        Last contraction measured with the current factorization.
+    """
+
+    def __init__(self, opts, linear, stats: Stats | None = None):
+        self.opts, self.linear = opts, linear
+        self.stats = Stats() if stats is None else stats
+        self.rscale: dict = {}
+        self.rfloor: dict = {}
+        self.factored = False
+        self.jac_point = None
+        self.rate = None
+
+    def invalidate(self):
+        """Forget the factorization (the next solve builds a fresh Jacobian)."""
+        self.factored = False
+        self.rate = None
+
+    def _roundoff(self, system, K, x):
+        """Each block's round-off level of the residual, :attr:`rfloor`: ``ROUNDOFF``
+        times the largest ``sum_j |K_ij| |x_j|`` over its rows (the size of the terms
+        that cancel in ``R_i``). A block whose residual is below it has converged as far
+        as arithmetic allows (e.g. the mass rows of a flow that satisfies them exactly,
+        whose residual is round-off from the start and would never fall relative to its
+        own first value)."""
+        s = _abs_product(K, np.abs(x))
+        for n, sl in system.blocks.items():
+            v = s[sl].max(initial=0.0)
+            # a non-finite Jacobian exempts nothing (it is reported when factorized)
+            self.rfloor[n] = ROUNDOFF * v if np.isfinite(v) else 0.0
+
+    def _release_factor(self):
+        """Free the factors before the next Jacobian is assembled (they are stale)."""
+        release = getattr(self.linear, "release_factor", None)
+        if release is not None:
+            release()
+        self.factored = False
+
+    def factor(self, system, K, x):
+        """Factorize ``K`` (the Jacobian of ``system`` at ``x``)."""
+        t = system.t
+        row = _nonfinite_row(K)
+        if row is not None:
+            raise NewtonError(f"Jacobian rows of block {_block_of(system, row)!r} are not "
+                              f"finite at t = {t:.6g} s")
+        trim_heap()           # the assembly's freed temporaries, before the peak
+        try:
+            self.linear.factor(K, overwrite=True)
+        except (RuntimeError, ValueError) as exc:   # SuperLU: "Factor is exactly singular"
+            raise NewtonError(f"factorization of the Jacobian failed at t = {t:.6g} s: "
+                              f"{exc}") from None
+        level = getattr(system, "level", None)
+        self.jac_point = (x.copy(), None if level is None else level.without_cache())
+        self.factored = True
+        self.rate = None
+
+    def solve(self, system: NonlinearSystem, x):
+        """Solve ``system`` from ``x`` (constraint values already in ``x``); returns ``(x,
+        linear solves)``; :class:`NewtonError` if it does not converge."""
+        opts, stats, t = self.opts, self.stats, system.t
+        blocks, fixed = system.blocks, system.fixed
+        history, ref = [], None
+        fresh = not opts.lag or not self.factored
+        nsolve, incs = 0, []
+        just_fresh = False
+        K = None
+        for it in range(opts.max_iter + 1):
+            t0 = time.perf_counter()
+            # non-finite values are detected below and reported as NewtonError
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                if fresh:
+                    self._release_factor()
+                    R, K = system.jacobian(x)
+                else:
+                    R = system.residual(x)
+            R[fixed] = 0.0
+            t1 = time.perf_counter()
+            stats.assembly_s += t1 - t0
+            stats.residuals += 1
+            if fresh:
+                stats.jacobians += 1
+                stats.jacobian_s += t1 - t0
+            norms = {n: np.abs(R[s]).max(initial=0.0) for n, s in blocks.items()}
+            bad = [n for n, v in norms.items() if not np.isfinite(v)]
+            if bad:
+                raise NewtonError(f"residual of block {bad[0]!r} is not finite at t = {t:.6g} s "
+                                  f"(Newton iteration {it}"
+                                  + ("; scaled residual history: "
+                                     + ", ".join(f"{h:.2e}" for h in history) if history else "")
+                                  + ")")
+            if fresh:
+                self._roundoff(system, K, x)
+            if ref is None:
+                for n, v in norms.items():
+                    self.rscale[n] = max(self.rscale.get(n, 0.0), v)
+                ref = dict(self.rscale)
+            live = [n for n in norms if ref[n] > 0 and norms[n] > self.rfloor.get(n, 0.0)]
+            history.append(max((norms[n] / ref[n] for n in live), default=0.0))
+            if history[-1] <= opts.newton_rtol:
+                return x, nsolve
+            if (len(history) > 2 and history[-1] <= opts.floor_tol
+                    and history[-1] > 0.5 * min(history[-3:-1]) and just_fresh):
+                return x, nsolve      # round-off floor reached with a fresh Jacobian
+            if it == opts.max_iter:
+                break
+            if not fresh and len(history) > 1 and history[-1] > opts.refresh_ratio * history[-2]:
+                fresh = True          # contraction too slow: rebuild the Jacobian, redo
+                incs = []
+                continue
+            just_fresh = fresh
+            if fresh:
+                self.factor(system, K, x)
+                K = None              # the solver owns (and has scaled) the matrix now
+                stats.factorizations += 1
+                stats.factor_s += time.perf_counter() - t1
+                fresh = False
+            t2 = time.perf_counter()
+            dx = self.linear.solve(-R, rtol=opts.linear_rtol)
+            stats.solve_s += time.perf_counter() - t2
+            nsolve += 1
+            if not np.isfinite(dx).all():
+                name = _block_of(system, int(np.argmax(~np.isfinite(dx))))
+                raise NewtonError(f"Newton increment of block {name!r} is not finite at t = "
+                                  f"{t:.6g} s (iteration {it}; singular or non-finite Jacobian)")
+            x = x + dx
+            system.check(x)
+            inc = max(np.abs(dx[s]).max(initial=0.0) / max(np.abs(x[s]).max(initial=0.0), 1e-300)
+                      for s in blocks.values() if s.stop > s.start)
+            incs.append(inc)
+            rho = incs[-1] / incs[-2] if len(incs) > 1 and incs[-2] > 0 else self.rate
+            if len(incs) > 1:
+                self.rate = rho
+            if inc <= opts.newton_xtol or (rho is not None and rho < 1
+                                    and rho / (1 - rho) * inc <= opts.newton_xtol):
+                if rho is not None and rho > opts.max_rate:
+                    self.factored = False     # aged: a fresh Jacobian for the next system
+                return x, nsolve
+        raise NewtonError(f"Newton did not converge at t = {t:.6g} s after {opts.max_iter} "
+                          f"iterations; scaled residual history: "
+                          + ", ".join(f"{h:.2e}" for h in history))
+
+
+def _abs_product(K, v):
+    """``|K| v``: a CSR matrix, or a distributed one (:mod:`skporo.parallel.petsc`)."""
+    if hasattr(K, "abs_product"):
+        return K.abs_product(v)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return sps.csr_matrix((np.abs(K.data), K.indices, K.indptr), shape=K.shape) @ v
+
+
+def _nonfinite_row(K):
+    """A row of ``K`` with a non-finite entry, or None."""
+    if hasattr(K, "nonfinite_row"):
+        return K.nonfinite_row()
+    if np.isfinite(K.data).all():
+        return None
+    return int(np.searchsorted(K.indptr, np.argmax(~np.isfinite(K.data)), "right") - 1)
+
+
+def _block_of(system, i) -> str:
+    for name, s in system.blocks.items():
+        if s.start <= i < s.stop:
+            return name
+    return "?"
