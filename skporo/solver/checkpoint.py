@@ -4,6 +4,14 @@ and the automatic checkpointing of every run inside a :func:`checkpointing` bloc
 A checkpoint holds both BDF history levels, time and step, the cut-back state, Newton's
 residual scales and the linearisation point of its lagged Jacobian, the snapshots so far,
 the options and a hash of the problem: a resumed run continues bitwise.
+
+Every file also holds a sha256 digest over all its arrays (name, dtype, shape, bytes; the
+metadata is one of them), checked before anything is read from it; the metadata's keys,
+types and ranges and the arrays' dtypes, shapes and finiteness are checked after. A
+damaged, truncated, edited or malformed checkpoint is one ``ValueError`` naming the file
+and what is wrong. The digest has no secret: it detects corruption and edits by hand,
+not a forger who recomputes it (the checks after it still refuse what the run cannot
+have written).
 """
 
 from __future__ import annotations
@@ -20,11 +28,19 @@ import numpy as np
 from ..io import atomic_write
 from ..model.materials import NUMBERS
 from ..model.problem import _element_points, _facet_points
-from .bdf import History, TimeLevel
+from .bdf import MAX_ORDER, History, TimeLevel
+from .options import Stats
 
 #: Format version of the checkpoint files (2: the lagged Jacobian's time level stored
-#: whole, ``jac_level``; 3: three history levels with their times, Newton's rate).
-CHECKPOINT_VERSION = 3
+#: whole, ``jac_level``; 3: three history levels with their times, Newton's rate; 4: the
+#: digest over every array, ``digest``).
+CHECKPOINT_VERSION = 4
+
+#: Name of the array holding the digest (:func:`digest`) of all the others.
+DIGEST = "digest"
+
+#: Most history levels a checkpoint holds (:class:`~skporo.solver.bdf.History` depth).
+MAX_HIST = 3
 
 #: Options that must agree between a checkpoint and the run resuming from it.
 RESUME_OPTIONS = ("dt", "order", "newton_rtol", "newton_xtol", "max_iter", "lag", "refresh_ratio",
@@ -162,27 +178,201 @@ def write(solver, opts, n, nsteps, hist, prev, level, successes, result):
     arrays["out_x"] = np.array(result.states).reshape(-1, solver.layout.size)
     arrays["out_vs"] = np.array(result.solid_velocities).reshape(-1, solver.layout.size)
     arrays["meta"] = np.array(json.dumps(meta))
+    arrays[DIGEST] = np.array(digest(arrays))
     atomic_write(opts.checkpoint, lambda f: np.savez(f, **arrays))
+
+
+def digest(arrays) -> str:
+    """sha256 (hex) over every array of a checkpoint but :data:`DIGEST`: name, dtype,
+    shape and bytes, in the order of the names (the metadata is the array ``meta``)."""
+    h = hashlib.sha256(b"skporo-checkpoint\0")
+    for name in sorted(arrays):
+        if name == DIGEST:
+            continue
+        a = np.asarray(arrays[name])
+        h.update(f"{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _read(path):
+    """``(arrays, meta)`` of a checkpoint file whose digest matches (no pickle); a
+    ``ValueError`` naming the file for any damage (not a zip, truncated, a bad CRC, no
+    or malformed metadata, another format version, a digest that does not match)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - any damage: BadZipFile, EOFError, zlib.error
+        raise ValueError(f"resume: {str(path)!r} is not a readable skporo checkpoint "
+                         f"(damaged or truncated? {type(exc).__name__}: {exc})") from None
+    raw = data.get("meta")
+    if raw is None or raw.dtype.kind != "U" or raw.ndim != 0:
+        raise ValueError(f"resume: {str(path)!r} is not a skporo checkpoint (no metadata)")
+    try:
+        meta = json.loads(str(raw))
+    except (ValueError, RecursionError) as exc:
+        raise ValueError(f"resume: {str(path)!r}: its metadata is not valid JSON "
+                         f"({type(exc).__name__})") from None
+    if not isinstance(meta, dict) or meta.get("format") != "skporo-checkpoint":
+        raise ValueError(f"resume: {str(path)!r} is not a skporo checkpoint")
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"resume: {str(path)!r} has checkpoint format version "
+                         f"{meta.get('version')!r}, this skporo reads {CHECKPOINT_VERSION}")
+    stored = data.pop(DIGEST, None)
+    if stored is None or stored.dtype.kind != "U" or str(stored) != digest(data):
+        raise ValueError(f"resume: {str(path)!r} does not match its digest: the file was "
+                         "damaged or edited after skporo wrote it; remove it to start that "
+                         "run again")
+    return data, meta
+
+
+class _Meta:
+    """Typed access to a checkpoint's metadata: every getter raises a ``ValueError``
+    naming the file and the key (``options.dt``, ``jac_level.a``) if it is missing or of
+    the wrong type or range."""
+
+    def __init__(self, path, meta):
+        self.path, self.meta = path, meta
+
+    def error(self, key, what):
+        return ValueError(f"resume: {str(self.path)!r}: metadata {key!r} {what}")
+
+    def get(self, key, d=None, name=None):
+        d = self.meta if d is None else d
+        if key not in d:
+            raise self.error(name or key, "is missing")
+        return d[key]
+
+    def integer(self, key, lo=None, hi=None, d=None, name=None):
+        v = self.get(key, d, name)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.error(name or key, f"= {_short(v)} is not an integer")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise self.error(name or key, f"= {v} is out of range ({lo} to "
+                             f"{'any' if hi is None else hi})")
+        return v
+
+    def number(self, key, lo=None, d=None, name=None):
+        return self._number(self.get(key, d, name), name or key, lo)
+
+    def _number(self, v, name, lo=None):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise self.error(name, f"= {_short(v)} is not a finite number")
+        if lo is not None and v < lo:
+            raise self.error(name, f"= {v!r} is below {lo}")
+        return float(v)
+
+    def numbers(self, key, size=None, d=None, name=None):
+        v = self.get(key, d, name)
+        if not isinstance(v, list) or (size is not None and len(v) != size):
+            raise self.error(name or key, f"= {_short(v)} is not a list of "
+                             f"{'' if size is None else f'{size} '}numbers")
+        return [self._number(e, f"{name or key}[{i}]") for i, e in enumerate(v)]
+
+    def of_type(self, key, kind, d=None, name=None):
+        v = self.get(key, d, name)
+        if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
+            raise self.error(name or key, f"= {_short(v)} is not a {kind.__name__}")
+        return v
+
+
+def _short(v, limit=40) -> str:
+    text = repr(v)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _check_arrays(m: _Meta, data, hist, nout, factored):
+    """The arrays a checkpoint of ``m`` must hold, each float64, one state (or ``nout``
+    snapshots) of ``dofs`` values, all finite; no other."""
+    dofs = m.meta["dofs"]
+    want = {f"{k}{j}": (dofs,) for j in range(hist) for k in ("x", "vs")}
+    want.update(out_x=(nout, dofs), out_vs=(nout, dofs))
+    if factored:
+        want.update({f"jac_{k}": (dofs,) for k in ("x", "h_vs", "h_as", "h_v")})
+    extra = sorted(set(data) - set(want) - {"meta"})
+    if extra:
+        raise ValueError(f"resume: {str(m.path)!r}: unexpected array {extra[0]!r}")
+    for name, shape in want.items():
+        a = data.get(name)
+        if a is None:
+            raise ValueError(f"resume: {str(m.path)!r}: array {name!r} is missing")
+        if a.dtype != np.float64 or a.shape != shape:
+            raise ValueError(f"resume: {str(m.path)!r}: array {name!r} is {a.dtype} of shape "
+                             f"{a.shape}, not float64 of shape {shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"resume: {str(m.path)!r}: array {name!r} holds non-finite "
+                             "values")
+
+
+def _check_meta(m: _Meta, data, solver, opts):
+    """Every key :func:`load` reads, of the type and in the range :func:`write` gives it:
+    the step ``n`` in ``1 .. nsteps`` with ``t = n dt`` and the history's newest time
+    ``t``, the cut-back state within ``dt_min``'s levels, finite non-negative residual
+    scales of the layout's blocks, known statistics; then the arrays
+    (:func:`_check_arrays`)."""
+    m.of_type("problem_hash", str)
+    m.integer("dofs", lo=1)
+    options = m.of_type("options", dict)
+    for k in RESUME_OPTIONS:
+        m.get(k, options, f"options.{k}")
+    nsteps = m.integer("nsteps", lo=1)
+    n = m.integer("n", lo=1, hi=nsteps)
+    t = m.number("t")
+    if t != n * opts.dt:
+        raise m.error("t", f"= {t!r} disagrees with 'n' = {n} (t = n dt, dt = {opts.dt!r})")
+    if m.of_type("complete", bool) != (n == nsteps):
+        raise m.error("complete", f"contradicts n = {n} of nsteps = {nsteps}")
+    hist = m.integer("hist", lo=1, hi=MAX_HIST)
+    times = m.numbers("hist_times", hist)
+    if times[0] != t or any(b >= a for a, b in zip(times, times[1:], strict=False)):
+        raise m.error("hist_times", f"= {times} do not decrease from t = {t!r}")
+    J = opts.min_level()
+    if m.get("prev") is not None:
+        m.integer("prev", lo=0, hi=J)
+    m.integer("level", lo=0, hi=J)
+    m.integer("successes", lo=0)
+    rscale = m.of_type("rscale", dict)
+    for k in rscale:
+        if k not in solver.layout.fields:
+            raise m.error(f"rscale.{k}", "is not a block of this problem")
+        m.number(k, lo=0.0, d=rscale, name=f"rscale.{k}")
+    stats, ref = m.of_type("stats", dict), Stats()
+    for k, v in stats.items():
+        if not hasattr(ref, k):
+            raise m.error(f"stats.{k}", "is not a statistic of a run")
+        if isinstance(getattr(ref, k), list):
+            if not isinstance(v, list) or not all(
+                    isinstance(e, int) and not isinstance(e, bool) and e >= 0 for e in v):
+                raise m.error(f"stats.{k}", f"= {_short(v)} is not a list of counts")
+        elif isinstance(getattr(ref, k), int):
+            m.integer(k, lo=0, d=stats, name=f"stats.{k}")
+        else:
+            m.number(k, lo=0.0, d=stats, name=f"stats.{k}")
+    out = m.numbers("times")
+    if any(s > t for s in out):
+        raise m.error("times", f"= {_short(out)} go beyond t = {t!r}")
+    factored = m.of_type("factored", bool)
+    if factored:
+        lv = m.of_type("jac_level", dict)
+        for k in ("t", "dt", "c"):
+            m.number(k, d=lv, name=f"jac_level.{k}")
+        a = m.numbers("a", d=lv, name="jac_level.a")
+        if not 2 <= len(a) <= MAX_ORDER + 1:
+            raise m.error("jac_level.a", f"= {a} is not a list of BDF coefficients")
+    _check_arrays(m, data, hist, len(out), factored)
 
 
 def load(solver, path, opts, nsteps, result):
     """Restore the state of a checkpoint (see :func:`write`) into ``solver`` and its
-    Newton; refactorize the lagged Jacobian at its recorded linearisation point."""
+    Newton; refactorize the lagged Jacobian at its recorded linearisation point. The
+    file is checked first (:func:`_read`: its digest; :func:`_check_meta`: every key
+    and array): ``ValueError`` naming the file and what is wrong."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"resume: no checkpoint file {str(path)!r}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-        meta = json.loads(str(data["meta"]))
-    except (OSError, ValueError, KeyError) as exc:
-        raise ValueError(f"resume: {str(path)!r} is not a readable skporo checkpoint "
-                         f"({type(exc).__name__}: {exc})") from None
-    if meta.get("format") != "skporo-checkpoint":
-        raise ValueError(f"resume: {str(path)!r} is not a skporo checkpoint")
-    if meta.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"resume: {str(path)!r} has checkpoint format version "
-                         f"{meta.get('version')}, this skporo reads {CHECKPOINT_VERSION}")
+    data, meta = _read(path)
+    _check_meta(_Meta(path, meta), data, solver, opts)
     if meta["dofs"] != solver.layout.size:
         raise ValueError(f"resume: {str(path)!r} belongs to a different problem "
                          f"({meta['dofs']} dofs, this one has {solver.layout.size})")
