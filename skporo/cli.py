@@ -143,12 +143,10 @@ def _checkpoint_dir(args, command, params):
 
 
 def _write_manifest(d, command, params, complete):
-    from .io import write_json
-    from .studies.verification import MANIFEST
+    from .studies.verification import write_manifest
 
     d.mkdir(parents=True, exist_ok=True)
-    write_json(d / MANIFEST, {"format": "skporo-study", "version": 1, "command": command,
-                              "params": params, "complete": complete})
+    write_manifest(d, {"command": command, "params": params, "complete": complete})
 
 
 #: First step [s] and final time [s] of ``skporo channel --adaptive`` (the start-up from

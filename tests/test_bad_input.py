@@ -164,15 +164,13 @@ def _link_dir(tmp, monkeypatch):
 
 
 def _study(tmp, monkeypatch, **change):
-    import json
+    from skporo.studies.verification import write_manifest
 
     case = mms.load("cjg-two-squares")
     params = study_params(case, [8, 16, 32], 1e-3, 0.1, "sw-ne", 2)
     params.update(change)
     (tmp / "ck").mkdir()
-    (tmp / "ck" / MANIFEST).write_text(json.dumps(
-        {"format": "skporo-study", "command": "mms", "params": params,
-         "study": {"levels": []}}))
+    write_manifest(tmp / "ck", {"command": "mms", "params": params, "study": {"levels": []}})
 
 
 def _empty_dir(tmp, monkeypatch):

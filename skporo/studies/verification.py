@@ -28,6 +28,9 @@ from ..studies.mms_problem import mms_problem
 #: File in a study's checkpoint directory that records its parameters and finished levels.
 MANIFEST = "study.json"
 
+#: Format version of the manifest (2: its digest, ``digest``).
+MANIFEST_VERSION = 2
+
 
 @dataclass
 class Level:
@@ -95,21 +98,55 @@ def study_params(case, levels, dt, t_end, diagonal, geometry_order):
             "diagonal": diagonal, "geometry_order": geometry_order}
 
 
+def manifest_digest(man) -> str:
+    """sha256 (hex) of a manifest's canonical JSON (sorted keys, no spaces, non-finite
+    numbers as ``null``: what :func:`write_manifest` writes, read back), without its
+    ``digest``."""
+    from ..io import jsonable
+
+    body = jsonable({k: v for k, v in man.items() if k != "digest"})
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def write_manifest(directory, man) -> None:
+    """Write ``directory/study.json`` (atomically): the manifest ``man`` (``command``,
+    ``params`` and what the study records) with its format, version and digest
+    (:func:`manifest_digest`), checked by :func:`read_manifest`."""
+    from ..io import write_json
+
+    man = {"format": "skporo-study", "version": MANIFEST_VERSION, **man}
+    man["digest"] = manifest_digest(man)
+    write_json(Path(directory) / MANIFEST, man)
+
+
 def read_manifest(directory, params=None):
-    """The manifest of a checkpointed study in ``directory``; with ``params`` (from
-    :func:`study_params`) a ``ValueError`` names any parameter that differs."""
+    """The manifest of a checkpointed study in ``directory``, checked: its format,
+    version and digest (a manifest changed after skporo wrote it is refused), its
+    ``command`` and ``params``; with ``params`` (from :func:`study_params`) a
+    ``ValueError`` names any parameter that differs."""
     path = Path(directory) / MANIFEST
     if not path.is_file():
         raise ValueError(f"resume: {str(directory)!r} holds no checkpointed study "
                          f"({MANIFEST} missing)")
     try:
         man = json.loads(path.read_text())
-        assert man.get("format") == "skporo-study"
-    except (OSError, ValueError, AssertionError) as exc:
+        assert isinstance(man, dict) and man.get("format") == "skporo-study"
+    except (OSError, ValueError, AssertionError, RecursionError) as exc:
         raise ValueError(f"resume: {str(path)!r} is not a skporo study manifest "
                          f"({type(exc).__name__})") from None
+    if man.get("version") != MANIFEST_VERSION:
+        raise ValueError(f"resume: {str(path)!r} has manifest version "
+                         f"{man.get('version')!r}, this skporo reads {MANIFEST_VERSION}; "
+                         "start the study again in another directory")
+    if man.get("digest") != manifest_digest(man):
+        raise ValueError(f"resume: {str(path)!r} does not match its digest: it was damaged "
+                         "or edited after skporo wrote it; start the study again in another "
+                         "directory")
+    if not isinstance(man.get("command"), str) or not isinstance(man.get("params"), dict):
+        raise ValueError(f"resume: {str(path)!r}: 'command' or 'params' is missing")
     if params is not None:
-        if man.get("command", "mms") != "mms":
+        if man["command"] != "mms":
             raise ValueError(f"resume: {str(directory)!r} holds a {man['command']!r} study, "
                              "not an mms study")
         for k, v in params.items():
@@ -120,12 +157,33 @@ def read_manifest(directory, params=None):
     return man
 
 
-def _write_manifest(directory, params, res):
-    from ..io import write_json
+def finished_levels(directory, man) -> dict:
+    """``{n: Level}`` of the levels an mms study's manifest ``man`` (read from
+    ``directory``) records as finished; ``ValueError`` naming the manifest and the entry
+    if one is not a level of the study."""
+    path = str(Path(directory) / MANIFEST)
+    study = man.get("study")
+    levels = study.get("levels") if isinstance(study, dict) else None
+    if not isinstance(levels, list):
+        raise ValueError(f"resume: {path!r}: 'study.levels' is missing")
+    done = {}
+    for i, lv in enumerate(levels):
+        try:
+            level = Level(**lv)
+            assert level.n in man["params"]["levels"] and level.n not in done
+            assert isinstance(level.errors, dict) and all(
+                isinstance(d, dict) and all(e is None or isinstance(e, (int, float))
+                                            for e in d.values())
+                for d in level.errors.values())
+        except (TypeError, AssertionError):
+            raise ValueError(f"resume: {path!r}: 'study.levels[{i}]' is not a finished "
+                             "level of this study") from None
+        done[level.n] = level
+    return done
 
-    write_json(Path(directory) / MANIFEST, {"format": "skporo-study", "version": 1,
-                                            "command": "mms", "params": params,
-                                            "study": res.to_json()})
+
+def _write_manifest(directory, params, res):
+    write_manifest(directory, {"command": "mms", "params": params, "study": res.to_json()})
 
 
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
@@ -166,8 +224,7 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
     if resume:
         if checkpoint_dir is None:
             raise ValueError("resume=True needs checkpoint_dir")
-        man = read_manifest(checkpoint_dir, params)
-        done = {lv["n"]: lv for lv in man["study"]["levels"]}
+        done = finished_levels(checkpoint_dir, read_manifest(checkpoint_dir, params))
     elif checkpoint_dir is not None:
         Path(checkpoint_dir).mkdir(parents=True, exist_ok=True)
         _write_manifest(checkpoint_dir, params, res)
@@ -185,7 +242,7 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
 
     for i, n in enumerate(levels):
         if n in done:
-            res.levels.append(Level(**done[n]))
+            res.levels.append(done[n])
             if progress:
                 log.info("level n = %d: finished before, taken from %s", n, MANIFEST)
             level_done(i)
