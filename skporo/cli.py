@@ -551,9 +551,9 @@ def cmd_sweep(args) -> int:
     overrides = parse_set(args.set)
     if not args.tasks:
         raise ValueError("--tasks DIR: skporo sweep needs a directory for the task results")
-    for f in args.files:                  # every file validated before any solve
-        load_run(f, overrides=overrides, quiet=True)
-    tasks = sweeps.run_file_tasks(args.files, overrides)
+    outputs = [load_run(f, overrides=overrides, quiet=True).output.directory
+               for f in args.files]       # every file validated before any solve
+    tasks = sweeps.run_file_tasks(args.files, overrides, outputs, args.tasks)
     args.solving = True
     out = sweeps.run_file_sweep(tasks, sweeps.run_tasks(
         tasks, args.tasks, args.scheduler, args.workers, progress=not args.quiet))
