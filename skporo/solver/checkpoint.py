@@ -205,7 +205,8 @@ def _read(path):
             data = {k: z[k] for k in z.files}
     except Exception as exc:  # noqa: BLE001 - any damage: BadZipFile, EOFError, zlib.error
         raise ValueError(f"resume: {str(path)!r} is not a readable skporo checkpoint "
-                         f"(damaged or truncated? {type(exc).__name__}: {exc})") from None
+                         f"(damaged, truncated or not written by skporo: {type(exc).__name__}: "
+                         f"{exc})") from None
     raw = data.get("meta")
     if raw is None or raw.dtype.kind != "U" or raw.ndim != 0:
         raise ValueError(f"resume: {str(path)!r} is not a skporo checkpoint (no metadata)")
