@@ -143,12 +143,10 @@ def _checkpoint_dir(args, command, params):
 
 
 def _write_manifest(d, command, params, complete):
-    from .io import write_json
-    from .studies.verification import MANIFEST
+    from .studies.verification import write_manifest
 
     d.mkdir(parents=True, exist_ok=True)
-    write_json(d / MANIFEST, {"format": "skporo-study", "version": 1, "command": command,
-                              "params": params, "complete": complete})
+    write_manifest(d, {"command": command, "params": params, "complete": complete})
 
 
 #: First step [s] and final time [s] of ``skporo channel --adaptive`` (the start-up from
@@ -553,9 +551,9 @@ def cmd_sweep(args) -> int:
     overrides = parse_set(args.set)
     if not args.tasks:
         raise ValueError("--tasks DIR: skporo sweep needs a directory for the task results")
-    for f in args.files:                  # every file validated before any solve
-        load_run(f, overrides=overrides, quiet=True)
-    tasks = sweeps.run_file_tasks(args.files, overrides)
+    outputs = [load_run(f, overrides=overrides, quiet=True).output.directory
+               for f in args.files]       # every file validated before any solve
+    tasks = sweeps.run_file_tasks(args.files, overrides, outputs, args.tasks)
     args.solving = True
     out = sweeps.run_file_sweep(tasks, sweeps.run_tasks(
         tasks, args.tasks, args.scheduler, args.workers, progress=not args.quiet))
