@@ -12,7 +12,7 @@ from pathlib import Path
 
 from . import cache
 from .case import CaseError, builtin_cases, case_path, read_case
-from .evaluate import build_module_text, cached_module_text, generated_path
+from .evaluate import fresh_module_text, generated_path
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -79,15 +79,12 @@ def cmd_show(args) -> int:
     return 0
 
 
-def _build(path, use_cache=False):
-    """``(module text, case name, seconds, cache entry used or None)`` of a case."""
+def _build(path, no_cache=False):
+    """``(module text, case name, seconds)`` of a case: always derived, never copied from
+    the cache (stored there unless ``no_cache``)."""
     t0 = time.perf_counter()
-    if use_cache:
-        text, name, cached = cached_module_text(path)
-    else:
-        text, der = build_module_text(path)
-        name, cached = der.spec.name, None
-    return text, name, time.perf_counter() - t0, cached
+    text, name = fresh_module_text(path, no_cache=no_cache)
+    return text, name, time.perf_counter() - t0
 
 
 def _default_out(path: Path, name: str) -> Path:
@@ -111,8 +108,8 @@ def cmd_generate(args) -> int:
     outs = [Path(args.out) if args.out else _default_out(p, read_case(p)[0].name)
             for p in paths]
     jobs = args.jobs if args.jobs is not None else min(len(paths), os.cpu_count() or 1)
-    # --check compares with a fresh generation: never from the cache
-    build = functools.partial(_build, use_cache=not (args.check or args.no_cache))
+    # every module is derived afresh; --check writes nothing, not even the cache
+    build = functools.partial(_build, no_cache=args.check or args.no_cache)
     results = None
     if jobs > 1 and len(paths) > 1:
         # the cases are independent: derive and print them in parallel processes
@@ -127,10 +124,7 @@ def cmd_generate(args) -> int:
     if results is None:
         results = [build(p) for p in paths]
     stale = 0
-    for case, out, (text, _name, dt, cached) in zip(targets, outs, results, strict=True):
-        if cached is not None and not args.quiet:
-            print(f"mms: {case}: using the cached module {cached} (--no-cache derives it "
-                  "again)", file=sys.stderr)
+    for case, out, (text, _name, dt) in zip(targets, outs, results, strict=True):
         if args.check:
             old = out.read_text() if out.is_file() else None
             if old != text:
@@ -150,7 +144,9 @@ def cmd_cache(args) -> int:
         print(f"removed {n} file(s) from {cache.cache_dir()}")
         return 0
     files = cache.entries()
-    state = " (off: SKPORO_NO_CACHE is set)" if cache.disabled() else ""
+    why = cache.untrusted(cache.cache_dir())
+    state = (" (off: SKPORO_NO_CACHE is set)" if cache.disabled() else
+             f" (not used: {why})" if why else "")
     print(f"{cache.cache_dir()}: {len(files)} cached module(s){state}")
     for f in files:
         print(f"  {f.name}  {f.stat().st_size / 1024:.0f} kB")
@@ -183,10 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="parallel processes over cases (default: one per case, at most "
                    "the number of CPUs)")
     s.add_argument("--no-cache", action="store_true",
-                   help="derive every case again: neither read nor write the derivation "
-                   "cache (also: SKPORO_NO_CACHE=1; --check never uses it)")
+                   help="do not store the derived modules in the derivation cache (a "
+                   "generated module is always derived afresh, never copied from the "
+                   "cache; also: SKPORO_NO_CACHE=1; --check never writes it)")
     s.add_argument("-q", "--quiet", action="store_true",
-                   help="no message on stderr when a cached module is used")
+                   help="accepted for compatibility (generate no longer reads the cache, "
+                   "so there is no message to silence)")
     s.set_defaults(func=cmd_generate)
     s = sub.add_parser("cache", help="show or clear the derivation cache",
                        description="The cache of generated modules of derived cases "

@@ -53,9 +53,11 @@ def build_module_text(case) -> tuple[str, Derivation]:
 def _lookup(spec, text: str) -> tuple[str | None, Path]:
     """The cached module text of a case (or None) and its cache entry's path.
 
-    The entry must pass :func:`mms.cache.read_entry` (key and digest), carry the case's
-    ``CASE`` and ``HASH`` (:func:`mms.case.case_hash`) and pass
-    :func:`mms.codegen.audit_module`; otherwise it is a miss (logged)."""
+    The entry must pass :func:`mms.cache.read_entry` (trusted place, key and digest),
+    carry the case's ``CASE`` and ``HASH`` (:func:`mms.case.case_hash`) and pass
+    :func:`mms.codegen.audit_module`; otherwise it is a miss (logged). The audit is a
+    check of the generator's output, not a sandbox: what keeps foreign code out is the
+    trust check (:func:`mms.cache.untrusted`)."""
     from .codegen import audit_module
 
     key = cache.cache_key(text, spec.name)
@@ -77,15 +79,11 @@ def _lookup(spec, text: str) -> tuple[str | None, Path]:
     return src, path
 
 
-def cached_module_text(case, no_cache: bool = False) -> tuple[str, str, Path | None]:
-    """The numpy module of ``case`` (name or TOML path), from the cache when possible.
-
-    Parameters
-    ----------
-    case : str or pathlib.Path
-        Built-in case name or TOML path.
-    no_cache : bool
-        Neither read nor write the cache (as with ``SKPORO_NO_CACHE=1``).
+def fresh_module_text(case, no_cache: bool = False) -> tuple[str, str]:
+    """The numpy module of ``case`` (name or TOML path), always derived and printed in
+    this process (what ``mms generate`` writes: a generated module is code that gets
+    committed and imported, so it never comes from the cache); unless ``no_cache`` (or
+    ``SKPORO_NO_CACHE``), it is also stored in the cache for later loads.
 
     Returns
     -------
@@ -93,20 +91,19 @@ def cached_module_text(case, no_cache: bool = False) -> tuple[str, str, Path | N
         The module, as :func:`build_module_text` prints it.
     name : str
         The case's name.
-    cached : pathlib.Path or None
-        The cache entry the text was read from, None if it was derived.
     """
     path = case_path(case)
     spec, text = read_case(path)
-    if cache.disabled(no_cache):
-        return _derive_and_print(spec, text, str(path))[0], spec.name, None
-    src, entry = _lookup(spec, text)
-    if src is not None:
-        log.info("mms cache: using %s for case %r", entry, spec.name)
-        return src, spec.name, entry
     src = _derive_and_print(spec, text, str(path))[0]
-    cache.write_entry(entry, cache.cache_key(text, spec.name), src)
-    return src, spec.name, None
+    if not cache.disabled(no_cache):
+        key = cache.cache_key(text, spec.name)
+        entry = cache.entry_path(spec.name, key)
+        why = cache.untrusted(entry)
+        if why is None:
+            cache.write_entry(entry, key, src)
+        else:
+            log.warning("mms cache: not writing %s: %s", entry, why)
+    return src, spec.name
 
 
 class Case:
@@ -263,7 +260,9 @@ def _derive(spec, text: str, source: str, no_cache: bool) -> Case:
             return case
     src, _ = _derive_and_print(spec, text, source)
     case = _from_source(spec, src, spec.name)
-    if entry is not None and cache.write_entry(entry, cache.cache_key(text, spec.name), src):
+    # an untrusted place was reported by the lookup: nothing is written into it
+    if (entry is not None and cache.untrusted(entry) is None
+            and cache.write_entry(entry, cache.cache_key(text, spec.name), src)):
         case.cache_path = entry
     return case
 

@@ -26,7 +26,9 @@ derivatives together, and the result is printed as the body of a numba
 Derivation and compilation happen on first use, once per variant (dimension, solid,
 drag); the generated module is kept in the user's cache directory (beside the ``mms``
 derivation cache, keyed by a hash of this file, the sympy/numba/Python versions and the
-variant) and numba caches its compiled code there, so later runs load both (measured on
+variant; used only where :func:`mms.cache.untrusted` trusts it: owned by the user, not
+writable by group or others, no symbolic link) and numba caches its compiled code there
+(in ``__pycache__``, under the same check), so later runs load both (measured on
 2 cores: in 2D 2 s of derivation and 7 s of compilation the first time, in 3D 5-12 s and
 25-55 s (the numba compilation of the ~1700-line body dominates); after, about 1.5 s to
 import numba and load the first kernel, well under 0.1 s each further one). The variants
@@ -51,6 +53,7 @@ are structurally zero are zero arrays.
 from __future__ import annotations
 
 import functools
+import logging
 import time
 from pathlib import Path
 
@@ -60,6 +63,8 @@ from ..fem.assembly import _slots
 from . import constitutive
 
 __all__ = ["DIMS", "VOLUME_SLOTS", "has_compiled_volume", "volume_slots", "volume_tangent"]
+
+log = logging.getLogger("skporo")
 
 #: The dimensions the kernel is derived for.
 DIMS = (2, 3)
@@ -283,17 +288,19 @@ def _kernel(dim: int, solid: bool, drag: bool):
         # compile now (on a harmless point: Grad u = I), not later
         X = np.zeros((L.nx, 1))
         X[[dim + (dim + 1) * d for d in range(dim)]] = 1.0
+        before = _numba_files(fn)
         fn(X, np.ones(len(_CONSTS)), np.empty((L.nouts, 1)), np.zeros((nrows, 1)))
+        _private_numba_files(fn, before)
         BUILD_TIMES[key] = (derive_s, time.perf_counter() - t1 + (t1 - t0 - derive_s))
         _KERNELS[key] = (fn, keys, nrows, source)
     return _KERNELS[key]
 
 
 def _module_text(source, keys, nrows):
-    """The kernel as a Python module (numba caches what it compiles from a real file)."""
-    return ("import math\n\nimport numba\n\n"
-            f"KEYS = {[list(k) for k in keys]!r}\nNROWS = {nrows}\n\n\n"
-            "@numba.njit(cache=True, fastmath=False)\n" + source)
+    """The kernel as a Python module (the loader, :func:`_load`, compiles it with numba;
+    numba caches what it compiles from a real file)."""
+    return ("import math\n\n"
+            f"KEYS = {[list(k) for k in keys]!r}\nNROWS = {nrows}\n\n\n" + source)
 
 
 def _cache_key(dim, solid, drag) -> str:
@@ -311,44 +318,158 @@ def _cache_key(dim, solid, drag) -> str:
     return h.hexdigest()
 
 
-def _cached_module(dim, solid, drag):
-    """``(module, source, derive seconds)`` of a variant's kernel. The generated module is
-    kept in the user's cache (``<cache>/kernels``, the directory of :mod:`mms.cache`;
-    ``SKPORO_NO_CACHE=1`` turns it off), written atomically and imported only when its
-    key and digest match; numba keeps the compiled code beside it (``cache=True``), so a
-    later run skips both the derivation and the compilation."""
-    import importlib.util
-    import sys
-    import tempfile
+_LABEL = "kernel cache"
 
+
+def _kernel_dir():
+    """``<cache root>/kernels`` if the cache is on and the directory is trusted (created
+    0700 if missing, :func:`mms.cache.make_private_dir`), else None (with a warning)."""
+    from mms import cache
+
+    if cache.disabled():
+        return None
+    kdir = cache.cache_root() / "kernels"
+    why = cache.make_private_dir(kdir)
+    if why is not None:
+        log.warning("%s: not using %s: %s; compiling the kernel in memory (nothing is "
+                    "written there)", _LABEL, kdir, why)
+        return None
+    return kdir
+
+
+def _numba_cache_ok(kdir: Path) -> bool:
+    """Whether numba may keep its compiled code in ``kdir/__pycache__``: the directory
+    (created 0700 if missing) and every file in it pass :func:`mms.cache.untrusted`
+    (numba's index is a pickle: loading one runs code). Otherwise a warning."""
+    from mms import cache
+
+    pyc = kdir / "__pycache__"
+    why = cache.make_private_dir(pyc) or cache.untrusted(pyc, contents=True)
+    if why is not None:
+        log.warning("%s: not using numba's cache %s: %s; compiling the kernel in memory",
+                    _LABEL, pyc, why)
+        return False
+    return True
+
+
+def _cached_module(dim, solid, drag):
+    """``(module, source, derive seconds)`` of a variant's kernel.
+
+    The generated module is kept in the user's cache (``<cache root>/kernels``, beside
+    the directory of :mod:`mms.cache`; ``SKPORO_NO_CACHE=1`` turns it off), written
+    atomically and used only when the directory and the entry are trusted and its key
+    and digest match (:func:`mms.cache.read_entry`, the rules of the derivation cache).
+    numba keeps the compiled code beside it (``kernels/__pycache__``) when that directory
+    and every file in it are trusted too, so a later run skips both the derivation and
+    the compilation. Anything untrusted is not used and nothing is written into it (a
+    warning on the ``"skporo"`` logger); the kernel is then derived again and compiled in
+    memory."""
     from mms import cache
 
     key = _cache_key(dim, solid, drag)
-    text, derive_s = None, 0.0
     variant = f"volume_{dim}d_{int(solid)}{int(drag)}"
-    path = cache.cache_dir().parent / "kernels" / f"{variant}-{key}.py"
-    if not cache.disabled():
-        text = cache.read_entry(path, key)
+    kdir = _kernel_dir()
+    path = None if kdir is None else kdir / f"{variant}-{key}.py"
+    text, derive_s = None, 0.0
+    if path is not None:
+        text = cache.read_entry(path, key, logger=log, label=_LABEL,
+                                retry="deriving the kernel again")
     if text is None:
         t0 = time.perf_counter()
         source, keys, nrows = _derive(solid, drag, dim)
         derive_s = time.perf_counter() - t0
         text = _module_text(source, keys, nrows)
-        if cache.disabled() or not cache.write_entry(path, key, text):
-            path = Path(tempfile.mkdtemp(prefix="skporo-kernel-")) / path.name
-            path.write_text(text)
+        if path is not None and (cache.untrusted(path) is not None
+                                 or not cache.write_entry(path, key, text, logger=log,
+                                                          label=_LABEL)):
+            path = None
+    use_numba_cache = path is not None and _numba_cache_ok(kdir)
+    return _load(f"skporo_kernel_{variant}_{key[:16]}", text, path, use_numba_cache), \
+        text, derive_s
+
+
+def _load(name: str, text: str, path: Path | None, numba_cache: bool):
+    """The kernel module executed from ``text`` (the checked text, never re-read from
+    disk, and no ``.pyc``), its ``kernel`` compiled by numba; numba's cache is used only
+    if ``numba_cache`` and it would live in ``path``'s ``__pycache__`` (not in
+    ``NUMBA_CACHE_DIR`` or a user-wide fallback, which are not checked)."""
+    import sys
+    import types
+
+    import numba
+
+    mod = types.ModuleType(name)
     # registered under a stable name: numba's cache finds the module by it when it loads
-    name = f"skporo_kernel_{variant}_{key[:16]}"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
+    mod.__file__ = str(path) if path is not None else f"<{name}>"
+    sys.modules[name] = mod
+    try:
+        # a blank first line for the entry's header: line numbers as in the file
+        exec(compile("\n" + text, mod.__file__, "exec"), mod.__dict__)
+        mod.kernel = _jit(numba, mod.kernel, path, numba_cache)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return mod
+
+
+def _jit(numba, py_func, path: Path | None, numba_cache: bool):
+    """``py_func`` compiled lazily by numba, with numba's cache only if ``numba_cache``
+    and that cache lives in a checked directory: ``path``'s ``__pycache__`` (checked by
+    the caller), or below ``NUMBA_CACHE_DIR`` if the user set it and it passes
+    :func:`mms.cache.untrusted` (the directory and its files) with that as its root."""
+    from mms import cache
+
+    jit = numba.njit(cache=False, fastmath=False)
+    fn = jit(py_func)
+    if not numba_cache:
+        return fn
+    fn.enable_caching()
+    where = fn.stats.cache_path
+    if where is not None and Path(where) == path.parent / "__pycache__":
+        return fn
+    why = f"{where} is outside the checked cache"
+    if where is not None and numba.config.CACHE_DIR:
+        why = cache.untrusted(where, root=numba.config.CACHE_DIR, contents=True)
+        if why is None:
+            return fn
+    log.warning("%s: not using numba's cache %s: %s; compiling the kernel in memory",
+                _LABEL, where, why)
+    return jit(py_func)
+
+
+def _numba_files(fn) -> dict:
+    """``{name: (inode, mtime)}`` of the files in the numba cache directory of ``fn``."""
+    import os
+
+    where = fn.stats.cache_path
+    if where is None:
+        return {}
+    try:
+        with os.scandir(where) as it:
+            return {e.name: (e.inode(), e.stat(follow_symlinks=False).st_mtime_ns)
+                    for e in it if e.is_file(follow_symlinks=False)}
+    except OSError:
+        return {}
+
+
+def _private_numba_files(fn, before: dict) -> None:
+    """Take group and other write permission from the files numba has just written (new
+    or replaced since ``before``), owned by this user in the checked, private (0700)
+    ``__pycache__``: numba creates them with the umask (0664 under umask 002), and the
+    next run's trust check would refuse them."""
+    import os
+
+    where = fn.stats.cache_path
+    for name, ident in _numba_files(fn).items():
+        if before.get(name) == ident:
+            continue
+        p = os.path.join(where, name)
         try:
-            spec.loader.exec_module(mod)
-        except BaseException:
-            del sys.modules[name]
-            raise
-    return sys.modules[name], text, derive_s
+            st = os.lstat(p)
+            if st.st_uid == os.geteuid() and st.st_mode & 0o022:
+                os.chmod(p, st.st_mode & 0o7755)
+        except OSError:
+            pass
 
 
 def kernel_source(mat, dim: int = 2) -> str:
