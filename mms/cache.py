@@ -30,8 +30,8 @@ use it on the next load of the same case.
   symbolic link (the root itself may be one: it is the user's choice of place). An
   untrusted entry or directory is not read and nothing is written into it (a logged
   warning naming the path and the reason); the case is derived again in memory. The
-  cache's directories are created with mode 0700 (:func:`make_private_dir`), whatever the
-  umask, like ``~/.ssh``. The same rules guard the kernel cache of
+  cache's directories are created with mode 0700 (:func:`make_private_dir`; a umask can
+  only take more away), like ``~/.ssh``, and its entries with mode 0600. The same rules guard the kernel cache of
   :mod:`skporo.model.kernels` (``<root>/kernels``).
 * **Off.** ``no_cache=True`` in :func:`mms.load` / :func:`mms.loads`, ``--no-cache`` on
   the command line, or the environment variable ``SKPORO_NO_CACHE`` set to anything but

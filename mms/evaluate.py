@@ -85,6 +85,13 @@ def fresh_module_text(case, no_cache: bool = False) -> tuple[str, str]:
     committed and imported, so it never comes from the cache); unless ``no_cache`` (or
     ``SKPORO_NO_CACHE``), it is also stored in the cache for later loads.
 
+    Parameters
+    ----------
+    case : str or pathlib.Path
+        Built-in case name or TOML path.
+    no_cache : bool
+        Do not store the module in the cache.
+
     Returns
     -------
     text : str

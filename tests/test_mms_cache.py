@@ -289,11 +289,16 @@ def test_builtin_case_keeps_its_committed_module(tmp_path, monkeypatch):
     assert not (tmp_path / "c").exists()
 
 
-def test_cli_generate_reports_the_cache(env, tmp_path, capsys):
+def test_cli_generate_derives_afresh(env, tmp_path, capsys, monkeypatch):
+    """``mms generate`` never copies a module from the cache (it writes code that gets
+    committed and imported): it derives the case, with the same text as the entry."""
     out = tmp_path / "out.py"
+    calls = []
+    real = mms.evaluate._derive_and_print
+    monkeypatch.setattr("mms.evaluate._derive_and_print",
+                        lambda *a: calls.append(1) or real(*a))
     assert main(["generate", str(env.path), "--out", str(out)]) == 0
-    err = capsys.readouterr().err
-    assert "using the cached module" in err and str(_entry(env)) in err
+    assert calls and "cached" not in capsys.readouterr().err
     body = _entry(env).read_bytes().split(b"\n", 1)[1]
     assert out.read_bytes() == body
     assert main(["generate", str(env.path), "--out", str(out), "--quiet"]) == 0
