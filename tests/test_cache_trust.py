@@ -28,7 +28,7 @@ import pytest
 import mms
 from mms import cache
 from mms.cli import main
-from mms.evaluate import _from_source, build_module_text
+from mms.evaluate import Case, build_module_text
 
 TINY = """\
 name = "tiny-trust"
@@ -73,7 +73,10 @@ def fresh(tmp_path_factory):
     path = tmp_path_factory.mktemp("case") / "tiny.toml"
     path.write_text(TINY)
     text, der = build_module_text(path)
-    return SimpleNamespace(path=path, text=text, case=_from_source(der.spec, text, "fresh"))
+    namespace: dict = {}
+    exec(compile(text, "<fresh>", "exec"), namespace)
+    case = Case(der.spec, namespace["FUNCTIONS"], namespace.get("GROUPS"))
+    return SimpleNamespace(path=path, text=text, case=case)
 
 
 @pytest.fixture
