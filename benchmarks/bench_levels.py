@@ -82,7 +82,8 @@ def row(r):
     jac = "-" if r["jacobian_s"] is None else f"{r['jacobian_s']:.1f}"
     return (f"{r['n']:>4} {r['dofs']:>8} {r['wall_s']:>8.1f} {res_s:>8.1f} {jac:>7} "
             f"{r['factor_s']:>7.1f} {r['solve_s']:>7.1f} {r['solves_per_step']:>6.2f} "
-            f"{r['factorizations']:>5} {r['peak_rss_mb']:>8.0f}  u_s L2 {r['errors']['u_s']['L2']:.4e}")
+            f"{r['factorizations']:>5} {r['peak_rss_mb']:>8.0f}  "
+            f"u_s L2 {r['errors']['u_s']['L2']:.4e}")
 
 
 HEADER = (f"{'n':>4} {'dofs':>8} {'wall s':>8} {'resid s':>8} {'jac s':>7} {'fact s':>7} "

@@ -31,8 +31,8 @@ use it on the next load of the same case.
   untrusted entry or directory is not read and nothing is written into it (a logged
   warning naming the path and the reason); the case is derived again in memory. The
   cache's directories are created with mode 0700 (:func:`make_private_dir`; a umask can
-  only take more away), like ``~/.ssh``, and its entries with mode 0600. The same rules guard the kernel cache of
-  :mod:`skporo.model.kernels` (``<root>/kernels``).
+  only take more away), like ``~/.ssh``, and its entries with mode 0600. The same rules
+  guard the kernel cache of :mod:`skporo.model.kernels` (``<root>/kernels``).
 * **Off.** ``no_cache=True`` in :func:`mms.load` / :func:`mms.loads`, ``--no-cache`` on
   the command line, or the environment variable ``SKPORO_NO_CACHE`` set to anything but
   ``""``, ``0``, ``false`` or ``no``: nothing is read or written. A cache directory that

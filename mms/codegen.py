@@ -299,10 +299,10 @@ def _kernel(der: Derivation, name: str, comps, rows) -> list[str]:
     sub, red = sp.cse(exprs, symbols=sp.numbered_symbols("r"), optimizations=None,
                       order="none")
     lhs = [s for s, _ in nodes]
-    nodes = _toposort(list(sub) + list(zip(lhs, red[:len(lhs)])))
+    nodes = _toposort(list(sub) + list(zip(lhs, red[:len(lhs)], strict=True)))
     outs = red[len(lhs):]
     # free every temporary after its last use: the working set of a chunk stays small
-    stmts = [(s, e) for s, e in nodes] + [(row, e) for row, e in zip(rows, outs)]
+    stmts = [(s, e) for s, e in nodes] + [(row, e) for row, e in zip(rows, outs, strict=True)]
     names = {s for s, _ in nodes}
     last = {}
     for i, (_, e) in enumerate(stmts):

@@ -595,9 +595,9 @@ def main(argv=None) -> int:
         print(f"skporo: error: {msg}", file=sys.stderr)
         return code
 
-    from .solver import DataError, NewtonError
-
     from mms.pipes import quiet_broken_pipe
+
+    from .solver import DataError, NewtonError
 
     try:
         with quiet_broken_pipe():      # skporo mms --format csv | head: the study goes on

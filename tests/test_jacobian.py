@@ -60,7 +60,8 @@ def test_taylor_every_block(setup):
             lin = np.abs(Kd[sr]).max()
             if lin == 0:
                 continue   # structurally uncoupled
-            rem = np.array([np.abs(R[sr] - R0[sr] - e * Kd[sr]).max() for e, R in zip(eps, Rs)])
+            rem = np.array([np.abs(R[sr] - R0[sr] - e * Kd[sr]).max()
+                            for e, R in zip(eps, Rs, strict=True)])
             # a block that is linear in the trial field has a remainder at round-off level
             if rem.max() < 1e-9 * lin * eps.max():
                 checked += 1

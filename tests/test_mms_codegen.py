@@ -84,7 +84,7 @@ def test_generated_equals_sympy(setup, where):
     keys = (INTERFACE_SOURCES + INTERFACE_FIELDS) if is_itf else (VOLUME_SOURCES + VOLUME_FIELDS)
     Xs, Ys, ts = _points(case, where, rng, 3)
     worst = 0.0
-    for X0, Y0, t0 in zip(Xs, Ys, ts):
+    for X0, Y0, t0 in zip(Xs, Ys, ts, strict=True):
         ref = high_precision(der, keys, where, (X0, Y0, t0))
         grouped = case.sources(np.array([X0]), np.array([Y0]), t0, where)
         for k in keys:

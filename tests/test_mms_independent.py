@@ -119,7 +119,7 @@ class Model:
         q["Finv"] = Fi = inv(F)
         phi_s = mat_.phi_Rs / J
         q["phi_f"] = phi_f = 1 - phi_s
-        q["grad_x_p"] = gxp = matvec(T_(Fi), Gp)
+        q["grad_x_p"] = matvec(T_(Fi), Gp)
         w = v - v_s
         q["v_flt"] = phi_f * w
         Lf = mat(Gv, Fi)
@@ -186,7 +186,9 @@ class Model:
         from mms.derive import X as SX
         from mms.derive import Y as SY
         ls = sp.lambdify((SX, SY), itf.level_set, "numpy")
-        lsf = lambda X, Y, t: np.broadcast_to(np.asarray(ls(X, Y), float), np.shape(X)) + 0 * t
+        def lsf(X, Y, t):
+            return np.broadcast_to(np.asarray(ls(X, Y), float), np.shape(X)) + 0 * t
+
         g = grad(lsf, self.hX)(X, Y, t)
         m_s = g / np.sqrt((g ** 2).sum(0))
         # Nanson (F, J are continuous across S: take the minus side's)

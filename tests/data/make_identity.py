@@ -18,8 +18,9 @@ with the tree to record on ``sys.path``:
 
 import sys
 
-import mms
 import numpy as np
+
+import mms
 
 try:
     from skporo.mms_problem import mms_problem

@@ -1,3 +1,0 @@
-"""The model of the paper: the problem statement (:mod:`.problem`), materials
-(:mod:`.materials`), the constitutive laws (:mod:`.constitutive`, one to one with
-:mod:`mms.laws`) and the weak form by equation (:mod:`.weakform`)."""
