@@ -89,7 +89,9 @@ def _check_outputs(args):
     if len(set(files.values())) < len(files):
         raise ValueError(" and ".join(files) + " name the same file")
     if getattr(args, "vtu", None):
-        check_output_dir(args.vtu, "--vtu")
+        from .post.output import check_vtu_directory
+
+        check_vtu_directory(args.vtu, "--vtu")   # a file skporo did not write: refused
     if getattr(args, "series", None):
         check_output_dir(args.series, "--series")
 

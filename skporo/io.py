@@ -12,16 +12,28 @@ the writer; :func:`check_output_file` (used by the CLI before any solve) require
 In a distributed run (``mpirun``, :mod:`skporo.parallel`) every rank holds the same
 solution, and only rank 0 writes (:func:`is_writer`): on the other ranks
 :func:`atomic_write` does nothing and :func:`replace_directory` discards its directory.
+
+Output directories and their manifest: every directory skporo writes as a whole (a run's
+output, a series) or fills file by file (``--vtu``) holds :data:`MANIFEST`
+(``skporo-manifest.json``), the list of every file skporo wrote there with its size and
+SHA-256 (:func:`write_manifest`, :func:`record_files`). An existing directory is replaced,
+or files in it overwritten or removed, only if every entry in it (recursively) is in its
+manifest with the same size and digest (:func:`check_own_directory`): a file skporo did
+not write (a user's ``thesis.tex``, a ``notes.txt`` added to an earlier output), a
+modified one (an edited CSV), a symlink or a foreign subdirectory makes it refuse with
+one line naming the directory and the first such entry, and nothing is deleted. New
+directories get the user's umask (``0777 & ~umask``, :func:`make_temp_dir`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 import stat
 import tempfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -134,9 +146,7 @@ def atomic_write(path, write) -> None:
         try:
             mode = stat.S_IMODE(os.stat(real).st_mode)
         except FileNotFoundError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
+            mode = 0o666 & ~current_umask()
         os.chmod(tmp, mode)   # mkstemp creates 0600
         os.replace(tmp, real)
     except BaseException:
@@ -151,16 +161,20 @@ def atomic_write_bytes(path, data: bytes) -> None:
     atomic_write(path, lambda f: f.write(data))
 
 
-def replace_directory(tmp, target) -> None:
+def replace_directory(tmp, target, what="output directory") -> None:
     """Put the finished directory ``tmp`` at ``target``, replacing what is there (the old
     directory is moved aside first and restored if the swap fails), so that a reader
-    sees either the previous output or the new one, never a mix."""
+    sees either the previous output or the new one, never a mix. An existing ``target``
+    is checked first (:func:`check_own_directory`, naming ``what``): it is replaced only
+    if it holds nothing but files skporo wrote, unchanged."""
     import shutil
 
     tmp, target = Path(tmp), Path(target)
     if not is_writer():
         shutil.rmtree(tmp, ignore_errors=True)
         return
+    if os.path.lexists(target):
+        check_own_directory(target, what)
     if not target.exists():
         os.replace(tmp, target)
         return
@@ -172,6 +186,191 @@ def replace_directory(tmp, target) -> None:
         os.replace(old, target)
         raise
     shutil.rmtree(old, ignore_errors=True)
+
+
+# -- the manifest of an output directory -----------------------------------------------------
+#: The file listing what skporo wrote in an output directory (see the module docstring).
+MANIFEST = "skporo-manifest.json"
+#: Its ``format``.
+MANIFEST_FORMAT = "skporo-manifest"
+_REFUSE = "(move it, or choose another directory)"
+
+
+def current_umask() -> int:
+    """The process's umask (from ``/proc/self/status`` where there is one, so that no
+    other thread sees it changed; else set and restored)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return umask
+
+
+def make_temp_dir(parent, prefix) -> Path:
+    """A new, empty directory in ``parent`` (``tempfile.mkdtemp``) with the mode a
+    directory made by the user gets, ``0777 & ~umask`` (``mkdtemp`` makes it 0700): the
+    directory that becomes an output directory."""
+    tmp = Path(tempfile.mkdtemp(dir=parent, prefix=prefix))
+    os.chmod(tmp, 0o777 & ~current_umask())
+    return tmp
+
+
+def file_record(path) -> dict:
+    """``{"size": bytes, "sha256": hex digest}`` of a regular file."""
+    h = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+            size += len(chunk)
+    return {"size": size, "sha256": h.hexdigest()}
+
+
+def _walk(directory: Path, rel=PurePosixPath()):
+    """``(relative path, os.DirEntry)`` of every entry under ``directory``, sorted by name,
+    a directory before its content; symlinks are not followed."""
+    for entry in sorted(os.scandir(directory / rel), key=lambda e: e.name):
+        r = rel / entry.name
+        yield r, entry
+        if entry.is_dir(follow_symlinks=False):
+            yield from _walk(directory, r)
+
+
+def write_manifest(directory, kind: str) -> dict:
+    """Write :data:`MANIFEST` into ``directory``, which skporo has just filled: every
+    regular file and subdirectory under it, each file with its size and SHA-256. ``kind``
+    (``"run"``, ``"series"``, ...) is for the reader. Returns the manifest."""
+    d = Path(directory)
+    files, dirs = {}, []
+    for rel, entry in _walk(d):
+        if entry.is_dir(follow_symlinks=False):
+            dirs.append(str(rel))
+        elif entry.is_file(follow_symlinks=False) and str(rel) != MANIFEST:
+            files[str(rel)] = file_record(entry.path)
+    man = {"format": MANIFEST_FORMAT, "version": 1, "kind": kind, "files": files,
+           "directories": dirs}
+    write_json(d / MANIFEST, man)
+    return man
+
+
+def read_manifest(directory, what="output directory", path=None):
+    """The manifest of ``directory`` (``None`` if it has none); ``FileExistsError`` naming
+    ``what`` if :data:`MANIFEST` is there but is not a manifest skporo wrote."""
+    m = Path(directory) / MANIFEST
+    if not os.path.lexists(m):
+        return None
+    shown = str(path if path is not None else directory)
+    try:
+        if m.is_symlink() or not m.is_file():
+            raise ValueError("not a regular file")
+        man = json.loads(m.read_text())
+        if not isinstance(man, dict) or man.get("format") != MANIFEST_FORMAT:
+            raise ValueError(f"no format = {MANIFEST_FORMAT!r}")
+        files, dirs = man.get("files"), man.get("directories", [])
+        if not isinstance(files, dict) or not isinstance(dirs, list) or not all(
+                isinstance(v, dict) for v in files.values()):
+            raise ValueError("no files table")
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise FileExistsError(f"{what} {shown!r}: holds {MANIFEST!r}, which is not a "
+                              f"manifest skporo wrote ({exc}); refusing to use it "
+                              f"{_REFUSE}") from None
+    return man
+
+
+def _matches(entry, rec) -> bool:
+    """Whether the file ``entry`` has the size and digest of the manifest record ``rec``
+    (or of the one it replaces while a file is being rewritten, ``rec["before"]``)."""
+    recs = [rec] + ([rec["before"]] if isinstance(rec.get("before"), dict) else [])
+    size = entry.stat(follow_symlinks=False).st_size
+    if not any(r.get("size") == size for r in recs):
+        return False
+    digest = file_record(entry.path)["sha256"]
+    return any(r.get("size") == size and r.get("sha256") == digest for r in recs)
+
+
+def check_own_directory(path, what="output directory", action="replace it") -> dict:
+    """Check that skporo may replace ``path`` (or overwrite and remove files in it): it is
+    absent, empty, or every entry under it (recursively) is listed in its
+    :data:`MANIFEST`, each file with the size and SHA-256 recorded there.
+
+    Returns the manifest (``{"files": {}, "directories": []}`` for an absent or empty
+    directory). Raises ``FileExistsError`` naming ``what``, the directory and the first
+    entry (in name order) that skporo did not write or that changed since, and
+    ``NotADirectoryError`` if ``path`` is not a directory; nothing is touched."""
+    empty = {"format": MANIFEST_FORMAT, "version": 1, "files": {}, "directories": []}
+    if not os.path.lexists(path):
+        return empty
+    real = Path(os.path.realpath(path))
+    if not real.is_dir():
+        raise NotADirectoryError(f"{what} {str(path)!r} is not a directory")
+    man = read_manifest(real, what, path)
+    if man is None:
+        man = empty
+    files, dirs = man["files"], set(man.get("directories", []))
+    for rel, entry in _walk(real):
+        name = str(rel)
+        if name == MANIFEST:
+            continue
+        if entry.is_dir(follow_symlinks=False) and not entry.is_symlink() and name in dirs:
+            continue
+        rec = files.get(name)
+        if entry.is_symlink() or not entry.is_file(follow_symlinks=False) or rec is None:
+            shown = name + "/" if entry.is_dir(follow_symlinks=False) else name
+            raise FileExistsError(f"{what} {str(path)!r}: holds {shown!r}, which skporo did "
+                                  f"not write; refusing to {action} {_REFUSE}")
+        if not _matches(entry, rec):
+            raise FileExistsError(f"{what} {str(path)!r}: holds {name!r}, which was changed "
+                                  f"after skporo wrote it; refusing to {action} {_REFUSE}")
+    return man
+
+
+def record_files(directory, group: str, written, kind: str) -> None:
+    """Update the manifest of ``directory``, which skporo fills file by file (``--vtu``):
+    the files ``written`` (paths in it, just written) replace the earlier files of
+    ``group`` (a prefix: one level, one ``mu_S``); those earlier files that were not
+    written again are deleted (they are listed in the manifest, so skporo wrote them), so
+    that no stale frame of an earlier output stays beside the new ones. Call
+    :func:`check_own_directory` first. Nothing on a rank that is not the writer."""
+    if not is_writer():
+        return
+    d = Path(directory)
+    man = read_manifest(d) or {"format": MANIFEST_FORMAT, "version": 1, "kind": kind,
+                               "files": {}, "directories": []}
+    names = {Path(p).name for p in written}
+    for name, rec in list(man["files"].items()):
+        if rec.get("group") == group and name not in names:
+            stale = d / name
+            if "/" not in name and name not in ("", ".", "..") and stale.is_file() \
+                    and not stale.is_symlink():
+                stale.unlink()
+            del man["files"][name]
+    for name in names:
+        man["files"][name] = {**file_record(d / name), "group": group}
+    write_json(d / MANIFEST, man)
+
+
+def announce_files(directory, group: str, pending: dict, kind: str) -> None:
+    """Before overwriting files of ``directory`` (``--vtu``): record in its manifest the
+    size and digest each will have (``pending``: ``name -> file_record``), keeping the
+    current record as ``before``, so that a write interrupted half-way leaves files the
+    manifest still vouches for (old or new content); :func:`record_files` afterwards.
+    Nothing on a rank that is not the writer."""
+    if not is_writer():
+        return
+    d = Path(directory)
+    man = read_manifest(d) or {"format": MANIFEST_FORMAT, "version": 1, "kind": kind,
+                               "files": {}, "directories": []}
+    for name, rec in pending.items():
+        old = man["files"].get(name)
+        man["files"][name] = {**rec, "group": group}
+        if old is not None:
+            man["files"][name]["before"] = {k: old[k] for k in ("size", "sha256") if k in old}
+    write_json(d / MANIFEST, man)
 
 
 def jsonable(obj):

@@ -68,7 +68,11 @@ Outputs (:func:`write_outputs`) go to one directory, written into a temporary di
 next to it that replaces it at the end, so a failed or interrupted run leaves no partial
 output: ``series/series.pvd`` (:func:`skporo.post.series.write_series`), ``samples.json``
 and ``points_<name>.csv`` / ``line_<name>.csv`` (every stored time), ``summary.json``
-(times, solver counters, interface jump norms) and ``run.toml`` (a copy of the run file).
+(times, solver counters, interface jump norms), ``run.toml`` (a copy of the run file) and
+``skporo-manifest.json`` (every file written, with its size and SHA-256). An existing
+directory is replaced only if everything in it is listed in its manifest, unchanged
+(:func:`skporo.io.check_own_directory`): checked in :func:`load_run`, before the solve,
+and again just before the replacement.
 """
 
 from __future__ import annotations
@@ -84,7 +88,6 @@ import numbers
 import os
 import re
 import shutil
-import tempfile
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1038,22 +1041,24 @@ def check_outputs(r, mesh, interfaces, out: OutputSpec):
 
 
 def check_output_directory(path: Path, source: str, label: str) -> None:
-    """``path`` can receive a run's output: absent or empty, or holding a previous run's
-    output (its ``summary.json`` says ``format = "skporo-run"``), with a writable parent
-    directory. :class:`RunFileError` naming ``label`` otherwise."""
-    from .io import check_output_dir
+    """``path`` can receive a run's output: absent or empty, or holding only files that
+    skporo wrote there, unchanged (every entry listed in its manifest with the same
+    digest, :func:`skporo.io.check_own_directory`), with a writable parent directory.
+    :class:`RunFileError` naming ``label`` and the first foreign or changed file
+    otherwise."""
+    from .io import check_output_dir, check_own_directory
 
     try:
         check_output_dir(path, label)
+        check_own_directory(path, label)
     except OSError as exc:
         raise RunFileError(f"{source}: {exc}") from None
-    if path.is_dir() and any(path.iterdir()) and not is_run_output(path):
-        raise RunFileError(f"{source}: {label} {str(path)!r} exists and holds files that are "
-                           "not a skporo run's output; refusing to replace it")
 
 
 def is_run_output(directory) -> bool:
-    """Whether ``directory`` holds the output of a run (:func:`write_outputs`)."""
+    """Whether ``directory`` holds the output of a run (:func:`write_outputs`; its
+    ``summary.json`` says so). Not a permission to replace it: that takes
+    :func:`check_output_directory`."""
     try:
         meta = json.loads((Path(directory) / "summary.json").read_text())
         return meta.get("format") == FORMAT
@@ -1403,16 +1408,17 @@ def write_outputs(run: Run, result, directory=None, wall_s=None) -> Path:
     Path
         The output directory.
     """
-    from .io import atomic_write_bytes, replace_directory, write_json
+    from .io import MANIFEST, atomic_write_bytes, make_temp_dir, replace_directory, \
+        write_json, write_manifest
     from .post.results import interface_jump_norms
     from .post.series import write_series
 
     target = Path(directory) if directory is not None else run.output.directory
     check_output_directory(target, str(run.path), "output directory")
     target = Path(os.path.realpath(target))
-    tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
+    tmp = make_temp_dir(target.parent, f".{target.name}.tmp-")
     try:
-        files = ["run.toml", "summary.json"]
+        files = ["run.toml", "summary.json", MANIFEST]
         atomic_write_bytes(tmp / "run.toml", run.text.encode())
         if run.output.series:
             write_series(result, tmp / "series", fields=run.output.series_fields)
@@ -1431,7 +1437,11 @@ def write_outputs(run: Run, result, directory=None, wall_s=None) -> Path:
                                                    result.solid_velocities[-1], s)
                            for s in run.problem.interfaces},
         })
-        replace_directory(tmp, target)
+        write_manifest(tmp, "run")
+        try:
+            replace_directory(tmp, target, "output directory")
+        except FileExistsError as exc:   # a foreign file appeared during the solve
+            raise RunFileError(f"{run.path}: {exc}") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -1465,8 +1475,8 @@ def add_run_command(subparsers):
     s.add_argument("file", metavar="FILE", help="the run file (TOML)")
     s.add_argument("--output", metavar="DIR", default=None,
                    help="output directory (default: [output] directory of the run file, "
-                   "else <FILE stem>_out beside it); replaced only if empty or a previous "
-                   "run's output")
+                   "else <FILE stem>_out beside it); replaced only if empty or holding "
+                   "nothing but files skporo wrote there, unchanged")
     s.add_argument("--set", metavar="TABLE.KEY=VALUE", action="append", default=[],
                    help="override a value of the run file, e.g. --set time.dt=1e-3 "
                    "(repeatable; the value is read as TOML)")

@@ -296,7 +296,7 @@ def test_output_directory_of_other_files_is_refused_before_the_mesh(tmp_path, mo
     foreign.mkdir()
     (foreign / "thesis.tex").write_text("precious")
     monkeypatch.setattr(geometry, "stacked_rectangles", None)   # never reached
-    with pytest.raises(RunFileError, match="holds files that are not a skporo run's output"):
+    with pytest.raises(RunFileError, match="holds 'thesis.tex', which skporo did not write"):
         load_run(write(tmp_path, TINY))
     assert (foreign / "thesis.tex").read_text() == "precious"
 

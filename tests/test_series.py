@@ -291,7 +291,8 @@ def test_bad_paths_are_refused(run, tmp_path):
     d = tmp_path / "mine"
     d.mkdir()
     (d / "notes.txt").write_text("keep")
-    with pytest.raises(FileExistsError, match="series directory .*mine.* not a skporo series"):
+    with pytest.raises(FileExistsError, match="series directory .*mine.*: holds 'notes.txt', "
+                       "which skporo did not write"):
         write_series(res, d)
     assert f.read_text() == "keep" and (d / "notes.txt").read_text() == "keep"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "mine"]

@@ -7,15 +7,39 @@ data on quadratic cells, derived fields, ``iota``, units and subdomain names; 2D
 
 On tetrahedra (3D) the files hold quadratic cells (``tetra10``, VTK's node order, which is
 scikit-fem's P2 order): the P2 fields at every P2 node, the P1 pressures interpolated to
-the mid-edge nodes (NaN off their subdomain)."""
+the mid-edge nodes (NaN off their subdomain).
+
+The directory is shared (one ``prefix`` per level or ``mu_S``) and skporo's own: its
+``skporo-manifest.json`` lists every file written with its SHA-256 and prefix
+(:func:`skporo.io.record_files`). A directory holding a file skporo did not write (or
+one changed since) is refused (:func:`check_vtu_directory`, before any solve, and again
+before writing); writing a prefix again removes that prefix's earlier frames, so no stale
+frame stays beside the new ones. Files of other prefixes stay."""
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ..io import atomic_write_bytes, check_output_dir
+from ..io import (
+    announce_files,
+    atomic_write_bytes,
+    check_output_dir,
+    check_own_directory,
+    file_record,
+    is_writer,
+    record_files,
+)
+
+
+def check_vtu_directory(directory, what="VTU directory") -> None:
+    """Before any solve: ``directory`` can receive :func:`write_vtu`'s files (absent, or
+    a directory holding nothing but files skporo wrote, unchanged); an ``OSError`` naming
+    ``what`` and the first foreign or changed file otherwise."""
+    check_output_dir(directory, what)
+    check_own_directory(directory, what, action="write into it")
 
 
 def vertex_values(solver, x, name):
@@ -63,12 +87,16 @@ def node_values(solver, x, name, b2):
 
 def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
     """Write ``prefix_<i>.vtu`` for every stored snapshot of ``result``; returns paths.
-    ``quadratic``: P2 cells with the values at every P2 node (default: in 3D only)."""
+    ``quadratic``: P2 cells with the values at every P2 node (default: in 3D only).
+    The earlier frames of ``prefix`` not written again are removed; a directory holding
+    files skporo did not write is refused (see the module docstring)."""
     import meshio
 
     mesh = solver.problem.mesh
     d = Path(directory)
-    check_output_dir(d, "VTU directory")   # a file or device there: a clear OSError
+    if not is_writer():                    # under mpirun only rank 0 writes
+        return [d / f"{prefix}_{i:04d}.vtu" for i in range(len(result.states))]
+    check_vtu_directory(d)                 # a file or device, or a user's file, there
     d.mkdir(parents=True, exist_ok=True)
     dim = mesh.dim()
     if quadratic is None:
@@ -99,11 +127,11 @@ def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
         pts = np.vstack([points, np.zeros((3 - dim, points.shape[1]))]).T
         m = meshio.Mesh(pts, cells, point_data=pdata, cell_data={"subdomain": [sub]})
         path = d / f"{prefix}_{i:04d}.vtu"
-        tmp = d / f".{path.name}.tmp.vtu"
-        try:
+        with tempfile.TemporaryDirectory(prefix="skporo-vtu-") as scratch:
+            tmp = Path(scratch) / path.name
             meshio.write(tmp, m)
+            announce_files(d, prefix, {path.name: file_record(tmp)}, "vtu")
             atomic_write_bytes(path, tmp.read_bytes())
-        finally:
-            tmp.unlink(missing_ok=True)
         paths.append(path)
+    record_files(d, prefix, paths, "vtu")
     return paths

@@ -40,8 +40,11 @@ read by ParaView, VisIt, pyvista and meshio, and quadratic cells are native to V
 
 Writing is atomic: everything goes to a temporary directory next to the target, which
 then replaces it (``os.replace``); a failed or interrupted write leaves the previous
-series (or nothing) at the path. Only an absent path, an empty directory or a series
-written before is replaced.
+series (or nothing) at the path. The series lists its files with their SHA-256 in
+``skporo-manifest.json`` (:func:`skporo.io.write_manifest`); only an absent path, an
+empty directory or one holding nothing but files skporo wrote, unchanged, is replaced
+(:func:`skporo.io.check_own_directory`: a user's file added to a series, or an edited
+frame, is refused, naming it).
 """
 
 from __future__ import annotations
@@ -49,7 +52,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,7 +59,15 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ..io import check_output_dir, replace_directory, write_json
+from ..io import (
+    check_output_dir,
+    check_own_directory,
+    is_writer,
+    make_temp_dir,
+    replace_directory,
+    write_json,
+    write_manifest,
+)
 from .probe import QUANTITIES, PointEvaluator, bases, mesh_dim, ncomp
 
 FORMAT = "skporo-series"
@@ -325,7 +335,8 @@ def _check_exact(solver, case, volume, interface, t0):
 
 def _check_target(path) -> Path:
     """The directory to write (symlinks resolved; missing parents created); refuses
-    anything but an absent path, an empty directory or a series written before."""
+    anything but an absent path, an empty directory or a directory holding nothing but
+    files skporo wrote, unchanged (:func:`skporo.io.check_own_directory`)."""
     if path is None or str(path).strip() == "":
         raise ValueError("series directory: empty path")
     real = Path(os.path.realpath(path))
@@ -335,9 +346,8 @@ def _check_target(path) -> Path:
         raise type(exc)(f"series directory {str(path)!r}: cannot create its parent "
                         f"{str(real.parent)!r} ({exc.strerror or exc})") from None
     check_output_dir(path, "series directory")
-    if real.is_dir() and any(real.iterdir()) and not is_series(real):
-        raise FileExistsError(f"series directory {str(path)!r} exists and holds files that "
-                              "are not a skporo series; refusing to replace it")
+    if is_writer():   # under mpirun rank 0 may be replacing it already
+        check_own_directory(path, "series directory")
     return real
 
 
@@ -403,7 +413,8 @@ def write_series(result, path, fields=None, exact=None):
     ----------
     result : skporo.post.results.Result
     path : str or Path
-        The series directory (created; replaced if it holds a series written before).
+        The series directory (created; replaced if it holds nothing but files skporo
+        wrote, unchanged: :func:`skporo.io.check_own_directory`).
     fields : iterable of str, optional
         Some of ``u_s, v_s, v_f, p, J, phi_f, v_flt, iota`` (default: all; ``iota`` only
         with interfaces).
@@ -421,17 +432,19 @@ def write_series(result, path, fields=None, exact=None):
     ------
     ValueError, TypeError, OSError
         Before anything is written, naming the field or path: an unknown field, a case
-        that cannot give a field, a path that is a file or a directory of other files.
+        that cannot give a field, a path that is a file or a directory holding files
+        skporo did not write (or changed since).
     """
     _check_result(result)
     solver = result.solver
     volume, interface = _check_fields(solver, fields)
     _check_exact(solver, exact, volume, interface, result.times[0])
     target = _check_target(path)
-    tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.tmp-"))
+    tmp = make_temp_dir(target.parent, f".{target.name}.tmp-")
     try:
         _write_all(result, tmp, target.name, volume, interface, exact)
-        replace_directory(tmp, target)
+        write_manifest(tmp, "series")
+        replace_directory(tmp, target, "series directory")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -174,7 +174,13 @@ def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
           h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1,
           time_options=None) -> dict:
     """Run the sweep over ``mu_S_list``, one after another; JSON-ready dict with the
-    parameters and one :func:`run_record` per ``mu_S`` (``runs``), and the wall time."""
+    parameters and one :func:`run_record` per ``mu_S`` (``runs``), and the wall time.
+    ``vtu_dir`` is checked before the mesh is built (a file skporo did not write there is
+    refused, :func:`skporo.post.output.check_vtu_directory`)."""
+    if vtu_dir is not None:
+        from ..post.output import check_vtu_directory
+
+        check_vtu_directory(vtu_dir)
     mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
     out = sweep_header(h, dt, t_end, h_circle, layer, order, time_options)
     t0 = time.perf_counter()

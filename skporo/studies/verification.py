@@ -128,6 +128,22 @@ def _write_manifest(directory, params, res):
                                             "study": res.to_json()})
 
 
+def check_level_outputs(name, levels, vtu_dir=None, series_dir=None) -> None:
+    """Before any solve: the VTU directory and each level's series directory
+    (``series_dir/<name>_n<n>``) are absent, or hold nothing but files skporo wrote there,
+    unchanged (:func:`skporo.io.check_own_directory`); an ``OSError`` naming the
+    directory and the first foreign or changed file otherwise."""
+    from ..io import check_output_dir, check_own_directory
+    from ..post.output import check_vtu_directory
+
+    if vtu_dir is not None:
+        check_vtu_directory(vtu_dir)
+    if series_dir is not None:
+        check_output_dir(series_dir, "series directory")
+        for n in levels:
+            check_own_directory(Path(series_dir) / f"{name}_n{n}", "series directory")
+
+
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
               progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None, series_dir=None,
               geometry_order=2, checkpoint_dir=None, checkpoint_every=10,
@@ -171,6 +187,7 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
     elif checkpoint_dir is not None:
         Path(checkpoint_dir).mkdir(parents=True, exist_ok=True)
         _write_manifest(checkpoint_dir, params, res)
+    check_level_outputs(case.name, [n for n in levels if n not in done], vtu_dir, series_dir)
     L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
 
     def level_done(i):
