@@ -91,7 +91,7 @@ def _check_outputs(args):
     if getattr(args, "vtu", None):
         from .post.output import check_vtu_directory
 
-        check_vtu_directory(args.vtu, "--vtu")   # a file skporo did not write: refused
+        check_vtu_directory(args.vtu, what="--vtu")   # the study checks its frames' names
     if getattr(args, "series", None):
         check_output_dir(args.series, "--series")
 

@@ -16,13 +16,15 @@ solution, and only rank 0 writes (:func:`is_writer`): on the other ranks
 Output directories and their manifest: every directory skporo writes as a whole (a run's
 output, a series) or fills file by file (``--vtu``) holds :data:`MANIFEST`
 (``skporo-manifest.json``), the list of every file skporo wrote there with its size and
-SHA-256 (:func:`write_manifest`, :func:`record_files`). An existing directory is replaced,
-or files in it overwritten or removed, only if every entry in it (recursively) is in its
-manifest with the same size and digest (:func:`check_own_directory`): a file skporo did
-not write (a user's ``thesis.tex``, a ``notes.txt`` added to an earlier output), a
-modified one (an edited CSV), a symlink or a foreign subdirectory makes it refuse with
-one line naming the directory and the first such entry, and nothing is deleted. New
-directories get the user's umask (``0777 & ~umask``, :func:`make_temp_dir`).
+SHA-256 (:func:`write_manifest`, :func:`record_files`). An existing directory is replaced
+only if every entry in it (recursively) is in its manifest with the same size and digest
+(:func:`check_own_directory`): a file skporo did not write (a user's ``thesis.tex``, a
+``notes.txt`` added to an earlier output), a modified one (an edited CSV), a symlink or
+a foreign subdirectory makes it refuse with one line naming the directory and the first
+such entry, and nothing is deleted. In a directory filled file by file, a file is
+overwritten or removed only if it is in the manifest, unchanged (:func:`check_own_files`);
+other files are left alone. New directories get the user's umask (``0777 & ~umask``,
+:func:`make_temp_dir`).
 """
 
 from __future__ import annotations
@@ -293,24 +295,41 @@ def _matches(entry, rec) -> bool:
     return any(r.get("size") == size and r.get("sha256") == digest for r in recs)
 
 
+def _check_entry(entry, name, rec, what, path, action) -> None:
+    """``FileExistsError`` unless the entry ``name`` (an ``os.DirEntry``) is a regular file
+    with the size and digest of its manifest record ``rec`` (``None``: not listed)."""
+    if entry.is_symlink() or not entry.is_file(follow_symlinks=False) or rec is None:
+        shown = name + "/" if entry.is_dir(follow_symlinks=False) else name
+        raise FileExistsError(f"{what} {str(path)!r}: holds {shown!r}, which skporo did "
+                              f"not write; refusing to {action} {_REFUSE}")
+    if not _matches(entry, rec):
+        raise FileExistsError(f"{what} {str(path)!r}: holds {name!r}, which was changed "
+                              f"after skporo wrote it; refusing to {action} {_REFUSE}")
+
+
+def _own_manifest(path, what):
+    """``(real directory or None if absent, manifest or an empty one)``."""
+    empty = {"format": MANIFEST_FORMAT, "version": 1, "files": {}, "directories": []}
+    if not os.path.lexists(path):
+        return None, empty
+    real = Path(os.path.realpath(path))
+    if not real.is_dir():
+        raise NotADirectoryError(f"{what} {str(path)!r} is not a directory")
+    return real, read_manifest(real, what, path) or empty
+
+
 def check_own_directory(path, what="output directory", action="replace it") -> dict:
-    """Check that skporo may replace ``path`` (or overwrite and remove files in it): it is
-    absent, empty, or every entry under it (recursively) is listed in its
-    :data:`MANIFEST`, each file with the size and SHA-256 recorded there.
+    """Check that skporo may replace ``path`` as a whole: it is absent, empty, or every
+    entry under it (recursively) is listed in its :data:`MANIFEST`, each file with the
+    size and SHA-256 recorded there.
 
     Returns the manifest (``{"files": {}, "directories": []}`` for an absent or empty
     directory). Raises ``FileExistsError`` naming ``what``, the directory and the first
     entry (in name order) that skporo did not write or that changed since, and
     ``NotADirectoryError`` if ``path`` is not a directory; nothing is touched."""
-    empty = {"format": MANIFEST_FORMAT, "version": 1, "files": {}, "directories": []}
-    if not os.path.lexists(path):
-        return empty
-    real = Path(os.path.realpath(path))
-    if not real.is_dir():
-        raise NotADirectoryError(f"{what} {str(path)!r} is not a directory")
-    man = read_manifest(real, what, path)
-    if man is None:
-        man = empty
+    real, man = _own_manifest(path, what)
+    if real is None:
+        return man
     files, dirs = man["files"], set(man.get("directories", []))
     for rel, entry in _walk(real):
         name = str(rel)
@@ -318,14 +337,23 @@ def check_own_directory(path, what="output directory", action="replace it") -> d
             continue
         if entry.is_dir(follow_symlinks=False) and not entry.is_symlink() and name in dirs:
             continue
-        rec = files.get(name)
-        if entry.is_symlink() or not entry.is_file(follow_symlinks=False) or rec is None:
-            shown = name + "/" if entry.is_dir(follow_symlinks=False) else name
-            raise FileExistsError(f"{what} {str(path)!r}: holds {shown!r}, which skporo did "
-                                  f"not write; refusing to {action} {_REFUSE}")
-        if not _matches(entry, rec):
-            raise FileExistsError(f"{what} {str(path)!r}: holds {name!r}, which was changed "
-                                  f"after skporo wrote it; refusing to {action} {_REFUSE}")
+        _check_entry(entry, name, files.get(name), what, path, action)
+    return man
+
+
+def check_own_files(path, touched, what="output directory", action="overwrite it") -> dict:
+    """Check that skporo may overwrite or remove the files of the directory ``path``
+    (which may hold other files: they are left alone) for which ``touched(name,
+    record)`` is true (``record``: the manifest's, or ``None``): each is listed in its
+    :data:`MANIFEST` with the same size and SHA-256. Returns the manifest; raises like
+    :func:`check_own_directory`."""
+    real, man = _own_manifest(path, what)
+    if real is None:
+        return man
+    for entry in sorted(os.scandir(real), key=lambda e: e.name):
+        rec = man["files"].get(entry.name)
+        if entry.name != MANIFEST and touched(entry.name, rec):
+            _check_entry(entry, entry.name, rec, what, path, action)
     return man
 
 
@@ -335,7 +363,7 @@ def record_files(directory, group: str, written, kind: str) -> None:
     ``group`` (a prefix: one level, one ``mu_S``); those earlier files that were not
     written again are deleted (they are listed in the manifest, so skporo wrote them), so
     that no stale frame of an earlier output stays beside the new ones. Call
-    :func:`check_own_directory` first. Nothing on a rank that is not the writer."""
+    :func:`check_own_files` first. Nothing on a rank that is not the writer."""
     if not is_writer():
         return
     d = Path(directory)

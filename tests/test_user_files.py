@@ -184,8 +184,8 @@ def test_vtu_over_a_foreign_file_is_refused_before_the_solve(tmp_path, capsys, n
     code, err = run_cli(MMS + ["--vtu", vtu], capsys)
     assert code == 2
     assert err.count("\n") == 1, err
-    assert f"--vtu {str(vtu)!r}: holds 'cjg-two-squares_n2_0000.vtu', which skporo did not " \
-           "write; refusing to write into it" in err, err
+    assert f"VTU directory {str(vtu)!r}: holds 'cjg-two-squares_n2_0000.vtu', which skporo " \
+           "did not write; refusing to overwrite it" in err, err
     assert (vtu / "cjg-two-squares_n2_0000.vtu").read_text() == "my own frame"
 
 
@@ -212,34 +212,68 @@ def tiny_result(tmp_path_factory):
     return res
 
 
-def _first_states(res, k):
-    """A copy of ``res`` with its first ``k`` snapshots."""
+def _snapshots(res, indices):
+    """A copy of ``res`` with its snapshots ``indices``, in that order."""
     from skporo.post.results import Result
 
     out = Result(res.solver)
-    for t, x, vs in list(zip(res.times, res.states, res.solid_velocities, strict=True))[:k]:
-        out.add(t, x, vs)
+    for i in indices:
+        out.add(res.times[i], res.states[i], res.solid_velocities[i])
     return out
 
 
 def test_vtu_rewrite_leaves_no_stale_frames(tmp_path, tiny_result):
     """Writing a prefix again replaces its earlier frames (listed in the manifest): the
-    frames beyond the new count are removed; another prefix's files stay."""
+    frames beyond the new count are removed; another prefix's files and a user's file
+    beside them stay; an edited frame of the prefix is refused."""
     from skporo.post.output import write_vtu
 
     solver, d = tiny_result.solver, tmp_path / "vtu"
+    d.mkdir()
+    (d / "README.txt").write_text("my notes on these frames")
     write_vtu(solver, tiny_result, d, prefix="a")
-    write_vtu(solver, _first_states(tiny_result, 1), d, prefix="b")
+    write_vtu(solver, _snapshots(tiny_result, [0]), d, prefix="b")
     assert sorted(p.name for p in d.iterdir()) == [
-        "a_0000.vtu", "a_0001.vtu", "a_0002.vtu", "b_0000.vtu", MANIFEST]
-    write_vtu(solver, _first_states(tiny_result, 1), d, prefix="a")
-    assert sorted(p.name for p in d.iterdir()) == ["a_0000.vtu", "b_0000.vtu", MANIFEST]
+        "README.txt", "a_0000.vtu", "a_0001.vtu", "a_0002.vtu", "b_0000.vtu", MANIFEST]
+    write_vtu(solver, _snapshots(tiny_result, [0]), d, prefix="a")
+    assert sorted(p.name for p in d.iterdir()) == [
+        "README.txt", "a_0000.vtu", "b_0000.vtu", MANIFEST]
     man = json.loads((d / MANIFEST).read_text())
     assert sorted(man["files"]) == ["a_0000.vtu", "b_0000.vtu"]
-    (d / "b_0000.vtu").write_bytes(b"edited")
-    with pytest.raises(FileExistsError, match="'b_0000.vtu', which was changed after"):
+    assert (d / "README.txt").read_text() == "my notes on these frames"
+    (d / "a_0000.vtu").write_bytes(b"edited")
+    with pytest.raises(FileExistsError, match="'a_0000.vtu', which was changed after"):
         write_vtu(solver, tiny_result, d, prefix="a")
-    assert (d / "b_0000.vtu").read_bytes() == b"edited"
+    assert (d / "a_0000.vtu").read_bytes() == b"edited"
+    write_vtu(solver, tiny_result, d, prefix="b")   # another prefix: written beside
+
+
+def test_vtu_write_interrupted_half_way_leaves_a_usable_directory(tmp_path, tiny_result,
+                                                                 monkeypatch):
+    """A frame rewritten, then the write stops: the manifest vouches for the new frame
+    (announced before it was written) and the old ones, so the next write goes ahead."""
+    from skporo.post import output
+    from skporo.post.output import write_vtu
+
+    solver, d = tiny_result.solver, tmp_path / "vtu"
+    write_vtu(solver, _snapshots(tiny_result, [0, 1]), d, prefix="a")
+    real, calls = output.atomic_write_bytes, []
+
+    def stop_after_one(path, data):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(path)
+        real(path, data)
+
+    monkeypatch.setattr(output, "atomic_write_bytes", stop_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        write_vtu(solver, _snapshots(tiny_result, [2, 1]), d, prefix="a")
+    monkeypatch.setattr(output, "atomic_write_bytes", real)
+    assert calls == [d / "a_0000.vtu"]   # rewritten, a_0001.vtu not yet
+    assert len(write_vtu(solver, tiny_result, d, prefix="a")) == 3
+    man = json.loads((d / MANIFEST).read_text())["files"]
+    assert {k: {"size": r["size"], "sha256": r["sha256"]} for k, r in man.items()} == {
+        f"a_000{i}.vtu": file_record(d / f"a_000{i}.vtu") for i in range(3)}
 
 
 def test_series_holding_a_user_file_is_refused(tmp_path, tiny_result):
@@ -271,3 +305,16 @@ def test_symlink_and_bad_manifest_are_refused(tmp_path):
     with pytest.raises(FileExistsError, match="holds 'skporo-manifest.json', which is not a "
                        "manifest skporo wrote"):
         check_own_directory(d)
+
+
+def test_own_problem_figure_is_listed_so_a_rerun_may_replace_it(tmp_path):
+    """The example script saves its figure into the run's output directory: it is added
+    to the manifest, so the directory still holds only files skporo wrote."""
+    from skporo.examples.own_problem_figure import main
+    from skporo.io import check_own_directory
+
+    d = tmp_path / "run"
+    figure = main(["--quick", "--quiet", "--output", str(d)])
+    man = check_own_directory(d)
+    assert {k: man["files"]["own_problem.png"][k] for k in ("size", "sha256")} \
+        == file_record(figure)

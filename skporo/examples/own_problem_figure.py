@@ -289,6 +289,11 @@ def main(argv=None) -> Path:
                       overrides=QUICK if args.quick else FULL)
     fig = figure_from_series(result.output_directory)
     save_figure(fig, figure)
+    if figure.resolve().parent == result.output_directory.resolve():
+        from skporo.io import record_files
+
+        # listed in the output's manifest: a rerun may replace it (skporo wrote it)
+        record_files(result.output_directory, "figure", [figure], "run")
     print(f"wrote {figure}")
     return figure
 

@@ -9,15 +9,18 @@ On tetrahedra (3D) the files hold quadratic cells (``tetra10``, VTK's node order
 scikit-fem's P2 order): the P2 fields at every P2 node, the P1 pressures interpolated to
 the mid-edge nodes (NaN off their subdomain).
 
-The directory is shared (one ``prefix`` per level or ``mu_S``) and skporo's own: its
-``skporo-manifest.json`` lists every file written with its SHA-256 and prefix
-(:func:`skporo.io.record_files`). A directory holding a file skporo did not write (or
-one changed since) is refused (:func:`check_vtu_directory`, before any solve, and again
-before writing); writing a prefix again removes that prefix's earlier frames, so no stale
-frame stays beside the new ones. Files of other prefixes stay."""
+The directory is shared (one ``prefix`` per level or ``mu_S``) and may hold other files,
+which are left alone. Its ``skporo-manifest.json`` lists every file skporo wrote there
+with its SHA-256 and prefix (:func:`skporo.io.record_files`). A frame is overwritten, and
+an earlier frame of the prefix removed, only if skporo wrote it and it is unchanged: a
+file of a frame's name that skporo did not write (or one changed since) is refused
+(:func:`check_vtu_directory`, before any solve, and again before writing). Writing a
+prefix again removes that prefix's earlier frames, so no stale frame stays beside the new
+ones; the files of other prefixes stay."""
 
 from __future__ import annotations
 
+import re
 import tempfile
 from pathlib import Path
 
@@ -27,19 +30,32 @@ from ..io import (
     announce_files,
     atomic_write_bytes,
     check_output_dir,
-    check_own_directory,
+    check_own_files,
     file_record,
     is_writer,
     record_files,
 )
 
 
-def check_vtu_directory(directory, what="VTU directory") -> None:
-    """Before any solve: ``directory`` can receive :func:`write_vtu`'s files (absent, or
-    a directory holding nothing but files skporo wrote, unchanged); an ``OSError`` naming
-    ``what`` and the first foreign or changed file otherwise."""
+def frame_name(prefix: str, i: int) -> str:
+    """The file of snapshot ``i`` written with ``prefix``."""
+    return f"{prefix}_{i:04d}.vtu"
+
+
+def check_vtu_directory(directory, prefixes=(), what="VTU directory") -> None:
+    """Before any solve: :func:`write_vtu` may write ``directory`` for each of
+    ``prefixes``: a usable directory (or absent), whose files named like a frame of one of
+    them (``<prefix>_<i>.vtu``), and the earlier frames of them listed in its manifest,
+    were written by skporo and are unchanged (:func:`skporo.io.check_own_files`). An
+    ``OSError`` naming ``what`` and the first such file otherwise."""
     check_output_dir(directory, what)
-    check_own_directory(directory, what, action="write into it")
+    prefixes = tuple(prefixes)
+    frame = re.compile("|".join(f"{re.escape(p)}_\\d+\\.vtu" for p in prefixes) or "(?!)")
+
+    def touched(name, rec):
+        return bool(frame.fullmatch(name)) or (rec is not None and rec.get("group") in prefixes)
+
+    check_own_files(directory, touched, what)
 
 
 def vertex_values(solver, x, name):
@@ -95,8 +111,8 @@ def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
     mesh = solver.problem.mesh
     d = Path(directory)
     if not is_writer():                    # under mpirun only rank 0 writes
-        return [d / f"{prefix}_{i:04d}.vtu" for i in range(len(result.states))]
-    check_vtu_directory(d)                 # a file or device, or a user's file, there
+        return [d / frame_name(prefix, i) for i in range(len(result.states))]
+    check_vtu_directory(d, [prefix])       # a file or device, or a user's frame, there
     d.mkdir(parents=True, exist_ok=True)
     dim = mesh.dim()
     if quadratic is None:
@@ -126,7 +142,7 @@ def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
                           if val.shape[0] > 1 else val[0])
         pts = np.vstack([points, np.zeros((3 - dim, points.shape[1]))]).T
         m = meshio.Mesh(pts, cells, point_data=pdata, cell_data={"subdomain": [sub]})
-        path = d / f"{prefix}_{i:04d}.vtu"
+        path = d / frame_name(prefix, i)
         with tempfile.TemporaryDirectory(prefix="skporo-vtu-") as scratch:
             tmp = Path(scratch) / path.name
             meshio.write(tmp, m)

@@ -129,6 +129,11 @@ def roughness(jumps, key="p", modes=12, perimeter=2 * np.pi * L / 4):
     return float(np.sqrt(np.sum(w * r**2) / max(np.sum(w * dev**2), 1e-300)))
 
 
+def vtu_prefix(mu_S: float) -> str:
+    """The prefix of the VTU files of the run with ``mu_S`` [Pa s/m]."""
+    return f"inclusion_muS_{mu_S:g}"
+
+
 def run_record(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
                linear_solver: str = "auto", progress: bool = False, mesh=None,
                h_circle: float | None = H_CIRCLE, layer=LAYER, order: int = 1,
@@ -147,7 +152,7 @@ def run_record(mu_S: float, h: float = L / 16, dt: float = 1e-3, t_end: float = 
     wall = time.perf_counter() - t1
     if vtu_dir is not None:
         from ..post.output import write_vtu
-        write_vtu(solver, res, vtu_dir, prefix=f"inclusion_muS_{mu_S:g}")
+        write_vtu(solver, res, vtu_dir, prefix=vtu_prefix(mu_S))
     rec = {"mu_S": mu_S, "dofs": solver.layout.size,
            "norms": norms, "s": j["s"].tolist(),
            "jump_vflt_t": j["vflt_t"].tolist(), "jump_p": j["p"].tolist(),
@@ -175,12 +180,12 @@ def sweep(mu_S_list, h: float = L / 16, dt: float = 1e-3, t_end: float = 0.1,
           time_options=None) -> dict:
     """Run the sweep over ``mu_S_list``, one after another; JSON-ready dict with the
     parameters and one :func:`run_record` per ``mu_S`` (``runs``), and the wall time.
-    ``vtu_dir`` is checked before the mesh is built (a file skporo did not write there is
-    refused, :func:`skporo.post.output.check_vtu_directory`)."""
+    ``vtu_dir`` is checked before the mesh is built (a file of a frame's name that skporo
+    did not write there is refused, :func:`skporo.post.output.check_vtu_directory`)."""
     if vtu_dir is not None:
         from ..post.output import check_vtu_directory
 
-        check_vtu_directory(vtu_dir)
+        check_vtu_directory(vtu_dir, [vtu_prefix(mu) for mu in mu_S_list])
     mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
     out = sweep_header(h, dt, t_end, h_circle, layer, order, time_options)
     t0 = time.perf_counter()

@@ -128,20 +128,27 @@ def _write_manifest(directory, params, res):
                                             "study": res.to_json()})
 
 
+def level_name(name: str, n: int) -> str:
+    """The name of level ``n``'s series directory and VTU prefix: ``<case>_n<n>``."""
+    return f"{name}_n{n}"
+
+
 def check_level_outputs(name, levels, vtu_dir=None, series_dir=None) -> None:
-    """Before any solve: the VTU directory and each level's series directory
-    (``series_dir/<name>_n<n>``) are absent, or hold nothing but files skporo wrote there,
-    unchanged (:func:`skporo.io.check_own_directory`); an ``OSError`` naming the
-    directory and the first foreign or changed file otherwise."""
+    """Before any solve: each level's series directory (``series_dir/<name>_n<n>``) is
+    absent, or holds nothing but files skporo wrote there, unchanged
+    (:func:`skporo.io.check_own_directory`), and the VTU frames of the levels
+    (``<name>_n<n>_<i>.vtu``) already in ``vtu_dir`` were written by skporo, unchanged
+    (:func:`skporo.post.output.check_vtu_directory`); an ``OSError`` naming the directory
+    and the first foreign or changed file otherwise."""
     from ..io import check_output_dir, check_own_directory
     from ..post.output import check_vtu_directory
 
     if vtu_dir is not None:
-        check_vtu_directory(vtu_dir)
+        check_vtu_directory(vtu_dir, [level_name(name, n) for n in levels])
     if series_dir is not None:
         check_output_dir(series_dir, "series directory")
         for n in levels:
-            check_own_directory(Path(series_dir) / f"{name}_n{n}", "series directory")
+            check_own_directory(Path(series_dir) / level_name(name, n), "series directory")
 
 
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
@@ -235,10 +242,10 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         if series_dir is not None:
             from ..post.series import write_series
 
-            write_series(r, Path(series_dir) / f"{case.name}_n{n}", exact=case)
+            write_series(r, Path(series_dir) / level_name(case.name, n), exact=case)
         if vtu_dir is not None:
             from ..post.output import write_vtu
-            write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
+            write_vtu(solver, r, vtu_dir, prefix=level_name(case.name, n))
         level_done(i)
     res.complete = True
     return res
