@@ -104,8 +104,9 @@ def node_values(solver, x, name, b2):
 def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
     """Write ``prefix_<i>.vtu`` for every stored snapshot of ``result``; returns paths.
     ``quadratic``: P2 cells with the values at every P2 node (default: in 3D only).
-    The earlier frames of ``prefix`` not written again are removed; a directory holding
-    files skporo did not write is refused (see the module docstring)."""
+    The earlier frames of ``prefix`` not written again are removed; a file of a frame's
+    name that skporo did not write, or changed since, is refused with a
+    ``FileExistsError`` (see the module docstring); other files are left alone."""
     import meshio
 
     mesh = solver.problem.mesh

@@ -191,10 +191,10 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
             raise ValueError("resume=True needs checkpoint_dir")
         man = read_manifest(checkpoint_dir, params)
         done = {lv["n"]: lv for lv in man["study"]["levels"]}
-    elif checkpoint_dir is not None:
+    check_level_outputs(case.name, [n for n in levels if n not in done], vtu_dir, series_dir)
+    if not resume and checkpoint_dir is not None:
         Path(checkpoint_dir).mkdir(parents=True, exist_ok=True)
         _write_manifest(checkpoint_dir, params, res)
-    check_level_outputs(case.name, [n for n in levels if n not in done], vtu_dir, series_dir)
     L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
 
     def level_done(i):
