@@ -102,7 +102,8 @@ import numpy as np
 __all__ = ["FORMAT", "LineSample", "OutputSpec", "PointSample", "Run", "RunFileError",
            "add_run_command", "cmd_run", "load_run", "run_file", "write_outputs"]
 
-#: ``format`` of the ``summary.json`` a run writes (marks a directory as a run's output).
+#: ``format`` of the ``summary.json`` a run writes (what its output is; the right to replace
+#: the directory comes from its manifest, :func:`skporo.io.check_own_directory`).
 FORMAT = "skporo-run"
 
 
@@ -1401,7 +1402,10 @@ def write_outputs(run: Run, result, directory=None, wall_s=None) -> Path:
     Everything goes to a temporary directory next to the target, which then replaces it:
     a failure leaves the previous output (or nothing) at the path. Files: ``series/``
     (:func:`skporo.post.series.write_series`, if ``series``), the samples
-    (:func:`write_samples`), ``summary.json`` and ``run.toml``.
+    (:func:`write_samples`), ``summary.json``, ``run.toml`` and ``skporo-manifest.json``
+    (:func:`skporo.io.write_manifest`). An existing target is replaced only if it holds
+    nothing but files skporo wrote, unchanged (:func:`check_output_directory`, again
+    just before the replacement); :class:`RunFileError` otherwise.
 
     Returns
     -------
