@@ -186,6 +186,29 @@ def _write_manifest(directory, params, res):
     write_manifest(directory, {"command": "mms", "params": params, "study": res.to_json()})
 
 
+def level_name(name: str, n: int) -> str:
+    """The name of level ``n``'s series directory and VTU prefix: ``<case>_n<n>``."""
+    return f"{name}_n{n}"
+
+
+def check_level_outputs(name, levels, vtu_dir=None, series_dir=None) -> None:
+    """Before any solve: each level's series directory (``series_dir/<name>_n<n>``) is
+    absent, or holds nothing but files skporo wrote there, unchanged
+    (:func:`skporo.io.check_own_directory`), and the VTU frames of the levels
+    (``<name>_n<n>_<i>.vtu``) already in ``vtu_dir`` were written by skporo, unchanged
+    (:func:`skporo.post.output.check_vtu_directory`); an ``OSError`` naming the directory
+    and the first foreign or changed file otherwise."""
+    from ..io import check_output_dir, check_own_directory
+    from ..post.output import check_vtu_directory
+
+    if vtu_dir is not None:
+        check_vtu_directory(vtu_dir, [level_name(name, n) for n in levels])
+    if series_dir is not None:
+        check_output_dir(series_dir, "series directory")
+        for n in levels:
+            check_own_directory(Path(series_dir) / level_name(name, n), "series directory")
+
+
 def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto",
               progress=True, vtu_dir=None, diagonal="sw-ne", on_level=None, series_dir=None,
               geometry_order=2, checkpoint_dir=None, checkpoint_every=10,
@@ -225,7 +248,8 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         if checkpoint_dir is None:
             raise ValueError("resume=True needs checkpoint_dir")
         done = finished_levels(checkpoint_dir, read_manifest(checkpoint_dir, params))
-    elif checkpoint_dir is not None:
+    check_level_outputs(case.name, [n for n in levels if n not in done], vtu_dir, series_dir)
+    if not resume and checkpoint_dir is not None:
         Path(checkpoint_dir).mkdir(parents=True, exist_ok=True)
         _write_manifest(checkpoint_dir, params, res)
     L = case.spec.geometry["x"][1] - case.spec.geometry["x"][0]
@@ -275,10 +299,10 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
         if series_dir is not None:
             from ..post.series import write_series
 
-            write_series(r, Path(series_dir) / f"{case.name}_n{n}", exact=case)
+            write_series(r, Path(series_dir) / level_name(case.name, n), exact=case)
         if vtu_dir is not None:
             from ..post.output import write_vtu
-            write_vtu(solver, r, vtu_dir, prefix=f"{case.name}_n{n}")
+            write_vtu(solver, r, vtu_dir, prefix=level_name(case.name, n))
         level_done(i)
     res.complete = True
     return res
