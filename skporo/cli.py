@@ -156,10 +156,42 @@ def _write_manifest(d, command, params, complete):
 CHANNEL_DT, CHANNEL_T_END = 1e-8, 1e3
 
 
+#: Options that only make sense with another: option -> (its attribute, the options it
+#: needs, their attributes, its default once they are given). Given without them, they are
+#: refused (never silently ignored); their defaults are None so that "given" is known.
+REQUIRES = {
+    "--rtol": ("rtol", "--adaptive", ("adaptive",), 1e-4),
+    "--atol-u": ("atol_u", "--adaptive", ("adaptive",), None),
+    "--atol-v": ("atol_v", "--adaptive", ("adaptive",), None),
+    "--error-per": ("error_per", "--adaptive", ("adaptive",), "step"),
+    "--max-order": ("max_order", "--adaptive", ("adaptive",), 2),
+    "--checkpoint-every": ("checkpoint_every", "--checkpoint or --resume",
+                           ("checkpoint", "resume"), 10),
+    "--scheduler": ("scheduler", "--tasks", ("tasks",), "local"),
+    "--workers": ("workers", "--tasks", ("tasks",), 2),
+}
+
+
+def _check_requires(args):
+    """Refuse an option of :data:`REQUIRES` given without the options it needs
+    (``ValueError`` naming both); fill in its default where they are given."""
+    for opt, (attr, needs, attrs, default) in REQUIRES.items():
+        if not hasattr(args, attr):
+            continue
+        present = any(getattr(args, a, None) for a in attrs)
+        if getattr(args, attr) is not None and not present:
+            raise ValueError(f"{opt}: only used with {needs}; add it or drop {opt}")
+        if getattr(args, attr) is None and present:
+            setattr(args, attr, default)
+
+
 def _time_options(args, dt, t_end, field="u"):
     """The adaptive :class:`~skporo.solver.SolverOptions` of ``--adaptive``, ``--rtol``,
     ``--atol-u`` (or ``--atol-v``: ``field``), ``--error-per``, ``--max-order``
-    (validated; ``ValueError`` naming the option), or None without ``--adaptive``."""
+    (validated; ``ValueError`` naming the option), or None without ``--adaptive``.
+    First :func:`_check_requires`: those options (and ``--checkpoint-every``,
+    ``--scheduler``, ``--workers``) are refused without the option they need."""
+    _check_requires(args)
     if not args.adaptive:
         return None
     from .solver import SolverOptions
@@ -209,6 +241,7 @@ def cmd_mms(args) -> int:
     time_options = _time_options(args, args.dt, args.t_end)
     if time_options is None:
         steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
+    _check_levels(args.levels)
     _check_solver(args.solver)
     _check_outputs(args)
     tasks_dir = _check_tasks(args, ("--vtu", "--series", "--checkpoint", "--resume"))
@@ -249,14 +282,26 @@ def cmd_mms(args) -> int:
     return 0
 
 
+def _check_levels(levels):
+    """``--levels``: each level once (a repeated level would be solved twice and weigh
+    twice in the fitted rate; two equal levels give a slope 0/0)."""
+    dup = sorted({n for i, n in enumerate(levels) if n in levels[:i]})
+    if dup:
+        raise ValueError(f"--levels {' '.join(map(str, levels))}: level "
+                         f"{', '.join(map(str, dup))} given more than once; give distinct "
+                         "levels")
+
+
 def cmd_channel(args) -> int:
     from .io import write_json
     from .solver import checkpointing
     from .studies import channel as study
 
     h_interface = study.parse_h_interface(args.h_interface)
-    if not args.grading_ratio > 1:
-        raise ValueError(f"--grading-ratio {args.grading_ratio:g} must be > 1")
+    if not 1 < args.grading_ratio <= study.MAX_GRADING_RATIO:
+        raise ValueError(f"--grading-ratio {args.grading_ratio:g} must be > 1 and <= "
+                         f"{study.MAX_GRADING_RATIO:g} (neighbouring rows differing by more "
+                         "are not a grading the mesh is built with)")
     if not args.adaptive and (args.dt is not None or args.t_end is not None):
         raise ValueError("--dt and --t-end set the adaptive start-up run (with --adaptive); "
                          "without it the study takes one BDF1 step of 1e3 s to the steady "
@@ -371,8 +416,9 @@ def _add_common(s, dt=True):
                    help="continue the checkpointed study in DIR (same options): finished "
                    "levels/runs are skipped, the one in progress continues")
     if dt:
-        s.add_argument("--checkpoint-every", type=positive_int, default=10, metavar="N",
-                       help="steps between checkpoints (default 10; always after the last)")
+        s.add_argument("--checkpoint-every", type=positive_int, default=None, metavar="N",
+                       help="with --checkpoint or --resume: steps between checkpoints "
+                       "(default 10; always after the last)")
     s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show the traceback of a failure")
 
@@ -384,10 +430,10 @@ def _add_tasks(s, what):
                    help=f"run each {what} as an independent task writing DIR/<task>.json "
                    "as soon as it finishes; the same command again resumes (finished "
                    "tasks are not rerun)")
-    s.add_argument("--scheduler", default="local", metavar="WHERE",
+    s.add_argument("--scheduler", default=None, metavar="WHERE",
                    help="with --tasks: 'local' (a Dask LocalCluster, default), 'serial' "
                    "(this process), or a Dask scheduler address (tcp://host:8786)")
-    s.add_argument("--workers", type=positive_int, default=2,
+    s.add_argument("--workers", type=positive_int, default=None,
                    help="with --tasks --scheduler local: worker processes (default 2)")
 
 
@@ -408,15 +454,15 @@ def _add_adaptive(s, atol_default, field="u", what="adaptive BDF steps; --dt is 
     ``--max-order`` (docs/time.md)."""
     s.add_argument("--adaptive", action="store_true", help=f"{what} (docs/time.md); with "
                    "--plot also the dt(t) figure, <plot>_steps.<suffix>")
-    s.add_argument("--rtol", type=positive, default=1e-4,
+    s.add_argument("--rtol", type=positive, default=None,
                    help="with --adaptive: relative local-error tolerance (default 1e-4)")
     unit = "u_s [m]" if field == "u" else "v_f [m/s]"
     s.add_argument(f"--atol-{field}", type=positive, default=None,
                    help=f"with --adaptive: absolute tolerance of {unit} (default: "
                    f"{atol_default})")
-    s.add_argument("--error-per", choices=("step", "unit step"), default="step",
+    s.add_argument("--error-per", choices=("step", "unit step"), default=None,
                    help="with --adaptive: bound the error per step (default) or per unit step")
-    s.add_argument("--max-order", type=int, choices=range(1, 6), default=2, metavar="K",
+    s.add_argument("--max-order", type=int, choices=range(1, 6), default=None, metavar="K",
                    help="with --adaptive: highest BDF order, 1 to 5 (default 2; orders above "
                    "2 are not A-stable and measured unstable on the paper's case at tight "
                    "tolerances, docs/time.md)")
@@ -553,6 +599,7 @@ def cmd_sweep(args) -> int:
     overrides = parse_set(args.set)
     if not args.tasks:
         raise ValueError("--tasks DIR: skporo sweep needs a directory for the task results")
+    _check_requires(args)
     for f in args.files:                  # every file validated before any solve
         load_run(f, overrides=overrides, quiet=True)
     tasks = sweeps.run_file_tasks(args.files, overrides)

@@ -135,6 +135,11 @@ TIME_KEYS = {"dt": "positive", "t_end": "positive", "order": "int", "adaptive": 
              "max_order": "int", "error_fields": "error_fields", "error_per": "error_per",
              "newton_rtol": "positive", "newton_xtol": "nonnegative", "max_iter": "int",
              "linear_solver": "linear_solver", "linear_rtol": "nonnegative", "retry": "bool"}
+#: ``[time]`` keys used only with ``adaptive = true`` / only without it (refused otherwise:
+#: a setting is never silently ignored).
+ADAPTIVE_ONLY = ("rtol", "atol", "dt_max", "max_order", "error_fields", "error_per")
+FIXED_ONLY = {"order": "the order is chosen up to max_order",
+              "retry": "a step whose Newton fails is shrunk anyway"}
 OUTPUT_KEYS = ("directory", "series", "fields", "times", "initial", "points", "lines")
 POINT_KEYS = ("name", "at", "fields")
 LINE_KEYS = ("name", "from", "to", "n", "fields")
@@ -830,7 +835,21 @@ def parse_time(r: _Reader, d) -> dict:
             from .fem.linsolve import SOLVERS
 
             kw[k] = r.string(v, t, k, SOLVERS)
+    check_time_mode(r, tm, kw.get("adaptive", False))
     return kw
+
+
+def check_time_mode(r: _Reader, tm, adaptive) -> None:
+    """``[time]`` keys of the other mode are refused: the adaptive tolerances without
+    ``adaptive = true``, ``order`` and ``retry`` with it (never silently ignored)."""
+    t = "[time]"
+    for k in ADAPTIVE_ONLY:
+        if k in tm and not adaptive:
+            raise r.error(t, k, "only used with adaptive = true (fixed steps of dt have no "
+                          "error control); add adaptive = true or remove it")
+    for k, why in FIXED_ONLY.items():
+        if k in tm and adaptive:
+            raise r.error(t, k, f"not used with adaptive = true ({why}); remove it")
 
 
 def parse_output(r: _Reader, d, directory=None) -> OutputSpec:
@@ -1008,15 +1027,9 @@ def check_outputs(r, mesh, interfaces, out: OutputSpec):
         if f not in allowed:
             raise r.error("[output]", "fields", f"{f!r} is not a series field"
                           f"{_suggest(f, allowed)}; series fields: {_names(allowed)}")
-    finder = mesh.element_finder()
-
-    def inside(P):
-        for j in range(P.shape[1]):
-            try:
-                finder(*P[:, j:j + 1])
-            except ValueError:
-                return j
-        return None
+    if not (out.points or out.lines):
+        return
+    outside = _outside_finder(mesh)
 
     def shown(p):
         return "(" + ", ".join(f"{c:g}" for c in p) + ")"
@@ -1025,7 +1038,7 @@ def check_outputs(r, mesh, interfaces, out: OutputSpec):
         t = f"[[output.points]] #{i}"
         for f in s.fields:
             check_field_name(r, f, t, "fields", subs, itfs)
-        j = inside(s.points)
+        j = outside(s.points)
         if j is not None:
             raise r.error(t, "at", f"point {shown(s.points[:, j])} lies outside the mesh")
     for i, s in enumerate(out.lines, start=1):
@@ -1033,8 +1046,49 @@ def check_outputs(r, mesh, interfaces, out: OutputSpec):
         for f in s.fields:
             check_field_name(r, f, t, "fields", subs, itfs)
         for key, p in (("from", s.start), ("to", s.end)):
-            if inside(p[:, None]) is not None:
+            if outside(p[:, None]) is not None:
                 raise r.error(t, key, f"point {shown(p)} lies outside the mesh")
+        P = line_points(s)
+        j = outside(P)
+        if j is not None:
+            raise r.error(t, None, f"line {s.name!r} leaves the mesh: its sample point "
+                          f"{j + 1} of {s.n}, {shown(P[:, j])}, lies outside (its values "
+                          "would be NaN); move from/to so that the segment stays inside")
+
+
+def line_points(s: LineSample) -> np.ndarray:
+    """The ``n`` equally spaced sample points ``(dim, n)`` [m] of a line, ends included
+    (those of :func:`skporo.post.probe.line`, before interface crossings are added)."""
+    w = np.linspace(0.0, 1.0, s.n)
+    return s.start[:, None] + (s.end - s.start)[:, None] * w
+
+
+class _MeshBases:
+    """What :func:`skporo.post.probe.locate` needs of a discretization: the mesh and its
+    displacement basis (the same point location as the sampling of a result)."""
+
+    def __init__(self, mesh):
+        from skfem import Basis
+
+        from .fem.discretization import elements
+
+        self.mesh = mesh
+        self.u_basis = Basis(mesh, elements(mesh)[0], intorder=1)
+
+
+def _outside_finder(mesh):
+    """``outside(P)``: the index of the first of the points ``P (dim, n)`` [m] that no
+    element of ``mesh`` holds (as the sampling locates them), or None."""
+    from .post.probe import locate
+
+    disc = _MeshBases(mesh)
+
+    def outside(P):
+        cells, _ = locate(disc, np.asarray(P, dtype=float))
+        bad = np.flatnonzero(cells < 0)
+        return int(bad[0]) if bad.size else None
+
+    return outside
 
 
 def check_output_directory(path: Path, source: str, label: str) -> None:
@@ -1113,12 +1167,15 @@ def _dirichlet_value(exprs, shape, label, dim, left=False):
     return DataField(exprs, shape, left=left, label=label, dim=dim)
 
 
-def build_conditions(r, mesh, boundary):
-    """:class:`Dirichlet` and :class:`Traction` lists of the ``[[boundary]]`` entries."""
+def build_conditions(r, mesh, boundary, labels=None):
+    """:class:`Dirichlet` and :class:`Traction` lists of the ``[[boundary]]`` entries;
+    ``labels`` (``{"dirichlet": [], "traction": []}``, optional) receives the label of
+    the entry of each condition, in the lists' order."""
     from .model.problem import Dirichlet, Traction
 
     dim = mesh.dim()
     dirichlet, tractions = [], []
+    labels = {"dirichlet": [], "traction": []} if labels is None else labels
     for b in boundary:
         if b.kind == "dirichlet":
             if len(b.components) == dim:   # every component, as a vector in axis order
@@ -1126,20 +1183,66 @@ def build_conditions(r, mesh, boundary):
                 b.components = tuple(range(dim))
                 dirichlet.append(Dirichlet(b.quantity, b.tags, _dirichlet_value(
                     b.values, (dim,), f"{b.label} value", dim), None, b.subdomains))
+                labels["dirichlet"].append(b.label)
                 continue
             for c, v in zip(b.components, b.values, strict=True):   # one per component
                 dirichlet.append(Dirichlet(b.quantity, b.tags, _dirichlet_value(
                     [v], (), f"{b.label} value ({AXES[c]})", dim), c, b.subdomains))
+                labels["dirichlet"].append(b.label)
         elif b.kind == "traction":
             tractions.append(Traction(b.of, b.tags, DataField(
                 b.values, (dim, dim) if b.stress else (dim,), label=f"{b.label} value",
                 dim=dim)))
+            labels["traction"].append(b.label)
         else:
             for tag, comp, rate in impermeable_rates(r, mesh, b, boundary):
                 dirichlet.append(Dirichlet("v", (tag,), _dirichlet_value(
                     [rate], (), f"{b.label} (rate on {tag!r})", dim, left=True), comp,
                     b.subdomains))
+                labels["dirichlet"].append(b.label)
     return dirichlet, tractions
+
+
+def check_rigid(r, boundary, initial) -> None:
+    """With ``rigid_skeleton = true`` (``u_s = 0`` everywhere): a ``u`` Dirichlet value
+    other than 0 and an initial ``u_s`` or ``v_s`` other than 0 are refused (they would
+    be dropped, while a ``kind = "impermeable"`` rate taken from them would be applied)."""
+    for b in boundary:
+        if b.kind == "dirichlet" and b.quantity == "u" and any(v != 0 for v in b.values):
+            raise r.error(b.label, "value", "rigid_skeleton = true fixes u_s = 0 everywhere: "
+                          "a u other than 0 would be ignored (and an impermeable rate taken "
+                          "from it applied); give 0 or set rigid_skeleton = false")
+    for (key, where), f in initial.items():
+        if key in ("u_s", "v_s") and any(e != 0 for e in f.exprs):
+            raise r.error("[initial]", key, "rigid_skeleton = true fixes u_s = 0 (and "
+                          f"v_s = 0) everywhere: an initial {key} other than 0 would be "
+                          "ignored; remove it or set rigid_skeleton = false")
+
+
+def check_conditions(r, problem, labels) -> None:
+    """Two entries prescribing the same component of a field on shared facets, and a
+    traction where every component it acts on is prescribed, are refused naming the
+    entries (:meth:`Problem.dirichlet_conflict`, :meth:`Problem.inert_traction`)."""
+    hit = problem.dirichlet_conflict()
+    if hit is not None:
+        i, j, tag, c = hit
+        fld = problem.dirichlet[j].field
+        first, later = labels["dirichlet"][i], labels["dirichlet"][j]
+        raise r.error(later, "tags", f"{fld} ({AXES[c]}) on {tag!r} is prescribed by {first} "
+                      "already: the later value would silently replace the earlier (and a "
+                      "kind = \"impermeable\" rate is taken from the first); prescribe each "
+                      "component once")
+    hit = problem.inert_traction()
+    if hit is not None:
+        i, tag = hit
+        bc = problem.tractions[i]
+        fld = "u" if bc.kind == "mixture" else "v"
+        why = ("rigid_skeleton = true fixes u everywhere" if fld == "u" and
+               problem.rigid_skeleton else f"every component of {fld} is prescribed on "
+               f"{tag!r} by dirichlet entries")
+        raise r.error(labels["traction"][i], "tags", f"{why}, so this {bc.kind} traction "
+                      f"(which acts on the {fld} equation) would do nothing there; remove it "
+                      "or leave a component free")
 
 
 # -- options --------------------------------------------------------------------------------
@@ -1239,15 +1342,19 @@ def load_run(path, output=None, overrides=None, quiet=False) -> Run:
     if output is None and "directory" not in d.get("output", {}):
         label = "output directory (default)"
     check_output_directory(out.directory, source, label)
+    if rigid:
+        check_rigid(r, boundary, initial)
     # everything is read: the mesh, then the names against it
     mesh = build_mesh(r, mesh_spec)
     check_names(r, mesh, materials, interfaces, boundary, initial)
     check_outputs(r, mesh, interfaces, out)
-    dirichlet, tractions = build_conditions(r, mesh, boundary)
+    labels = {"dirichlet": [], "traction": []}
+    dirichlet, tractions = build_conditions(r, mesh, boundary, labels)
     problem = Problem(mesh, materials, interfaces, dirichlet=dirichlet, tractions=tractions,
                       body_force_solid=body.get("solid"), body_force_fluid=body.get("fluid"),
                       initial=_initial_function(initial, r.dim) if initial else None,
                       rigid_skeleton=rigid)
+    check_conditions(r, problem, labels)
     try:
         problem.check()
     except ValueError as exc:
@@ -1444,6 +1551,11 @@ def parse_set(items) -> dict:
     TOML value (``4``, ``1e-3``, ``true``, ``"text"``, ``[1, 2]``), else as a string."""
     out = {}
     for item in items or ():
+        bad = next((c for c in str(item) if ord(c) < 32 or ord(c) == 127), None)
+        if bad is not None:
+            raise ValueError(f"--set {item!r}: control character U+{ord(bad):04X} in the "
+                             "key or value (the rest of the line would be dropped); give "
+                             "one TABLE.KEY=VALUE per --set")
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not re.fullmatch(r"[A-Za-z_][\w-]*(\.[\w-]+)+", key):

@@ -108,7 +108,11 @@ class Problem:
         (non-finite or out-of-range numbers, with the subdomain); interfaces (``mu_S``
         finite and >= 0); two subdomains sharing facets with no interface given for them
         (their fluids would silently be separated by an impermeable wall); boundary
-        condition specs; and every callable (Dirichlet values, tractions, body forces,
+        condition specs; contradictions: two Dirichlet conditions prescribing the same
+        component of a field on shared facets (:meth:`dirichlet_conflict`), a traction
+        where every component it acts on is prescribed (:meth:`inert_traction`), with
+        ``rigid_skeleton`` a ``u`` condition other than 0 or an ``initial`` ``u_s`` /
+        ``v_s`` other than 0; and every callable (Dirichlet values, tractions, body forces,
         ``initial``, ``history``, ``iota_value``), evaluated once at ``t = 0`` on a few
         points of where it applies (vertices and midpoints of some facets of its tags,
         vertices and centroids of some elements of its subdomain): one that raises,
@@ -188,7 +192,101 @@ class Problem:
             if bc.value is not None and not callable(bc.value):
                 raise ValueError(f"{bc.kind} traction on {', '.join(map(repr, bc.tags))}: "
                                  f"value must be a callable or None, got {bc.value!r}")
+        self._check_contradictions()
         self._check_callables()
+
+    # -- contradictions -------------------------------------------------------------------
+    def _dirichlet_facets(self, bc, owner):
+        """The facets where ``bc`` applies: those of its tags; for ``v`` with
+        ``subdomains``, those whose (first) element lies in one of them, as
+        :class:`~skporo.solver.constraints.Constraints` applies it."""
+        mesh = self.mesh
+        f = [np.asarray(mesh.boundaries[t], dtype=int) for t in bc.tags]
+        f = np.unique(np.concatenate(f)) if f else np.zeros(0, dtype=int)
+        if bc.field == "v" and bc.subdomains is not None and f.size:
+            names = list(mesh.subdomains)
+            keep = [names.index(k) for k in bc.subdomains]
+            f = f[np.isin(owner[mesh.f2t[0, f]], keep)]
+        return f
+
+    def _components(self, bc):
+        return tuple(range(self.mesh.dim())) if bc.component is None else (bc.component,)
+
+    def dirichlet_conflict(self):
+        """The first two conditions of :attr:`dirichlet` that prescribe the same component
+        of the same field on a shared facet (the later would silently replace the
+        earlier's values there): ``(i, j, tag, component)``, ``i < j`` indices into
+        :attr:`dirichlet`, ``tag`` the tag of condition ``j`` holding the facet; None if
+        there is none. Tags that share only vertices (meeting at a corner) do not
+        conflict."""
+        mesh = self.mesh
+        owner, nf = self._owner(), mesh.facets.shape[1]
+        first = {}
+        for j, bc in enumerate(self.dirichlet):
+            f = self._dirichlet_facets(bc, owner)
+            for c in self._components(bc):
+                own = first.setdefault((bc.field, c), -np.ones(nf, dtype=int))
+                hit = np.flatnonzero(own[f] >= 0)
+                if hit.size:
+                    facet = f[hit[0]]
+                    tag = next(t for t in bc.tags
+                               if np.isin(facet, np.asarray(mesh.boundaries[t])).any())
+                    return int(own[facet]), j, tag, c
+                own[f] = j
+        return None
+
+    def inert_traction(self):
+        """The first traction of :attr:`tractions` with a tag on which every component of
+        the field it acts on is prescribed, so that it does nothing: a ``mixture``
+        traction is tested by ``u`` (fixed everywhere by ``rigid_skeleton``), a
+        ``fluid`` one by ``v``. ``(i, tag)`` or None."""
+        mesh = self.mesh
+        owner, dim, nf = self._owner(), mesh.dim(), mesh.facets.shape[1]
+        cover = {k: np.zeros((dim, nf), dtype=bool) for k in ("u", "v")}
+        for bc in self.dirichlet:
+            f = self._dirichlet_facets(bc, owner)
+            for c in self._components(bc):
+                cover[bc.field][c, f] = True
+        full = {k: v.all(axis=0) | (k == "u" and self.rigid_skeleton)
+                for k, v in cover.items()}
+        for i, bc in enumerate(self.tractions):
+            fld = "u" if bc.kind == "mixture" else "v"
+            for tag in bc.tags:
+                f = np.asarray(mesh.boundaries[tag], dtype=int)
+                if f.size and full[fld][f].all():
+                    return i, tag
+        return None
+
+    def _check_contradictions(self):
+        """Conditions that contradict each other or the rigid skeleton (see
+        :meth:`check`)."""
+        axes = "xyz"
+        if self.rigid_skeleton:
+            for bc in self.dirichlet:
+                if bc.field == "u" and (callable(bc.value) or float(bc.value) != 0.0):
+                    raise ValueError(f"Dirichlet value of 'u' on "
+                                     f"{', '.join(map(repr, bc.tags))}: rigid_skeleton=True "
+                                     "fixes u_s = 0 everywhere, so this value would be "
+                                     "ignored; remove the condition (or give 0.0)")
+        hit = self.dirichlet_conflict()
+        if hit is not None:
+            i, j, tag, c = hit
+            fld = self.dirichlet[j].field
+            raise ValueError(f"Dirichlet conditions #{i + 1} and #{j + 1} (of dirichlet) both "
+                             f"prescribe {fld!r} ({axes[c]}) on facets of {tag!r}: the later "
+                             "would silently replace the earlier; prescribe each component "
+                             "once")
+        hit = self.inert_traction()
+        if hit is not None:
+            i, tag = hit
+            bc = self.tractions[i]
+            fld = "u" if bc.kind == "mixture" else "v"
+            why = ("rigid_skeleton=True fixes u everywhere" if fld == "u" and
+                   self.rigid_skeleton else f"every component of {fld!r} is prescribed "
+                   "there (Dirichlet)")
+            raise ValueError(f"{bc.kind} traction on {tag!r}: {why}, so the traction (tested "
+                             f"by {fld!r}) would be ignored; remove it or leave a component "
+                             "free")
 
     # -- checks of the data ---------------------------------------------------------------
     def _owner(self):
@@ -297,6 +395,9 @@ class Problem:
                    ("", "n", "2n"))
             _probe(f"{name} value of 'v_s'", lambda P: call("v_s", P, None), allpts,
                    ("2n",))
+            if self.rigid_skeleton and name == "initial":
+                for key in ("u_s", "v_s"):
+                    _zero(f"initial value of {key!r}", call(key, allpts, None), allpts)
             for k, els in mesh.subdomains.items():
                 P = _element_points(mesh, els)
                 for key, shapes in (("v_f", ("", "n", "2n")), ("p", ("", "n"))):
@@ -341,6 +442,19 @@ def _element_points(mesh, elements, k=5):
     c = mesh.p[:, t].mean(axis=1)
     P = np.hstack([c] + [0.99 * mesh.p[:, t[i]] + 0.01 * c for i in range(t.shape[0])])
     return [x.copy() for x in P]
+
+
+def _zero(what, val, P):
+    """With ``rigid_skeleton``: ``val`` (a scalar, ``(n,)`` or ``(d, n)`` values at the
+    ``n`` points ``P``) must be 0; ``ValueError`` naming ``what`` and a point."""
+    n = P[0].size
+    val = np.asarray(val, dtype=float)
+    flat = np.broadcast_to(val, (n,)) if val.ndim < 2 else val.reshape(-1, n)
+    bad = np.flatnonzero(np.atleast_2d(flat != 0).any(axis=0))
+    if bad.size:
+        at = ", ".join(f"{c} = {x[bad[0]]:.6g}" for c, x in zip("XYZ", P, strict=False))
+        raise ValueError(f"{what} is not 0 ({at}), but rigid_skeleton=True fixes u_s = 0 "
+                         "everywhere: it would be ignored; drop it from initial")
 
 
 def _probe(what, fun, P, shapes):

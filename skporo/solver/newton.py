@@ -61,7 +61,7 @@ class Newton:
 
     ``linear``: a linear solver with ``factor(K)`` and ``solve(b, rtol)``
     (:mod:`skporo.fem.linsolve`), asked for increments to the relative residual
-    ``opts.linear_rtol`` only (inexact Newton; the mixed-precision solver uses it);
+    ``opts.linear_forcing`` only (inexact Newton; the mixed-precision solver uses it);
     ``stats``: a :class:`~skporo.solver.options.Stats` to count into. Memory: the old
     factors are freed (``linear.release_factor()``, if it has one) before a new
     Jacobian is assembled, the heap is trimmed (:func:`skporo.memory.trim_heap`), and
@@ -194,7 +194,7 @@ class Newton:
                 stats.factor_s += time.perf_counter() - t1
                 fresh = False
             t2 = time.perf_counter()
-            dx = self.linear.solve(-R, rtol=opts.linear_rtol)
+            dx = self.linear.solve(-R, rtol=opts.linear_forcing)
             stats.solve_s += time.perf_counter() - t2
             nsolve += 1
             if not np.isfinite(dx).all():

@@ -12,6 +12,19 @@ from .bdf import BDF, MAX_ORDER
 #: Relative tolerance for ``t_end / dt`` (and output times) to be a whole number of steps.
 STEP_TOL = 1e-9
 
+#: Forcing term of the inexact solves when ``SolverOptions.linear_rtol`` is not given.
+LINEAR_RTOL = 1e-3
+
+#: Largest ``newton_rtol``, ``newton_xtol`` and ``linear_rtol`` [-]: one digit. Newton's
+#: reference magnitude of a block is its largest first residual, so the scaled residual
+#: of a step's first iterate is at most 1: ``newton_rtol = 1`` accepts every predictor
+#: without a linear solve (from rest: ``p = 0`` everywhere), ``newton_xtol = 1`` any
+#: first increment; anything above a tenth is that in all but name.
+MAX_TOL = 0.1
+
+#: Linear solvers that are exact to round-off (``linear_rtol`` unused).
+EXACT_SOLVERS = ("superlu", "pardiso")
+
 
 def steps_of(dt, t_end, names=("dt", "t_end")) -> int:
     """Number of steps ``t_end / dt``; ``ValueError`` naming the options unless both are
@@ -54,7 +67,8 @@ class SolverOptions:
     newton_xtol : float
         ... or when the error left after an update, estimated from the increments, is
         below ``newton_xtol`` relative to each block's size (see
-        :class:`~skporo.solver.newton.Newton`).
+        :class:`~skporo.solver.newton.Newton`). Both in ``[0, MAX_TOL]`` (0: that test
+        off); :data:`MAX_TOL` says why.
     max_iter : int
         Newton iterations per step before it counts as failed.
     linear_solver : str
@@ -62,13 +76,16 @@ class SolverOptions:
         SuperLU), ``superlu``, ``pardiso`` or ``pardiso-mixed`` (single-precision
         factors, refined in double as far as ``linear_rtol`` asks: half the factors'
         memory; :mod:`skporo.fem.linsolve`).
-    linear_rtol : float
+    linear_rtol : float or None
         Relative residual [-] a Newton increment's linear solve may leave,
         ``|R + K dx| <= linear_rtol |R|`` (inexact Newton's forcing term: it adds about
-        this much to Newton's contraction). Used by ``pardiso-mixed`` only, whose
+        this much to Newton's contraction), at most :data:`MAX_TOL`. Used by
+        ``pardiso-mixed`` only (and ``auto`` where it picks it), whose
         single-precision solves are checked against it and refined while it fails;
-        the double-precision solvers are exact to round-off. ``0``: every solve
-        refined to double precision.
+        the double-precision solvers are exact to round-off, so giving it with
+        ``superlu``, ``pardiso`` or the ``petsc`` backend is refused. ``0``: every
+        solve refined to double precision. None (default): :data:`LINEAR_RTOL`
+        (:attr:`linear_forcing`).
     backend : str
         ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
         the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
@@ -173,7 +190,7 @@ class SolverOptions:
     newton_xtol: float = 1e-10
     max_iter: int = 12
     linear_solver: str = "auto"
-    linear_rtol: float = 1e-3
+    linear_rtol: float | None = None
     backend: str = "auto"
     progress: bool = False
     output_times: tuple = ()
@@ -196,6 +213,12 @@ class SolverOptions:
     error_fields: tuple = ("u",)
     error_per: str = "step"
     time_steps: tuple | None = None
+
+    @property
+    def linear_forcing(self) -> float:
+        """The forcing term of the inexact linear solves: ``linear_rtol``, or
+        :data:`LINEAR_RTOL` when it is not given."""
+        return LINEAR_RTOL if self.linear_rtol is None else self.linear_rtol
 
     def min_level(self) -> int:
         """Largest number of halvings of ``dt`` allowed by ``dt_min``."""
@@ -224,29 +247,13 @@ class SolverOptions:
         if self.adaptive or self.time_steps is not None:
             return self._validate_adaptive()
         n = steps_of(self.dt, self.t_end)
-        real = self._real
-
-        def integer(name, lo):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
-                raise ValueError(f"SolverOptions.{name} = {v!r} must be an integer >= {lo}")
-
+        real, integer = self._real, self._integer
         if self.order not in BDF or isinstance(self.order, bool):
             raise ValueError(f"SolverOptions.order = {self.order!r}: BDF order must be 1 or 2")
-        real("newton_rtol", 0.0)
-        real("newton_xtol", 0.0)
-        real("refresh_ratio", 0.0, 1.0, lo_open=True)
-        real("max_rate", 0.0, 1.0, lo_open=True)
-        real("floor_tol", 0.0)
-        real("linear_rtol", 0.0, 0.1)
+        self._validate_newton()
         real("dt_min", 0.0, self.dt, lo_open=True, allow_none=True)
-        integer("max_iter", 1)
         integer("grow_after", 1)
         integer("checkpoint_every", 1)
-        integer("predictor", 0)
-        if self.linear_solver not in SOLVERS:
-            raise ValueError(f"SolverOptions.linear_solver = {self.linear_solver!r}: use "
-                             f"{', '.join(SOLVERS)}")
         for tt in self.output_times:
             if isinstance(tt, bool) or not isinstance(tt, numbers.Real) \
                     or not (math.isfinite(tt) and 0 <= tt <= self.t_end * (1 + STEP_TOL)):
@@ -255,6 +262,39 @@ class SolverOptions:
             if tt > 0:
                 steps_of(self.dt, tt, ("dt", f"output time {tt:g}"))
         return n
+
+    def _integer(self, name, lo):
+        v = getattr(self, name)
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+            raise ValueError(f"SolverOptions.{name} = {v!r} must be an integer >= {lo}")
+
+    def _validate_newton(self):
+        """The Newton and linear-solver options (every mode): tolerances in range, and
+        ``linear_rtol`` given only where a solver uses it."""
+        from ..parallel.mpi import resolve_backend
+
+        real = self._real
+        real("newton_rtol", 0.0, MAX_TOL)
+        real("newton_xtol", 0.0, MAX_TOL)
+        real("refresh_ratio", 0.0, 1.0, lo_open=True)
+        real("max_rate", 0.0, 1.0, lo_open=True)
+        real("floor_tol", 0.0)
+        real("linear_rtol", 0.0, MAX_TOL, allow_none=True)
+        self._integer("max_iter", 1)
+        self._integer("predictor", 0)
+        if self.linear_solver not in SOLVERS:
+            raise ValueError(f"SolverOptions.linear_solver = {self.linear_solver!r}: use "
+                             f"{', '.join(SOLVERS)}")
+        if self.linear_rtol is None:
+            return
+        if resolve_backend(self.backend) == "petsc":
+            raise ValueError(f"SolverOptions.linear_rtol = {self.linear_rtol:g}: not used "
+                             "by the petsc backend (its solves are exact); drop it")
+        if self.linear_solver in EXACT_SOLVERS:
+            raise ValueError(f"SolverOptions.linear_rtol = {self.linear_rtol:g}: not used "
+                             f"by linear_solver = {self.linear_solver!r} (exact to "
+                             "round-off); only 'pardiso-mixed' (or 'auto', where it picks "
+                             "it) uses it: drop linear_rtol or change the solver")
 
     def _validate_time_steps(self):
         if self.adaptive:
@@ -276,7 +316,7 @@ class SolverOptions:
                              f"{self.t_end:.12g} s")
 
     def _validate_adaptive(self) -> int:
-        self._real("linear_rtol", 0.0, 0.1)
+        self._validate_newton()
         for name in ("dt", "t_end", "rtol"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) \

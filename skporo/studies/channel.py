@@ -47,6 +47,13 @@ H_INTERFACE_FRACTION = 1 / 16
 #: Largest ratio of neighbouring row heights of a graded mesh (the row counts follow).
 GRADING_RATIO = 1.1
 
+#: Largest ``grading_ratio`` accepted. Above 2 neighbouring rows are no longer comparable
+#: and a geometric run from ``h_interface`` covers the layer in a handful of rows
+#: (``log(L/h) / log(ratio)``: 2 rows at 1e300), so the row counts come from the uniform
+#: minimum and the mesh's own ratio is far below the one asked for; the realised ratio is
+#: recorded as ``grading_ratio_mesh`` (:func:`mesh_grading_ratio`).
+MAX_GRADING_RATIO = 2.0
+
 
 def brinkman_length(prm) -> float:
     """Brinkman length of the porous layer [m], ``sqrt(mu_a kappa_s / (mu_D phi_f**2))``
@@ -85,13 +92,21 @@ def channel_grading(prm, n=8, h_interface="auto", grading_ratio=GRADING_RATIO):
         h = float(h_interface)
         if not (np.isfinite(h) and h > 0):
             raise ValueError(f"h_interface = {h_interface} must be a positive length [m]")
-    if not (np.isfinite(grading_ratio) and grading_ratio > 1):
-        raise ValueError(f"grading_ratio = {grading_ratio} must be > 1")
+    if not (np.isfinite(grading_ratio) and 1 < grading_ratio <= MAX_GRADING_RATIO):
+        raise ValueError(f"grading_ratio = {grading_ratio} must be > 1 and <= "
+                         f"{MAX_GRADING_RATIO:g} (MAX_GRADING_RATIO)")
     if h >= (1 - 1e-9) * h2 / ny[0]:
         return None, tuple(ny)
     ny[0] = max(ny[0], 2 * _graded_rows(h2 / 2, h, grading_ratio))
     ny[1] = max(ny[1], _graded_rows(h1, h, grading_ratio))
     return h, tuple(ny)
+
+
+def mesh_grading_ratio(mesh) -> float:
+    """The largest ratio of neighbouring row heights of the strip ``mesh`` (1 on uniform
+    rows): the grading it has, not the bound it was built with."""
+    dy = np.diff(np.unique(mesh.p[1]))
+    return float(np.maximum(dy[1:] / dy[:-1], dy[:-1] / dy[1:]).max(initial=1.0))
 
 
 def parse_h_interface(text):
@@ -137,8 +152,10 @@ def channel_problem(H, eta, delta, gamma, n=8, h2=1e-2, mu_f_hat=1e-2, phi_f=0.8
         height not below the uniform row ``h2/(4n)`` (e.g. ``delta = 0.5`` with
         ``"auto"``): uniform rows.
     grading_ratio : float
-        Largest ratio of neighbouring row heights on a graded mesh (> 1; default
-        :data:`GRADING_RATIO` = 1.1); the row counts follow from it.
+        Largest ratio of neighbouring row heights on a graded mesh (> 1 and at most
+        :data:`MAX_GRADING_RATIO` = 2; default :data:`GRADING_RATIO` = 1.1); the row
+        counts follow from it (never fewer than the uniform ones, so the mesh's own
+        ratio, :func:`mesh_grading_ratio`, may be smaller).
     """
     prm = dimensional_parameters(H, eta, delta, gamma, h2=h2, mu_f_hat=mu_f_hat,
                                  phi_f=phi_f, G=G)
@@ -193,8 +210,9 @@ def solve_channel(H, eta, delta, gamma, n=8, h_interface="auto",
     and the row mid-heights, graded or not), ``v`` (fluid velocity v_x [m/s]) and
     ``flux`` (``phi_f v`` in the layer, ``v`` in the channel: the paper's "fluid flux"),
     the analytic paper profile ``v_exact`` at the same points, the parameters, the DOF
-    count and the grading used: ``h_interface`` [m] (None: uniform rows) and ``rows``
-    (layer, channel); ``steps``: the step records of an adaptive run (else None),
+    count and the grading used: ``h_interface`` [m] (None: uniform rows), ``rows``
+    (layer, channel), ``grading_ratio`` (the bound asked for) and ``grading_ratio_mesh``
+    (the mesh's own largest ratio; both None on uniform rows); ``steps``: the step records of an adaptive run (else None),
     ``newton`` (linear solves) and ``wall_s`` [s] of the solve.
     """
     pb, prm = channel_problem(H, eta, delta, gamma, n=n, h_interface=h_interface,
@@ -226,6 +244,7 @@ def solve_channel(H, eta, delta, gamma, n=8, h_interface="auto",
     return {"z": z, "v": v, "flux": flux, "v_exact": v_ex, "params": prm,
             "dofs": solver.layout.size, "n": n, "h_interface": hi, "rows": ny,
             "grading_ratio": grading_ratio if hi is not None else None,
+            "grading_ratio_mesh": mesh_grading_ratio(pb.mesh) if hi is not None else None,
             "steps": res.steps, "newton": int(sum(res.stats.newton_iterations)),
             "wall_s": wall}
 
@@ -240,7 +259,7 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
     Returns a JSON-ready dict: per case the sampled profiles (dimensionless ``Z``,
     ``V`` = flux / U), ``max|FE - paper|`` relative to the largest flux, ``max|paper -
     Hou|``, the DOFs and the grading (``h_interface`` [m] or None, ``rows`` of layer and
-    channel, ``brinkman_length`` [m]); with ``time_options`` (further
+    channel, ``grading_ratio`` and ``grading_ratio_mesh``, ``brinkman_length`` [m]); with ``time_options`` (further
     :class:`~skporo.solver.SolverOptions`, :func:`channel_time_options`) of an adaptive
     run, each case's ``steps`` too."""
     from ..studies.channel_analytic import flux_profile, max_difference, velocity_scale
@@ -260,7 +279,8 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
                 vmax = np.abs(flux_ex).max()
                 c = {"H": H, "eta": eta, "delta": delta, "gamma": gamma, "n": n,
                      "dofs": r["dofs"], "h_interface": r["h_interface"],
-                     "grading_ratio": r["grading_ratio"], "rows": list(r["rows"]),
+                     "grading_ratio": r["grading_ratio"],
+                     "grading_ratio_mesh": r["grading_ratio_mesh"], "rows": list(r["rows"]),
                      "brinkman_length": brinkman_length(prm),
                      "fem": {"Z": Z.tolist(), "V": V.tolist()},
                      "paper": {k: v.tolist() for k, v in P.items()},
