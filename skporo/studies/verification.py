@@ -160,6 +160,9 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
     for n in levels:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"levels: {n!r} is not a positive integer")
+    if len(set(levels)) < len(levels):
+        raise ValueError(f"levels = {levels}: a level given more than once; give distinct "
+                         "levels")
     params = study_params(case, levels, dt, t_end, diagonal, geometry_order)
     res = StudyResult(case.name, dt, t_end, diagonal, geometry_order)
     done = {}
