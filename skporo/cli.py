@@ -174,15 +174,14 @@ REQUIRES = {
 
 def _check_requires(args):
     """Refuse an option of :data:`REQUIRES` given without the options it needs
-    (``ValueError`` naming both); fill in its default where they are given."""
+    (``ValueError`` naming both); then fill in the defaults of those not given."""
     for opt, (attr, needs, attrs, default) in REQUIRES.items():
         if not hasattr(args, attr):
             continue
-        present = any(getattr(args, a, None) for a in attrs)
-        if getattr(args, attr) is not None and not present:
-            raise ValueError(f"{opt}: only used with {needs}; add it or drop {opt}")
-        if getattr(args, attr) is None and present:
+        if getattr(args, attr) is None:
             setattr(args, attr, default)
+        elif not any(getattr(args, a, None) for a in attrs):
+            raise ValueError(f"{opt}: only used with {needs}; add it or drop {opt}")
 
 
 def _time_options(args, dt, t_end, field="u"):

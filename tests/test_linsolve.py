@@ -220,12 +220,12 @@ def test_newton_with_inexact_mixed_precision_solves(paper_case):
     from skporo.studies.verification import problem
 
     runs = {}
-    for name, rtol in (("pardiso", 1e-3), ("pardiso-mixed", 1e-3), ("pardiso-mixed", 0.0)):
+    for name, rtol in (("pardiso", None), ("pardiso-mixed", 1e-3), ("pardiso-mixed", 0.0)):
         solver = Solver(problem(paper_case, 8))
         res = solver.run(SolverOptions(dt=1e-3, t_end=1e-2, linear_solver=name,
                                        linear_rtol=rtol))
         runs[name, rtol] = (solver.layout, res, solver.nonlinear.linear)
-    L, ref, _ = runs["pardiso", 1e-3]
+    L, ref, _ = runs["pardiso", None]        # exact solves: linear_rtol is not theirs
     for key in (("pardiso-mixed", 1e-3), ("pardiso-mixed", 0.0)):
         _, res, lin = runs[key]
         for n in L.fields:

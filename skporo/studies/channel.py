@@ -212,8 +212,9 @@ def solve_channel(H, eta, delta, gamma, n=8, h_interface="auto",
     the analytic paper profile ``v_exact`` at the same points, the parameters, the DOF
     count and the grading used: ``h_interface`` [m] (None: uniform rows), ``rows``
     (layer, channel), ``grading_ratio`` (the bound asked for) and ``grading_ratio_mesh``
-    (the mesh's own largest ratio; both None on uniform rows); ``steps``: the step records of an adaptive run (else None),
-    ``newton`` (linear solves) and ``wall_s`` [s] of the solve.
+    (the mesh's own largest ratio; both None on uniform rows); ``steps``: the step
+    records of an adaptive run (else None), ``newton`` (linear solves) and ``wall_s`` [s]
+    of the solve.
     """
     pb, prm = channel_problem(H, eta, delta, gamma, n=n, h_interface=h_interface,
                               grading_ratio=grading_ratio, **kw)
@@ -259,9 +260,9 @@ def channel_study(H_list=(1.0, 0.25), eta_list=(1.0, 2.0), delta_list=(0.01, 0.1
     Returns a JSON-ready dict: per case the sampled profiles (dimensionless ``Z``,
     ``V`` = flux / U), ``max|FE - paper|`` relative to the largest flux, ``max|paper -
     Hou|``, the DOFs and the grading (``h_interface`` [m] or None, ``rows`` of layer and
-    channel, ``grading_ratio`` and ``grading_ratio_mesh``, ``brinkman_length`` [m]); with ``time_options`` (further
-    :class:`~skporo.solver.SolverOptions`, :func:`channel_time_options`) of an adaptive
-    run, each case's ``steps`` too."""
+    channel, ``grading_ratio`` and ``grading_ratio_mesh``, ``brinkman_length`` [m]);
+    with ``time_options`` (further :class:`~skporo.solver.SolverOptions`,
+    :func:`channel_time_options`) of an adaptive run, each case's ``steps`` too."""
     from ..studies.channel_analytic import flux_profile, max_difference, velocity_scale
 
     cases = []
