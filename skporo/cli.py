@@ -299,8 +299,8 @@ def cmd_channel(args) -> int:
     h_interface = study.parse_h_interface(args.h_interface)
     if not 1 < args.grading_ratio <= study.MAX_GRADING_RATIO:
         raise ValueError(f"--grading-ratio {args.grading_ratio:g} must be > 1 and <= "
-                         f"{study.MAX_GRADING_RATIO:g} (neighbouring rows differing by more "
-                         "are not a grading the mesh is built with)")
+                         f"{study.MAX_GRADING_RATIO:g} (above it the uniform row counts set "
+                         "the rows, and the mesh would not have the ratio asked for)")
     if not args.adaptive and (args.dt is not None or args.t_end is not None):
         raise ValueError("--dt and --t-end set the adaptive start-up run (with --adaptive); "
                          "without it the study takes one BDF1 step of 1e3 s to the steady "

@@ -1228,10 +1228,11 @@ def check_conditions(r, problem, labels) -> None:
         i, j, tag, c = hit
         fld = problem.dirichlet[j].field
         first, later = labels["dirichlet"][i], labels["dirichlet"][j]
+        rate = (" (and a kind = \"impermeable\" entry would take its rate from the first)"
+                if fld == "u" else "")
         raise r.error(later, "tags", f"{fld} ({AXES[c]}) on {tag!r} is prescribed by {first} "
-                      "already: the later value would silently replace the earlier (and a "
-                      "kind = \"impermeable\" rate is taken from the first); prescribe each "
-                      "component once")
+                      f"already: the later value would silently replace the earlier{rate}; "
+                      "prescribe each component once")
     hit = problem.inert_traction()
     if hit is not None:
         i, tag = hit
