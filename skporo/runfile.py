@@ -1218,7 +1218,7 @@ def check_rigid(r, boundary, initial) -> None:
             raise r.error(b.label, "value", "rigid_skeleton = true fixes u_s = 0 everywhere: "
                           "a u other than 0 would be ignored (and an impermeable rate taken "
                           "from it applied); give 0 or set rigid_skeleton = false")
-    for (key, where), f in initial.items():
+    for (key, _where), f in initial.items():
         if key in ("u_s", "v_s") and any(e != 0 for e in f.exprs):
             raise r.error("[initial]", key, "rigid_skeleton = true fixes u_s = 0 (and "
                           f"v_s = 0) everywhere: an initial {key} other than 0 would be "
