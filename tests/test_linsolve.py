@@ -112,14 +112,31 @@ def test_mixed_precision_saddle_point():
     lin.factor(K)
     x = lin.solve(b)
     assert lin.data.dtype == np.float32 and lin.refinements >= 1 and lin.fallbacks == 0
-    assert np.abs(K @ x - b).max() <= 1e-13 * np.abs(b).max()
+    # The solver's guarantee (class docstring): normwise backward error <= tol on its
+    # equilibrated system. Not a bound on |K x - b| at a fixed 1e-13 |b|: that was tighter
+    # than tol and passed or failed with the number of refinement steps (threads, SIMD).
+    assert _backward_error(lin, x, b) <= lin.tol
+    # Equal to the double factorization's solution to what that tolerance and the
+    # conditioning allow (two solutions of backward error <= tol, each within
+    # 2 kappa tol / (1 - kappa tol) of the exact one, infinity norms; Higham, Thm 7.2)
     ref = _pardiso()
     ref.factor(K)
-    assert np.allclose(x, ref.solve(b), rtol=1e-12, atol=1e-13 * np.abs(x).max())
+    A, y = lin.A, x / lin.c
+    kappa = np.abs(A).sum(axis=1).max() * np.abs(np.linalg.inv(A.toarray())).sum(axis=1).max()
+    bound = 4 * kappa * lin.tol / (1 - kappa * lin.tol)
+    assert np.abs(y - ref.solve(b) / lin.c).max() <= bound * np.abs(y).max()
     K2 = _saddle(scale=3.0)
     lin.factor(K2)
     assert lin.analyses == 1 and lin.factorizations == 2
-    assert np.abs(K2 @ lin.solve(b) - b).max() <= 1e-13 * np.abs(b).max()
+    assert _backward_error(lin, lin.solve(b), b) <= lin.tol
+
+
+def _backward_error(lin, x, b):
+    """Normwise backward error (infinity norms) of ``x`` on the equilibrated system
+    ``A = diag(r) K diag(c)`` of the factorization ``lin``, ``y = x / c``."""
+    A, y, rhs = lin.A, x / lin.c, lin.r * b
+    norm_A = np.abs(A).sum(axis=1).max()
+    return np.abs(rhs - A @ y).max() / (norm_A * np.abs(y).max() + np.abs(rhs).max())
 
 
 def _ill_conditioned(n=300, cond=1e9, seed=0):
