@@ -298,7 +298,7 @@ def cache_key(text: str, name: str) -> str:
 
 def entry_path(name: str, key: str) -> Path:
     """File of the entry for case ``name`` (a checked case name) and ``key``."""
-    from .evaluate import module_name
+    from .case import module_name
 
     return cache_dir() / f"{module_name(name)}-{key}.py"
 

@@ -96,6 +96,12 @@ def check_name(value, field: str, kind: str = "case", key: bool = False) -> str:
     return value
 
 
+def module_name(case_name: str) -> str:
+    """The Python module name of a case (``mms/generated/<module>.py``, a cache entry's
+    prefix): its name, checked (:func:`check_name`), with ``-`` as ``_``."""
+    return check_name(case_name, "name").replace("-", "_")
+
+
 def builtin_cases() -> list[str]:
     """Names of the cases shipped in ``mms/cases``."""
     return sorted(p.stem for p in CASES_DIR.glob("*.toml"))

@@ -11,16 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from . import cache
-from .case import CaseError, case_hash, case_path, check_name, parse_case, read_case
+from .case import CaseError, case_hash, case_path, module_name, parse_case, read_case
 from .derive import INTERFACE_FIELDS, INTERFACE_SOURCES, VOLUME_FIELDS, VOLUME_SOURCES, Derivation
 
 GENERATED_DIR = Path(__file__).parent / "generated"
 
 log = logging.getLogger("mms")
-
-
-def module_name(case_name: str) -> str:
-    return check_name(case_name, "name").replace("-", "_")
 
 
 def generated_path(case_name: str) -> Path:

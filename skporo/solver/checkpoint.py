@@ -1,9 +1,14 @@
-"""Checkpoints of a run: the problem's identity hash, the atomic writer and the reader,
-and the automatic checkpointing of every run inside a :func:`checkpointing` block.
+"""Checkpoint files: a pure serializer of :class:`CheckpointState`.
 
-A checkpoint holds both BDF history levels, time and step, the cut-back state, Newton's
-residual scales and the linearisation point of its lagged Jacobian, the snapshots so far,
-the options and a hash of the problem: a resumed run continues bitwise.
+:func:`write` stores a state atomically, :func:`load` reads one back after checking it;
+the run loop (:mod:`skporo.solver.loop`) builds the state from a run and applies a loaded
+one (its history, step policy, Newton's residual scales, statistics, snapshots and the
+lagged factorization). Automatic checkpoints are :mod:`skporo.solver.autosave`, the
+problem hash :mod:`skporo.solver.identity`.
+
+A checkpoint holds the BDF history levels with their times, time and step, the cut-back
+state, Newton's residual scales and the linearisation point of its lagged Jacobian, the
+snapshots so far, the options and a hash of the problem: a resumed run continues bitwise.
 
 Every file also holds a sha256 digest over all its arrays (name, dtype, shape, bytes; the
 metadata is one of them), checked before anything is read from it; the metadata's keys,
@@ -16,18 +21,14 @@ have written).
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
-import time
-from dataclasses import replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..io import atomic_write
-from ..model.materials import NUMBERS
-from ..model.problem import _element_points, _facet_points
 from .bdf import MAX_ORDER, History, TimeLevel
 from .options import Stats
 
@@ -47,139 +48,103 @@ RESUME_OPTIONS = ("dt", "order", "newton_rtol", "newton_xtol", "max_iter", "lag"
                   "floor_tol", "retry", "dt_min", "grow_after", "predictor",
                   "max_rate")
 
-_F_PROBE = np.array([[1.1, 0.1], [0.05, 0.95]])[:, :, None]
-_J_PROBE = np.array([1.1 * 0.95 - 0.1 * 0.05])
+#: The step policy's keys in a checkpoint (:class:`skporo.solver.stepping.ConstantSteps`).
+STEPPING_KEYS = ("prev", "level", "successes")
 
-_AUTO_CHECKPOINT: dict | None = None
-
-
-@contextlib.contextmanager
-def checkpointing(directory, every: int = 10, resume: bool = False):
-    """Checkpoint every :meth:`Solver.run` inside the block (that was not given its own
-    ``checkpoint``) to ``directory/run-<problem hash>.npz``; with ``resume=True`` a run
-    whose file exists continues from it (a finished one returns its stored result
-    without solving). For studies whose code calls ``Solver.run`` itself (the inclusion
-    sweep, the channel study)."""
-    global _AUTO_CHECKPOINT
-    old = _AUTO_CHECKPOINT
-    _AUTO_CHECKPOINT = {"dir": Path(directory), "every": int(every), "resume": bool(resume)}
-    try:
-        yield
-    finally:
-        _AUTO_CHECKPOINT = old
+_LEVEL_ARRAYS = ("h_vs", "h_as", "h_v")
 
 
-def automatic(solver, opts, resume):
-    """Inside a :func:`checkpointing` block: the options with the block's checkpoint file
-    for this problem, and the file to resume from (if the block resumes and it exists)."""
-    auto = _AUTO_CHECKPOINT
-    if opts.checkpoint is None and resume is None and auto is not None:
-        path = auto["dir"] / f"run-{solver.problem_hash(opts.dt)[:16]}.npz"
-        opts = replace(opts, checkpoint=str(path), checkpoint_every=auto["every"])
-        if auto["resume"] and path.exists():
-            resume = path
-    return opts, resume
+@dataclass
+class CheckpointState:
+    """What a checkpoint holds: everything a run needs to continue after step ``n``.
+
+    Attributes
+    ----------
+    problem_hash : str
+        sha256 (hex) of the discrete problem (:func:`skporo.solver.identity.problem_hash`).
+    options : dict
+        The run's :data:`RESUME_OPTIONS`, by name.
+    t_end : float or None
+        Final time of the run that wrote it [s] (for information).
+    linear_solver : str or None
+        Its linear solver (for information).
+    n, nsteps : int
+        Steps done and steps of the run.
+    t : float
+        Time reached, ``n dt`` [s].
+    history : History
+        The BDF history levels (states, nodal solid velocities, times).
+    stepping : dict
+        The step policy's state (:data:`STEPPING_KEYS`:
+        :meth:`skporo.solver.stepping.ConstantSteps.state`).
+    rscale : dict
+        Newton's residual scales, block name -> magnitude.
+    stats : dict
+        The run's :class:`~skporo.solver.options.Stats` (:meth:`Stats.to_dict`).
+    outputs : list
+        The snapshots so far, ``(t, x, vs)``.
+    jacobian : tuple or None
+        ``(x, level)``: the state and :class:`~skporo.solver.bdf.TimeLevel` at which the
+        lagged factorization was built (``None``: no factorization to rebuild).
+    """
+
+    problem_hash: str
+    options: dict
+    t_end: float | None
+    linear_solver: str | None
+    n: int
+    nsteps: int
+    t: float
+    history: History
+    stepping: dict
+    rscale: dict
+    stats: dict
+    outputs: list
+    jacobian: tuple | None = None
+
+    @property
+    def dofs(self) -> int:
+        """Unknowns of a state."""
+        return int(self.history[0][0].size)
+
+    @property
+    def complete(self) -> bool:
+        """Whether the run had finished (``n == nsteps``)."""
+        return self.n == self.nsteps
 
 
-def problem_hash(solver, dt) -> str:
-    """sha256 (hex) identifying the discrete problem: mesh arrays and tags, materials
-    (numbers and their viscosity laws at a few fluid fractions), interfaces, boundary
-    condition specs, the block layout, and the data at a few points: Dirichlet values
-    at ``t = dt``, initial (or history) state, body forces, tractions and sources at
-    ``t = dt``. Callables are identified by their values there, not their code."""
-
-    h = hashlib.sha256()
-
-    def add(*items):
-        for it in items:
-            if isinstance(it, np.ndarray):
-                h.update(f"{it.dtype}{it.shape}".encode())
-                h.update(np.ascontiguousarray(it).tobytes())
-            else:
-                h.update(repr(it).encode())
-            h.update(b"\0")
-
-    pb, mesh = solver.problem, solver.problem.mesh
-    add("skporo-problem", type(mesh).__name__, np.asarray(mesh.p, dtype=float),
-        np.asarray(mesh.t, dtype=np.int64))
-    for k, els in mesh.subdomains.items():
-        add("subdomain", k, np.asarray(els, dtype=np.int64))
-    for k, f in (mesh.boundaries or {}).items():
-        add("boundary", k, np.asarray(f, dtype=np.int64))
-    phi = np.array([0.1, 0.5, 0.9])
-    for k, m in sorted(pb.materials.items()):
-        add("material", k, *[float(getattr(m, q)) for q in NUMBERS],
-            np.asarray(m.mu_f_law(phi), dtype=float), np.asarray(m.mu_B_law(phi), dtype=float))
-    for s, i in pb.interfaces.items():
-        add("interface", s, i.minus, i.plus, float(i.mu_S))
-    for bc in pb.dirichlet:
-        add("dirichlet", bc.field, tuple(bc.tags), bc.component, bc.subdomains,
-            "callable" if callable(bc.value) else float(bc.value))
-    for bc in pb.tractions:
-        add("traction", bc.kind, tuple(bc.tags), bc.value is None)
-    add("flags", pb.rigid_skeleton, pb.history is None, pb.initial is None,
-        pb.sources is None, getattr(pb.sources, "name", None),
-        pb.body_force_solid is None, pb.body_force_fluid is None,
-        pb.iota_value is None, solver.pin_multiplier_ends, solver.disc.intorder,
-        [(n, f.n) for n, f in solver.layout.fields.items()])
-    t = float(dt)
-    add("dirichlet data", solver.dirichlet_values(np.zeros(solver.layout.size), t))
-    add("initial", solver.initial_state(0.0), solver.initial_solid_velocity(0.0))
-    for k, els in mesh.subdomains.items():
-        P = _element_points(mesh, els)
-        for fun in (pb.body_force_solid, pb.body_force_fluid):
-            if fun is not None:
-                add("body force", k, np.asarray(fun(*P, t, k), dtype=float))
-        src = pb.sources
-        if src is not None:
-            keys = ("mixture_momentum", "fluid_momentum", "mass")
-            vals = src.sources(*P, t, k) if hasattr(src, "sources") else {
-                q: src.source(q, *P, t, k) for q in keys}
-            for q in keys:
-                add("source", k, q, np.asarray(vals[q], dtype=float))
-    for bc in pb.tractions:
-        if bc.value is None:
-            continue
-        for tag in bc.tags:
-            f = np.asarray(mesh.boundaries[tag])
-            for k in np.unique(solver.disc.owner[mesh.f2t[0, f]]):
-                sub = solver.disc.subdomains[k]
-                P = _facet_points(mesh, f[solver.disc.owner[mesh.f2t[0, f]] == k])
-                add("traction data", tag, sub, np.asarray(bc.value(*P, t, sub), dtype=float))
-    return h.hexdigest()
-
-
-def write(solver, opts, n, nsteps, hist, prev, level, successes, result):
-    """Everything :meth:`Solver.run` needs to continue after step ``n`` (atomic write)."""
-    st, newton = solver.stats, solver.nonlinear
+def write(path, state: CheckpointState):
+    """Store ``state`` in the checkpoint file ``path`` (atomic write; :func:`digest`)."""
+    hist, dofs = state.history, state.dofs
     meta = {
         "format": "skporo-checkpoint", "version": CHECKPOINT_VERSION,
-        "problem_hash": solver.problem_hash(opts.dt), "dofs": int(solver.layout.size),
-        "options": {k: getattr(opts, k) for k in RESUME_OPTIONS},
-        "t_end": opts.t_end, "linear_solver": opts.linear_solver,
-        "n": int(n), "nsteps": int(nsteps), "t": n * opts.dt, "complete": n == nsteps,
-        "hist": len(hist), "hist_times": list(hist.times), "prev": prev, "level": level,
-        "successes": successes,
-        "rscale": {k: float(v) for k, v in newton.rscale.items()},
-        "factored": bool(newton.factored and opts.lag),
-        "stats": st.to_dict(),
-        "times": list(result.times),
+        "problem_hash": state.problem_hash, "dofs": dofs,
+        "options": dict(state.options),
+        "t_end": state.t_end, "linear_solver": state.linear_solver,
+        "n": int(state.n), "nsteps": int(state.nsteps), "t": state.t,
+        "complete": state.complete,
+        "hist": len(hist), "hist_times": list(hist.times),
+        **{k: state.stepping[k] for k in STEPPING_KEYS},
+        "rscale": {k: float(v) for k, v in state.rscale.items()},
+        "factored": state.jacobian is not None,
+        "stats": state.stats,
+        "times": [t for t, _, _ in state.outputs],
     }
     arrays = {}
     for j, (x, vs) in enumerate(hist.states):
         arrays[f"x{j}"], arrays[f"vs{j}"] = x, vs
-    if meta["factored"]:
-        xj, lv = newton.jac_point
+    if state.jacobian is not None:
+        xj, lv = state.jacobian
         arrays["jac_x"] = xj
-        for key in ("h_vs", "h_as", "h_v"):
+        for key in _LEVEL_ARRAYS:
             arrays[f"jac_{key}"] = getattr(lv, key)
         meta["jac_level"] = {"t": float(lv.t), "dt": float(lv.dt), "a": list(map(float, lv.a)),
                              "c": float(lv.c)}
-    arrays["out_x"] = np.array(result.states).reshape(-1, solver.layout.size)
-    arrays["out_vs"] = np.array(result.solid_velocities).reshape(-1, solver.layout.size)
+    arrays["out_x"] = np.array([x for _, x, _ in state.outputs]).reshape(-1, dofs)
+    arrays["out_vs"] = np.array([vs for _, _, vs in state.outputs]).reshape(-1, dofs)
     arrays["meta"] = np.array(json.dumps(meta))
     arrays[DIGEST] = np.array(digest(arrays))
-    atomic_write(opts.checkpoint, lambda f: np.savez(f, **arrays))
+    atomic_write(path, lambda f: np.savez(f, **arrays))
 
 
 def digest(arrays) -> str:
@@ -306,7 +271,7 @@ def _check_arrays(m: _Meta, data, hist, nout, factored):
                              "values")
 
 
-def _check_meta(m: _Meta, data, solver, opts):
+def _check_meta(m: _Meta, data, layout, opts):
     """Every key :func:`load` reads, of the type and in the range :func:`write` gives it:
     the step ``n`` in ``1 .. nsteps`` with ``t = n dt`` and the history's newest time
     ``t``, the cut-back state within ``dt_min``'s levels, finite non-negative residual
@@ -335,7 +300,7 @@ def _check_meta(m: _Meta, data, solver, opts):
     m.integer("successes", lo=0)
     rscale = m.of_type("rscale", dict)
     for k in rscale:
-        if k not in solver.layout.fields:
+        if k not in layout.fields:
             raise m.error(f"rscale.{k}", "is not a block of this problem")
         m.number(k, lo=0.0, d=rscale, name=f"rscale.{k}")
     stats, ref = m.of_type("stats", dict), Stats()
@@ -364,20 +329,22 @@ def _check_meta(m: _Meta, data, solver, opts):
     _check_arrays(m, data, hist, len(out), factored)
 
 
-def load(solver, path, opts, nsteps, result):
-    """Restore the state of a checkpoint (see :func:`write`) into ``solver`` and its
-    Newton; refactorize the lagged Jacobian at its recorded linearisation point. The
-    file is checked first (:func:`_read`: its digest; :func:`_check_meta`: every key
-    and array): ``ValueError`` naming the file and what is wrong."""
+def load(path, expected_hash: str, opts, nsteps: int, layout) -> CheckpointState:
+    """The state stored in the checkpoint file ``path`` (see :func:`write`), for a run of
+    the problem of hash ``expected_hash`` with the options ``opts`` (a
+    :class:`~skporo.solver.options.SolverOptions`) of ``nsteps`` steps on the block
+    layout ``layout``. The file is checked first (:func:`_read`: its digest;
+    :func:`_check_meta`: every key and array), then against the run (dofs, problem hash,
+    options, ``t_end``): ``ValueError`` naming the file and what is wrong."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"resume: no checkpoint file {str(path)!r}")
     data, meta = _read(path)
-    _check_meta(_Meta(path, meta), data, solver, opts)
-    if meta["dofs"] != solver.layout.size:
+    _check_meta(_Meta(path, meta), data, layout, opts)
+    if meta["dofs"] != layout.size:
         raise ValueError(f"resume: {str(path)!r} belongs to a different problem "
-                         f"({meta['dofs']} dofs, this one has {solver.layout.size})")
-    if meta["problem_hash"] != solver.problem_hash(opts.dt):
+                         f"({meta['dofs']} dofs, this one has {layout.size})")
+    if meta["problem_hash"] != expected_hash:
         raise ValueError(f"resume: {str(path)!r} belongs to a different problem (the "
                          "mesh, materials, interfaces, boundary or initial data differ)")
     for k in RESUME_OPTIONS:
@@ -389,23 +356,16 @@ def load(solver, path, opts, nsteps, result):
                          f"t_end = {opts.t_end:g} s")
     hist = History([(data[f"x{j}"].copy(), data[f"vs{j}"].copy())
                     for j in range(meta["hist"])], meta["hist_times"])
-    newton = solver.nonlinear
-    newton.rscale = dict(meta["rscale"])
-    st = solver.stats
-    for k, v in meta["stats"].items():
-        setattr(st, k, list(v) if isinstance(v, list) else v)
-    for t, x, vs in zip(meta["times"], data["out_x"], data["out_vs"], strict=True):
-        result.add(t, x, vs)
+    jacobian = None
     if meta["factored"]:
         lv = meta["jac_level"]
         level = TimeLevel(lv["t"], lv["dt"], tuple(lv["a"]), lv["c"],
-                          *(data[f"jac_{k}"] for k in ("h_vs", "h_as", "h_v")))
-        t0 = time.perf_counter()
-        from .runner import LevelSystem
-
-        system = LevelSystem(solver, level)
-        _, K = system.jacobian(data["jac_x"])
-        newton.factor(system, K, data["jac_x"])
-        solver.stats.assembly_s += time.perf_counter() - t0
-    return {"n": meta["n"], "hist": hist, "prev": meta["prev"], "level": meta["level"],
-            "successes": meta["successes"]}
+                          *(data[f"jac_{k}"] for k in _LEVEL_ARRAYS))
+        jacobian = (data["jac_x"], level)
+    return CheckpointState(
+        problem_hash=meta["problem_hash"], options=dict(meta["options"]),
+        t_end=meta.get("t_end"), linear_solver=meta.get("linear_solver"),
+        n=meta["n"], nsteps=meta["nsteps"], t=meta["t"], history=hist,
+        stepping={k: meta[k] for k in STEPPING_KEYS}, rscale=dict(meta["rscale"]),
+        stats=meta["stats"], jacobian=jacobian,
+        outputs=list(zip(meta["times"], data["out_x"], data["out_vs"], strict=True)))

@@ -2,7 +2,7 @@
 
 It sees the problem only through a small interface (:class:`NonlinearSystem`), so it runs
 on any system of that shape (a test solves one with a known solution). The solver's
-system at one time level is :class:`skporo.solver.runner.LevelSystem`.
+system at one time level is :class:`skporo.solver.system.LevelSystem`.
 """
 
 from __future__ import annotations
@@ -89,6 +89,11 @@ class Newton:
         self.factored = False
         self.jac_point = None
         self.rate = None
+
+    def restore(self, rscale: dict):
+        """Continue with the residual scales ``rscale`` of an earlier run (a
+        checkpoint's, :attr:`rscale`)."""
+        self.rscale = dict(rscale)
 
     def invalidate(self):
         """Forget the factorization (the next solve builds a fresh Jacobian)."""

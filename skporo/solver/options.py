@@ -359,3 +359,14 @@ class Stats:
         d = asdict(self)
         d["newton_iterations"] = list(map(int, self.newton_iterations))
         return d
+
+    def restore(self, d: dict):
+        """Continue from the counters ``d`` (:meth:`to_dict` of an earlier run, a
+        checkpoint's)."""
+        for k, v in d.items():
+            setattr(self, k, list(v) if isinstance(v, list) else v)
+
+    def count(self, *names: str):
+        """Add one to each counter ``names`` (``"retries"``, ``"rejections"``, ...)."""
+        for k in names:
+            setattr(self, k, getattr(self, k) + 1)

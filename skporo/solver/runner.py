@@ -1,4 +1,4 @@
-"""The run loop: a :class:`Solver` wires the layers and time-steps a problem.
+"""The solver: a :class:`Solver` wires the layers of a problem and runs it.
 
 * the weak form (:class:`skporo.model.weakform.WeakForm`): which terms on which domains;
 * the assembler (:class:`skporo.fem.assembly.Assembler`): residual and complex-step
@@ -6,16 +6,18 @@
 * the constraints (:class:`skporo.solver.constraints.Constraints`): Dirichlet data and
   condensation;
 * Newton (:class:`skporo.solver.newton.Newton`) on the system of one time level
-  (:class:`LevelSystem`);
+  (:class:`skporo.solver.system.LevelSystem`);
 * BDF (:mod:`skporo.solver.bdf`): the history and the time level;
-* checkpoints (:mod:`skporo.solver.checkpoint`).
+* the time loop (:class:`skporo.solver.loop.TimeLoop`) with its step-size policy
+  (:mod:`skporo.solver.stepping`: constant, given or adaptive steps);
+* checkpoints (:mod:`skporo.solver.checkpoint`, :mod:`skporo.solver.autosave`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..errors import DataError, NewtonError, check_finite
+from ..errors import NewtonError, check_finite
 from ..fem.assembly import Assembler
 from ..fem.discretization import MMS_KEYS, Discretization
 from ..fem.linsolve import make_solver
@@ -24,39 +26,15 @@ from ..memory import trim_heap
 from ..model.kinematics import deformation_gradient
 from ..model.weakform import WeakForm
 from ..parallel.mpi import resolve_backend
-from ..progress import Progress
-from . import adaptive, bdf, checkpoint
+from . import autosave, bdf, identity
 from .constraints import Constraints
+from .loop import TimeLoop
 from .newton import Newton
 from .options import SolverOptions, Stats
+from .stepping import step_policy
+from .system import LevelSystem
 
-
-def given_step_times(opts: SolverOptions):
-    """The end times [s] of the steps ``opts.time_steps`` (their running sums; the last is
-    ``t_end`` exactly)."""
-    ts = np.cumsum(np.asarray(opts.time_steps, dtype=float))
-    ts[-1] = opts.t_end
-    return [float(t) for t in ts]
-
-
-class LevelSystem:
-    """The nonlinear system of one time level, in the shape :class:`Newton` takes
-    (:class:`skporo.solver.newton.NonlinearSystem`)."""
-
-    def __init__(self, solver: Solver, level: bdf.TimeLevel):
-        self.solver, self.level, self.t = solver, level, level.t
-        L = solver.layout
-        self.blocks = {n: L.slice(n) for n in L.fields}
-        self.fixed = solver.constraints.fixed
-
-    def residual(self, x):
-        return self.solver.residual(x, self.level)
-
-    def jacobian(self, x):
-        return self.solver.jacobian(x, self.level, constrained=True)
-
-    def check(self, x):
-        self.solver.check_admissible(x, self.t)
+__all__ = ["LevelSystem", "Solver"]
 
 
 class Solver:
@@ -262,110 +240,37 @@ class Solver:
         x = self.dirichlet_values(x.copy(), t)
         return self.nonlinear.solve(LevelSystem(self, self.level), x)
 
-    def step(self, t, dt, a, history: bdf.History, opts, linear):
-        """One BDF step of size ``dt`` to ``t`` with coefficients ``a``; returns the state,
-        the nodal solid velocity and the number of linear solves."""
+    def step(self, t, dt, a, history: bdf.History, opts, linear, predictor=None):
+        """One BDF step of size ``dt`` to ``t`` with coefficients ``a`` from ``history``,
+        Newton started from ``predictor`` (default: the history's extrapolation of degree
+        ``opts.predictor``); returns the state, the nodal solid velocity and the number
+        of linear solves."""
         self.level = self.time_level(t, dt, a, history)
-        x, its = self.newton(history.predict(t, opts.predictor), t, opts, linear)
+        if predictor is None:
+            predictor = history.predict(t, opts.predictor)
+        x, its = self.newton(predictor, t, opts, linear)
         vs = history.solid_velocity(x, self.level, self.layout.slice(self.layout.DISPLACEMENT))
         return x, vs, its
 
     def run(self, opts: SolverOptions, callback=None, resume=None):
         """Time-step from 0 to ``opts.t_end``; returns a :class:`skporo.post.results.Result`.
 
-        ``callback(n, t, x, vs)`` is called after every step of ``dt`` with the state and
-        the nodal solid velocity (``vs``, u block). ``resume``: a checkpoint file written
-        by a run of the same problem with the same options (``t_end`` may be larger);
-        the run continues after its last step (see :class:`SolverOptions`). The options
-        are validated first (``ValueError`` naming the option), the checkpoint path too
-        (``OSError``)."""
-        from ..io import check_output_file
-        from ..post.results import Result
-
-        nsteps = opts.validate()
-        if opts.adaptive or opts.time_steps is not None:
-            if resume is not None:
-                raise ValueError("resume: not available with adaptive=True or time_steps")
-            return self._run_adaptive(opts, callback)
-        opts, resume = checkpoint.automatic(self, opts, resume)
-        if resolve_backend(opts.backend) == "petsc" and (opts.checkpoint or resume):
-            raise ValueError("SolverOptions.checkpoint / resume: not available with the "
-                             "petsc backend")
-        if opts.checkpoint is not None:
-            check_output_file(opts.checkpoint, what="checkpoint")
+        ``callback(n, t, x, vs)`` is called after every step with the state and the nodal
+        solid velocity (``vs``, u block). ``resume``: a checkpoint file written by a run
+        of the same problem with the same options (``t_end`` may be larger); the run
+        continues after its last step (see :class:`SolverOptions`). The steps are those
+        of ``opts`` (constant, ``time_steps`` or ``adaptive``:
+        :func:`skporo.solver.stepping.step_policy`), taken by one loop
+        (:class:`skporo.solver.loop.TimeLoop`). The options are validated first
+        (``ValueError`` naming the option), the checkpoint path too (``OSError``)."""
+        policy = step_policy(opts, opts.validate(), self.layout, self.fixed)
+        if policy.resumable:
+            opts, resume = autosave.checkpoint_options(self, opts, resume)
+        elif resume is not None:
+            raise ValueError("resume: not available with adaptive=True or time_steps")
         linear = self._linear_solver(opts)
         self.nonlinear = Newton(opts, linear, self.stats)
-        J = opts.min_level()
-        out_steps = {int(round(tt / opts.dt)) for tt in opts.output_times}
-        result = Result(self)
-        bar = Progress(opts.t_end, f"{self.layout.size} dofs", enabled=opts.progress)
-        if resume is not None:
-            ck = checkpoint.load(self, resume, opts, nsteps, result)
-            n0, hist, prev, level, successes = (ck["n"], ck["hist"], ck["prev"], ck["level"],
-                                                ck["successes"])
-        else:
-            hist = self.initial_history(opts.dt)
-            n0, level, successes = 0, 0, 0
-            prev = 0 if len(hist) > 1 else None   # level of the step between hist[1] and [0]
-            if 0 in out_steps:
-                result.add(0.0, *hist[0])
-        full = 1 << J
-        for n in range(n0 + 1, nsteps + 1):
-            t_n = n * opts.dt
-            t_start = (n - 1) * opts.dt
-            pos, its, tries = 0, 0, []
-            while pos < full:
-                units = 1 << (J - level)
-                h = opts.dt / (1 << level)
-                end = pos + units
-                t = t_n if end == full else t_start + end * (opts.dt / full)
-                order = min(opts.order, len(hist))
-                a = bdf.coefficients(order, level, prev)
-                try:
-                    xnew, vsnew, k = self.step(t, h, a, hist, opts, linear)
-                except DataError:
-                    raise
-                except NewtonError as exc:
-                    if not opts.retry:
-                        raise
-                    tries.append(f"[{len(tries) + 1}] t = {t:.6g} s, dt = {h:.4g} s: {exc}")
-                    if level >= J:
-                        raise NewtonError(
-                            f"step {n} (t = {t_n:.6g} s) failed with every step size down to "
-                            f"dt_min = {opts.dt / full:.4g} s; tries: " + "; ".join(tries)
-                        ) from None
-                    level += 1
-                    successes = 0
-                    self.nonlinear.invalidate()
-                    self.stats.retries += 1
-                    bar.note(f"step {n}: Newton failed at t = {t:.6g} s with dt = {h:.4g} s; "
-                             f"cutting the step to {h / 2:.4g} s")
-                    continue
-                its += k
-                if tries:
-                    tries.append(f"[{len(tries) + 1}] t = {t:.6g} s, dt = {h:.4g} s: converged "
-                                 f"({k} solves)")
-                hist.push(xnew, vsnew, t)
-                prev = level
-                pos = end
-                if level > 0:
-                    self.stats.substeps += 1
-                    successes += 1
-                    if successes >= opts.grow_after and pos % (2 * units) == 0:
-                        level -= 1          # grow back (lands on the coarser grid)
-                        successes = 0
-                        self.nonlinear.invalidate()
-            xnew, vsnew = hist[0]
-            self.stats.steps += 1
-            self.stats.newton_iterations.append(its)
-            if n in out_steps or n == nsteps:
-                result.add(t_n, xnew, vsnew)
-            bar.update(t_n, f"step {n}/{nsteps}, Newton {its}")
-            if opts.checkpoint is not None and (n % opts.checkpoint_every == 0 or n == nsteps):
-                checkpoint.write(self, opts, n, nsteps, hist, prev, level, successes, result)
-            if callback is not None:
-                callback(n, t_n, xnew, vsnew)
-        bar.close()
+        result = TimeLoop(self, opts, policy, linear).run(callback, resume)
         self._release(linear)
         result.stats = self.stats
         return result
@@ -377,138 +282,10 @@ class Solver:
             linear.release()
         self.nonlinear.invalidate()
 
-    def _run_adaptive(self, opts, callback=None):
-        """Variable-step BDF (see :class:`SolverOptions` and :mod:`skporo.solver.adaptive`):
-        with local error control (``adaptive=True``) or on the given ``time_steps``;
-        ``callback(n, t, x, vs)`` after every accepted step; ``Result.steps`` lists them
-        (``t``, ``dt``, ``order``, ``newton`` linear solves, ``error`` estimate,
-        ``rejected`` tries before it and their step sizes ``rejected_dt``)."""
-        from ..post.results import Result
-
-        linear = self._linear_solver(opts)
-        self.nonlinear = Newton(opts, linear, self.stats)
-        L, st = self.layout, self.stats
-        us = L.slice(L.DISPLACEMENT)
-        ctl = adaptive.StepController(
-            {n: L.slice(n) for n in L.fields if L.parse(n)[0] in opts.error_fields},
-            opts.rtol, opts.atol)
-        given = opts.time_steps is not None
-        select = not given and opts.max_order > 2      # order selection
-        t_end, per = opts.t_end, opts.error_per
-        dt_min = opts.dt * 1e-6 if opts.dt_min is None else opts.dt_min
-        dt_max = t_end if opts.dt_max is None else opts.dt_max
-        grid = given_step_times(opts) if given else None
-        h = grid[0] if given else min(opts.dt, dt_max)
-        hist = self.initial_history(h if given else opts.dt,
-                                    max(2, opts.max_order) if given or select else 2)
-        hist.depth = max(3, opts.max_order + 1)
-        result = Result(self)
-        result.steps = []
-        bar = Progress(t_end, f"{self.layout.size} dofs", enabled=opts.progress)
-        pending = sorted({float(tt) for tt in opts.output_times if tt > 0} | {t_end})
-        if 0 in opts.output_times:
-            result.add(0.0, *hist[0])
-        t, n = 0.0, 0
-        k_next, at_order, fails = 1, 0, 0   # order selection: next order, steps at it
-        tries, rejected_dt = [], []
-        while t < t_end and t_end - t > 1e-12 * t_end:
-            if given:
-                t1 = grid[n]
-                h = t1 - t
-                k = min(opts.max_order, len(hist))
-            else:
-                if t + 1.1 * h >= t_end:
-                    h = t_end - t                 # land on t_end (at most 10 % longer)
-                t1 = t_end if h == t_end - t else t + h
-                k = max(1, min(k_next if select else opts.max_order, len(hist) - 1))
-            times = [t1] + hist.times[:k + 1]
-            a = adaptive.bdf_coefficients(k, times)
-            x_pred = hist.predict(t1, k)
-            self.level = self.time_level(t1, h, a, hist)
-            try:
-                x, its = self.newton(x_pred, t1, opts, linear)
-            except DataError:
-                raise
-            except NewtonError as exc:
-                if given:
-                    raise NewtonError(f"given step {n + 1} (t = {t1:.6g} s, dt = {h:.4g} s): "
-                                      f"{exc}") from None
-                tries.append(f"t = {t1:.6g} s, dt = {h:.4g} s: {exc}")
-                rejected_dt.append(h)
-                st.rejections += 1
-                fails += 1
-                self.nonlinear.invalidate()
-                h *= 0.25
-                if h < dt_min:
-                    raise NewtonError(f"adaptive step at t = {t:.6g} s failed down to dt_min = "
-                                      f"{dt_min:.4g} s; tries: " + "; ".join(tries)) from None
-                continue
-            x_pred[self.fixed] = x[self.fixed]   # constraint data are not integration error
-            err = None
-            if not given or len(hist) > k:
-                err = ctl.error(x, x_pred, adaptive.lte_factor(times, a, k))
-                if per == "unit step":
-                    err *= t_end / h              # error per unit step, relative to t_end
-            if not given and not err <= 1.0:
-                tries.append(f"t = {t1:.6g} s, dt = {h:.4g} s: error estimate {err:.3g}")
-                rejected_dt.append(h)
-                st.rejections += 1
-                fails += 1
-                h *= min(0.9, ctl.factor(err, k, per))
-                if h < dt_min:
-                    raise NewtonError(f"adaptive step at t = {t:.6g} s: the error estimate "
-                                      f"stays above the tolerance down to dt_min = "
-                                      f"{dt_min:.4g} s") from None
-                if select and fails >= 2:        # repeated failures: lower the order
-                    k_next, at_order = max(1, k - 1), 0
-                continue
-            errs = (adaptive.order_errors(ctl, x, hist, t1, k, opts.max_order, self.fixed)
-                    if select else None)
-            vs = hist.solid_velocity(x, self.level, us)
-            hist.push(x, vs, t1)
-            n += 1
-            st.steps += 1
-            st.newton_iterations.append(its)
-            result.steps.append({"t": t1, "dt": h, "order": k, "newton": its, "error": err,
-                                 "rejected": len(tries), "rejected_dt": rejected_dt})
-            tries, rejected_dt, fails = [], [], 0
-            while pending and pending[0] <= t1 * (1 + 1e-12):
-                tt = pending.pop(0)
-                result.add(tt, *(hist.interpolate(tt, max(2, k)) if tt < t1 else (x, vs)))
-            bar.update(t1, f"dt = {h:.3g} s, order {k}, step {n}, Newton {its}")
-            if callback is not None:
-                callback(n, t1, x, vs)
-            t = t1
-            if given:
-                continue
-            k_next, at_order, h = self._next_order_and_step(ctl, opts, k, at_order, err, errs,
-                                                            h, dt_max)
-        bar.close()
-        self._release(linear)
-        result.stats = st
-        return result
-
-    @staticmethod
-    def _next_order_and_step(ctl, opts, k, at_order, err, errs, h, dt_max):
-        """``(order, steps at it, step [s])`` after an accepted step of order ``k`` and
-        size ``h`` with error estimate ``err``: the same order and ``h`` times the
-        controller's factor, or, with order selection (``errs``: the estimates by order,
-        :func:`skporo.solver.adaptive.order_errors`) after ``k + 1`` steps at ``k``, the
-        order that allows the largest step."""
-        per = opts.error_per
-        scale = opts.t_end / h if per == "unit step" else 1.0
-        at_order += 1
-        q, e = k, err
-        if errs and at_order >= k + 1:
-            scaled = {j: v * scale for j, v in errs.items()}
-            q = ctl.choose_order(scaled, k, per)
-            if q != k:
-                e, at_order = scaled[q], 0
-        return q, at_order, min(h * ctl.factor(e, q, per), dt_max)
-
     def problem_hash(self, dt=1e-3) -> str:
-        """sha256 (hex) identifying the discrete problem (:func:`checkpoint.problem_hash`)."""
+        """sha256 (hex) identifying the discrete problem
+        (:func:`skporo.solver.identity.problem_hash`)."""
         cache = self.__dict__.setdefault("_hashes", {})
         if dt not in cache:
-            cache[dt] = checkpoint.problem_hash(self, dt)
+            cache[dt] = identity.problem_hash(self, dt)
         return cache[dt]

@@ -1,0 +1,145 @@
+"""The time loop: one loop for every step-size policy (:mod:`skporo.solver.stepping`).
+
+Each pass asks the policy for a try, solves it (:meth:`Solver.step`), and hands the
+policy the outcome; the loop does the rest once for every policy: the history, the
+statistics, the snapshots at the output times (interpolated between steps of a variable
+policy), the progress line, checkpoints (:mod:`skporo.solver.checkpoint`, resumable
+policies) and the callback.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..errors import DataError, NewtonError
+from ..progress import Progress
+from . import checkpoint
+from .stepping import StepPolicy, Trial, Verdict
+from .system import LevelSystem
+
+
+class TimeLoop:
+    """One run of ``solver`` with the options ``opts`` and the step policy ``policy``;
+    ``linear``: the linear solver Newton (``solver.nonlinear``) factorizes with.
+
+    The solver is duck-typed: ``layout``, ``stats``, ``nonlinear``, ``step``,
+    ``initial_history``, ``problem_hash`` (:class:`skporo.solver.runner.Solver`)."""
+
+    def __init__(self, solver, opts, policy: StepPolicy, linear):
+        self.solver, self.opts, self.policy, self.linear = solver, opts, policy, linear
+
+    def run(self, callback=None, resume=None):
+        """Step to ``opts.t_end`` (from the checkpoint ``resume`` if given); returns the
+        :class:`skporo.post.results.Result` of the snapshots. ``callback(n, t, x, vs)``
+        after every step."""
+        from ..post.results import Result
+
+        s, p, opts = self.solver, self.policy, self.opts
+        result = Result(s)
+        if p.records_steps:
+            result.steps = []
+        bar = Progress(opts.t_end, f"{s.layout.size} dofs", enabled=opts.progress)
+        hist = self._start(result) if resume is None else self._resume(resume, result)
+        pending = [tt for tt in p.output_times() if tt > p.t]
+        solves = 0
+        while (trial := p.propose(hist)) is not None:
+            x_pred = hist.predict(trial.t, trial.degree)
+            try:
+                x, vs, k = s.step(trial.t, trial.dt, trial.a, hist, opts, self.linear, x_pred)
+            except DataError:
+                raise
+            except NewtonError as exc:
+                self._apply(p.failed(trial, exc), bar)
+                continue
+            v = p.judge(trial, x, x_pred, k, hist)
+            self._apply(v, bar)
+            if not v.accepted:
+                continue
+            hist.push(x, vs, trial.t)
+            solves += k
+            if v.done:
+                self._step_done(trial, v, solves, hist, result, pending, bar, callback)
+                solves = 0
+        bar.close()
+        return result
+
+    def _apply(self, v: Verdict, bar):
+        """Carry out the policy's verdict on a try: a fresh Jacobian, the counters, the
+        note; then raise its error, if it has one."""
+        s = self.solver
+        if v.fresh:
+            s.nonlinear.invalidate()
+        s.stats.count(*v.counts)
+        if v.note:
+            bar.note(v.note)
+        if v.stop is not None:
+            raise v.stop from None
+
+    def _step_done(self, trial: Trial, v: Verdict, solves, hist, result, pending, bar,
+                   callback):
+        """The bookkeeping of a completed step (the newest history level, ``solves``
+        linear solves): statistics, step record, snapshots, progress, checkpoint,
+        callback."""
+        s, p, opts = self.solver, self.policy, self.opts
+        x, vs = hist[0]
+        s.stats.steps += 1
+        s.stats.newton_iterations.append(solves)
+        if result.steps is not None:
+            result.steps.append({"t": trial.t, "dt": trial.dt, "order": trial.order,
+                                 "newton": solves, "error": v.error,
+                                 "rejected": len(v.rejected_dt), "rejected_dt": v.rejected_dt})
+        while pending and pending[0] <= trial.t * (1 + 1e-12):
+            tt = pending.pop(0)
+            result.add(tt, *(hist.interpolate(tt, max(2, trial.order)) if tt < trial.t
+                             else (x, vs)))
+        bar.update(trial.t, p.label(trial, solves))
+        if opts.checkpoint is not None and (p.n % opts.checkpoint_every == 0 or p.finished):
+            self._write(hist, result)
+        if callback is not None:
+            callback(p.n, trial.t, x, vs)
+
+    # -- start, resume, checkpoint ------------------------------------------------------
+    def _start(self, result):
+        """The history at ``t = 0`` the policy asks for; the snapshot at 0 if requested."""
+        p = self.policy
+        hist = self.solver.initial_history(p.history_dt, p.history_levels)
+        hist.depth = p.history_depth
+        p.start(hist)
+        if 0 in self.opts.output_times:
+            result.add(0.0, *hist[0])
+        return hist
+
+    def _resume(self, path, result):
+        """The history of the checkpoint ``path``, its state applied: the policy's, Newton's
+        residual scales, the statistics, the snapshots, and the lagged factorization
+        rebuilt at its recorded linearisation point (the same matrix)."""
+        s, p, opts = self.solver, self.policy, self.opts
+        state = checkpoint.load(path, s.problem_hash(opts.dt), opts, p.nsteps, s.layout)
+        p.restore(state.n, state.stepping)
+        s.nonlinear.restore(state.rscale)
+        s.stats.restore(state.stats)
+        for t, x, vs in state.outputs:
+            result.add(t, x, vs)
+        if state.jacobian is not None:
+            x, level = state.jacobian
+            t0 = time.perf_counter()
+            system = LevelSystem(s, level)
+            _, K = system.jacobian(x)
+            s.nonlinear.factor(system, K, x)
+            s.stats.assembly_s += time.perf_counter() - t0
+        state.history.depth = p.history_depth
+        return state.history
+
+    def _write(self, hist, result):
+        """Checkpoint the run after the step just done (:func:`checkpoint.write`)."""
+        s, p, opts, newton = self.solver, self.policy, self.opts, self.solver.nonlinear
+        state = checkpoint.CheckpointState(
+            problem_hash=s.problem_hash(opts.dt),
+            options={k: getattr(opts, k) for k in checkpoint.RESUME_OPTIONS},
+            t_end=opts.t_end, linear_solver=opts.linear_solver,
+            n=p.n, nsteps=p.nsteps, t=p.t, history=hist, stepping=p.state(),
+            rscale=newton.rscale, stats=s.stats.to_dict(),
+            outputs=list(zip(result.times, result.states, result.solid_velocities,
+                             strict=True)),
+            jacobian=newton.jac_point if newton.factored and opts.lag else None)
+        checkpoint.write(opts.checkpoint, state)

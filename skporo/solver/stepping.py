@@ -1,0 +1,393 @@
+"""Step-size policies: the part of the time loop that varies.
+
+The loop (:class:`skporo.solver.loop.TimeLoop`) asks a policy (:class:`StepPolicy`) for
+the next try (:class:`Trial`: the time, step and BDF coefficients), solves it, and hands
+the policy the outcome; the policy answers with a :class:`Verdict` (accepted or not,
+whether a step of the run is complete, counters, a note, or the error that ends the
+run). Checkpoints, callbacks, output times, progress and statistics are the loop's.
+
+* :class:`ConstantSteps`: steps of ``dt``, a step whose Newton fails cut back by halves;
+* :class:`GivenSteps`: the step sizes ``time_steps``, variable-coefficient BDF;
+* :class:`AdaptiveSteps`: local error control
+  (:class:`skporo.solver.adaptive.StepController`), with order selection from
+  ``max_order = 3``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from ..errors import NewtonError
+from . import adaptive, bdf
+from .options import SolverOptions
+
+
+@dataclass
+class Trial:
+    """One try of a step: to time ``t`` [s] with step ``dt`` [s], BDF coefficients ``a``
+    of order ``order``, Newton started from the history's extrapolation of degree
+    ``degree``; ``times``: ``[t]`` and the history times of the coefficients (variable
+    steps; empty for constant ones)."""
+
+    t: float
+    dt: float
+    a: tuple
+    order: int
+    degree: int
+    times: list = field(default_factory=list)
+
+
+@dataclass
+class Verdict:
+    """What the loop does after a try.
+
+    Attributes
+    ----------
+    accepted : bool
+        The new state joins the history.
+    done : bool
+        It completes a step of the run (statistics, outputs, progress, checkpoint and
+        callback follow).
+    fresh : bool
+        Forget the factorization: the next try builds a fresh Jacobian.
+    counts : tuple of str
+        :class:`~skporo.solver.options.Stats` counters to add one to.
+    note : str or None
+        A line for the progress display.
+    stop : Exception or None
+        The run ends with this error (after the counts).
+    error : float or None
+        Error estimate of the accepted step (its step record).
+    rejected_dt : list of float
+        Step sizes [s] of the tries rejected before it (its step record).
+    """
+
+    accepted: bool
+    done: bool = False
+    fresh: bool = False
+    counts: tuple = ()
+    note: str | None = None
+    stop: Exception | None = None
+    error: float | None = None
+    rejected_dt: list = field(default_factory=list)
+
+
+class StepPolicy(Protocol):
+    """What the time loop needs of a step-size policy.
+
+    ``history_dt``, ``history_levels``, ``history_depth``: the start history
+    (:meth:`Solver.initial_history` and :attr:`History.depth`); ``resumable``: whether
+    runs checkpoint and resume; ``records_steps``: whether ``Result.steps`` lists every
+    step; ``n`` steps done, ``t`` the time reached [s], ``finished``."""
+
+    history_dt: float
+    history_levels: int
+    history_depth: int
+    resumable: bool
+    records_steps: bool
+    n: int
+
+    @property
+    def t(self) -> float: ...
+
+    @property
+    def finished(self) -> bool: ...
+
+    def start(self, hist: bdf.History) -> None: ...
+
+    def output_times(self) -> list: ...
+
+    def propose(self, hist: bdf.History) -> Trial | None: ...
+
+    def failed(self, trial: Trial, exc: NewtonError) -> Verdict: ...
+
+    def judge(self, trial: Trial, x, x_pred, solves: int, hist: bdf.History) -> Verdict: ...
+
+    def label(self, trial: Trial, solves: int) -> str: ...
+
+
+def step_policy(opts: SolverOptions, nsteps: int, layout, fixed) -> StepPolicy:
+    """The policy of a run with the (validated) options ``opts``: :class:`GivenSteps`
+    with ``time_steps``, :class:`AdaptiveSteps` with ``adaptive``, else
+    :class:`ConstantSteps` of ``nsteps`` steps. ``layout``: the block layout (the
+    controller's blocks, ``opts.error_fields``); ``fixed``: the constrained dofs."""
+    if opts.time_steps is None and not opts.adaptive:
+        return ConstantSteps(opts, nsteps)
+    ctl = adaptive.StepController(
+        {n: layout.slice(n) for n in layout.fields if layout.parse(n)[0] in opts.error_fields},
+        opts.rtol, opts.atol)
+    return (GivenSteps if opts.time_steps is not None else AdaptiveSteps)(opts, ctl, fixed)
+
+
+class ConstantSteps:
+    """``nsteps`` steps of ``opts.dt`` with BDF of ``opts.order`` (see
+    :class:`~skporo.solver.options.SolverOptions`): a step whose Newton fails is redone
+    in halves down to ``dt_min`` (``opts.retry``), each sub-step on the grid of ``dt /
+    2**J``, and grows back after ``grow_after`` converged sub-steps where that lands on
+    the coarser grid; every step ends on ``n dt``.
+
+    State: ``n`` steps done, ``pos`` units of ``dt / 2**J`` done in step ``n + 1``,
+    ``level`` halvings of the current sub-step, ``prev`` the level of the step between
+    the newest two history levels (``None``: unknown), ``successes`` converged sub-steps
+    since the last change."""
+
+    resumable = True
+    records_steps = False
+
+    def __init__(self, opts: SolverOptions, nsteps: int):
+        self.opts, self.nsteps = opts, nsteps
+        self.J = opts.min_level()
+        self.full = 1 << self.J
+        self.history_dt, self.history_levels, self.history_depth = opts.dt, 2, 3
+        self.n, self.pos, self.level, self.successes = 0, 0, 0, 0
+        self.prev: int | None = None
+        self.tries: list = []
+
+    @property
+    def t(self) -> float:
+        return self.n * self.opts.dt
+
+    @property
+    def finished(self) -> bool:
+        return self.n >= self.nsteps
+
+    def start(self, hist):
+        self.prev = 0 if len(hist) > 1 else None   # a given history at -dt: a step of dt
+
+    def state(self) -> dict:
+        """The cut-back state (a checkpoint's ``prev``, ``level``, ``successes``)."""
+        return {"prev": self.prev, "level": self.level, "successes": self.successes}
+
+    def restore(self, n: int, state: dict):
+        """Continue after step ``n`` with the cut-back state ``state`` (:meth:`state`)."""
+        self.n = n
+        self.prev, self.level, self.successes = state["prev"], state["level"], state["successes"]
+
+    def output_times(self) -> list:
+        """The step times [s] of ``opts.output_times`` (each on the grid) and the end."""
+        dt = self.opts.dt
+        steps = {int(round(tt / dt)) for tt in self.opts.output_times}
+        return sorted({m * dt for m in steps if m > 0} | {self.nsteps * dt})
+
+    def propose(self, hist):
+        if self.finished:
+            return None
+        dt, n = self.opts.dt, self.n + 1
+        end = self.pos + (1 << (self.J - self.level))
+        t = n * dt if end == self.full else (n - 1) * dt + end * (dt / self.full)
+        order = min(self.opts.order, len(hist))
+        return Trial(t, dt / (1 << self.level), bdf.coefficients(order, self.level, self.prev),
+                     order, self.opts.predictor)
+
+    def failed(self, trial, exc):
+        opts, n = self.opts, self.n + 1
+        if not opts.retry:
+            return Verdict(False, stop=exc)
+        self.tries.append(f"[{len(self.tries) + 1}] t = {trial.t:.6g} s, dt = {trial.dt:.4g} s: "
+                          f"{exc}")
+        if self.level >= self.J:
+            return Verdict(False, stop=NewtonError(
+                f"step {n} (t = {n * opts.dt:.6g} s) failed with every step size down to "
+                f"dt_min = {opts.dt / self.full:.4g} s; tries: " + "; ".join(self.tries)))
+        self.level += 1
+        self.successes = 0
+        return Verdict(False, fresh=True, counts=("retries",),
+                       note=f"step {n}: Newton failed at t = {trial.t:.6g} s with dt = "
+                            f"{trial.dt:.4g} s; cutting the step to {trial.dt / 2:.4g} s")
+
+    def judge(self, trial, x, x_pred, solves, hist):
+        """Always accepted; the sub-step advances the cut-back state."""
+        if self.tries:
+            self.tries.append(f"[{len(self.tries) + 1}] t = {trial.t:.6g} s, dt = "
+                              f"{trial.dt:.4g} s: converged ({solves} solves)")
+        units = 1 << (self.J - self.level)
+        self.prev = self.level
+        self.pos += units
+        counts, fresh = (), False
+        if self.level > 0:
+            counts = ("substeps",)
+            self.successes += 1
+            if self.successes >= self.opts.grow_after and self.pos % (2 * units) == 0:
+                self.level -= 1          # grow back (lands on the coarser grid)
+                self.successes = 0
+                fresh = True
+        done = self.pos == self.full
+        if done:
+            self.n, self.pos, self.tries = self.n + 1, 0, []
+        return Verdict(True, done=done, fresh=fresh, counts=counts)
+
+    def label(self, trial, solves):
+        return f"step {self.n}/{self.nsteps}, Newton {solves}"
+
+
+def given_step_times(opts: SolverOptions):
+    """The end times [s] of the steps ``opts.time_steps`` (their running sums; the last is
+    ``t_end`` exactly)."""
+    ts = np.cumsum(np.asarray(opts.time_steps, dtype=float))
+    ts[-1] = opts.t_end
+    return [float(t) for t in ts]
+
+
+class _VariableSteps:
+    """What :class:`GivenSteps` and :class:`AdaptiveSteps` share: variable-coefficient
+    BDF (:func:`skporo.solver.adaptive.bdf_coefficients`) from the history times, the
+    predictor of the order's degree, Milne's error estimate of the step
+    (:meth:`_error`) and the step records."""
+
+    resumable = False
+    records_steps = True
+
+    def __init__(self, opts: SolverOptions, ctl: adaptive.StepController, fixed):
+        self.opts, self.ctl, self.fixed = opts, ctl, fixed
+        self.history_depth = max(3, opts.max_order + 1)
+        self.n, self._t = 0, 0.0
+        self.tries: list = []
+        self.rejected_dt: list = []
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    @property
+    def finished(self) -> bool:
+        t, t_end = self._t, self.opts.t_end
+        return not (t < t_end and t_end - t > 1e-12 * t_end)
+
+    def start(self, hist):
+        pass
+
+    def output_times(self) -> list:
+        """``opts.output_times`` (anywhere in ``(0, t_end]``: interpolated) and the end."""
+        opts = self.opts
+        return sorted({float(tt) for tt in opts.output_times if tt > 0} | {opts.t_end})
+
+    def _trial(self, t1, h, k, hist) -> Trial:
+        times = [t1] + hist.times[:k + 1]
+        return Trial(t1, h, adaptive.bdf_coefficients(k, times), k, k, times)
+
+    def _error(self, trial, x, x_pred) -> float:
+        """Weighted RMS estimate of the local error (constraint dofs excluded), per unit
+        step relative to ``t_end`` if ``opts.error_per = "unit step"``."""
+        x_pred[self.fixed] = x[self.fixed]   # constraint data are not integration error
+        err = self.ctl.error(x, x_pred, adaptive.lte_factor(trial.times, trial.a, trial.order))
+        if self.opts.error_per == "unit step":
+            err *= self.opts.t_end / trial.dt      # error per unit step, relative to t_end
+        return err
+
+    def _reject(self, trial, why: str):
+        self.tries.append(f"t = {trial.t:.6g} s, dt = {trial.dt:.4g} s: {why}")
+        self.rejected_dt.append(trial.dt)
+
+    def _accept(self, trial, err) -> Verdict:
+        v = Verdict(True, done=True, error=err, rejected_dt=self.rejected_dt)
+        self.tries, self.rejected_dt = [], []
+        self.n, self._t = self.n + 1, trial.t
+        return v
+
+    def label(self, trial, solves):
+        return f"dt = {trial.dt:.3g} s, order {trial.order}, step {self.n}, Newton {solves}"
+
+
+class GivenSteps(_VariableSteps):
+    """The steps ``opts.time_steps`` as they are, variable-coefficient BDF whose order
+    rises to ``max_order`` as history levels accumulate; no error control (the estimate
+    is recorded once the history supports it) and no cut-back: a Newton failure ends
+    the run."""
+
+    def __init__(self, opts, ctl, fixed):
+        super().__init__(opts, ctl, fixed)
+        self.grid = given_step_times(opts)
+        self.history_dt, self.history_levels = self.grid[0], max(2, opts.max_order)
+
+    def propose(self, hist):
+        if self.finished:
+            return None
+        t1 = self.grid[self.n]
+        return self._trial(t1, t1 - self._t, min(self.opts.max_order, len(hist)), hist)
+
+    def failed(self, trial, exc):
+        return Verdict(False, stop=NewtonError(
+            f"given step {self.n + 1} (t = {trial.t:.6g} s, dt = {trial.dt:.4g} s): {exc}"))
+
+    def judge(self, trial, x, x_pred, solves, hist):
+        err = self._error(trial, x, x_pred) if len(hist) > trial.order else None
+        return self._accept(trial, err)
+
+
+class AdaptiveSteps(_VariableSteps):
+    """Local error control (:mod:`skporo.solver.adaptive`): a step is accepted when its
+    error estimate is at most 1, the next one is the controller's factor times it (at
+    most ``dt_max``, landing on ``t_end``); a rejected step shrinks by that factor (at
+    most 0.9), a Newton failure by 4, down to ``dt_min``. With ``max_order >= 3`` the
+    order is chosen after ``k + 1`` steps at order ``k`` (:meth:`_next`), and lowered
+    after two failures of one step."""
+
+    def __init__(self, opts, ctl, fixed):
+        super().__init__(opts, ctl, fixed)
+        self.select = opts.max_order > 2                  # order selection
+        self.dt_min = opts.dt * 1e-6 if opts.dt_min is None else opts.dt_min
+        self.dt_max = opts.t_end if opts.dt_max is None else opts.dt_max
+        self.h = min(opts.dt, self.dt_max)
+        self.history_dt = opts.dt
+        self.history_levels = max(2, opts.max_order) if self.select else 2
+        self.k_next, self.at_order, self.fails = 1, 0, 0  # next order, steps at it
+
+    def propose(self, hist):
+        if self.finished:
+            return None
+        t, t_end = self._t, self.opts.t_end
+        if t + 1.1 * self.h >= t_end:
+            self.h = t_end - t                 # land on t_end (at most 10 % longer)
+        t1 = t_end if self.h == t_end - t else t + self.h
+        k = max(1, min(self.k_next if self.select else self.opts.max_order, len(hist) - 1))
+        return self._trial(t1, self.h, k, hist)
+
+    def failed(self, trial, exc):
+        self._reject(trial, str(exc))
+        self.fails += 1
+        self.h *= 0.25
+        stop = None
+        if self.h < self.dt_min:
+            stop = NewtonError(f"adaptive step at t = {self._t:.6g} s failed down to dt_min = "
+                               f"{self.dt_min:.4g} s; tries: " + "; ".join(self.tries))
+        return Verdict(False, fresh=True, counts=("rejections",), stop=stop)
+
+    def judge(self, trial, x, x_pred, solves, hist):
+        err, k = self._error(trial, x, x_pred), trial.order
+        if not err <= 1.0:
+            self._reject(trial, f"error estimate {err:.3g}")
+            self.fails += 1
+            self.h *= min(0.9, self.ctl.factor(err, k, self.opts.error_per))
+            if self.h < self.dt_min:
+                return Verdict(False, counts=("rejections",), stop=NewtonError(
+                    f"adaptive step at t = {self._t:.6g} s: the error estimate stays above "
+                    f"the tolerance down to dt_min = {self.dt_min:.4g} s"))
+            if self.select and self.fails >= 2:   # repeated failures: lower the order
+                self.k_next, self.at_order = max(1, k - 1), 0
+            return Verdict(False, counts=("rejections",))
+        errs = (adaptive.order_errors(self.ctl, x, hist, trial.t, k, self.opts.max_order,
+                                      self.fixed) if self.select else None)
+        v = self._accept(trial, err)
+        self.fails = 0
+        self._next(k, err, errs, trial.dt)
+        return v
+
+    def _next(self, k, err, errs, h):
+        """The order and step after an accepted step of order ``k`` and size ``h`` with
+        error estimate ``err``: the same order and ``h`` times the controller's factor,
+        or, with order selection (``errs``: the estimates by order,
+        :func:`skporo.solver.adaptive.order_errors`) after ``k + 1`` steps at ``k``, the
+        order that allows the largest step."""
+        ctl, per = self.ctl, self.opts.error_per
+        scale = self.opts.t_end / h if per == "unit step" else 1.0
+        self.at_order += 1
+        q, e = k, err
+        if errs and self.at_order >= k + 1:
+            scaled = {j: v * scale for j, v in errs.items()}
+            q = ctl.choose_order(scaled, k, per)
+            if q != k:
+                e, self.at_order = scaled[q], 0
+        self.k_next, self.h = q, min(h * ctl.factor(e, q, per), self.dt_max)
