@@ -115,10 +115,10 @@ def test_study_resume_skips_finished_levels(paper_case, tmp_path, monkeypatch):
     real = checkpoint.write
     calls = []
 
-    def write(solver, opts, n, *a):
-        real(solver, opts, n, *a)
-        calls.append((solver.layout.size, n))
-        if solver.layout.size > 300 and n == 2:     # level 4, first checkpoint
+    def write(path, state):
+        real(path, state)
+        calls.append((state.dofs, state.n))
+        if state.dofs > 300 and state.n == 2:       # level 4, first checkpoint
             raise KeyboardInterrupt
 
     monkeypatch.setattr(checkpoint, "write", write)

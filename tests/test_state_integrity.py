@@ -40,9 +40,9 @@ def interrupted(tmp_path_factory):
     ck = tmp_path_factory.mktemp("interrupted") / "ck"
     real = checkpoint.write
 
-    def write(solver, opts, n, *a):
-        real(solver, opts, n, *a)
-        if solver.layout.size > 300 and n == 1:
+    def write(path, state):
+        real(path, state)
+        if state.dofs > 300 and state.n == 1:
             raise KeyboardInterrupt
 
     with pytest.MonkeyPatch.context() as mp:
