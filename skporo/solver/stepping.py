@@ -81,7 +81,15 @@ class StepPolicy(Protocol):
     ``history_dt``, ``history_levels``, ``history_depth``: the start history
     (:meth:`Solver.initial_history` and :attr:`History.depth`); ``resumable``: whether
     runs checkpoint and resume; ``records_steps``: whether ``Result.steps`` lists every
-    step; ``n`` steps done, ``t`` the time reached [s], ``finished``."""
+    step; ``n`` steps done, ``t`` the time reached [s], ``finished``.
+
+    A pass of the loop: :meth:`propose` (``None``: the run is complete); the try is
+    solved; on a Newton failure :meth:`failed`, else :meth:`judge` (before the new state
+    joins the history, which it may read); the loop carries out the :class:`Verdict`.
+    :meth:`output_times`: the times [s] of the snapshots after 0 (the last is the end),
+    stored when a step reaches them (interpolated if it passes them). A resumable policy
+    also has ``nsteps``, ``state() -> dict`` and ``restore(n, state)``: what a checkpoint
+    stores of it (:class:`skporo.solver.checkpoint.CheckpointState`)."""
 
     history_dt: float
     history_levels: int
