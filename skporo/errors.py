@@ -10,6 +10,11 @@ class NewtonError(RuntimeError):
     """Newton did not converge (message gives time, step and residual history)."""
 
 
+class LinearSolverError(NewtonError):
+    """An iterative linear solve did not reach its tolerance (message names the solver,
+    the iterations and the residual reached); Newton's step fails with it."""
+
+
 class DataError(NewtonError):
     """Problem data (Dirichlet values, body forces, tractions, sources, initial data)
     evaluated to non-finite values during a solve; never retried with smaller steps."""

@@ -1,0 +1,475 @@
+"""An iterative linear solver: FGMRES with a block preconditioner built from the
+Jacobian's blocks (:class:`Krylov`, ``linear_solver="krylov"``).
+
+The unknowns split into *momentum* blocks (``u``, ``v:<subdomain>``) and *constraint*
+blocks (``p:<subdomain>``, ``iota:<interface>``, whose diagonal block is zero), so the
+Jacobian is a saddle point ``K = [[A, B^T], [C, 0]]``. The preconditioner is block upper
+triangular (Elman, Silvester, Wathen), applied on the right,
+
+    P^{-1} r: z_c = S^{-1} r_c,  z_m = A^{-1} (r_m - B^T z_c),
+
+with
+
+* ``A^{-1}``: one block Gauss-Seidel sweep over the momentum blocks, ``u`` first, then
+  each ``v:<subdomain>`` with ``u``'s update moved to its right-hand side. The ``u`` rows
+  (mixture momentum) couple to ``v`` only through the fluid's inertia and viscosity, while
+  the ``v`` rows couple strongly to ``u`` (drag and the solid velocity ``(u - u_n) / dt``):
+  the block lower triangle of ``A`` is nearly all of it. Each block is one V-cycle of
+  pyamg smoothed aggregation (``momentum="amg"``; near-nullspace: the rigid-body modes
+  for ``u``, the constant vectors for ``v``) or an exact sparse LU (``momentum="lu"``,
+  a reference).
+* ``S``: an approximation of the Schur complement ``S = -C A^{-1} B^T`` of the pressures
+  and multipliers, factorized exactly (SuperLU; it has one unknown per P1 pressure node
+  and interface node). ``schur="lumped"`` (the default) builds it from the same block
+  triangle with ``A``'s diagonal ``D``: with ``G_u = D_u^{-1} B_u^T``,
+
+      S ~ diag(C_u G_u - C_v D_v^{-1} A_vu G_u) + C_v D_v^{-1} B_v^T,
+
+  i.e. the solid (incompressibility) part lumped to its diagonal, which is spectrally
+  equivalent to the pressure mass matrix weighted by ``1 / (dt mu)`` as in the
+  parameter-robust Biot and Stokes preconditioners (its off-diagonal part,
+  ``B D^{-1} B^T``, is an ``h^2``-scaled Laplacian that underestimates the mass matrix on
+  smooth modes, so keeping it makes the iteration count grow with ``1/h``), and the fluid
+  (Darcy) part kept whole: a mixed-Darcy pressure Laplacian ``div (phi_f^2 / gamma) grad``
+  with the velocity mass lumped. ``schur="selfp"`` is PETSc's ``C D^{-1} B^T``, kept
+  for comparison (measured: its smallest eigenvalue against the exact ``S`` falls 2.7x per
+  refinement on the paper's case, the lumped one's stays at 0.2).
+
+Dofs whose row has only a diagonal entry (the constraints' identity rows) are solved
+exactly (``z = r / K_ii``) and left out of the blocks' work.
+
+The outer iteration is flexible GMRES (:func:`fgmres`) on the row-equilibrated system: a
+solve with ``rtol`` stops at ``|D_r (b - K x)|_2 <= rtol |D_r b|_2`` (``D_r``: each
+row scaled by its largest entry, as the direct solvers equilibrate, so the unknowns' units
+do not weight the norm), and with ``rtol=None`` at :attr:`KrylovOptions.rtol` (tight:
+a solution as good as a direct solve's for Newton). A solve that does not get there
+raises :class:`~skporo.errors.LinearSolverError` naming the iterations and the residual
+reached: never an inexact increment in silence.
+
+Like the direct solvers' factors, the preconditioner is built by :meth:`Krylov.factor`
+and kept until the next one, so Newton's lag policy (:class:`skporo.solver.newton.Newton`)
+decides when the AMG hierarchies and the Schur factorization are rebuilt; between builds
+every solve is with the matrix of the last build, as a lagged factorization's is.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sps
+import scipy.sparse.linalg as spla
+
+from ..errors import LinearSolverError
+
+#: Momentum-block solvers and Schur-complement approximations (:class:`KrylovOptions`).
+MOMENTUM = ("amg", "lu")
+SCHUR = ("lumped", "selfp")
+
+
+@dataclass(frozen=True)
+class KrylovOptions:
+    """Settings of :class:`Krylov`.
+
+    Attributes
+    ----------
+    rtol : float
+        Relative residual [-] of a solve that is not given one (``solve(b)``): tight, so
+        that the increment is as good as a direct solve's.
+    restart : int
+        FGMRES restart length (Krylov vectors kept).
+    maxiter : int
+        Largest number of FGMRES iterations of one solve (over all restarts); a solve
+        that has not converged by then raises :class:`~skporo.errors.LinearSolverError`.
+    momentum : str
+        Solver of each momentum block: ``"amg"`` (one V-cycle of smoothed aggregation) or
+        ``"lu"`` (exact sparse LU; a reference, for small systems).
+    schur : str
+        Schur-complement approximation: ``"lumped"`` or ``"selfp"`` (module docstring).
+    """
+
+    rtol: float = 1e-10
+    restart: int = 100
+    maxiter: int = 1000
+    momentum: str = "amg"
+    schur: str = "lumped"
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self):
+        """``ValueError`` naming the option unless every setting is usable."""
+        v = self.rtol
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) \
+                or not (math.isfinite(v) and 0 < v < 1):
+            raise ValueError(f"KrylovOptions.rtol = {v!r} must be a number in (0, 1)")
+        for name in ("restart", "maxiter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
+                raise ValueError(f"KrylovOptions.{name} = {v!r} must be an integer >= 1")
+        if self.momentum not in MOMENTUM:
+            raise ValueError(f"KrylovOptions.momentum = {self.momentum!r}: unknown "
+                             f"preconditioner (use {', '.join(MOMENTUM)})")
+        if self.schur not in SCHUR:
+            raise ValueError(f"KrylovOptions.schur = {self.schur!r}: unknown Schur "
+                             f"approximation (use {', '.join(SCHUR)})")
+
+
+def fgmres(matvec, prec, b, rtol: float, restart: int, maxiter: int):
+    """Flexible GMRES (Saad 1993) from ``x = 0``: right-preconditioned by ``prec`` (which
+    may change from one iteration to the next), Gram-Schmidt orthogonalization repeated
+    once (CGS2), the true residual recomputed at every restart and at the end.
+
+    Returns ``(x, iterations, relative residual |b - A x|_2 / |b|_2)``; stops at
+    ``rtol`` or after ``maxiter`` iterations, whichever comes first (the caller checks).
+    """
+    n = b.size
+    x = np.zeros(n)
+    bnorm = float(np.linalg.norm(b))
+    if bnorm == 0.0:
+        return x, 0, 0.0
+    goal = rtol * bnorm
+    r, beta, its = b.copy(), bnorm, 0
+    while beta > goal and its < maxiter:
+        m = min(restart, maxiter - its)
+        V = np.empty((m + 1, n))
+        Z = np.empty((m, n))
+        H = np.zeros((m + 1, m))
+        cs, sn = np.zeros(m), np.zeros(m)
+        g = np.zeros(m + 1)
+        g[0] = beta
+        V[0] = r / beta
+        k = 0
+        for j in range(m):
+            Z[j] = prec(V[j])
+            w = matvec(Z[j])
+            for _ in range(2):
+                h = V[:j + 1] @ w
+                w -= h @ V[:j + 1]
+                H[:j + 1, j] += h
+            H[j + 1, j] = np.linalg.norm(w)
+            if H[j + 1, j] > 0:
+                V[j + 1] = w / H[j + 1, j]
+            for i in range(j):                       # the previous Givens rotations
+                hi, hk = H[i, j], H[i + 1, j]
+                H[i, j], H[i + 1, j] = cs[i] * hi + sn[i] * hk, -sn[i] * hi + cs[i] * hk
+            d = math.hypot(H[j, j], H[j + 1, j])
+            if d == 0.0 or not math.isfinite(d):
+                break                                # breakdown (or a non-finite product)
+            cs[j], sn[j] = H[j, j] / d, H[j + 1, j] / d
+            H[j, j], H[j + 1, j] = d, 0.0
+            g[j + 1], g[j] = -sn[j] * g[j], cs[j] * g[j]
+            its, k = its + 1, j + 1
+            if abs(g[j + 1]) <= goal:
+                break
+        if k == 0:
+            break
+        y = _back_substitute(H[:k, :k], g[:k])
+        x += y @ Z[:k]
+        r = b - matvec(x)
+        new = float(np.linalg.norm(r))
+        if not new < beta:                           # stagnation (or not finite)
+            beta = new
+            break
+        beta = new
+    return x, its, beta / bnorm
+
+
+def _back_substitute(R, g):
+    """``R^{-1} g`` for the upper triangular ``R``."""
+    y = np.zeros_like(g)
+    for i in range(g.size - 1, -1, -1):
+        y[i] = (g[i] - R[i, i + 1:] @ y[i + 1:]) / R[i, i]
+    return y
+
+
+def rigid_body_modes(coords, comps, dim):
+    """Near-nullspace of elasticity at the dofs (``coords (dim, n)`` [m], ``comps (n,)``):
+    ``dim`` translations and ``dim (dim - 1) / 2`` rotations about the centroid, each
+    column scaled to the largest entry 1, shape ``(n, 3)`` in 2D and ``(n, 6)`` in 3D."""
+    n = comps.size
+    X = coords - coords.mean(axis=1, keepdims=True)
+    span = max(float(np.abs(X).max()), 1e-300)
+    cols = [(comps == c).astype(float) for c in range(dim)]
+    for a, b in ((0, 1), (1, 2), (0, 2))[: dim * (dim - 1) // 2]:
+        m = np.zeros(n)
+        m[comps == a] = -X[b, comps == a]
+        m[comps == b] = X[a, comps == b]
+        cols.append(m / span)
+    return np.column_stack(cols)
+
+
+def constant_modes(comps, dim):
+    """Near-nullspace of a vector Laplacian or mass matrix: a constant per component."""
+    return np.column_stack([(comps == c).astype(float) for c in range(dim)])
+
+
+def _drop_zeros(M):
+    """``M`` (a new sparse matrix, e.g. a slice) without its explicit zeros."""
+    M = sps.csr_matrix(M)
+    M.eliminate_zeros()
+    return M
+
+
+class _BlockSolver:
+    """Approximate inverse of one square momentum block: one V-cycle of smoothed
+    aggregation AMG with near-nullspace ``modes`` (nodal blocks of ``dim`` dofs when the
+    dofs come in such blocks), on the block scaled symmetrically to unit diagonal; or an
+    exact sparse LU."""
+
+    def __init__(self, A, modes, dim, kind: str, decoupled):
+        A = sps.csr_matrix(A)
+        if kind == "lu":
+            self._lu = spla.splu(A.tocsc(), permc_spec="COLAMD")
+            self.apply = self._lu.solve
+            return
+        import pyamg
+
+        d = np.abs(A.diagonal())
+        d[d == 0] = 1.0
+        self._s = 1.0 / np.sqrt(d)
+        As = sps.diags(self._s) @ A @ sps.diags(self._s)
+        B = modes / self._s[:, None]                 # the modes in the scaled unknowns
+        B[decoupled] = 0.0                           # identity rows: no coarse part
+        As = sps.csr_matrix(As)
+        As.sort_indices()
+        if dim > 1 and A.shape[0] % dim == 0:
+            As = As.tobsr(blocksize=(dim, dim))
+        self._ml = pyamg.smoothed_aggregation_solver(As, B=np.ascontiguousarray(B),
+                                                     max_coarse=300, coarse_solver="splu")
+        self._ml.solve(np.zeros(A.shape[0]), maxiter=1, tol=1e-300)   # the coarse LU now
+        self.apply = self._vcycle
+
+    def _vcycle(self, r):
+        return self._s * self._cycle(0, self._s * r)
+
+    def _cycle(self, k, b):
+        """One V-cycle from zero on level ``k`` (pyamg's ``solve(maxiter=1)`` without
+        its residual norms)."""
+        levels = self._ml.levels
+        lv = levels[k]
+        if k == len(levels) - 1:
+            return self._ml.coarse_solver(lv.A, b).reshape(b.shape)
+        x = np.zeros_like(b)
+        lv.presmoother(lv.A, x, b)
+        x += lv.P @ self._cycle(k + 1, lv.R @ (b - lv.A @ x))
+        lv.postsmoother(lv.A, x, b)
+        return x
+
+
+class BlockPreconditioner:
+    """The block upper-triangular preconditioner of ``K`` (module docstring).
+
+    Parameters
+    ----------
+    K : scipy.sparse matrix
+        The Jacobian (CSR, constraints as identity rows).
+    blocks : dict
+        Block name (:class:`~skporo.fem.discretization.Layout` names) -> slice.
+    modes : dict
+        Momentum block name -> ``(modes (n_block, k), dim)``: near-nullspace and nodal
+        block size.
+    options : KrylovOptions
+    """
+
+    def __init__(self, K, blocks: dict, modes: dict, options: KrylovOptions):
+        K = sps.csr_matrix(K)
+        n = K.shape[0]
+        diag = K.diagonal()
+        rows = np.repeat(np.arange(n), np.diff(K.indptr))
+        off = (K.data != 0) & (rows != K.indices)     # the pattern has explicit zeros
+        self.decoupled = np.nonzero((np.bincount(rows[off], minlength=n) == 0)
+                                    & (diag != 0))[0]
+        self._dinv = 1.0 / diag[self.decoupled]
+        self._Kd = _drop_zeros(K[:, self.decoupled]) if self.decoupled.size else None
+        mom = [nm for nm in blocks if nm.split(":")[0] in ("u", "v")]
+        con = [nm for nm in blocks if nm.split(":")[0] in ("p", "iota")]
+        self.order = [blocks[nm] for nm in mom]     # u first (the layout's order)
+        idx = {nm: np.arange(blocks[nm].start, blocks[nm].stop) for nm in blocks}
+        im = np.concatenate([idx[nm] for nm in mom])
+        ic = np.concatenate([idx[nm] for nm in con]) if con else np.zeros(0, dtype=int)
+        self.im, self.ic = im, ic
+        isdec = np.zeros(n, dtype=bool)
+        isdec[self.decoupled] = True
+        self.mom = mom
+        self.blocks = blocks
+        self.solvers = {}
+        for nm in mom:
+            s = blocks[nm]
+            B, dim = modes[nm]
+            self.solvers[nm] = _BlockSolver(_drop_zeros(K[s, s]), B, dim, options.momentum,
+                                            np.nonzero(isdec[s])[0])
+        # the Gauss-Seidel sweep's couplings of each momentum block to the ones before it
+        self.lower, prev = {}, np.zeros(0, dtype=int)
+        for nm in mom:
+            s = blocks[nm]
+            if prev.size:
+                self.lower[nm] = (prev, _drop_zeros(K[s][:, prev]))
+            prev = np.concatenate([prev, idx[nm]])
+        self.local_dec = {nm: np.nonzero(isdec[blocks[nm]])[0] for nm in mom}
+        self.Bt = _drop_zeros(K[im][:, ic]) if ic.size else None
+        self.schur = self._schur(K, blocks, mom, con, options.schur) if ic.size else None
+
+    @staticmethod
+    def _schur(K, blocks, mom, con, kind):
+        """The factorized Schur-complement approximation (``-S``, with the identity rows
+        of constrained pressures kept as they are)."""
+        def cat(names):
+            return np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop)
+                                   for nm in names])
+
+        iu = cat([nm for nm in mom if nm == "u"])
+        iv = cat([nm for nm in mom if nm != "u"])
+        ic = cat(con)
+        D = K.diagonal()
+        Du, Dv = sps.diags(1.0 / D[iu]), sps.diags(1.0 / D[iv])
+        Kc = K[ic]
+        Cu, Cv = Kc[:, iu], Kc[:, iv]
+        Kcol = K[:, ic]
+        But, Bvt = Kcol[iu], Kcol[iv]
+        Z = K[ic][:, ic]
+        if kind == "selfp":
+            S = Z - Cu @ Du @ But - Cv @ Dv @ Bvt
+        else:
+            Gu = Du @ But
+            X = Cu - Cv @ Dv @ K[iv][:, iu]
+            solid = np.asarray(X.multiply(Gu.T.tocsr()).sum(axis=1)).ravel()
+            S = Z - sps.diags(solid) - Cv @ Dv @ Bvt
+        return spla.splu(sps.csc_matrix(S), permc_spec="COLAMD")
+
+    def apply(self, r):
+        """``P^{-1} r`` (unscaled unknowns and rows)."""
+        r = r.copy()
+        z = np.zeros_like(r)
+        if self.decoupled.size:
+            zd = self._dinv * r[self.decoupled]
+            r -= self._Kd @ zd
+            r[self.decoupled] = 0.0
+        if self.schur is not None:
+            zc = self.schur.solve(r[self.ic])
+            z[self.ic] = zc
+            r[self.im] -= self.Bt @ zc
+        for nm in self.mom:
+            s = self.blocks[nm]
+            rb = r[s]
+            if nm in self.lower:
+                prev, Kl = self.lower[nm]
+                rb = rb - Kl @ z[prev]
+            zb = self.solvers[nm].apply(rb)
+            zb[self.local_dec[nm]] = 0.0             # solved exactly below
+            z[s] = zb
+        if self.decoupled.size:
+            z[self.decoupled] = zd
+        return z
+
+
+class Krylov:
+    """FGMRES with the block preconditioner (module docstring), with the interface of
+    the direct solvers (:mod:`skporo.fem.linsolve`): :meth:`factor` builds the
+    preconditioner and keeps the matrix, :meth:`solve` ``(b, rtol)`` iterates.
+
+    Parameters
+    ----------
+    blocks : dict
+        Block name -> slice of the unknowns (:class:`~skporo.fem.discretization.Layout`).
+    modes : dict
+        Momentum block name -> ``(near-nullspace (n_block, k), dim)``
+        (:meth:`from_discretization` builds them).
+    options : KrylovOptions, optional
+    debug : bool
+        Every solve to :attr:`KrylovOptions.rtol` whatever ``rtol`` it is given.
+
+    Attributes
+    ----------
+    builds : int
+        Preconditioner builds (``factor`` calls).
+    solves, iterations : int
+        Solves and FGMRES iterations in all.
+    last_iterations : int
+        Iterations of the last solve.
+    setup_s : float
+        Wall time [s] of the builds.
+    """
+
+    name = "krylov"
+
+    def __init__(self, blocks: dict, modes: dict, options: KrylovOptions | None = None,
+                 debug: bool = False):
+        self.blocks, self.modes = dict(blocks), dict(modes)
+        self.options = KrylovOptions() if options is None else options
+        self.debug = debug
+        self.builds = self.solves = self.iterations = self.last_iterations = 0
+        self.setup_s = 0.0
+        self.history: list[int] = []
+        self.A = self.prec = None
+
+    @classmethod
+    def from_discretization(cls, disc, options: KrylovOptions | None = None,
+                            debug: bool = False) -> Krylov:
+        """The solver for the layout of ``disc``
+        (:class:`~skporo.fem.discretization.Discretization`): its block slices, the
+        rigid-body modes of ``u`` and the constant modes of each ``v``."""
+        L = disc.layout
+        blocks = {nm: L.slice(nm) for nm in L.fields}
+        modes = {}
+        for nm in L.fields:
+            kind = L.parse(nm)[0]
+            if kind not in ("u", "v"):
+                continue
+            g, locs, comps = disc.doflocs(nm)
+            order = np.argsort(g)
+            locs, comps = locs[:, order], comps[order]
+            dim = L.fields[nm].ncomp
+            nodal = comps.size % dim == 0 and np.array_equal(
+                comps, np.tile(np.arange(dim), comps.size // dim))
+            B = (rigid_body_modes(locs, comps, dim) if kind == "u"
+                 else constant_modes(comps, dim))
+            modes[nm] = (B, dim if nodal else 1)
+        return cls(blocks, modes, options, debug)
+
+    def factor(self, A, overwrite: bool = False):
+        """Build the preconditioner of ``A`` and keep ``A`` for the products (CSR;
+        ``overwrite``: ``A`` may be kept as it is, not copied)."""
+        t0 = time.perf_counter()
+        A = sps.csr_matrix(A) if overwrite else sps.csr_matrix(A, copy=True)
+        self.release_factor()
+        self.prec = BlockPreconditioner(A, self.blocks, self.modes, self.options)
+        a = np.abs(A.data)
+        rmax = np.maximum.reduceat(a, A.indptr[:-1]) if A.nnz else np.zeros(A.shape[0])
+        rmax[np.diff(A.indptr) == 0] = 1.0
+        self.r = 1.0 / np.where(rmax > 0, rmax, 1.0)
+        self.A = A
+        self.builds += 1
+        self.setup_s += time.perf_counter() - t0
+
+    def release_factor(self):
+        """Drop the preconditioner and the matrix (Newton calls it before assembling the
+        next Jacobian)."""
+        self.A = self.prec = None
+
+    release = release_factor
+
+    def solve(self, b, rtol: float | None = None):
+        """``A^{-1} b`` to the relative residual ``rtol`` (module docstring; ``None`` or
+        ``0``: :attr:`KrylovOptions.rtol`); :class:`~skporo.errors.LinearSolverError`
+        if FGMRES does not reach it in :attr:`KrylovOptions.maxiter` iterations."""
+        if self.prec is None:
+            raise RuntimeError("Krylov.solve: no preconditioner (call factor first)")
+        o = self.options
+        goal = o.rtol if (rtol is None or rtol <= 0 or self.debug) else max(rtol, o.rtol)
+        A, r, prec = self.A, self.r, self.prec
+        x, its, res = fgmres(lambda z: r * (A @ z), lambda v: prec.apply(v / r),
+                             r * np.asarray(b, dtype=float), goal, o.restart, o.maxiter)
+        self.solves += 1
+        self.iterations += its
+        self.last_iterations = its
+        self.history.append(its)
+        if not res <= goal:
+            raise LinearSolverError(
+                f"linear solver 'krylov' (FGMRES, restart {o.restart}, {o.momentum}/"
+                f"{o.schur} preconditioner) did not converge: relative residual "
+                f"{res:.2e} > {goal:.1e} after {its} iterations")
+        return x
