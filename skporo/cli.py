@@ -28,7 +28,7 @@ from pathlib import Path
 from .progress import configure_logging, log
 
 EXIT_INPUT, EXIT_SOLVER, EXIT_INTERRUPTED, EXIT_INTERNAL = 2, 3, 130, 1
-SOLVERS = ("auto", "pardiso", "pardiso-mixed", "superlu")
+SOLVERS = ("auto", "pardiso", "pardiso-mixed", "superlu", "krylov")
 
 
 class UsageError(Exception):
@@ -445,7 +445,8 @@ def build_parser():
                    help="final time [s], a whole number of steps (default 0.1)")
     s.add_argument("--solver", default="auto", choices=SOLVERS,
                    help="linear solver: auto (Pardiso; mixed precision from 2e5 unknowns), "
-                   "pardiso, pardiso-mixed (single-precision factors), superlu")
+                   "pardiso, pardiso-mixed (single-precision factors), superlu, krylov "
+                   "(FGMRES, block preconditioner)")
     s.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"),
                    help="cell diagonals along (1, 1) (sw-ne, default) or (1, -1) (nw-se)")
     s.add_argument("--json", help="write levels, errors, rates and timings as JSON (after "
@@ -517,7 +518,8 @@ def build_parser():
     s.add_argument("--dt", type=positive, default=1e-3, help="time step [s] (default 1e-3)")
     s.add_argument("--t-end", type=positive, default=0.1, help="final time [s] (default 0.1)")
     s.add_argument("--solver", default="auto", choices=SOLVERS,
-                   help="linear solver: auto, pardiso, pardiso-mixed, superlu (default auto)")
+                   help="linear solver: auto, pardiso, pardiso-mixed, superlu, krylov "
+                   "(default auto)")
     s.add_argument("--json", help="write jumps along the arc length and norms as JSON")
     s.add_argument("--plot", help="write the paper's two figures (.png, .pdf, .svg, ...)")
     s.add_argument("--vtu", help="directory for VTU output of the final state per mu_S")

@@ -260,6 +260,62 @@ class _BlockSolver:
         return x
 
 
+class _Schur:
+    """The factorized Schur-complement approximation ``S`` (module docstring; it keeps
+    the identity rows of constrained pressures as they are).
+
+    ``"lumped"``: when the solid part's target ``C_u A_uu^{-1} B_u^T`` has the constant
+    pressure in its kernel (``B_u^T 1 = 0``: the displacement prescribed on the whole
+    outer boundary, so a common constant added to every pressure exerts no force on the
+    solid), its lumped diagonal ``E`` does not, and ``S`` would overestimate the true
+    Schur complement on that mode by a large factor (measured 45 on the paper's case);
+    ``E`` is then replaced by its ``E``-orthogonal projection off the constant,
+    ``E - E 1 1^T E / (1^T E 1)`` (a rank-one update, applied by Sherman-Morrison).
+    """
+
+    def __init__(self, K, blocks, mom, con, kind, isdec):
+        def cat(names):
+            return np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop)
+                                   for nm in names])
+
+        iu = cat([nm for nm in mom if nm.split(":")[0] == "u"])
+        iv = cat([nm for nm in mom if nm.split(":")[0] == "v"])
+        ic = cat(con)
+        D = K.diagonal()
+        Du, Dv = sps.diags(1.0 / D[iu]), sps.diags(1.0 / D[iv])
+        Kc = _drop_zeros(K[ic])
+        Cu, Cv = Kc[:, iu], Kc[:, iv]
+        Kcol = _drop_zeros(K[:, ic])
+        But, Bvt = Kcol[iu], Kcol[iv]
+        Z = Kc[:, ic]
+        self.u = None
+        if kind == "selfp":
+            S = Z - Cu @ Du @ But - Cv @ Dv @ Bvt
+        else:
+            Gu = Du @ But
+            X = Cu - Cv @ Dv @ _drop_zeros(K[iv][:, iu])
+            solid = np.asarray(X.multiply(Gu.T.tocsr()).sum(axis=1)).ravel()
+            S = Z - sps.diags(solid) - Cv @ Dv @ Bvt
+            kinds = np.concatenate([np.full(blocks[nm].stop - blocks[nm].start,
+                                            nm.split(":")[0]) for nm in con])
+            c = ((kinds == "p") & ~isdec[ic]).astype(float)
+            u = solid * c
+            alpha = float(c @ u)
+            kernel = np.abs(But @ c).sum() <= 1e-12 * (abs(But) @ c).sum()
+            if kernel and c.any() and alpha != 0.0 and np.isfinite(alpha):
+                self.u, self.alpha = u, alpha
+        self.lu = spla.splu(sps.csc_matrix(S), permc_spec="COLAMD")
+        if self.u is not None:
+            self.s = self.lu.solve(self.u)
+            self.den = self.alpha + float(self.u @ self.s)
+
+    def solve(self, r):
+        w = self.lu.solve(r)
+        if self.u is not None:
+            w -= self.s * (float(self.u @ w) / self.den)
+        return w
+
+
 class BlockPreconditioner:
     """The block upper-triangular preconditioner of ``K`` (module docstring).
 
@@ -311,34 +367,7 @@ class BlockPreconditioner:
             prev = np.concatenate([prev, idx[nm]])
         self.local_dec = {nm: np.nonzero(isdec[blocks[nm]])[0] for nm in mom}
         self.Bt = _drop_zeros(K[im][:, ic]) if ic.size else None
-        self.schur = self._schur(K, blocks, mom, con, options.schur) if ic.size else None
-
-    @staticmethod
-    def _schur(K, blocks, mom, con, kind):
-        """The factorized Schur-complement approximation (``-S``, with the identity rows
-        of constrained pressures kept as they are)."""
-        def cat(names):
-            return np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop)
-                                   for nm in names])
-
-        iu = cat([nm for nm in mom if nm == "u"])
-        iv = cat([nm for nm in mom if nm != "u"])
-        ic = cat(con)
-        D = K.diagonal()
-        Du, Dv = sps.diags(1.0 / D[iu]), sps.diags(1.0 / D[iv])
-        Kc = K[ic]
-        Cu, Cv = Kc[:, iu], Kc[:, iv]
-        Kcol = K[:, ic]
-        But, Bvt = Kcol[iu], Kcol[iv]
-        Z = K[ic][:, ic]
-        if kind == "selfp":
-            S = Z - Cu @ Du @ But - Cv @ Dv @ Bvt
-        else:
-            Gu = Du @ But
-            X = Cu - Cv @ Dv @ K[iv][:, iu]
-            solid = np.asarray(X.multiply(Gu.T.tocsr()).sum(axis=1)).ravel()
-            S = Z - sps.diags(solid) - Cv @ Dv @ Bvt
-        return spla.splu(sps.csc_matrix(S), permc_spec="COLAMD")
+        self.schur = _Schur(K, blocks, mom, con, options.schur, isdec) if ic.size else None
 
     def apply(self, r):
         """``P^{-1} r`` (unscaled unknowns and rows)."""

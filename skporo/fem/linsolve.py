@@ -4,12 +4,13 @@
 (``rtol``: the relative error the solution may keep, as a Newton increment's may; the
 double-precision solvers are exact to round-off and ignore it). Backends:
 ``"superlu"`` (scipy, always available), ``"pardiso"`` (MKL Pardiso through our own
-ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso) and
+ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso),
 ``"pardiso-mixed"`` (Pardiso with single-precision factors, refined in double as far as
-asked: half the factors' memory, :class:`MixedPardiso`). ``"auto"`` takes Pardiso when
-MKL is found, in mixed precision for large systems (:data:`MIXED_MIN_DOFS`). Systems are
-equilibrated (row then column scaling by the largest entry) before factorization, since
-the blocks differ by orders of magnitude (Pa vs m vs m/s).
+asked: half the factors' memory, :class:`MixedPardiso`) and ``"krylov"`` (FGMRES with a
+block preconditioner, :mod:`skporo.fem.krylov`; it honours ``rtol``). ``"auto"`` takes
+Pardiso when MKL is found, in mixed precision for large systems (:data:`MIXED_MIN_DOFS`),
+never ``krylov``. Systems are equilibrated (row then column scaling by the largest entry)
+before factorization, since the blocks differ by orders of magnitude (Pa vs m vs m/s).
 """
 
 from __future__ import annotations
@@ -401,7 +402,7 @@ class MixedPardiso(Pardiso):
         return Pardiso.solve(self, b)
 
 
-SOLVERS = ("auto", "superlu", "pardiso", "pardiso-mixed")
+SOLVERS = ("auto", "superlu", "pardiso", "pardiso-mixed", "krylov")
 
 #: ``auto`` takes :class:`MixedPardiso` from this many unknowns (where the factors'
 #: memory matters and single-precision back-substitutions are faster), double
@@ -409,11 +410,20 @@ SOLVERS = ("auto", "superlu", "pardiso", "pardiso-mixed")
 MIXED_MIN_DOFS = 200_000
 
 
-def make_solver(name: str = "auto", debug: bool = False, size: int | None = None):
+def make_solver(name: str = "auto", debug: bool = False, size: int | None = None,
+                disc=None):
     """A linear solver by name: ``auto`` (with MKL: :class:`MixedPardiso` for systems of
     ``size >=`` :data:`MIXED_MIN_DOFS` unknowns, :class:`Pardiso` otherwise; without
-    MKL: SuperLU), ``pardiso``, ``pardiso-mixed`` or ``superlu``; ``debug`` checks every
-    solution's residual."""
+    MKL: SuperLU), ``pardiso``, ``pardiso-mixed``, ``superlu`` or ``krylov`` (FGMRES
+    with a block preconditioner built on the block layout of ``disc``, a
+    :class:`~skporo.fem.discretization.Discretization`: :mod:`skporo.fem.krylov`);
+    ``debug`` checks every solution's residual."""
+    if name == "krylov":
+        from .krylov import Krylov
+
+        if disc is None:
+            raise ValueError("linear solver 'krylov' needs the discretization (disc=...)")
+        return Krylov.from_discretization(disc, debug=debug)
     if name == "auto":
         try:
             if size is not None and size >= MIXED_MIN_DOFS:

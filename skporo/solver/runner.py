@@ -148,7 +148,8 @@ class Solver:
             from ..parallel.petsc import PetscSolver
 
             return PetscSolver(self.dist, debug=opts.check_solves)
-        return make_solver(opts.linear_solver, debug=opts.check_solves, size=self.layout.size)
+        return make_solver(opts.linear_solver, debug=opts.check_solves, size=self.layout.size,
+                           disc=self.disc)
 
     # -- the discrete equations ---------------------------------------------------------
     def residual(self, x, level: bdf.TimeLevel | None = None):
