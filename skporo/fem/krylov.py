@@ -409,7 +409,8 @@ class Krylov:
         (:meth:`from_discretization` builds them).
     options : KrylovOptions, optional
     debug : bool
-        Every solve to :attr:`KrylovOptions.rtol` whatever ``rtol`` it is given.
+        Every solve to :attr:`KrylovOptions.rtol` whatever ``rtol`` it is given, and its
+        residual checked (``RuntimeError`` above 1e-8 relative, as the direct solvers').
 
     Attributes
     ----------
@@ -488,7 +489,7 @@ class Krylov:
         if self.prec is None:
             raise RuntimeError("Krylov.solve: no preconditioner (call factor first)")
         o = self.options
-        goal = o.rtol if (rtol is None or rtol <= 0 or self.debug) else max(rtol, o.rtol)
+        goal = o.rtol if (rtol is None or rtol <= 0 or self.debug) else rtol
         A, r, prec = self.A, self.r, self.prec
         x, its, res = fgmres(lambda z: r * (A @ z), lambda v: prec.apply(v / r),
                              r * np.asarray(b, dtype=float), goal, o.restart, o.maxiter)
@@ -501,4 +502,8 @@ class Krylov:
                 f"linear solver 'krylov' (FGMRES, restart {o.restart}, {o.momentum}/"
                 f"{o.schur} preconditioner) did not converge: relative residual "
                 f"{res:.2e} > {goal:.1e} after {its} iterations")
+        if self.debug:
+            from .linsolve import _check_solution
+
+            _check_solution(sps.diags(r) @ A, x, r * b, "Krylov")
         return x

@@ -1,0 +1,230 @@
+"""The iterative linear solver (`skporo.fem.krylov`, ``linear_solver="krylov"``): FGMRES
+with the block preconditioner, on the engine's own Jacobians."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skporo.errors import LinearSolverError, NewtonError
+from skporo.fem.krylov import Krylov, KrylovOptions, fgmres
+from skporo.fem.linsolve import SOLVERS, make_solver
+
+ROOT = Path(__file__).parents[1]
+
+
+def _system(case, n):
+    """``(solver, K, b)``: the Jacobian (constraints as identity rows) of ``case`` at ``n``
+    divisions at the state after one BDF1 step of 1e-3 s, and Newton's right-hand side
+    there (zero at the fixed dofs, as Newton passes it)."""
+    from skporo.solver import Solver, SolverOptions
+    from skporo.studies.verification import problem
+
+    solver = Solver(problem(case, n))
+    res = solver.run(SolverOptions(dt=1e-3, t_end=1e-3, linear_solver="superlu"))
+    R, K = solver.jacobian(res.states[-1], constrained=True)
+    b = -R
+    b[solver.fixed] = 0.0
+    return solver, K, b
+
+
+def _block_errors(layout, x, ref):
+    return {n: np.abs(x[layout.slice(n)] - ref[layout.slice(n)]).max()
+            / np.abs(ref[layout.slice(n)]).max() for n in layout.fields}
+
+
+@pytest.fixture(scope="module")
+def two_cubes():
+    import warnings
+
+    import mms
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return mms.load("cjg-two-cubes")
+
+
+@pytest.mark.parametrize("which, n", [("paper", 4), ("cubes", 2)])
+def test_krylov_reaches_the_direct_solution(which, n, paper_case, two_cubes):
+    """2D paper case (n = 4) and 3D two cubes (n = 2), every block present (``u``, two
+    subdomains' ``v`` and ``p``, the interface multiplier) and Dirichlet identity rows:
+    the preconditioned solve to a relative residual of 1e-12 equals SuperLU's solution
+    to 1e-10 relative per block; the identity rows are found and solved exactly."""
+    solver, K, b = _system(paper_case if which == "paper" else two_cubes, n)
+    L = solver.layout
+    assert {L.parse(nm)[0] for nm in L.fields} == {"u", "v", "p", "iota"}
+    assert len([nm for nm in L.fields if nm.startswith("v:")]) == 2
+    lu = make_solver("superlu")
+    lu.factor(K.copy())
+    ref = lu.solve(b)
+    kr = make_solver("krylov", disc=solver.disc)
+    assert isinstance(kr, Krylov) and kr.name == "krylov"
+    kr.factor(K.copy())
+    assert np.array_equal(kr.prec.decoupled, solver.fixed)
+    x = kr.solve(b, rtol=1e-12)
+    err = _block_errors(L, x, ref)
+    assert max(err.values()) <= 1e-10, err
+    assert np.array_equal(x[solver.fixed], b[solver.fixed])
+    assert 0 < kr.last_iterations < 100
+    # a loose tolerance is honoured: fewer iterations, a residual within it, not exact
+    xl = kr.solve(b, rtol=1e-4)
+    res = np.linalg.norm(kr.r * (b - K @ xl)) / np.linalg.norm(kr.r * b)
+    assert res <= 1e-4 and kr.last_iterations < kr.history[-2]
+    assert max(_block_errors(L, xl, ref).values()) > 1e-10
+
+
+def _iterations(case, n, rtol=1e-6):
+    solver, K, b = _system(case, n)
+    kr = make_solver("krylov", disc=solver.disc)
+    kr.factor(K)
+    kr.solve(b, rtol=rtol)
+    return kr.last_iterations
+
+
+@pytest.fixture(scope="module")
+def coarse_iterations(paper_case):
+    return _iterations(paper_case, 8)
+
+
+def test_iterations_bounded_in_h(paper_case, coarse_iterations):
+    """Paper case, Newton's first right-hand side after one step, relative residual 1e-6:
+    FGMRES iterations at n = 16 at most 1.5x those at n = 8 (the issue's bounded-growth
+    goal; PETSc's ``selfp`` Schur approximation, ``schur="selfp"``, grows 1.65x from 8
+    to 32 on this system)."""
+    it16 = _iterations(paper_case, 16)
+    assert coarse_iterations <= 60 and it16 <= 1.5 * coarse_iterations, \
+        (coarse_iterations, it16)
+
+
+@pytest.mark.slow
+def test_iterations_bounded_in_h_n32(paper_case, coarse_iterations):
+    """As above, n = 32 against n = 8 (the n = 32 system takes ~15 s to build)."""
+    it32 = _iterations(paper_case, 32)
+    assert it32 <= 1.5 * coarse_iterations, (coarse_iterations, it32)
+
+
+def test_failed_solve_raises(paper_case):
+    """A solve that does not reach its tolerance in ``maxiter`` iterations raises
+    :class:`LinearSolverError` (a :class:`NewtonError`) naming the solver, the iterations
+    and the residual reached; never an inexact increment in silence."""
+    solver, K, b = _system(paper_case, 4)
+    kr = Krylov.from_discretization(solver.disc, KrylovOptions(maxiter=3, restart=2))
+    kr.factor(K)
+    with pytest.raises(LinearSolverError, match=r"'krylov'.*relative residual "
+                       r"[0-9.]+e[-+]\d+ > 1\.0e-08 after 3 iterations"):
+        kr.solve(b, rtol=1e-8)
+    assert issubclass(LinearSolverError, NewtonError)
+
+
+def test_failed_solve_fails_the_run(paper_case, monkeypatch):
+    """Through Newton: the run stops with the Krylov solver's error (``retry=False``)."""
+    from skporo.solver import Solver, SolverOptions
+    from skporo.studies.verification import problem
+
+    build = Krylov.from_discretization.__func__
+    monkeypatch.setattr(Krylov, "from_discretization", classmethod(
+        lambda cls, disc, options=None, debug=False:
+        build(cls, disc, KrylovOptions(maxiter=2), debug)))
+    solver = Solver(problem(paper_case, 4))
+    with pytest.raises(LinearSolverError, match="after 2 iterations"):
+        solver.run(SolverOptions(dt=1e-3, t_end=1e-3, linear_solver="krylov", retry=False))
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"momentum": "ilu"}, "KrylovOptions.momentum = 'ilu': unknown preconditioner"),
+    ({"schur": "exact"}, "KrylovOptions.schur = 'exact': unknown Schur"),
+    ({"rtol": 0.0}, r"KrylovOptions.rtol = 0.0 must be a number in \(0, 1\)"),
+    ({"rtol": -1e-6}, "KrylovOptions.rtol = -1e-06"),
+    ({"rtol": float("nan")}, "KrylovOptions.rtol = nan"),
+    ({"rtol": True}, "KrylovOptions.rtol = True"),
+    ({"restart": 0}, "KrylovOptions.restart = 0 must be an integer >= 1"),
+    ({"restart": 2.5}, "KrylovOptions.restart = 2.5"),
+    ({"maxiter": 0}, "KrylovOptions.maxiter = 0"),
+])
+def test_bad_options(kw, match):
+    with pytest.raises(ValueError, match=match):
+        KrylovOptions(**kw)
+
+
+def test_selectable_by_name(tmp_path):
+    """``krylov`` is a solver name of the options, the run files and ``--solver``;
+    ``auto`` does not take it; without a discretization it is a clear error."""
+    from skporo.cli import build_parser
+    from skporo.runfile import load_run
+    from skporo.solver import SolverOptions
+
+    assert "krylov" in SOLVERS
+    SolverOptions(t_end=1e-3, linear_solver="krylov").validate()
+    with pytest.raises(ValueError, match="krylov"):
+        SolverOptions(t_end=1e-3, linear_solver="krylof").validate()
+    assert make_solver("auto").name != "krylov"
+    with pytest.raises(ValueError, match="needs the discretization"):
+        make_solver("krylov")
+    args = build_parser().parse_args(["mms", "--solver", "krylov"])
+    assert args.solver == "krylov"
+    example = ROOT / "skporo" / "examples" / "own_problem.toml"
+    run = load_run(example, output=tmp_path, overrides={"mesh.n": 2,
+                                                        "time.linear_solver": "krylov"})
+    assert run.options.linear_solver == "krylov"
+
+
+def test_fgmres_on_a_nonsymmetric_matrix():
+    """The bare FGMRES: the residual it reports is the true one, within ``rtol``."""
+    import scipy.sparse as sps
+
+    rng = np.random.default_rng(0)
+    A = sps.random(200, 200, density=0.05, random_state=rng) + 3.0 * sps.eye(200)
+    b = rng.standard_normal(200)
+    d = 1.0 / A.diagonal()
+    x, its, res = fgmres(lambda z: A @ z, lambda v: d * v, b, 1e-10, 10, 300)
+    true = np.linalg.norm(b - A @ x) / np.linalg.norm(b)
+    assert res <= 1e-10 and true <= 1e-10 and its > 10     # restarted at least once
+    assert fgmres(lambda z: A @ z, lambda v: v, np.zeros(200), 1e-10, 10, 5)[1] == 0
+
+
+def test_newton_through_krylov_equals_the_lu_path(paper_case):
+    """Paper case, n = 8, 10 steps: the run through ``krylov`` (Newton's forcing
+    ``linear_rtol = 1e-3``, and every solve tight with ``0``) equals the SuperLU run to
+    1e-9 relative per block (Newton's tolerance, as in test_architecture.py). The
+    preconditioner is built exactly when Newton's lag policy factorizes (as many builds
+    as factorizations, far fewer than solves)."""
+    from skporo.solver import Solver, SolverOptions
+    from skporo.studies.verification import problem
+
+    runs = {}
+    for name, rtol in (("superlu", 1e-3), ("krylov", 1e-3), ("krylov", 0.0)):
+        solver = Solver(problem(paper_case, 8))
+        res = solver.run(SolverOptions(dt=1e-3, t_end=1e-2, linear_solver=name,
+                                       linear_rtol=rtol))
+        runs[name, rtol] = (solver.layout, res, solver.nonlinear.linear)
+    L, ref, _ = runs["superlu", 1e-3]
+    for key in (("krylov", 1e-3), ("krylov", 0.0)):
+        _, res, lin = runs[key]
+        err = _block_errors(L, res.states[-1], ref.states[-1])
+        assert max(err.values()) <= 1e-9, (key, err)
+        assert lin.builds == res.stats.factorizations < lin.solves / 5
+        assert lin.solves == sum(res.stats.newton_iterations)
+    # the tight run takes Newton's steps as LU does; the inexact one at most one more
+    assert runs["krylov", 0.0][1].stats.newton_iterations == ref.stats.newton_iterations
+    assert np.max(np.subtract(runs["krylov", 1e-3][1].stats.newton_iterations,
+                              ref.stats.newton_iterations)) <= 1
+
+
+def test_bench_krylov_quick(tmp_path):
+    """``benchmarks/bench_krylov.py --quick`` runs and writes its JSON (a table of
+    iterations per solve and times against the direct solver)."""
+    out = tmp_path / "krylov.json"
+    proc = subprocess.run([sys.executable, "benchmarks/bench_krylov.py", "--quick",
+                           "--json", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    d = json.loads(out.read_text())
+    assert d["quick"] is True and [lv["n"] for lv in d["levels"]] == [4]
+    lv = d["levels"][0]
+    assert lv["iterations"] and all(0 < i < 100 for i in lv["iterations"])
+    assert lv["krylov_solve_s"] > 0 and lv["direct_solve_s"] > 0
