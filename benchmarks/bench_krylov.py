@@ -5,9 +5,11 @@ dt = 1e-3 s) for a few steps, once through ``linear_solver="krylov"`` with Newto
 forcing ``linear_rtol`` (default 1e-6: every linear solve to a relative residual of
 1e-6) and once through the direct solver (Pardiso if installed, else SuperLU). Reported:
 FGMRES iterations of every linear solve, wall time per preconditioner build and per
-solve against the direct solver's per factorization and per solve, Newton iterations,
-peak RSS, and the largest difference between the two final states (relative per block;
-Newton's tolerance). Printed as a table and written as JSON.
+solve against the direct solver's per factorization and per solve (wall and CPU time:
+on a shared machine the wall times carry the other processes' load, recorded as
+``load_average``), Newton iterations, peak RSS, and the largest difference between the
+two final states (relative per block; Newton's tolerance). Printed as a table and
+written as JSON.
 
     python benchmarks/bench_krylov.py --levels 8 16 32 64
     python benchmarks/bench_krylov.py --quick
@@ -21,6 +23,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -36,17 +39,35 @@ from skporo.solver import Solver, SolverOptions
 from skporo.studies.verification import problem
 n, dt, steps, name, rtol, case_name, out = (int(sys.argv[1]), float(sys.argv[2]),
     int(sys.argv[3]), sys.argv[4], float(sys.argv[5]), sys.argv[6], sys.argv[7])
+import skporo.fem.krylov as KR, skporo.fem.linsolve as LS
+cpu = {"factor": 0.0, "solve": 0.0}
+def timed(cls, meth):
+    orig = cls.__dict__[meth]
+    def wrapper(self, *a, **k):
+        t = time.process_time()
+        try:
+            return orig(self, *a, **k)
+        finally:
+            cpu[meth] += time.process_time() - t
+    setattr(cls, meth, wrapper)
+for cls in (LS.SuperLU, LS.Pardiso, LS.MixedPardiso, KR.Krylov):
+    for meth in ("factor", "solve"):
+        if meth in cls.__dict__:
+            timed(cls, meth)
 case = mms.load(case_name)
 t0 = time.perf_counter()
 s = Solver(problem(case, n))
 t1 = time.perf_counter()
+c1 = time.process_time()
 r = s.run(SolverOptions(dt=dt, t_end=steps * dt, linear_solver=name, linear_rtol=rtol))
 t2 = time.perf_counter()
+c2 = time.process_time()
 st, lin = r.stats, s.nonlinear.linear
 np.save(out, r.states[-1])
 print("RESULT " + json.dumps({
     "n": n, "solver": lin.name, "dofs": int(s.layout.size), "setup_s": t1 - t0,
-    "run_s": t2 - t1, "newton": list(map(int, st.newton_iterations)),
+    "run_s": t2 - t1, "run_cpu_s": c2 - c1, "factor_cpu_s": cpu["factor"],
+    "solve_cpu_s": cpu["solve"], "newton": list(map(int, st.newton_iterations)),
     "factorizations": st.factorizations, "factor_s": st.factor_s, "solve_s": st.solve_s,
     "solves": int(sum(st.newton_iterations)), "assembly_s": st.assembly_s,
     "iterations": list(map(int, getattr(lin, "history", []))),
@@ -56,10 +77,13 @@ print("RESULT " + json.dumps({
 '''
 
 
-def child(n, dt, steps, name, rtol, case, out):
+def child(n, dt, steps, name, rtol, case, out, blas_threads):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    if blas_threads:
+        env["OPENBLAS_NUM_THREADS"] = str(blas_threads)
     proc = subprocess.run([sys.executable, "-c", CHILD, str(n), str(dt), str(steps), name,
                            str(rtol), case, str(out)], cwd=ROOT, capture_output=True,
-                          text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+                          text=True, env=env)
     if proc.returncode != 0:
         raise RuntimeError(f"n = {n}, {name}: {proc.stderr[-2000:]}")
     for line in proc.stdout.splitlines():
@@ -69,8 +93,10 @@ def child(n, dt, steps, name, rtol, case, out):
 
 
 def level(n, args, direct, tmp):
-    k = child(n, args.dt, args.steps, "krylov", args.rtol, args.case, tmp / "k.npy")
-    d = child(n, args.dt, args.steps, direct, args.rtol, args.case, tmp / "d.npy")
+    k = child(n, args.dt, args.steps, "krylov", args.rtol, args.case, tmp / "k.npy",
+              args.blas_threads)
+    d = child(n, args.dt, args.steps, direct, args.rtol, args.case, tmp / "d.npy",
+              args.blas_threads)
     xk, xd = np.load(tmp / "k.npy"), np.load(tmp / "d.npy")
     diff = max(float(np.abs(xk[a:b] - xd[a:b]).max() / np.abs(xd[a:b]).max())
                for a, b in k["blocks"].values())
@@ -81,6 +107,11 @@ def level(n, args, direct, tmp):
             "krylov_build_s": k["factor_s"] / max(k["factorizations"], 1),
             "krylov_solve_s": k["solve_s"] / max(k["solves"], 1),
             "krylov_per_iteration_s": k["solve_s"] / max(sum(its), 1),
+            "krylov_build_cpu_s": k["factor_cpu_s"] / max(k["factorizations"], 1),
+            "krylov_solve_cpu_s": k["solve_cpu_s"] / max(k["solves"], 1),
+            "krylov_run_cpu_s": k["run_cpu_s"], "direct_run_cpu_s": d["run_cpu_s"],
+            "direct_factor_cpu_s": d["factor_cpu_s"] / max(d["factorizations"], 1),
+            "direct_solve_cpu_s": d["solve_cpu_s"] / max(d["solves"], 1),
             "krylov_newton": k["newton"], "krylov_run_s": k["run_s"],
             "krylov_peak_rss_mb": k["peak_rss_mb"],
             "direct": d["solver"], "direct_factorizations": d["factorizations"],
@@ -91,16 +122,19 @@ def level(n, args, direct, tmp):
 
 
 def table(levels):
-    head = (f"{'n':>4} {'dofs':>8} {'its med':>7} {'its max':>7} {'build s':>8} "
-            f"{'solve s':>8} {'s/it':>7} | {'direct':>13} {'factor s':>8} {'solve s':>8} "
-            f"| {'Newton K/D':>10} {'RSS K/D MB':>11} {'diff':>8}")
+    """Wall times [s] per build / factorization and per solve, CPU times in brackets."""
+    head = (f"{'n':>4} {'dofs':>8} {'its med':>7} {'its max':>7} {'build s (cpu)':>14} "
+            f"{'solve s (cpu)':>14} | {'direct':>8} {'factor s (cpu)':>15} "
+            f"{'solve s (cpu)':>15} | {'Newton K/D':>10} {'RSS K/D MB':>11} {'diff':>8}")
     rows = [head, "-" * len(head)]
     for lv in levels:
         rows.append(
             f"{lv['n']:>4} {lv['dofs']:>8} {lv['iterations_median']:>7.0f} "
-            f"{lv['iterations_max']:>7} {lv['krylov_build_s']:>8.3f} "
-            f"{lv['krylov_solve_s']:>8.3f} {lv['krylov_per_iteration_s']:>7.4f} | "
-            f"{lv['direct']:>13} {lv['direct_factor_s']:>8.3f} {lv['direct_solve_s']:>8.4f} | "
+            f"{lv['iterations_max']:>7} "
+            f"{lv['krylov_build_s']:>6.2f} ({lv['krylov_build_cpu_s']:>5.2f}) "
+            f"{lv['krylov_solve_s']:>6.2f} ({lv['krylov_solve_cpu_s']:>5.2f}) | "
+            f"{lv['direct']:>8} {lv['direct_factor_s']:>6.2f} ({lv['direct_factor_cpu_s']:>6.2f}) "
+            f"{lv['direct_solve_s']:>6.3f} ({lv['direct_solve_cpu_s']:>6.3f}) | "
             f"{sum(lv['krylov_newton']):>4}/{sum(lv['direct_newton']):<5} "
             f"{lv['krylov_peak_rss_mb']:>5.0f}/{lv['direct_peak_rss_mb']:<5.0f} "
             f"{lv['max_rel_diff']:>8.1e}")
@@ -117,6 +151,10 @@ def main(argv=None):
     ap.add_argument("--case", default="cjg-two-squares")
     ap.add_argument("--direct", default=None, help="direct solver (default: pardiso if "
                     "installed, else superlu)")
+    ap.add_argument("--blas-threads", type=int, default=1,
+                    help="OPENBLAS_NUM_THREADS of the runs (default 1; 0: as inherited). "
+                    "On a shared 2-core machine OpenBLAS's threads spin: FGMRES's "
+                    "orthogonalization measured 7x slower with 2 threads under load")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--quick", action="store_true", help="level 4, 2 steps")
     args = ap.parse_args(argv)
@@ -132,23 +170,19 @@ def main(argv=None):
         except ImportError:
             direct = "superlu"
     out = {"case": args.case, "dt": args.dt, "steps": args.steps, "rtol": args.rtol,
-           "quick": args.quick, "machine": {"cpus": os.cpu_count(),
+           "quick": args.quick, "blas_threads": args.blas_threads,
+           "load_average": os.getloadavg()[0], "machine": {"cpus": os.cpu_count(),
                                             "python": platform.python_version()},
            "levels": []}
-    tmp = args.json.parent / ".bench_krylov_tmp"
-    tmp.mkdir(parents=True, exist_ok=True)
-    for n in args.levels:
-        out["levels"].append(level(n, args, direct, tmp))
-        print(table(out["levels"][-1:]) if len(out["levels"]) == 1
-              else table(out["levels"][-1:]).splitlines()[-1], flush=True)
-        part = args.json.with_suffix(".tmp")
-        part.write_text(json.dumps(out, indent=1))
-        os.replace(part, args.json)
-    for f in tmp.iterdir():
-        f.unlink()
-    tmp.rmdir()
-    print()
-    print(table(out["levels"]))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in args.levels:
+            out["levels"].append(level(n, args, direct, Path(tmp)))
+            rows = table(out["levels"][-1:]).splitlines()
+            print("\n".join(rows if len(out["levels"]) == 1 else rows[-1:]), flush=True)
+            part = args.json.with_suffix(".tmp")
+            part.write_text(json.dumps(out, indent=1))
+            os.replace(part, args.json)
     print(f"wrote {args.json}")
 
 

@@ -217,8 +217,10 @@ def _drop_zeros(M):
 class _BlockSolver:
     """Approximate inverse of one square momentum block: one V-cycle of smoothed
     aggregation AMG with near-nullspace ``modes`` (nodal blocks of ``dim`` dofs when the
-    dofs come in such blocks), on the block scaled symmetrically to unit diagonal; or an
-    exact sparse LU."""
+    dofs come in such blocks), on the block scaled symmetrically to unit diagonal, one
+    forward nodal-block Gauss-Seidel sweep before the coarse correction and one backward
+    after (pyamg's default, a symmetric sweep on each side, took 1.6x the time per
+    iteration for 2 iterations less in 35 at n = 32); or an exact sparse LU."""
 
     def __init__(self, A, modes, dim, kind: str, decoupled):
         A = sps.csr_matrix(A)
@@ -238,8 +240,10 @@ class _BlockSolver:
         As.sort_indices()
         if dim > 1 and A.shape[0] % dim == 0:
             As = As.tobsr(blocksize=(dim, dim))
-        self._ml = pyamg.smoothed_aggregation_solver(As, B=np.ascontiguousarray(B),
-                                                     max_coarse=300, coarse_solver="splu")
+        self._ml = pyamg.smoothed_aggregation_solver(
+            As, B=np.ascontiguousarray(B), max_coarse=300, coarse_solver="splu",
+            presmoother=("block_gauss_seidel", {"sweep": "forward"}),
+            postsmoother=("block_gauss_seidel", {"sweep": "backward"}))
         self._ml.solve(np.zeros(A.shape[0]), maxiter=1, tol=1e-300)   # the coarse LU now
         self.apply = self._vcycle
 
