@@ -94,8 +94,8 @@ def coarse_iterations(paper_case):
 def test_iterations_bounded_in_h(paper_case, coarse_iterations):
     """Paper case, Newton's first right-hand side after one step, relative residual 1e-6:
     FGMRES iterations at n = 16 at most 1.5x those at n = 8 (the issue's bounded-growth
-    goal; PETSc's ``selfp`` Schur approximation, ``schur="selfp"``, grows 1.65x from 8
-    to 32 on this system)."""
+    goal; PETSc's ``selfp`` Schur approximation, ``schur="selfp"``, takes 34, 47, 52
+    iterations at n = 8, 16, 32 on these systems, the default lumped one 37, 39, 35)."""
     it16 = _iterations(paper_case, 16)
     assert coarse_iterations <= 60 and it16 <= 1.5 * coarse_iterations, \
         (coarse_iterations, it16)

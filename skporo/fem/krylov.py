@@ -32,8 +32,19 @@ with
   smooth modes, so keeping it makes the iteration count grow with ``1/h``), and the fluid
   (Darcy) part kept whole: a mixed-Darcy pressure Laplacian ``div (phi_f^2 / gamma) grad``
   with the velocity mass lumped. ``schur="selfp"`` is PETSc's ``C D^{-1} B^T``, kept
-  for comparison (measured: its smallest eigenvalue against the exact ``S`` falls 2.7x per
-  refinement on the paper's case, the lumped one's stays at 0.2).
+  for comparison. Measured on the paper's case (dt = 1e-3 s) against the exact ``S``:
+  the smallest eigenvalue of ``S^{-1} S~`` is 0.047 and 0.017 at n = 8 and 16 with
+  ``selfp`` (it falls 2.7x per refinement), 0.21 and 0.17 lumped; FGMRES iterations to
+  1e-6 on Newton's first right-hand side after one step are 34, 47, 52 (n = 8, 16, 32)
+  with ``selfp`` and 37, 39, 35 lumped (30, 39, 46 and 35, 36, 31 with exact LU
+  momentum blocks: the AMG V-cycles cost 2 to 6 iterations).
+  Where the lumped form is weak: small steps. The solid block is then dominated by the
+  inertia ``rho / dt^2`` at the element scale (``rho h^2 / dt^2 >> mu``), its Schur
+  part becomes a pressure Laplacian (as the Darcy part is) that a diagonal misses, and
+  ``selfp`` is the better one (n = 16: 81 iterations lumped against 16 ``selfp`` at
+  dt = 1e-5 s, 80 against 26 at 1e-4 s, 36 against 45 at 1e-3 s, 22 against 26 at
+  1e-2 s). A form robust in both regimes (the solid part's inverse as the sum of a mass
+  and a Laplacian inverse, as for Brinkman flow) is not built yet.
 
 Dofs whose row has only a diagonal entry (the constraints' identity rows) are solved
 exactly (``z = r / K_ii``) and left out of the blocks' work.
@@ -439,6 +450,11 @@ class Krylov:
         self.setup_s = 0.0
         self.history: list[int] = []
         self.A = self.prec = None
+
+    @property
+    def factorizations(self) -> int:
+        """Preconditioner builds (:attr:`builds`, under the direct solvers' name)."""
+        return self.builds
 
     @classmethod
     def from_discretization(cls, disc, options: KrylovOptions | None = None,

@@ -59,16 +59,19 @@ class SolverOptions:
         Newton iterations per step before it counts as failed.
     linear_solver : str
         ``auto`` (Pardiso if installed, in mixed precision from 2e5 unknowns; else
-        SuperLU), ``superlu``, ``pardiso`` or ``pardiso-mixed`` (single-precision
+        SuperLU), ``superlu``, ``pardiso``, ``pardiso-mixed`` (single-precision
         factors, refined in double as far as ``linear_rtol`` asks: half the factors'
-        memory; :mod:`skporo.fem.linsolve`).
+        memory; :mod:`skporo.fem.linsolve`) or ``krylov`` (FGMRES with a block
+        preconditioner, to ``linear_rtol``: :mod:`skporo.fem.krylov`).
     linear_rtol : float
         Relative residual [-] a Newton increment's linear solve may leave,
         ``|R + K dx| <= linear_rtol |R|`` (inexact Newton's forcing term: it adds about
-        this much to Newton's contraction). Used by ``pardiso-mixed`` only, whose
-        single-precision solves are checked against it and refined while it fails;
-        the double-precision solvers are exact to round-off. ``0``: every solve
-        refined to double precision.
+        this much to Newton's contraction). Used by ``pardiso-mixed``, whose
+        single-precision solves are checked against it and refined while it fails, and
+        by ``krylov``, whose FGMRES stops there (2-norm of the row-equilibrated
+        residual); the direct double-precision solvers are exact to round-off. ``0``:
+        every solve refined to double precision (``krylov``: to a relative residual
+        of 1e-10).
     backend : str
         ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
         the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
