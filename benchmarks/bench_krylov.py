@@ -59,7 +59,9 @@ t0 = time.perf_counter()
 s = Solver(problem(case, n))
 t1 = time.perf_counter()
 c1 = time.process_time()
-r = s.run(SolverOptions(dt=dt, t_end=steps * dt, linear_solver=name, linear_rtol=rtol))
+# the direct double-precision solvers are exact: linear_rtol is theirs to refuse
+forcing = None if name in ("superlu", "pardiso") else rtol
+r = s.run(SolverOptions(dt=dt, t_end=steps * dt, linear_solver=name, linear_rtol=forcing))
 t2 = time.perf_counter()
 c2 = time.process_time()
 st, lin = r.stats, s.nonlinear.linear

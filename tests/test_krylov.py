@@ -197,12 +197,12 @@ def test_newton_through_krylov_equals_the_lu_path(paper_case):
     from skporo.studies.verification import problem
 
     runs = {}
-    for name, rtol in (("superlu", 1e-3), ("krylov", 1e-3), ("krylov", 0.0)):
+    for name, rtol in (("superlu", None), ("krylov", 1e-3), ("krylov", 0.0)):
         solver = Solver(problem(paper_case, 8))
         res = solver.run(SolverOptions(dt=1e-3, t_end=1e-2, linear_solver=name,
                                        linear_rtol=rtol))
         runs[name, rtol] = (solver.layout, res, solver.nonlinear.linear)
-    L, ref, _ = runs["superlu", 1e-3]
+    L, ref, _ = runs["superlu", None]
     for key in (("krylov", 1e-3), ("krylov", 0.0)):
         _, res, lin = runs[key]
         err = _block_errors(L, res.states[-1], ref.states[-1])

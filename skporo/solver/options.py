@@ -296,7 +296,8 @@ class SolverOptions:
             raise ValueError(f"SolverOptions.linear_rtol = {self.linear_rtol:g}: not used "
                              f"by linear_solver = {self.linear_solver!r} (exact to "
                              "round-off); only 'pardiso-mixed' (or 'auto', where it picks "
-                             "it) uses it: drop linear_rtol or change the solver")
+                             "it) and 'krylov' use it: drop linear_rtol or change the "
+                             "solver")
 
     def _validate_time_steps(self):
         if self.adaptive:
