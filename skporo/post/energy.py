@@ -18,11 +18,13 @@ from ..model.kinematics import Kinematics
 from .results import interface_sides
 
 
-def energy_and_dissipation(solver, x, vs):
-    """``(E, D)`` for the global state ``x`` with nodal solid velocity ``vs``."""
-    pb = solver.problem
+def energy_and_dissipation(space, x, vs):
+    """``(E, D)`` for the global state ``x`` with nodal solid velocity ``vs`` of ``space``
+    (a :class:`skporo.post.space.FieldSpace`, or anything with its ``problem`` and
+    ``disc``, e.g. ``result.space``)."""
+    pb = space.problem
     E = D = 0.0
-    for dom in solver.disc.all_domains:
+    for dom in space.disc.all_domains:
         if dom.kind == "volume":
             mat = pb.materials[dom.name]
             u, Gu = dom.traces["u"].evaluate(x)
@@ -43,7 +45,7 @@ def energy_and_dissipation(solver, x, vs):
             D += np.sum(d * dom.dx)
         elif dom.kind == "interface":
             mu_S = pb.interfaces[dom.name].mu_S
-            vflt, _, N = interface_sides(solver, dom, x, vs)
+            vflt, _, N = interface_sides(space, dom, x, vs)
             jump = vflt["+"] - vflt["-"]
             D += np.sum(0.5 * mu_S * dot(jump, jump) * norm(N) * dom.dx)
     return float(E), float(D)

@@ -16,7 +16,10 @@ an earlier frame of the prefix removed, only if skporo wrote it and it is unchan
 file of a frame's name that skporo did not write (or one changed since) is refused
 (:func:`check_vtu_directory`, before any solve, and again before writing). Writing a
 prefix again removes that prefix's earlier frames, so no stale frame stays beside the new
-ones; the files of other prefixes stay."""
+ones; the files of other prefixes stay.
+
+``space`` below is the result's :class:`~skporo.post.space.FieldSpace` (``result.space``;
+anything with its ``problem``, ``disc`` and ``layout`` will do)."""
 
 from __future__ import annotations
 
@@ -58,11 +61,11 @@ def check_vtu_directory(directory, prefixes=(), what="VTU directory") -> None:
     check_own_files(directory, touched, what)
 
 
-def vertex_values(solver, x, name):
+def vertex_values(space, x, name):
     """Vertex values of block ``name`` (P2 and P1 dofs at vertices); NaN off its support."""
-    f = solver.layout.fields[name]
-    nv = solver.problem.mesh.nvertices
-    g, locs, comps = solver.disc.doflocs(name)
+    f = space.layout.fields[name]
+    nv = space.problem.mesh.nvertices
+    g, locs, comps = space.disc.doflocs(name)
     out = np.full((f.ncomp, nv), np.nan)
     full = np.nonzero(f.compact >= 0)[0]
     if f.ncomp > 1:
@@ -75,14 +78,14 @@ def vertex_values(solver, x, name):
     return out
 
 
-def node_values(solver, x, name, b2):
+def node_values(space, x, name, b2):
     """Values of block ``name`` at every node of the scalar P2 basis ``b2`` (its dofs for
     a P2 block; a P1 block's vertex values, and at a mid-edge node the mean of the
     edge's two vertex values); NaN off the block's support: ``(ncomp, nnodes)``."""
-    f = solver.layout.fields[name]
-    mesh = solver.problem.mesh
+    f = space.layout.fields[name]
+    mesh = space.problem.mesh
     nv = mesh.nvertices
-    g, _, comps = solver.disc.doflocs(name)
+    g, _, comps = space.disc.doflocs(name)
     full = np.nonzero(f.compact >= 0)[0]
     out = np.full((f.ncomp, b2.N), np.nan)
     if f.ncomp > 1:                                # the P2 vector blocks
@@ -101,7 +104,7 @@ def node_values(solver, x, name, b2):
     return out
 
 
-def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
+def write_vtu(space, result, directory, prefix="skporo", quadratic=None):
     """Write ``prefix_<i>.vtu`` for every stored snapshot of ``result``; returns paths.
     ``quadratic``: P2 cells with the values at every P2 node (default: in 3D only).
     The earlier frames of ``prefix`` not written again are removed; a file of a frame's
@@ -109,7 +112,7 @@ def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
     ``FileExistsError`` (see the module docstring); other files are left alone."""
     import meshio
 
-    mesh = solver.problem.mesh
+    mesh = space.problem.mesh
     d = Path(directory)
     if not is_writer():                    # under mpirun only rank 0 writes
         return [d / frame_name(prefix, i) for i in range(len(result.states))]
@@ -133,11 +136,11 @@ def write_vtu(solver, result, directory, prefix="skporo", quadratic=None):
     paths = []
     for i, x in enumerate(result.states):
         pdata = {}
-        L = solver.layout
+        L = space.layout
         for name in L.fields:
             if L.is_multiplier(name):
                 continue
-            val = node_values(solver, x, name, b2) if quadratic else vertex_values(solver, x, name)
+            val = node_values(space, x, name, b2) if quadratic else vertex_values(space, x, name)
             key = L.label(name)
             pdata[key] = (np.vstack([val, np.zeros((3 - val.shape[0], val.shape[1]))]).T
                           if val.shape[0] > 1 else val[0])

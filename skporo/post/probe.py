@@ -106,15 +106,15 @@ def mesh_dim(disc) -> int:
 
 
 # -- names, frames ------------------------------------------------------------------------
-def parse_field(solver, name) -> tuple[str, str | None]:
+def parse_field(space, name) -> tuple[str, str | None]:
     """``(quantity, where)`` of a field name: ``"p" -> ("p", None)``, ``"p_A"`` and
     ``"p:A" -> ("p", "A")``, ``"u" -> ("u_s", None)``. ``ValueError`` naming ``name``
     and the valid names otherwise."""
-    disc = solver.disc
+    disc = space.disc
     if not isinstance(name, str):
         raise TypeError(f"field: expected a name (str), got {type(name).__name__} {name!r}")
     if ":" in name:
-        kind, where = solver.layout.parse(name)
+        kind, where = space.layout.parse(name)
         q = _BLOCK_QUANTITY[kind]
         _check_place(disc, q, where, name)
         return q, where
@@ -322,10 +322,11 @@ def _boxes(disc, els, tol):
 class PointEvaluator:
     """Sparse maps from the global vector to field values at points given by their
     elements ``cells (n,)`` and reference coordinates ``X (dim, n)``: one product per field
-    and snapshot (built once per block, reused for every snapshot)."""
+    and snapshot (built once per block, reused for every snapshot). ``space``: a
+    :class:`~skporo.post.space.FieldSpace` (its layout, discretization and materials)."""
 
-    def __init__(self, solver, cells, X):
-        self.solver = solver
+    def __init__(self, space, cells, X):
+        self.space = space
         self.cells = np.asarray(cells, dtype=int)
         self.X = np.asarray(X, dtype=float)
         self._ops: dict = {}
@@ -342,7 +343,7 @@ class PointEvaluator:
     def _operator(self, block, grad):
         key = (block, grad)
         if key not in self._ops:
-            self._ops[key] = _point_operator(self.solver, block, self.cells, self.X, grad)
+            self._ops[key] = _point_operator(self.space, block, self.cells, self.X, grad)
         return self._ops[key]
 
     def value(self, block, x):
@@ -358,7 +359,7 @@ class PointEvaluator:
     def quantity(self, q, k, x, vs, where=None):
         """Quantity ``q`` of :data:`QUANTITIES` at the points, all in subdomain ``k``
         (or, for ``iota``, on interface ``where``): ``(ncomp, n)`` (:func:`ncomp`)."""
-        L = self.solver.layout
+        L = self.space.layout
         if q == "iota":
             return self.value(L.multiplier(where), x)
         if q == "u_s":
@@ -372,7 +373,7 @@ class PointEvaluator:
         J = det(deformation_gradient(self.grad(L.DISPLACEMENT, x)))
         if q == "J":
             return J[None]
-        phi_f = fluid_fraction(self.solver.problem.materials[k].phi_Rs, J)
+        phi_f = fluid_fraction(self.space.problem.materials[k].phi_Rs, J)
         if q == "phi_f":
             return phi_f[None]
         if q == "v_flt":
@@ -380,12 +381,12 @@ class PointEvaluator:
         raise ValueError(f"unknown quantity {q!r}")
 
 
-def _point_operator(solver, block, cells, X, grad):
+def _point_operator(space, block, cells, X, grad):
     """CSR ``(ncomp * n, size)`` (``(ncomp * dim * n, size)`` for the gradient) evaluating
     block ``block`` at the points, from the full-mesh basis of its element."""
-    L = solver.layout
+    L = space.layout
     fld = L.fields[block]
-    basis = bases(solver.disc)["P2V" if fld.ncomp > 1 else "P1"]
+    basis = bases(space.disc)["P2V" if fld.ncomp > 1 else "P1"]
     n = cells.size
     Xq = X[:, :, None]
     rows, cols, vals = [], [], []
@@ -430,23 +431,23 @@ def evaluate(result, field, points, t=None, subdomain=None, outside="nan"):
         ``(n,)`` for a scalar field, ``(dim, n)`` for a vector field (``()`` and
         ``(dim,)`` for a single point), in the field's SI unit (:data:`QUANTITIES`).
     """
-    solver = result.solver
-    q, where = parse_field(solver, field)
+    space = result.space
+    q, where = parse_field(space, field)
     if subdomain is not None and QUANTITIES[q].where == "interface":
         raise ValueError(f"field {field!r} lives on the interfaces: subdomain= does not apply")
     if subdomain is not None:
         if where is not None and where != subdomain:
             raise ValueError(f"field {field!r} is restricted to {where!r}, but subdomain = "
                              f"{subdomain!r}")
-        _check_place(solver.disc, q, subdomain, f"{q} (subdomain={subdomain!r})")
+        _check_place(space.disc, q, subdomain, f"{q} (subdomain={subdomain!r})")
         where = subdomain
     if outside not in ("nan", "raise"):
         raise ValueError(f"outside = {outside!r}: use 'nan' or 'raise'")
-    P, single = _points(points, mesh_dim(solver.disc))
+    P, single = _points(points, mesh_dim(space.disc))
     i = frame_index(result, t)
     x, vs = result.states[i], result.solid_velocities[i]
     values = _interface_values if QUANTITIES[q].where == "interface" else _volume_values
-    out, found = values(solver, q, where, P, x, vs)
+    out, found = values(space, q, where, P, x, vs)
     bad = np.nonzero(~found)[0]
     if outside == "raise" and bad.size:
         pts = ", ".join(_show_point(P[:, j]) for j in bad[:3])
@@ -484,10 +485,10 @@ def _points(points, dim=2):
     return P, single
 
 
-def _volume_values(solver, q, where, P, x, vs):
+def _volume_values(space, q, where, P, x, vs):
     """``(ncomp, n)`` values of a volume quantity (NaN outside the subdomain) and which
     points were found."""
-    disc = solver.disc
+    disc = space.disc
     out = np.full((ncomp(q, P.shape[0]), P.shape[1]), np.nan)
     hit = np.zeros(P.shape[1], dtype=bool)
     todo = np.arange(P.shape[1])
@@ -495,7 +496,7 @@ def _volume_values(solver, q, where, P, x, vs):
         cells, X = locate(disc, P[:, todo], disc.mesh.subdomains[k])
         found = cells >= 0
         if found.any():
-            ev = PointEvaluator(solver, cells[found], X[:, found])
+            ev = PointEvaluator(space, cells[found], X[:, found])
             out[:, todo[found]] = ev.quantity(q, k, x, vs)
             hit[todo[found]] = True
         todo = todo[~found]
@@ -527,12 +528,12 @@ def on_facets(mesh, cells, X, facets):
     return np.any(tagged[mesh.t2f[:, cells]] & on, axis=0)
 
 
-def _interface_values(solver, q, where, P, x, vs):
+def _interface_values(space, q, where, P, x, vs):
     """``(1, n)`` multiplier values at points on interface facets (edges in 2D, triangles
     in 3D; NaN elsewhere) and which points were on one (:func:`on_facets`). A point is
     located in the whole mesh first; one whose element touches the interface only at an
     edge or a vertex there is located again among the elements with a facet on it."""
-    disc, mesh = solver.disc, solver.disc.mesh
+    disc, mesh = space.disc, space.disc.mesh
     out = np.full((1, P.shape[1]), np.nan)
     hit = np.zeros(P.shape[1], dtype=bool)
     cells, X = locate(disc, P)
@@ -542,7 +543,7 @@ def _interface_values(solver, q, where, P, x, vs):
     names = [where] if where is not None else list(disc.interfaces)
     for s in names:
         on_s = on_facets(mesh, cells[found], X[:, found], mesh.boundaries[s])
-        _put_iota(solver, q, s, found[on_s & ~hit[found]], cells, X, x, vs, out, hit)
+        _put_iota(space, q, s, found[on_s & ~hit[found]], cells, X, x, vs, out, hit)
     for s in names:
         rest = found[~hit[found]]
         if rest.size == 0:
@@ -552,14 +553,14 @@ def _interface_values(solver, q, where, P, x, vs):
         ok = np.nonzero(c2 >= 0)[0]
         ok = ok[on_facets(mesh, c2[ok], X2[:, ok], f)]
         cells[rest[ok]], X[:, rest[ok]] = c2[ok], X2[:, ok]
-        _put_iota(solver, q, s, rest[ok], cells, X, x, vs, out, hit)
+        _put_iota(space, q, s, rest[ok], cells, X, x, vs, out, hit)
     return out, hit
 
 
-def _put_iota(solver, q, s, sel, cells, X, x, vs, out, hit):
+def _put_iota(space, q, s, sel, cells, X, x, vs, out, hit):
     """``out[:, sel]``: quantity ``q`` of interface ``s`` at points ``sel``; marks them hit."""
     if sel.size:
-        ev = PointEvaluator(solver, cells[sel], X[:, sel])
+        ev = PointEvaluator(space, cells[sel], X[:, sel])
         out[:, sel] = ev.quantity(q, None, x, vs, where=s)
         hit[sel] = True
 
@@ -583,17 +584,17 @@ def line(result, field, p0, p1, n=101, t=None, crossings=True, outside="nan"):
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise ValueError(f"n = {n!r}: need an integer >= 2 points")
-    dim = mesh_dim(result.solver.disc)
+    dim = mesh_dim(result.space.disc)
     a, b = (_points(p, dim)[0][:, 0] for p in (p0, p1))
     length = float(np.linalg.norm(b - a))
     if length == 0.0:
         raise ValueError("line: p0 and p1 coincide")
     s = np.linspace(0.0, length, n)
     sides = []
-    q, where = parse_field(result.solver, field)
+    q, where = parse_field(result.space, field)
     if crossings and where is None and QUANTITIES[q].where == "volume":
-        cross = interface_crossings(result.solver.disc, a, b)
-        sides = _crossing_sides(result.solver.disc, a, b, length, cross)
+        cross = interface_crossings(result.space.disc, a, b)
+        sides = _crossing_sides(result.space.disc, a, b, length, cross)
     eps = 1e-9 * length
     keep = np.ones(s.size, dtype=bool)
     for sc, _, _ in sides:

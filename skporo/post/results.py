@@ -7,31 +7,73 @@ import numpy as np
 from ..fem.discretization import MMS_KEYS
 from ..fem.tensors import cofactor, det, dot, inv, norm, transpose
 from ..model.kinematics import deformation_gradient, fluid_fraction, nanson
+from .space import FieldSpace
 
 
 class Result:
-    """Solution snapshots ``times[i] -> x`` of a :class:`skporo.solver.Solver` run."""
+    """Solution snapshots ``times[i] -> states[i]`` in a :class:`FieldSpace`.
 
-    def __init__(self, solver):
-        self.solver = solver
+    Parameters
+    ----------
+    space : FieldSpace
+        The problem, discretization and layout the states live in (anything with
+        ``problem``, ``disc`` and ``layout``, e.g. a :class:`skporo.solver.Solver`, is
+        read into one: :meth:`FieldSpace.of`; the result keeps no reference to it).
+    times : sequence of float, optional
+        Snapshot times [s].
+    states : sequence of ndarray, optional
+        Global vectors ``(layout.size,)``, one per time.
+    solid_velocities : sequence of ndarray, optional
+        Nodal solid velocities ``v_s`` [m/s] (the ``u`` block; zero elsewhere), one per
+        time; default zero.
+    stats : object, optional
+        The run's counters (:class:`skporo.solver.options.Stats`), as the run left them.
+    steps : list of dict, optional
+        Variable-step runs: one record per accepted step (:mod:`skporo.post.steps`).
+    """
+
+    def __init__(self, space, times=(), states=(), solid_velocities=None, stats=None,
+                 steps=None):
+        self.space = FieldSpace.of(space)
         self.times: list[float] = []
         self.states: list[np.ndarray] = []
         self.solid_velocities: list[np.ndarray] = []
-        self.stats = None
-        self.steps: list | None = None   # adaptive runs: one record per accepted step
+        self.stats = stats
+        self.steps: list | None = steps   # adaptive runs: one record per accepted step
+        vss = [None] * len(states) if solid_velocities is None else list(solid_velocities)
+        if not len(times) == len(states) == len(vss):
+            raise ValueError(f"Result: {len(times)} times, {len(states)} states and "
+                             f"{len(vss)} solid velocities; one of each per snapshot")
+        for t, x, vs in zip(times, states, vss, strict=True):
+            self.add(t, x, vs)
+
+    @property
+    def solver(self) -> FieldSpace:
+        """Former name of :attr:`space` (the result no longer holds the solver; the space
+        has the ``problem``, ``disc`` and ``layout`` that were read from it)."""
+        return self.space
 
     def add(self, t, x, vs=None):
+        """Append the snapshot of state ``x`` at time ``t`` [s] with solid velocity ``vs``
+        (copies; default zero)."""
         self.times.append(float(t))
         self.states.append(np.array(x))
         self.solid_velocities.append(np.zeros_like(x) if vs is None else np.array(vs))
 
     def jumps(self, interface, i=-1):
         """Interface jumps of snapshot ``i`` (see :func:`interface_jumps`)."""
-        return interface_jumps(self.solver, self.states[i], self.solid_velocities[i], interface)
+        return interface_jumps(self.space, self.states[i], self.solid_velocities[i], interface)
 
     def field(self, name, i=-1):
         """Block ``name`` (``u``, ``v:A``, ``p:A``, ``iota:S``) of snapshot ``i``."""
-        return self.states[i][self.solver.layout.slice(name)]
+        return self.states[i][self.space.layout.slice(name)]
+
+    def energy(self, i=-1):
+        """``(E, D)`` of snapshot ``i``: energy [J/m] and dissipation [W/m]
+        (:func:`skporo.post.energy.energy_and_dissipation`)."""
+        from .energy import energy_and_dissipation
+
+        return energy_and_dissipation(self.space, self.states[i], self.solid_velocities[i])
 
     def evaluate(self, field, points, t=None, **kw):
         """Values of ``field`` (``u_s``, ``v_f``, ``p``, ``J``, ``phi_f``, ``v_flt``,
@@ -50,7 +92,8 @@ class Result:
 
     def write_series(self, path, fields=None, exact=None):
         """Write the snapshots as a ParaView time series (PVD + quadratic VTU) into the
-        directory ``path``; returns the ``.pvd`` file (:func:`skporo.post.series.write_series`)."""
+        directory ``path``; returns the ``.pvd`` file (:func:`skporo.post.series.write_series`;
+        :func:`skporo.post.series.open_series` reads it back as a :class:`Result`)."""
         from .series import write_series
 
         return write_series(self, path, fields=fields, exact=exact)
@@ -68,7 +111,7 @@ class Result:
         which understates the norms by 0.3-4 %; the current-volume weight is the exact
         ``J`` (the current area, Nanson's formula with the exact ``F``)."""
         x, t = self.states[i], self.times[i]
-        disc = self.solver.disc
+        disc = self.space.disc
         L = disc.layout
         acc = {}
         for dom in disc.error_domains(intorder, facet_intorder):
@@ -141,16 +184,17 @@ def _arc_order(mesh, facets):
     return np.array(order), np.array(first)
 
 
-def interface_sides(solver, dom, x, vs):
+def interface_sides(space, dom, x, vs):
     """Filtration velocities and pressures on both sides of an interface domain, and the
     area vector ``N = J F^{-T} m_s`` (from the minus side): ``({"-": v_flt, "+": v_flt},
-    {"-": p, "+": p}, N)``, with ``vs`` the nodal solid velocity."""
+    {"-": p, "+": p}, N)``, with ``vs`` the nodal solid velocity; ``space`` a
+    :class:`FieldSpace` (or anything with its ``problem``)."""
     vflt, p, N = {}, {}, None
     for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
         _, Gu = dom.traces["u" + sgn].evaluate(x)
         v_s = dom.traces["u" + sgn].evaluate(vs)[0]
         F = deformation_gradient(Gu)
-        phi_f = fluid_fraction(solver.problem.materials[k].phi_Rs, det(F))
+        phi_f = fluid_fraction(space.problem.materials[k].phi_Rs, det(F))
         vflt[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
         p[sgn] = dom.traces["p" + sgn].evaluate(x)[0][0]
         if sgn == "-":
@@ -158,8 +202,10 @@ def interface_sides(solver, dom, x, vs):
     return vflt, p, N
 
 
-def interface_jumps(solver, x, vs, interface):
-    """Jumps across ``interface`` at its quadrature points, ordered by arc length.
+def interface_jumps(space, x, vs, interface):
+    """Jumps across ``interface`` at its quadrature points, ordered by arc length, for
+    the state ``x`` and nodal solid velocity ``vs`` of ``space`` (a :class:`FieldSpace`,
+    or anything with its ``problem`` and ``disc``).
 
     Returns a dict with ``s`` (reference arc length [m]), ``x`` (2, n) reference points,
     ``da`` (current area weights [m]), ``vflt_n`` and ``vflt_t`` (jumps of the normal and
@@ -167,16 +213,16 @@ def interface_jumps(solver, x, vs, interface):
     rotated by +90 degrees), ``p`` (pressure jump [Pa]) and the one-sided pressures
     ``p_minus``, ``p_plus`` [Pa]; ``[[q]] = q+ - q-``.
     """
-    mesh = solver.problem.mesh
-    if solver.disc.dim != 2:
+    mesh = space.problem.mesh
+    if space.disc.dim != 2:
         raise ValueError("interface_jumps: profiles along the arc length are 2D; in 3D "
                          "use interface_jump_norms")
     keys = ("da", "vflt_n", "vflt_t", "p", "p_minus", "p_plus")
     cols = {k: [] for k in ("x",) + keys}
-    for dom in solver.disc.all_domains:
+    for dom in space.disc.all_domains:
         if dom.kind != "interface" or dom.name != interface:
             continue
-        vf, pp, N = interface_sides(solver, dom, x, vs)
+        vf, pp, N = interface_sides(space, dom, x, vs)
         absN = norm(N)
         m = N / absN
         tau = np.array([-m[1], m[0]])
@@ -193,7 +239,7 @@ def interface_jumps(solver, x, vs, interface):
     X = np.concatenate(cols["x"], axis=1)          # (2, nf, nq)
     data = {k: np.concatenate(cols[k], axis=0) for k in keys}
     # facets of the interface in the same order as the domains' quadrature rows
-    facets = np.concatenate([d.data["facets"] for d in solver.disc.all_domains
+    facets = np.concatenate([d.data["facets"] for d in space.disc.all_domains
                              if d.kind == "interface" and d.name == interface])
     order, first = _arc_order(mesh, facets)
     lengths = np.linalg.norm(mesh.p[:, mesh.facets[1, facets]] - mesh.p[:, mesh.facets[0, facets]],
@@ -208,20 +254,21 @@ def interface_jumps(solver, x, vs, interface):
     return out
 
 
-def interface_jump_norms(solver, x, vs, interface=None) -> dict:
+def interface_jump_norms(space, x, vs, interface=None) -> dict:
     """L2 norms over the current interface ``interface`` (None: every interface) of the
     jumps ``[[v_flt . m]]`` [m/s], ``|[[v_flt]]_t|`` [m/s] (the tangential part, a vector
     in 3D) and ``[[p]]`` [Pa]: ``{vflt_n, vflt_t, p}``, in 2D and 3D (in 2D equal to
-    :func:`jump_norms` of :func:`interface_jumps`)."""
-    names = solver.disc.interfaces
+    :func:`jump_norms` of :func:`interface_jumps`); ``space`` as for
+    :func:`interface_jumps`."""
+    names = space.disc.interfaces
     if interface is not None and interface not in names:
         raise ValueError(f"no interface named {interface!r} (interfaces: "
                          f"{', '.join(names) or 'none'})")
     out = {"vflt_n": 0.0, "vflt_t": 0.0, "p": 0.0}
-    for dom in solver.disc.all_domains:
+    for dom in space.disc.all_domains:
         if dom.kind != "interface" or interface not in (None, dom.name):
             continue
-        vf, pp, N = interface_sides(solver, dom, x, vs)
+        vf, pp, N = interface_sides(space, dom, x, vs)
         absN = norm(N)
         m = N / absN
         jump = vf["+"] - vf["-"]

@@ -31,7 +31,14 @@ in 2D (triangles) and 3D (tetrahedra), one code path.
 * ``<name>.json``: ``format = "skporo-series"``, the times, the files of every frame,
   each array's unit, description, location and part, and the subdomain and interface
   numbers. ParaView shows the plain array names (``p``, ``v_flt``); VTU has no place for
-  units, so they are in this file (and in a comment of the PVD file).
+  units, so they are in this file (and in a comment of the PVD file). Under ``space``:
+  the interfaces, materials and quadrature orders the result was computed with
+  (:mod:`skporo.post.stored`); the step records and counters under ``steps``, ``stats``.
+* ``<name>.npz`` (``data`` in the JSON file): the mesh (node coordinates, cells, tags)
+  and every frame's time, state vector and solid velocity, float64, exactly.
+  :func:`open_series` rebuilds the result from it in any process, without the problem's
+  code or a solver: probing it (:func:`skporo.post.probe.evaluate`, ``line``, jumps,
+  energy) gives the live result's values, bit for bit.
 
 Why PVD + VTU and not XDMF: meshio's XDMF time series needs h5py (not a dependency) and
 holds one mesh per file, so the interface's cells (a second point set) would
@@ -69,8 +76,11 @@ from ..io import (
     write_manifest,
 )
 from .probe import QUANTITIES, PointEvaluator, bases, mesh_dim, ncomp
+from .stored import result_from_record, result_to_record
 
 FORMAT = "skporo-series"
+#: Version of the metadata: 2 adds the data file (``<name>.npz``) and ``space``.
+VERSION = 2
 VOLUME_FIELDS = ("u_s", "v_s", "v_f", "p", "J", "phi_f", "v_flt")
 INTERFACE_FIELDS = ("iota",)
 
@@ -135,9 +145,9 @@ def vtk_order(elem) -> np.ndarray:
     return perm
 
 
-def subdomain_nodes(solver) -> list[SubdomainNodes]:
+def subdomain_nodes(space) -> list[SubdomainNodes]:
     """:class:`SubdomainNodes` of every subdomain, in ``mesh.subdomains`` order."""
-    disc = solver.disc
+    disc = space.disc
     b2 = bases(disc)["P2"]
     perm = vtk_order(b2.elem)
     ref = np.asarray(b2.elem.doflocs, dtype=float)[perm].T   # (dim, nloc), VTK order
@@ -147,7 +157,7 @@ def subdomain_nodes(solver) -> list[SubdomainNodes]:
         ed = b2.element_dofs[perm][:, els]
         nodes, inv = np.unique(ed, return_inverse=True)
         conn = inv.reshape(ed.shape).T
-        ev = PointEvaluator(solver, np.repeat(els, perm.size), np.tile(ref, (1, els.size)))
+        ev = PointEvaluator(space, np.repeat(els, perm.size), np.tile(ref, (1, els.size)))
         out.append(SubdomainNodes(k, els, nodes, conn, b2.doflocs[:, nodes], ev))
     return out
 
@@ -174,9 +184,9 @@ def facet_mid_nodes(disc, f) -> tuple[np.ndarray, np.ndarray]:
     return b2.edge_dofs[0, edges], ends
 
 
-def interface_nodes(solver) -> list[InterfaceNodes]:
+def interface_nodes(space) -> list[InterfaceNodes]:
     """:class:`InterfaceNodes` of every interface, in ``disc.interfaces`` order."""
-    disc, mesh = solver.disc, solver.disc.mesh
+    disc, mesh = space.disc, space.disc.mesh
     b2 = bases(disc)["P2"]
     out = []
     for s in disc.interfaces:
@@ -194,11 +204,11 @@ def interface_nodes(solver) -> list[InterfaceNodes]:
 
 
 # -- values at the nodes ------------------------------------------------------------------
-def _p2_block(solver, block, x, nodes):
+def _p2_block(space, block, x, nodes):
     """``(dim, nn)`` values of a P2 vector block at scalar P2 nodes: its dofs (scikit-fem
     numbers the vector dofs ``dim * node + component``)."""
-    L = solver.layout
-    dim = mesh_dim(solver.disc)
+    L = space.layout
+    dim = mesh_dim(space.disc)
     return np.array([x[L.global_dofs(block, dim * nodes + c)] for c in range(dim)])
 
 
@@ -211,16 +221,16 @@ def _element_node_mean(sub, vals):
                      for v in vals])
 
 
-def subdomain_values(solver, sub, q, x, vs):
+def subdomain_values(space, sub, q, x, vs):
     """Quantity ``q`` at the nodes of :class:`SubdomainNodes` ``sub``: ``(ncomp, nn)``
     (see the module docstring for how each is obtained)."""
-    L = solver.layout
+    L = space.layout
     if q == "u_s":
-        return _p2_block(solver, L.DISPLACEMENT, x, sub.nodes)
+        return _p2_block(space, L.DISPLACEMENT, x, sub.nodes)
     if q == "v_s":
-        return _p2_block(solver, L.DISPLACEMENT, vs, sub.nodes)
+        return _p2_block(space, L.DISPLACEMENT, vs, sub.nodes)
     if q == "v_f":
-        return _p2_block(solver, L.velocity(sub.name), x, sub.nodes)
+        return _p2_block(space, L.velocity(sub.name), x, sub.nodes)
     vals = sub.evaluator.quantity(q, sub.name, x, vs)
     if q == "p":   # the P1 field is single-valued at every node: no averaging
         out = np.empty((1, sub.nodes.size))
@@ -229,17 +239,17 @@ def subdomain_values(solver, sub, q, x, vs):
     return _element_node_mean(sub, vals)
 
 
-def interface_values(solver, itf, x):
+def interface_values(space, itf, x):
     """``iota`` at the nodes of :class:`InterfaceNodes` ``itf``: the P1 dofs at the
     vertices, at a mid-edge node the mean of its edge's two vertex values; ``(1, nn)``
     [Pa]."""
-    L = solver.layout
+    L = space.layout
     v = x[L.global_dofs(L.multiplier(itf.name), itf.vertices)]
     ends = itf.mid_ends
     return np.concatenate([v, 0.5 * (v[ends[:, 0]] + v[ends[:, 1]])])[None]
 
 
-def exact_values(solver, case, q, where, points, t):
+def exact_values(space, case, q, where, points, t):
     """Exact quantity ``q`` of an mms ``case`` at ``points (dim, n)`` [m] at time ``t``
     [s] on subdomain (or interface) ``where``: ``(ncomp, n)``; the case is called as
     ``case.exact(key, X, Y, t, where)`` in 2D, ``case.exact(key, X, Y, Z, t, where)`` in
@@ -253,7 +263,7 @@ def exact_values(solver, case, q, where, points, t):
 
     if q in ("u_s", "v_s", "v_f", "p", "J", "iota"):
         return ex(q)
-    phi_f = 1.0 - solver.problem.materials[where].phi_Rs / ex("J")
+    phi_f = 1.0 - space.problem.materials[where].phi_Rs / ex("J")
     if q == "phi_f":
         return phi_f
     assert q == "v_flt"
@@ -269,14 +279,14 @@ def _as3(v):
 
 # -- checks -------------------------------------------------------------------------------
 def _check_result(result):
-    solver = getattr(result, "solver", None)
-    if solver is None or not hasattr(result, "states"):
+    space = getattr(result, "space", None)
+    if space is None or not hasattr(result, "states"):
         raise TypeError(f"result: expected a skporo Result, got {type(result).__name__}")
     if not result.states:
         raise ValueError("result has no stored states: nothing to write")
-    if mesh_dim(solver.disc) not in VOLUME_CELLS:
-        raise ValueError(f"write_series: a {mesh_dim(solver.disc)}D mesh; 2D and 3D only")
-    size = solver.layout.size
+    if mesh_dim(space.disc) not in VOLUME_CELLS:
+        raise ValueError(f"write_series: a {mesh_dim(space.disc)}D mesh; 2D and 3D only")
+    size = space.layout.size
     for i, (t, x) in enumerate(zip(result.times, result.states, strict=True)):
         if np.shape(x) != (size,):
             raise ValueError(f"result: state {i} has shape {np.shape(x)}, not ({size},)")
@@ -284,9 +294,9 @@ def _check_result(result):
             raise ValueError(f"result: the time of state {i} is {t}, not finite")
 
 
-def _check_fields(solver, fields):
+def _check_fields(space, fields):
     """The requested fields split into volume and interface fields."""
-    has_itf = bool(solver.disc.interfaces)
+    has_itf = bool(space.disc.interfaces)
     available = VOLUME_FIELDS + (INTERFACE_FIELDS if has_itf else ())
     if fields is None:
         fields = available
@@ -304,7 +314,7 @@ def _check_fields(solver, fields):
                                                         if f in INTERFACE_FIELDS]
 
 
-def _check_exact(solver, case, volume, interface, t0):
+def _check_exact(space, case, volume, interface, t0):
     """Every exact field needed evaluates on one node of each subdomain / interface."""
     if case is None:
         return
@@ -312,7 +322,7 @@ def _check_exact(solver, case, volume, interface, t0):
         raise TypeError(f"exact: expected an mms case (with .exact), got "
                         f"{type(case).__name__}")
     label = getattr(case, "name", repr(case))
-    disc = solver.disc
+    disc = space.disc
     dim = getattr(case, "dim", None)
     if isinstance(dim, (int, np.integer)) and dim != mesh_dim(disc):
         raise ValueError(f"exact: mms case {label!r} is {dim}D, the mesh "
@@ -324,7 +334,7 @@ def _check_exact(solver, case, volume, interface, t0):
     for where, pt, qs in places:
         for q in qs:
             try:
-                val = exact_values(solver, case, q, where, pt, t0)
+                val = exact_values(space, case, q, where, pt, t0)
             except Exception as exc:   # noqa: BLE001 - any failure names the field
                 raise ValueError(f"exact: mms case {label!r} cannot give {q!r} on "
                                  f"{where!r}: {type(exc).__name__}: {exc}") from None
@@ -436,9 +446,9 @@ def write_series(result, path, fields=None, exact=None):
         skporo did not write (or changed since).
     """
     _check_result(result)
-    solver = result.solver
-    volume, interface = _check_fields(solver, fields)
-    _check_exact(solver, exact, volume, interface, result.times[0])
+    space = result.space
+    volume, interface = _check_fields(space, fields)
+    _check_exact(space, exact, volume, interface, result.times[0])
     target = _check_target(path)
     tmp = make_temp_dir(target.parent, f".{target.name}.tmp-")
     try:
@@ -457,30 +467,30 @@ def _array_names(volume, interface, exact):
             [f + s for f in interface for s in suffixes])
 
 
-def _with_exact(values, case, solver, q, where, points, t):
+def _with_exact(values, case, space, q, where, points, t):
     """``{q: v}``, plus ``q_exact`` and ``q_error`` with a case."""
     out = {q: values}
     if case is not None:
-        e = exact_values(solver, case, q, where, points, t)
+        e = exact_values(space, case, q, where, points, t)
         out[q + "_exact"], out[q + "_error"] = e, values - e
     return out
 
 
-def volume_point_data(solver, subs, volume, exact, x, vs, t):
+def volume_point_data(space, subs, volume, exact, x, vs, t):
     """Point arrays of the volume part for state ``x`` (solid velocity ``vs``) at time
     ``t``: the fields ``volume`` (and their exact and error arrays), subdomain after
     subdomain."""
     per_sub = [{} for _ in subs]
     for j, s in enumerate(subs):
         for q in volume:
-            per_sub[j].update(_with_exact(subdomain_values(solver, s, q, x, vs), exact,
-                                          solver, q, s.name, s.points, t))
+            per_sub[j].update(_with_exact(subdomain_values(space, s, q, x, vs), exact,
+                                          space, q, s.name, s.points, t))
     return {k: _as3(np.hstack([ps[k] for ps in per_sub])) for k in per_sub[0]}
 
 
-def interface_point_data(solver, itfs, exact, x, t):
+def interface_point_data(space, itfs, exact, x, t):
     """Point arrays of the interface part: ``iota`` (and its exact and error arrays)."""
-    per_itf = [_with_exact(interface_values(solver, s, x), exact, solver, "iota", s.name,
+    per_itf = [_with_exact(interface_values(space, s, x), exact, space, "iota", s.name,
                            s.points, t) for s in itfs]
     return {k: _as3(np.hstack([pi[k] for pi in per_itf])) for k in per_itf[0]}
 
@@ -497,12 +507,12 @@ def _part_mesh(parts, cell_type, ids, label):
 
 def _write_all(result, d, name, volume, interface, exact):
     """Frames, collection and metadata of the series into the empty directory ``d``."""
-    solver = result.solver
-    subs = subdomain_nodes(solver)
-    itfs = interface_nodes(solver) if interface else []
+    space = result.space
+    subs = subdomain_nodes(space)
+    itfs = interface_nodes(space) if interface else []
     sub_ids = {s.name: i for i, s in enumerate(subs)}
     itf_ids = {s.name: i for i, s in enumerate(itfs)}
-    dim = mesh_dim(solver.disc)
+    dim = mesh_dim(space.disc)
     vol = _part_mesh(subs, VOLUME_CELLS[dim], sub_ids, "subdomain")
     itf = _part_mesh(itfs, INTERFACE_CELLS[dim], itf_ids, "interface") if itfs else None
     (d / "frames").mkdir()
@@ -513,26 +523,30 @@ def _write_all(result, d, name, volume, interface, exact):
         t = float(t)
         frame = {"time": t, "volume": f"frames/{name}_volume_{i:0{width}d}.vtu"}
         write_frame(d / frame["volume"], vol[0], vol[1],
-                    volume_point_data(solver, subs, volume, exact, x, vs, t), vol[2],
+                    volume_point_data(space, subs, volume, exact, x, vs, t), vol[2],
                     {"TimeValue": t} | vol[3])
         entries.append((t, 0, "volume", frame["volume"]))
         if itf is not None:
             frame["interface"] = f"frames/{name}_interface_{i:0{width}d}.vtu"
             write_frame(d / frame["interface"], itf[0], itf[1],
-                        interface_point_data(solver, itfs, exact, x, t), itf[2],
+                        interface_point_data(space, itfs, exact, x, t), itf[2],
                         {"TimeValue": t} | itf[3])
             entries.append((t, 1, "interfaces", frame["interface"]))
         frames.append(frame)
     table = _field_table(*_array_names(volume, interface, exact), bool(itfs))
     units = {k: v["unit"] for k, v in table.items() if v["location"] == "point"}
     (d / f"{name}.pvd").write_text(_pvd_text(entries, units))
+    record, arrays = result_to_record(result)
+    with open(d / f"{name}.npz", "wb") as f:
+        np.savez(f, **arrays)
     write_json(d / f"{name}.json", {
-        "format": FORMAT, "version": 1, "collection": f"{name}.pvd",
+        "format": FORMAT, "version": VERSION, "collection": f"{name}.pvd",
         "configuration": "points are the reference configuration [m]; warp by u_s for the "
                          "current one",
         "times": [f["time"] for f in frames], "frames": frames, "fields": table,
         "subdomains": sub_ids, "interfaces": itf_ids,
-        "exact": None if exact is None else getattr(exact, "name", repr(exact))})
+        "exact": None if exact is None else getattr(exact, "name", repr(exact)),
+        "data": f"{name}.npz", **record})
 
 
 def _field_table(vol_names, itf_names, has_itf):
@@ -557,3 +571,72 @@ def _field_table(vol_names, itf_names, has_itf):
                             "'interfaces' here, field data interface:<name>)",
                             "location": "cell", "part": "interface", "components": 1}
     return out
+
+
+# -- the reader ---------------------------------------------------------------------------
+def _series_dir(path) -> Path:
+    """The series directory of ``path``: the directory itself, or its ``.pvd`` or
+    ``.json`` file."""
+    p = Path(path)
+    if p.suffix in (".pvd", ".json") and p.is_file():
+        return p.parent
+    return p
+
+
+def open_series(path):
+    """The :class:`~skporo.post.results.Result` of a series written by
+    :func:`write_series`, rebuilt from its files alone (no solver, no problem code).
+
+    Parameters
+    ----------
+    path : str or Path
+        The series directory, or its ``.pvd`` or ``.json`` file.
+
+    Returns
+    -------
+    Result
+        With its :class:`~skporo.post.space.FieldSpace` rebuilt from the stored mesh,
+        materials and interfaces (:mod:`skporo.post.stored`), every frame's time, state
+        and solid velocity, the step records (``steps``) and the counters (``stats``, a
+        namespace). ``evaluate``, ``line``, ``jumps``, ``energy`` and ``write_series``
+        give what they gave on the result that was written.
+
+    Raises
+    ------
+    ValueError
+        Naming the path: not a series, one written before the data file existed (format
+        version 1: write it again), a data file missing, changed since skporo wrote it
+        (its SHA-256 in ``skporo-manifest.json``) or inconsistent.
+    """
+    from ..io import file_record, read_manifest
+
+    d = _series_dir(path)
+    meta_path = d / f"{d.name}.json"
+    shown = str(path)
+    if not is_series(d):
+        raise ValueError(f"series {shown!r}: not a skporo series (no {meta_path.name} of "
+                         f"format {FORMAT!r})")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("version") != VERSION or not isinstance(meta.get("data"), str):
+        raise ValueError(f"series {shown!r}: format version {meta.get('version')!r} keeps no "
+                         f"data file (this skporo reads version {VERSION}); write the series "
+                         "again to probe it")
+    data = d / meta["data"]
+    try:
+        man = read_manifest(d, "series directory", shown)
+    except FileExistsError as exc:
+        raise ValueError(str(exc)) from None
+    rec = (man or {}).get("files", {}).get(meta["data"])
+    if not data.is_file() or rec is None:
+        raise ValueError(f"series {shown!r}: its data file {meta['data']!r} is missing or not "
+                         "listed in its manifest")
+    if file_record(data) != {k: rec.get(k) for k in ("size", "sha256")}:
+        raise ValueError(f"series {shown!r}: its data file {meta['data']!r} was changed after "
+                         "skporo wrote it")
+    try:
+        with np.load(data, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - any damage: BadZipFile, EOFError, zlib.error
+        raise ValueError(f"series {shown!r}: its data file {meta['data']!r} is not readable "
+                         f"({type(exc).__name__}: {exc})") from None
+    return result_from_record(meta, arrays, what=f"series {shown!r}")

@@ -1,0 +1,156 @@
+"""A :class:`~skporo.post.results.Result` as JSON metadata and arrays, and back: what a
+written series keeps so it can be probed again in another process
+(:func:`skporo.post.series.open_series`).
+
+Stored: the mesh (:mod:`skporo.fem.meshdata`: node coordinates, cells, tags, bit for
+bit), the interfaces (sides, ``mu_S``), every material's numbers
+(:data:`skporo.model.materials.NUMBERS`), ``rigid_skeleton``, the quadrature orders of the
+discretization, and every snapshot's time, state and solid velocity (float64, exactly),
+the step records and the run's counters. The discretization and its layout are rebuilt
+from them (:class:`skporo.fem.discretization.Discretization`), so every value probed on
+the rebuilt result is the one probed on the live result.
+
+Not stored: boundary, source, initial and history data (callables; post-processing reads
+none of them) and user-supplied material laws (``mu_f_law``, ``mu_B_law``, ``darcy_law``,
+``stress_law`` other than the defaults): the rebuilt material of such a subdomain has
+a law that raises a ``ValueError`` naming it (probes, series and jumps read only
+``phi_Rs``; the energy reads the laws).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from types import SimpleNamespace
+
+import numpy as np
+
+from ..fem.discretization import Discretization
+from ..fem.meshdata import mesh_from_arrays, mesh_to_arrays
+from ..model import constitutive
+from ..model.materials import NUMBERS, Material
+from ..model.problem import InterfaceSpec, Problem
+from .space import FieldSpace
+
+#: The default law of each law attribute of a Material: ``(function, keyword of its
+#: coefficient or None)``.
+DEFAULT_LAWS = {"mu_f_law": (constitutive.fluid_viscosity, "mu_f_bar"),
+                "mu_B_law": (constitutive.brinkman_viscosity, "mu_B_bar"),
+                "darcy_law": (constitutive.darcy_coefficient, None),
+                "stress_law": (constitutive.neo_hookean, None)}
+
+
+def custom_laws(mat) -> list[str]:
+    """The law attributes of material ``mat`` that are not the defaults
+    (:data:`DEFAULT_LAWS`; ``Material.__post_init__`` builds the viscosity laws from
+    ``mu_f_bar`` and ``mu_B_bar``)."""
+    out = []
+    for name, (func, coef) in DEFAULT_LAWS.items():
+        law = getattr(mat, name)
+        if coef is None:
+            default = law is func
+        else:
+            default = (isinstance(law, partial) and law.func is func and not law.args
+                       and law.keywords == {coef: getattr(mat, coef)})
+        if not default:
+            out.append(name)
+    return out
+
+
+def _law_not_stored(where, name):
+    def law(*args, **kw):
+        raise ValueError(f"material {where!r}: its {name} was a user function, which a "
+                         "stored result does not keep; rebuild the problem to evaluate it")
+    return law
+
+
+def space_to_record(space, prefix: str = "mesh_") -> tuple[dict, dict]:
+    """``(meta, arrays)`` of a :class:`FieldSpace`: JSON-ready metadata and the mesh
+    arrays (:func:`skporo.fem.meshdata.mesh_to_arrays`)."""
+    pb, disc = space.problem, space.disc
+    mesh_meta, arrays = mesh_to_arrays(disc.mesh, prefix)
+    meta = {
+        "mesh": mesh_meta,
+        "interfaces": {s: {"minus": i.minus, "plus": i.plus, "mu_S": float(i.mu_S)}
+                       for s, i in pb.interfaces.items()},
+        "discretization": {"interfaces": {s: list(p) for s, p in disc.interfaces.items()},
+                           "intorder": int(disc.intorder),
+                           "facet_intorder": int(disc.facet_intorder)},
+        "materials": {k: {**{n: float(getattr(m, n)) for n in NUMBERS},
+                          "custom_laws": custom_laws(m)} for k, m in pb.materials.items()},
+        "rigid_skeleton": bool(getattr(pb, "rigid_skeleton", False)),
+        "dofs": int(space.layout.size),
+    }
+    return meta, arrays
+
+
+def _material(where, rec):
+    mat = Material(**{n: float(rec[n]) for n in NUMBERS})
+    for name in rec.get("custom_laws", []):
+        if name not in DEFAULT_LAWS:
+            raise ValueError(f"material {where!r}: unknown law {name!r}")
+        setattr(mat, name, _law_not_stored(where, name))
+    return mat
+
+
+def space_from_record(meta: dict, arrays, prefix: str = "mesh_",
+                      what: str = "stored result") -> FieldSpace:
+    """The :class:`FieldSpace` of :func:`space_to_record`: the mesh, a
+    :class:`~skporo.model.problem.Problem` with the stored materials and interfaces (no
+    boundary or source data) and the discretization rebuilt on them. ``ValueError``
+    naming ``what`` if anything is missing or the layout comes out another size."""
+    try:
+        mesh = mesh_from_arrays(meta["mesh"], arrays, prefix, what=f"{what}: mesh")
+        materials = {k: _material(k, r) for k, r in meta["materials"].items()}
+        itfs = {s: InterfaceSpec(r["minus"], r["plus"], float(r["mu_S"]))
+                for s, r in meta["interfaces"].items()}
+        dm = meta["discretization"]
+        disc = Discretization(mesh, {s: tuple(p) for s, p in dm["interfaces"].items()},
+                              intorder=int(dm["intorder"]),
+                              facet_intorder=int(dm["facet_intorder"]))
+        size = int(meta["dofs"])
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{what}: incomplete metadata ({type(exc).__name__}: {exc})") from None
+    if disc.layout.size != size:
+        raise ValueError(f"{what}: the rebuilt layout has {disc.layout.size} dofs, the "
+                         f"stored one {size}")
+    problem = Problem(mesh, materials, itfs, rigid_skeleton=bool(meta.get("rigid_skeleton")))
+    return FieldSpace(problem, disc)
+
+
+def result_to_record(result) -> tuple[dict, dict]:
+    """``(meta, arrays)`` of a result: its space (:func:`space_to_record`), the snapshot
+    ``times`` [s], ``states`` and ``solid_velocities`` (``(frames, dofs)`` float64), the
+    step records and the counters (``stats.to_dict()`` where there is one)."""
+    meta, arrays = space_to_record(result.space)
+    size = result.space.layout.size
+    arrays["times"] = np.asarray(result.times, dtype=float)
+    arrays["states"] = np.asarray(result.states, dtype=float).reshape(-1, size)
+    arrays["solid_velocities"] = np.asarray(result.solid_velocities,
+                                            dtype=float).reshape(-1, size)
+    stats = result.stats
+    if hasattr(stats, "to_dict"):
+        stats = stats.to_dict()
+    elif isinstance(stats, SimpleNamespace):
+        stats = vars(stats)
+    return {"space": meta, "steps": result.steps,
+            "stats": stats if isinstance(stats, dict) else None}, arrays
+
+
+def result_from_record(meta: dict, arrays, what: str = "stored result"):
+    """The :class:`~skporo.post.results.Result` of :func:`result_to_record` (its
+    ``stats`` a namespace of the stored counters, or ``None``)."""
+    from .results import Result
+
+    space = space_from_record(meta["space"], arrays, what=what)
+    missing = [k for k in ("times", "states", "solid_velocities") if k not in arrays]
+    if missing:
+        raise ValueError(f"{what}: no array {missing[0]}")
+    times, x, vs = (np.asarray(arrays[k]) for k in ("times", "states", "solid_velocities"))
+    size = space.layout.size
+    if x.shape != (times.size, size) or vs.shape != x.shape:
+        raise ValueError(f"{what}: states {x.shape} and solid velocities {vs.shape} for "
+                         f"{times.size} times and {size} dofs")
+    stats = meta.get("stats")
+    return Result(space, times, x, vs,
+                  stats=SimpleNamespace(**stats) if isinstance(stats, dict) else None,
+                  steps=meta.get("steps"))
