@@ -174,7 +174,7 @@ def test_iota_where_the_element_found_first_touches_the_interface_at_an_edge(
     ``iota`` is still the multiplier there."""
     from skporo.post import probe
 
-    disc = res.solver.disc
+    disc = res.space.disc
     mesh = disc.mesh
     f = mesh.boundaries["S"]
     away = np.setdiff1d(np.arange(mesh.nelements), mesh.f2t[:, f])
@@ -217,7 +217,7 @@ def test_line_across_the_interface_inserts_both_sides(res):
     assert _close(v[:, 4], v[:, 5], 1e-14)
 
     a2, b2 = np.array([1e-3, 2e-3, 2e-3]), np.array([9e-3, 1.8e-2, 8e-3])   # S at (5, 10, 5) mm
-    (sc,) = interface_crossings(res.solver.disc, a2, b2)
+    (sc,) = interface_crossings(res.space.disc, a2, b2)
     assert abs(sc - 0.5 * np.linalg.norm(b2 - a2)) < 1e-15
     s, v = line(res, "p", a2, b2, 6)
     (j,) = np.nonzero(np.diff(s) == 0)[0]
@@ -226,7 +226,7 @@ def test_line_across_the_interface_inserts_both_sides(res):
         and _close(v[j + 1], p_field("B", *pc2)[0])
 
     a3, b3 = np.array([0.0, Y1, 1e-3]), np.array([1e-2, Y1, 9e-3])
-    assert interface_crossings(res.solver.disc, a3, b3).size == 0
+    assert interface_crossings(res.space.disc, a3, b3).size == 0
     s, v = line(res, "iota", a3, b3, 7)
     pts = a3[:, None] + (b3 - a3)[:, None] / np.linalg.norm(b3 - a3) * s
     assert s.size == 7 and _close(v, iota_field(*pts))

@@ -215,7 +215,7 @@ def _snapshots(res, indices):
     """A copy of ``res`` with its snapshots ``indices``, in that order."""
     from skporo.post.results import Result
 
-    out = Result(res.solver)
+    out = Result(res.space)
     for i in indices:
         out.add(res.times[i], res.states[i], res.solid_velocities[i])
     return out
@@ -227,7 +227,7 @@ def test_vtu_rewrite_leaves_no_stale_frames(tmp_path, tiny_result):
     beside them stay; an edited frame of the prefix is refused."""
     from skporo.post.output import write_vtu
 
-    solver, d = tiny_result.solver, tmp_path / "vtu"
+    solver, d = tiny_result.space, tmp_path / "vtu"
     d.mkdir()
     (d / "README.txt").write_text("my notes on these frames")
     write_vtu(solver, tiny_result, d, prefix="a")
@@ -254,7 +254,7 @@ def test_vtu_write_interrupted_half_way_leaves_a_usable_directory(tmp_path, tiny
     from skporo.post import output
     from skporo.post.output import write_vtu
 
-    solver, d = tiny_result.solver, tmp_path / "vtu"
+    solver, d = tiny_result.space, tmp_path / "vtu"
     write_vtu(solver, _snapshots(tiny_result, [0, 1]), d, prefix="a")
     real, calls = output.atomic_write_bytes, []
 

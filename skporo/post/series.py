@@ -76,7 +76,7 @@ from ..io import (
     write_manifest,
 )
 from .probe import QUANTITIES, PointEvaluator, bases, mesh_dim, ncomp
-from .stored import result_from_record, result_to_record
+from .stored import read_arrays, result_from_record, result_to_record
 
 FORMAT = "skporo-series"
 #: Version of the metadata: 2 adds the data file (``<name>.npz``) and ``space``.
@@ -537,7 +537,7 @@ def _write_all(result, d, name, volume, interface, exact):
     units = {k: v["unit"] for k, v in table.items() if v["location"] == "point"}
     (d / f"{name}.pvd").write_text(_pvd_text(entries, units))
     record, arrays = result_to_record(result)
-    with open(d / f"{name}.npz", "wb") as f:
+    with open(d / f"{name}.npz", "wb") as f:   # d is the temporary directory
         np.savez(f, **arrays)
     write_json(d / f"{name}.json", {
         "format": FORMAT, "version": VERSION, "collection": f"{name}.pvd",
@@ -608,35 +608,15 @@ def open_series(path):
         version 1: write it again), a data file missing, changed since skporo wrote it
         (its SHA-256 in ``skporo-manifest.json``) or inconsistent.
     """
-    from ..io import file_record, read_manifest
-
     d = _series_dir(path)
-    meta_path = d / f"{d.name}.json"
     shown = str(path)
     if not is_series(d):
-        raise ValueError(f"series {shown!r}: not a skporo series (no {meta_path.name} of "
+        raise ValueError(f"series {shown!r}: not a skporo series (no {d.name}.json of "
                          f"format {FORMAT!r})")
-    meta = json.loads(meta_path.read_text())
+    meta = json.loads((d / f"{d.name}.json").read_text())
     if meta.get("version") != VERSION or not isinstance(meta.get("data"), str):
         raise ValueError(f"series {shown!r}: format version {meta.get('version')!r} keeps no "
                          f"data file (this skporo reads version {VERSION}); write the series "
                          "again to probe it")
-    data = d / meta["data"]
-    try:
-        man = read_manifest(d, "series directory", shown)
-    except FileExistsError as exc:
-        raise ValueError(str(exc)) from None
-    rec = (man or {}).get("files", {}).get(meta["data"])
-    if not data.is_file() or rec is None:
-        raise ValueError(f"series {shown!r}: its data file {meta['data']!r} is missing or not "
-                         "listed in its manifest")
-    if file_record(data) != {k: rec.get(k) for k in ("size", "sha256")}:
-        raise ValueError(f"series {shown!r}: its data file {meta['data']!r} was changed after "
-                         "skporo wrote it")
-    try:
-        with np.load(data, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except Exception as exc:  # noqa: BLE001 - any damage: BadZipFile, EOFError, zlib.error
-        raise ValueError(f"series {shown!r}: its data file {meta['data']!r} is not readable "
-                         f"({type(exc).__name__}: {exc})") from None
+    arrays = read_arrays(d, meta["data"], f"series {shown!r}")
     return result_from_record(meta, arrays, what=f"series {shown!r}")

@@ -20,12 +20,14 @@ a law that raises a ``ValueError`` naming it (probes, series and jumps read only
 from __future__ import annotations
 
 from functools import partial
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
 from ..fem.discretization import Discretization
 from ..fem.meshdata import mesh_from_arrays, mesh_to_arrays
+from ..io import file_record, read_manifest
 from ..model import constitutive
 from ..model.materials import NUMBERS, Material
 from ..model.problem import InterfaceSpec, Problem
@@ -154,3 +156,28 @@ def result_from_record(meta: dict, arrays, what: str = "stored result"):
     return Result(space, times, x, vs,
                   stats=SimpleNamespace(**stats) if isinstance(stats, dict) else None,
                   steps=meta.get("steps"))
+
+
+def read_arrays(directory, name: str, what: str) -> dict:
+    """The arrays of the ``.npz`` file ``name`` in ``directory`` (no pickle), which must be
+    listed in the directory's manifest (:data:`skporo.io.MANIFEST`) with its size and
+    SHA-256: ``ValueError`` naming ``what`` if it is missing, unlisted, changed since
+    skporo wrote it or unreadable."""
+    d = Path(directory)
+    try:
+        man = read_manifest(d, what)
+    except FileExistsError as exc:
+        raise ValueError(str(exc)) from None
+    rec = (man or {}).get("files", {}).get(name)
+    path = d / name
+    if not path.is_file() or not isinstance(rec, dict):
+        raise ValueError(f"{what}: its data file {name!r} is missing or not listed in its "
+                         "manifest")
+    if file_record(path) != {k: rec.get(k) for k in ("size", "sha256")}:
+        raise ValueError(f"{what}: its data file {name!r} was changed after skporo wrote it")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - any damage: BadZipFile, EOFError, zlib.error
+        raise ValueError(f"{what}: its data file {name!r} is not readable "
+                         f"({type(exc).__name__}: {exc})") from None

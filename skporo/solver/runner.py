@@ -280,7 +280,7 @@ class Solver:
         are validated first (``ValueError`` naming the option), the checkpoint path too
         (``OSError``)."""
         from ..io import check_output_file
-        from ..post.results import Result
+        from ..post.results import FieldSpace, Result
 
         nsteps = opts.validate()
         if opts.adaptive or opts.time_steps is not None:
@@ -297,7 +297,7 @@ class Solver:
         self.nonlinear = Newton(opts, linear, self.stats)
         J = opts.min_level()
         out_steps = {int(round(tt / opts.dt)) for tt in opts.output_times}
-        result = Result(self)
+        result = Result(FieldSpace.of(self))
         bar = Progress(opts.t_end, f"{self.layout.size} dofs", enabled=opts.progress)
         if resume is not None:
             ck = checkpoint.load(self, resume, opts, nsteps, result)
@@ -383,7 +383,7 @@ class Solver:
         ``callback(n, t, x, vs)`` after every accepted step; ``Result.steps`` lists them
         (``t``, ``dt``, ``order``, ``newton`` linear solves, ``error`` estimate,
         ``rejected`` tries before it and their step sizes ``rejected_dt``)."""
-        from ..post.results import Result
+        from ..post.results import FieldSpace, Result
 
         linear = self._linear_solver(opts)
         self.nonlinear = Newton(opts, linear, self.stats)
@@ -402,7 +402,7 @@ class Solver:
         hist = self.initial_history(h if given else opts.dt,
                                     max(2, opts.max_order) if given or select else 2)
         hist.depth = max(3, opts.max_order + 1)
-        result = Result(self)
+        result = Result(FieldSpace.of(self))
         result.steps = []
         bar = Progress(t_end, f"{self.layout.size} dofs", enabled=opts.progress)
         pending = sorted({float(tt) for tt in opts.output_times if tt > 0} | {t_end})
