@@ -76,7 +76,7 @@ from ..io import (
     write_manifest,
 )
 from .probe import QUANTITIES, PointEvaluator, bases, mesh_dim, ncomp
-from .stored import read_arrays, result_from_record, result_to_record
+from .stored import read_arrays, result_from_record, result_to_record, write_arrays
 
 FORMAT = "skporo-series"
 #: Version of the metadata: 2 adds the data file (``<name>.npz``) and ``space``.
@@ -537,8 +537,7 @@ def _write_all(result, d, name, volume, interface, exact):
     units = {k: v["unit"] for k, v in table.items() if v["location"] == "point"}
     (d / f"{name}.pvd").write_text(_pvd_text(entries, units))
     record, arrays = result_to_record(result)
-    with open(d / f"{name}.npz", "wb") as f:   # d is the temporary directory
-        np.savez(f, **arrays)
+    write_arrays(d / f"{name}.npz", arrays)   # d: the temporary directory
     write_json(d / f"{name}.json", {
         "format": FORMAT, "version": VERSION, "collection": f"{name}.pvd",
         "configuration": "points are the reference configuration [m]; warp by u_s for the "

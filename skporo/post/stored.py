@@ -6,9 +6,9 @@ Stored: the mesh (:mod:`skporo.fem.meshdata`: node coordinates, cells, tags, bit
 bit), the interfaces (sides, ``mu_S``), every material's numbers
 (:data:`skporo.model.materials.NUMBERS`), ``rigid_skeleton``, the quadrature orders of the
 discretization, and every snapshot's time, state and solid velocity (float64, exactly),
-the step records and the run's counters. The discretization and its layout are rebuilt
-from them (:class:`skporo.fem.discretization.Discretization`), so every value probed on
-the rebuilt result is the one probed on the live result.
+the step records and the run's counters (not its timings). The discretization and its
+layout are rebuilt from them (:class:`skporo.fem.discretization.Discretization`), so every
+value probed on the rebuilt result is the one probed on the live result.
 
 Not stored: boundary, source, initial and history data (callables; post-processing reads
 none of them) and user-supplied material laws (``mu_f_law``, ``mu_B_law``, ``darcy_law``,
@@ -19,6 +19,7 @@ a law that raises a ``ValueError`` naming it (probes, series and jumps read only
 
 from __future__ import annotations
 
+import zipfile
 from functools import partial
 from pathlib import Path
 from types import SimpleNamespace
@@ -122,7 +123,8 @@ def space_from_record(meta: dict, arrays, prefix: str = "mesh_",
 def result_to_record(result) -> tuple[dict, dict]:
     """``(meta, arrays)`` of a result: its space (:func:`space_to_record`), the snapshot
     ``times`` [s], ``states`` and ``solid_velocities`` (``(frames, dofs)`` float64), the
-    step records and the counters (``stats.to_dict()`` where there is one)."""
+    step records and the counters (``stats.to_dict()`` where there is one, without the
+    timings)."""
     meta, arrays = space_to_record(result.space)
     size = result.space.layout.size
     arrays["times"] = np.asarray(result.times, dtype=float)
@@ -134,8 +136,21 @@ def result_to_record(result) -> tuple[dict, dict]:
         stats = stats.to_dict()
     elif isinstance(stats, SimpleNamespace):
         stats = vars(stats)
+    if isinstance(stats, dict):   # the counters; timings (``*_s``) differ run to run
+        stats = {k: v for k, v in stats.items() if not k.endswith("_s")}
     return {"space": meta, "steps": result.steps,
             "stats": stats if isinstance(stats, dict) else None}, arrays
+
+
+def write_arrays(path, arrays: dict) -> None:
+    """The ``.npz`` file of ``arrays`` (read with ``numpy.load``), the same bytes for the
+    same arrays: uncompressed members with a fixed date (``numpy.savez`` stamps the
+    current time)."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as z:
+        for name, a in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with z.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
 
 
 def result_from_record(meta: dict, arrays, what: str = "stored result"):
