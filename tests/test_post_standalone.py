@@ -216,3 +216,18 @@ def test_a_user_law_is_not_stored_and_says_so(tmp_path):
     live.energy()
     with pytest.raises(ValueError, match="material 'A': its mu_f_law was a user function"):
         opened.energy()
+
+
+def test_an_opened_series_written_again_is_the_same_files(tmp_path):
+    """Open a series and write it again: every file (frames, collection, metadata, data
+    file, manifest) has the same bytes as the first writing's."""
+    from skporo.post.series import open_series
+
+    def files(d):
+        return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*"))
+                if p.is_file()}
+
+    first = _random_result(_curved_space(), 5, [0.0, 0.25]).write_series(tmp_path / "a" / "s")
+    again = open_series(first).write_series(tmp_path / "b" / "s")
+    assert files(first.parent) == files(again.parent)
+    assert "s.npz" in files(again.parent)
