@@ -32,10 +32,10 @@ class TimeLoop:
         """Step to ``opts.t_end`` (from the checkpoint ``resume`` if given); returns the
         :class:`skporo.post.results.Result` of the snapshots. ``callback(n, t, x, vs)``
         after every step."""
-        from ..post.results import Result
+        from ..post.results import FieldSpace, Result
 
         s, p, opts = self.solver, self.policy, self.opts
-        result = Result(s)
+        result = Result(FieldSpace.of(s))
         if p.records_steps:
             result.steps = []
         bar = Progress(opts.t_end, f"{s.layout.size} dofs", enabled=opts.progress)
