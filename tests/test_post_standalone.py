@@ -1,7 +1,7 @@
 """Post-processing without the solver (issue #24): a result carries its
 :class:`~skporo.post.space.FieldSpace` (problem, discretization, layout), not the solver
 that produced it, and a written series is opened and probed in a fresh process
-(:func:`skporo.post.series.open_series`) with the live result's values."""
+(:func:`skporo.post.results.open_series`) with the live result's values."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ import sys
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 from test_post_standalone import probe_all
-from skporo.post.series import open_series
+from skporo.post.results import open_series
 out = {}
 for arg in sys.argv[3:]:
     name, path = arg.split("=", 1)
@@ -179,8 +179,7 @@ def test_open_series_refuses_what_it_cannot_trust(tmp_path):
     """Opening a directory that is no series, a series of the old format (no data file)
     or one whose data file was changed is a ``ValueError`` naming the path; so is a
     result given unequal numbers of times and states."""
-    from skporo.post.results import Result
-    from skporo.post.series import open_series
+    from skporo.post.results import Result, open_series
 
     space = _curved_space()
     pvd = _random_result(space, 3, [1.0]).write_series(tmp_path / "s")
@@ -206,7 +205,7 @@ def test_a_user_law_is_not_stored_and_says_so(tmp_path):
     """A material with a user-supplied law: the opened series probes ``phi_f`` and
     ``v_flt`` as the live result (they read ``phi_Rs``), and its energy, which needs the
     law, is a ``ValueError`` naming the material and the law."""
-    from skporo.post.series import open_series
+    from skporo.post.results import open_series
 
     live = _random_result(_box_space(mu_f_law=lambda phi: 2e-3 * phi**3), 4, [1.0])
     opened = open_series(live.write_series(tmp_path / "law"))
@@ -221,7 +220,7 @@ def test_a_user_law_is_not_stored_and_says_so(tmp_path):
 def test_an_opened_series_written_again_is_the_same_files(tmp_path):
     """Open a series and write it again: every file (frames, collection, metadata, data
     file, manifest) has the same bytes as the first writing's."""
-    from skporo.post.series import open_series
+    from skporo.post.results import open_series
 
     def files(d):
         return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*"))

@@ -522,8 +522,9 @@ class Krylov:
                 f"linear solver 'krylov' (FGMRES, restart {o.restart}, {o.momentum}/"
                 f"{o.schur} preconditioner) did not converge: relative residual "
                 f"{res:.2e} > {goal:.1e} after {its} iterations")
-        if self.debug:
-            from .linsolve import _check_solution
-
-            _check_solution(sps.diags(r) @ A, x, r * b, "Krylov")
+        if self.debug:   # as linsolve's debug check (not imported: no circle)
+            rb = r * b
+            res = np.abs(sps.diags(r) @ A @ x - rb).max() / max(np.abs(rb).max(), 1e-300)
+            if not res < 1e-8:
+                raise RuntimeError(f"Krylov solution residual {res:.2e} (relative) > 1e-8")
         return x

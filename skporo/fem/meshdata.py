@@ -1,5 +1,5 @@
 """A tagged mesh as plain arrays and back, bit for bit (for files that must be read again
-without the code that built the mesh: :func:`skporo.post.series.open_series`).
+without the code that built the mesh: :func:`skporo.post.results.open_series`).
 
 The arrays are those of scikit-fem's own ``Mesh.save_npz`` (``doflocs``, ``t``, the
 facet tags and subdomains), plus ``facets`` to check on reading that this scikit-fem

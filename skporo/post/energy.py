@@ -15,7 +15,7 @@ from ..fem.tensors import ddot, dot, matmul, norm, trace, transpose
 from ..model.constitutive import neo_hookean_energy
 from ..model.equations import MixtureState
 from ..model.kinematics import Kinematics
-from .results import interface_sides
+from .space import interface_sides
 
 
 def energy_and_dissipation(space, x, vs):

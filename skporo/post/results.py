@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..fem.discretization import MMS_KEYS
-from ..fem.tensors import cofactor, det, dot, inv, norm, transpose
-from ..model.kinematics import deformation_gradient, fluid_fraction, nanson
-from .space import FieldSpace
+from ..fem.tensors import cofactor, dot, inv, norm, transpose
+from ..model.kinematics import deformation_gradient, nanson
+from .space import FieldSpace, interface_sides
 
 
 class Result:
@@ -93,7 +93,7 @@ class Result:
     def write_series(self, path, fields=None, exact=None):
         """Write the snapshots as a ParaView time series (PVD + quadratic VTU) into the
         directory ``path``; returns the ``.pvd`` file (:func:`skporo.post.series.write_series`;
-        :func:`skporo.post.series.open_series` reads it back as a :class:`Result`)."""
+        :func:`open_series` reads it back as a :class:`Result`)."""
         from .series import write_series
 
         return write_series(self, path, fields=fields, exact=exact)
@@ -184,24 +184,6 @@ def _arc_order(mesh, facets):
     return np.array(order), np.array(first)
 
 
-def interface_sides(space, dom, x, vs):
-    """Filtration velocities and pressures on both sides of an interface domain, and the
-    area vector ``N = J F^{-T} m_s`` (from the minus side): ``({"-": v_flt, "+": v_flt},
-    {"-": p, "+": p}, N)``, with ``vs`` the nodal solid velocity; ``space`` a
-    :class:`FieldSpace` (or anything with its ``problem``)."""
-    vflt, p, N = {}, {}, None
-    for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
-        _, Gu = dom.traces["u" + sgn].evaluate(x)
-        v_s = dom.traces["u" + sgn].evaluate(vs)[0]
-        F = deformation_gradient(Gu)
-        phi_f = fluid_fraction(space.problem.materials[k].phi_Rs, det(F))
-        vflt[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
-        p[sgn] = dom.traces["p" + sgn].evaluate(x)[0][0]
-        if sgn == "-":
-            N = nanson(F, dom.data["m_s"])
-    return vflt, p, N
-
-
 def interface_jumps(space, x, vs, interface):
     """Jumps across ``interface`` at its quadrature points, ordered by arc length, for
     the state ``x`` and nodal solid velocity ``vs`` of ``space`` (a :class:`FieldSpace`,
@@ -285,3 +267,29 @@ def jump_norms(jumps):
     """L2 norms over the (current) interface of the jumps: ``{vflt_n, vflt_t, p}``."""
     return {k: float(np.sqrt(np.sum(jumps["da"] * jumps[k] ** 2)))
             for k in ("vflt_n", "vflt_t", "p")}
+
+
+def open_series(path) -> Result:
+    """The :class:`Result` of a series written by :meth:`Result.write_series`
+    (:func:`skporo.post.series.write_series`), rebuilt from its files alone (no solver,
+    no problem code): its :class:`~skporo.post.space.FieldSpace` from the stored mesh,
+    materials and interfaces (:mod:`skporo.post.stored`), every frame's time, state and
+    solid velocity, the step records (``steps``) and the counters (``stats``, a
+    namespace). ``evaluate``, ``line``, ``jumps``, ``energy`` and ``write_series`` give
+    what they gave on the result that was written.
+
+    Parameters
+    ----------
+    path : str or Path
+        The series directory, or its ``.pvd`` or ``.json`` file.
+
+    Raises
+    ------
+    ValueError
+        Naming the path: not a series, one written before the data file existed (format
+        version 1: write it again), a data file missing, changed since skporo wrote it
+        (its SHA-256 in ``skporo-manifest.json``) or inconsistent.
+    """
+    from .series import read_series
+
+    return Result(**read_series(path))

@@ -36,9 +36,9 @@ in 2D (triangles) and 3D (tetrahedra), one code path.
   (:mod:`skporo.post.stored`); the step records and counters under ``steps``, ``stats``.
 * ``<name>.npz`` (``data`` in the JSON file): the mesh (node coordinates, cells, tags)
   and every frame's time, state vector and solid velocity, float64, exactly.
-  :func:`open_series` rebuilds the result from it in any process, without the problem's
-  code or a solver: probing it (:func:`skporo.post.probe.evaluate`, ``line``, jumps,
-  energy) gives the live result's values, bit for bit.
+  :func:`skporo.post.results.open_series` rebuilds the result from it in any process,
+  without the problem's code or a solver: probing it (:func:`skporo.post.probe.evaluate`,
+  ``line``, jumps, energy) gives the live result's values, bit for bit.
 
 Why PVD + VTU and not XDMF: meshio's XDMF time series needs h5py (not a dependency) and
 holds one mesh per file, so the interface's cells (a second point set) would
@@ -582,31 +582,10 @@ def _series_dir(path) -> Path:
     return p
 
 
-def open_series(path):
-    """The :class:`~skporo.post.results.Result` of a series written by
-    :func:`write_series`, rebuilt from its files alone (no solver, no problem code).
-
-    Parameters
-    ----------
-    path : str or Path
-        The series directory, or its ``.pvd`` or ``.json`` file.
-
-    Returns
-    -------
-    Result
-        With its :class:`~skporo.post.space.FieldSpace` rebuilt from the stored mesh,
-        materials and interfaces (:mod:`skporo.post.stored`), every frame's time, state
-        and solid velocity, the step records (``steps``) and the counters (``stats``, a
-        namespace). ``evaluate``, ``line``, ``jumps``, ``energy`` and ``write_series``
-        give what they gave on the result that was written.
-
-    Raises
-    ------
-    ValueError
-        Naming the path: not a series, one written before the data file existed (format
-        version 1: write it again), a data file missing, changed since skporo wrote it
-        (its SHA-256 in ``skporo-manifest.json``) or inconsistent.
-    """
+def read_series(path) -> dict:
+    """What a series written by :func:`write_series` stores, as the keyword arguments of
+    :class:`~skporo.post.results.Result` (:func:`skporo.post.results.open_series` builds
+    the result; ``path`` and the errors as there)."""
     d = _series_dir(path)
     shown = str(path)
     if not is_series(d):

@@ -5,12 +5,15 @@ of the global vector (:class:`skporo.fem.discretization.Layout`).
 A :class:`skporo.post.results.Result` carries one (as a dolfinx ``Function`` carries its
 ``FunctionSpace``), never the solver that produced it: probes, series, energy and output
 read what they need from it, so a result rebuilt from a written series
-(:func:`skporo.post.series.open_series`) is post-processed by the same code as a live one.
+(:func:`skporo.post.results.open_series`) is post-processed by the same code as a live one.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from ..fem.tensors import det
+from ..model.kinematics import deformation_gradient, fluid_fraction, nanson
 
 
 @dataclass(eq=False)
@@ -51,3 +54,21 @@ class FieldSpace:
     def dim(self) -> int:
         """The mesh's dimension (2 or 3)."""
         return int(self.disc.mesh.dim())
+
+
+def interface_sides(space, dom, x, vs):
+    """Filtration velocities and pressures on both sides of an interface domain, and the
+    area vector ``N = J F^{-T} m_s`` (from the minus side): ``({"-": v_flt, "+": v_flt},
+    {"-": p, "+": p}, N)``, with ``vs`` the nodal solid velocity; ``space`` a
+    :class:`FieldSpace` (or anything with its ``problem``)."""
+    vflt, p, N = {}, {}, None
+    for sgn, k in (("-", dom.data["minus"]), ("+", dom.data["plus"])):
+        _, Gu = dom.traces["u" + sgn].evaluate(x)
+        v_s = dom.traces["u" + sgn].evaluate(vs)[0]
+        F = deformation_gradient(Gu)
+        phi_f = fluid_fraction(space.problem.materials[k].phi_Rs, det(F))
+        vflt[sgn] = phi_f * (dom.traces["v" + sgn].evaluate(x)[0] - v_s)
+        p[sgn] = dom.traces["p" + sgn].evaluate(x)[0][0]
+        if sgn == "-":
+            N = nanson(F, dom.data["m_s"])
+    return vflt, p, N

@@ -1,6 +1,6 @@
 """A :class:`~skporo.post.results.Result` as JSON metadata and arrays, and back: what a
 written series keeps so it can be probed again in another process
-(:func:`skporo.post.series.open_series`).
+(:func:`skporo.post.results.open_series`).
 
 Stored: the mesh (:mod:`skporo.fem.meshdata`: node coordinates, cells, tags, bit for
 bit), the interfaces (sides, ``mu_S``), every material's numbers
@@ -153,11 +153,10 @@ def write_arrays(path, arrays: dict) -> None:
                 np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
 
 
-def result_from_record(meta: dict, arrays, what: str = "stored result"):
-    """The :class:`~skporo.post.results.Result` of :func:`result_to_record` (its
-    ``stats`` a namespace of the stored counters, or ``None``)."""
-    from .results import Result
-
+def result_from_record(meta: dict, arrays, what: str = "stored result") -> dict:
+    """The keyword arguments of :class:`~skporo.post.results.Result` stored by
+    :func:`result_to_record`: ``space``, ``times``, ``states``, ``solid_velocities``,
+    ``stats`` (a namespace of the stored counters, or ``None``) and ``steps``."""
     space = space_from_record(meta["space"], arrays, what=what)
     missing = [k for k in ("times", "states", "solid_velocities") if k not in arrays]
     if missing:
@@ -168,9 +167,9 @@ def result_from_record(meta: dict, arrays, what: str = "stored result"):
         raise ValueError(f"{what}: states {x.shape} and solid velocities {vs.shape} for "
                          f"{times.size} times and {size} dofs")
     stats = meta.get("stats")
-    return Result(space, times, x, vs,
-                  stats=SimpleNamespace(**stats) if isinstance(stats, dict) else None,
-                  steps=meta.get("steps"))
+    return {"space": space, "times": times, "states": x, "solid_velocities": vs,
+            "stats": SimpleNamespace(**stats) if isinstance(stats, dict) else None,
+            "steps": meta.get("steps")}
 
 
 def read_arrays(directory, name: str, what: str) -> dict:
