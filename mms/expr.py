@@ -23,6 +23,13 @@ f-strings, names starting with ``_``, unknown names -- is rejected with a
 message naming the field, the offending token and its column.  Input length,
 nesting depth, numeric exponents and the size of exact rationals are bounded
 so that a hostile string cannot exhaust memory or time.
+
+Parse budget: at most :data:`MAX_LENGTH` characters, :data:`MAX_NODES` syntax-tree
+expression nodes and :data:`MAX_MINMAX_ARGS` arguments of ``Min``/``Max`` calls in one
+expression, counted on the syntax tree before sympy sees it.  sympy compares the
+arguments of ``Min``/``Max`` pairwise, symbolically (measured: 16 arguments 0.4 s,
+100 arguments 2.6 s, 200 arguments 12 s, 800 arguments minutes; a sum of 100
+two-argument ``Min`` 2.6 s); other expressions of 2 000 nodes parse in about 0.5 s.
 """
 
 from __future__ import annotations
@@ -40,6 +47,11 @@ MAX_LENGTH = 10_000
 MAX_DEPTH = 200
 MAX_EXPONENT = 1000
 MAX_BITS = 256  # exact rationals beyond this make sympy's root/factor code very slow
+#: Most expression nodes of an expression's syntax tree (names, numbers, operations,
+#: calls).
+MAX_NODES = 2000
+#: Most arguments of all ``Min`` and ``Max`` calls of an expression together.
+MAX_MINMAX_ARGS = 32
 
 ALLOWED_FUNCTIONS: dict[str, Callable[..., sympy.Expr]] = {
     "sin": sympy.sin, "cos": sympy.cos, "tan": sympy.tan,
@@ -109,12 +121,32 @@ def parse_expression(text: str, symbols: Mapping[str, sympy.Expr],
         raise ExpressionError(f"{field}: syntax error: {exc.msg}{where}") from None
     except (RecursionError, MemoryError, ValueError):
         raise ExpressionError(f"{field}: expression too deeply nested or too large") from None
+    _check_budget(tree, field)
     result = _Walker(text.strip(), symbols, field).visit(tree.body, 0)
     if not is_finite_expression(result):
         raise ExpressionError(f"{field}: expression is not finite ({_short(result)})")
     if result.has(sympy.I):
         raise ExpressionError(f"{field}: expression is not real ({_short(result)})")
     return result
+
+
+def _check_budget(tree: ast.AST, field: str) -> None:
+    """:class:`ExpressionError` if ``tree`` has more than :data:`MAX_NODES` nodes or its
+    ``Min``/``Max`` calls more than :data:`MAX_MINMAX_ARGS` arguments together."""
+    nodes = minmax = 0
+    for node in ast.walk(tree):
+        nodes += isinstance(node, ast.expr)
+        if nodes > MAX_NODES:
+            raise ExpressionError(f"{field}: expression of more than {MAX_NODES} terms "
+                                  "(names, numbers, operators and calls); split it into "
+                                  "parameters")
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                and node.func.id in ("Min", "Max")):
+            minmax += len(node.args)
+            if minmax > MAX_MINMAX_ARGS:
+                raise ExpressionError(f"{field}: Min/Max with more than {MAX_MINMAX_ARGS} "
+                                      "arguments in one expression (sympy compares them "
+                                      "pairwise: hundreds take minutes)")
 
 
 def _short(expr) -> str:

@@ -103,6 +103,20 @@ def _check_solver(name):
                               "'skporo[fast]')", name="pypardiso") from None
 
 
+def _check_limits(args, elements, dim, what, size=None, steps=None):
+    """The size and time limits of :mod:`skporo.limits` (before any mesh is built): the
+    estimated memory of ``elements`` elements and, if given, ``steps`` fixed steps;
+    ``--allow-large`` lifts them."""
+    from .limits import check_memory, check_steps
+
+    allow = args.allow_large
+    check_memory(elements, dim, getattr(args, "solver", "auto"), what, "--allow-large", allow,
+                 size)
+    if steps is not None:
+        check_steps(steps, f"--dt {args.dt:g} and --t-end {args.t_end:g}", "--allow-large",
+                    allow)
+
+
 def _checkpoint_dir(args, command, params):
     """``(directory, resume)`` from ``--checkpoint`` / ``--resume`` (validated), or
     ``(None, False)``. A new checkpoint directory must not hold a checkpointed study
@@ -199,6 +213,7 @@ def cmd_mms(args) -> int:
     import mms
 
     from .io import write_json
+    from .limits import stacked_elements
     from .solver import steps_of
     from .studies import verification as study
 
@@ -207,8 +222,12 @@ def cmd_mms(args) -> int:
         log.info("using the cached derivation %s (--no-cache derives it again)",
                  case.cache_path)
     time_options = _time_options(args, args.dt, args.t_end)
-    if time_options is None:
-        steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
+    steps = steps_of(args.dt, args.t_end, ("--dt", "--t-end")) if time_options is None \
+        else None
+    g, n = case.spec.geometry, max(args.levels)
+    z = g.get("z", (0.0, g["x"][1] - g["x"][0])) if case.spec.dim == 3 else None
+    _check_limits(args, stacked_elements(g["x"], g["y"], n, z=z), case.spec.dim,
+                  f"--levels {n}", f"n = {n}", steps)
     _check_solver(args.solver)
     _check_outputs(args)
     tasks_dir = _check_tasks(args, ("--vtu", "--series", "--checkpoint", "--resume"))
@@ -251,12 +270,21 @@ def cmd_mms(args) -> int:
 
 def cmd_channel(args) -> int:
     from .io import write_json
+    from .limits import LimitError
     from .solver import checkpointing
     from .studies import channel as study
 
     h_interface = study.parse_h_interface(args.h_interface)
     if not args.grading_ratio > 1:
         raise ValueError(f"--grading-ratio {args.grading_ratio:g} must be > 1")
+    try:
+        elements = study.study_elements(args.H, args.eta, args.delta, args.gamma, args.n,
+                                        h_interface, args.grading_ratio)
+    except LimitError as exc:
+        msg = str(exc).removeprefix("h_interface: ")
+        raise LimitError(f"--h-interface {args.h_interface}: {msg}") from None
+    _check_limits(args, elements, 2, f"--n {args.n}, --h-interface {args.h_interface}, "
+                  f"--grading-ratio {args.grading_ratio:g}")
     if not args.adaptive and (args.dt is not None or args.t_end is not None):
         raise ValueError("--dt and --t-end set the adaptive start-up run (with --adaptive); "
                          "without it the study takes one BDF1 step of 1e3 s to the steady "
@@ -301,16 +329,23 @@ def cmd_inclusion(args) -> int:
                           f"({exc}); install it with pip install 'skporo[gmsh]'",
                           name="gmsh") from None
     from .io import write_json
+    from .limits import check_size, inclusion_elements, short
     from .studies import inclusion as study
 
     time_options = _time_options(args, args.dt, args.t_end)
-    if time_options is None:
-        steps_of(args.dt, args.t_end, ("--dt", "--t-end"))
+    steps = steps_of(args.dt, args.t_end, ("--dt", "--t-end")) if time_options is None \
+        else None
     if args.layer and args.no_layer:
         raise ValueError("--layer and --no-layer exclude each other")
     h = args.h if args.h is not None else study.L / 16
     hc = args.h_circle if args.h_circle is not None else study.H_CIRCLE
     layer = None if args.no_layer else tuple(args.layer) if args.layer else study.LAYER
+    for opt, v in (("--h", h), ("--h-circle", hc)) + ((("--layer", layer[1]),) if layer
+                                                       else ()):
+        check_size(v, study.L, f"{opt} {v:g}")
+    elements = inclusion_elements(study.L, None, h, hc, layer)
+    _check_limits(args, elements, 2, f"--h {h:g}, --h-circle {hc:g}",
+                  f"about {short(elements)} elements", steps)
     _check_solver(args.solver)
     _check_outputs(args)
     tasks_dir = _check_tasks(args, ("--vtu", "--checkpoint", "--resume"))
@@ -373,6 +408,9 @@ def _add_common(s, dt=True):
     if dt:
         s.add_argument("--checkpoint-every", type=positive_int, default=10, metavar="N",
                        help="steps between checkpoints (default 10; always after the last)")
+    s.add_argument("--allow-large", action="store_true",
+                   help="go beyond the size and time limits: estimated memory above this "
+                   "machine's, more than 1e6 steps (skporo.limits, docs/failure.md)")
     s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show the traceback of a failure")
 

@@ -16,6 +16,7 @@ solution, and only rank 0 writes (:func:`is_writer`): on the other ranks
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -86,6 +87,15 @@ def check_output_file(path, what="output file", formats=None) -> Path:
     return real
 
 
+def _loops(path) -> bool:
+    """Whether resolving ``path`` runs into a loop of symbolic links (ELOOP)."""
+    try:
+        os.stat(path)
+    except OSError as exc:
+        return exc.errno == errno.ELOOP
+    return False
+
+
 def check_output_dir(path, what="output directory") -> Path:
     """Check that ``path`` is an existing writable directory, or absent with a writable
     existing parent (it will be created). Raises ``OSError`` naming ``what``."""
@@ -99,6 +109,8 @@ def check_output_dir(path, what="output directory") -> Path:
                                      "directory")
         _probe_dir(p, what, path)
     else:
+        if _loops(p):
+            raise OSError(f"{what} {str(path)!r}: a loop of symbolic links")
         parent = Path(os.path.realpath(p)).parent
         if not parent.is_dir():
             raise FileNotFoundError(f"{what} {str(path)!r}: directory {str(parent)!r} does "

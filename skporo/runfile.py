@@ -8,7 +8,8 @@ in SI units. ``docs/runfile.md`` documents each key with a complete example;
 
 Tables (``?`` = optional)::
 
-    title?, description?          strings; rigid_skeleton? = false (u_s = 0 everywhere)
+    title?, description?          strings; rigid_skeleton? = false (u_s = 0 everywhere);
+                                  allow_large? = false (lift the limits of skporo.limits)
     [parameters]?                 name = number or expression in earlier parameters
     [mesh]                        file = "model.msh" (meshio; relative to the run file)
                                   or geometry = "stacked_rectangles" (x, y, n, names?,
@@ -58,6 +59,18 @@ derivative of the prescribed normal component of ``u`` there (differentiated
 symbolically; at a kink of the history, the derivative from the left, the rate over the
 step that ends there). The normal component of ``u`` must be prescribed on those tags.
 
+Limits (:mod:`skporo.limits`), checked before the mesh is built: the estimated memory of
+the mesh (its element count from ``n``, the gmsh sizes or the mesh file) and the linear
+solver against this machine's, at most :data:`skporo.limits.MAX_STEPS` fixed steps and
+:data:`skporo.limits.MAX_SAMPLE_POINTS` points per sample; ``allow_large = true`` (or
+``skporo run --allow-large``) lifts them. Mesh sizes below
+:data:`skporo.limits.MIN_RELATIVE_SIZE` times the domain's extent are refused always.
+Once the mesh is built, every data expression (Dirichlet values and their impermeable
+rates, tractions, body forces, initial data) is evaluated at the step times in ``[0,
+t_end]`` (:func:`check_times`) on a few points of where it applies: a value that is
+infinite, NaN or complex (``-depth/(t - 0.01)``, ``(0.015 - t)**0.5``, ``acos(2)``) is
+an error naming the table and key, the time, the point and the value, before any solve.
+
 Validation happens in :func:`load_run` before any mesh is built: every error is a
 :class:`RunFileError` naming the file, the table and the key (``problem.toml:
 [materials.A] mu_Re: expected a number >= 0, got -1``); unknown keys are rejected with a
@@ -103,8 +116,8 @@ __all__ = ["FORMAT", "LineSample", "OutputSpec", "PointSample", "Run", "RunFileE
 FORMAT = "skporo-run"
 
 
-TOP_KEYS = ("title", "description", "rigid_skeleton", "parameters", "mesh", "materials",
-            "interfaces", "boundary", "body_force", "initial", "time", "output")
+TOP_KEYS = ("title", "description", "rigid_skeleton", "allow_large", "parameters", "mesh",
+            "materials", "interfaces", "boundary", "body_force", "initial", "time", "output")
 GEOMETRY_KEYS = {
     "stacked_rectangles": ("x", "y", "n", "names", "interface_names", "diagonal",
                            "h_interface", "ny"),
@@ -333,6 +346,41 @@ class DataField:
                 out[i] = np.broadcast_to(np.asarray(v, dtype=float), shape)
         return out.reshape(self.shape + shape)
 
+    def sample(self, coords, times, where=None):
+        """Values at the points ``coords`` (``dim`` arrays of ``m`` coordinates [m]) and
+        every time of ``times`` [s] at once: ``ndarray (components, m, len(times))``, the
+        components flat in C order of ``shape`` (NaN where numpy's real arithmetic
+        fails)."""
+        times = np.asarray(times, dtype=float)
+        if self.left:
+            times = times - LEFT * np.abs(times)
+        fun = self._function(where)
+        shape = (np.size(coords[0]), times.size)
+        out = np.empty((len(self.exprs),) + shape)
+        with np.errstate(all="ignore"):
+            values = fun(*(np.asarray(c, dtype=float)[:, None] for c in coords),
+                         times[None, :])
+            for i, v in enumerate(values):
+                out[i] = np.broadcast_to(np.asarray(v, dtype=float), shape)
+        return out
+
+    def exact(self, i, coords, t, where=None):
+        """Component ``i`` at one point ``coords`` and time ``t`` [s], evaluated by sympy
+        (complex where the real arithmetic fails: ``acos(2)``, ``(-1)**0.5``)."""
+        import sympy as sp
+
+        expr = self.exprs[i]
+        if self.uses_materials and where in self.materials:
+            mat = self.materials[where]
+            expr = expr.subs({s: sp.Float(float(getattr(mat, k)))
+                              for k, s in symbols("materials").items()})
+        names = symbols("coords", "time", dim=self.dim)
+        values = dict(zip(names.values(), [*map(float, coords), float(t)], strict=True))
+        try:
+            return complex(sp.N(expr.subs(values)))
+        except (TypeError, ValueError, OverflowError):
+            return complex("nan")
+
 
 def _initial_function(fields, dim=2):
     """``initial(key, X, Y, [Z,] where)`` of :class:`Problem` from ``{(key, where):
@@ -359,6 +407,11 @@ def _suggest(word, choices) -> str:
     """`` (did you mean 'x'?)`` for the closest of ``choices``, or nothing."""
     close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.6)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _value(z: complex) -> str:
+    """A value for a message: the real number, or the complex one."""
+    return f"{z.real:.6g}" if z.imag == 0 else f"{z:.6g}".strip("()")
 
 
 def _names(items) -> str:
@@ -491,7 +544,7 @@ class _Reader:
 
         names = dict(self.params, **symbols)
         try:
-            return parse_expression(value, names, field=f"{table} {key}")
+            expr = parse_expression(value, names, field=f"{table} {key}")
         except ExpressionError as exc:
             msg = str(exc)
             hint = ""
@@ -500,6 +553,15 @@ class _Reader:
             elif "unknown name 't'" in msg:
                 hint = " (initial data are at t = 0: no t)"
             raise RunFileError(f"{self.source}: {msg}{hint}") from None
+        if not expr.free_symbols:
+            try:
+                z = complex(expr)
+            except (TypeError, ValueError, OverflowError):
+                z = complex("nan")
+            if z.imag != 0 or not math.isfinite(z.real):
+                what = "not real" if math.isfinite(z.imag) and z.imag else "not finite"
+                raise self.error(table, key, f"{_show(value)} is {what} ({_value(z)})")
+        return expr
 
     def expressions(self, value, table, key, symbols):
         """A list of ``dim`` expressions (the components of a vector)."""
@@ -608,6 +670,8 @@ def parse_mesh(r: _Reader, d) -> MeshSpec:
             args["diagonal"] = r.string(m["diagonal"], t, "diagonal", ("sw-ne", "nw-se"))
         if "h_interface" in m:
             args["h_interface"] = r.number(m["h_interface"], t, "h_interface", 0.0, True)
+            extent = max(args["x"][1] - args["x"][0], args["y"][-1] - args["y"][0])
+            _check_size(r, args["h_interface"], extent, "h_interface")
         if "ny" in m:
             ny = m["ny"]
             if not isinstance(ny, list) or len(ny) != nsub:
@@ -617,9 +681,78 @@ def parse_mesh(r: _Reader, d) -> MeshSpec:
         for k in ("L", "radius", "h", "h_circle", "h_sphere"):
             if k in m:
                 args[k] = r.number(m[k], t, k, 0.0, True)
+        for k in ("h", "h_circle", "h_sphere"):
+            if k in args:
+                _check_size(r, args[k], args.get("L", 1e-2), k)
         if "order" in m:
             args["order"] = r.integer(m["order"], t, "order", lo=1, hi=2)
     return MeshSpec(kind, args=args, dim=r.dim)
+
+
+def _check_size(r, h, extent, key):
+    """:func:`skporo.limits.check_size` as a :class:`RunFileError` naming ``[mesh] key``."""
+    from .limits import LimitError, check_size
+
+    try:
+        check_size(h, extent)
+    except LimitError as exc:
+        raise r.error("[mesh]", key, str(exc)) from None
+
+
+#: How a run file lifts the limits of :mod:`skporo.limits`.
+ALLOW_LARGE = "allow_large = true (top level) or --allow-large"
+
+
+def mesh_elements(spec: MeshSpec) -> tuple[float, str, str]:
+    """``(elements, keys, description)`` of the mesh of ``spec`` without building it:
+    exact for the stacked geometries and mesh files, estimated for the gmsh geometries
+    (:func:`skporo.limits.inclusion_elements`, :func:`~skporo.limits.sphere_elements`);
+    ``keys`` are the ``[mesh]`` keys that set the size."""
+    from . import limits
+
+    a = spec.args
+    if spec.kind == "file":
+        return spec.mesh.nelements, "file", f"{spec.mesh.nelements} elements"
+    if spec.kind in ("stacked_rectangles", "stacked_boxes"):
+        e = limits.stacked_elements(a["x"], a["y"], a["n"], z=a.get("z"), ny=a.get("ny"))
+        return e, "n" if "ny" not in a else "n, ny", f"n = {a['n']} ({limits.short(e)} elements)"
+    if spec.kind == "inclusion":
+        e = limits.inclusion_elements(a.get("L", 1e-2), a.get("radius"), a.get("h"),
+                                      a.get("h_circle"))
+        keys = "h, h_circle"
+    else:
+        e = limits.sphere_elements(a.get("L", 1e-2), a.get("radius"), a.get("h"),
+                                   a.get("h_sphere"))
+        keys = "h, h_sphere"
+    return e, keys, f"about {limits.short(e)} elements"
+
+
+def check_limits(r, spec: MeshSpec, options, out, allow: bool) -> None:
+    """The limits of :mod:`skporo.limits` before the mesh is built (unless ``allow``):
+    the estimated memory of the mesh with ``[time] linear_solver``, the number of fixed
+    steps, the points of each sample. :class:`RunFileError` naming the key."""
+    from . import limits
+    from .solver import steps_of
+
+    elements, keys, size = mesh_elements(spec)
+    try:
+        limits.check_memory(elements, spec.dim, options.linear_solver,
+                            f"{r.source}: [mesh] {keys}", ALLOW_LARGE, allow, size)
+        if not options.adaptive:
+            limits.check_steps(steps_of(options.dt, options.t_end),
+                               f"{r.source}: [time] dt = {options.dt:g}, t_end = "
+                               f"{options.t_end:g}", ALLOW_LARGE, allow)
+    except limits.LimitError as exc:
+        raise RunFileError(str(exc)) from None
+    if allow:
+        return
+    for kind, samples in (("points", out.points), ("lines", out.lines)):
+        for i, smp in enumerate(samples, start=1):
+            n = smp.n if kind == "lines" else smp.points.shape[1]
+            if n > limits.MAX_SAMPLE_POINTS:
+                raise r.error(f"[[output.{kind}]] #{i}", "n" if kind == "lines" else "at",
+                              f"{n} sample points, more than the limit of "
+                              f"{limits.MAX_SAMPLE_POINTS}; {ALLOW_LARGE} overrides")
 
 
 def parse_materials(r: _Reader, d) -> dict:
@@ -1142,6 +1275,103 @@ def build_conditions(r, mesh, boundary):
     return dirichlet, tractions
 
 
+# -- data over the time interval ---------------------------------------------------------
+#: Most step times at which the data are checked before a fixed-step solve: every step
+#: time ``n dt`` up to this many steps, else the first and last
+#: :data:`CHECKED_END_STEPS` and 17 spread over the interval.
+CHECKED_STEPS = 10_000
+CHECKED_END_STEPS = 8
+#: Facets (elements) of a tag (subdomain) whose vertices and midpoints (centroids) the
+#: data are checked at.
+CHECKED_PLACES = 16
+
+
+def check_times(options) -> np.ndarray:
+    """Times [s] in ``[0, t_end]`` at which the data of a run are checked before the
+    solve: the step times ``n dt`` (the very floats the solver evaluates at; all of them
+    up to :data:`CHECKED_STEPS` steps, else those near both ends and 17 spread between);
+    with adaptive steps, 0, ``dt``, ``t_end``, 17 evenly spaced times and the output
+    times."""
+    dt, t_end = options.dt, options.t_end
+    if options.adaptive:
+        times = np.concatenate([[0.0, dt, t_end], np.linspace(0.0, t_end, 17),
+                                list(options.output_times or ())])
+        return np.unique(times[(times >= 0) & (times <= t_end)])
+    n = int(round(t_end / dt))
+    if n <= CHECKED_STEPS:
+        steps = np.arange(n + 1)
+    else:
+        k = CHECKED_END_STEPS
+        steps = np.unique(np.concatenate([np.arange(k + 1), n - np.arange(k + 1),
+                                          np.linspace(0, n, 17).round()]).astype(np.int64))
+    return np.array([int(j) * dt for j in steps])
+
+
+def _facet_places(mesh, facets):
+    from .model.problem import _facet_points
+
+    return _facet_points(mesh, np.asarray(facets, dtype=int), k=CHECKED_PLACES)
+
+
+def _element_places(mesh, elements):
+    from .model.problem import _element_points
+
+    return _element_points(mesh, np.asarray(elements, dtype=int), k=CHECKED_PLACES)
+
+
+def _check_field(r, fun: DataField, P, times, where=None) -> None:
+    """``fun`` finite and real at the points ``P`` and ``times``; else a
+    :class:`RunFileError` naming its table and key, the first time, the point and the
+    value."""
+    if np.size(P[0]) == 0:
+        return
+    values = fun.sample(P, times, where)
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return
+    i, j, k = min(np.argwhere(bad), key=lambda ijk: (ijk[2], ijk[0], ijk[1]))
+    point = [c[j] for c in P]
+    z = fun.exact(i, point, times[k] - (LEFT * abs(times[k]) if fun.left else 0.0), where)
+    if z.imag != 0 and math.isfinite(z.imag):
+        word = f"not real ({_value(z)})"
+    else:
+        word = "NaN" if np.isnan(values[i, j, k]) else f"infinite ({values[i, j, k]:g})"
+    comp = ""
+    if len(fun.exprs) > 1:
+        comp = "".join(f"[{c}]" for c in np.unravel_index(i, fun.shape))
+    at = ", ".join(f"{c} = {x:.6g}" for c, x in zip(r.axes.upper(), point, strict=False))
+    on = f" in {where!r}" if where is not None else ""
+    raise RunFileError(f"{r.source}: {fun.label}{comp}: {_show(str(fun.exprs[i]))} is {word} "
+                       f"at t = {times[k]:.6g} s ({at}{on}); the solve would fail there")
+
+
+def check_data(r, mesh, dirichlet, tractions, body, initial, options) -> None:
+    """Evaluate every data expression of the run before any solve (its Dirichlet values
+    and impermeable rates, tractions and body forces at :func:`check_times`, its initial
+    data at t = 0) at the vertices and midpoints of some facets of its tags or the
+    vertices and centroids of some elements of its subdomains; a value that is not
+    finite or not real is a :class:`RunFileError` (:func:`_check_field`)."""
+    times = check_times(options)
+    tags, subs = mesh.boundaries or {}, mesh.subdomains or {}
+    for bc in list(dirichlet) + list(tractions):
+        if isinstance(bc.value, DataField):
+            facets = np.concatenate([np.asarray(tags[g], dtype=int) for g in bc.tags])
+            _check_field(r, bc.value, _facet_places(mesh, facets), times)
+    for fun in body.values():
+        for k, els in subs.items():
+            _check_field(r, fun, _element_places(mesh, els), times, k)
+    zero = np.zeros(1)
+    for (key, where), fun in initial.items():
+        if where is None:
+            places = {k: _element_places(mesh, els) for k, els in subs.items()}
+        elif where in subs:
+            places = {where: _element_places(mesh, subs[where])}
+        else:
+            places = {where: _facet_places(mesh, tags[where])}
+        for k, P in places.items():
+            _check_field(r, fun, P, zero, k)
+
+
 # -- options --------------------------------------------------------------------------------
 def build_options(r, time_kw, out: OutputSpec, quiet):
     """:class:`SolverOptions` from ``[time]`` and the output times, validated; an error
@@ -1170,7 +1400,15 @@ def read_toml(path, overrides=None):
     source = str(path)
     if not p.is_file():
         raise RunFileError(f"{source}: no such run file")
-    text = p.read_text()
+    data = p.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RunFileError(f"{source} is not a TOML run file (not UTF-8 text: byte "
+                           f"{exc.start})") from None
+    if "\0" in text:
+        raise RunFileError(f"{source} is not a TOML run file (a NUL character at "
+                           f"offset {text.index(chr(0))}: binary data)")
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -1187,7 +1425,7 @@ def read_toml(path, overrides=None):
     return text, d
 
 
-def load_run(path, output=None, overrides=None, quiet=False) -> Run:
+def load_run(path, output=None, overrides=None, quiet=False, allow_large=False) -> Run:
     """Read and validate a run file; build its mesh and problem (no solve).
 
     Parameters
@@ -1202,6 +1440,8 @@ def load_run(path, output=None, overrides=None, quiet=False) -> Run:
         ``{"mesh.n": 4, "time.dt": 1e-2}``.
     quiet : bool
         No progress output during the solve.
+    allow_large : bool
+        Lift the limits of :mod:`skporo.limits` (as ``allow_large = true`` in the file).
 
     Returns
     -------
@@ -1225,6 +1465,7 @@ def load_run(path, output=None, overrides=None, quiet=False) -> Run:
     title = r.string(d.get("title", Path(source).stem), "top level", "title")
     r.string(d.get("description", ""), "top level", "description")
     rigid = r.boolean(d.get("rigid_skeleton", False), "top level", "rigid_skeleton")
+    allow = r.boolean(d.get("allow_large", False), "top level", "allow_large") or allow_large
     parse_parameters(r, d)
     mesh_spec = parse_mesh(r, d)
     materials = parse_materials(r, d)
@@ -1239,11 +1480,13 @@ def load_run(path, output=None, overrides=None, quiet=False) -> Run:
     if output is None and "directory" not in d.get("output", {}):
         label = "output directory (default)"
     check_output_directory(out.directory, source, label)
+    check_limits(r, mesh_spec, options, out, allow)
     # everything is read: the mesh, then the names against it
     mesh = build_mesh(r, mesh_spec)
     check_names(r, mesh, materials, interfaces, boundary, initial)
     check_outputs(r, mesh, interfaces, out)
     dirichlet, tractions = build_conditions(r, mesh, boundary)
+    check_data(r, mesh, dirichlet, tractions, body, initial, options)
     problem = Problem(mesh, materials, interfaces, dirichlet=dirichlet, tractions=tractions,
                       body_force_solid=body.get("solid"), body_force_fluid=body.get("fluid"),
                       initial=_initial_function(initial, r.dim) if initial else None,
@@ -1261,7 +1504,7 @@ def load_run(path, output=None, overrides=None, quiet=False) -> Run:
 
 
 # -- running and writing ---------------------------------------------------------------------
-def run_file(path, quiet=False, output=None, overrides=None):
+def run_file(path, quiet=False, output=None, overrides=None, allow_large=False):
     """Validate a run file (:func:`load_run`), solve it and write its outputs.
 
     Returns the :class:`skporo.post.results.Result`; its ``output_directory`` attribute is
@@ -1269,7 +1512,8 @@ def run_file(path, quiet=False, output=None, overrides=None):
     succeeds."""
     from .solver import Solver
 
-    run = load_run(path, output=output, overrides=overrides, quiet=quiet)
+    run = load_run(path, output=output, overrides=overrides, quiet=quiet,
+                   allow_large=allow_large)
     solver = Solver(run.problem)
     wall = _time.perf_counter()
     result = solver.run(run.options)
@@ -1472,6 +1716,10 @@ def add_run_command(subparsers):
                    "(repeatable; the value is read as TOML)")
     s.add_argument("--check", action="store_true",
                    help="only validate the run file and build the mesh (no solve)")
+    s.add_argument("--allow-large", action="store_true",
+                   help="go beyond the size and time limits (estimated memory above this "
+                   "machine's, more than 1e6 steps or 1e5 sample points; also "
+                   "allow_large = true in the file)")
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show the traceback of a failure")
@@ -1483,7 +1731,8 @@ def cmd_run(args) -> int:
     """Handler of ``skporo run`` (errors propagate to the CLI's one-line reporting)."""
     overrides = parse_set(args.set)
     if args.check:
-        run = load_run(args.file, output=args.output, overrides=overrides, quiet=True)
+        run = load_run(args.file, output=args.output, overrides=overrides, quiet=True,
+                       allow_large=args.allow_large)
         mesh, o = run.problem.mesh, run.options
         steps = (f"adaptive steps from {o.dt:g} s" if o.adaptive
                  else f"{int(round(o.t_end / o.dt))} steps of {o.dt:g} s")
@@ -1492,7 +1741,8 @@ def cmd_run(args) -> int:
               f"{run.output.directory}")
         return 0
     args.solving = True
-    result = run_file(args.file, quiet=args.quiet, output=args.output, overrides=overrides)
+    result = run_file(args.file, quiet=args.quiet, output=args.output, overrides=overrides,
+                      allow_large=args.allow_large)
     d = result.output_directory
     print(f"t = {result.times[-1]:.6g} s: {len(result.times)} stored time(s); wrote {d}")
     if (d / "series" / "series.pvd").is_file():

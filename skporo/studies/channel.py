@@ -35,6 +35,7 @@ import numpy as np
 
 from ..fem.discretization import Layout
 from ..fem.geometry import stacked_rectangles
+from ..limits import check_size
 from ..model.materials import Material
 from ..model.problem import Dirichlet, InterfaceSpec, Problem
 from ..solver import Solver, SolverOptions
@@ -72,7 +73,9 @@ def channel_grading(prm, n=8, h_interface="auto", grading_ratio=GRADING_RATIO):
     geometric grading from ``h`` with ratio ``grading_ratio`` needs (towards both ends of
     the layer, towards the interface in the channel), never fewer than the uniform ones.
     ``prm`` as from :func:`skporo.studies.channel_analytic.dimensional_parameters`;
-    ``h_interface`` as in :func:`channel_problem`."""
+    ``h_interface`` as in :func:`channel_problem`; a height below
+    :data:`skporo.limits.MIN_RELATIVE_SIZE` times ``h1 + h2`` is refused
+    (:class:`skporo.limits.LimitError`)."""
     h2, h1 = prm["h2"], prm["h1"]
     ny = [4 * int(n), max(1, int(round(4 * int(n) * h1 / h2)))]
     if h_interface is None:
@@ -85,6 +88,7 @@ def channel_grading(prm, n=8, h_interface="auto", grading_ratio=GRADING_RATIO):
         h = float(h_interface)
         if not (np.isfinite(h) and h > 0):
             raise ValueError(f"h_interface = {h_interface} must be a positive length [m]")
+        check_size(h, h1 + h2, "h_interface")
     if not (np.isfinite(grading_ratio) and grading_ratio > 1):
         raise ValueError(f"grading_ratio = {grading_ratio} must be > 1")
     if h >= (1 - 1e-9) * h2 / ny[0]:
@@ -92,6 +96,21 @@ def channel_grading(prm, n=8, h_interface="auto", grading_ratio=GRADING_RATIO):
     ny[0] = max(ny[0], 2 * _graded_rows(h2 / 2, h, grading_ratio))
     ny[1] = max(ny[1], _graded_rows(h1, h, grading_ratio))
     return h, tuple(ny)
+
+
+def study_elements(H_list, eta_list, delta_list, gamma, n=8, h_interface="auto",
+                   grading_ratio=GRADING_RATIO) -> int:
+    """Triangles of the largest mesh of a :func:`channel_study` (two per cell of ``n``
+    columns and the rows of :func:`channel_grading`), without building any."""
+    most = 0
+    for H in H_list:
+        for eta in eta_list:
+            for delta in delta_list:
+                prm = dimensional_parameters(H, eta, delta, gamma, h2=1e-2, mu_f_hat=1e-2,
+                                             phi_f=0.8, G=1.0)   # channel_problem's
+                ny = channel_grading(prm, n, h_interface, grading_ratio)[1]
+                most = max(most, 2 * int(n) * sum(ny))
+    return most
 
 
 def parse_h_interface(text):
