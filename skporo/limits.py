@@ -5,9 +5,9 @@ is refused at once with one line naming the option or key, the estimate and the 
 (``--levels 100000: estimated 4.5e6 GB for n = 100000 (3.4e11 unknowns, 2D, LU, mixed
 precision); this machine has 25 GB; --allow-large overrides``), instead of failing after
 minutes of meshing or with a ``MemoryError`` after the solve. ``--allow-large`` (the
-study commands and ``skporo run``) or ``allow_large = true`` at the top level of a run file lifts the memory, step
-and sample limits; the geometric limit :data:`MIN_RELATIVE_SIZE` is not a matter of
-resources and always holds.
+study commands and ``skporo run``) or ``allow_large = true`` at the top level of a run
+file lifts the memory, step and sample limits; the geometric limit
+:data:`MIN_RELATIVE_SIZE` is not a matter of resources and always holds.
 
 Memory model
 ------------

@@ -411,7 +411,9 @@ def _suggest(word, choices) -> str:
 
 def _value(z: complex) -> str:
     """A value for a message: the real number, or the complex one."""
-    return f"{z.real:.6g}" if z.imag == 0 else f"{z:.6g}".strip("()")
+    if z.imag == 0:
+        return f"{z.real:.6g}"
+    return f"{z.imag:.6g}j" if z.real == 0 else f"{z.real:.6g}{z.imag:+.6g}j"
 
 
 def _names(items) -> str:
@@ -715,7 +717,7 @@ def mesh_elements(spec: MeshSpec) -> tuple[float, str, str]:
         return spec.mesh.nelements, "file", f"{spec.mesh.nelements} elements"
     if spec.kind in ("stacked_rectangles", "stacked_boxes"):
         e = limits.stacked_elements(a["x"], a["y"], a["n"], z=a.get("z"), ny=a.get("ny"))
-        return e, "n" if "ny" not in a else "n, ny", f"n = {a['n']} ({limits.short(e)} elements)"
+        return e, "n" if "ny" not in a else "n, ny", f"n = {a['n']}, {limits.short(e)} elements"
     if spec.kind == "inclusion":
         e = limits.inclusion_elements(a.get("L", 1e-2), a.get("radius"), a.get("h"),
                                       a.get("h_circle"))

@@ -450,11 +450,15 @@ def test_line_samples_cross_the_interface_twice(tiny_run):
     assert np.count_nonzero(s == 5e-3) == 2
 
 
-def test_failed_solve_leaves_no_output_directory(tmp_path):
+def test_failed_solve_leaves_no_output_directory(tmp_path, monkeypatch):
     """Data that turn non-finite in the first step (log(0) at t = dt): DataError, and no
-    output directory, no temporary directory."""
+    output directory, no temporary directory. (The check of the data over [0, t_end]
+    before the solve, :func:`skporo.runfile.check_data`, refuses them first; it is
+    bypassed here to fail inside the solve.)"""
+    import skporo.runfile
     from skporo.solver import DataError
 
+    monkeypatch.setattr(skporo.runfile, "check_data", lambda *a: None)
     text = edit(TINY, '"-9.81*rho_f*(1 - phi_Rs)"', '"log(1e-2 - t)"')
     path = write(tmp_path, text)
     with pytest.raises(DataError, match="body_force_fluid"):
