@@ -340,9 +340,10 @@ def cmd_inclusion(args) -> int:
     h = args.h if args.h is not None else study.L / 16
     hc = args.h_circle if args.h_circle is not None else study.H_CIRCLE
     layer = None if args.no_layer else tuple(args.layer) if args.layer else study.LAYER
-    for opt, v in (("--h", h), ("--h-circle", hc)) + ((("--layer", layer[1]),) if layer
-                                                       else ()):
-        check_size(v, study.L, f"{opt} {v:g}")
+    sizes = {"--h": h, "--h-circle": hc, "--layer (first cell)": layer and layer[1]}
+    for opt, v in sizes.items():
+        if v is not None:
+            check_size(v, study.L, f"{opt} {v:g}")
     elements = inclusion_elements(study.L, None, h, hc, layer)
     _check_limits(args, elements, 2, f"--h {h:g}, --h-circle {hc:g}",
                   f"about {short(elements)} elements", steps)
