@@ -29,6 +29,7 @@ other files are left alone. New directories get the user's umask (``0777 & ~umas
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
@@ -100,6 +101,15 @@ def check_output_file(path, what="output file", formats=None) -> Path:
     return real
 
 
+def _loops(path) -> bool:
+    """Whether resolving ``path`` runs into a loop of symbolic links (ELOOP)."""
+    try:
+        os.stat(path)
+    except OSError as exc:
+        return exc.errno == errno.ELOOP
+    return False
+
+
 def check_output_dir(path, what="output directory") -> Path:
     """Check that ``path`` is an existing writable directory, or absent with a writable
     existing parent (it will be created). Raises ``OSError`` naming ``what``."""
@@ -113,6 +123,8 @@ def check_output_dir(path, what="output directory") -> Path:
                                      "directory")
         _probe_dir(p, what, path)
     else:
+        if _loops(p):
+            raise OSError(f"{what} {str(path)!r}: a loop of symbolic links")
         parent = Path(os.path.realpath(p)).parent
         if not parent.is_dir():
             raise FileNotFoundError(f"{what} {str(path)!r}: directory {str(parent)!r} does "
