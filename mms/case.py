@@ -53,6 +53,7 @@ CASES_DIR = Path(__file__).parent / "cases"
 MATERIAL_KEYS = ("rho_s", "rho_f", "mu_D", "mu_B_bar", "mu_f_bar", "phi_Rs", "kappa_s", "mu_Re")
 
 #: Names in a case file, by kind: (pattern, rule). All must match the case-name rule.
+#:
 #: * case: a string literal in the generated module and, with '-' replaced by '_', the
 #:   module's file name in ``mms/generated``;
 #: * parameter: used in expressions (a Python identifier, no leading '_');
