@@ -54,7 +54,8 @@ def executing() -> bool:
 
 class RunExample(Directive):
     """``run-example MODULE`` with options ``:args:`` (``{out}`` is replaced by the
-    working directory) and ``:figure:`` (a file the run writes, relative to it)."""
+    working directory, ``{root}`` by the source tree) and ``:figure:`` (a file the run
+    writes, relative to the working directory)."""
 
     required_arguments = 1
     option_spec = {"args": directives.unchanged, "figure": directives.unchanged,
@@ -70,7 +71,9 @@ class RunExample(Directive):
                                          f"{self.options.get('args', '')}".rstrip())
             return [note]
         with tempfile.TemporaryDirectory(prefix="skporo-example-") as tmp:
-            args = shlex.split(self.options.get("args", "").replace("{out}", tmp))
+            root = str(Path(env.srcdir).resolve().parent)
+            args = shlex.split(self.options.get("args", "").replace("{out}", tmp)
+                               .replace("{root}", root))
             cmd = [sys.executable, "-m", module, *args]
             start = time.perf_counter()
             try:
@@ -82,7 +85,7 @@ class RunExample(Directive):
             if proc.returncode != 0:
                 return self._fail(f"python -m {module} exited with {proc.returncode}: "
                                   f"{proc.stderr.strip()[-2000:]}")
-            out = [self._caption(module, args, wall),
+            out = [self._caption(module, wall),
                    nodes.literal_block(proc.stdout, proc.stdout.rstrip() or "(no output)")]
             if "figure" in self.options:
                 out.append(self._figure(env, Path(tmp) / self.options["figure"], module))
@@ -95,8 +98,8 @@ class RunExample(Directive):
         e["PYTHONPATH"] = os.pathsep.join(p for p in (root, e.get("PYTHONPATH")) if p)
         return e
 
-    def _caption(self, module, args, wall):
-        shown = " ".join(shlex.quote(a) for a in args if not a.startswith(tempfile.gettempdir()))
+    def _caption(self, module, wall):
+        shown = self.options.get("args", "").replace("{out}/", "").replace("{root}/", "")
         p = nodes.paragraph()
         p += nodes.Text("Output of ")
         p += nodes.literal(text=f"python -m {module} {shown}".rstrip())
