@@ -1,4 +1,4 @@
-"""Standard output into a closed pipe (``mms list | head``, ``skporo mms ... | head``).
+"""Standard output into a closed pipe (``mms list | head``, ``skporo mms | head``).
 
 When the reader of a pipe exits early, the next write to it raises ``BrokenPipeError``.
 A command line should then stop writing to standard output *quietly* and carry on with

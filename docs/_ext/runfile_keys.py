@@ -214,17 +214,54 @@ def documented(key: str, body: str) -> bool:
 
 
 def meanings(body: str) -> dict[str, str]:
-    """``{key: meaning}`` from the rows of the key tables in a section: every key named in
-    the first cell gets the other cells."""
+    """``{key: meaning}`` from a section: the rows of its key tables (every key named in the
+    first cell gets the other cells) and its bullets that start with a key
+    (``* `u_s = [ux, uy]` [m];``)."""
     out = {}
     for line in body.splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if not line.strip().startswith("|") or len(cells) < 2 or set(cells[0]) <= {"-", " "}:
-            continue
-        for s in spans(cells[0]):
-            key = re.split(r"[\s=]", s, maxsplit=1)[0]
-            out.setdefault(key, " — ".join(c for c in cells[1:] if c))
+        text = line.strip()
+        cells = [c.strip() for c in text.strip("|").split("|")]
+        if text.startswith("|") and len(cells) >= 2 and not set(cells[0]) <= {"-", " "}:
+            for span in spans(cells[0]):
+                out.setdefault(first_word(span), " — ".join(c for c in cells[1:] if c))
+        elif text.startswith("* `"):
+            span = spans(text)[0]
+            rest = text[len(span) + 4:].strip().lstrip(":").strip().rstrip(";.")
+            if rest and "=" in span:
+                rest = f"`{span}` {rest}"
+            if rest:
+                out.setdefault(first_word(span), rest)
     return out
+
+
+def first_word(span: str) -> str:
+    return re.split(r"[\s=]", span, maxsplit=1)[0]
+
+
+def variant(table: Table, body: str) -> tuple[str, str]:
+    """The bullet of ``body`` that introduces the variant of ``table``
+    (``* `geometry = "inclusion"`: ...``): its first paragraph joined into one line, and
+    the whole block (nested tables included); empty strings if the table has no variant."""
+    m = re.search(r'((?:geometry|kind) = "[^"]+"|file)$', table.name)
+    if not m:
+        return "", ""
+    block, found = [], False
+    for line in body.splitlines():
+        if not found:
+            head = spans(line.strip())[:1] if line.startswith("* `") else []
+            found = bool(head) and head[0].startswith(m[1])
+            if found:
+                block.append(line[2:])
+        elif line.startswith("  ") or not line.strip():
+            block.append(line)
+        else:
+            break
+    first = []
+    for line in block:
+        if not line.strip() or line.strip().startswith(("|", "* ")):
+            break
+        first.append(line.strip())
+    return " ".join(first), "\n".join(block)
 
 
 def undocumented(keys: dict[str, tuple[str, ...]], markdown: str) -> list[str]:
@@ -258,12 +295,25 @@ def reference_page(keys: dict[str, tuple[str, ...]], markdown: str) -> str:
            "the refusal lists the table's keys), so this page cannot miss one; the meanings "
            "come from [Run files](../runfile.md), which documents each key in context. "
            "A key of another table, or a misspelt one, is refused with a did-you-mean.", ""]
+    tables = {h.strip("`[]"): h for h in secs if h.startswith("`[")}
     for t in TABLES:
         link = f"../runfile.md#{anchor(t.section)}"
-        mean = meanings(secs.get(t.section, ""))
-        out += [f"## `{t.name}`", "", "| key | meaning |", "| --- | --- |"]
+        intro, block = variant(t, secs.get(t.section, ""))
+        mean = meanings(block or secs.get(t.section, ""))
+        out += [f"## `{t.name}`", ""]
+        if intro:
+            out += [intro, ""]
+        out += ["| key | meaning |", "| --- | --- |"]
         for k in keys[t.name]:
-            text = mean.get(k) or f"see [{t.section}]({link})"
+            if k in ("geometry", "kind") and intro:
+                text = "selects this table: " + t.name.split("] ", 1)[1].join("``")
+            elif k == "file" and intro:
+                text = "the mesh file, relative to the run file (see above)"
+            elif t.name == "top level" and any(h.split(".")[0] == k for h in tables):
+                h = next(h for h in tables if h.split(".")[0] == k)
+                text = f"the table [{tables[h]}](../runfile.md#{anchor(tables[h])})"
+            else:
+                text = mean.get(k) or f"see [{t.section}]({link})"
             out.append(f"| `{k}` | {text} |")
         out.append("")
     out += ["## Free names", "",
