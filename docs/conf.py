@@ -65,5 +65,6 @@ suppress_warnings = ["ref.python"]
 # -- HTML ------------------------------------------------------------------------------------
 html_theme = "furo"
 html_title = f"skporo {release}"
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["skporo.css"]
 html_theme_options = {"navigation_with_keys": True}

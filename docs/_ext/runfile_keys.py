@@ -104,7 +104,7 @@ MESHES = {
     "file": 'file = "model.msh"',
 }
 TIME_FIXED = "dt = 0.1\nt_end = 0.2"
-TIME_ADAPTIVE = "dt = 0.1\nt_end = 0.2\nadaptive = true\natol = {u = 1e-6, %s = 1}" % PROBE
+TIME_ADAPTIVE = f"dt = 0.1\nt_end = 0.2\nadaptive = true\natol = {{u = 1e-6, {PROBE} = 1}}"
 
 
 @dataclass(frozen=True)

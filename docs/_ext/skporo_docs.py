@@ -20,11 +20,10 @@ import tempfile
 import time
 from pathlib import Path
 
+import runfile_keys
 from docutils import nodes
 from docutils.parsers.rst import Directive, directives
 from sphinx.util import logging
-
-import runfile_keys
 
 log = logging.getLogger(__name__)
 
