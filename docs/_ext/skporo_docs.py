@@ -84,8 +84,9 @@ class RunExample(Directive):
             if proc.returncode != 0:
                 return self._fail(f"python -m {module} exited with {proc.returncode}: "
                                   f"{proc.stderr.strip()[-2000:]}")
+            text = proc.stdout.replace(tmp + os.sep, "").replace(root + os.sep, "")
             out = [self._caption(module, wall),
-                   nodes.literal_block(proc.stdout, proc.stdout.rstrip() or "(no output)")]
+                   nodes.literal_block(text, text.rstrip() or "(no output)")]
             if "figure" in self.options:
                 out.append(self._figure(env, Path(tmp) / self.options["figure"], module))
         return out
@@ -101,7 +102,8 @@ class RunExample(Directive):
         shown = self.options.get("args", "").replace("{out}/", "").replace("{root}/", "")
         p = nodes.paragraph()
         p += nodes.Text("Output of ")
-        p += nodes.literal(text=f"python -m {module} {shown}".rstrip())
+        command = "skporo" if module == "skporo.cli" else f"python -m {module}"
+        p += nodes.literal(text=f"{command} {shown}".rstrip())
         p += nodes.Text(f", run when this page was built ({wall:.0f} s):")
         return p
 
