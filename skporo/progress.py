@@ -18,13 +18,30 @@ import time
 log = logging.getLogger("skporo")
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to whatever ``sys.stderr`` is when a record is emitted (not the
+    stream of the moment it was configured: a replaced or closed ``sys.stderr``, as in
+    a test's capture or an embedding application, must not end in a logging error)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
 def configure_logging(verbosity: int = 0, quiet: bool = False) -> None:
     """Log the ``skporo`` and ``mms`` loggers to stderr for a command-line run: info
     (what runs, progress lines when stderr is not a terminal) by default, warnings only
     with ``quiet``, debug with ``verbosity >= 1`` (``-v``)."""
     level = (logging.WARNING if quiet else
              logging.INFO if verbosity <= 0 else logging.DEBUG)
-    handler = logging.StreamHandler(sys.stderr)
+    handler = _StderrHandler()
     handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
     for name in ("skporo", "mms"):
         lg = logging.getLogger(name)
