@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import logging
 import os
 import sys
 import tempfile
@@ -184,8 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "generated module is always derived afresh, never copied from the "
                    "cache; also: SKPORO_NO_CACHE=1; --check never writes it)")
     s.add_argument("-q", "--quiet", action="store_true",
-                   help="accepted for compatibility (generate no longer reads the cache, "
-                   "so there is no message to silence)")
+                   help="warnings only (no info messages of the mms logger)")
     s.set_defaults(func=cmd_generate)
     s = sub.add_parser("cache", help="show or clear the derivation cache",
                        description="The cache of generated modules of derived cases "
@@ -199,12 +199,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    log = logging.getLogger("mms")
+    level = log.level
+    if getattr(args, "quiet", False):   # --quiet: warnings only, whoever set up logging
+        log.setLevel(max(logging.WARNING, log.getEffectiveLevel()))
     try:
         with quiet_broken_pipe():      # mms list | head: no BrokenPipeError traceback
             return args.func(args)
     except CaseError as exc:
         print(f"mms: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        log.setLevel(level)
 
 
 if __name__ == "__main__":

@@ -10,10 +10,25 @@ import io
 import logging
 import sys
 
+import pytest
+
 from skporo.progress import configure_logging
 
 
-def test_log_records_follow_the_current_stderr(monkeypatch):
+@pytest.fixture
+def loggers():
+    """The ``skporo`` and ``mms`` loggers restored after the test."""
+    saved = {n: (lg.handlers[:], lg.level, lg.propagate)
+             for n, lg in ((n, logging.getLogger(n)) for n in ("skporo", "mms"))}
+    yield
+    for n, (handlers, level, propagate) in saved.items():
+        lg = logging.getLogger(n)
+        lg.handlers[:] = handlers
+        lg.setLevel(level)
+        lg.propagate = propagate
+
+
+def test_log_records_follow_the_current_stderr(monkeypatch, loggers):
     first = io.StringIO()
     monkeypatch.setattr(sys, "stderr", first)
     configure_logging()
