@@ -458,7 +458,7 @@ def test_failed_solve_leaves_no_output_directory(tmp_path, monkeypatch):
     import skporo.runfile
     from skporo.solver import DataError
 
-    monkeypatch.setattr(skporo.runfile, "check_data", lambda *a: None)
+    monkeypatch.setattr(skporo.runfile.load, "check_data", lambda *a: None)
     text = edit(TINY, '"-9.81*rho_f*(1 - phi_Rs)"', '"log(1e-2 - t)"')
     path = write(tmp_path, text)
     with pytest.raises(DataError, match="body_force_fluid"):

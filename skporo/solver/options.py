@@ -1,13 +1,27 @@
-"""Options and counters of a run, and the step-count check."""
+"""Options and counters of a run, and the step-count check.
+
+The options are declared once each, in groups, as deal.II's step-44 declares its
+parameters (``struct AllParameters : ..., LinearSolver, NonlinearSolver, Time``):
+:class:`TimeOptions`, :class:`NewtonOptions`, :class:`LinearOptions`,
+:class:`AdaptiveOptions`, :class:`OutputOptions`, every field with its default, check,
+unit and doc (:func:`option`: an :class:`Option` in the field's metadata; the groups'
+docstrings are written from it). :meth:`SolverOptions.validate` reads the checks there.
+:class:`SolverOptions` holds one of each group and keeps the flat names of the fields:
+``SolverOptions(dt=..., linear_solver="krylov", adaptive=True)``, ``opts.newton_xtol``,
+``opts.checkpoint = path``, ``dataclasses.replace(opts, checkpoint=...)``;
+``SolverOptions.rtol`` is the default. Run files map their ``[time]`` keys onto the
+groups (:mod:`skporo.runfile.keys`).
+"""
 
 from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 
 from ..fem.linsolve import SOLVERS
 from .bdf import BDF, MAX_ORDER
+from .declare import Check, group, integer, one_of, option, positive, real, real_number
 
 #: Relative tolerance for ``t_end / dt`` (and output times) to be a whole number of steps.
 STEP_TOL = 1e-9
@@ -48,86 +62,263 @@ def steps_of(dt, t_end, names=("dt", "t_end")) -> int:
     return n
 
 
-@dataclass
-class SolverOptions:
-    """Time and Newton settings.
+def _whole_steps(label, v, opts):
+    steps_of(opts.dt, opts.t_end)
 
-    Attributes
-    ----------
-    dt : float
-        Step [s].
-    t_end : float
-        Final time [s], a whole number of steps.
-    order : int
-        BDF order, 1 or 2 (the first step is BDF1 unless the problem gives an exact
-        history at ``-dt``).
-    newton_rtol : float
-        Newton converges when every block's residual is below ``newton_rtol`` times the
-        block's reference magnitude (its largest first residual so far in the run) ...
-    newton_xtol : float
-        ... or when the error left after an update, estimated from the increments, is
-        below ``newton_xtol`` relative to each block's size (see
-        :class:`~skporo.solver.newton.Newton`). Both in ``[0, MAX_TOL]`` (0: that test
-        off); :data:`MAX_TOL` says why.
-    max_iter : int
-        Newton iterations per step before it counts as failed.
-    linear_solver : str
-        ``auto`` (Pardiso if installed, in mixed precision from 2e5 unknowns; else
-        SuperLU), ``superlu``, ``pardiso``, ``pardiso-mixed`` (single-precision
-        factors, refined in double as far as ``linear_rtol`` asks: half the factors'
-        memory; :mod:`skporo.fem.linsolve`) or ``krylov`` (FGMRES with a block
-        preconditioner, to ``linear_rtol``: :mod:`skporo.fem.krylov`).
-    linear_rtol : float or None
-        Relative residual [-] a Newton increment's linear solve may leave,
-        ``|R + K dx| <= linear_rtol |R|`` (inexact Newton's forcing term: it adds about
-        this much to Newton's contraction), at most :data:`MAX_TOL`. Used by
-        ``pardiso-mixed`` (and ``auto`` where it picks it), whose single-precision
-        solves are checked against it and refined while it fails, and by ``krylov``,
-        whose FGMRES stops there (2-norm of the row-equilibrated residual); the direct
-        double-precision solvers are exact to round-off, so giving it with ``superlu``,
-        ``pardiso`` or the ``petsc`` backend is refused. ``0``: every solve refined to
-        double precision (``krylov``: to a relative residual of 1e-10). None (default):
-        :data:`LINEAR_RTOL` (:attr:`linear_forcing`).
-    backend : str
-        ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
-        the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
-        otherwise, and ``linear_solver`` is not used) or ``auto``: ``petsc`` when
-        started by ``mpirun`` with more than one rank, else ``serial``.
-    progress : bool
-        A progress line per step.
-    output_times : tuple of float
-        Times [s] at which to store the solution, each on the step grid; the final time
-        is always stored.
-    lag : bool
-        Keep the Jacobian's factorization from one step to the next (within a step it
-        is always kept while Newton contracts fast enough; see ``refresh_ratio``).
-    refresh_ratio : float
-        The factorization is rebuilt when the scaled residual falls by less than this
-        factor in one iteration.
-    max_rate : float
-        A system that converged with a contraction slower than this (the ratio of
-        successive increments) leaves the factorization marked as aged: the next system
-        starts with a fresh Jacobian.
-    floor_tol : float
-        A scaled residual below it that stops decreasing with a fresh Jacobian is the
-        round-off floor: accepted.
-    retry : bool
-        Cut back a step whose Newton fails (below); ``False``: the first failure stops
-        the run.
-    dt_min : float or None
-        Smallest cut-back step [s] (default ``dt / 64``, rounded up to ``dt / 2**k``).
-    grow_after : int
-        Converged sub-steps after which a cut-back step doubles again.
-    checkpoint : str or None
-        File for checkpoints (below).
-    checkpoint_every : int
-        Steps between checkpoints.
-    check_solves : bool
-        Check the residual of every linear solve (``RuntimeError`` above 1e-8 relative),
-        for debugging a solver or a matrix.
-    predictor : int
-        Degree of the polynomial extrapolation of the history that starts Newton
-        (0: the previous state; 2, the default: quadratic through three levels).
+
+def _backend(label, v, opts):
+    from ..parallel.mpi import resolve_backend
+
+    resolve_backend(v)           # ValueError naming the option
+
+
+def _linear_rtol_used(label, v, opts):
+    """``linear_rtol`` only where a solver uses it."""
+    from ..parallel.mpi import resolve_backend
+
+    if v is None:
+        return
+    if resolve_backend(opts.backend) == "petsc":
+        raise ValueError(f"{label} = {v:g}: not used by the petsc backend (its solves are "
+                         "exact); drop it")
+    if opts.linear_solver in EXACT_SOLVERS:
+        raise ValueError(f"{label} = {v:g}: not used by linear_solver = "
+                         f"{opts.linear_solver!r} (exact to round-off); only 'pardiso-mixed' "
+                         "(or 'auto', where it picks it) and 'krylov' use it: drop "
+                         "linear_rtol or change the solver")
+
+
+def _time_steps(label, steps, opts):
+    if steps is None:
+        return
+    if opts.adaptive:
+        raise ValueError(f"{label}: given steps have no error control; use adaptive=False "
+                         "with time_steps (or adaptive=True without)")
+    if isinstance(steps, (str, bytes)) or not hasattr(steps, "__len__") or len(steps) == 0:
+        raise ValueError(f"{label} = {steps!r}: a non-empty sequence of step sizes [s]")
+    for i, h in enumerate(steps):
+        if not real_number(h) or not (math.isfinite(h) and h > 0):
+            raise ValueError(f"{label}[{i}] = {h!r} must be finite and > 0")
+    total = math.fsum(float(h) for h in steps)
+    if abs(total - opts.t_end) > STEP_TOL * opts.t_end:
+        raise ValueError(f"{label} sum to {total:.12g} s, not t_end = {opts.t_end:.12g} s")
+
+
+def _atol(label, v, opts):
+    for k, x in (v if isinstance(v, dict) else {"atol": v}).items():
+        if x is not None and (not real_number(x) or not (math.isfinite(x) and x >= 0)):
+            raise ValueError(f"{label}[{k!r}] = {x!r} must be finite and >= 0")
+
+
+def _error_fields(label, v, opts):
+    if not v or any(f not in ("u", "v") for f in v):
+        raise ValueError(f"{label} = {v!r}: a non-empty selection of 'u' and 'v'")
+
+
+def _not_variable(label, v, opts):
+    if v is not None:
+        raise ValueError(f"{label}: not available with adaptive=True or time_steps")
+
+
+def _output_times(grid: bool):
+    """Times in ``[0, t_end]``; ``grid``: on the steps of ``dt`` (fixed steps)."""
+    def fn(label, times, opts):
+        end = opts.t_end * (1 + STEP_TOL) if grid else opts.t_end
+        for tt in times:
+            if not real_number(tt) or not (math.isfinite(tt) and 0 <= tt <= end):
+                raise ValueError(f"{label}: {tt!r} is not a time in [0, t_end = "
+                                 f"{opts.t_end:g}]")
+            if grid and tt > 0:
+                steps_of(opts.dt, tt, ("dt", f"output time {tt:g}"))
+
+    return fn
+
+
+# -- the groups -------------------------------------------------------------------------------
+@group
+class TimeOptions:
+    """The steps: constant ``dt`` (with cut-back), adaptive, or given
+    (:class:`SolverOptions`)."""
+
+    dt: float = option(1e-3, "Step; with adaptive steps, the first step. With fixed steps "
+                       "``t_end`` is a whole number of them.", unit="s",
+                       fixed=_whole_steps, variable=positive())
+    t_end: float = option(0.1, "Final time, a whole number of steps of ``dt`` (any time "
+                          "with adaptive or given steps).", unit="s", variable=positive())
+    order: int = option(2, "BDF order, 1 or 2 (the first step is BDF1 unless the problem "
+                        "gives an exact history at ``-dt``); fixed steps.",
+                        fixed=one_of(tuple(BDF), "BDF order must be 1 or 2"))
+    adaptive: bool = option(False, "Adaptive steps (:mod:`skporo.solver.adaptive`).")
+    time_steps: tuple | None = option(None, "Given steps: a sequence of step sizes, "
+                                      "positive, that sum to ``t_end``, taken as they are.",
+                                      unit="s", variable=_time_steps)
+    retry: bool = option(True, "Cut back a step whose Newton fails; ``False``: the first "
+                         "failure stops the run.")
+    dt_min: float | None = option(None, "Smallest cut-back step (default ``dt / 64``, "
+                                  "rounded up to ``dt / 2**k``); with adaptive steps the "
+                                  "smallest step (default ``dt * 1e-6``).", unit="s",
+                                  fixed=real(0.0, "dt", lo_open=True, none=True),
+                                  variable=positive(none=True))
+    grow_after: int = option(2, "Converged sub-steps after which a cut-back step doubles "
+                             "again.", fixed=integer(1))
+
+
+@group
+class NewtonOptions:
+    """Newton's iteration: its stopping tests, the lagged Jacobian, the predictor."""
+
+    rtol: float = option(1e-9, "Newton converges when every block's residual is below "
+                         "``newton_rtol`` times the block's reference magnitude (its "
+                         "largest first residual so far in the run) ... (0: that test off; "
+                         ":data:`MAX_TOL` says why at most 0.1)", check=real(0.0, MAX_TOL),
+                         flat="newton_rtol")
+    xtol: float = option(1e-10, "... or when the error left after an update, estimated "
+                         "from the increments, is below ``newton_xtol`` relative to each "
+                         "block's size (:class:`~skporo.solver.newton.Newton`; 0: off).",
+                         check=real(0.0, MAX_TOL), flat="newton_xtol")
+    refresh_ratio: float = option(0.1, "The factorization is rebuilt when the scaled "
+                                  "residual falls by less than this factor in one "
+                                  "iteration.", check=real(0.0, 1.0, lo_open=True))
+    max_rate: float = option(0.1, "A system that converged with a contraction slower than "
+                             "this (the ratio of successive increments) leaves the "
+                             "factorization marked as aged: the next system starts with a "
+                             "fresh Jacobian.", check=real(0.0, 1.0, lo_open=True))
+    floor_tol: float = option(1e-6, "A scaled residual below it that stops decreasing with "
+                              "a fresh Jacobian is the round-off floor: accepted.",
+                              check=real(0.0))
+    max_iter: int = option(12, "Newton iterations per step before it counts as failed.",
+                           check=integer(1))
+    predictor: int = option(2, "Degree of the polynomial extrapolation of the history "
+                            "that starts Newton (0: the previous state; 2: quadratic "
+                            "through three levels).", check=integer(0))
+    lag: bool = option(True, "Keep the Jacobian's factorization from one step to the next "
+                       "(within a step it is always kept while Newton contracts fast "
+                       "enough; see ``refresh_ratio``).")
+
+
+@group
+class LinearOptions:
+    """The linear solves of Newton's increments and where they run."""
+
+    backend: str = option("auto", "``serial`` (one process), ``petsc`` (the Jacobian and "
+                          "its solve distributed over the MPI ranks, :mod:`skporo.parallel`;"
+                          " MUMPS unless ``PETSC_OPTIONS`` says otherwise, and "
+                          "``linear_solver`` is not used) or ``auto``: ``petsc`` when "
+                          "started by ``mpirun`` with more than one rank, else ``serial``.",
+                          check=Check(_backend, "'auto', 'serial', 'petsc'"))
+    solver: str = option("auto", "``auto`` (Pardiso if installed, in mixed precision from "
+                         "2e5 unknowns; else SuperLU), ``superlu``, ``pardiso``, "
+                         "``pardiso-mixed`` (single-precision factors, refined in double as "
+                         "far as ``linear_rtol`` asks: half the factors' memory; "
+                         ":mod:`skporo.fem.linsolve`) or ``krylov`` (FGMRES with a block "
+                         "preconditioner, to ``linear_rtol``: :mod:`skporo.fem.krylov`).",
+                         check=one_of(SOLVERS, f"use {', '.join(SOLVERS)}"),
+                         flat="linear_solver")
+    rtol: float | None = option(None, "Relative residual a Newton increment's linear solve "
+                                "may leave, ``|R + K dx| <= linear_rtol |R|`` (inexact "
+                                "Newton's forcing term: it adds about this much to Newton's "
+                                "contraction). Used by ``pardiso-mixed`` (and ``auto`` "
+                                "where it picks it), whose single-precision solves are "
+                                "checked against it and refined while it fails, and by "
+                                "``krylov``, whose FGMRES stops there (2-norm of the "
+                                "row-equilibrated residual); refused with the exact "
+                                "solvers (``superlu``, ``pardiso``, the ``petsc`` backend). "
+                                "``0``: every solve refined to double precision "
+                                "(``krylov``: to 1e-10). None: :data:`LINEAR_RTOL` "
+                                "(:attr:`SolverOptions.linear_forcing`).",
+                                check=(real(0.0, MAX_TOL, none=True),
+                                       Check(_linear_rtol_used, "")), flat="linear_rtol")
+    check_solves: bool = option(False, "Check the residual of every linear solve "
+                                "(``RuntimeError`` above 1e-8 relative), for debugging a "
+                                "solver or a matrix.")
+
+
+@group
+class AdaptiveOptions:
+    """The error control of adaptive steps (``adaptive=True``) and the orders of the
+    variable-step BDF (adaptive or given steps)."""
+
+    rtol: float = option(1e-4, "Relative tolerance of the local error (weighted RMS norm "
+                         "of the differential unknowns).", variable=positive())
+    atol: object = option(None, "Absolute tolerance: a number, or a dict by block kind "
+                          "``\"u\"`` [m] / ``\"v\"`` [m/s] or block name; None: ``rtol`` "
+                          "times each block's largest value.", variable=Check(
+                              _atol, "numbers >= 0 (or a dict of them), or None"))
+    dt_max: float | None = option(None, "Largest step (default ``t_end``).", unit="s",
+                                  variable=positive(none=True))
+    max_order: int = option(2, f"Highest BDF order, 1 to {MAX_ORDER}.",
+                            variable=integer(1, MAX_ORDER))
+    error_fields: tuple = option(("u",), "The block kinds in the error norm (``\"u\"``, "
+                                 "``\"v\"``).", variable=Check(
+                                     _error_fields, "a non-empty selection of 'u' and 'v'"))
+    error_per: str = option("step", "``\"step\"`` (the local error of each step) or "
+                            "``\"unit step\"`` (per unit step relative to ``t_end``).",
+                            variable=one_of(("step", "unit step"), "'step' or 'unit step'"))
+
+
+@group
+class OutputOptions:
+    """What a run reports and stores besides the final state."""
+
+    progress: bool = option(False, "A progress line per step.")
+    checkpoint: str | None = option(None, "File for checkpoints (fixed steps only).",
+                                    variable=Check(_not_variable, "None"))
+    checkpoint_every: int = option(10, "Steps between checkpoints.", fixed=integer(1))
+    times: tuple = option((), "Times at which to store the solution, each on the step "
+                          "grid (fixed steps); the final time is always stored.", unit="s",
+                          fixed=Check(_output_times(True), "times in [0, t_end]"),
+                          variable=Check(_output_times(False), "times in [0, t_end]"),
+                          flat="output_times")
+
+
+#: The groups of :class:`SolverOptions`: attribute -> class, in the order of validation.
+GROUPS = {"time": TimeOptions, "newton": NewtonOptions, "linear": LinearOptions,
+          "adaptivity": AdaptiveOptions, "output": OutputOptions}
+
+
+def _flat_names() -> dict:
+    """flat name -> ``(group attribute, field)`` of every option."""
+    out = {}
+    for g, cls in GROUPS.items():
+        for f in fields(cls):
+            out[f.metadata["option"].flat or f.name] = (g, f.name)
+    return out
+
+
+#: flat name (``newton_xtol``) -> ``(group, field)`` (``("newton", "xtol")``).
+FLAT = _flat_names()
+
+
+class _Flat:
+    """``SolverOptions.<flat>``: reads and writes the field of its group (a frozen group is
+    replaced by a copy with the new value); on the class, the default."""
+
+    def __init__(self, group_name: str, name: str, default):
+        self.group, self.name, self.default = group_name, name, default
+
+    def __get__(self, obj, cls=None):
+        if obj is None:
+            return self.default
+        return getattr(obj.__dict__[self.group], self.name)
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.group] = replace(obj.__dict__[self.group], **{self.name: value})
+
+
+@dataclass(init=False)
+class SolverOptions:
+    """Time, Newton, linear-solver, adaptive and output settings, in groups
+    (:class:`TimeOptions`, :class:`NewtonOptions`, :class:`LinearOptions`,
+    :class:`AdaptiveOptions`, :class:`OutputOptions`: each field documented there once,
+    with its default and check).
+
+    ``SolverOptions(dt=1e-3, t_end=0.1, linear_solver="krylov", rtol=1e-5, ...)`` takes
+    the fields by their flat names (:data:`FLAT`: ``newton_rtol``, ``newton_xtol``,
+    ``linear_solver``, ``linear_rtol``, ``output_times`` and the fields' own names), after
+    the groups if given (``SolverOptions(time=TimeOptions(dt=1e-2), order=1)``); every
+    flat name is an attribute (read and write, ``opts.dt``, ``opts.checkpoint = path``)
+    and, on the class, its default (``SolverOptions.rtol``). Groups: ``opts.time``,
+    ``opts.newton``, ``opts.linear``, ``opts.adaptivity``, ``opts.output``.
 
     Cut-back (``retry``): a step whose Newton fails is redone with half the step, and
     halved again on every further failure down to ``dt_min``; after ``grow_after``
@@ -185,36 +376,45 @@ class SolverOptions:
     ``None`` while the history is too short for it). No checkpoints in this mode.
     """
 
-    dt: float = 1e-3
-    t_end: float = 0.1
-    order: int = 2
-    newton_rtol: float = 1e-9
-    newton_xtol: float = 1e-10
-    max_iter: int = 12
-    linear_solver: str = "auto"
-    linear_rtol: float | None = None
-    backend: str = "auto"
-    progress: bool = False
-    output_times: tuple = ()
-    lag: bool = True
-    refresh_ratio: float = 0.1
-    max_rate: float = 0.1
-    floor_tol: float = 1e-6
-    retry: bool = True
-    dt_min: float | None = None
-    grow_after: int = 2
-    checkpoint: str | None = None
-    checkpoint_every: int = 10
-    predictor: int = 2
-    check_solves: bool = False
-    adaptive: bool = False
-    rtol: float = 1e-4
-    atol: object = None
-    dt_max: float | None = None
-    max_order: int = 2
-    error_fields: tuple = ("u",)
-    error_per: str = "step"
-    time_steps: tuple | None = None
+    time: TimeOptions
+    newton: NewtonOptions
+    linear: LinearOptions
+    adaptivity: AdaptiveOptions
+    output: OutputOptions
+
+    def __init__(self, *, time=None, newton=None, linear=None, adaptivity=None, output=None,
+                 **flat):
+        given = {"time": time, "newton": newton, "linear": linear, "adaptivity": adaptivity,
+                 "output": output}
+        changes = {g: {} for g in GROUPS}
+        for k, v in flat.items():
+            if k not in FLAT:
+                raise TypeError(f"SolverOptions.__init__() got an unexpected keyword "
+                                f"argument {k!r}")
+            g, name = FLAT[k]
+            changes[g][name] = v
+        for g, cls in GROUPS.items():
+            base = cls() if given[g] is None else given[g]
+            self.__dict__[g] = replace(base, **changes[g]) if changes[g] else base
+
+    @classmethod
+    def from_paths(cls, values: dict) -> SolverOptions:
+        """Options from ``{"<group>.<field>": value}`` (``{"newton.rtol": 1e-8}``: what
+        run files map their ``[time]`` keys onto)."""
+        return cls(**{cls.flat_name(path): v for path, v in values.items()})
+
+    @staticmethod
+    def flat_name(path: str) -> str:
+        """The flat name of ``"<group>.<field>"`` (``"newton.rtol"`` -> ``newton_rtol``)."""
+        g, name = path.split(".")
+        o = next(f for f in fields(GROUPS[g]) if f.name == name).metadata["option"]
+        return o.flat or name
+
+    @staticmethod
+    def default_of(path: str):
+        """The default of ``"<group>.<field>"``."""
+        g, name = path.split(".")
+        return next(f for f in fields(GROUPS[g]) if f.name == name).default
 
     @property
     def linear_forcing(self) -> float:
@@ -227,135 +427,24 @@ class SolverOptions:
         dt_min = self.dt / 64 if self.dt_min is None else self.dt_min
         return max(0, int(math.floor(math.log2(self.dt / dt_min) + 1e-9)))
 
-    def _real(self, name, lo=None, hi=None, lo_open=False, allow_none=False):
-        """``ValueError`` naming the option unless it is a finite number in range."""
-        v = getattr(self, name)
-        if v is None and allow_none:
-            return
-        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-            raise ValueError(f"SolverOptions.{name} = {v!r} must be a finite number")
-        if lo is not None and (v <= lo if lo_open else v < lo):
-            raise ValueError(f"SolverOptions.{name} = {v} must be "
-                             f"{'>' if lo_open else '>='} {lo}")
-        if hi is not None and v > hi:
-            raise ValueError(f"SolverOptions.{name} = {v} must be <= {hi}")
-
     def validate(self) -> int:
-        """Raise ``ValueError`` naming the option if one is unusable; returns the number
-        of steps (0 in adaptive mode)."""
-        from ..parallel.mpi import resolve_backend
+        """Raise ``ValueError`` naming the option if one is unusable: every field's checks
+        of the mode (:class:`~skporo.solver.declare.Option`; fixed steps, or variable ones:
+        adaptive or given), group by group; returns the number of steps (0 with variable
+        steps)."""
+        mode = "variable" if self.adaptive or self.time_steps is not None else "fixed"
+        for g in GROUPS:
+            values = self.__dict__[g]
+            for f in fields(values):
+                o = f.metadata["option"]
+                for check in o.checks(mode):
+                    check(f"SolverOptions.{o.flat or f.name}", getattr(values, f.name), self)
+        return steps_of(self.dt, self.t_end) if mode == "fixed" else 0
 
-        resolve_backend(self.backend)           # ValueError naming the option
-        if self.adaptive or self.time_steps is not None:
-            return self._validate_adaptive()
-        n = steps_of(self.dt, self.t_end)
-        real, integer = self._real, self._integer
-        if self.order not in BDF or isinstance(self.order, bool):
-            raise ValueError(f"SolverOptions.order = {self.order!r}: BDF order must be 1 or 2")
-        self._validate_newton()
-        real("dt_min", 0.0, self.dt, lo_open=True, allow_none=True)
-        integer("grow_after", 1)
-        integer("checkpoint_every", 1)
-        for tt in self.output_times:
-            if isinstance(tt, bool) or not isinstance(tt, numbers.Real) \
-                    or not (math.isfinite(tt) and 0 <= tt <= self.t_end * (1 + STEP_TOL)):
-                raise ValueError(f"SolverOptions.output_times: {tt!r} is not a time in "
-                                 f"[0, t_end = {self.t_end:g}]")
-            if tt > 0:
-                steps_of(self.dt, tt, ("dt", f"output time {tt:g}"))
-        return n
 
-    def _integer(self, name, lo):
-        v = getattr(self, name)
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
-            raise ValueError(f"SolverOptions.{name} = {v!r} must be an integer >= {lo}")
-
-    def _validate_newton(self):
-        """The Newton and linear-solver options (every mode): tolerances in range, and
-        ``linear_rtol`` given only where a solver uses it."""
-        from ..parallel.mpi import resolve_backend
-
-        real = self._real
-        real("newton_rtol", 0.0, MAX_TOL)
-        real("newton_xtol", 0.0, MAX_TOL)
-        real("refresh_ratio", 0.0, 1.0, lo_open=True)
-        real("max_rate", 0.0, 1.0, lo_open=True)
-        real("floor_tol", 0.0)
-        real("linear_rtol", 0.0, MAX_TOL, allow_none=True)
-        self._integer("max_iter", 1)
-        self._integer("predictor", 0)
-        if self.linear_solver not in SOLVERS:
-            raise ValueError(f"SolverOptions.linear_solver = {self.linear_solver!r}: use "
-                             f"{', '.join(SOLVERS)}")
-        if self.linear_rtol is None:
-            return
-        if resolve_backend(self.backend) == "petsc":
-            raise ValueError(f"SolverOptions.linear_rtol = {self.linear_rtol:g}: not used "
-                             "by the petsc backend (its solves are exact); drop it")
-        if self.linear_solver in EXACT_SOLVERS:
-            raise ValueError(f"SolverOptions.linear_rtol = {self.linear_rtol:g}: not used "
-                             f"by linear_solver = {self.linear_solver!r} (exact to "
-                             "round-off); only 'pardiso-mixed' (or 'auto', where it picks "
-                             "it) and 'krylov' use it: drop linear_rtol or change the "
-                             "solver")
-
-    def _validate_time_steps(self):
-        if self.adaptive:
-            raise ValueError("SolverOptions.time_steps: given steps have no error control; "
-                             "use adaptive=False with time_steps (or adaptive=True without)")
-        steps = self.time_steps
-        if isinstance(steps, (str, bytes)) or not hasattr(steps, "__len__") \
-                or len(steps) == 0:
-            raise ValueError(f"SolverOptions.time_steps = {steps!r}: a non-empty sequence of "
-                             "step sizes [s]")
-        for i, h in enumerate(steps):
-            if isinstance(h, bool) or not isinstance(h, numbers.Real) \
-                    or not (math.isfinite(h) and h > 0):
-                raise ValueError(f"SolverOptions.time_steps[{i}] = {h!r} must be finite and "
-                                 "> 0")
-        total = math.fsum(float(h) for h in steps)
-        if abs(total - self.t_end) > STEP_TOL * self.t_end:
-            raise ValueError(f"SolverOptions.time_steps sum to {total:.12g} s, not t_end = "
-                             f"{self.t_end:.12g} s")
-
-    def _validate_adaptive(self) -> int:
-        self._validate_newton()
-        for name in ("dt", "t_end", "rtol"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) \
-                    or not (math.isfinite(v) and v > 0):
-                raise ValueError(f"SolverOptions.{name} = {v!r} must be finite and > 0")
-        for name in ("dt_min", "dt_max"):
-            v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
-                                  or not (math.isfinite(v) and v > 0)):
-                raise ValueError(f"SolverOptions.{name} = {v!r} must be finite and > 0")
-        if isinstance(self.max_order, bool) or not isinstance(self.max_order, numbers.Integral) \
-                or not 1 <= self.max_order <= MAX_ORDER:
-            raise ValueError(f"SolverOptions.max_order = {self.max_order!r}: an integer from 1 "
-                             f"to {MAX_ORDER}")
-        if self.time_steps is not None:
-            self._validate_time_steps()
-        atol = self.atol if isinstance(self.atol, dict) else {"atol": self.atol}
-        for k, v in atol.items():
-            if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
-                                  or not (math.isfinite(v) and v >= 0)):
-                raise ValueError(f"SolverOptions.atol[{k!r}] = {v!r} must be finite and >= 0")
-        if self.checkpoint is not None:
-            raise ValueError("SolverOptions.checkpoint: not available with adaptive=True or "
-                             "time_steps")
-        if self.error_per not in ("step", "unit step"):
-            raise ValueError(f"SolverOptions.error_per = {self.error_per!r}: 'step' or "
-                             "'unit step'")
-        if not self.error_fields or any(f not in ("u", "v") for f in self.error_fields):
-            raise ValueError(f"SolverOptions.error_fields = {self.error_fields!r}: a non-empty "
-                             "selection of 'u' and 'v'")
-        for tt in self.output_times:
-            if isinstance(tt, bool) or not isinstance(tt, numbers.Real) \
-                    or not (math.isfinite(tt) and 0 <= tt <= self.t_end):
-                raise ValueError(f"SolverOptions.output_times: {tt!r} is not a time in "
-                                 f"[0, t_end = {self.t_end:g}]")
-        return 0
+for _name, (_g, _f) in FLAT.items():
+    setattr(SolverOptions, _name, _Flat(_g, _f, SolverOptions.default_of(f"{_g}.{_f}")))
+del _name, _g, _f
 
 
 @dataclass

@@ -1,0 +1,239 @@
+"""``[[boundary]]``: Dirichlet values, tractions and impermeable walls
+(:class:`BoundarySpec`), and the :class:`Dirichlet` and :class:`Traction` conditions
+built from them on the mesh, with their checks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .data import DataField, symbols
+from .keys import Table, table
+from .reader import AXES, _names, _Reader, _show
+
+
+@dataclass
+class BoundarySpec:
+    """One parsed ``[[boundary]]`` entry: ``quantity`` is the Dirichlet ``field`` (``u``
+    or ``v``); ``values`` are sympy expressions, one per component in ``components``
+    (Dirichlet) or the traction / stress components."""
+
+    index: int
+    kind: str
+    tags: tuple
+    quantity: str | None = None
+    components: tuple = ()
+    values: list = field(default_factory=list)
+    of: str | None = None
+    stress: bool = False
+    subdomains: tuple | None = None
+
+    @property
+    def label(self) -> str:
+        return f"[[boundary]] #{self.index}"
+
+
+def boundary_table(kind: str) -> Table:
+    """The key table of a ``[[boundary]]`` entry of ``kind``."""
+    return table(f'[[boundary]] kind = "{kind}"')
+
+
+def parse_boundary(r: _Reader, d) -> list[BoundarySpec]:
+    """``[[boundary]]`` entries (an array of tables)."""
+    entries = d.get("boundary", [])
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise r.error("[[boundary]]", None, "expected an array of tables ([[boundary]] "
+                      "entries), got " + _show(entries))
+    kinds = boundary_table("dirichlet")["kind"].choices
+    out = []
+    for i, e in enumerate(entries, start=1):
+        t = f"[[boundary]] #{i}"
+        if "kind" not in e:
+            raise r.error(t, "kind", f"missing ({_names(kinds)})")
+        kind = r.string(e["kind"], t, "kind", kinds)
+        spec = boundary_table(kind)
+        r.keys(e, t, spec)
+        b = BoundarySpec(i, kind, r.read(e, t, spec["tags"]))
+        if "subdomains" in e:
+            b.subdomains = r.read(e, t, spec["subdomains"])
+        if kind == "dirichlet":
+            _dirichlet(r, e, t, spec, b)
+        elif kind == "traction":
+            _traction(r, e, t, spec, b)
+        out.append(b)
+    return out
+
+
+def _dirichlet(r: _Reader, e, t: str, spec: Table, b: BoundarySpec) -> None:
+    b.quantity = r.read(e, t, spec["field"])
+    if b.subdomains is not None and b.quantity != "v":
+        raise r.error(t, "subdomains", "only for field = \"v\" (u is one field over "
+                      "all subdomains)")
+    comps = r.strings(e.get("components", list(r.axes)), t, "components")
+    for c in comps:
+        if c not in r.axes:
+            raise r.error(t, "components", f"{c!r} is not a component "
+                          f"({', '.join(r.axes)})")
+    b.components = tuple(r.axes.index(c) for c in comps)
+    value = e["value"]
+    names = symbols("coords", "time", dim=r.dim)
+    if isinstance(value, list):
+        if len(value) != len(comps):
+            raise r.error(t, "value", f"{len(value)} expressions for {len(comps)} "
+                          f"component(s) {_names(comps)}")
+        b.values = [r.expression(v, t, f"value[{j}]", names)
+                    for j, v in enumerate(value)]
+    else:   # one expression for every component
+        b.values = [r.expression(value, t, "value", names)] * len(comps)
+
+
+def _traction(r: _Reader, e, t: str, spec: Table, b: BoundarySpec) -> None:
+    b.of = r.read(e, t, spec["of"])
+    vec = "[" + ", ".join(f"t{a}" for a in r.axes) + "]"
+    mat = "[" + ", ".join("[" + ", ".join(f"s{a}{c}" for c in r.axes) + "]"
+                          for a in r.axes) + "]"
+    if ("value" in e) == ("stress" in e):
+        raise r.error(t, "value", f"give either value = {vec} (a traction [Pa]) "
+                      f"or stress = {mat} [Pa], not both or neither")
+    names = symbols("coords", "time", dim=r.dim)
+    if "value" in e:
+        b.values = r.expressions(e["value"], t, "value", names)
+    else:
+        s = e["stress"]
+        if not isinstance(s, list) or len(s) != r.dim:
+            raise r.error(t, "stress", f"expected {mat}, got {_show(s)}")
+        b.values = [v for j, row in enumerate(s)
+                    for v in r.expressions(row, t, f"stress[{j}]", names)]
+        b.stress = True
+
+
+# -- the conditions on the mesh ---------------------------------------------------------------
+def normal_component(mesh, tag):
+    """The axis (0: x, 1: y, 2: z) along which the normal of every facet of ``tag``
+    lies (the facets have no extent along it), else None."""
+    f = np.asarray(mesh.boundaries[tag], dtype=int)
+    v = mesh.p[:, mesh.facets[:, f]]                  # (dim, vertices per facet, nf)
+    extent = v.max(axis=1) - v.min(axis=1)            # (dim, nf)
+    size = np.linalg.norm(extent, axis=0)
+    for comp in range(mesh.dim()):
+        if np.all(extent[comp] <= 1e-9 * size):
+            return comp
+    return None
+
+
+def impermeable_rates(r, mesh, b: BoundarySpec, boundary):
+    """``(tag, component, rate expression)`` for each tag of an impermeable entry: the
+    time derivative of the prescribed normal component of ``u`` there."""
+    import sympy as sp
+
+    out = []
+    for tag in b.tags:
+        comp = normal_component(mesh, tag)
+        if comp is None:
+            raise r.error(b.label, "tags", f"impermeable on {tag!r} needs a straight "
+                          "boundary whose normal is a coordinate axis (v.n = v_s.n is then "
+                          "a condition on one component of v); use kind = \"dirichlet\" "
+                          "with field = \"v\" there")
+        source = next((u for u in boundary if u.kind == "dirichlet" and u.quantity == "u"
+                       and tag in u.tags and comp in u.components), None)
+        if source is None:
+            axis = AXES[comp]
+            raise r.error(b.label, "tags", f"impermeable on {tag!r}: the normal component "
+                          f"({axis}) of u is not prescribed there, so v_s.n is unknown; "
+                          f"prescribe u ({axis}) on {tag!r} with a dirichlet entry, or give "
+                          "v with kind = \"dirichlet\", field = \"v\"")
+        expr = source.values[source.components.index(comp)]
+        rate = sp.diff(expr, symbols("time")["t"])
+        if rate.has(sp.Derivative, sp.Subs, sp.DiracDelta):
+            raise r.error(b.label, "tags", f"impermeable on {tag!r}: cannot differentiate "
+                          f"the u value of {source.label} in t ({expr})")
+        out.append((tag, comp, rate))
+    return out
+
+
+def _dirichlet_value(exprs, shape, label, dim, left=False):
+    """A float when every component is the same constant (as in the Python API), else a
+    :class:`DataField`."""
+    if all(not e.free_symbols for e in exprs) and len({float(e) for e in exprs}) == 1:
+        return float(exprs[0])
+    return DataField(exprs, shape, left=left, label=label, dim=dim)
+
+
+def build_conditions(r, mesh, boundary, labels=None):
+    """:class:`Dirichlet` and :class:`Traction` lists of the ``[[boundary]]`` entries;
+    ``labels`` (``{"dirichlet": [], "traction": []}``, optional) receives the label of
+    the entry of each condition, in the lists' order."""
+    from ..model.problem import Dirichlet, Traction
+
+    dim = mesh.dim()
+    dirichlet, tractions = [], []
+    labels = {"dirichlet": [], "traction": []} if labels is None else labels
+    for b in boundary:
+        if b.kind == "dirichlet":
+            if len(b.components) == dim:   # every component, as a vector in axis order
+                b.values = [b.values[b.components.index(c)] for c in range(dim)]
+                b.components = tuple(range(dim))
+                dirichlet.append(Dirichlet(b.quantity, b.tags, _dirichlet_value(
+                    b.values, (dim,), f"{b.label} value", dim), None, b.subdomains))
+                labels["dirichlet"].append(b.label)
+                continue
+            for c, v in zip(b.components, b.values, strict=True):   # one per component
+                dirichlet.append(Dirichlet(b.quantity, b.tags, _dirichlet_value(
+                    [v], (), f"{b.label} value ({AXES[c]})", dim), c, b.subdomains))
+                labels["dirichlet"].append(b.label)
+        elif b.kind == "traction":
+            tractions.append(Traction(b.of, b.tags, DataField(
+                b.values, (dim, dim) if b.stress else (dim,), label=f"{b.label} value",
+                dim=dim)))
+            labels["traction"].append(b.label)
+        else:
+            for tag, comp, rate in impermeable_rates(r, mesh, b, boundary):
+                dirichlet.append(Dirichlet("v", (tag,), _dirichlet_value(
+                    [rate], (), f"{b.label} (rate on {tag!r})", dim, left=True), comp,
+                    b.subdomains))
+                labels["dirichlet"].append(b.label)
+    return dirichlet, tractions
+
+
+def check_rigid(r, boundary, initial) -> None:
+    """With ``rigid_skeleton = true`` (``u_s = 0`` everywhere): a ``u`` Dirichlet value
+    other than 0 and an initial ``u_s`` or ``v_s`` other than 0 are refused (they would
+    be dropped, while a ``kind = "impermeable"`` rate taken from them would be applied)."""
+    for b in boundary:
+        if b.kind == "dirichlet" and b.quantity == "u" and any(v != 0 for v in b.values):
+            raise r.error(b.label, "value", "rigid_skeleton = true fixes u_s = 0 everywhere: "
+                          "a u other than 0 would be ignored (and an impermeable rate taken "
+                          "from it applied); give 0 or set rigid_skeleton = false")
+    for (key, _where), f in initial.items():
+        if key in ("u_s", "v_s") and any(e != 0 for e in f.exprs):
+            raise r.error("[initial]", key, "rigid_skeleton = true fixes u_s = 0 (and "
+                          f"v_s = 0) everywhere: an initial {key} other than 0 would be "
+                          "ignored; remove it or set rigid_skeleton = false")
+
+
+def check_conditions(r, problem, labels) -> None:
+    """Two entries prescribing the same component of a field on shared facets, and a
+    traction where every component it acts on is prescribed, are refused naming the
+    entries (:meth:`Problem.dirichlet_conflict`, :meth:`Problem.inert_traction`)."""
+    hit = problem.dirichlet_conflict()
+    if hit is not None:
+        i, j, tag, c = hit
+        fld = problem.dirichlet[j].field
+        first, later = labels["dirichlet"][i], labels["dirichlet"][j]
+        rate = (" (and a kind = \"impermeable\" entry would take its rate from the first)"
+                if fld == "u" else "")
+        raise r.error(later, "tags", f"{fld} ({AXES[c]}) on {tag!r} is prescribed by {first} "
+                      f"already: the later value would silently replace the earlier{rate}; "
+                      "prescribe each component once")
+    hit = problem.inert_traction()
+    if hit is not None:
+        i, tag = hit
+        bc = problem.tractions[i]
+        fld = "u" if bc.kind == "mixture" else "v"
+        why = ("rigid_skeleton = true fixes u everywhere" if fld == "u" and
+               problem.rigid_skeleton else f"every component of {fld} is prescribed on "
+               f"{tag!r} by dirichlet entries")
+        raise r.error(labels["traction"][i], "tags", f"{why}, so this {bc.kind} traction "
+                      f"(which acts on the {fld} equation) would do nothing there; remove it "
+                      "or leave a component free")
