@@ -55,7 +55,7 @@ def parse_boundary(r: _Reader, d) -> list[BoundarySpec]:
         spec = boundary_table(kind)
         r.keys(e, t, spec)
         b = BoundarySpec(i, kind, r.read(e, t, spec["tags"]))
-        if "subdomains" in e:
+        if "subdomains" in spec:
             b.subdomains = r.read(e, t, spec["subdomains"])
         if kind == "dirichlet":
             _dirichlet(r, e, t, spec, b)

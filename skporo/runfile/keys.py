@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 __all__ = ["KEYS", "Key", "Range", "Table", "reference_markdown", "table", "table_keys",
            "tables"]
@@ -72,6 +72,18 @@ class Range:
             return (f"a number in {'(' if self.lo_open else '['}{lo:g}, {hi:g}"
                     f"{')' if self.hi_open else ']'}")
         return "a finite number"
+
+    def short(self, integer: bool = False) -> str:
+        """``> 0``, ``>= 1``, ``in [0, 1)``, ``from 1 to 2`` (integers): for the reference."""
+        lo, hi = self.lo, self.hi
+        if lo is not None and hi is None:
+            return f"{'>' if self.lo_open else '>='} {lo:g}"
+        if integer and lo is not None:
+            return f"from {lo} to {hi}"
+        if lo is not None:
+            return (f"in {'(' if self.lo_open else '['}{lo:g}, {hi:g}"
+                    f"{')' if self.hi_open else ']'}")
+        return "finite"
 
     def integer_text(self) -> str:
         """``an integer >= 1``, ``an integer from 1 to 2``."""
@@ -148,6 +160,8 @@ class Key:
         """The default for the key reference (empty if there is none)."""
         if self.shown:
             return self.shown
+        if self.required:
+            return ""
         if self.default is not UNSET and self.default is not None:
             return _toml(self.default)
         if self.option:
@@ -166,7 +180,7 @@ def _toml(value) -> str:
         return "[" + ", ".join(_toml(v) for v in value) + "]"
     if value is None:
         return ""
-    return f"{value:g}" if isinstance(value, float) else str(value)
+    return f"{value:g}".replace("e-0", "e-") if isinstance(value, float) else str(value)
 
 
 @dataclass(frozen=True)
@@ -264,7 +278,7 @@ def _stacked(fn: str, dim: int) -> tuple[Key, ...]:
                 "top", unit="m", required=True, maps_to=f"{fn}(y=)"),
             Key("z", "interval", "depth [z0, z1]", unit="m", required=True,
                 maps_to=f"{fn}(z=)"))
-    return (_GEOMETRY, *axes[:dim],
+    return (replace(_GEOMETRY, maps_to=fn), *axes[:dim],
             Key("n", "integer", "divisions per width along each axis", range=AT_LEAST_ONE,
                 default=8 if dim == 2 else 4, maps_to=f"{fn}(n=)"),
             Key("names", "name list", "subdomain names, bottom to top", shown="A, B, ...",
@@ -287,7 +301,7 @@ def _mesh() -> tuple[Table, ...]:
                       shown="n times height / width", maps_to=f"{_STACKED}(ny=)"))),
         Table('[mesh] geometry = "inclusion"', "[mesh]", sec,
               "A square with a circular inclusion, meshed with gmsh.", (
-                  _GEOMETRY,
+                  replace(_GEOMETRY, maps_to=_INCLUSION),
                   _size("L", "side of the square", _INCLUSION, default=1e-2),
                   _size("radius", "radius of the inclusion", _INCLUSION, shown="L/4"),
                   _size("h", "mesh size", _INCLUSION, shown="L/16"),
@@ -298,7 +312,7 @@ def _mesh() -> tuple[Table, ...]:
               "Boxes stacked in Y (tetrahedra, 3D).", _stacked(_BOXES, 3)),
         Table('[mesh] geometry = "sphere_inclusion"', "[mesh]", sec,
               "A cube with a spherical inclusion, meshed with gmsh (3D).", (
-                  _GEOMETRY,
+                  replace(_GEOMETRY, maps_to=_SPHERE),
                   _size("L", "side of the cube", _SPHERE, default=1e-2),
                   _size("radius", "radius of the ball", _SPHERE, shown="L/4"),
                   _size("h", "mesh size away from the sphere", _SPHERE, shown="L/8"),
@@ -345,16 +359,18 @@ def _boundary() -> tuple[Table, ...]:
                    maps_to={"dirichlet": "Dirichlet", "traction": "Traction",
                             "impermeable": "Dirichlet (v.n = v_s.n)"}[k])
 
-    tags = Key("tags", "names", "the facet tags where it applies", required=True,
-               maps_to="Dirichlet.tags")
+    def tags(cls):
+        return Key("tags", "names", "the facet tags where it applies", required=True,
+                   maps_to=f"{cls}.tags")
+
     subs = Key("subdomains", "names", "limit the condition on v to some of the adjacent "
-               "subdomains", shown="all", maps_to="Dirichlet.subdomains")
+               "subdomains", default=None, shown="all", maps_to="Dirichlet.subdomains")
     return (
         Table('[[boundary]] kind = "dirichlet"', lab, sec, "A prescribed u or v.", (
             kind("dirichlet"),
             Key("field", "string", "u (solid displacement [m]) or v (fluid velocity [m/s])",
                 required=True, choices=("u", "v"), maps_to="Dirichlet.field"),
-            tags,
+            tags("Dirichlet"),
             Key("components", "names", "the prescribed components", choices=tuple("xyz"),
                 shown="all of x, y (, z)", maps_to="Dirichlet.component"),
             Key("value", "components", "one expression per component (a list), or one for "
@@ -365,14 +381,14 @@ def _boundary() -> tuple[Table, ...]:
             Key("of", "string", "fluid: its partial traction (-phi_f p I + T_f^v) n; "
                 "mixture: the total traction (T_s + T_f) n", required=True,
                 choices=("fluid", "mixture"), maps_to="Traction.kind"),
-            tags,
+            tags("Traction"),
             Key("value", "vector", "the traction vector (or give stress)", unit="Pa",
                 maps_to="Traction.value"),
             Key("stress", "stress", "a stress, applied as T n with the current normal (or "
                 "give value)", unit="Pa", maps_to="Traction.value"))),
         Table('[[boundary]] kind = "impermeable"', lab, sec,
               "v.n = v_s.n on a straight boundary whose normal is a coordinate axis.",
-              (kind("impermeable"), tags, subs)),
+              (kind("impermeable"), tags("Dirichlet"), subs)),
     )
 
 
@@ -539,7 +555,8 @@ KEYS = _Tables()
 
 # -- the key reference -----------------------------------------------------------------------
 def _cell(text: str) -> str:
-    return str(text).replace("|", "\\|")
+    """``text`` for a markdown table cell: ``|`` and HTML's ``<`` escaped."""
+    return str(text).replace("|", "\\|").replace("<", "\\<")
 
 
 def _kind_text(k: Key) -> str:
@@ -551,10 +568,8 @@ def _kind_text(k: Key) -> str:
             "vector": "dim expressions"}.get(k.kind, k.kind)
     if k.choices:
         text += ": " + ", ".join(f'`"{c}"`' for c in k.choices)
-    if k.range is not None and k.kind in ("number", "numbers", "atol"):
-        text += f", {k.range.number_text().replace('a number ', '').replace('a ', '')}"
-    elif k.range is not None:
-        text += f", {k.range.integer_text().replace('an integer ', '')}"
+    if k.range is not None:
+        text += f", {k.range.short(integer=k.kind in ('integer', 'integers'))}"
     return text
 
 
@@ -568,9 +583,9 @@ def reference_markdown(heading: str = "# Run-file key reference") -> str:
            "exactly what it accepts. A key of another table, or a misspelt one, is refused "
            "with a did-you-mean. All values in SI units.", ""]
     for t in tables().values():
-        out += [f"## `{t.name}`", "", t.doc, ""]
+        out += [f"## `{t.name}`", "", _cell(t.doc), ""]
         if t.free:
-            out += [f"Free names: {t.free}.", ""]
+            out += [f"Free names: {_cell(t.free)}.", ""]
             continue
         out += ["| key | kind | default | unit | meaning | maps to |",
                 "| --- | --- | --- | --- | --- | --- |"]
