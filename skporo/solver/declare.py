@@ -103,9 +103,11 @@ class Option:
 
     def text(self) -> str:
         """What the checks accept, for the docs."""
-        texts = [c.text for c in self.check + self.fixed + self.variable
-                 if isinstance(c, Check)]
-        return "; ".join(dict.fromkeys(texts))
+        def texts(checks, where=""):
+            return [where + c.text for c in checks if isinstance(c, Check) and c.text]
+
+        return "; ".join(dict.fromkeys(texts(self.check) + texts(self.fixed, "fixed steps: ")
+                                       + texts(self.variable, "adaptive or given steps: ")))
 
 
 def _tuple(c) -> tuple:
@@ -129,10 +131,11 @@ def group(cls):
     for f in fields(cls):
         o = f.metadata["option"]
         lines.append(f"{f.name} : {f.type}")
-        text = o.doc + (f" [{o.unit}]." if o.unit else "")
+        text = (f"[{o.unit}] " if o.unit else "") + o.doc
         if o.text():
-            text += f" Accepts {o.text()}."
-        text += f" Default ``{f.default!r}``; ``SolverOptions.{o.flat or f.name}``."
-        lines += textwrap.wrap(text, 84, initial_indent="    ", subsequent_indent="    ")
+            text += f" Accepts: {o.text()}."
+        text += f" Default ``{f.default!r}``; flat name ``SolverOptions.{o.flat or f.name}``."
+        lines += textwrap.wrap(text, 84, initial_indent="    ", subsequent_indent="    ",
+                               break_on_hyphens=False)
     cls.__doc__ = "\n".join(lines)
     return cls

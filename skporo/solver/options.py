@@ -142,7 +142,8 @@ class TimeOptions:
 
     dt: float = option(1e-3, "Step; with adaptive steps, the first step. With fixed steps "
                        "``t_end`` is a whole number of them.", unit="s",
-                       fixed=_whole_steps, variable=positive())
+                       fixed=Check(_whole_steps, "finite and > 0, t_end a whole number of "
+                                   "steps"), variable=positive())
     t_end: float = option(0.1, "Final time, a whole number of steps of ``dt`` (any time "
                           "with adaptive or given steps).", unit="s", variable=positive())
     order: int = option(2, "BDF order, 1 or 2 (the first step is BDF1 unless the problem "
@@ -262,11 +263,11 @@ class OutputOptions:
 
     progress: bool = option(False, "A progress line per step.")
     checkpoint: str | None = option(None, "File for checkpoints (fixed steps only).",
-                                    variable=Check(_not_variable, "None"))
+                                    variable=Check(_not_variable, "None only"))
     checkpoint_every: int = option(10, "Steps between checkpoints.", fixed=integer(1))
     times: tuple = option((), "Times at which to store the solution, each on the step "
                           "grid (fixed steps); the final time is always stored.", unit="s",
-                          fixed=Check(_output_times(True), "times in [0, t_end]"),
+                          fixed=Check(_output_times(True), "times in [0, t_end] on the steps"),
                           variable=Check(_output_times(False), "times in [0, t_end]"),
                           flat="output_times")
 
