@@ -18,12 +18,39 @@ text takes the cached module (``case.from_cache``); ``mms.load(path, no_cache=Tr
 
 from __future__ import annotations
 
-from .case import CaseError, builtin_cases
-from .evaluate import Case, load, loads
+import importlib
 
 __all__ = ["Case", "CaseError", "cases", "load", "loads"]
+
+#: The package's names and the module of each, imported at first use (PEP 562), so that
+#: the light modules (:mod:`mms.atomic`, :mod:`mms.parameters`, :mod:`mms.pipes`) are
+#: importable without sympy.
+_LAZY = {"Case": "evaluate", "load": "evaluate", "loads": "evaluate",
+         "CaseError": "case", "builtin_cases": "case"}
+
+
+def __getattr__(name: str):
+    """``mms.load``, ``mms.CaseError``, ... and the submodules (``mms.evaluate``), imported
+    at first use."""
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    if not name.startswith("__"):
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
 
 
 def cases() -> list[str]:
     """Names of the built-in cases."""
+    from .case import builtin_cases
+
     return builtin_cases()

@@ -15,13 +15,13 @@ use it on the next load of the same case.
   the sources of every module that parses, derives or prints a case (:data:`SOURCES`).
   Any change of these is a miss; a case file has no includes, and its parameters are in
   its text.
-* **Integrity.** A file is written atomically (a temporary file in the same directory,
-  then ``os.replace``) and starts with a header line holding the key and the SHA-256 of
-  the rest. :func:`read_entry` returns the module text only if the name, the header's key
-  and the digest all match; anything else (truncated, corrupt, edited, unreadable) is a
-  miss, logged, and the entry is regenerated. :mod:`mms.evaluate` also checks the
-  module's own ``HASH`` and audits it (:func:`mms.codegen.audit_module`) before it is
-  executed.
+* **Integrity.** A file is written atomically (:func:`mms.atomic.atomic_write`: a
+  temporary file in the same directory, synced, then ``os.replace``) and starts with a
+  header line holding the key and the SHA-256 of the rest. :func:`read_entry` returns
+  the module text only if the name, the header's key and the digest all match; anything
+  else (truncated, corrupt, edited, unreadable) is a miss, logged, and the entry is
+  regenerated. :mod:`mms.evaluate` also checks the module's own ``HASH`` and audits it
+  (:func:`mms.codegen.audit_module`) before it is executed.
 * **Trust.** Integrity is not authenticity: anyone who can write into the cache can also
   recompute a digest. An entry is therefore used only if :func:`untrusted` finds nothing
   wrong with it: the cache root (:func:`cache_root`), every directory from there down to
@@ -51,8 +51,9 @@ import os
 import re
 import stat
 import sys
-import tempfile
 from pathlib import Path
+
+from .atomic import atomic_write_bytes
 
 #: Version of the cache's file format and key; bump it to invalidate every entry.
 CACHE_VERSION = "1"
@@ -392,23 +393,10 @@ def write_entry(path: Path, key: str, text: str, *, logger: logging.Logger | Non
         logger.warning("%s: cannot write %s (%s)", label, path, why)
         return False
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        atomic_write_bytes(path, data, mode=0o600)
     except OSError as exc:
         logger.warning("%s: cannot write %s (%s)", label, path, exc)
         return False
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        _unlink(tmp)
-        logger.warning("%s: cannot write %s (%s)", label, path, exc)
-        return False
-    except BaseException:
-        _unlink(tmp)
-        raise
     logger.info("%s: wrote %s", label, path)
     return True
 

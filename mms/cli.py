@@ -6,29 +6,14 @@ import argparse
 import functools
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from . import cache
+from .atomic import atomic_write_text
 from .case import CaseError, builtin_cases, case_path, read_case
 from .evaluate import fresh_module_text, generated_path
 from .pipes import quiet_broken_pipe
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)   # mkstemp creates 0600
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def cmd_list(args) -> int:
@@ -134,7 +119,8 @@ def cmd_generate(args) -> int:
             else:
                 print(f"ok     {out} ({dt:.1f} s)")
         else:
-            _atomic_write(out, text)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out, text)
             print(f"wrote  {out} ({len(text.splitlines())} lines, {dt:.1f} s)")
     return 1 if stale else 0
 

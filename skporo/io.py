@@ -1,8 +1,10 @@
 """Output files: atomic writes, checks of output paths before any long work, strict JSON.
 
-Writer policy (:func:`atomic_write`): the data go to a temporary file in the target's
-directory, which then replaces the target with ``os.replace`` (a failed or interrupted
-write never leaves a partial file, and the previous file stays intact). Only regular
+Writer policy (:func:`atomic_write`, which delegates to the one writer of ``mms`` and
+``skporo``, :func:`mms.atomic.atomic_write`): the data go to a temporary file in the
+target's directory, synced to the disk, which then replaces the target with
+``os.replace`` (a failed or interrupted write never leaves a partial file, and the
+previous file stays intact); the directory is synced after the rename. Only regular
 files are replaced: an existing directory, device, FIFO or socket at the path is refused
 (``OSError``). A symlink is **followed**: its final target is replaced (its directory
 receives the temporary file) and the link itself is kept; a symlink whose target is not
@@ -39,6 +41,9 @@ import tempfile
 from pathlib import Path, PurePosixPath
 
 import numpy as np
+
+from mms.atomic import atomic_write as _atomic_write
+from mms.atomic import current_umask
 
 _KINDS = ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a directory"),
           (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
@@ -151,22 +156,7 @@ def atomic_write(path, write) -> None:
         return
     real = _target(path)
     real.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        try:
-            mode = stat.S_IMODE(os.stat(real).st_mode)
-        except FileNotFoundError:
-            mode = 0o666 & ~current_umask()
-        os.chmod(tmp, mode)   # mkstemp creates 0600
-        os.replace(tmp, real)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    _atomic_write(real, write)
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
@@ -208,21 +198,6 @@ MANIFEST = "skporo-manifest.json"
 #: Its ``format``.
 MANIFEST_FORMAT = "skporo-manifest"
 _REFUSE = "(move it, or choose another directory)"
-
-
-def current_umask() -> int:
-    """The process's umask (from ``/proc/self/status`` where there is one, so that no
-    other thread sees it changed; else set and restored)."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    umask = os.umask(0o022)
-    os.umask(umask)
-    return umask
 
 
 def make_temp_dir(parent, prefix) -> Path:
