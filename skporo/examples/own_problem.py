@@ -3,7 +3,9 @@
 A brain-tissue-like layer (A, soft, permeable) under a stiffer, tighter membrane (B), the
 interface between them dissipative. The top is squeezed down by 0.1 mm over 0.1 s
 (impermeable platen), the bottom is fixed and impermeable, the sides are free and drain.
-A body force (gravity on both constituents) is included to show how callables enter.
+A body force (gravity on both constituents) is included to show how callables enter:
+every data callback takes the points as one array ``x`` of shape ``(dim, n)`` [m], so the
+same functions serve the 2D sample (:func:`build`) and the 3D block (:func:`build_3d`).
 
 Run ``python -m skporo.examples.own_problem`` (add ``--quick`` for a coarse, short run);
 the same steps are shown in the README.
@@ -16,16 +18,36 @@ import sys
 import numpy as np
 
 from skporo.fem.discretization import Layout
-from skporo.fem.geometry import stacked_boxes, stacked_rectangles
+from skporo.fem.mesh import stacked_boxes, stacked_rectangles
 from skporo.model.materials import Material
 from skporo.model.problem import Dirichlet, InterfaceSpec, Problem
 from skporo.post.results import jump_norms
 from skporo.solver import Solver, SolverOptions
 
 
+# Data callbacks: x holds the n points (dim, n) [m], t the time [s], k the subdomain.
+def squeeze(x, t, k):               # top displacement u_Y(t) [m]
+    return np.full(x.shape[1], -1e-4 * min(t / 0.1, 1.0))
+
+
+def squeeze_rate(x, t, k):          # impermeable platen: v_Y = du_Y/dt [m/s]
+    return np.full(x.shape[1], -1e-3 if t <= 0.1 else 0.0)
+
+
+def gravity(materials, rho, frac):
+    """The body force ``-9.81 rho frac e_Y`` [N/m^3] of one constituent (density ``rho``,
+    a name of :class:`Material`, volume fraction ``frac(material)``), in 2D or 3D."""
+    def force(x, t, k):
+        m = materials[k]
+        g = np.zeros_like(x)
+        g[1] = -9.81 * getattr(m, rho) * frac(m)
+        return g
+    return force
+
+
 def build(n=16):
     # 1. Mesh with tagged subdomains ("A" below, "B" above), sides and interface "S".
-    #    Any gmsh .msh file with physical names works too: skporo.fem.geometry.read_mesh(path).
+    #    Any gmsh .msh file with physical names works too: skporo.fem.mesh.read_mesh(path).
     mesh = stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 8e-3, 1e-2), n=n, names=("A", "B"))
 
     # 2. Materials per subdomain [SI units].
@@ -39,13 +61,8 @@ def build(n=16):
     # 3. The interface and its viscosity mu_S [Pa s/m]; m points from A into B.
     interfaces = {"S": InterfaceSpec(minus="A", plus="B", mu_S=1e4)}
 
-    # 4. Boundary conditions by tag. Untreated parts are traction-free (fluid and mixture).
-    def squeeze(X, Y, t, k):            # top displacement u_Y(t) [m]
-        return np.full(np.size(X), -1e-4 * min(t / 0.1, 1.0))
-
-    def squeeze_rate(X, Y, t, k):       # impermeable platen: v_Y = du_Y/dt [m/s]
-        return np.full(np.size(X), -1e-3 if t <= 0.1 else 0.0)
-
+    # 4. Boundary conditions by tag (the callbacks above). Untreated parts are
+    #    traction-free (fluid and mixture).
     dirichlet = [
         Dirichlet("u", ("bottom",), 0.0),                      # clamped
         Dirichlet("v", ("bottom",), 0.0, component=1),         # impermeable
@@ -56,33 +73,20 @@ def build(n=16):
 
     # 5. Body forces per unit current volume [N/m^3] (here gravity on each constituent,
     #    evaluated with the reference densities for simplicity).
-    def gravity_fluid(X, Y, t, k):
-        phi_f = 1 - materials[k].phi_Rs
-        return np.array([0 * X, -9.81 * materials[k].rho_f * phi_f + 0 * X])
-
-    def gravity_solid(X, Y, t, k):
-        return np.array([0 * X, -9.81 * materials[k].rho_s * materials[k].phi_Rs + 0 * X])
-
     return Problem(mesh, materials, interfaces, dirichlet=dirichlet,
-                   body_force_solid=gravity_solid, body_force_fluid=gravity_fluid)
+                   body_force_solid=gravity(materials, "rho_s", lambda m: m.phi_Rs),
+                   body_force_fluid=gravity(materials, "rho_f", lambda m: 1 - m.phi_Rs))
 
 
 def build_3d(n=4):
     """The same sample as a 1 cm block in 3D (``own_problem_3d.toml``): boxes stacked in
-    Y with the interface at Y = 5 mm, tetrahedra; every callback takes ``(X, Y, Z, t,
-    k)`` and vectors have three components. Conditions and loads as in :func:`build`,
-    with u_Z = 0 on the platen too."""
+    Y with the interface at Y = 5 mm, tetrahedra; the callbacks of :func:`build` (``x``
+    now ``(3, n)``, vectors with three components). Conditions and loads as in
+    :func:`build`, with u_Z = 0 on the platen too."""
     mesh = stacked_boxes(x=(0.0, 1e-2), y=(0.0, 5e-3, 1e-2), z=(0.0, 1e-2), n=n,
                          names=("A", "B"))
     base = build(n=2)
     materials = base.materials
-
-    def squeeze(X, Y, Z, t, k):
-        return np.full(np.size(X), -1e-4 * min(t / 0.1, 1.0))
-
-    def squeeze_rate(X, Y, Z, t, k):
-        return np.full(np.size(X), -1e-3 if t <= 0.1 else 0.0)
-
     dirichlet = [
         Dirichlet("u", ("bottom",), 0.0),
         Dirichlet("v", ("bottom",), 0.0, component=1),
@@ -92,15 +96,9 @@ def build_3d(n=4):
         Dirichlet("v", ("top",), squeeze_rate, component=1),
     ]
 
-    def gravity(rho, frac):
-        def force(X, Y, Z, t, k):
-            m = materials[k]
-            return np.array([0 * X, -9.81 * getattr(m, rho) * frac(m) + 0 * X, 0 * X])
-        return force
-
     return Problem(mesh, materials, base.interfaces, dirichlet=dirichlet,
-                   body_force_solid=gravity("rho_s", lambda m: m.phi_Rs),
-                   body_force_fluid=gravity("rho_f", lambda m: 1 - m.phi_Rs))
+                   body_force_solid=gravity(materials, "rho_s", lambda m: m.phi_Rs),
+                   body_force_fluid=gravity(materials, "rho_f", lambda m: 1 - m.phi_Rs))
 
 
 def main(quick=False):

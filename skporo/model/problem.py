@@ -1,4 +1,32 @@
-"""Problem definition: mesh, materials, interfaces, boundary and initial data (SI units)."""
+"""Problem definition: mesh, materials, interfaces, boundary and initial data (SI units).
+
+Data callbacks
+--------------
+Every callback that takes coordinates (Dirichlet values, tractions, body forces,
+``initial``, ``history``, ``iota_value``) takes them as **one array** ``x`` of shape
+``(dim, n)`` [m], ``dim`` the mesh's dimension (dolfinx's ``lambda x: ...``, scikit-fem's
+``w.x``), so one function serves a 2D and a 3D problem::
+
+    def squeeze(x, t, where):                 # u_Y on the top [m]
+        return np.full(x.shape[1], -1e-4 * min(t / 0.1, 1.0))
+
+    Dirichlet("u", ("top",), squeeze, component=1)
+
+The form with the coordinates split into separate arguments, ``f(X, Y, t, where)`` in 2D
+and ``f(X, Y, Z, t, where)`` in 3D (the only form before), is **kept working**: every
+callback written for it keeps its meaning, bit for bit, with no edit, run-file data
+(``skporo.runfile``'s ``DataField``) included. Which form a callback has is read from its
+signature (:func:`skporo.model.callbacks.form_of`): the split form takes ``dim - 1`` more
+positional arguments than the x form, in 2D and in 3D, so the two cannot be confused for a
+callable with named parameters; one that accepts the split form's count (``*args``
+included) is taken in the split form, one that accepts only the x form's count in the x
+form, and any other is refused by :meth:`Problem.check` with a ``ValueError`` naming the
+callback and both signatures. Kept rather than refused because refusing would break every
+existing script, test and study for no gain in safety (the detection is exact for named
+parameters); an x-form callable with ``*args`` marks itself with
+:func:`skporo.model.callbacks.x_form`. The mms ``case.source(key, X, Y, t, where)`` API is
+not a data callback and keeps its split form.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.materials import Material
+from . import callbacks
+from .materials import Material
 
 
 @dataclass
@@ -26,11 +55,10 @@ class InterfaceSpec:
 class Dirichlet:
     """Prescribed ``u`` (solid displacement [m]) or ``v`` (fluid velocity [m/s]) on tags.
 
-    ``value(X, Y, t, subdomain)`` (in 3D ``value(X, Y, Z, t, subdomain)``: every data
-    callback takes the coordinates first) returns ``(d, n)`` (or ``(n,)`` for one
-    component);
-    ``component`` is ``None`` (all), ``0`` (x), ``1`` (y) or, in 3D, ``2`` (z).
-    ``subdomains`` limits a ``v``
+    ``value(x, t, subdomain)``, ``x`` the ``n`` points ``(dim, n)`` [m] (or the split form
+    ``value(X, Y[, Z], t, subdomain)``, see the module docstring), returns ``(d, n)`` (or
+    ``(n,)`` for one component), or ``value`` is a number; ``component`` is ``None``
+    (all), ``0`` (x), ``1`` (y) or, in 3D, ``2`` (z). ``subdomains`` limits a ``v``
     condition to some subdomains (default: all adjacent)."""
 
     field: str
@@ -44,8 +72,9 @@ class Dirichlet:
 class Traction:
     """Natural condition on tags: the fluid's partial traction ``(-phi_f p I + T_f^v) n``
     (``kind="fluid"``) or the mixture's total traction ``(T_s + T_f) n`` (``"mixture"``),
-    per unit current area [Pa]. ``value(X, Y, t, subdomain)`` returns a traction ``(2, n)``
-    or a stress ``(2, 2, n)`` (then ``T n`` with the current normal). Zero by default."""
+    per unit current area [Pa]. ``value(x, t, subdomain)`` (``x (dim, n)`` [m], or the split
+    form) returns a traction ``(dim, n)`` or a stress ``(dim, dim, n)`` (then ``T n`` with
+    the current normal). Zero by default."""
 
     kind: str
     tags: tuple[str, ...]
@@ -58,7 +87,7 @@ class Problem:
 
     Parameters
     ----------
-    mesh : skfem.MeshTri
+    mesh : skfem.MeshTri, MeshTri2, MeshTet or MeshTet2
         Reference configuration with ``subdomains`` and ``boundaries`` tags [m].
     materials : dict
         Subdomain name -> :class:`Material`.
@@ -71,17 +100,20 @@ class Problem:
         Anything with ``source(key, X, Y, t, where)`` (an :class:`mms.Case`): volume and
         interface residual sources, added as body forces.
     body_force_solid, body_force_fluid : callable, optional
-        ``(X, Y, t, subdomain) -> (2, n)`` [N/m^3] per unit current volume.
+        ``(x, t, subdomain) -> (dim, n)`` [N/m^3] per unit current volume.
     initial : callable, optional
-        ``(field, X, Y, where) -> values`` for ``u_s``, ``v_f``, ``p``, ``iota`` at t = 0;
+        ``(field, x, where) -> values`` for ``u_s``, ``v_f``, ``p``, ``iota`` at t = 0;
         default: quiescent (zero).
     history : callable, optional
-        ``(field, X, Y, where, t) -> values`` (``u_s``, ``v_s``, ``v_f``, ``p``, ``iota``)
+        ``(field, x, where, t) -> values`` (``u_s``, ``v_s``, ``v_f``, ``p``, ``iota``)
         for ``t <= 0``: with it, BDF2 starts from the exact history at ``0`` and ``-dt``
         (manufactured solutions); without it the first step is BDF1.
     iota_value : callable, optional
-        ``(X, Y, t, interface) -> (n,)`` data for the multiplier dofs that are condensed
+        ``(x, t, interface) -> (n,)`` data for the multiplier dofs that are condensed
         (interface end points on a Dirichlet boundary of ``v``); default zero.
+
+    In every callback ``x`` is the points ``(dim, n)`` [m]; the split form (``X, Y[, Z]``
+    in place of ``x``) works too (module docstring).
     rigid_skeleton : bool
         Prescribe ``u_s = 0`` everywhere (a rigid porous skeleton; `subsec: A classic
         problem`). Required when a subdomain is a pure fluid (``phi_Rs = 0``), whose
@@ -353,7 +385,7 @@ class Problem:
                     P = _facet_points(mesh, sel)
                     _probe(f"Dirichlet value of {bc.field!r} on {tag!r}"
                            + ("" if k is None else f" (subdomain {k!r})"),
-                           lambda P, k=k, bc=bc: bc.value(*P, 0.0, k), P,
+                           lambda P, k=k, bc=bc: callbacks.value(bc.value, P, 0.0, k), P,
                            ("", "n", "2n"))
         for bc in self.tractions:
             if bc.value is None:
@@ -365,7 +397,7 @@ class Problem:
                     sel = facets[owner[mesh.f2t[0, facets]] == names.index(k)]
                     P = _facet_points(mesh, sel)
                     _probe(f"{bc.kind} traction on {tag!r} (subdomain {k!r})",
-                           lambda P, k=k, bc=bc: bc.value(*P, 0.0, k), P,
+                           lambda P, k=k, bc=bc: callbacks.value(bc.value, P, 0.0, k), P,
                            ("2n", "22n"))
         for name in ("body_force_solid", "body_force_fluid"):
             fun = getattr(self, name)
@@ -376,7 +408,8 @@ class Problem:
             for k, els in mesh.subdomains.items():
                 P = _element_points(mesh, els)
                 _probe(f"{name} in subdomain {k!r}",
-                       lambda P, k=k, fun=fun: fun(*P, 0.0, k), P, ("2n",))
+                       lambda P, k=k, fun=fun: callbacks.value(fun, P, 0.0, k), P,
+                       ("2n",))
         for name in ("initial", "history", "iota_value"):
             if getattr(self, name) is not None and not callable(getattr(self, name)):
                 raise ValueError(f"{name} must be a callable or None, "
@@ -387,8 +420,8 @@ class Problem:
 
             def call(key, P, where, fun=fun, name=name):
                 if name == "history":
-                    return fun(key, *P, where, 0.0)
-                return fun(key, *P, where)
+                    return callbacks.history(fun, key, P, where, 0.0)
+                return callbacks.initial(fun, key, P, where)
 
             allpts = _element_points(mesh, np.arange(mesh.nelements))
             _probe(f"{name} value of 'u_s'", lambda P: call("u_s", P, None), allpts,
@@ -415,7 +448,8 @@ class Problem:
                 if facets.size:
                     P = _facet_points(mesh, facets)
                     _probe(f"iota_value on interface {s!r}",
-                           lambda P, s=s: self.iota_value(*P, 0.0, s), P, ("", "n"))
+                           lambda P, s=s: callbacks.value(self.iota_value, P, 0.0, s), P,
+                           ("", "n"))
 
 
 def _spread(items, k=5):
@@ -466,6 +500,8 @@ def _probe(what, fun, P, shapes):
     try:
         with np.errstate(all="ignore"):
             val = np.asarray(fun(P))
+    except callbacks.CallbackFormError as exc:
+        raise ValueError(f"{what}: {exc}") from None
     except Exception as exc:   # noqa: BLE001 - any failure of user code is reported
         raise ValueError(f"{what} raised {type(exc).__name__} at t = 0: {exc}") from None
     if val.dtype.kind not in "biuf":

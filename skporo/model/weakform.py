@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import check_finite
 from ..fem.assembly import Term
 from ..fem.discretization import INTERFACE_ROLES, VOLUME_ROLES
-from . import equations, kernels
+from . import callbacks, equations, kernels
 
 #: The coefficient bag of each kind of domain: key -> meaning [unit].
 COEFFICIENTS = {
@@ -147,7 +147,7 @@ class WeakForm:
             if fun is None:
                 out[name] = 0.0
                 continue
-            val = np.asarray(fun(*X, t, k))
+            val = np.asarray(callbacks.value(fun, X, t, k))
             check_finite(val, f"{label} in subdomain {k!r}", t, *X)
             out[name] = val.reshape(dom.x.shape)
         return out
@@ -245,7 +245,7 @@ class WeakForm:
             if bc is None or bc.value is None:
                 return np.zeros(dom.x.shape)
             X = _coordinates(dom)
-            val = np.asarray(bc.value(*X, t, k))
+            val = np.asarray(callbacks.value(bc.value, X, t, k))
             check_finite(val, f"{bc.kind} traction on {', '.join(map(repr, bc.tags))} "
                          f"(subdomain {k!r})", t, *X)
             return val.reshape(val.shape[:-1] + dom.dx.shape)

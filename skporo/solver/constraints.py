@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import DataError, check_finite
+from ..model import callbacks
 from ..model.problem import Dirichlet
 
 
@@ -90,7 +91,7 @@ class Constraints:
         value raises :class:`DataError` naming the condition and its tag."""
         for dofs, locs, comps, bc, k in self._bcs:
             if callable(bc.value):
-                val = np.asarray(bc.value(*locs, t, k), dtype=float)
+                val = np.asarray(callbacks.value(bc.value, locs, t, k), dtype=float)
                 if val.ndim == 2:
                     val = val[comps, np.arange(comps.size)]
             else:
@@ -103,7 +104,7 @@ class Constraints:
             if fun is None:
                 x[dofs] = 0.0
                 continue
-            val = np.asarray(fun(*p, t, s), dtype=float)
+            val = np.asarray(callbacks.value(fun, p, t, s), dtype=float)
             check_finite(val, f"iota_value on interface {s!r}", t, *p)
             x[dofs] = val
         return x

@@ -12,6 +12,7 @@ import hashlib
 
 import numpy as np
 
+from ..model import callbacks
 from ..model.materials import NUMBERS
 from ..model.problem import _element_points, _facet_points
 
@@ -64,7 +65,7 @@ def problem_hash(solver, dt) -> str:
         P = _element_points(mesh, els)
         for fun in (pb.body_force_solid, pb.body_force_fluid):
             if fun is not None:
-                add("body force", k, np.asarray(fun(*P, t, k), dtype=float))
+                add("body force", k, np.asarray(callbacks.value(fun, P, t, k), dtype=float))
         src = pb.sources
         if src is not None:
             keys = ("mixture_momentum", "fluid_momentum", "mass")
@@ -80,5 +81,6 @@ def problem_hash(solver, dt) -> str:
             for k in np.unique(solver.disc.owner[mesh.f2t[0, f]]):
                 sub = solver.disc.subdomains[k]
                 P = _facet_points(mesh, f[solver.disc.owner[mesh.f2t[0, f]] == k])
-                add("traction data", tag, sub, np.asarray(bc.value(*P, t, sub), dtype=float))
+                add("traction data", tag, sub,
+                    np.asarray(callbacks.value(bc.value, P, t, sub), dtype=float))
     return h.hexdigest()

@@ -23,6 +23,7 @@ from ..fem.discretization import MMS_KEYS, Discretization
 from ..fem.linsolve import make_solver
 from ..fem.tensors import det
 from ..memory import trim_heap
+from ..model import callbacks
 from ..model.kinematics import deformation_gradient
 from ..model.weakform import WeakForm
 from ..parallel.mpi import resolve_backend
@@ -192,11 +193,15 @@ class Solver:
 
     # -- initial state ------------------------------------------------------------------
     def _initial_data(self, t):
-        """``(function(key, X, Y[, Z], where), word)`` giving the data at ``t <= 0``."""
+        """``(function(key, x, where), word)`` giving the data at ``t <= 0`` at the points
+        ``x`` (``(dim, n)`` [m]), or ``(None, "initial")`` without data."""
         pb = self.problem
         if pb.history is not None:
-            return (lambda key, *args: pb.history(key, *args, t)), "history"
-        return pb.initial, "initial"
+            return (lambda key, x, where: callbacks.history(pb.history, key, x, where, t)), \
+                "history"
+        if pb.initial is None:
+            return None, "initial"
+        return (lambda key, x, where: callbacks.initial(pb.initial, key, x, where)), "initial"
 
     def initial_state(self, t=0.0):
         """Global vector from ``problem.initial`` (t = 0) or ``problem.history`` (t <= 0)."""
@@ -209,7 +214,7 @@ class Solver:
             kind, where = L.parse(name)
             key = MMS_KEYS[kind]
             g, locs, comps = self.disc.doflocs(name)
-            val = np.asarray(init(key, *locs, where), dtype=float)
+            val = np.asarray(init(key, locs, where), dtype=float)
             x[g] = val[comps, np.arange(comps.size)] if val.ndim == 2 else val
             check_finite(x[g], f"{word} value of {key!r} for block {name!r}", t, *locs)
         return x
@@ -221,7 +226,7 @@ class Solver:
         if init is None:
             return vs
         g, locs, comps = self.disc.doflocs(self.layout.DISPLACEMENT)
-        val = init("v_s", *locs, None)
+        val = init("v_s", locs, None)
         vs[g] = np.asarray(val, dtype=float)[comps, np.arange(comps.size)]
         check_finite(vs[g], f"{word} value of 'v_s'", t, *locs)
         return vs

@@ -24,7 +24,9 @@ their amplitude fell only as h^1.5 under isotropic refinement and sat in ``p+``;
 removes them).
 
 Entry points, as in every study module: :func:`problem` (= :func:`inclusion_problem`),
-:func:`run` (= :func:`sweep`), :func:`plot` (= :func:`plot_sweep`).
+:func:`run` (= :func:`sweep`), :func:`plot` (= :func:`plot_sweep`). The conditions are
+written once for both dimensions (:func:`problem_on`, the dimension read from the mesh);
+the 3D study, :mod:`skporo.studies.inclusion3d`, puts them on a ball in a cube.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import time
 
 import numpy as np
 
-from ..fem.geometry import inclusion_mesh
+from ..fem.mesh import inclusion_mesh
 from ..model.materials import Material
 from ..model.problem import Dirichlet, InterfaceSpec, Problem
 from ..post.results import jump_norms
@@ -47,40 +49,67 @@ T_O = 1.0     # [s]
 H_CIRCLE = L / 128   # default mesh size along the interface [m]
 LAYER = (1.5e-4, 1e-5)   # default boundary-layer ring: thickness, first cell [m]
 
+#: The pins that remove the rigid motions the conditions leave (2D: the translation in X;
+#: 3D: those in X and Z and the rotation about Y), by dimension: tag -> (the point of the
+#: bottom, its coordinates other than Y [m], whose nearest bottom facet the tag holds; the
+#: displacement components fixed there).
+PINS = {2: {"pin": ((L / 2,), (0,))},
+        3: {"pin": ((L / 2, L / 2), (0, 2)), "pin2": ((L / 2, L / 4), (0,))}}
+
+
+def _top_u(x, t, where):
+    """Top displacement ``u_Y = u_o (t / t_o)^2`` [m]."""
+    return np.full(x.shape[1], U_O * (t / T_O) ** 2)
+
+
+def _top_v(x, t, where):
+    """Top fluid velocity ``v_Y = d u_Y / dt`` [m/s] (impermeable)."""
+    return np.full(x.shape[1], 2 * U_O * t / T_O**2)
+
+
+def problem_on(mesh, mu_S: float, permeability_factor: float = 100.0) -> Problem:
+    """The inclusion problem (module docstring) on an inclusion mesh in 2D or 3D
+    (subdomains ``A`` outside, ``B`` inside, interface ``S``, boundaries ``bottom``,
+    ``top`` and the lateral sides), for interface viscosity ``mu_S`` [Pa s/m]: the mesh
+    gets the tags of :data:`PINS` for its dimension."""
+    if not mu_S >= 0:
+        raise ValueError(f"mu_S = {mu_S} must be >= 0")
+    bottom = np.asarray(mesh.boundaries["bottom"])
+    mid = mesh.p[:, mesh.facets[:, bottom]].mean(axis=1)
+    across = [i for i in range(mesh.dim()) if i != 1]       # the coordinates other than Y
+    pins = PINS[mesh.dim()]
+
+    def nearest(point):
+        d2 = sum((mid[i] - c) ** 2 for i, c in zip(across, point, strict=True))
+        return bottom[[np.argmin(d2)]]
+
+    mesh = mesh.with_boundaries({tag: nearest(point) for tag, (point, _) in pins.items()})
+    mats = {"A": Material(phi_Rs=0.4, kappa_s=1e-9 * permeability_factor, mu_Re=1e3),
+            "B": Material(phi_Rs=0.8, kappa_s=1e-11 * permeability_factor, mu_Re=1e4)}
+    return Problem(
+        mesh, mats, {"S": InterfaceSpec("A", "B", mu_S)},
+        dirichlet=[Dirichlet("u", ("bottom",), 0.0, component=1),
+                   Dirichlet("u", ("top",), _top_u, component=1),
+                   *[Dirichlet("u", (tag,), 0.0, component=c)
+                     for tag, (_, comps) in pins.items() for c in comps],
+                   Dirichlet("v", ("bottom",), 0.0, component=1),
+                   Dirichlet("v", ("top",), _top_v, component=1)],
+    )
+
 
 def inclusion_problem(mu_S: float, h: float = L / 16, permeability_factor: float = 100.0,
                       mesh=None, h_circle: float | None = H_CIRCLE, layer=LAYER,
                       order: int = 1) -> Problem:
-    """The inclusion problem for interface viscosity ``mu_S`` [Pa s/m], mesh size ``h`` [m]
-    away from the interface and ``h_circle`` [m] along it (``None``: uniform ``h``), a
+    """The 2D inclusion problem for interface viscosity ``mu_S`` [Pa s/m], mesh size ``h``
+    [m] away from the interface and ``h_circle`` [m] along it (``None``: uniform ``h``), a
     boundary-layer ring ``layer = (thickness, first)`` [m] or None, and straight-sided
-    (``order=1``) or curved isoparametric (``order=2``) triangles."""
+    (``order=1``) or curved isoparametric (``order=2``) triangles (:func:`problem_on`
+    of the mesh, built here unless ``mesh`` is given)."""
     if not mu_S >= 0:
         raise ValueError(f"mu_S = {mu_S} must be >= 0")
     if mesh is None:
         mesh = inclusion_mesh(L=L, h=h, h_circle=h_circle, layer=layer, order=order)
-    # pin: the bottom facet nearest the bottom midpoint
-    bottom = mesh.boundaries["bottom"]
-    mid = mesh.p[:, mesh.facets[:, bottom]].mean(axis=1)
-    pin = bottom[[np.argmin(np.abs(mid[0] - L / 2))]]
-    mesh = mesh.with_boundaries({"pin": pin})
-    mats = {"A": Material(phi_Rs=0.4, kappa_s=1e-9 * permeability_factor, mu_Re=1e3),
-            "B": Material(phi_Rs=0.8, kappa_s=1e-11 * permeability_factor, mu_Re=1e4)}
-
-    def top_u(X, Y, t, k):
-        return np.full(np.size(X), U_O * (t / T_O) ** 2)
-
-    def top_v(X, Y, t, k):
-        return np.full(np.size(X), 2 * U_O * t / T_O**2)
-
-    return Problem(
-        mesh, mats, {"S": InterfaceSpec("A", "B", mu_S)},
-        dirichlet=[Dirichlet("u", ("bottom",), 0.0, component=1),
-                   Dirichlet("u", ("top",), top_u, component=1),
-                   Dirichlet("u", ("pin",), 0.0, component=0),
-                   Dirichlet("v", ("bottom",), 0.0, component=1),
-                   Dirichlet("v", ("top",), top_v, component=1)],
-    )
+    return problem_on(mesh, mu_S, permeability_factor)
 
 
 def inclusion_time_options(time_options, t_end: float) -> dict:

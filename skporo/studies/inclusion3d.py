@@ -12,61 +12,36 @@ Parameters and conditions as in 2D, the Z faces joining the X faces as lateral s
   the bottom facet nearest ``(L/2, 0, L/4)``;
 * quiescent start, BDF2 to ``t_end``.
 
-The sphere is represented by flat triangles (gmsh, :func:`skporo.fem.geometry3d.
-sphere_inclusion_mesh`); no boundary-layer ring (the 2D study's ring has no 3D twin
-here), so the pressure jump carries the mesh-scale wiggles the 2D study measured without
-it. The message to reproduce is the 2D one: the tangential jump of the filtration
-velocity falls with ``mu_S`` over decades, the pressure jump does not vanish.
+The conditions are those of the 2D study, written once for both dimensions
+(:func:`skporo.studies.inclusion.problem_on`). The sphere is represented by flat
+triangles (gmsh, :func:`skporo.fem.mesh.sphere_inclusion_mesh`); no boundary-layer ring
+(the 2D study's ring has no 3D twin here), so the pressure jump carries the mesh-scale
+wiggles the 2D study measured without it. The message to reproduce is the 2D one: the
+tangential jump of the filtration velocity falls with ``mu_S`` over decades, the pressure
+jump does not vanish.
 """
 
 from __future__ import annotations
 
 import time
 
-import numpy as np
-
-from ..fem.geometry3d import sphere_inclusion_mesh
-from ..model.materials import Material
-from ..model.problem import Dirichlet, InterfaceSpec, Problem
+from ..fem.mesh import sphere_inclusion_mesh
+from ..model.problem import Problem
 from ..post.results import interface_jump_norms
 from ..solver import Solver, SolverOptions
-from .inclusion import T_O, U_O, L
+from .inclusion import L, problem_on
 
 
 def sphere_problem(mu_S: float, h: float = L / 6, h_sphere: float | None = L / 12,
                    mesh=None, permeability_factor: float = 100.0) -> Problem:
     """The 3D inclusion problem for interface viscosity ``mu_S`` [Pa s/m], mesh size ``h``
-    [m] away from the sphere and ``h_sphere`` [m] on it."""
+    [m] away from the sphere and ``h_sphere`` [m] on it (:func:`problem_on` of the
+    mesh, built here unless ``mesh`` is given)."""
     if not mu_S >= 0:
         raise ValueError(f"mu_S = {mu_S} must be >= 0")
     if mesh is None:
         mesh = sphere_inclusion_mesh(L=L, h=h, h_sphere=h_sphere)
-    bottom = np.asarray(mesh.boundaries["bottom"])
-    mid = mesh.p[:, mesh.facets[:, bottom]].mean(axis=1)
-
-    def nearest(z):
-        return bottom[[np.argmin((mid[0] - L / 2) ** 2 + (mid[2] - z) ** 2)]]
-
-    mesh = mesh.with_boundaries({"pin": nearest(L / 2), "pin2": nearest(L / 4)})
-    mats = {"A": Material(phi_Rs=0.4, kappa_s=1e-9 * permeability_factor, mu_Re=1e3),
-            "B": Material(phi_Rs=0.8, kappa_s=1e-11 * permeability_factor, mu_Re=1e4)}
-
-    def top_u(X, Y, Z, t, k):
-        return np.full(np.size(X), U_O * (t / T_O) ** 2)
-
-    def top_v(X, Y, Z, t, k):
-        return np.full(np.size(X), 2 * U_O * t / T_O**2)
-
-    return Problem(
-        mesh, mats, {"S": InterfaceSpec("A", "B", mu_S)},
-        dirichlet=[Dirichlet("u", ("bottom",), 0.0, component=1),
-                   Dirichlet("u", ("top",), top_u, component=1),
-                   Dirichlet("u", ("pin",), 0.0, component=0),
-                   Dirichlet("u", ("pin",), 0.0, component=2),
-                   Dirichlet("u", ("pin2",), 0.0, component=0),
-                   Dirichlet("v", ("bottom",), 0.0, component=1),
-                   Dirichlet("v", ("top",), top_v, component=1)],
-    )
+    return problem_on(mesh, mu_S, permeability_factor)
 
 
 def sphere_jump_norms(solver, x, vs) -> dict:
