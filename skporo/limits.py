@@ -225,7 +225,7 @@ def inclusion_elements(L=1e-2, radius=None, h=None, h_circle=None, layer=None) -
     ring = 0.0
     if layer is not None:
         thick, first = layer
-        ratio = 1.25   # skporo.fem.geometry._progression
+        ratio = 1.25   # skporo.fem.mesh.gmsh._progression
         rows = math.log1p((ratio - 1) * thick / first) / math.log(ratio)
         ring = 2 * 2 * (2 * math.pi * R / hc) * rows
     return area / TRIANGLE_AREA + ring

@@ -133,9 +133,9 @@ def test_x_form_gives_the_split_form_solution(dim, data):
 
 
 def test_the_form_is_read_from_the_signature():
-    """x form: exactly the x form's positional arguments; split form: the split form's
-    (``*args`` included: what such callables meant before), in 2D and 3D; marks override
-    the signature; anything else is refused."""
+    """x form: the x form's positional arguments; split form: the split form's (``*args``
+    included: what such callables meant before) or a second coordinate named ``Y``, in 2D
+    and 3D; marks override the signature; anything else is refused."""
     form = callbacks.form_of
     for dim in (2, 3):
         assert form(lambda x, t, k: 0, "value", dim) == "x"
@@ -149,8 +149,12 @@ def test_the_form_is_read_from_the_signature():
     assert form(lambda X, Y, Z, t, k: 0, "value", 3) == "split"
     assert form(lambda key, X, Y, w: 0, "initial", 2) == "split"
     assert form(lambda key, X, Y, Z, w, t: 0, "history", 3) == "split"
+    # a split-form callback a parameter short stays one (its call fails as before)
+    assert form(lambda X, Y, t: 0, "value", 2) == "split"
+    assert form(lambda key, X, y, where: 0, "history", 3) == "split"
+    assert form(lambda X, Y, t, k: 0, "value", 3) == "split"   # 2D on a 3D mesh: as before
     with pytest.raises(callbacks.CallbackFormError, match="neither 3 .* nor 5"):
-        form(lambda X, Y, t, k: 0, "value", 3)          # a 2D split callback on a 3D mesh
+        form(lambda a, b, c, d: 0, "value", 3)
     with pytest.raises(callbacks.CallbackFormError, match="neither"):
         form(lambda x, t: 0, "value", 2)
 

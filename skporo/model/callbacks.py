@@ -14,8 +14,10 @@ callbacks written before the x form; it keeps working. Which form a callback has
 from its signature (:func:`form_of`): in every kind the split form takes ``dim - 1`` more
 positional arguments than the x form, so a callable that can be called with the split
 form's count is taken in the split form (everything written before keeps its meaning,
-``*args`` callables included), one that can be called only with the x form's count in the
-x form, anything else is refused naming the callback. A callable whose signature cannot
+``*args`` callables included), and so is one whose parameter after the coordinates' place
+is named ``Y`` (a split-form callback a parameter short fails as it did before); one that
+can be called with the x form's count is taken in the x form; anything else is refused
+naming the callback. A callable whose signature cannot
 tell (an x-form callable with ``*args``) marks itself with :func:`x_form`.
 """
 
@@ -81,7 +83,8 @@ def form_of(fun, kind, dim) -> str:
     :data:`KINDS`) takes the coordinates of a ``dim``-dimensional mesh. Marked
     (:func:`x_form`, :func:`split_form`): as marked; else the split form if ``fun`` can be
     called with the split form's number of positional arguments (or its signature cannot
-    be read), the x form if only with the x form's. :class:`CallbackFormError` otherwise."""
+    be read) or names its second coordinate ``Y`` (:func:`_spells_split`), the x form if it
+    can be called with the x form's. :class:`CallbackFormError` otherwise."""
     marked = getattr(fun, "data_form", None)
     if marked in (X_FORM, SPLIT_FORM):
         return marked
@@ -91,7 +94,7 @@ def form_of(fun, kind, dim) -> str:
         sig = inspect.signature(fun)
     except (TypeError, ValueError):   # builtins and other callables without a signature
         return SPLIT_FORM
-    if _accepts(sig, n_split):
+    if _accepts(sig, n_split) or _spells_split(sig, kind):
         return SPLIT_FORM
     if _accepts(sig, n_x):
         return X_FORM
@@ -101,6 +104,16 @@ def form_of(fun, kind, dim) -> str:
         f"the callback {_name(fun)}{sig} takes neither {n_x} positional arguments "
         f"{SIGNATURES[kind]} (x the coordinates, an array ({dim}, n) [m]) nor {n_split} "
         f"{split} (the coordinates split)")
+
+
+def _spells_split(sig, kind):
+    """Whether the parameter after the coordinates' place is named ``Y`` (or ``y``): a
+    split-form callback (``f(X, Y, t)``, a parameter short, fails when called as it did
+    before rather than being read as ``f(x, t, where)``)."""
+    names = [p.name for p in sig.parameters.values()
+             if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    pos = KINDS[kind][0]
+    return len(names) > pos + 1 and names[pos + 1] in ("Y", "y")
 
 
 def _name(fun):

@@ -16,16 +16,17 @@ The form with the coordinates split into separate arguments, ``f(X, Y, t, where)
 and ``f(X, Y, Z, t, where)`` in 3D (the only form before), is **kept working**: every
 callback written for it keeps its meaning, bit for bit, with no edit, run-file data
 (``skporo.runfile``'s ``DataField``) included. Which form a callback has is read from its
-signature (:func:`skporo.model.callbacks.form_of`): the split form takes ``dim - 1`` more
-positional arguments than the x form, in 2D and in 3D, so the two cannot be confused for a
-callable with named parameters; one that accepts the split form's count (``*args``
-included) is taken in the split form, one that accepts only the x form's count in the x
-form, and any other is refused by :meth:`Problem.check` with a ``ValueError`` naming the
-callback and both signatures. Kept rather than refused because refusing would break every
-existing script, test and study for no gain in safety (the detection is exact for named
-parameters); an x-form callable with ``*args`` marks itself with
-:func:`skporo.model.callbacks.x_form`. The mms ``case.source(key, X, Y, t, where)`` API is
-not a data callback and keeps its split form.
+signature (:func:`skporo.model.callbacks.form_of`), since the split form takes ``dim - 1``
+more positional arguments than the x form, in 2D and in 3D: a callable that accepts the
+split form's count (``*args`` included), or names the parameter after its first
+coordinate ``Y`` (a split-form callback a parameter short, which then fails as before), is
+taken in the split form; one that accepts the x form's count in the x form; any other is
+refused by :meth:`Problem.check` with a ``ValueError`` naming the callback and both
+signatures. Kept rather than refused because refusing would break every existing script,
+test, study and run file for no gain in safety (the count tells the forms apart); an
+x-form callable with ``*args`` marks itself with :func:`skporo.model.callbacks.x_form`.
+The mms ``case.source(key, X, Y, t, where)`` API is not a data callback and keeps its
+split form.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ _CLASSES = {(2, 1): "MeshTri", (2, 2): "MeshTri2", (3, 1): "MeshTet", (3, 2): "M
 _WORDS = {2: ("curve", "lines"), 3: ("surface", "planes")}
 
 
-def bend_interfaces(mesh, y, curves, order=2, *, _name="bend_interfaces"):
+def bend_interfaces(mesh, y, curves, order=2):
     """Move the interfaces ``Y = y[j]`` of a stacked mesh onto graphs, in 2D or 3D.
 
     Every node of subdomain ``j`` (between ``y[j]`` and ``y[j+1]``) moves in ``Y`` by the
@@ -51,23 +51,7 @@ def bend_interfaces(mesh, y, curves, order=2, *, _name="bend_interfaces"):
     the Jacobian of the quadratic map changes sign in an element (a graph too steep for
     the mesh).
     """
-    import skfem
-
-    dim = mesh.dim()
-    word = _WORDS[dim][0]
-    y = np.asarray(y, dtype=float)
-    if len(curves) != len(y) - 2:
-        raise ValueError(f"{_name}: {len(curves)} {word}s for {len(y) - 2} interfaces")
-    if order not in (1, 2):
-        raise ValueError(f"{_name}: order = {order} must be 1 or 2")
-    cls = {o: getattr(skfem, _CLASSES[dim, o]) for o in (1, 2)}
-    pts = np.array(cls[2].from_mesh(mesh).doflocs if order == 2 else mesh.p, dtype=float)
-    pts[1] = _blend(pts, y, _graphs(pts, y, curves, _name, dim), _name)
-    kw = {"_boundaries": mesh.boundaries, "_subdomains": mesh.subdomains, "sort_t": False}
-    bent = cls[order](pts, mesh.t, **kw)
-    if order == 2:
-        _check_folds(bent, _name)
-    return bent
+    return _bend(mesh, y, curves, order, "bend_interfaces")
 
 
 def bend_interfaces_3d(mesh, y, surfaces, order=2):
@@ -77,7 +61,28 @@ def bend_interfaces_3d(mesh, y, surfaces, order=2):
     if mesh.dim() != 3:
         raise ValueError("bend_interfaces_3d: needs a tetrahedral mesh (stacked_boxes); "
                          "use bend_interfaces for triangles")
-    return bend_interfaces(mesh, y, surfaces, order, _name="bend_interfaces_3d")
+    return _bend(mesh, y, surfaces, order, "bend_interfaces_3d")
+
+
+def _bend(mesh, y, curves, order, name):
+    """:func:`bend_interfaces`, its messages naming ``name``."""
+    import skfem
+
+    dim = mesh.dim()
+    word = _WORDS[dim][0]
+    y = np.asarray(y, dtype=float)
+    if len(curves) != len(y) - 2:
+        raise ValueError(f"{name}: {len(curves)} {word}s for {len(y) - 2} interfaces")
+    if order not in (1, 2):
+        raise ValueError(f"{name}: order = {order} must be 1 or 2")
+    cls = {o: getattr(skfem, _CLASSES[dim, o]) for o in (1, 2)}
+    pts = np.array(cls[2].from_mesh(mesh).doflocs if order == 2 else mesh.p, dtype=float)
+    pts[1] = _blend(pts, y, _graphs(pts, y, curves, name, dim), name)
+    kw = {"_boundaries": mesh.boundaries, "_subdomains": mesh.subdomains, "sort_t": False}
+    bent = cls[order](pts, mesh.t, **kw)
+    if order == 2:
+        _check_folds(bent, name)
+    return bent
 
 
 def _strips(Y, y):
