@@ -10,6 +10,7 @@ are built once. Fields defined on part of the mesh get a compact dof numbering;
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sps
@@ -24,6 +25,15 @@ from skfem import (
     InteriorFacetBasis,
 )
 
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Iterator
+    from typing import Any
+
+    from numpy.typing import ArrayLike
+    from skfem import Element, Mesh
+
+    from ..typing import Array, BoolArray, IntArray, Values
+
 
 @dataclass
 class Field:
@@ -31,8 +41,8 @@ class Field:
     of ``element`` (``-1`` if the dof is not part of this field)."""
 
     name: str
-    element: object
-    compact: np.ndarray
+    element: Element
+    compact: IntArray
     offset: int = 0
 
     @property
@@ -121,13 +131,13 @@ class Layout:
         f = self.fields[name]
         return slice(f.offset, f.offset + f.n)
 
-    def global_dofs(self, name: str, full_dofs) -> np.ndarray:
+    def global_dofs(self, name: str, full_dofs: ArrayLike) -> IntArray:
         """Global indices of full-mesh dofs of field ``name`` (``-1`` where absent)."""
         f = self.fields[name]
         c = f.compact[np.asarray(full_dofs)]
         return np.where(c >= 0, c + f.offset, -1)
 
-    def split(self, x) -> dict[str, np.ndarray]:
+    def split(self, x: Array) -> dict[str, Array]:
         return {n: x[self.slice(n)] for n in self.fields}
 
 
@@ -151,7 +161,7 @@ class BasisData:
     components: np.ndarray | None = None
 
     @classmethod
-    def of(cls, basis, ncomp: int, dense: bool = True) -> BasisData:
+    def of(cls, basis: Basis, ncomp: int, dense: bool = True) -> BasisData:
         val = np.array([np.asarray(b[0]) if ncomp > 1 else np.asarray(b[0])[None]
                         for b in basis.basis])
         grad = np.array([b[0].grad if ncomp > 1 else b[0].grad[None] for b in basis.basis])
@@ -163,7 +173,7 @@ class BasisData:
             data._keep_dense(val, grad)
         return data
 
-    def _keep_dense(self, val, grad):
+    def _keep_dense(self, val: Array, grad: Array) -> None:
         """Keep the local basis values compactly: each local function of a vector field
         has one nonzero component (:attr:`components`), and the values at the
         quadrature points are the same on every element when the basis is the
@@ -195,8 +205,8 @@ class Trace:
     ncomp, dim, ne, nq)``, which the Jacobian's element blocks need, are kept (compactly,
     :meth:`local` expands them on some elements) only if built with ``dense=True``."""
 
-    def __init__(self, field: str, gmap: np.ndarray, dofs: np.ndarray, data: BasisData,
-                 size: int):
+    def __init__(self, field: str, gmap: IntArray, dofs: IntArray, data: BasisData,
+                 size: int) -> None:
         self.field, self.gmap, self.dofs, self.data = field, gmap, dofs, data
         self.size = size
         valid = gmap >= 0
@@ -205,8 +215,8 @@ class Trace:
         self._put = (np.nonzero(valid)[0], gmap[valid]) if self._valid is not None else None
 
     @classmethod
-    def from_basis(cls, basis, fld: Field, layout: Layout, dense: bool = True,
-                   shared: dict | None = None) -> Trace:
+    def from_basis(cls, basis: Basis, fld: Field, layout: Layout, dense: bool = True,
+                   shared: dict[Any, BasisData] | None = None) -> Trace:
         """The trace of field ``fld`` on ``basis``; traces built with the same
         ``shared`` dict share the :class:`BasisData` of one basis object."""
         key = (id(basis), fld.ncomp, dense)
@@ -219,19 +229,19 @@ class Trace:
                    layout.global_dofs(fld.name, basis.element_dofs), data, layout.size)
 
     @property
-    def val_shape(self):
+    def val_shape(self) -> tuple[int, ...]:
         return self.data.val_shape
 
     @property
-    def grad_shape(self):
+    def grad_shape(self) -> tuple[int, ...]:
         return self.data.grad_shape
 
-    def local(self, cells=slice(None)):
+    def local(self, cells: slice | IntArray = slice(None)) -> tuple[Array, Array]:
         """The dense local basis values ``val (nloc, ncomp, nc, nq)`` and reference
         gradients ``grad (nloc, ncomp, dim, nc, nq)`` on the elements ``cells`` (the
         Jacobian's element blocks need them; built with ``dense=True`` only)."""
         d = self.data
-        if d.basis_grads is None:
+        if d.basis_grads is None or d.basis_values is None:   # (set together)
             raise ValueError(f"trace of {self.field!r} was built without dense values")
         g = d.basis_grads[..., cells, :]
         v = d.basis_values
@@ -247,16 +257,16 @@ class Trace:
         return val, grad
 
     @property
-    def val(self):
+    def val(self) -> Array:
         """Dense basis values ``(nloc, ncomp, ne, nq)`` on every element."""
         return self.local()[0]
 
     @property
-    def grad(self):
+    def grad(self) -> Array:
         """Dense reference gradients ``(nloc, ncomp, dim, ne, nq)`` on every element."""
         return self.local()[1]
 
-    def evaluate(self, x):
+    def evaluate(self, x: Values) -> tuple[Values, Values]:
         """Value ``(ncomp, ne, nq)`` and reference gradient ``(ncomp, dim, ne, nq)`` of
         the global vector ``x`` (real or complex)."""
         xb = x[self._take]
@@ -265,7 +275,7 @@ class Trace:
         d = self.data
         return ((d.value_op @ xb).reshape(d.val_shape), (d.grad_op @ xb).reshape(d.grad_shape))
 
-    def project(self, cval, cgrad, dx):
+    def project(self, cval: Values | None, cgrad: Values | None, dx: Array) -> Array:
         """``sum_q dx (cval . phi_i + cgrad : Grad phi_i)`` for every global dof ``i``
         (the real part; a vector of the global size)."""
         d = self.data
@@ -280,11 +290,11 @@ class Trace:
         if self._put is None:
             full[self.gmap] = out
         else:
-            full[self._put[1]] = out[self._put[0]]
+            full[self._put[1]] = out[self._put[0]]  # type: ignore[index]  # a term has cval or cgrad
         return full
 
 
-def _operator(phi, dofs, size):
+def _operator(phi: Array, dofs: IntArray, size: int) -> sps.csr_matrix:
     """CSR of shape ``(prod(phi.shape[1:]), size)`` with ``op @ x = sum_j x[dofs[j, e]]
     phi[j, ..., e, q]`` (entries where ``dofs < 0`` or ``phi == 0`` left out)."""
     nloc = phi.shape[0]
@@ -323,7 +333,7 @@ P2V = ElementVector(ElementTriP2())
 P1 = ElementTriP1()
 
 
-def elements(mesh):
+def elements(mesh: Mesh) -> tuple[Element, Element]:
     """``(P2 vector, P1)`` elements of the mesh's cells: triangles in 2D, tetrahedra in
     3D (one code path otherwise; the dimension is the mesh's)."""
     if mesh.dim() == 3:
@@ -331,7 +341,7 @@ def elements(mesh):
     return P2V, P1
 
 
-def _compact(all_dofs, used):
+def _compact(all_dofs: int, used: IntArray) -> IntArray:
     c = -np.ones(all_dofs, dtype=np.int64)
     used = np.unique(used)
     c[used] = np.arange(used.size)
@@ -356,8 +366,9 @@ class Discretization:
         interface and outer facets that go with them; the layout is always global.
     """
 
-    def __init__(self, mesh, interfaces: dict[str, tuple[str, str]] | None = None,
-                 intorder: int = 4, facet_intorder: int = 5, owned=None):
+    def __init__(self, mesh: Mesh, interfaces: dict[str, tuple[str, str]] | None = None,
+                 intorder: int = 4, facet_intorder: int = 5,
+                 owned: ArrayLike | None = None) -> None:
         self.mesh = mesh
         self.interfaces = dict(interfaces or {})
         subs = mesh.subdomains or {}
@@ -391,7 +402,7 @@ class Discretization:
         self.owned = owned
         self.domains: list[Domain] = self._domains(owned)
 
-    def _domains(self, owned):
+    def _domains(self, owned: BoolArray | None) -> list[Domain]:
         """Volume and interface domains of the elements ``owned`` (a mask; None: all).
         An interface facet goes with its minus-side element, an outer facet with its
         element (:meth:`boundary_domain`), so a partition of the elements partitions
@@ -425,7 +436,7 @@ class Discretization:
         return self._all_domains
 
     # -- checks -------------------------------------------------------------------------
-    def _check_tags(self):
+    def _check_tags(self) -> None:
         mesh = self.mesh
         owner = -np.ones(mesh.nelements, dtype=int)
         for i, (k, els) in enumerate(mesh.subdomains.items()):
@@ -460,7 +471,7 @@ class Discretization:
         check_mesh(mesh)   # degenerate or folded (inverted) elements, tag sanity
 
     # -- domains ------------------------------------------------------------------------
-    def error_domains(self, intorder: int = 10, facet_intorder: int = 12):
+    def error_domains(self, intorder: int = 10, facet_intorder: int = 12) -> Iterable[Domain]:
         """Volume and interface domains on quadrature rules well above the solver's, for
         error norms (an iterable of :class:`Domain`): the squared error of a P2 field
         against a smooth exact field is a polynomial of degree 4 times a smooth factor
@@ -487,7 +498,8 @@ class Discretization:
         cache[key] = list(self._iter_error_domains(intorder, facet_intorder, step))
         return cache[key]
 
-    def _iter_error_domains(self, intorder, facet_intorder, step):
+    def _iter_error_domains(self, intorder: int, facet_intorder: int,
+                            step: int) -> Iterator[Domain]:
         subs = self.mesh.subdomains
         for k in self.subdomains:
             els = np.asarray(subs[k])
@@ -499,19 +511,21 @@ class Discretization:
         for s, (a, b) in self.interfaces.items():
             yield from self._interface_domains(s, a, b, facet_intorder, dense=False)
 
-    def _volume_domain(self, k, vb, pb, dense=True):
+    def _volume_domain(self, k: str, vb: Basis, pb: Basis, dense: bool = True) -> Domain:
         return Domain("volume", k, vb.dx, np.asarray(vb.global_coordinates()),
                       self._subdomain_traces(vb, pb, k, dense))
 
-    def _subdomain_traces(self, vb, pb, k, dense=True):
+    def _subdomain_traces(self, vb: Basis, pb: Basis, k: str,
+                          dense: bool = True) -> dict[str, Trace]:
         """Traces of :data:`VOLUME_ROLES` (``u``, ``v``, ``p`` of subdomain ``k``)."""
         L = self.layout
         blocks = (L.DISPLACEMENT, L.velocity(k), L.pressure(k))
-        shared = {}
+        shared: dict[Any, BasisData] = {}
         return {role: Trace.from_basis(basis, L.fields[name], L, dense, shared)
                 for role, basis, name in zip(VOLUME_ROLES, (vb, vb, pb), blocks, strict=True)}
 
-    def _interface_domains(self, s, a, b, intorder=None, dense=True, owned=None):
+    def _interface_domains(self, s: str, a: str, b: str, intorder: int | None = None,
+                           dense: bool = True, owned: BoolArray | None = None) -> list[Domain]:
         mesh, L = self.mesh, self.layout
         intorder = self.facet_intorder if intorder is None else intorder
         facets = mesh.boundaries[s]
@@ -533,7 +547,7 @@ class Discretization:
                 (fb[lo], L.velocity(a)), (fb[hi], L.velocity(b)),
                 (pb[lo], L.pressure(a)), (pb[hi], L.pressure(b)),
                 (pb[lo], L.multiplier(s)))
-            shared = {}
+            shared: dict[Any, BasisData] = {}
             traces = {role: Trace.from_basis(basis, L.fields[name], L, dense, shared)
                       for role, (basis, name) in zip(INTERFACE_ROLES, sources, strict=True)}
             # reference normal from minus (A) into plus (B)
@@ -546,7 +560,7 @@ class Discretization:
                               {"m_s": n, "minus": a, "plus": b, "facets": group}))
         return out
 
-    def boundary_domain(self, facets, k: str) -> Domain | None:
+    def boundary_domain(self, facets: ArrayLike, k: str) -> Domain | None:
         """Outer ``facets`` adjacent to subdomain ``k`` as a domain (None if none)."""
         mesh = self.mesh
         facets = np.asarray(facets)
@@ -562,7 +576,8 @@ class Discretization:
                       {"n_s": fb.normals, "subdomain": k, "facets": facets})
 
     # -- dofs ---------------------------------------------------------------------------
-    def dirichlet_dofs(self, field: str, facets, component: int | None = None) -> np.ndarray:
+    def dirichlet_dofs(self, field: str, facets: ArrayLike,
+                       component: int | None = None) -> IntArray:
         """Global indices of the dofs of ``field`` on ``facets`` (a vector component or all)."""
         base = self.u_basis if self.layout.fields[field].ncomp > 1 else Basis(self.mesh, self.P1)
         d = base.get_dofs(np.asarray(facets))
@@ -573,7 +588,7 @@ class Discretization:
         g = self.layout.global_dofs(field, full)
         return g[g >= 0]
 
-    def doflocs(self, field: str):
+    def doflocs(self, field: str) -> tuple[IntArray, Array, IntArray]:
         """Coordinates of every dof of ``field`` and its component (global indices)."""
         f = self.layout.fields[field]
         base = self.u_basis if f.ncomp > 1 else Basis(self.mesh, self.P1)

@@ -15,12 +15,22 @@ before factorization, since the blocks differ by orders of magnitude (Pa vs m vs
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 
+if TYPE_CHECKING:
+    import ctypes
 
-def _equilibrate(A, overwrite: bool = False):
+    from ..typing import Array
+    from .discretization import Discretization
+    from .krylov import Krylov
+
+
+def _equilibrate(A: sps.spmatrix, overwrite: bool = False) -> tuple[sps.csr_matrix, Array,
+                                                                   Array]:
     """``(D_r A D_c, r, c)``: rows, then columns, scaled by their largest entry. With
     ``overwrite`` a CSR ``A`` is scaled in place (no copy of the matrix; same numbers)."""
     A = sps.csr_matrix(A) if not (overwrite and sps.isspmatrix_csr(A)) else A
@@ -37,7 +47,7 @@ def _equilibrate(A, overwrite: bool = False):
     return A, r, c
 
 
-def _check_solution(A, x, b, name):
+def _check_solution(A: sps.csr_matrix, x: Array, b: Array, name: str) -> None:
     """Debug mode: ``RuntimeError`` if the equilibrated system's residual exceeds 1e-8."""
     res = np.abs(A @ x - b).max() / max(np.abs(b).max(), 1e-300)
     if not res < 1e-8:
@@ -50,10 +60,10 @@ class SuperLU:
 
     name = "superlu"
 
-    def __init__(self, debug: bool = False):
+    def __init__(self, debug: bool = False) -> None:
         self.debug = debug
 
-    def factor(self, A, overwrite: bool = False):
+    def factor(self, A: sps.spmatrix, overwrite: bool = False) -> None:
         """Factorize ``A`` (``overwrite``: ``A`` may be scaled in place)."""
         As, self.r, self.c = _equilibrate(A, overwrite)
         # SuperLU's ordering sees explicit zeros as structure: drop them, in a copy (with
@@ -64,13 +74,13 @@ class SuperLU:
         if self.debug:
             self.A = As
 
-    def release(self):
+    def release(self) -> None:
         """Drop the factorization."""
         self.lu = None
 
     release_factor = release
 
-    def solve(self, b, rtol=None):
+    def solve(self, b: Array, rtol: float | None = None) -> Array:
         rhs = self.r * b
         x = self.lu.solve(rhs)
         if self.debug:
@@ -78,7 +88,7 @@ class SuperLU:
         return self.c * x
 
 
-def _mkl_rt():
+def _mkl_rt() -> ctypes.CDLL:
     """The MKL runtime library (``libmkl_rt``): ``PYPARDISO_MKL_RT``, the library path,
     or the environment's ``lib`` (where the ``mkl`` wheel that pypardiso brings puts it)."""
     import ctypes
@@ -131,8 +141,10 @@ class Pardiso:
     """
 
     name = "pardiso"
+    _indptr: np.ndarray     # the pattern of the last analysis (int32)
+    _indices: np.ndarray
 
-    def __init__(self, debug: bool = False):
+    def __init__(self, debug: bool = False) -> None:
         import ctypes
 
         self._ct = ctypes
@@ -150,13 +162,14 @@ class Pardiso:
         self.debug = debug
         if debug:
             self.iparm[26] = 1
-        self._pattern = None
+        self._pattern: bool | None = None
         self._factored = False
         self._n = 0
         self.analyses = 0
         self.factorizations = 0
 
-    def _call(self, phase, data, b=None, x=None):
+    def _call(self, phase: int, data: np.ndarray, b: np.ndarray | None = None,
+              x: np.ndarray | None = None) -> None:
         ct = self._ct
         one = ct.c_int32(1)
         err = ct.c_int32(0)
@@ -171,14 +184,14 @@ class Pardiso:
         if err.value != 0:
             raise RuntimeError(f"Pardiso error {err.value} in phase {phase}")
 
-    def factor(self, A, overwrite: bool = False):
+    def factor(self, A: sps.spmatrix, overwrite: bool = False) -> None:
         """Factorize ``A``; ``overwrite``: ``A`` (CSR) may be scaled in place and kept
         (no copy of the matrix; the caller must not use it afterwards)."""
         As, self.r, self.c = _equilibrate(A, overwrite)
         As.sort_indices()
         self._factor_equilibrated(As)
 
-    def _factor_equilibrated(self, As):
+    def _factor_equilibrated(self, As: sps.csr_matrix) -> None:
         """Factorize the equilibrated, index-sorted CSR ``As`` (kept as :attr:`A`): a new
         analysis only when its pattern differs from the last one."""
         indptr = As.indptr.astype(np.int32, copy=False)
@@ -200,17 +213,17 @@ class Pardiso:
         self._factored = True
         self.factorizations += 1
 
-    def _values(self, As):
+    def _values(self, As: sps.csr_matrix) -> np.ndarray:
         """The matrix values handed to Pardiso (double here)."""
         return np.ascontiguousarray(As.data, dtype=np.float64)
 
-    def _analyse(self, As):
+    def _analyse(self, As: sps.csr_matrix) -> None:
         """Phase 11: ordering and symbolic factorization."""
         self._call(11, self.data)
         self._pattern = True
         self.analyses += 1
 
-    def solve(self, b, rtol=None):
+    def solve(self, b: Array, rtol: float | None = None) -> Array:
         if not self._factored:
             raise RuntimeError("Pardiso.solve: no factorization (call factor first)")
         rhs = np.ascontiguousarray(self.r * b, dtype=np.float64)
@@ -220,7 +233,7 @@ class Pardiso:
             _check_solution(self.A, x, rhs, "Pardiso")
         return self.c * x
 
-    def release_factor(self):
+    def release_factor(self) -> None:
         """Free the numeric factors (phase 0), keeping the analysis: call it before
         assembling the next matrix, so that the old factors and the new matrix are not
         held at the same time."""
@@ -228,16 +241,16 @@ class Pardiso:
             self._call(0, self.data)
             self._factored = False
 
-    def release(self):
+    def release(self) -> None:
         """Free Pardiso's internal memory (phase -1) and the matrix."""
         if self._pattern is not None:
             self._call(-1, np.zeros(1))
             self.pt[:] = 0
             self._pattern = None
         self._factored = False
-        self.A = self.data = None
+        self.A = self.data = None  # type: ignore[assignment]  # set again by factor
 
-    def __del__(self):
+    def __del__(self) -> None:
         try:
             self.release()
         except Exception:
@@ -285,7 +298,7 @@ class MixedPardiso(Pardiso):
     MAX_REFINE = 6
     GMRES_RESTART, GMRES_MAXITER = 30, 4
 
-    def __init__(self, debug: bool = False, tol: float = 1e-14):
+    def __init__(self, debug: bool = False, tol: float = 1e-14) -> None:
         super().__init__(debug)
         self.single = True
         self.iparm[27] = 1     # single precision
@@ -296,10 +309,10 @@ class MixedPardiso(Pardiso):
         self.inexact_solves = 0
         self.fallbacks = 0
 
-    def _values(self, As):
+    def _values(self, As: sps.csr_matrix) -> np.ndarray:
         return np.ascontiguousarray(As.data, dtype=np.float32 if self.single else np.float64)
 
-    def _single(self, rhs):
+    def _single(self, rhs: Array) -> Array:
         """One single-precision back-substitution of the equilibrated system (float64
         in and out)."""
         b32 = np.ascontiguousarray(rhs, dtype=np.float32)
@@ -307,17 +320,17 @@ class MixedPardiso(Pardiso):
         self._call(33, self.data, b32, x32)
         return x32.astype(np.float64)
 
-    def _backward_error(self, rhs, x, r):
+    def _backward_error(self, rhs: Array, x: Array, r: Array) -> float:
         """Normwise backward error of ``x`` with residual ``r = rhs - A x``."""
         return np.abs(r).max() / (self._norm_A * np.abs(x).max() + np.abs(rhs).max())
 
-    def factor(self, A, overwrite: bool = False):
+    def factor(self, A: sps.spmatrix, overwrite: bool = False) -> None:
         super().factor(A, overwrite)
         # infinity norm of the equilibrated matrix, for the backward error
         self._norm_A = float(np.add.reduceat(np.abs(self.A.data), self.A.indptr[:-1]).max()) \
             if self.A.nnz else 0.0
 
-    def solve(self, b, rtol: float | None = None):
+    def solve(self, b: Array, rtol: float | None = None) -> Array:
         """``A^-1 b``: to the backward error :attr:`tol`, or (``rtol``) to a relative
         residual ``rtol`` (class docstring)."""
         if not self._factored:
@@ -354,7 +367,7 @@ class MixedPardiso(Pardiso):
             _check_solution(self.A, x, rhs, "MixedPardiso")
         return self.c * x
 
-    def _inexact(self, rhs, rtol):
+    def _inexact(self, rhs: Array, rtol: float) -> Array | None:
         """A single-precision solve, refined until its relative residual is at most
         ``rtol``; ``None`` if it is not finite or its refinement stalls (the caller
         then solves in full)."""
@@ -374,7 +387,7 @@ class MixedPardiso(Pardiso):
             self.refinements += 1
         return None
 
-    def _gmres(self, rhs, x0):
+    def _gmres(self, rhs: Array, x0: Array) -> tuple[Array, float]:
         """GMRES on the equilibrated system from ``x0``, preconditioned by the
         single-precision solve; ``(x, backward error)``."""
         M = spla.LinearOperator(self.A.shape, matvec=self._single, dtype=np.float64)
@@ -384,7 +397,7 @@ class MixedPardiso(Pardiso):
         self.gmres_solves += 1
         return x, self._backward_error(rhs, x, rhs - self.A @ x)
 
-    def _fall_back(self, b, err):
+    def _fall_back(self, b: Array, err: float) -> Array:
         """Refactorize the current matrix in double precision and stay there."""
         import warnings
 
@@ -411,7 +424,7 @@ MIXED_MIN_DOFS = 200_000
 
 
 def make_solver(name: str = "auto", debug: bool = False, size: int | None = None,
-                disc=None):
+                disc: Discretization | None = None) -> SuperLU | Pardiso | Krylov:
     """A linear solver by name: ``auto`` (with MKL: :class:`MixedPardiso` for systems of
     ``size >=`` :data:`MIXED_MIN_DOFS` unknowns, :class:`Pardiso` otherwise; without
     MKL: SuperLU), ``pardiso``, ``pardiso-mixed``, ``superlu`` or ``krylov`` (FGMRES

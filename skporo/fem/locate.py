@@ -24,6 +24,7 @@ has them).
 from __future__ import annotations
 
 import weakref
+from typing import TYPE_CHECKING
 
 import numpy as np
 from skfem import Basis
@@ -31,18 +32,28 @@ from skfem.mapping import MappingAffine
 
 from .discretization import elements
 
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike
+    from skfem import Mesh
+    from skfem.mapping import Mapping
+
+    from ..typing import Array, BoolArray, IntArray
+    from .discretization import Discretization
+
 #: Reference coordinate tolerance of "inside an element" (relative to the element).
 TOL = 1e-10
 
 _BASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def mesh_dim(disc) -> int:
+def mesh_dim(disc: Discretization) -> int:
     """The dimension of ``disc``'s mesh (2 or 3)."""
     return int(disc.mesh.dim())
 
 
-def bases(disc) -> dict:
+def bases(disc: Discretization) -> dict[str, Basis]:
     """Full-mesh bases of ``disc`` by name, built once: ``P2V`` (the displacement basis),
     ``P2`` (scalar P2: node numbering and coordinates of quadratic cells), ``P1``; on
     the mesh's cells (:func:`skporo.fem.discretization.elements`: triangles in 2D,
@@ -55,7 +66,7 @@ def bases(disc) -> dict:
     return _BASES[disc]
 
 
-def reference_coordinates(mapping, points, cells):
+def reference_coordinates(mapping: Mapping, points: ArrayLike, cells: IntArray) -> Array:
     """Reference coordinates ``(dim, n)`` of ``points (dim, n)`` [m] in elements
     ``cells (n,)``: the inverse affine map, or (isoparametric elements) Newton's method
     clipped to a box around the reference simplex (a point far outside never raises;
@@ -75,13 +86,13 @@ def reference_coordinates(mapping, points, cells):
     return X[:, :, 0]
 
 
-def barycentric(X):
+def barycentric(X: Array) -> Array:
     """Barycentric coordinates ``(dim + 1, n)`` of reference coordinates ``X (dim, n)``:
     ``1 - sum X``, then ``X`` (vertex 0 at the origin, vertex ``i`` on axis ``i``)."""
     return np.vstack([1.0 - X.sum(axis=0), X])
 
 
-def _near(mesh, points, cells, reach=0.5):
+def _near(mesh: Mesh, points: Array, cells: IntArray, reach: float = 0.5) -> BoolArray:
     """Whether each point is near its element: barycentric coordinates of the straight
     simplex through its vertices >= ``-reach`` (a cheap filter before Newton's method
     on curved elements)."""
@@ -93,7 +104,8 @@ def _near(mesh, points, cells, reach=0.5):
     return barycentric(lam).min(axis=0) >= -reach
 
 
-def inside(mapping, points, cells, X, tol=TOL):
+def inside(mapping: Mapping, points: Array, cells: IntArray, X: Array,
+           tol: float = TOL) -> BoolArray:
     """Whether each point lies in its element: barycentric coordinates >= ``-tol`` and the
     element map sends ``X`` to the point (to ``tol`` of the element's size, the
     ``dim``-th root of its Jacobian determinant [m])."""
@@ -107,7 +119,8 @@ def inside(mapping, points, cells, X, tol=TOL):
     return ok & (np.linalg.norm(back - points, axis=0) <= tol * size[:, 0])
 
 
-def locate(disc, points, elements=None, tol=TOL):
+def locate(disc: Discretization, points: ArrayLike, elements: ArrayLike | None = None,
+           tol: float = TOL) -> tuple[IntArray, Array]:
     """Element containing each point and the point's reference coordinates there.
 
     Parameters
@@ -156,7 +169,8 @@ def locate(disc, points, elements=None, tol=TOL):
     return cells, X
 
 
-def _accept(disc, P, cand, idx, cells, X, tol):
+def _accept(disc: Discretization, P: Array, cand: IntArray, idx: IntArray, cells: IntArray,
+            X: Array, tol: float) -> None:
     """Give the points ``idx`` their candidate elements ``cand`` where they lie inside
     (a point listed with several candidates gets the first that holds it)."""
     mapping = bases(disc)["P2V"].mapping
@@ -172,7 +186,7 @@ def _accept(disc, P, cand, idx, cells, X, tol):
     X[:, pts] = _clip_to_simplex(Xc[:, ok[first]])
 
 
-def _clip_to_simplex(X):
+def _clip_to_simplex(X: Array) -> Array:
     """Reference coordinates ``(dim, n)`` moved onto the reference simplex (a point found
     within the tolerance just outside its element)."""
     X = np.clip(X, 0.0, 1.0)
@@ -180,7 +194,7 @@ def _clip_to_simplex(X):
     return np.where(s > 1.0, X / np.maximum(s, 1.0), X)
 
 
-def _boxes(disc, els, tol):
+def _boxes(disc: Discretization, els: IntArray, tol: float) -> tuple[Array, Array]:
     """Bounding boxes ``(dim, ne)`` of elements (their P2 nodes: six on a triangle, ten on
     a tetrahedron), widened by ``tol`` times their size."""
     b2 = bases(disc)["P2"]
@@ -190,7 +204,7 @@ def _boxes(disc, els, tol):
     return lo - pad, hi + pad
 
 
-def opposite_vertices(mesh, cells):
+def opposite_vertices(mesh: Mesh, cells: IntArray) -> IntArray:
     """Local vertex ``(nfacets, n)`` of each element ``cells (n,)`` opposite each of its
     facets ``mesh.t2f[:, cells]`` (row ``r``: the vertex not on facet ``t2f[r]``), found
     by comparing the vertex sets, so it holds for any ``t2f`` ordering (triangles: edges
@@ -202,7 +216,7 @@ def opposite_vertices(mesh, cells):
     return np.argmin(on, axis=0)
 
 
-def on_facets(mesh, cells, X, facets):
+def on_facets(mesh: Mesh, cells: IntArray, X: Array, facets: IntArray) -> BoolArray:
     """Whether each point, at reference coordinates ``X (dim, n)`` in element ``cells
     (n,)``, lies on one of ``facets`` (facet indices): on facet ``t2f[r]`` of its element
     when the barycentric coordinate of the vertex opposite it is <= :data:`TOL`."""
@@ -213,7 +227,7 @@ def on_facets(mesh, cells, X, facets):
     return np.any(tagged[mesh.t2f[:, cells]] & on, axis=0)
 
 
-def interface_crossings(disc, a, b):
+def interface_crossings(disc: Discretization, a: ArrayLike, b: ArrayLike) -> Array:
     """Distances from ``a`` [m] at which the segment ``a``-``b`` crosses an interface facet,
     sorted and without repeats. In 2D the facets are quadratic curves through their P2
     mid-side node (curved interfaces are exact), in 3D plane triangles (the 3D meshes are
@@ -222,16 +236,16 @@ def interface_crossings(disc, a, b):
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     length = float(np.linalg.norm(b - a))
     crossings = _triangle_crossings if mesh_dim(disc) == 3 else _curve_crossings
-    out = []
+    found: list[float] = []
     for s in disc.interfaces:
-        out.extend(crossings(disc, np.asarray(disc.mesh.boundaries[s], dtype=int), a, b))
-    out = np.sort(np.array(out))
+        found.extend(crossings(disc, np.asarray(disc.mesh.boundaries[s], dtype=int), a, b))
+    out = np.sort(np.array(found))
     if out.size:
         out = out[np.concatenate([[True], np.diff(out) > 1e-9 * length])]
     return out
 
 
-def _curve_crossings(disc, f, a, b):
+def _curve_crossings(disc: Discretization, f: IntArray, a: Array, b: Array) -> list[float]:
     """Distances from ``a`` [m] at which the 2D segment ``a``-``b`` crosses the quadratic
     curves of facets ``f`` (with repeats)."""
     mesh = disc.mesh
@@ -254,7 +268,8 @@ def _curve_crossings(disc, f, a, b):
     return out
 
 
-def _triangle_crossings(disc, f, a, b, tol=1e-9):
+def _triangle_crossings(disc: Discretization, f: IntArray, a: Array, b: Array,
+                        tol: float = 1e-9) -> list[float]:
     """Distances from ``a`` [m] at which the 3D segment ``a``-``b`` meets the plane
     triangles of facets ``f`` (with repeats: a crossing on a shared edge or vertex is
     found in every facet there). Moeller-Trumbore, all facets at once. A facet parallel
@@ -281,7 +296,7 @@ def _triangle_crossings(disc, f, a, b, tol=1e-9):
     return list(np.clip(w[hit], 0.0, 1.0) * length)
 
 
-def _roots(q2, q1, q0, scale):
+def _roots(q2: float, q1: float, q0: float, scale: float) -> list[float]:
     """Roots in [0, 1] of ``q2 xi^2 + q1 xi + q0`` (coefficients in m; a facet along the
     segment, all coefficients ~0, has none)."""
     tiny = 1e-12 * scale
@@ -298,7 +313,8 @@ def _roots(q2, q1, q0, scale):
     return [min(max(x, 0.0), 1.0) for x in r if -1e-9 <= x <= 1 + 1e-9]
 
 
-def crossing_sides(disc, a, b, length, cross):
+def crossing_sides(disc: Discretization, a: Array, b: Array, length: float,
+                   cross: Iterable[float]) -> list[tuple[float, str, str]]:
     """``(s, subdomain before, subdomain after)`` of the crossings ``cross`` (distances
     from ``a`` [m], :func:`interface_crossings`) of the segment ``a``-``b`` of length
     ``length`` [m] that separate two subdomains (the ends excluded)."""
@@ -309,13 +325,13 @@ def crossing_sides(disc, a, b, length, cross):
         if sc <= eps or sc >= length - eps:
             continue
         pts = np.array([a + d * (sc - eps), a + d * (sc + eps)]).T
-        owner = [subdomain_at(disc, pts[:, j]) for j in range(2)]
-        if None not in owner and owner[0] != owner[1]:
-            out.append((float(sc), owner[0], owner[1]))
+        before, after = (subdomain_at(disc, pts[:, j]) for j in range(2))
+        if before is not None and after is not None and before != after:
+            out.append((float(sc), before, after))
     return out
 
 
-def subdomain_at(disc, point):
+def subdomain_at(disc: Discretization, point: Array) -> str | None:
     """The name of the subdomain holding ``point (dim,)`` [m], or None outside the mesh."""
     cells, _ = locate(disc, point[:, None])
     return None if cells[0] < 0 else disc.subdomains[disc.owner[cells[0]]]

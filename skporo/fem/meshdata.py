@@ -10,10 +10,19 @@ in the metadata, in their order (the order of ``mesh.subdomains`` is the block o
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+    from typing import Any
 
-def mesh_to_arrays(mesh, prefix: str = "mesh_") -> tuple[dict, dict]:
+    from skfem import Mesh
+
+
+def mesh_to_arrays(mesh: Mesh, prefix: str = "mesh_") -> tuple[dict[str, Any],
+                                                              dict[str, np.ndarray]]:
     """``(meta, arrays)`` of a scikit-fem mesh: ``meta`` (JSON-ready) holds the mesh class
     and the names of the subdomains and facet tags in order; ``arrays`` (named
     ``<prefix>...``) the node coordinates ``doflocs`` [m] (all nodes of a curved mesh),
@@ -31,7 +40,8 @@ def mesh_to_arrays(mesh, prefix: str = "mesh_") -> tuple[dict, dict]:
     return meta, arrays
 
 
-def mesh_from_arrays(meta: dict, arrays, prefix: str = "mesh_", what: str = "mesh"):
+def mesh_from_arrays(meta: dict[str, Any], arrays: Mapping[str, Any], prefix: str = "mesh_",
+                     what: str = "mesh") -> Mesh:
     """The mesh of :func:`mesh_to_arrays`: the same class, node coordinates, cells, tags
     and facet numbering. ``ValueError`` naming ``what`` if the class is not a scikit-fem
     mesh, an array is missing, or the facets come out numbered otherwise."""
@@ -42,7 +52,7 @@ def mesh_from_arrays(meta: dict, arrays, prefix: str = "mesh_", what: str = "mes
     if not (isinstance(cls, type) and issubclass(cls, skfem.Mesh)):
         raise ValueError(f"{what}: {name!r} is not a scikit-fem mesh class")
 
-    def get(key):
+    def get(key: str) -> np.ndarray:
         if f"{prefix}{key}" not in arrays:
             raise ValueError(f"{what}: no array {prefix}{key!s}")
         return np.asarray(arrays[f"{prefix}{key}"])

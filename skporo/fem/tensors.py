@@ -7,30 +7,35 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from skfem.helpers import ddot, det, dot, eye, inv, trace, transpose
 from skfem.helpers import mul as matvec
+
+if TYPE_CHECKING:
+    from ..typing import Values
 
 __all__ = ["cofactor", "ddot", "det", "dot", "eye", "eye_like", "inv", "matmul", "matvec",
            "norm", "sym", "trace", "transpose"]
 
 
-def matmul(A, B):
+def matmul(A: Values, B: Values) -> Values:
     """Matrix product ``A B``."""
     return np.einsum("ik...,kj...->ij...", A, B)
 
 
-def sym(A):
+def sym(A: Values) -> Values:
     """Symmetric part ``(A + A^T) / 2``."""
     return 0.5 * (A + transpose(A))
 
 
-def eye_like(w, dim: int = 2):
+def eye_like(w: Values, dim: int = 2) -> Values:
     """The identity tensor at every point of the scalar array ``w``."""
     return eye(np.ones_like(w), dim)
 
 
-def cofactor(A):
+def cofactor(A: Values) -> Values:
     """``cof A = det(A) A^{-T}``, as a polynomial in the entries (no division)."""
     if A.shape[0] == 2:
         return np.array([[A[1, 1], -A[1, 0]], [-A[0, 1], A[0, 0]]])
@@ -43,6 +48,6 @@ def cofactor(A):
     return c
 
 
-def norm(a):
+def norm(a: Values) -> Values:
     """Euclidean norm of a vector field, ``sqrt(a . a)`` (complex-step safe)."""
     return np.sqrt(dot(a, a))

@@ -3,10 +3,17 @@ folded or inverted elements, duplicated vertices, subdomain and boundary tags.""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+if TYPE_CHECKING:
+    from skfem import Mesh
 
-def check_mesh(mesh, require_ccw=False):
+    from ...typing import Array, IntArray
+
+
+def check_mesh(mesh: Mesh, require_ccw: bool = False) -> Mesh:
     """Validate a tagged mesh; raise :class:`ValueError` naming the first problem found.
 
     Checks
@@ -60,7 +67,7 @@ def check_mesh(mesh, require_ccw=False):
     fa, fb = mesh.facets[:, interior]
     d = p[:, fb] - p[:, fa]
 
-    def side(e):
+    def side(e: IntArray) -> Array:
         opp = np.sum(t[:, e], axis=0) - fa - fb  # vertex of e not on the facet
         w = p[:, opp] - p[:, fa]
         return np.sign(d[0] * w[1] - d[1] * w[0])
@@ -88,7 +95,7 @@ def check_mesh(mesh, require_ccw=False):
     return _check_tags(mesh, name, nt)
 
 
-def _check_tags(mesh, name, nt):
+def _check_tags(mesh: Mesh, name: str, nt: int) -> Mesh:
     """The subdomain and boundary checks of :func:`check_mesh`."""
     subs = mesh.subdomains
     if not subs:
@@ -120,7 +127,7 @@ def _check_tags(mesh, name, nt):
     return mesh
 
 
-def _check_tetrahedra(mesh, name, require_ccw=False):
+def _check_tetrahedra(mesh: Mesh, name: str, require_ccw: bool = False) -> None:
     """The geometric checks of :func:`check_mesh` for (affine) tetrahedra: degenerate
     elements (``|det J| <= 1e-10 h^3``, ``h`` the longest edge), folded elements (the two
     elements of an interior facet on the same side of its plane) and, with
@@ -139,7 +146,7 @@ def _check_tetrahedra(mesh, name, require_ccw=False):
     fa, fb, fc = mesh.facets[:, interior]
     nrm = np.cross(p[:, fb] - p[:, fa], p[:, fc] - p[:, fa], axis=0)
 
-    def side(e):
+    def side(e: IntArray) -> Array:
         opp = np.sum(t[:, e], axis=0) - fa - fb - fc  # vertex of e not on the facet
         return np.sign(np.einsum("ie,ie->e", nrm, p[:, opp] - p[:, fa]))
 

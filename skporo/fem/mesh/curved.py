@@ -4,7 +4,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+    from typing import Any
+
+    from numpy.typing import ArrayLike
+    from skfem import Mesh
+
+    from ...typing import Array, BoolArray
 
 #: The mesh classes of :func:`bend_interfaces` by (dimension, order), as skfem names.
 _CLASSES = {(2, 1): "MeshTri", (2, 2): "MeshTri2", (3, 1): "MeshTet", (3, 2): "MeshTet2"}
@@ -13,7 +24,8 @@ _CLASSES = {(2, 1): "MeshTri", (2, 2): "MeshTri2", (3, 1): "MeshTet", (3, 2): "M
 _WORDS = {2: ("curve", "lines"), 3: ("surface", "planes")}
 
 
-def bend_interfaces(mesh, y, curves, order=2):
+def bend_interfaces(mesh: Mesh, y: ArrayLike, curves: Sequence[Callable[..., Any]],
+                    order: int = 2) -> Mesh:
     """Move the interfaces ``Y = y[j]`` of a stacked mesh onto graphs, in 2D or 3D.
 
     Every node of subdomain ``j`` (between ``y[j]`` and ``y[j+1]``) moves in ``Y`` by the
@@ -54,7 +66,8 @@ def bend_interfaces(mesh, y, curves, order=2):
     return _bend(mesh, y, curves, order, "bend_interfaces")
 
 
-def bend_interfaces_3d(mesh, y, surfaces, order=2):
+def bend_interfaces_3d(mesh: Mesh, y: ArrayLike,
+                       surfaces: Sequence[Callable[..., Any]], order: int = 2) -> Mesh:
     """:func:`bend_interfaces` for a tetrahedral mesh (:func:`~.structured.stacked_boxes`):
     the interface planes ``Y = y[j]`` moved onto surfaces ``Y = f_j(X, Z)``; ``ValueError``
     for a triangle mesh."""
@@ -64,7 +77,8 @@ def bend_interfaces_3d(mesh, y, surfaces, order=2):
     return _bend(mesh, y, surfaces, order, "bend_interfaces_3d")
 
 
-def _bend(mesh, y, curves, order, name):
+def _bend(mesh: Mesh, y: ArrayLike, curves: Sequence[Callable[..., Any]], order: int,
+          name: str) -> Mesh:
     """:func:`bend_interfaces`, its messages naming ``name``."""
     import skfem
 
@@ -85,13 +99,14 @@ def _bend(mesh, y, curves, order, name):
     return bent
 
 
-def _strips(Y, y):
+def _strips(Y: Array, y: Array) -> list[BoolArray]:
     """Which nodes (heights ``Y`` [m]) lie in each strip ``y[j] <= Y <= y[j+1]``."""
     tol = 1e-9 * (y[-1] - y[0])
     return [(Y >= y[j] - tol) & (Y <= y[j + 1] + tol) for j in range(len(y) - 1)]
 
 
-def _graphs(pts, y, curves, name, dim):
+def _graphs(pts: Array, y: Array, curves: Sequence[Callable[..., Any]], name: str,
+            dim: int) -> list[Array]:
     """Each graph at the nodes of the two strips it bounds (NaN elsewhere), checked finite
     and strictly between the lines (planes) below and above its own interface."""
     word, lines = _WORDS[dim]
@@ -112,7 +127,7 @@ def _graphs(pts, y, curves, name, dim):
     return at
 
 
-def _blend(pts, y, at, name):
+def _blend(pts: Array, y: Array, at: list[Array], name: str) -> Array:
     """The new heights ``Y`` [m]: in every strip, the linear blend between the graphs (or
     outer lines) below and above."""
     Y = pts[1]
@@ -129,7 +144,7 @@ def _blend(pts, y, at, name):
     return out
 
 
-def _check_folds(bent, name):
+def _check_folds(bent: Mesh, name: str) -> None:
     """The quadratic map of every element of ``bent`` keeps its orientation (at the
     vertices and interior quadrature points) and does not degenerate."""
     from skfem.quadrature import get_quadrature

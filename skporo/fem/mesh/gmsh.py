@@ -5,18 +5,27 @@ configuration files not read). Lengths in [m]."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .checks import check_mesh
 from .structured import graded_spacing
 from .tags import build_tagged_mesh, facets_of
 
+if TYPE_CHECKING:
+    import os
+
+    from skfem import Mesh
+
+    from ...typing import Array
+
 #: Box faces: tag -> (axis, side): the plane ``X_axis = 0`` (side 0) or ``= L`` (side 1).
 FACES = {"left": (0, 0), "right": (0, 1), "bottom": (1, 0), "top": (1, 1),
          "back": (2, 0), "front": (2, 1)}
 
 
-def _progression(thickness, first, ratio=1.25):
+def _progression(thickness: float, first: float, ratio: float = 1.25) -> Array:
     """Cell boundaries ``0 = q_0 < ... < q_n = thickness`` [m] of a geometric grading whose
     first cell is ``first`` and whose ratio is at most ``ratio`` (the fewest cells; the
     ratio is then adjusted so they fill the thickness exactly, :func:`graded_spacing`)."""
@@ -24,8 +33,10 @@ def _progression(thickness, first, ratio=1.25):
     return graded_spacing(0.0, thickness, n, first, toward=(True, False))
 
 
-def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle=None,
-                   save=None, msh_version=4.1, layer=None):
+def inclusion_mesh(L: float = 1e-2, radius: float | None = None, h: float | None = None,
+                   order: int = 1, quiet: bool = True, *, h_circle: float | None = None,
+                   save: str | os.PathLike[str] | None = None, msh_version: float = 4.1,
+                   layer: tuple[float, float] | None = None) -> Mesh:
     """Square ``[0, L]^2`` with a circular inclusion, meshed with gmsh.
 
     The geometry is built with gmsh's built-in kernel: four circle arcs (exact circle)
@@ -138,14 +149,14 @@ def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle
         bottom, right, top, left = (geo.addLine(sq[i], sq[(i + 1) % 4]) for i in range(4))
         center = geo.addPoint(c, c, 0.0, hc)
 
-        def circle_arcs(r):
+        def circle_arcs(r: float) -> tuple[list[int], list[int]]:
             pts = [geo.addPoint(c + r * np.cos(a), c + r * np.sin(a), 0.0, hc)
                    for a in 0.5 * np.pi * np.arange(4)]
             return pts, [geo.addCircleArc(pts[i], center, pts[(i + 1) % 4]) for i in range(4)]
 
         cp, arcs = circle_arcs(R)
         outer = geo.addCurveLoop([bottom, right, top, left])
-        ring = {"A": [], "B": []}
+        ring: dict[str, list[int]] = {"A": [], "B": []}
         if layer is None:
             hole = inner = arcs
         else:
@@ -214,11 +225,11 @@ def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle
         ntri = 0
         for (dim, name), ents in groups.items():
             etype = tri_type if dim == 2 else line_type
-            conn = []
+            blocks = []
             for e in ents:
                 nodes = gmsh.model.mesh.getElementsByType(etype, e)[1]
-                conn.append(index[np.asarray(nodes, dtype=np.int64)])
-            conn = np.concatenate(conn)
+                blocks.append(index[np.asarray(nodes, dtype=np.int64)])
+            conn = np.concatenate(blocks)
             if dim == 2:
                 conn = conn.reshape(-1, nper)
                 sub[name] = ntri + np.arange(conn.shape[0])
@@ -251,7 +262,8 @@ def inclusion_mesh(L=1e-2, radius=None, h=None, order=1, quiet=True, *, h_circle
     return mesh
 
 
-def sphere_inclusion_mesh(L=1e-2, radius=None, h=None, h_sphere=None, quiet=True):
+def sphere_inclusion_mesh(L: float = 1e-2, radius: float | None = None, h: float | None = None,
+                          h_sphere: float | None = None, quiet: bool = True) -> Mesh:
     """The cube ``[0, L]^3`` with a spherical inclusion of radius ``radius`` (default
     ``L/4``) at its centre, meshed with tetrahedra by gmsh (OpenCASCADE kernel: the ball
     and the cube fragmented, so both volumes share the sphere's triangles).

@@ -3,13 +3,23 @@ quadratic triangles and tetrahedra, with their subdomains, boundaries and interf
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .checks import check_mesh
 from .tags import build_tagged_mesh, facets_of
 
+if TYPE_CHECKING:
+    import os
 
-def read_mesh(path):
+    import meshio
+    from skfem import Mesh
+
+    from ...typing import IntArray
+
+
+def read_mesh(path: str | os.PathLike[str]) -> Mesh:
     """Read a triangle mesh with physical tags (any meshio-readable file).
 
     Triangle cells (``triangle`` or ``triangle6`` -> quadratic :class:`skfem.MeshTri2`)
@@ -82,16 +92,17 @@ def read_mesh(path):
         if data.size >= 2:
             names[(int(data[0]), int(data[1]))] = name
 
-    def tag_name(tag, dim):
+    def tag_name(tag: int, dim: int) -> str:
         return names.get((tag, dim), f"tag{tag}")
 
-    tris, tri_tags, lines = [], [], {}
+    tris, tag_blocks = [], []
+    lines: dict[str, IntArray] = {}
     for i, blk in enumerate(m.cells):
         tags = (np.asarray(m.cell_data[tag_key][i], dtype=np.int64).ravel()
                 if tag_key is not None else np.zeros(len(blk.data), dtype=np.int64))
         if blk.type == tri_type:
             tris.append(np.asarray(blk.data, dtype=np.int64))
-            tri_tags.append(tags)
+            tag_blocks.append(tags)
         elif blk.type in ("line", "line3"):
             seg = np.asarray(blk.data, dtype=np.int64)[:, :2]
             for tag in np.unique(tags[tags != 0]):
@@ -99,8 +110,8 @@ def read_mesh(path):
                 lines[name] = np.concatenate([lines.get(name, np.zeros((0, 2), np.int64)),
                                               seg[tags == tag]])
     tri = np.concatenate(tris)
-    tri_tags = np.concatenate(tri_tags)
-    sub = {}
+    tri_tags = np.concatenate(tag_blocks)
+    sub: dict[str, IntArray] = {}
     for tag in np.unique(tri_tags[tri_tags != 0]):
         name = tag_name(int(tag), 2)
         sub[name] = np.concatenate([sub.get(name, np.zeros(0, np.int64)),
@@ -109,7 +120,7 @@ def read_mesh(path):
 
 
 
-def _read_tetrahedra(m, path):
+def _read_tetrahedra(m: meshio.Mesh, path: str) -> Mesh:
     """The 3D branch of :func:`read_mesh`: a meshio mesh with ``tetra`` cells."""
     from skfem import MeshTet
 
@@ -122,18 +133,19 @@ def _read_tetrahedra(m, path):
         raise ValueError(f"read_mesh: {path!r} has no physical tags (gmsh:physical)")
     names = {(int(d[1]), int(d[0])): n for n, d in (m.field_data or {}).items()
              if np.size(d) >= 2}
-    tets, tet_tags, tris = [], [], {}
+    tets, tet_blocks = [], []
+    tris: dict[str, IntArray] = {}
     for i, blk in enumerate(m.cells):
         tags = np.asarray(m.cell_data[key][i], dtype=np.int64).ravel()
         if blk.type == "tetra":
             tets.append(np.asarray(blk.data, dtype=np.int64))
-            tet_tags.append(tags)
+            tet_blocks.append(tags)
         elif blk.type == "triangle":
             for tag in np.unique(tags[tags != 0]):
                 name = names.get((2, int(tag)), f"tag{tag}")
                 tris[name] = np.concatenate([tris.get(name, np.zeros((0, 3), np.int64)),
                                              np.asarray(blk.data, np.int64)[tags == tag]])
-    tet, tet_tags = np.concatenate(tets), np.concatenate(tet_tags)
+    tet, tet_tags = np.concatenate(tets), np.concatenate(tet_blocks)
     used, t = np.unique(tet, return_inverse=True)
     new = np.full(len(m.points), -1, dtype=np.int64)
     new[used] = np.arange(used.size)

@@ -3,15 +3,26 @@ tagged subdomains, outer boundaries and the interfaces between them. Lengths in 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from skfem import MeshTri
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Collection, Sequence
+
+    from numpy.typing import ArrayLike
+    from skfem import MeshTet
+
+    from ...typing import Array, BoolArray
 
 #: Diagonal directions of :func:`stacked_rectangles`: ``"sw-ne"`` splits every cell along
 #: (1, 1) (lower left to upper right; scikit-fem's ``init_tensor``), ``"nw-se"`` along (1, -1).
 DIAGONALS = ("sw-ne", "nw-se")
 
 
-def graded_spacing(a, b, k, h_min=None, toward=(True, True)):
+def graded_spacing(a: float, b: float, k: int, h_min: float | None = None,
+                   toward: tuple[bool, bool] = (True, True)) -> Array:
     """``k + 1`` points from ``a`` to ``b`` [m], geometrically graded towards the ends
     flagged in ``toward`` (``(at a, at b)``) so that the cell next to such an end has
     size ``h_min`` [m]; uniform if ``h_min`` is None or not smaller than ``(b - a) / k``.
@@ -30,7 +41,7 @@ def graded_spacing(a, b, k, h_min=None, toward=(True, True)):
         raise ValueError(f"graded_spacing: grading towards both ends needs an even number "
                          f"of cells, got {k}")
 
-    def total(r):
+    def total(r: float) -> float:
         return h_min * m if abs(r - 1) < 1e-14 else h_min * (r**m - 1) / (r - 1)
 
     lo, hi = 1.0, 2.0
@@ -52,9 +63,12 @@ def graded_spacing(a, b, k, h_min=None, toward=(True, True)):
     return pts
 
 
-def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B"),
-                       interface_names=None, diagonal="sw-ne", h_interface=None,
-                       ny=None, grade_walls=()) -> MeshTri:
+def stacked_rectangles(x: Sequence[float] = (0.0, 1e-2),
+                       y: ArrayLike = (0.0, 1e-2, 2e-2), n: int = 8,
+                       names: Sequence[str] = ("A", "B"),
+                       interface_names: Sequence[str] | None = None, diagonal: str = "sw-ne",
+                       h_interface: float | None = None, ny: Sequence[int] | None = None,
+                       grade_walls: Collection[str] = ()) -> MeshTri:
     """Rectangles stacked in Y, meshed with right triangles (two per cell).
 
     Parameters
@@ -107,14 +121,14 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
         raise ValueError(f"stacked_rectangles: {len(ny)} row counts for {len(names)} subdomains")
     L = x[1] - x[0]
     xs = np.linspace(x[0], x[1], int(n) + 1)
-    ys = [y[:1]]
+    rows = [y[:1]]
     nsub = len(names)
     for j, (a, b) in enumerate(zip(y[:-1], y[1:], strict=False)):
         k = max(1, int(round(n * (b - a) / L))) if ny is None else int(ny[j])
         toward = (j > 0 or "bottom" in grade_walls,        # interface or graded wall below
                   j < nsub - 1 or "top" in grade_walls)    # ... and above
-        ys.append(graded_spacing(a, b, k, h_interface, toward)[1:])
-    ys = np.concatenate(ys)
+        rows.append(graded_spacing(a, b, k, h_interface, toward)[1:])
+    ys = np.concatenate(rows)
     mesh = MeshTri.init_tensor(xs, ys)
     if diagonal == "nw-se":   # mirror in x: every diagonal turns from (1, 1) to (1, -1)
         p = mesh.p.copy()
@@ -128,7 +142,7 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
     for name, a, b in zip(names, y[:-1], y[1:], strict=False):
         sub[name] = np.nonzero((mid[1] > a) & (mid[1] < b))[0]
     tol = 1e-9 * max(L, y[-1] - y[0])
-    bnd = {
+    bnd: dict[str, Callable[..., BoolArray]] = {
         "left": lambda p: np.abs(p[0] - x[0]) < tol,
         "right": lambda p: np.abs(p[0] - x[1]) < tol,
         "bottom": lambda p: np.abs(p[1] - y[0]) < tol,
@@ -141,8 +155,10 @@ def stacked_rectangles(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), n=8, names=("A", "B")
 
 
 
-def stacked_boxes(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), z=(0.0, 1e-2), n=4, names=("A", "B"),
-                  interface_names=None):
+def stacked_boxes(x: Sequence[float] = (0.0, 1e-2), y: ArrayLike = (0.0, 1e-2, 2e-2),
+                  z: Sequence[float] = (0.0, 1e-2), n: int = 4,
+                  names: Sequence[str] = ("A", "B"),
+                  interface_names: Sequence[str] | None = None) -> MeshTet:
     """Boxes stacked in Y (the 3D twin of :func:`stacked_rectangles`: the same subdomains
     extruded over ``z``), meshed with tetrahedra (scikit-fem's ``MeshTet.init_tensor``,
     six per cell).
@@ -175,7 +191,7 @@ def stacked_boxes(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), z=(0.0, 1e-2), n=4, names=
         raise ValueError(f"stacked_boxes: n = {n} must be a positive integer")
     L = x[1] - x[0]
 
-    def ticks(a, b):
+    def ticks(a: float, b: float) -> Array:
         return np.linspace(a, b, max(1, int(round(n * (b - a) / L))) + 1)
 
     ys = np.unique(np.concatenate([ticks(a, b) for a, b in zip(y[:-1], y[1:], strict=True)]))
@@ -186,7 +202,7 @@ def stacked_boxes(x=(0.0, 1e-2), y=(0.0, 1e-2, 2e-2), z=(0.0, 1e-2), n=4, names=
     sub = {name: np.nonzero((mid[1] > a) & (mid[1] < b))[0]
            for name, a, b in zip(names, y[:-1], y[1:], strict=True)}
     tol = 1e-9 * max(L, y[-1] - y[0], z[1] - z[0])
-    bnd = {
+    bnd: dict[str, Callable[..., BoolArray]] = {
         "left": lambda p: np.abs(p[0] - x[0]) < tol,
         "right": lambda p: np.abs(p[0] - x[1]) < tol,
         "bottom": lambda p: np.abs(p[1] - y[0]) < tol,

@@ -3,11 +3,22 @@ their subdomains, and boundary cells matched to the mesh facets. Lengths in [m].
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from skfem import MeshTri
 
+if TYPE_CHECKING:
+    from collections.abc import Mapping
 
-def build_tagged_mesh(points, tri, subdomains, lines, source):
+    from numpy.typing import ArrayLike
+    from skfem import Mesh
+
+    from ...typing import Array, IntArray
+
+
+def build_tagged_mesh(points: Array, tri: IntArray, subdomains: Mapping[str, ArrayLike],
+                      lines: Mapping[str, ArrayLike], source: str) -> Mesh:
     """Assemble a tagged skfem mesh from raw node/connectivity arrays.
 
     Parameters
@@ -94,7 +105,7 @@ def build_tagged_mesh(points, tri, subdomains, lines, source):
     return mesh
 
 
-def facets_of(mesh, tri, what="mesh"):
+def facets_of(mesh: Mesh, tri: IntArray, what: str = "mesh") -> IntArray:
     """Mesh facet indices of the triangles ``tri (3, n)`` (vertex indices); ``ValueError``
     naming ``what`` if one is not a facet."""
     key = np.sort(mesh.facets, axis=0)
