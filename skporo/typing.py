@@ -10,13 +10,14 @@ objects are hinted by their classes (``skfem.Mesh``, ``skfem.Basis``,
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Array", "ArrayLike", "BoolArray", "DataCallback", "IntArray", "Values"]
+__all__ = ["Array", "ArrayLike", "BoolArray", "Coefficients", "DataCallback", "Inputs",
+           "IntArray", "Level", "Sources", "TestCoefficients", "Values"]
 
 #: Real values: coordinates [m], global vectors, quadrature weights.
 Array = NDArray[np.float64]
@@ -35,3 +36,35 @@ Values = NDArray[np.inexact[Any]]
 #: A data callback of a problem (:mod:`skporo.model.callbacks`: the x form or the split
 #: form, read from its signature).
 DataCallback = Callable[..., Any]
+
+#: The inputs of an integrand: ``U[role] = (value, reference gradient)`` of the field with
+#: that trace role (:mod:`skporo.model.equations`).
+Inputs = Mapping[str, tuple[Values, Values]]
+
+#: The coefficient bag of a domain (:data:`skporo.model.weakform.COEFFICIENTS`): arrays at
+#: the quadrature points, or numbers broadcast to them.
+Coefficients = Mapping[str, Any]
+
+#: What an integrand returns: ``{test role: (cval, cgrad)}`` (either may be None).
+TestCoefficients = Mapping[str, tuple[Values, Values | None]]
+
+
+class Level(Protocol):
+    """What the weak form reads of a time level (:class:`skporo.solver.bdf.TimeLevel`):
+    the time ``t`` [s], the BDF leading coefficient ``c`` [1/s], the history parts of the
+    solid velocity, solid acceleration and state derivative (global vectors), and the
+    per-level cache."""
+
+    t: float
+    c: float
+    h_vs: Array
+    h_as: Array
+    h_v: Array
+    cache: dict[Any, Any]
+
+
+class Sources(Protocol):
+    """Residual sources of a problem (``Problem.sources``; an :class:`mms.Case`):
+    ``source(key, X, Y[, Z], t, where)``."""
+
+    def source(self, key: str, *args: Any) -> Any: ...

@@ -78,7 +78,7 @@ class Layout:
 
     DISPLACEMENT = "u"
 
-    def __init__(self, fields: list[Field]):
+    def __init__(self, fields: list[Field]) -> None:
         self.fields = {f.name: f for f in fields}
         off = 0
         for f in fields:

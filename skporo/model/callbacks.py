@@ -25,8 +25,15 @@ from __future__ import annotations
 
 import functools
 import inspect
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from typing import Any
+
+    from ..typing import Array, DataCallback
 
 #: The two forms: one coordinate array ``x (dim, n)``, or the coordinates split.
 X_FORM, SPLIT_FORM = "x", "split"
@@ -44,33 +51,33 @@ class CallbackFormError(ValueError):
     """A data callback that takes neither form (its message names the signatures)."""
 
 
-def x_form(fun):
+def x_form(fun: DataCallback) -> DataCallback:
     """Mark ``fun`` as taking the x form (``x`` of shape ``(dim, n)``) whatever its
     signature says (for callables with ``*args``); returns ``fun`` (or, if it cannot
     carry an attribute, a wrapper)."""
     return _mark(fun, X_FORM)
 
 
-def split_form(fun):
+def split_form(fun: DataCallback) -> DataCallback:
     """Mark ``fun`` as taking the split form (``X, Y[, Z]`` as separate arguments)."""
     return _mark(fun, SPLIT_FORM)
 
 
-def _mark(fun, form):
+def _mark(fun: DataCallback, form: str) -> DataCallback:
     if not callable(fun):
         raise TypeError(f"{form}_form: {fun!r} is not callable")
     try:
-        fun.data_form = form
+        fun.data_form = form  # type: ignore[attr-defined]  # the mark is an attribute
         return fun
     except (AttributeError, TypeError):
         @functools.wraps(fun)
-        def marked(*args, **kwargs):
+        def marked(*args: Any, **kwargs: Any) -> Any:
             return fun(*args, **kwargs)
-        marked.data_form = form
+        marked.data_form = form  # type: ignore[attr-defined]
         return marked
 
 
-def _accepts(sig, n):
+def _accepts(sig: inspect.Signature, n: int) -> bool:
     try:
         sig.bind(*range(n))
     except TypeError:
@@ -78,7 +85,7 @@ def _accepts(sig, n):
     return True
 
 
-def form_of(fun, kind, dim) -> str:
+def form_of(fun: DataCallback, kind: str, dim: int) -> str:
     """:data:`X_FORM` or :data:`SPLIT_FORM`: how callback ``fun`` of ``kind`` (a key of
     :data:`KINDS`) takes the coordinates of a ``dim``-dimensional mesh. Marked
     (:func:`x_form`, :func:`split_form`): as marked; else the split form if ``fun`` can be
@@ -106,7 +113,7 @@ def form_of(fun, kind, dim) -> str:
         f"{split} (the coordinates split)")
 
 
-def _spells_split(sig, kind):
+def _spells_split(sig: inspect.Signature, kind: str) -> bool:
     """Whether the parameter after the coordinates' place is named ``Y`` (or ``y``): a
     split-form callback (``f(X, Y, t)``, a parameter short, fails when called as it did
     before rather than being read as ``f(x, t, where)``)."""
@@ -116,11 +123,12 @@ def _spells_split(sig, kind):
     return len(names) > pos + 1 and names[pos + 1] in ("Y", "y")
 
 
-def _name(fun):
+def _name(fun: DataCallback) -> str:
     return getattr(fun, "__qualname__", None) or type(fun).__name__
 
 
-def _call(fun, kind, x, before, after):
+def _call(fun: DataCallback, kind: str, x: Array | Sequence[Array], before: tuple[Any, ...],
+          after: tuple[Any, ...]) -> Any:
     """``fun(*before, <coordinates>, *after)`` with the coordinates ``x`` (an array
     ``(dim, n)`` or ``dim`` arrays of ``n`` values) in ``fun``'s form."""
     dim = len(x)
@@ -129,19 +137,22 @@ def _call(fun, kind, x, before, after):
     return fun(*before, np.array([np.asarray(c, dtype=float) for c in x]), *after)
 
 
-def value(fun, x, t, where):
+def value(fun: DataCallback, x: Array | Sequence[Array], t: float,
+          where: str | None) -> Any:
     """A Dirichlet, traction, body force or ``iota_value`` callback at the points ``x``
     (``(dim, n)`` [m], or ``dim`` coordinate arrays), time ``t`` [s], subdomain or
     interface ``where``."""
     return _call(fun, "value", x, (), (t, where))
 
 
-def initial(fun, key, x, where):
+def initial(fun: DataCallback, key: str, x: Array | Sequence[Array],
+            where: str | None) -> Any:
     """``Problem.initial`` for field ``key`` at the points ``x`` in ``where``."""
     return _call(fun, "initial", x, (key,), (where,))
 
 
-def history(fun, key, x, where, t):
+def history(fun: DataCallback, key: str, x: Array | Sequence[Array],
+            where: str | None, t: float) -> Any:
     """``Problem.history`` for field ``key`` at the points ``x`` in ``where`` at time
     ``t <= 0`` [s]."""
     return _call(fun, "history", x, (key,), (where, t))

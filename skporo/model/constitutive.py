@@ -17,16 +17,21 @@ twin here (the stress of the energy used is written in closed form in
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ..fem.tensors import det, eye_like, matmul, trace, transpose
 
+if TYPE_CHECKING:
+    from ..typing import Values
 
-def neo_hookean_energy(I1, J, mu_Re):
+
+def neo_hookean_energy(I1: Values, J: Values, mu_Re: float) -> Values:
     r"""Neo-Hookean energy of the pure solid, :math:`\hat\Psi = \tfrac12 \mu_{Re}
     (\bar I_1 - 3)`, :math:`\bar I_1 = J^{-2/3} I_1` [Pa]."""
     return 0.5 * mu_Re * (J ** (-2.0 / 3.0) * I1 - 3.0)
 
 
-def neo_hookean(F, phi_Rs, mu_Re, J=None):
+def neo_hookean(F: Values, phi_Rs: float, mu_Re: float, J: Values | None = None) -> Values:
     r"""Elastic Cauchy stress of the solid in the mixture (`eq: 1PK and Cauchy stress`) of
     the neo-Hookean energy :math:`\hat\Psi = \tfrac12 \mu_{Re} (\bar I_1 - 3)`,
     :math:`\bar I_1 = J^{-2/3} I_1`:
@@ -54,17 +59,17 @@ def neo_hookean(F, phi_Rs, mu_Re, J=None):
 neo_hookean_plane_strain = neo_hookean
 
 
-def fluid_viscosity(phi_f, mu_f_bar):
+def fluid_viscosity(phi_f: Values, mu_f_bar: float) -> Values:
     r"""Fluid viscosity in the mixture, :math:`\mu_f = \bar\mu_f \phi_f^2` [Pa s]."""
     return mu_f_bar * phi_f**2
 
 
-def brinkman_viscosity(phi_f, mu_B_bar):
+def brinkman_viscosity(phi_f: Values, mu_B_bar: float) -> Values:
     r"""Brinkman viscosity, :math:`\mu_B = \bar\mu_B \phi_f^2` [Pa s]."""
     return mu_B_bar * phi_f**2
 
 
-def darcy_coefficient(phi_f, mu_D, kappa_s):
+def darcy_coefficient(phi_f: Values, mu_D: float, kappa_s: float) -> Values:
     r"""Darcy drag coefficient :math:`\gamma = \mu_D \phi_f^2 / \kappa_s` [Pa s/m^2]
     (`eq: pf and ff full form`), zero for a pure fluid (``mu_D = 0``)."""
     if mu_D == 0:

@@ -22,8 +22,14 @@ Notation: ``F = I + Grad u``, ``J = det F``, ``N = J F^{-T} n_s``, ``w = v - v_s
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ..fem.tensors import dot, matvec, norm, sym
 from .kinematics import Kinematics, fluid_fraction, nanson
+
+if TYPE_CHECKING:
+    from ..typing import Coefficients, Inputs, TestCoefficients, Values
+    from .materials import Material
 
 
 # -- constitutive state -------------------------------------------------------------------
@@ -33,7 +39,8 @@ class MixtureState:
     ``D_s``, viscosities, stresses ``T_e``, ``T_sv``, ``T_fv`` [Pa], the Darcy drag
     ``f_f`` and the fluid acceleration ``a_f`` (ALE)."""
 
-    def __init__(self, kin: Kinematics, mat, v, Gv, c, h_v):
+    def __init__(self, kin: Kinematics, mat: Material, v: Values, Gv: Values, c: float,
+                 h_v: Values | float) -> None:
         self.kin, self.mat = kin, mat
         J = kin.J
         self.phi_s = mat.phi_Rs / J
@@ -46,7 +53,8 @@ class MixtureState:
         Lf = kin.grad_x_vec(Gv)
         Ls = kin.grad_x_vec(kin.Gv_s)
         self.D_f, self.D_s = sym(Lf), sym(Ls)
-        self.mu_f, self.mu_B = mat.mu_f_law(self.phi_f), mat.mu_B_law(self.phi_f)
+        # (the laws are set by Material.__post_init__)
+        self.mu_f, self.mu_B = mat.mu_f_law(self.phi_f), mat.mu_B_law(self.phi_f)  # type: ignore[misc]
         # `eq: solid viscous Cauchy stress`, `eq: viscous Cauchy stress of fluid in mixture`
         self.T_sv = 2.0 * self.mu_B * (self.D_s - self.D_f)
         self.T_fv = 2.0 * self.mu_f * self.D_f + 2.0 * self.mu_B * (self.D_f - self.D_s)
@@ -63,7 +71,8 @@ class FacetState:
     velocity ``v``, ``w``, ``v_flt``, pressure ``p``, the area vector ``N`` of the reference
     normal ``n_s`` and ``|N|`` (current area per reference area)."""
 
-    def __init__(self, mat, u, Gu, v, p, n_s, c, h_vs):
+    def __init__(self, mat: Material, u: Values, Gu: Values, v: Values, p: Values,
+                 n_s: Values, c: float, h_vs: Values | float) -> None:
         kin = Kinematics(u, Gu, c, h_vs, 0.0 * Gu)
         self.phi_f = fluid_fraction(mat.phi_Rs, kin.J)
         self.N = nanson(kin.F, n_s)
@@ -75,7 +84,8 @@ class FacetState:
 
 
 # -- volume terms (`eq: Abstract FEM mixture`, lines 1-3 and 7) ----------------------------
-def mixture_momentum(kin: Kinematics, s: MixtureState, grad_p, s_mix):
+def mixture_momentum(kin: Kinematics, s: MixtureState, grad_p: Values,
+                     s_mix: Values | float) -> tuple[Values, Values]:
     r"""Balance of momentum of the mixture, tested by :math:`\tilde u`:
 
     .. math:: \int_{B_s} J (\rho_s a_s + \rho_f a_f + \operatorname{grad} p - s_{mix})
@@ -86,7 +96,8 @@ def mixture_momentum(kin: Kinematics, s: MixtureState, grad_p, s_mix):
     return r, kin.piola(s.T_e + s.T_sv + s.T_fv)
 
 
-def fluid_momentum(kin: Kinematics, s: MixtureState, grad_p, s_fluid):
+def fluid_momentum(kin: Kinematics, s: MixtureState, grad_p: Values,
+                   s_fluid: Values | float) -> tuple[Values, Values]:
     r"""Balance of momentum of the fluid, tested by :math:`\tilde v`:
 
     .. math:: \int_{B_s} J (\rho_f a_f + \phi_f \operatorname{grad} p - f_f - s_{fluid})
@@ -97,7 +108,7 @@ def fluid_momentum(kin: Kinematics, s: MixtureState, grad_p, s_fluid):
     return r, kin.piola(s.T_fv)
 
 
-def mass(kin: Kinematics, s: MixtureState, s_mass):
+def mass(kin: Kinematics, s: MixtureState, s_mass: Values | float) -> tuple[Values, Values]:
     r"""Balance of mass of the mixture (`eq: Abstract FEM mixture`, line 3), integrated by
     parts, tested by :math:`\tilde p`:
 
@@ -111,18 +122,18 @@ def mass(kin: Kinematics, s: MixtureState, s_mass):
 
 
 # -- interface terms (`eq: Abstract FEM mixture`, lines 4-6, 8-9) --------------------------
-def interface_mixture(a: FacetState, b: FacetState, g_mix):
+def interface_mixture(a: FacetState, b: FacetState, g_mix: Values | float) -> Values:
     r"""Momentum of the mixture across :math:`S_s` (tested by :math:`\tilde u`, continuous):
 
     .. math:: \int_{S_s} [\![\rho_f w (w \cdot N) + p N]\!] - g_{mix} |N|
 
     ``g_mix``: the ``interface_mixture`` source [Pa]."""
-    def flux(s):
+    def flux(s: FacetState) -> Values:
         return s.rho_f * s.w * dot(s.w, s.N) + s.p * s.N
     return flux(b) - flux(a) - g_mix * a.absN
 
 
-def interface_fluid(s: FacetState, iota, jump, mu_S):
+def interface_fluid(s: FacetState, iota: Values, jump: Values, mu_S: float) -> Values:
     r"""Momentum of the fluid leaving one side of :math:`S_s`, the flux
     (`eq: fluid momentum jump condition`, with the interface viscosity ``mu_S`` [Pa s/m])
 
@@ -136,7 +147,8 @@ def interface_fluid(s: FacetState, iota, jump, mu_S):
             + s.phi_f * (iota - s.p) * s.N - 0.5 * s.phi_f * mu_S * jump * s.absN)
 
 
-def interface_mass(a: FacetState, b: FacetState, g_mass):
+def interface_mass(a: FacetState, b: FacetState,
+                   g_mass: Values | float) -> tuple[Values, Values, Values]:
     r"""Mass across :math:`S_s`: the facet terms of :func:`mass` on each side (tested by
     :math:`\tilde p^\mp`) and the jump condition tested by the multiplier
     (`eq: mass balance jump condition`):
@@ -152,13 +164,13 @@ def interface_mass(a: FacetState, b: FacetState, g_mass):
 
 
 # -- outer-boundary terms ------------------------------------------------------------------
-def boundary_mass(s: FacetState):
+def boundary_mass(s: FacetState) -> Values:
     r"""Outflow of the mixture (`eq: Abstract FEM mixture`, last term), tested by
     :math:`\tilde p`: :math:`\int_{\partial B_s} \tilde p\, (v_s + v_{flt}) \cdot N`."""
     return dot(s.v_s + s.phi_f * (s.v - s.v_s), s.N)
 
 
-def fluid_traction(s: FacetState, t_f):
+def fluid_traction(s: FacetState, t_f: Values) -> Values:
     r"""Natural term of the fluid momentum equation with the fluid's partial traction
     :math:`t_f = (-\phi_f p I + T_f^v) n` [Pa] (``t_f`` per unit current area, or a stress
     whose :math:`T N` is taken), tested by :math:`\tilde v`:
@@ -166,7 +178,7 @@ def fluid_traction(s: FacetState, t_f):
     return -(_traction(t_f, s) + s.phi_f * s.p * s.N)
 
 
-def mixture_traction(s: FacetState, t):
+def mixture_traction(s: FacetState, t: Values) -> Values:
     r"""Natural term of the mixture momentum equation with the total traction
     :math:`t = (T_s + T_f) n` [Pa], tested by :math:`\tilde u`:
     :math:`-\int_{\partial B_s} (t |N| + p N) \cdot \tilde u`.
@@ -175,13 +187,13 @@ def mixture_traction(s: FacetState, t):
     return -(_traction(t, s) + s.p * s.N)
 
 
-def _traction(data, s: FacetState):
+def _traction(data: Values, s: FacetState) -> Values:
     """Traction times current area per reference area: ``t |N|`` or, for a stress, ``T N``."""
     return matvec(data, s.N) if data.ndim == s.N.ndim + 1 else data * s.absN
 
 
 # -- integrands by domain -----------------------------------------------------------------
-def volume(U, C, mat, c):
+def volume(U: Inputs, C: Coefficients, mat: Material, c: float) -> TestCoefficients:
     """All volume terms of one subdomain: ``{"u": mixture_momentum, "v": fluid_momentum,
     "p": mass}``."""
     u, Gu = U["u"]
@@ -195,12 +207,14 @@ def volume(U, C, mat, c):
             "p": mass(kin, s, C["s_mass"])}
 
 
-def _side(U, sgn, mat, n_s, c, h_vs):
+def _side(U: Inputs, sgn: str, mat: Material, n_s: Values, c: float,
+          h_vs: Values | float) -> FacetState:
     u, Gu = U["u" + sgn]
     return FacetState(mat, u, Gu, U["v" + sgn][0], U["p" + sgn][0][0], n_s, c, h_vs)
 
 
-def interface(U, C, mat_m, mat_p, mu_S, c):
+def interface(U: Inputs, C: Coefficients, mat_m: Material, mat_p: Material, mu_S: float,
+              c: float) -> TestCoefficients:
     """All interface terms of ``S_s``: ``u-`` (the continuous ``u``) from
     :func:`interface_mixture`, ``v-``/``v+`` from :func:`interface_fluid`, ``p-``, ``p+``,
     ``iota`` from :func:`interface_mass`."""
@@ -217,7 +231,7 @@ def interface(U, C, mat_m, mat_p, mu_S, c):
             "iota": ((r_i + zero)[None], None)}
 
 
-def boundary(U, C, mat, c):
+def boundary(U: Inputs, C: Coefficients, mat: Material, c: float) -> TestCoefficients:
     """All outer-boundary terms of one subdomain's facets: ``p`` from
     :func:`boundary_mass`, ``v`` from :func:`fluid_traction`, ``u`` from
     :func:`mixture_traction` (on Dirichlet parts their rows are condensed away)."""

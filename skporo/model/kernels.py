@@ -56,11 +56,23 @@ import functools
 import logging
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..fem.assembly import _slots
 from . import constitutive
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from types import ModuleType
+    from typing import Any
+
+    from ..typing import Array, Coefficients, Inputs, TestCoefficients
+    from .materials import Material
+
+    #: ``(test role, trial role, input slot)``: a derivative of the volume integrand.
+    Key = tuple[str, str, tuple[Any, ...]]
 
 __all__ = ["DIMS", "VOLUME_SLOTS", "has_compiled_volume", "volume_slots", "volume_tangent"]
 
@@ -72,7 +84,7 @@ _ROLES = ("u", "v", "p")
 _CONSTS = ("c", "rho_s", "rho_f", "phi_Rs", "mu_Re", "mu_f_bar", "mu_B_bar", "drag")
 
 
-def volume_slots(dim: int) -> dict:
+def volume_slots(dim: int) -> dict[str, list[tuple[Any, ...]]]:
     """The input slots the volume integrand depends on in ``dim`` dimensions, per trial
     role, in the convention (and order) of :func:`skporo.fem.assembly._slots`
     (``("val", comp)``, ``("grad", comp, d)``); the value of ``p`` is not used (its
@@ -90,7 +102,7 @@ class _Layout:
     row, ``nouts`` all output rows; ``nin`` input slots, then the coefficients ``coeffs``
     (name, shape at a point), ``nx`` rows of point data in all (29 in 2D, 52 in 3D)."""
 
-    def __init__(self, dim: int):
+    def __init__(self, dim: int) -> None:
         self.dim = dim
         self.slots = volume_slots(dim)
         self.ncomp = {"u": dim, "v": dim, "p": 1}
@@ -113,8 +125,8 @@ def _layout(dim: int) -> _Layout:
 
 #: Derivation and compilation times of the variants built so far, ``{(dim, solid, drag):
 #: (derive_s, compile_s)}`` (for reporting).
-BUILD_TIMES: dict = {}
-_KERNELS: dict = {}
+BUILD_TIMES: dict[tuple[int, bool, bool], tuple[float, float]] = {}
+_KERNELS: dict[tuple[int, bool, bool], tuple[Any, list[Key], int, str]] = {}
 
 
 # -- which materials -----------------------------------------------------------------------
@@ -127,12 +139,12 @@ def _numba_available() -> bool:
     return True
 
 
-def _default_partial(law, func, key, value) -> bool:
+def _default_partial(law: object, func: Callable[..., Any], key: str, value: float) -> bool:
     return (isinstance(law, functools.partial) and law.func is func and law.args == ()
             and law.keywords == {key: value})
 
 
-def has_compiled_volume(mat) -> bool:
+def has_compiled_volume(mat: Material) -> bool:
     """True iff numba is importable and ``mat`` uses the default laws of
     :class:`~skporo.model.materials.Material` (``mu_f_law``, ``mu_B_law`` the default
     partials with the material's own ``mu_f_bar``, ``mu_B_bar``; ``darcy_law`` and
@@ -153,7 +165,8 @@ def has_compiled_volume(mat) -> bool:
 
 
 # -- the pointwise physics in sympy ---------------------------------------------------------
-def _physics(sp, solid: bool, drag: bool, dim: int):
+def _physics(sp: ModuleType, solid: bool, drag: bool,
+             dim: int) -> tuple[list[Any], list[Any], list[str]]:
     """``(inputs, outputs, names)`` in ``dim`` dimensions: the slot symbols (in
     :func:`volume_slots` order), the output expressions (per test role: cval components,
     then cgrad ``(comp, d)``), written as :func:`skporo.model.equations.volume` computes
@@ -161,10 +174,10 @@ def _physics(sp, solid: bool, drag: bool, dim: int):
     M = sp.Matrix
     r = range(dim)
 
-    def vec(name):
+    def vec(name: str) -> Any:
         return M(sp.symbols(" ".join(f"{name}{i}" for i in r), real=True))
 
-    def ten(name):
+    def ten(name: str) -> Any:
         return M(dim, dim, sp.symbols(" ".join(f"{name}{i}{j}" for i in r for j in r),
                                       real=True))
 
@@ -219,7 +232,7 @@ def _physics(sp, solid: bool, drag: bool, dim: int):
     return inputs, outputs, names
 
 
-def _derive(solid: bool, drag: bool, dim: int):
+def _derive(solid: bool, drag: bool, dim: int) -> tuple[str, list[Key], int]:
     """Source of the kernel and the layout of its derivative rows: ``(source, keys,
     nrows)``, ``keys`` the present ``(test role, trial role, slot)`` in row-block order,
     each block ``_layout(dim).nout[test role]`` rows."""
@@ -235,7 +248,7 @@ def _derive(solid: bool, drag: bool, dim: int):
     prog, red = sp.cse(outputs, symbols=sp.numbered_symbols("a_"))
     tangent = [{x: sp.Integer(1)} for x in inputs]   # per slot: symbol -> d symbol / d slot
 
-    def forward(e, j):
+    def forward(e: Any, j: int) -> Any:
         return sp.Add(*[sp.diff(e, s) * tangent[j][s] for s in e.free_symbols
                         if s in tangent[j]])
 
@@ -275,7 +288,7 @@ def _derive(solid: bool, drag: bool, dim: int):
     return "\n".join(lines) + "\n", keys, nrows
 
 
-def _kernel(dim: int, solid: bool, drag: bool):
+def _kernel(dim: int, solid: bool, drag: bool) -> tuple[Any, list[Key], int, str]:
     """The compiled kernel of a variant: from the on-disk cache (:func:`_cached_module`)
     or derived and compiled on first use, then kept for the process."""
     key = (dim, solid, drag)
@@ -296,14 +309,14 @@ def _kernel(dim: int, solid: bool, drag: bool):
     return _KERNELS[key]
 
 
-def _module_text(source, keys, nrows):
+def _module_text(source: str, keys: list[Key], nrows: int) -> str:
     """The kernel as a Python module (the loader, :func:`_load`, compiles it with numba;
     numba caches what it compiles from a real file)."""
     return ("import math\n\n"
             f"KEYS = {[list(k) for k in keys]!r}\nNROWS = {nrows}\n\n\n" + source)
 
 
-def _cache_key(dim, solid, drag) -> str:
+def _cache_key(dim: int, solid: bool, drag: bool) -> str:
     """SHA-256 of what the generated kernel depends on: this module's source, the sympy,
     numba and Python versions, and the variant."""
     import hashlib
@@ -321,7 +334,7 @@ def _cache_key(dim, solid, drag) -> str:
 _LABEL = "kernel cache"
 
 
-def _kernel_dir():
+def _kernel_dir() -> Path | None:
     """``<cache root>/kernels`` if the cache is on and the directory is trusted (created
     0700 if missing, :func:`mms.cache.make_private_dir`), else None (with a warning)."""
     from mms import cache
@@ -352,7 +365,7 @@ def _numba_cache_ok(kdir: Path) -> bool:
     return True
 
 
-def _cached_module(dim, solid, drag):
+def _cached_module(dim: int, solid: bool, drag: bool) -> tuple[ModuleType, str, float]:
     """``(module, source, derive seconds)`` of a variant's kernel.
 
     The generated module is kept in the user's cache (``<cache root>/kernels``, beside
@@ -383,12 +396,12 @@ def _cached_module(dim, solid, drag):
                                  or not cache.write_entry(path, key, text, logger=log,
                                                           label=_LABEL)):
             path = None
-    use_numba_cache = path is not None and _numba_cache_ok(kdir)
+    use_numba_cache = path is not None and _numba_cache_ok(kdir)  # type: ignore[arg-type]  # path implies kdir
     return _load(f"skporo_kernel_{variant}_{key[:16]}", text, path, use_numba_cache), \
         text, derive_s
 
 
-def _load(name: str, text: str, path: Path | None, numba_cache: bool):
+def _load(name: str, text: str, path: Path | None, numba_cache: bool) -> ModuleType:
     """The kernel module executed from ``text`` (the checked text, never re-read from
     disk, and no ``.pyc``), its ``kernel`` compiled by numba; numba's cache is used only
     if ``numba_cache`` and it would live in ``path``'s ``__pycache__`` (not in
@@ -405,14 +418,15 @@ def _load(name: str, text: str, path: Path | None, numba_cache: bool):
     try:
         # a blank first line for the entry's header: line numbers as in the file
         exec(compile("\n" + text, mod.__file__, "exec"), mod.__dict__)
-        mod.kernel = _jit(numba, mod.kernel, path, numba_cache)
+        mod.kernel = _jit(numba, mod.kernel, path, numba_cache)  # type: ignore[attr-defined]
     except BaseException:
         del sys.modules[name]
         raise
     return mod
 
 
-def _jit(numba, py_func, path: Path | None, numba_cache: bool):
+def _jit(numba: ModuleType, py_func: Callable[..., None], path: Path | None,
+         numba_cache: bool) -> Any:
     """``py_func`` compiled lazily by numba, with numba's cache only if ``numba_cache``
     and that cache lives in a checked directory: ``path``'s ``__pycache__`` (checked by
     the caller), or below ``NUMBA_CACHE_DIR`` if the user set it and it passes
@@ -425,9 +439,9 @@ def _jit(numba, py_func, path: Path | None, numba_cache: bool):
         return fn
     fn.enable_caching()
     where = fn.stats.cache_path
-    if where is not None and Path(where) == path.parent / "__pycache__":
+    if where is not None and Path(where) == path.parent / "__pycache__":  # type: ignore[union-attr]  # a cache has a path
         return fn
-    why = f"{where} is outside the checked cache"
+    why: str | None = f"{where} is outside the checked cache"
     if where is not None and numba.config.CACHE_DIR:
         why = cache.untrusted(where, root=numba.config.CACHE_DIR, contents=True)
         if why is None:
@@ -437,7 +451,7 @@ def _jit(numba, py_func, path: Path | None, numba_cache: bool):
     return jit(py_func)
 
 
-def _numba_files(fn) -> dict:
+def _numba_files(fn: Any) -> dict[str, tuple[int, int]]:
     """``{name: (inode, mtime)}`` of the files in the numba cache directory of ``fn``."""
     import os
 
@@ -452,7 +466,7 @@ def _numba_files(fn) -> dict:
         return {}
 
 
-def _private_numba_files(fn, before: dict) -> None:
+def _private_numba_files(fn: Any, before: dict[str, tuple[int, int]]) -> None:
     """Take group and other write permission from the files numba has just written (new
     or replaced since ``before``), owned by this user in the checked, private (0700)
     ``__pycache__``: numba creates them with the umask (0664 under umask 002), and the
@@ -472,14 +486,15 @@ def _private_numba_files(fn, before: dict) -> None:
             pass
 
 
-def kernel_source(mat, dim: int = 2) -> str:
+def kernel_source(mat: Material, dim: int = 2) -> str:
     """The generated kernel source for ``mat`` in ``dim`` dimensions (derived on first use;
     for inspection)."""
     return _kernel(dim, mat.phi_Rs != 0, mat.mu_D != 0)[3]
 
 
 # -- evaluation ----------------------------------------------------------------------------
-def volume_tangent(U, C, mat, c):
+def volume_tangent(U: Inputs, C: Coefficients, mat: Material,
+                   c: float) -> tuple[TestCoefficients, dict[Key, tuple[Array, Array]]]:
     """The volume integrand and its derivatives at every point, from the compiled kernel.
 
     Returns ``(out, dout)``: ``out`` as :func:`skporo.model.equations.volume` ``(U, C, mat,
@@ -527,7 +542,7 @@ def volume_tangent(U, C, mat, c):
     D = np.zeros((nrows, n))
     fn(X, P, OUT, D)
 
-    def split(A, r0, nc):
+    def split(A: Array, r0: int, nc: int) -> tuple[Array, Array]:
         return (A[r0:r0 + nc].reshape(nc, ne, nq),
                 A[r0 + nc:r0 + (1 + dim) * nc].reshape(nc, dim, ne, nq))
 

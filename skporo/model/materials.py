@@ -5,12 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mms.parameters import MATERIAL_PARAMETERS, check_material
 
 from . import constitutive
+
+if TYPE_CHECKING:
+    import mms.derive
 
 #: The numeric parameters of :class:`Material` (the list and check shared with :mod:`mms`).
 NUMBERS = tuple(MATERIAL_PARAMETERS)
@@ -64,7 +68,7 @@ class Material:
     darcy_law: Callable = constitutive.darcy_coefficient
     stress_law: Callable = constitutive.neo_hookean
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.mu_f_law is None:
             self.mu_f_law = partial(constitutive.fluid_viscosity, mu_f_bar=self.mu_f_bar)
         if self.mu_B_law is None:
@@ -99,6 +103,6 @@ class Material:
                                  f"{val!r}, not one finite value per point")
 
     @classmethod
-    def from_mms(cls, m) -> Material:
+    def from_mms(cls, m: mms.derive.Material) -> Material:
         """From an :class:`mms.derive.Material`."""
         return cls(**{k: getattr(m, k) for k in NUMBERS})

@@ -35,11 +35,20 @@ import math
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import callbacks
 from .materials import Material
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from numpy.typing import ArrayLike
+    from skfem import Mesh
+
+    from ..typing import Array, IntArray, Sources
 
 
 @dataclass
@@ -121,12 +130,12 @@ class Problem:
         displacement has no stiffness of its own.
     """
 
-    mesh: object
+    mesh: Mesh
     materials: dict[str, Material]
     interfaces: dict[str, InterfaceSpec] = field(default_factory=dict)
     dirichlet: list[Dirichlet] = field(default_factory=list)
     tractions: list[Traction] = field(default_factory=list)
-    sources: object | None = None
+    sources: Sources | None = None
     body_force_solid: Callable | None = None
     body_force_fluid: Callable | None = None
     initial: Callable | None = None
@@ -229,23 +238,23 @@ class Problem:
         self._check_callables()
 
     # -- contradictions -------------------------------------------------------------------
-    def _dirichlet_facets(self, bc, owner):
+    def _dirichlet_facets(self, bc: Dirichlet, owner: IntArray) -> IntArray:
         """The facets where ``bc`` applies: those of its tags; for ``v`` with
         ``subdomains``, those whose (first) element lies in one of them, as
         :class:`~skporo.solver.constraints.Constraints` applies it."""
         mesh = self.mesh
-        f = [np.asarray(mesh.boundaries[t], dtype=int) for t in bc.tags]
-        f = np.unique(np.concatenate(f)) if f else np.zeros(0, dtype=int)
+        per_tag = [np.asarray(mesh.boundaries[t], dtype=int) for t in bc.tags]
+        f = np.unique(np.concatenate(per_tag)) if per_tag else np.zeros(0, dtype=int)
         if bc.field == "v" and bc.subdomains is not None and f.size:
             names = list(mesh.subdomains)
             keep = [names.index(k) for k in bc.subdomains]
             f = f[np.isin(owner[mesh.f2t[0, f]], keep)]
         return f
 
-    def _components(self, bc):
+    def _components(self, bc: Dirichlet) -> tuple[int, ...]:
         return tuple(range(self.mesh.dim())) if bc.component is None else (bc.component,)
 
-    def dirichlet_conflict(self):
+    def dirichlet_conflict(self) -> tuple[int, int, str, int] | None:
         """The first two conditions of :attr:`dirichlet` that prescribe the same component
         of the same field on a shared facet (the later would silently replace the
         earlier's values there): ``(i, j, tag, component)``, ``i < j`` indices into
@@ -254,7 +263,7 @@ class Problem:
         conflict."""
         mesh = self.mesh
         owner, nf = self._owner(), mesh.facets.shape[1]
-        first = {}
+        first: dict[tuple[str, int], IntArray] = {}
         for j, bc in enumerate(self.dirichlet):
             f = self._dirichlet_facets(bc, owner)
             for c in self._components(bc):
@@ -268,7 +277,7 @@ class Problem:
                 own[f] = j
         return None
 
-    def inert_traction(self):
+    def inert_traction(self) -> tuple[int, str] | None:
         """The first traction of :attr:`tractions` with a tag on which every component of
         the field it acts on is prescribed, so that it does nothing: a ``mixture``
         traction is tested by ``u`` (fixed everywhere by ``rigid_skeleton``), a
@@ -276,6 +285,7 @@ class Problem:
         mesh = self.mesh
         owner, dim, nf = self._owner(), mesh.dim(), mesh.facets.shape[1]
         cover = {k: np.zeros((dim, nf), dtype=bool) for k in ("u", "v")}
+        bc: Dirichlet | Traction
         for bc in self.dirichlet:
             f = self._dirichlet_facets(bc, owner)
             for c in self._components(bc):
@@ -286,14 +296,16 @@ class Problem:
             fld = "u" if bc.kind == "mixture" else "v"
             for tag in bc.tags:
                 f = np.asarray(mesh.boundaries[tag], dtype=int)
-                if f.size and full[fld][f].all():
+                if f.size and full[fld][f].all():  # type: ignore[index]  # an array per field
                     return i, tag
         return None
 
-    def _check_contradictions(self):
+    def _check_contradictions(self) -> None:
         """Conditions that contradict each other or the rigid skeleton (see
         :meth:`check`)."""
         axes = "xyz"
+        bc: Dirichlet | Traction
+        hit: tuple[int, int, str, int] | tuple[int, str] | None
         if self.rigid_skeleton:
             for bc in self.dirichlet:
                 if bc.field == "u" and (callable(bc.value) or float(bc.value) != 0.0):
@@ -322,13 +334,13 @@ class Problem:
                              "free")
 
     # -- checks of the data ---------------------------------------------------------------
-    def _owner(self):
+    def _owner(self) -> IntArray:
         owner = -np.ones(self.mesh.nelements, dtype=int)
         for i, els in enumerate(self.mesh.subdomains.values()):
             owner[np.asarray(els, dtype=int)] = i
         return owner
 
-    def _check_shared_facets(self):
+    def _check_shared_facets(self) -> None:
         """Two subdomains sharing facets must have an interface there."""
         mesh = self.mesh
         names = list(mesh.subdomains)
@@ -358,14 +370,16 @@ class Problem:
                          f"wall; add interfaces={{{hint!r}: InterfaceSpec({pair[0]!r}, "
                          f"{pair[1]!r}, mu_S)}}")
 
-    def _check_callables(self):
+    def _check_callables(self) -> None:
         """Evaluate every callable once at t = 0 on a few points (see :meth:`check`)."""
         mesh = self.mesh
         owner = self._owner()
         names = list(mesh.subdomains)
         tags = mesh.boundaries or {}
+        bc: Dirichlet | Traction
+        wheres: list[str | None]
 
-        def adjacent(facets):
+        def adjacent(facets: IntArray) -> list[str]:
             return [names[i] for i in np.unique(owner[mesh.f2t[0, facets]])]
 
         for bc in self.dirichlet:
@@ -419,7 +433,8 @@ class Problem:
             if fun is None:
                 continue
 
-            def call(key, P, where, fun=fun, name=name):
+            def call(key: str, P: list[Array], where: str | None,
+                     fun: Callable[..., Any] = fun, name: str = name) -> Any:
                 if name == "history":
                     return callbacks.history(fun, key, P, where, 0.0)
                 return callbacks.initial(fun, key, P, where)
@@ -449,18 +464,19 @@ class Problem:
                 if facets.size:
                     P = _facet_points(mesh, facets)
                     _probe(f"iota_value on interface {s!r}",
-                           lambda P, s=s: callbacks.value(self.iota_value, P, 0.0, s), P,
+                           lambda P, s=s: callbacks.value(self.iota_value, P, 0.0, s),  # type: ignore[arg-type]  # not None here
+                           P,
                            ("", "n"))
 
 
-def _spread(items, k=5):
+def _spread(items: ArrayLike, k: int = 5) -> IntArray:
     items = np.asarray(items, dtype=int)
     if items.size <= k:
         return items
     return items[np.unique(np.linspace(0, items.size - 1, k).round().astype(int))]
 
 
-def _facet_points(mesh, facets, k=5):
+def _facet_points(mesh: Mesh, facets: IntArray, k: int = 5) -> list[Array]:
     """First vertices, centroids and other vertices of up to ``k`` facets spread over
     ``facets`` (in 2D: end point, midpoint, end point): a list of the coordinate arrays
     ``X, Y[, Z]``."""
@@ -470,7 +486,7 @@ def _facet_points(mesh, facets, k=5):
     return [c.copy() for c in P]
 
 
-def _element_points(mesh, elements, k=5):
+def _element_points(mesh: Mesh, elements: ArrayLike, k: int = 5) -> list[Array]:
     """Centroids and vertices of up to ``k`` elements spread over ``elements``; the
     vertices are pulled 1 % towards the centroid (inside the element's subdomain)."""
     t = mesh.t[:mesh.dim() + 1, _spread(elements, k)]
@@ -479,7 +495,7 @@ def _element_points(mesh, elements, k=5):
     return [x.copy() for x in P]
 
 
-def _zero(what, val, P):
+def _zero(what: str, val: ArrayLike, P: list[Array]) -> None:
     """With ``rigid_skeleton``: ``val`` (a scalar, ``(n,)`` or ``(d, n)`` values at the
     ``n`` points ``P``) must be 0; ``ValueError`` naming ``what`` and a point."""
     n = P[0].size
@@ -492,7 +508,8 @@ def _zero(what, val, P):
                          "everywhere: it would be ignored; drop it from initial")
 
 
-def _probe(what, fun, P, shapes):
+def _probe(what: str, fun: Callable[..., Any], P: list[Array],
+           shapes: tuple[str, ...]) -> None:
     """Evaluate ``fun(P)`` at ``n`` points ``P`` (the coordinate arrays ``X, Y[, Z]``);
     shapes allowed: ``""`` (a scalar), ``"n"``, ``"2n"`` (d, n: a vector), ``"22n"`` (d, d,
     n: a tensor), ``d`` the dimension. Raise ``ValueError`` naming ``what``."""

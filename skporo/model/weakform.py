@@ -18,12 +18,22 @@ once per time level (cached on the level object, reused by every Newton iteratio
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import check_finite
 from ..fem.assembly import Term
 from ..fem.discretization import INTERFACE_ROLES, VOLUME_ROLES
 from . import callbacks, equations, kernels
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
+    from typing import Any
+
+    from ..fem.discretization import Discretization, Domain
+    from ..typing import Array, Coefficients, Inputs, IntArray, Level, TestCoefficients
+    from .problem import Problem, Traction
 
 #: The coefficient bag of each kind of domain: key -> meaning [unit].
 COEFFICIENTS = {
@@ -62,7 +72,7 @@ INTERFACE_SOURCES = {"g_mix": "interface_mixture", "g_minus": "interface_fluid_m
                      "g_plus": "interface_fluid_plus", "g_mass": "interface_mass"}
 
 
-def _checked(kind, C):
+def _checked(kind: str, C: dict[str, Any]) -> dict[str, Any]:
     """``C`` after checking its keys against :data:`COEFFICIENTS` (a wiring error, not a
     user error, if they differ)."""
     if C.keys() != COEFFICIENTS[kind].keys():
@@ -70,13 +80,14 @@ def _checked(kind, C):
     return C
 
 
-def _coordinates(dom):
+def _coordinates(dom: Domain) -> list[Array]:
     """The domain's quadrature points as a list of flat coordinate arrays ``X, Y[, Z]``
     [m], the leading arguments of every data callback."""
     return [c.ravel() for c in dom.x]
 
 
-def _per_level(level, key, fun, dom):
+def _per_level(level: Level, key: tuple[Any, ...], fun: Callable[[], dict[str, Any]],
+               dom: Domain) -> dict[str, Any]:
     """``fun()`` once per time level (sources, boundary data, BDF histories at the
     quadrature points) and domain ``dom``, reused by every Newton iteration of that
     level. The entry keeps ``dom`` and is used only for that very object: ``id(dom)`` in
@@ -104,7 +115,8 @@ class WeakForm:
     ``False``, or ``"auto"`` (subdomains with at least :data:`COMPILED_MIN_POINTS`
     quadrature points)."""
 
-    def __init__(self, problem, disc, compiled="auto"):
+    def __init__(self, problem: Problem, disc: Discretization,
+                 compiled: bool | str = "auto") -> None:
         self.problem, self.disc = problem, disc
         if compiled not in (True, False, "auto"):
             raise ValueError(f"compiled = {compiled!r}: use True, False or 'auto'")
@@ -118,7 +130,7 @@ class WeakForm:
         self.terms.extend(self._boundary_terms())
 
     # -- data at quadrature points -------------------------------------------------------
-    def sources(self, dom, where, t, keys):
+    def sources(self, dom: Domain, where: str, t: float, keys: Iterable[str]) -> dict[str, Any]:
         """Residual sources ``{key: array (..., ne, nq)}`` on a domain (zero without a
         source object); uses the grouped ``sources`` of an :class:`mms.Case` when present."""
         src = self.problem.sources
@@ -137,11 +149,11 @@ class WeakForm:
             out[k] = np.asarray(vals[k]).reshape(np.shape(vals[k])[:-1] + shape)
         return out
 
-    def body_forces(self, dom, k, t):
+    def body_forces(self, dom: Domain, k: str, t: float) -> dict[str, Any]:
         """``{"b_s": ..., "b_f": ...}`` [N/m^3] on a volume domain of subdomain ``k``."""
         pb = self.problem
         X = _coordinates(dom)
-        out = {}
+        out: dict[str, Any] = {}
         for name, fun, label in (("b_s", pb.body_force_solid, "body_force_solid"),
                                  ("b_f", pb.body_force_fluid, "body_force_fluid")):
             if fun is None:
@@ -153,7 +165,8 @@ class WeakForm:
         return out
 
     @staticmethod
-    def histories(dom, level, C, role_u="u", role_v="v"):
+    def histories(dom: Domain, level: Level, C: dict[str, Any], role_u: str = "u",
+                  role_v: str | None = "v") -> dict[str, Any]:
         """Add the BDF histories of ``level`` at the quadrature points of ``dom`` to ``C``
         (``h_v`` only where a fluid velocity role is given)."""
         tu = dom.traces[role_u]
@@ -164,12 +177,12 @@ class WeakForm:
         return C
 
     # -- terms ---------------------------------------------------------------------------
-    def _volume_term(self, dom):
+    def _volume_term(self, dom: Domain) -> Term:
         k = dom.name
         mat = self.problem.materials[k]
 
-        def coefficients(level):
-            def data():
+        def coefficients(level: Level) -> dict[str, Any]:
+            def data() -> dict[str, Any]:
                 b = self.body_forces(dom, k, level.t)
                 g = self.sources(dom, k, level.t, tuple(VOLUME_SOURCES.values()))
                 C = {"s_mix": g["mixture_momentum"] + b["b_s"] + b["b_f"],
@@ -177,46 +190,47 @@ class WeakForm:
                 return _checked("volume", self.histories(dom, level, C))
             return _per_level(level, ("volume", id(dom)), data, dom)
 
-        def integrand(U, C, level):
+        def integrand(U: Inputs, C: Coefficients, level: Level) -> TestCoefficients:
             return equations.volume(U, C, mat, level.c)
 
         tangent = None
         use = self.compiled is True or (self.compiled == "auto"
                                         and dom.dx.size >= COMPILED_MIN_POINTS)
         if use and dom.x.shape[0] in kernels.DIMS and kernels.has_compiled_volume(mat):
-            def tangent(U, C, level):
+            def tangent(U: Inputs, C: Coefficients, level: Level) -> tuple[Any, Any]:
                 return kernels.volume_tangent(U, C, mat, level.c)
 
         return Term(dom, integrand, coefficients, VOLUME_ROLES, tangent)
 
-    def _interface_term(self, dom):
+    def _interface_term(self, dom: Domain) -> Term:
         pb, s = self.problem, dom.name
         ma, mb = pb.materials[dom.data["minus"]], pb.materials[dom.data["plus"]]
         mu_S = pb.interfaces[s].mu_S
 
-        def coefficients(level):
-            def data():
+        def coefficients(level: Level) -> dict[str, Any]:
+            def data() -> dict[str, Any]:
                 g = self.sources(dom, s, level.t, tuple(INTERFACE_SOURCES.values()))
                 C = {c: g[key] for c, key in INTERFACE_SOURCES.items()}
                 C["m_s"] = dom.data["m_s"]
                 return _checked("interface", self.histories(dom, level, C, "u-", None))
             return _per_level(level, ("interface", id(dom)), data, dom)
 
-        def integrand(U, C, level):
+        def integrand(U: Inputs, C: Coefficients, level: Level) -> TestCoefficients:
             return equations.interface(U, C, ma, mb, mu_S, level.c)
 
         return Term(dom, integrand, coefficients, INTERFACE_ROLES)
 
-    def _traction_groups(self):
+    def _traction_groups(self) -> list[tuple[IntArray, Traction | None, Traction | None]]:
         """The outer facets split by the (fluid, mixture) :class:`Traction` that applies:
         ``[(facets, fluid bc or None, mixture bc or None)]``."""
         pb, mesh = self.problem, self.problem.mesh
         for bc in pb.tractions:
             for tag in bc.tags:
-                f = np.asarray(mesh.boundaries[tag])
-                if np.any(mesh.f2t[1, f] >= 0):
+                tagged = np.asarray(mesh.boundaries[tag])
+                if np.any(mesh.f2t[1, tagged] >= 0):
                     raise ValueError(f"Traction on {tag!r}: tag contains interior facets")
-        key = {f: [None, None] for f in mesh.boundary_facets().tolist()}
+        key: dict[int, list[Traction | None]] = {f: [None, None]
+                                                 for f in mesh.boundary_facets().tolist()}
         for slot, kind in enumerate(("fluid", "mixture")):
             for bc in (b for b in pb.tractions if b.kind == kind):
                 for tag in bc.tags:
@@ -224,12 +238,12 @@ class WeakForm:
                         if key[f][slot] is not None and key[f][slot] is not bc:
                             raise ValueError(f"two {kind} tractions on the facets of {tag!r}")
                         key[f][slot] = bc
-        combos = {}
+        combos: dict[tuple[int, int], tuple[Traction | None, Traction | None, list[int]]] = {}
         for f, (a, b) in key.items():
             combos.setdefault((id(a), id(b)), (a, b, []))[2].append(f)
         return [(np.array(sorted(facets)), a, b) for a, b, facets in combos.values()]
 
-    def _boundary_terms(self):
+    def _boundary_terms(self) -> list[Term]:
         terms = []
         for facets, fluid, mix in self._traction_groups():
             for k in self.disc.subdomains:
@@ -238,10 +252,11 @@ class WeakForm:
                     terms.append(self._boundary_term(dom, k, fluid, mix))
         return terms
 
-    def _boundary_term(self, dom, k, fluid, mix):
+    def _boundary_term(self, dom: Domain, k: str, fluid: Traction | None,
+                       mix: Traction | None) -> Term:
         mat = self.problem.materials[k]
 
-        def traction(bc, t):
+        def traction(bc: Traction | None, t: float) -> Array:
             if bc is None or bc.value is None:
                 return np.zeros(dom.x.shape)
             X = _coordinates(dom)
@@ -250,14 +265,14 @@ class WeakForm:
                          f"(subdomain {k!r})", t, *X)
             return val.reshape(val.shape[:-1] + dom.dx.shape)
 
-        def coefficients(level):
-            def data():
+        def coefficients(level: Level) -> dict[str, Any]:
+            def data() -> dict[str, Any]:
                 C = {"n_s": dom.data["n_s"], "t_f": traction(fluid, level.t),
                      "t": traction(mix, level.t)}
                 return _checked("boundary", self.histories(dom, level, C, "u", None))
             return _per_level(level, ("boundary", id(dom)), data, dom)
 
-        def integrand(U, C, level):
+        def integrand(U: Inputs, C: Coefficients, level: Level) -> TestCoefficients:
             return equations.boundary(U, C, mat, level.c)
 
         return Term(dom, integrand, coefficients, VOLUME_ROLES)
