@@ -19,6 +19,17 @@ text takes the cached module (``case.from_cache``); ``mms.load(path, no_cache=Tr
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    # the names of _LAZY, for type checkers
+    from .case import CaseError as CaseError
+    from .case import builtin_cases as builtin_cases
+    from .evaluate import Case as Case
+    from .evaluate import load as load
+    from .evaluate import loads as loads
 
 __all__ = ["Case", "CaseError", "cases", "load", "loads"]
 
@@ -29,7 +40,7 @@ _LAZY = {"Case": "evaluate", "load": "evaluate", "loads": "evaluate",
          "CaseError": "case", "builtin_cases": "case"}
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     """``mms.load``, ``mms.CaseError``, ... and the submodules (``mms.evaluate``), imported
     at first use."""
     if name in _LAZY:

@@ -7,12 +7,21 @@ import importlib
 import logging
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import cache
 from .case import CaseError, case_hash, case_path, module_name, parse_case, read_case
 from .derive import INTERFACE_FIELDS, INTERFACE_SOURCES, VOLUME_FIELDS, VOLUME_SOURCES, Derivation
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+    from typing import Any
+
+    from numpy.typing import NDArray
+
+    from .derive import CaseSpec
 
 GENERATED_DIR = Path(__file__).parent / "generated"
 
@@ -138,7 +147,11 @@ class Case:
         The cache entry read or written, if any.
     """
 
-    def __init__(self, spec, functions, groups=None, origin="derived", cache_path=None):
+    def __init__(self, spec: CaseSpec,
+                 functions: dict[tuple[str, str], Callable[..., NDArray[np.float64]]],
+                 groups: dict[str, tuple[Callable[..., NDArray[np.float64]],
+                                         Sequence[tuple[str, tuple[int, ...], int]]]] | None = None,
+                 origin: str = "derived", cache_path: Path | None = None) -> None:
         self.spec = spec
         self.functions = functions
         self.groups = groups or {}
@@ -186,7 +199,7 @@ class Case:
             raise KeyError(f"{key!r} is not defined on {where!r}; use one of {', '.join(names)}")
         return f(*points)
 
-    def source(self, key, *args):
+    def source(self, key: str, *args: Any) -> NDArray[np.float64]:
         """Source ``key`` at reference points and time on ``where``:
         ``source(key, X, Y, t, where)`` (2D) or ``source(key, X, Y, Z, t, where)`` (3D),
         coordinates [m], t [s].
@@ -198,7 +211,7 @@ class Case:
         """
         return self._call("source", key, args, VOLUME_SOURCES + INTERFACE_SOURCES)
 
-    def sources(self, *args) -> dict:
+    def sources(self, *args: Any) -> dict[str, NDArray[np.float64]]:
         """All sources on subdomain or interface ``where`` at once, as ``{key: array}``
         with the shapes of :meth:`source`: ``sources(X, Y, t, where)`` (2D) or
         ``sources(X, Y, Z, t, where)`` (3D). One pass shares the common subexpressions
@@ -218,7 +231,7 @@ class Case:
                 shape + out.shape[1:])
         return res
 
-    def exact(self, field, *args):
+    def exact(self, field: str, *args: Any) -> NDArray[np.float64]:
         """Exact field at reference points: ``exact(field, X, Y, t, where)`` (2D) or
         ``exact(field, X, Y, Z, t, where)`` (3D), coordinates [m], t [s].
 
@@ -290,7 +303,7 @@ def loads(text: str, source: str = "<string>", no_cache: bool = False) -> Case:
     return _derive(spec, text, source, no_cache)
 
 
-def load(case="cjg-two-squares", no_cache: bool = False) -> Case:
+def load(case: str | Path = "cjg-two-squares", no_cache: bool = False) -> Case:
     """Load a case by built-in name or TOML path.
 
     A built-in case uses its committed module in ``mms/generated`` when it is up to date

@@ -12,6 +12,21 @@ The names most scripts need are importable from here (loaded on first use, so th
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    # the names of _PUBLIC, for type checkers
+    from .model.materials import Material as Material
+    from .model.problem import Dirichlet as Dirichlet
+    from .model.problem import InterfaceSpec as InterfaceSpec
+    from .model.problem import Problem as Problem
+    from .model.problem import Traction as Traction
+    from .post.results import Result as Result
+    from .solver import Solver as Solver
+    from .solver import SolverOptions as SolverOptions
+
 __version__ = "0.1.0"
 
 _PUBLIC = {
@@ -24,7 +39,7 @@ _PUBLIC = {
 __all__ = ["__version__", *_PUBLIC]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:
     if name in _PUBLIC:
         import importlib
 

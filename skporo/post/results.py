@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..fem.discretization import MMS_KEYS
 from ..fem.tensors import cofactor, dot, inv, norm, transpose
 from ..model.kinematics import deformation_gradient, nanson
 from .space import FieldSpace, interface_sides
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Iterable, Sequence
+    from pathlib import Path
+    from typing import Any
+
+    from numpy.typing import ArrayLike
+
+    from mms.evaluate import Case
+
+    from ..typing import Array
 
 
 class Result:
@@ -32,8 +46,10 @@ class Result:
         Variable-step runs: one record per accepted step (:mod:`skporo.post.steps`).
     """
 
-    def __init__(self, space, times=(), states=(), solid_velocities=None, stats=None,
-                 steps=None):
+    def __init__(self, space: object, times: Sequence[float] = (),
+                 states: Sequence[ArrayLike] = (),
+                 solid_velocities: Sequence[ArrayLike | None] | None = None, stats: Any = None,
+                 steps: list[dict[str, Any]] | None = None) -> None:
         self.space = FieldSpace.of(space)
         self.times: list[float] = []
         self.states: list[np.ndarray] = []
@@ -53,29 +69,30 @@ class Result:
         has the ``problem``, ``disc`` and ``layout`` that were read from it)."""
         return self.space
 
-    def add(self, t, x, vs=None):
+    def add(self, t: float, x: ArrayLike, vs: ArrayLike | None = None) -> None:
         """Append the snapshot of state ``x`` at time ``t`` [s] with solid velocity ``vs``
         (copies; default zero)."""
         self.times.append(float(t))
         self.states.append(np.array(x))
         self.solid_velocities.append(np.zeros_like(x) if vs is None else np.array(vs))
 
-    def jumps(self, interface, i=-1):
+    def jumps(self, interface: str, i: int = -1) -> dict[str, Array]:
         """Interface jumps of snapshot ``i`` (see :func:`interface_jumps`)."""
         return interface_jumps(self.space, self.states[i], self.solid_velocities[i], interface)
 
-    def field(self, name, i=-1):
+    def field(self, name: str, i: int = -1) -> Array:
         """Block ``name`` (``u``, ``v:A``, ``p:A``, ``iota:S``) of snapshot ``i``."""
         return self.states[i][self.space.layout.slice(name)]
 
-    def energy(self, i=-1):
+    def energy(self, i: int = -1) -> tuple[float, float]:
         """``(E, D)`` of snapshot ``i``: energy [J/m] and dissipation [W/m]
         (:func:`skporo.post.energy.energy_and_dissipation`)."""
         from .energy import energy_and_dissipation
 
         return energy_and_dissipation(self.space, self.states[i], self.solid_velocities[i])
 
-    def evaluate(self, field, points, t=None, **kw):
+    def evaluate(self, field: str, points: ArrayLike, t: float | None = None,
+                 **kw: Any) -> Array:
         """Values of ``field`` (``u_s``, ``v_f``, ``p``, ``J``, ``phi_f``, ``v_flt``,
         ``iota``, ...) at reference points ``(dim, n)`` [m] of the snapshot at time ``t``
         [s] (default the last); see :func:`skporo.post.probe.evaluate`."""
@@ -83,14 +100,16 @@ class Result:
 
         return evaluate(self, field, points, t, **kw)
 
-    def line(self, field, p0, p1, n=101, t=None, **kw):
+    def line(self, field: str, p0: ArrayLike, p1: ArrayLike, n: int = 101,
+             t: float | None = None, **kw: Any) -> tuple[Array, Array]:
         """``(s, values)`` of ``field`` along the segment ``p0 -> p1`` [m], interface
         crossings twice (one value per side); see :func:`skporo.post.probe.line`."""
         from .probe import line
 
         return line(self, field, p0, p1, n, t, **kw)
 
-    def write_series(self, path, fields=None, exact=None):
+    def write_series(self, path: str | os.PathLike[str], fields: Iterable[str] | None = None,
+                     exact: Case | None = None) -> Path:
         """Write the snapshots as a ParaView time series (PVD + quadratic VTU) into the
         directory ``path``; returns the ``.pvd`` file (:func:`skporo.post.series.write_series`;
         :func:`open_series` reads it back as a :class:`Result`)."""
@@ -99,7 +118,8 @@ class Result:
         return write_series(self, path, fields=fields, exact=exact)
 
     # -- errors -------------------------------------------------------------------------
-    def errors(self, case, i=-1, relative=True, intorder=10, facet_intorder=12):
+    def errors(self, case: Case, i: int = -1, relative: bool = True, intorder: int = 10,
+               facet_intorder: int = 12) -> dict[str, dict[str, float]]:
         """Errors against an :class:`mms.Case`, each over its own domain in the current
         configuration: ``{field: {"L2": e, "H1": e}}`` for ``u_s``, ``v_f_<k>``, ``p_<k>``
         and ``iota_<S>`` (L2 only); relative to the exact field's norm unless
@@ -113,7 +133,7 @@ class Result:
         x, t = self.states[i], self.times[i]
         disc = self.space.disc
         L = disc.layout
-        acc = {}
+        acc: dict[str, Array] = {}
         for dom in disc.error_domains(intorder, facet_intorder):
             P = [c.ravel() for c in dom.x]
             d = len(P)
@@ -269,7 +289,7 @@ def jump_norms(jumps):
             for k in ("vflt_n", "vflt_t", "p")}
 
 
-def open_series(path) -> Result:
+def open_series(path: str | os.PathLike[str]) -> Result:
     """The :class:`Result` of a series written by :meth:`Result.write_series`
     (:func:`skporo.post.series.write_series`), rebuilt from its files alone (no solver,
     no problem code): its :class:`~skporo.post.space.FieldSpace` from the stored mesh,

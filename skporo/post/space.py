@@ -11,9 +11,18 @@ read what they need from it, so a result rebuilt from a written series
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ..fem.tensors import det
 from ..model.kinematics import deformation_gradient, fluid_fraction, nanson
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from skfem import Mesh
+
+    from ..fem.discretization import Discretization, Layout
+    from ..model.problem import Problem
 
 
 @dataclass(eq=False)
@@ -22,16 +31,16 @@ class FieldSpace:
     ``interfaces`` are read), ``disc`` (bases and integration domains on
     ``problem.mesh``) and ``layout`` (default ``disc.layout``)."""
 
-    problem: object
-    disc: object
-    layout: object = None
+    problem: Problem
+    disc: Discretization
+    layout: Layout = None  # type: ignore[assignment]  # None: disc.layout (__post_init__)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.layout is None:
             self.layout = self.disc.layout
 
     @classmethod
-    def of(cls, obj) -> FieldSpace:
+    def of(cls, obj: Any) -> FieldSpace:
         """The space of anything with ``problem``, ``disc`` and ``layout`` attributes (a
         :class:`skporo.solver.Solver`, read once: the space keeps none of the rest); a
         :class:`FieldSpace` is returned as it is. ``TypeError`` naming what is missing
@@ -46,7 +55,7 @@ class FieldSpace:
         return cls(obj.problem, obj.disc, obj.layout)
 
     @property
-    def mesh(self):
+    def mesh(self) -> Mesh:
         """The reference mesh [m] (``disc.mesh``)."""
         return self.disc.mesh
 

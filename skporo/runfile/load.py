@@ -7,6 +7,7 @@ from __future__ import annotations
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 try:
     import tomllib
@@ -22,6 +23,14 @@ from .mesh import build_mesh, parse_mesh
 from .output import OutputSpec, check_output_directory, parse_output, write_outputs
 from .reader import RunFileError, _Reader
 from .time import build_options, parse_time
+
+if TYPE_CHECKING:
+    import os
+    from typing import Any
+
+    from ..model.problem import Problem
+    from ..post.results import Result
+    from ..solver.options import SolverOptions
 
 
 @dataclass
@@ -44,8 +53,8 @@ class Run:
 
     path: Path
     title: str
-    problem: object
-    options: object
+    problem: Problem
+    options: SolverOptions
     output: OutputSpec
     text: str
 
@@ -82,7 +91,9 @@ def read_toml(path, overrides=None):
     return text, d
 
 
-def load_run(path, output=None, overrides=None, quiet=False, allow_large=False) -> Run:
+def load_run(path: str | os.PathLike[str], output: str | os.PathLike[str] | None = None,
+             overrides: dict[str, Any] | None = None, quiet: bool = False,
+             allow_large: bool = False) -> Run:
     """Read and validate a run file; build its mesh and problem (no solve).
 
     Parameters
@@ -145,7 +156,7 @@ def load_run(path, output=None, overrides=None, quiet=False, allow_large=False) 
     mesh = build_mesh(r, mesh_spec)
     check_names(r, mesh, materials, interfaces, boundary, initial)
     check_outputs(r, mesh, interfaces, out)
-    labels = {"dirichlet": [], "traction": []}
+    labels: dict[str, list[str]] = {"dirichlet": [], "traction": []}
     dirichlet, tractions = build_conditions(r, mesh, boundary, labels)
     check_data(r, mesh, dirichlet, tractions, body, initial, options)
     problem = Problem(mesh, materials, interfaces, dirichlet=dirichlet, tractions=tractions,
@@ -165,7 +176,9 @@ def load_run(path, output=None, overrides=None, quiet=False, allow_large=False) 
     return Run(Path(path), title, problem, options, out, text)
 
 
-def run_file(path, quiet=False, output=None, overrides=None, allow_large=False):
+def run_file(path: str | os.PathLike[str], quiet: bool = False,
+             output: str | os.PathLike[str] | None = None,
+             overrides: dict[str, Any] | None = None, allow_large: bool = False) -> Result:
     """Validate a run file (:func:`load_run`), solve it and write its outputs.
 
     Returns the :class:`skporo.post.results.Result`; its ``output_directory`` attribute is
@@ -179,5 +192,5 @@ def run_file(path, quiet=False, output=None, overrides=None, allow_large=False):
     wall = _time.perf_counter()
     result = solver.run(run.options)
     wall = _time.perf_counter() - wall
-    result.output_directory = write_outputs(run, result, wall_s=wall)
+    result.output_directory = write_outputs(run, result, wall_s=wall)  # type: ignore[attr-defined]
     return result

@@ -18,10 +18,14 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import asdict, dataclass, field, fields, replace
+from typing import TYPE_CHECKING
 
 from ..fem.linsolve import SOLVERS
 from .bdf import BDF, MAX_ORDER
 from .declare import Check, group, integer, one_of, option, positive, real, real_number
+
+if TYPE_CHECKING:
+    from typing import Any
 
 #: Relative tolerance for ``t_end / dt`` (and output times) to be a whole number of steps.
 STEP_TOL = 1e-9
@@ -40,7 +44,7 @@ MAX_TOL = 0.1
 EXACT_SOLVERS = ("superlu", "pardiso")
 
 
-def steps_of(dt, t_end, names=("dt", "t_end")) -> int:
+def steps_of(dt: float, t_end: float, names: tuple[str, str] = ("dt", "t_end")) -> int:
     """Number of steps ``t_end / dt``; ``ValueError`` naming the options unless both are
     finite and positive and ``t_end`` is a whole number of steps (within
     :data:`STEP_TOL` relative)."""
@@ -273,11 +277,12 @@ class OutputOptions:
 
 
 #: The groups of :class:`SolverOptions`: attribute -> class, in the order of validation.
-GROUPS = {"time": TimeOptions, "newton": NewtonOptions, "linear": LinearOptions,
-          "adaptivity": AdaptiveOptions, "output": OutputOptions}
+GROUPS: dict[str, type[Any]] = {
+    "time": TimeOptions, "newton": NewtonOptions, "linear": LinearOptions,
+    "adaptivity": AdaptiveOptions, "output": OutputOptions}
 
 
-def _flat_names() -> dict:
+def _flat_names() -> dict[str, tuple[str, str]]:
     """flat name -> ``(group attribute, field)`` of every option."""
     out = {}
     for g, cls in GROUPS.items():
@@ -294,15 +299,15 @@ class _Flat:
     """``SolverOptions.<flat>``: reads and writes the field of its group (a frozen group is
     replaced by a copy with the new value); on the class, the default."""
 
-    def __init__(self, group_name: str, name: str, default):
+    def __init__(self, group_name: str, name: str, default: Any) -> None:
         self.group, self.name, self.default = group_name, name, default
 
-    def __get__(self, obj, cls=None):
+    def __get__(self, obj: SolverOptions | None, cls: type | None = None) -> Any:
         if obj is None:
             return self.default
         return getattr(obj.__dict__[self.group], self.name)
 
-    def __set__(self, obj, value):
+    def __set__(self, obj: SolverOptions, value: Any) -> None:
         obj.__dict__[self.group] = replace(obj.__dict__[self.group], **{self.name: value})
 
 
@@ -383,11 +388,46 @@ class SolverOptions:
     adaptivity: AdaptiveOptions
     output: OutputOptions
 
-    def __init__(self, *, time=None, newton=None, linear=None, adaptivity=None, output=None,
-                 **flat):
-        given = {"time": time, "newton": newton, "linear": linear, "adaptivity": adaptivity,
-                 "output": output}
-        changes = {g: {} for g in GROUPS}
+    if TYPE_CHECKING:
+        # The flat names (:data:`FLAT`), set on the class below: for type checkers only
+        # (tests/test_typing.py checks them against the groups' fields).
+        dt: float
+        t_end: float
+        order: int
+        adaptive: bool
+        time_steps: tuple | None
+        retry: bool
+        dt_min: float | None
+        grow_after: int
+        newton_rtol: float
+        newton_xtol: float
+        refresh_ratio: float
+        max_rate: float
+        floor_tol: float
+        max_iter: int
+        predictor: int
+        lag: bool
+        backend: str
+        linear_solver: str
+        linear_rtol: float | None
+        check_solves: bool
+        rtol: float
+        atol: object
+        dt_max: float | None
+        max_order: int
+        error_fields: tuple
+        error_per: str
+        progress: bool
+        checkpoint: str | None
+        checkpoint_every: int
+        output_times: tuple
+
+    def __init__(self, *, time: TimeOptions | None = None, newton: NewtonOptions | None = None,
+                 linear: LinearOptions | None = None, adaptivity: AdaptiveOptions | None = None,
+                 output: OutputOptions | None = None, **flat: Any) -> None:
+        given: dict[str, Any] = {"time": time, "newton": newton, "linear": linear,
+                                 "adaptivity": adaptivity, "output": output}
+        changes: dict[str, dict[str, Any]] = {g: {} for g in GROUPS}
         for k, v in flat.items():
             if k not in FLAT:
                 raise TypeError(f"SolverOptions.__init__() got an unexpected keyword "
@@ -412,7 +452,7 @@ class SolverOptions:
         return o.flat or name
 
     @staticmethod
-    def default_of(path: str):
+    def default_of(path: str) -> Any:
         """The default of ``"<group>.<field>"``."""
         g, name = path.split(".")
         return next(f for f in fields(GROUPS[g]) if f.name == name).default
@@ -493,13 +533,13 @@ class Stats:
         d["newton_iterations"] = list(map(int, self.newton_iterations))
         return d
 
-    def restore(self, d: dict):
+    def restore(self, d: dict[str, Any]) -> None:
         """Continue from the counters ``d`` (:meth:`to_dict` of an earlier run, a
         checkpoint's)."""
         for k, v in d.items():
             setattr(self, k, list(v) if isinstance(v, list) else v)
 
-    def count(self, *names: str):
+    def count(self, *names: str) -> None:
         """Add one to each counter ``names`` (``"retries"``, ``"rejections"``, ...)."""
         for k in names:
             setattr(self, k, getattr(self, k) + 1)

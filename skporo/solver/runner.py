@@ -15,6 +15,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import NewtonError, check_finite
@@ -34,6 +36,17 @@ from .newton import Newton
 from .options import SolverOptions, Stats
 from .stepping import step_policy
 from .system import LevelSystem
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Callable
+    from typing import Any
+
+    from numpy.typing import ArrayLike
+
+    from ..model.problem import Problem
+    from ..post.results import Result
+    from ..typing import Array
 
 __all__ = ["LevelSystem", "Solver"]
 
@@ -73,8 +86,9 @@ class Solver:
         The Newton solver of the current (or last) run.
     """
 
-    def __init__(self, problem, intorder: int = 4, pin_multiplier_ends: bool = False,
-                 compiled="auto", backend: str = "auto", partition="bisection"):
+    def __init__(self, problem: Problem, intorder: int = 4, pin_multiplier_ends: bool = False,
+                 compiled: bool | str = "auto", backend: str = "auto",
+                 partition: str | ArrayLike = "bisection") -> None:
         problem.check()
         self.problem = problem
         self.pin_multiplier_ends = pin_multiplier_ends
@@ -131,14 +145,15 @@ class Solver:
                            disc=self.disc)
 
     # -- the discrete equations ---------------------------------------------------------
-    def residual(self, x, level: bdf.TimeLevel | None = None):
+    def residual(self, x: Array, level: bdf.TimeLevel | None = None) -> Array:
         """Global residual ``R(x)`` at a time level (default: the last one solved);
         unconstrained (rows of fixed dofs included). Distributed: summed over the ranks,
         the same on every rank."""
         R = self.assembler.residual(x, self._level(level))
         return R if self.dist is None else self.dist.reduce(R)
 
-    def jacobian(self, x, level: bdf.TimeLevel | None = None, constrained: bool = False):
+    def jacobian(self, x: Array, level: bdf.TimeLevel | None = None,
+                 constrained: bool = False) -> tuple[Array, Any]:
         """``(R, K)`` at ``x``: the residual and its consistent Jacobian (CSR), with
         identity rows and columns at the fixed dofs if ``constrained``. Distributed:
         ``R`` summed over the ranks and ``K`` the global PETSc matrix
@@ -246,7 +261,9 @@ class Solver:
         x = self.dirichlet_values(x.copy(), t)
         return self.nonlinear.solve(LevelSystem(self, self.level), x)
 
-    def step(self, t, dt, a, history: bdf.History, opts, linear, predictor=None):
+    def step(self, t: float, dt: float, a: tuple[float, ...] | int, history: bdf.History,
+             opts: SolverOptions, linear: Any,
+             predictor: Array | None = None) -> tuple[Array, Array, int]:
         """One BDF step of size ``dt`` to ``t`` with coefficients ``a`` from ``history``,
         Newton started from ``predictor`` (default: the history's extrapolation of degree
         ``opts.predictor``); returns the state, the nodal solid velocity and the number
@@ -258,7 +275,9 @@ class Solver:
         vs = history.solid_velocity(x, self.level, self.layout.slice(self.layout.DISPLACEMENT))
         return x, vs, its
 
-    def run(self, opts: SolverOptions, callback=None, resume=None):
+    def run(self, opts: SolverOptions,
+            callback: Callable[[int, float, Array, Array], Any] | None = None,
+            resume: str | os.PathLike[str] | None = None) -> Result:
         """Time-step from 0 to ``opts.t_end``; returns a :class:`skporo.post.results.Result`.
 
         ``callback(n, t, x, vs)`` is called after every step with the state and the nodal
