@@ -6,4 +6,6 @@ import sys
 
 from . import main
 
-sys.exit(main())
+if __name__ == "__main__":   # not on import (the docs' API reference imports it)
+    sys.exit(main())
+

@@ -121,13 +121,15 @@ class Problem:
     iota_value : callable, optional
         ``(x, t, interface) -> (n,)`` data for the multiplier dofs that are condensed
         (interface end points on a Dirichlet boundary of ``v``); default zero.
-
-    In every callback ``x`` is the points ``(dim, n)`` [m]; the split form (``X, Y[, Z]``
-    in place of ``x``) works too (module docstring).
     rigid_skeleton : bool
         Prescribe ``u_s = 0`` everywhere (a rigid porous skeleton; `subsec: A classic
         problem`). Required when a subdomain is a pure fluid (``phi_Rs = 0``), whose
         displacement has no stiffness of its own.
+
+    Notes
+    -----
+    In every callback ``x`` is the points ``(dim, n)`` [m]; the split form
+    (``X, Y[, Z]`` in place of ``x``) works too (module docstring).
     """
 
     mesh: Mesh
