@@ -209,8 +209,6 @@ def _time_options(args, dt, t_end, field="u"):
         return None
     from .solver import SolverOptions
 
-    if getattr(args, "checkpoint", None) or getattr(args, "resume", None):
-        raise ValueError("--checkpoint and --resume: not available with --adaptive")
     atol = getattr(args, f"atol_{field}")
     opts = {"adaptive": True, "rtol": args.rtol,
             "atol": None if atol is None else {field: atol},
@@ -225,6 +223,13 @@ def _time_options(args, dt, t_end, field="u"):
             msg = msg.replace(f"SolverOptions.{k}", v)
         raise ValueError(msg) from None
     return opts
+
+
+def _default_dt(args, dt=1e-3):
+    """``--dt``: ``dt`` [s] unless given; with ``--adaptive`` the first step, estimated
+    (``None``) unless given."""
+    if args.dt is None and not args.adaptive:
+        args.dt = dt
 
 
 def _plot_steps(args, series, title):
@@ -249,6 +254,7 @@ def cmd_mms(args) -> int:
     from .studies import verification as study
 
     case = mms.load(args.case, no_cache=args.no_cache)   # errors name the case first
+    _default_dt(args)
     if getattr(case, "from_cache", False):
         log.info("using the cached derivation %s (--no-cache derives it again)",
                  case.cache_path)
@@ -376,6 +382,7 @@ def cmd_inclusion(args) -> int:
     from .limits import check_size, inclusion_elements, short
     from .studies import inclusion as study
 
+    _default_dt(args)
     time_options = _time_options(args, args.dt, args.t_end)
     steps = steps_of(args.dt, args.t_end, ("--dt", "--t-end")) if time_options is None \
         else None
@@ -524,7 +531,8 @@ def build_parser():
     s.add_argument("--case", default="cjg-two-squares", help="mms case name or TOML file")
     s.add_argument("--levels", type=positive_int, nargs="+", default=[8, 16, 32],
                    help="divisions per L (default: 8 16 32; the paper: 8 16 32 64 128)")
-    s.add_argument("--dt", type=positive, default=1e-3, help="time step [s] (default 1e-3)")
+    s.add_argument("--dt", type=positive, default=None, help="time step [s] (default 1e-3; "
+                   "with --adaptive: the first step, estimated if not given)")
     s.add_argument("--t-end", type=positive, default=0.1,
                    help="final time [s], a whole number of steps (default 0.1)")
     s.add_argument("--solver", default="auto", choices=SOLVERS,
@@ -599,7 +607,8 @@ def build_parser():
     s.add_argument("--order", type=int, choices=(1, 2), default=1,
                    help="geometry: 1 straight-sided triangles (default), 2 curved "
                    "(isoparametric quadratic)")
-    s.add_argument("--dt", type=positive, default=1e-3, help="time step [s] (default 1e-3)")
+    s.add_argument("--dt", type=positive, default=None, help="time step [s] (default 1e-3; "
+                   "with --adaptive: the first step, estimated if not given)")
     s.add_argument("--t-end", type=positive, default=0.1, help="final time [s] (default 0.1)")
     s.add_argument("--solver", default="auto", choices=SOLVERS,
                    help="linear solver: auto, pardiso, pardiso-mixed, superlu, krylov "

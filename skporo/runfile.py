@@ -945,7 +945,7 @@ def parse_time(r: _Reader, d) -> dict:
     """``[time]`` -> keyword arguments of :class:`SolverOptions` (types checked here)."""
     t = "[time]"
     tm = r.table(d, t, "time", required=True)
-    r.keys(tm, t, tuple(TIME_KEYS), required=("dt", "t_end"))
+    r.keys(tm, t, tuple(TIME_KEYS), required=("t_end",))
     kw = {}
     for k, v in tm.items():
         kind = TIME_KEYS[k]
@@ -975,6 +975,10 @@ def parse_time(r: _Reader, d) -> dict:
 
             kw[k] = r.string(v, t, k, SOLVERS)
     check_time_mode(r, tm, kw.get("adaptive", False))
+    if "dt" not in tm and not kw.get("adaptive", False):
+        raise r.error(t, "dt", "missing (optional only with adaptive = true: the first step "
+                      "is then estimated)")
+    kw.setdefault("dt", None)
     return kw
 
 
@@ -1019,6 +1023,8 @@ def parse_output(r: _Reader, d, directory=None) -> OutputSpec:
         if not isinstance(times, list):
             raise r.error(t, "times", f"expected a list of times [s], got {_show(times)}")
         spec.times = tuple(r.number(v, t, f"times[{i}]", 0.0) for i, v in enumerate(times))
+        if any(b <= a for a, b in zip(spec.times, spec.times[1:], strict=False)):
+            raise r.error(t, "times", f"{list(spec.times)} are not increasing")
     seen = set()
     for key, keys, cls in (("points", POINT_KEYS, PointSample), ("lines", LINE_KEYS, LineSample)):
         entries = out.get(key, [])
@@ -1406,8 +1412,8 @@ def check_times(options) -> np.ndarray:
     times."""
     dt, t_end = options.dt, options.t_end
     if options.adaptive:
-        times = np.concatenate([[0.0, dt, t_end], np.linspace(0.0, t_end, 17),
-                                list(options.output_times or ())])
+        times = np.concatenate([[0.0, t_end], [] if dt is None else [dt],
+                                np.linspace(0.0, t_end, 17), list(options.output_times or ())])
         return np.unique(times[(times >= 0) & (times <= t_end)])
     n = int(round(t_end / dt))
     if n <= CHECKED_STEPS:
@@ -1869,7 +1875,8 @@ def cmd_run(args) -> int:
         run = load_run(args.file, output=args.output, overrides=overrides, quiet=True,
                        allow_large=args.allow_large)
         mesh, o = run.problem.mesh, run.options
-        steps = (f"adaptive steps from {o.dt:g} s" if o.adaptive
+        steps = (("adaptive steps, the first estimated" if o.dt is None
+                  else f"adaptive steps from {o.dt:g} s") if o.adaptive
                  else f"{int(round(o.t_end / o.dt))} steps of {o.dt:g} s")
         print(f"{args.file}: ok ({mesh.nelements} elements, subdomains "
               f"{_names(mesh.subdomains)}, {steps} to t = {o.t_end:g} s); output to "

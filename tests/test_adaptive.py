@@ -299,7 +299,7 @@ def test_controller_rejects_a_step_across_a_sudden_load():
 @pytest.mark.parametrize("kw,piece", [
     (dict(rtol=0.0), "rtol"), (dict(error_fields=("p",)), "error_fields"),
     (dict(error_per="day"), "error_per"), (dict(max_order=6), "max_order"),
-    (dict(checkpoint="ck.npz"), "checkpoint"), (dict(atol={"u": -1.0}), "atol"),
+    (dict(rtol=1.0), "rtol = 1.0 must be < 1"), (dict(atol={"u": -1.0}), "atol"),
     (dict(dt_max=float("nan")), "dt_max"),
 ])
 def test_adaptive_options_are_checked(kw, piece):
@@ -383,9 +383,6 @@ def test_cli_channel_adaptive(tmp_path):
 
 @pytest.mark.parametrize("argv,piece", [
     (["channel", "--dt", "1e-6"], "--dt and --t-end"),
-    (["channel", "--adaptive", "--checkpoint", "CK"], "--checkpoint"),
-    (["inclusion", "--adaptive", "--checkpoint", "CK"], "--checkpoint"),
-    (["mms", "--adaptive", "--resume", "CK"], "--resume"),
     (["inclusion", "--adaptive", "--max-order", "6"], "--max-order"),
     (["mms", "--adaptive", "--rtol", "0"], "--rtol"),
 ])

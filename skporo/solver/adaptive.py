@@ -120,8 +120,21 @@ class StepController:
 
     ``blocks``: name -> slice of the differential unknowns; ``rtol`` [-]; ``atol``: a
     number, or a dict by block kind (``"u"`` [m], ``"v"`` [m/s]) or block name, or
-    ``None`` (``rtol`` times the block's largest value). ``grow``: the largest step ratio
-    by order (:data:`GROWTH_LIMIT`)."""
+    ``None``: then ``rtol`` times the block's magnitude (:meth:`magnitude`: the largest of
+    its current value, its running maximum :attr:`peak` and the floor :attr:`scale` from
+    the problem's data). ``grow``: the largest step ratio by order
+    (:data:`GROWTH_LIMIT`).
+
+    Attributes
+    ----------
+    peak : dict
+        Block name -> largest ``|x_i|`` of the block over the accepted states
+        (:meth:`observe`) [the block's unit].
+    scale : dict
+        Block name -> the magnitude floor from the problem's data (the Dirichlet values
+        over the run, or the first step's calibration try; :class:`AdaptiveSteps
+        <skporo.solver.stepping.AdaptiveSteps>`) [the block's unit].
+    """
 
     blocks: dict
     rtol: float
@@ -129,15 +142,36 @@ class StepController:
     safety: float = 0.9
     shrink: float = 0.2
     grow: dict = field(default_factory=lambda: dict(GROWTH_LIMIT))
+    peak: dict = field(default_factory=dict)
+    scale: dict = field(default_factory=dict)
 
-    def _atol(self, name, x):
+    def given_atol(self, name):
+        """The absolute tolerance given for block ``name`` (``None``: not given)."""
         a = self.atol
         if isinstance(a, dict):
             kind = Layout.parse(name)[0]
             a = a.get(name, a.get(kind))
+        return None if a is None else float(a)
+
+    def magnitude(self, name, x) -> float:
+        """The magnitude the default absolute tolerance of block ``name`` is relative to:
+        the largest of ``max |x|`` (its current values), :attr:`peak` and :attr:`scale`.
+        From rest the first two are zero, and the floor keeps the tolerance from
+        collapsing with them."""
+        return max(np.abs(x).max(initial=0.0), self.peak.get(name, 0.0),
+                   self.scale.get(name, 0.0))
+
+    def observe(self, x):
+        """Add the accepted state ``x`` to the running maxima :attr:`peak`."""
+        for name, s in self.blocks.items():
+            self.peak[name] = max(self.peak.get(name, 0.0),
+                                  float(np.abs(x[s]).max(initial=0.0)))
+
+    def _atol(self, name, x):
+        a = self.given_atol(name)
         if a is None:
-            return self.rtol * max(np.abs(x).max(initial=0.0), 1e-300)
-        return float(a)
+            return self.rtol * max(self.magnitude(name, x), 1e-300)
+        return a
 
     def error(self, x, x_pred, factor) -> float:
         """Weighted RMS norm of ``factor (x - x_pred)`` over the differential blocks."""

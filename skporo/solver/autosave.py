@@ -38,7 +38,8 @@ def automatic(solver, opts, resume):
     resumes and it exists)."""
     auto = _AUTO_CHECKPOINT
     if opts.checkpoint is None and resume is None and auto is not None:
-        path = auto["dir"] / f"run-{solver.problem_hash(opts.dt)[:16]}.npz"
+        dt = opts.t_end if opts.dt is None else opts.dt     # adaptive without dt
+        path = auto["dir"] / f"run-{solver.problem_hash(dt)[:16]}.npz"
         opts = replace(opts, checkpoint=str(path), checkpoint_every=auto["every"])
         if auto["resume"] and path.exists():
             resume = path

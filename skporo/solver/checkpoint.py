@@ -48,8 +48,18 @@ RESUME_OPTIONS = ("dt", "order", "newton_rtol", "newton_xtol", "max_iter", "lag"
                   "floor_tol", "retry", "dt_min", "grow_after", "predictor",
                   "max_rate")
 
+#: Further options that must agree for a checkpoint of adaptive steps.
+ADAPTIVE_OPTIONS = ("rtol", "atol", "dt_max", "max_order", "error_fields", "error_per")
+
 #: The step policy's keys in a checkpoint (:class:`skporo.solver.stepping.ConstantSteps`).
 STEPPING_KEYS = ("prev", "level", "successes")
+
+#: The adaptive controller's keys (:meth:`skporo.solver.stepping.AdaptiveSteps.state`),
+#: stored as ``meta["stepping"]`` with ``meta["policy"] = "adaptive"``.
+ADAPTIVE_KEYS = ("t", "h", "k_next", "at_order", "fails", "scale", "peak", "calibrate")
+
+#: Keys of a step record (``Result.steps``) in an adaptive checkpoint.
+STEP_KEYS = ("t", "dt", "order", "newton", "error", "rejected", "rejected_dt")
 
 _LEVEL_ARRAYS = ("h_vs", "h_as", "h_v")
 
@@ -86,6 +96,17 @@ class CheckpointState:
     jacobian : tuple or None
         ``(x, level)``: the state and :class:`~skporo.solver.bdf.TimeLevel` at which the
         lagged factorization was built (``None``: no factorization to rebuild).
+    policy : str
+        ``"constant"`` (:class:`~skporo.solver.stepping.ConstantSteps`: ``stepping`` has
+        :data:`STEPPING_KEYS`, ``t = n dt``) or ``"adaptive"``
+        (:class:`~skporo.solver.stepping.AdaptiveSteps`: :data:`ADAPTIVE_KEYS`; ``nsteps``
+        is 0 until the run is complete, then ``n``).
+    steps : list or None
+        Adaptive: the step records so far (``Result.steps``, :data:`STEP_KEYS`).
+    newton : dict or None
+        Adaptive: Newton's contraction ``rate`` (and the ``rate_c`` it was measured at)
+        and its round-off floors ``rfloor`` (block name -> magnitude), which the
+        modified Newton of variable steps reads.
     """
 
     problem_hash: str
@@ -101,6 +122,9 @@ class CheckpointState:
     stats: dict
     outputs: list
     jacobian: tuple | None = None
+    policy: str = "constant"
+    steps: list | None = None
+    newton: dict | None = None
 
     @property
     def dofs(self) -> int:
@@ -111,6 +135,10 @@ class CheckpointState:
     def complete(self) -> bool:
         """Whether the run had finished (``n == nsteps``)."""
         return self.n == self.nsteps
+
+    @property
+    def adaptive(self) -> bool:
+        return self.policy == "adaptive"
 
 
 def write(path, state: CheckpointState):
@@ -124,7 +152,9 @@ def write(path, state: CheckpointState):
         "n": int(state.n), "nsteps": int(state.nsteps), "t": state.t,
         "complete": state.complete,
         "hist": len(hist), "hist_times": list(hist.times),
-        **{k: state.stepping[k] for k in STEPPING_KEYS},
+        **({"policy": "adaptive", "stepping": {k: state.stepping[k] for k in ADAPTIVE_KEYS},
+            "steps": state.steps, "newton": state.newton} if state.adaptive
+           else {k: state.stepping[k] for k in STEPPING_KEYS}),
         "rscale": {k: float(v) for k, v in state.rscale.items()},
         "factored": state.jacobian is not None,
         "stats": state.stats,
@@ -271,33 +301,26 @@ def _check_arrays(m: _Meta, data, hist, nout, factored):
                              "values")
 
 
+def resume_options(adaptive: bool) -> tuple:
+    """The options that must agree between a checkpoint and the run resuming from it."""
+    return RESUME_OPTIONS + (ADAPTIVE_OPTIONS if adaptive else ())
+
+
 def _check_meta(m: _Meta, data, layout, opts):
     """Every key :func:`load` reads, of the type and in the range :func:`write` gives it:
-    the step ``n`` in ``1 .. nsteps`` with ``t = n dt`` and the history's newest time
-    ``t``, the cut-back state within ``dt_min``'s levels, finite non-negative residual
-    scales of the layout's blocks, known statistics; then the arrays
-    (:func:`_check_arrays`)."""
+    the step state of the policy (:func:`_check_constant`, :func:`_check_adaptive`),
+    finite non-negative residual scales of the layout's blocks, known statistics; then
+    the arrays (:func:`_check_arrays`)."""
     m.of_type("problem_hash", str)
     m.integer("dofs", lo=1)
+    adaptive = _policy(m) == "adaptive"
     options = m.of_type("options", dict)
-    for k in RESUME_OPTIONS:
+    for k in resume_options(adaptive):
         m.get(k, options, f"options.{k}")
-    nsteps = m.integer("nsteps", lo=1)
-    n = m.integer("n", lo=1, hi=nsteps)
-    t = m.number("t")
-    if t != n * opts.dt:
-        raise m.error("t", f"= {t!r} disagrees with 'n' = {n} (t = n dt, dt = {opts.dt!r})")
-    if m.of_type("complete", bool) != (n == nsteps):
-        raise m.error("complete", f"contradicts n = {n} of nsteps = {nsteps}")
-    hist = m.integer("hist", lo=1, hi=MAX_HIST)
-    times = m.numbers("hist_times", hist)
-    if times[0] != t or any(b >= a for a, b in zip(times, times[1:], strict=False)):
-        raise m.error("hist_times", f"= {times} do not decrease from t = {t!r}")
-    J = opts.min_level()
-    if m.get("prev") is not None:
-        m.integer("prev", lo=0, hi=J)
-    m.integer("level", lo=0, hi=J)
-    m.integer("successes", lo=0)
+    if adaptive:
+        t, hist = _check_adaptive(m, layout, opts)
+    else:
+        t, hist = _check_constant(m, opts)
     rscale = m.of_type("rscale", dict)
     for k in rscale:
         if k not in layout.fields:
@@ -329,17 +352,123 @@ def _check_meta(m: _Meta, data, layout, opts):
     _check_arrays(m, data, hist, len(out), factored)
 
 
-def load(path, expected_hash: str, opts, nsteps: int, layout) -> CheckpointState:
+def _policy(m: _Meta) -> str:
+    """The step policy of a checkpoint: ``"adaptive"``, or ``"constant"`` (no key)."""
+    policy = m.meta.get("policy", "constant")
+    if policy not in ("constant", "adaptive"):
+        raise m.error("policy", f"= {_short(policy)} is not 'adaptive'")
+    return policy
+
+
+def _check_history(m: _Meta, t, most):
+    """``hist`` levels (at most ``most``) whose times decrease from ``t``."""
+    hist = m.integer("hist", lo=1, hi=most)
+    times = m.numbers("hist_times", hist)
+    if times[0] != t or any(b >= a for a, b in zip(times, times[1:], strict=False)):
+        raise m.error("hist_times", f"= {times} do not decrease from t = {t!r}")
+    return hist
+
+
+def _check_constant(m: _Meta, opts):
+    """Constant steps: the step ``n`` in ``1 .. nsteps`` with ``t = n dt`` and the
+    history's newest time ``t``, the cut-back state within ``dt_min``'s levels; returns
+    ``(t, history levels)``."""
+    nsteps = m.integer("nsteps", lo=1)
+    n = m.integer("n", lo=1, hi=nsteps)
+    t = m.number("t")
+    if t != n * opts.dt:
+        raise m.error("t", f"= {t!r} disagrees with 'n' = {n} (t = n dt, dt = {opts.dt!r})")
+    if m.of_type("complete", bool) != (n == nsteps):
+        raise m.error("complete", f"contradicts n = {n} of nsteps = {nsteps}")
+    hist = _check_history(m, t, MAX_HIST)
+    J = opts.min_level()
+    if m.get("prev") is not None:
+        m.integer("prev", lo=0, hi=J)
+    m.integer("level", lo=0, hi=J)
+    m.integer("successes", lo=0)
+    return t, hist
+
+
+def _check_adaptive(m: _Meta, layout, opts):
+    """Adaptive steps: ``n >= 1`` steps to ``t > 0`` (``nsteps`` 0, or ``n`` once
+    complete), the controller's state (:data:`ADAPTIVE_KEYS`: its time ``t``, a step
+    ``h > 0``, an order of 1 to :data:`MAX_ORDER`, counters, floors and maxima of the
+    layout's blocks), ``n`` step records ending at ``t``, Newton's rate and floors;
+    returns ``(t, history levels)``."""
+    n = m.integer("n", lo=1)
+    nsteps = m.integer("nsteps", lo=0)
+    if nsteps not in (0, n):
+        raise m.error("nsteps", f"= {nsteps} is neither 0 nor n = {n}")
+    if m.of_type("complete", bool) != (n == nsteps):
+        raise m.error("complete", f"contradicts n = {n} of nsteps = {nsteps}")
+    t = m.number("t", lo=0.0)
+    hist = _check_history(m, t, MAX_ORDER + 1)
+    st = m.of_type("stepping", dict)
+    for k in ADAPTIVE_KEYS:
+        m.get(k, st, f"stepping.{k}")
+    if m.number("t", d=st, name="stepping.t") != t:
+        raise m.error("stepping.t", f"disagrees with t = {t!r}")
+    if not m.number("h", d=st, name="stepping.h") > 0:
+        raise m.error("stepping.h", "is not > 0")
+    m.integer("k_next", lo=1, hi=MAX_ORDER, d=st, name="stepping.k_next")
+    m.integer("at_order", lo=0, d=st, name="stepping.at_order")
+    m.integer("fails", lo=0, d=st, name="stepping.fails")
+    for key in ("scale", "peak"):
+        _check_blocks(m, m.of_type(key, dict, st, f"stepping.{key}"), layout,
+                      f"stepping.{key}")
+    for b in m.of_type("calibrate", list, st, "stepping.calibrate"):
+        if b not in layout.fields:
+            raise m.error("stepping.calibrate", f"names {_short(b)}, not a block")
+    steps = m.of_type("steps", list)
+    if len(steps) != n:
+        raise m.error("steps", f"holds {len(steps)} step records, not n = {n}")
+    for i, rec in enumerate(steps):
+        if not isinstance(rec, dict) or set(rec) != set(STEP_KEYS):
+            raise m.error(f"steps[{i}]", f"= {_short(rec)} is not a step record")
+        m.number("t", d=rec, name=f"steps[{i}].t")
+        m.number("dt", lo=0.0, d=rec, name=f"steps[{i}].dt")
+        m.integer("order", lo=1, hi=MAX_ORDER, d=rec, name=f"steps[{i}].order")
+        m.integer("newton", lo=0, d=rec, name=f"steps[{i}].newton")
+        m.integer("rejected", lo=0, d=rec, name=f"steps[{i}].rejected")
+        m.numbers("rejected_dt", d=rec, name=f"steps[{i}].rejected_dt")
+        if rec["error"] is not None:
+            m.number("error", lo=0.0, d=rec, name=f"steps[{i}].error")
+    if steps and steps[-1]["t"] != t:
+        raise m.error("steps", f"end at t = {steps[-1]['t']!r}, not t = {t!r}")
+    nw = m.of_type("newton", dict)
+    for k in ("rate", "rate_c"):
+        if m.get(k, nw, f"newton.{k}") is not None:
+            m.number(k, d=nw, name=f"newton.{k}")
+    _check_blocks(m, m.of_type("rfloor", dict, nw, "newton.rfloor"), layout, "newton.rfloor")
+    return t, hist
+
+
+def _check_blocks(m: _Meta, d: dict, layout, name):
+    """``d``: block names of ``layout`` -> finite numbers >= 0."""
+    for k in d:
+        if k not in layout.fields:
+            raise m.error(f"{name}.{k}", "is not a block of this problem")
+        m.number(k, lo=0.0, d=d, name=f"{name}.{k}")
+
+
+def load(path, expected_hash: str, opts, nsteps: int, layout,
+         policy: str = "constant") -> CheckpointState:
     """The state stored in the checkpoint file ``path`` (see :func:`write`), for a run of
     the problem of hash ``expected_hash`` with the options ``opts`` (a
-    :class:`~skporo.solver.options.SolverOptions`) of ``nsteps`` steps on the block
-    layout ``layout``. The file is checked first (:func:`_read`: its digest;
-    :func:`_check_meta`: every key and array), then against the run (dofs, problem hash,
-    options, ``t_end``): ``ValueError`` naming the file and what is wrong."""
+    :class:`~skporo.solver.options.SolverOptions`) of ``nsteps`` steps (adaptive: 0) on
+    the block layout ``layout`` with the step policy ``policy`` (``"constant"`` or
+    ``"adaptive"``). The file is checked first (:func:`_read`: its digest;
+    :func:`_check_meta`: every key and array), then against the run (policy, dofs,
+    problem hash, options, ``t_end``): ``ValueError`` naming the file and what is
+    wrong."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"resume: no checkpoint file {str(path)!r}")
     data, meta = _read(path)
+    written = _policy(_Meta(path, meta))
+    if written != policy:
+        raise ValueError(f"resume: {str(path)!r} was written by a run with {written} steps, "
+                         f"this one has {policy} steps")
     _check_meta(_Meta(path, meta), data, layout, opts)
     if meta["dofs"] != layout.size:
         raise ValueError(f"resume: {str(path)!r} belongs to a different problem "
@@ -347,11 +476,12 @@ def load(path, expected_hash: str, opts, nsteps: int, layout) -> CheckpointState
     if meta["problem_hash"] != expected_hash:
         raise ValueError(f"resume: {str(path)!r} belongs to a different problem (the "
                          "mesh, materials, interfaces, boundary or initial data differ)")
-    for k in RESUME_OPTIONS:
-        if meta["options"][k] != getattr(opts, k):
+    adaptive = policy == "adaptive"
+    for k in resume_options(adaptive):
+        if meta["options"][k] != json.loads(json.dumps(getattr(opts, k))):
             raise ValueError(f"resume: {str(path)!r} was written with {k} = "
                              f"{meta['options'][k]!r}, not {getattr(opts, k)!r}")
-    if meta["n"] > nsteps:
+    if (meta["t"] > opts.t_end) if adaptive else (meta["n"] > nsteps):
         raise ValueError(f"resume: {str(path)!r} is at t = {meta['t']:g} s, beyond "
                          f"t_end = {opts.t_end:g} s")
     hist = History([(data[f"x{j}"].copy(), data[f"vs{j}"].copy())
@@ -366,6 +496,7 @@ def load(path, expected_hash: str, opts, nsteps: int, layout) -> CheckpointState
         problem_hash=meta["problem_hash"], options=dict(meta["options"]),
         t_end=meta.get("t_end"), linear_solver=meta.get("linear_solver"),
         n=meta["n"], nsteps=meta["nsteps"], t=meta["t"], history=hist,
-        stepping={k: meta[k] for k in STEPPING_KEYS}, rscale=dict(meta["rscale"]),
-        stats=meta["stats"], jacobian=jacobian,
-        outputs=list(zip(meta["times"], data["out_x"], data["out_vs"], strict=True)))
+        stepping=(dict(meta["stepping"]) if adaptive else {k: meta[k] for k in STEPPING_KEYS}),
+        rscale=dict(meta["rscale"]), stats=meta["stats"], jacobian=jacobian,
+        outputs=list(zip(meta["times"], data["out_x"], data["out_vs"], strict=True)),
+        policy=policy, steps=meta.get("steps"), newton=meta.get("newton"))

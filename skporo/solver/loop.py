@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from ..errors import DataError, NewtonError
 from ..progress import Progress
 from . import checkpoint
@@ -39,20 +41,26 @@ class TimeLoop:
         if p.records_steps:
             result.steps = []
         bar = Progress(opts.t_end, f"{s.layout.size} dofs", enabled=opts.progress)
+        s.nonlinear.reuse = p.reuse
         hist = self._start(result) if resume is None else self._resume(resume, result)
         pending = [tt for tt in p.output_times() if tt > p.t]
-        solves = 0
-        while (trial := p.propose(hist)) is not None:
-            x_pred = hist.predict(trial.t, trial.degree)
+        solves, spacing = 0, None
+        while True:
+            if (h0 := p.history_spacing()) is not None and h0 != spacing:
+                hist, spacing = self.start_history(h0), h0
+            if (trial := p.propose(hist)) is None:
+                break
+            x_pred = p.predict(hist, trial)
+            scales = dict(s.nonlinear.rscale)
             try:
                 x, vs, k = s.step(trial.t, trial.dt, trial.a, hist, opts, self.linear, x_pred)
             except DataError:
                 raise
             except NewtonError as exc:
-                self._apply(p.failed(trial, exc), bar)
+                self._apply(p.failed(trial, exc), bar, scales)
                 continue
             v = p.judge(trial, x, x_pred, k, hist)
-            self._apply(v, bar)
+            self._apply(v, bar, scales)
             if not v.accepted:
                 continue
             hist.push(x, vs, trial.t)
@@ -63,12 +71,16 @@ class TimeLoop:
         bar.close()
         return result
 
-    def _apply(self, v: Verdict, bar):
-        """Carry out the policy's verdict on a try: a fresh Jacobian, the counters, the
-        note; then raise its error, if it has one."""
+    def _apply(self, v: Verdict, bar, scales):
+        """Carry out the policy's verdict on a try: a fresh Jacobian, Newton's residual
+        scales of before the try back if it was rejected and the policy forgets rejected
+        tries (``scales``), the counters, the note; then raise its error, if it has
+        one."""
         s = self.solver
         if v.fresh:
             s.nonlinear.invalidate()
+        if not v.accepted and self.policy.forgets_rejected:
+            s.nonlinear.rscale = scales
         s.stats.count(*v.counts)
         if v.note:
             bar.note(v.note)
@@ -99,27 +111,52 @@ class TimeLoop:
             callback(p.n, trial.t, x, vs)
 
     # -- start, resume, checkpoint ------------------------------------------------------
+    def start_history(self, dt, levels=None):
+        """The start history at the spacing ``dt`` [s] with ``levels`` levels (default:
+        the policy's; :meth:`Solver.initial_history`)."""
+        p = self.policy
+        hist = self.solver.initial_history(dt, p.history_levels if levels is None else levels)
+        hist.depth = p.history_depth
+        return hist
+
     def _start(self, result):
         """The history at ``t = 0`` the policy asks for; the snapshot at 0 if requested."""
         p = self.policy
-        hist = self.solver.initial_history(p.history_dt, p.history_levels)
-        hist.depth = p.history_depth
-        p.start(hist)
+        hist = self.start_history(p.history_dt)
+        p.start(hist, self)
         if 0 in self.opts.output_times:
             result.add(0.0, *hist[0])
         return hist
+
+    def constraint_scale(self, times) -> dict:
+        """Block name -> the largest ``|value|`` the Dirichlet data prescribe in the block
+        at ``times`` [s] (0 for a block without nonzero data)."""
+        s = self.solver
+        size = s.layout.size
+        fixed = np.zeros(size, dtype=bool)
+        fixed[s.fixed] = True
+        out = dict.fromkeys(s.layout.fields, 0.0)
+        for t in times:
+            x = s.dirichlet_values(np.zeros(size), float(t))
+            for name in out:
+                sl = s.layout.slice(name)
+                out[name] = max(out[name], float(np.abs(x[sl][fixed[sl]]).max(initial=0.0)))
+        return out
 
     def _resume(self, path, result):
         """The history of the checkpoint ``path``, its state applied: the policy's, Newton's
         residual scales, the statistics, the snapshots, and the lagged factorization
         rebuilt at its recorded linearisation point (the same matrix)."""
         s, p, opts = self.solver, self.policy, self.opts
-        state = checkpoint.load(path, s.problem_hash(opts.dt), opts, p.nsteps, s.layout)
+        state = checkpoint.load(path, s.problem_hash(p.history_dt), opts, p.nsteps, s.layout,
+                                p.kind)
         p.restore(state.n, state.stepping)
         s.nonlinear.restore(state.rscale)
         s.stats.restore(state.stats)
         for t, x, vs in state.outputs:
             result.add(t, x, vs)
+        if state.steps is not None and result.steps is not None:
+            result.steps[:] = [dict(st) for st in state.steps]
         if state.jacobian is not None:
             x, level = state.jacobian
             t0 = time.perf_counter()
@@ -127,19 +164,28 @@ class TimeLoop:
             _, K = system.jacobian(x)
             s.nonlinear.factor(system, K, x)
             s.stats.assembly_s += time.perf_counter() - t0
+        if state.newton is not None:             # adaptive: what modified Newton reads
+            nw = state.newton
+            s.nonlinear.rate, s.nonlinear.rate_c = nw["rate"], nw["rate_c"]
+            s.nonlinear.rfloor = dict(nw["rfloor"])
         state.history.depth = p.history_depth
         return state.history
 
     def _write(self, hist, result):
         """Checkpoint the run after the step just done (:func:`checkpoint.write`)."""
         s, p, opts, newton = self.solver, self.policy, self.opts, self.solver.nonlinear
+        adaptive = p.kind == "adaptive"
         state = checkpoint.CheckpointState(
-            problem_hash=s.problem_hash(opts.dt),
-            options={k: getattr(opts, k) for k in checkpoint.RESUME_OPTIONS},
+            problem_hash=s.problem_hash(p.history_dt),
+            options={k: getattr(opts, k) for k in checkpoint.resume_options(adaptive)},
             t_end=opts.t_end, linear_solver=opts.linear_solver,
             n=p.n, nsteps=p.nsteps, t=p.t, history=hist, stepping=p.state(),
             rscale=newton.rscale, stats=s.stats.to_dict(),
             outputs=list(zip(result.times, result.states, result.solid_velocities,
                              strict=True)),
-            jacobian=newton.jac_point if newton.factored and opts.lag else None)
+            jacobian=newton.jac_point if newton.factored and opts.lag else None,
+            policy=p.kind, steps=result.steps if adaptive else None,
+            newton={"rate": newton.rate, "rate_c": newton.rate_c,
+                    "rfloor": {k: float(v) for k, v in newton.rfloor.items()}}
+            if adaptive else None)
         checkpoint.write(opts.checkpoint, state)

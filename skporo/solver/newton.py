@@ -7,7 +7,9 @@ system at one time level is :class:`skporo.solver.system.LevelSystem`.
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -40,6 +42,30 @@ class NonlinearSystem(Protocol):
     def jacobian(self, x) -> tuple: ...
 
     def check(self, x) -> None: ...
+
+
+@dataclass(frozen=True)
+class Reuse:
+    """Modified Newton across systems of different BDF leading coefficients ``c`` [1/s]
+    (:attr:`skporo.solver.bdf.TimeLevel.c`; the adaptive steps,
+    :class:`skporo.solver.stepping.AdaptiveSteps`), as SUNDIALS IDA does: the
+    factorization of a system with ``c_0`` also serves one with ``c`` while ``r = c /
+    c_0`` is within ``[1 / band, band]``, its increments scaled by ``2 / (1 + r^power)``
+    (the Jacobian is ``A + c D + c^2 M``: its eigenvalues relative to the old one's lie
+    between 1 and ``r`` to ``r^2``); it is rebuilt when ``r`` leaves the band, when the
+    scaled residual falls by less than ``refresh_ratio`` in an iteration, when the
+    contraction measured so far predicts more than ``max_iter - 2`` iterations, and for
+    the next system when a system converged with a contraction above ``max_rate``."""
+
+    band: float = 1.25
+    power: float = 1.0
+    refresh_ratio: float = 0.25
+    max_rate: float = 0.25
+    xtol: float | None = None
+
+    def scaling(self, r: float) -> float:
+        """The increment scaling of a system with ``c = r c_0``."""
+        return 1.0 if r == 1.0 else 2.0 / (1.0 + r ** self.power)
 
 
 class Newton:
@@ -79,6 +105,13 @@ class Newton:
         attribute if it has one), so that a resumed run can rebuild the same matrix.
     rate : float or None
         Last contraction measured with the current factorization.
+    coefficient : float or None
+        The BDF leading coefficient ``c`` [1/s] of the factorized system (``None``: a
+        system without a time level).
+    reuse : Reuse or None
+        Keep the factorization across systems of other ``c`` (modified Newton, the
+        adaptive steps); ``None`` (constant steps): a system of another ``c`` is not
+        expected (the policy asks for a fresh Jacobian at every change).
     """
 
     def __init__(self, opts, linear, stats: Stats | None = None):
@@ -89,6 +122,10 @@ class Newton:
         self.factored = False
         self.jac_point = None
         self.rate = None
+        self.coefficient = None
+        self.rate_c = None
+        self.reuse: Reuse | None = None
+        self._nsolve = 0
 
     def restore(self, rscale: dict):
         """Continue with the residual scales ``rscale`` of an earlier run (a
@@ -135,17 +172,44 @@ class Newton:
                               f"{exc}") from None
         level = getattr(system, "level", None)
         self.jac_point = (x.copy(), None if level is None else level.without_cache())
+        self.coefficient = None if level is None else level.c
         self.factored = True
         self.rate = None
 
     def solve(self, system: NonlinearSystem, x):
         """Solve ``system`` from ``x`` (constraint values already in ``x``); returns ``(x,
-        linear solves)``; :class:`NewtonError` if it does not converge."""
+        linear solves)``; :class:`NewtonError` if it does not converge. With
+        :attr:`reuse`, a solve that fails with a factorization kept from an earlier
+        system is redone once from ``x`` with a fresh Jacobian (its linear solves
+        counted)."""
+        if self.reuse is None or not self.factored or not self.opts.lag:
+            return self._solve(system, x)
+        made = self.stats.factorizations
+        try:
+            return self._solve(system, x)
+        except NewtonError:
+            if self.stats.factorizations != made:
+                raise                 # it failed with a fresh Jacobian too
+            spent = self._nsolve
+        self.invalidate()
+        x, nsolve = self._solve(system, x)
+        return x, nsolve + spent
+
+    def _solve(self, system: NonlinearSystem, x):
         opts, stats, t = self.opts, self.stats, system.t
         blocks, fixed = system.blocks, system.fixed
         history, ref = [], None
         fresh = not opts.lag or not self.factored
+        refresh_ratio, max_rate, scale = opts.refresh_ratio, opts.max_rate, None
+        if self.reuse is not None:
+            refresh_ratio, max_rate = self.reuse.refresh_ratio, self.reuse.max_rate
+            if self.rate_c != getattr(getattr(system, "level", None), "c", None):
+                self.rate = None      # measured at another c: not this system's
+            scale = self._scaling(system) if not fresh else 1.0
+            fresh = fresh or scale is None
         nsolve, incs = 0, []
+        self._nsolve = 0
+        xtol = self._xtol()
         just_fresh = False
         K = None
         for it in range(opts.max_iter + 1):
@@ -187,7 +251,8 @@ class Newton:
                 return x, nsolve      # round-off floor reached with a fresh Jacobian
             if it == opts.max_iter:
                 break
-            if not fresh and len(history) > 1 and history[-1] > opts.refresh_ratio * history[-2]:
+            if not fresh and len(history) > 1 and (history[-1] > refresh_ratio * history[-2]
+                                                   or self._too_slow(incs, it)):
                 fresh = True          # contraction too slow: rebuild the Jacobian, redo
                 incs = []
                 continue
@@ -198,10 +263,14 @@ class Newton:
                 stats.factorizations += 1
                 stats.factor_s += time.perf_counter() - t1
                 fresh = False
+                scale = None if scale is None else 1.0
             t2 = time.perf_counter()
             dx = self.linear.solve(-R, rtol=opts.linear_forcing)
+            if scale is not None and scale != 1.0:
+                dx *= scale           # modified Newton with another c (Reuse)
             stats.solve_s += time.perf_counter() - t2
             nsolve += 1
+            self._nsolve = nsolve
             if not np.isfinite(dx).all():
                 name = _block_of(system, int(np.argmax(~np.isfinite(dx))))
                 raise NewtonError(f"Newton increment of block {name!r} is not finite at t = "
@@ -214,14 +283,53 @@ class Newton:
             rho = incs[-1] / incs[-2] if len(incs) > 1 and incs[-2] > 0 else self.rate
             if len(incs) > 1:
                 self.rate = rho
-            if inc <= opts.newton_xtol or (rho is not None and rho < 1
-                                    and rho / (1 - rho) * inc <= opts.newton_xtol):
-                if rho is not None and rho > opts.max_rate:
+                self.rate_c = getattr(getattr(system, "level", None), "c", None)
+            if inc <= xtol or (rho is not None and rho < 1 and rho / (1 - rho) * inc <= xtol):
+                if rho is not None and rho > max_rate:
                     self.factored = False     # aged: a fresh Jacobian for the next system
                 return x, nsolve
         raise NewtonError(f"Newton did not converge at t = {t:.6g} s after {opts.max_iter} "
                           f"iterations; scaled residual history: "
                           + ", ".join(f"{h:.2e}" for h in history))
+
+
+    def _xtol(self) -> float:
+        """The increment tolerance: ``opts.newton_xtol``, or with :attr:`reuse` the
+        larger of it and ``reuse.xtol`` (tied to the local error tolerance)."""
+        xtol = self.opts.newton_xtol
+        if self.reuse is not None and self.reuse.xtol is not None:
+            return max(xtol, self.reuse.xtol)
+        return xtol
+
+    def _scaling(self, system):
+        """With :attr:`reuse`: the increment scaling for ``system`` with the current
+        factorization (:meth:`Reuse.scaling`), or ``None`` if its leading coefficient
+        is outside the band (a fresh Jacobian)."""
+        level = getattr(system, "level", None)
+        c0 = self.coefficient
+        if level is None or c0 is None or c0 == level.c:
+            return 1.0
+        r = level.c / c0
+        band = self.reuse.band
+        if not 1.0 / band <= r <= band:
+            self.stats.count("coefficient_refreshes")
+            return None
+        return self.reuse.scaling(r)
+
+    def _too_slow(self, incs, it) -> bool:
+        """With :attr:`reuse`: whether the contraction of the last two increments (from
+        the third on: the first corrects the predictor in every mode) predicts more
+        iterations than are left (``max_iter - 2``, two kept for a fresh Jacobian) to
+        converge to ``newton_xtol``."""
+        if self.reuse is None or len(incs) < 3 or incs[-2] <= 0:
+            return False
+        rho, xtol = incs[-1] / incs[-2], self._xtol()
+        if rho >= 1:
+            return True
+        if incs[-1] <= xtol or rho <= 0 or xtol <= 0:
+            return False
+        need = math.log(xtol * (1 - rho) / (rho * incs[-1])) / math.log(rho)
+        return need > self.opts.max_iter - 2 - it
 
 
 def _abs_product(K, v):

@@ -322,9 +322,13 @@ class SolverOptions:
         self._validate_newton()
         for name in ("dt", "t_end", "rtol"):
             v = getattr(self, name)
+            if v is None and name == "dt" and self.adaptive:
+                continue                         # adaptive: the first step is estimated
             if isinstance(v, bool) or not isinstance(v, numbers.Real) \
                     or not (math.isfinite(v) and v > 0):
                 raise ValueError(f"SolverOptions.{name} = {v!r} must be finite and > 0")
+        if not self.rtol < 1:
+            raise ValueError(f"SolverOptions.rtol = {self.rtol!r} must be < 1")
         for name in ("dt_min", "dt_max"):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
@@ -341,9 +345,8 @@ class SolverOptions:
             if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
                                   or not (math.isfinite(v) and v >= 0)):
                 raise ValueError(f"SolverOptions.atol[{k!r}] = {v!r} must be finite and >= 0")
-        if self.checkpoint is not None:
-            raise ValueError("SolverOptions.checkpoint: not available with adaptive=True or "
-                             "time_steps")
+        if self.checkpoint is not None and not self.adaptive:
+            raise ValueError("SolverOptions.checkpoint: not available with time_steps")
         if self.error_per not in ("step", "unit step"):
             raise ValueError(f"SolverOptions.error_per = {self.error_per!r}: 'step' or "
                              "'unit step'")
@@ -355,6 +358,9 @@ class SolverOptions:
                     or not (math.isfinite(tt) and 0 <= tt <= self.t_end):
                 raise ValueError(f"SolverOptions.output_times: {tt!r} is not a time in "
                                  f"[0, t_end = {self.t_end:g}]")
+        times = list(self.output_times)
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            raise ValueError(f"SolverOptions.output_times = {times!r}: not increasing")
         return 0
 
 
@@ -382,6 +388,9 @@ class Stats:
         Steps cut back after a Newton failure.
     substeps : int
         Sub-steps of a cut-back step taken.
+    coefficient_refreshes : int
+        Adaptive steps: Jacobians rebuilt because the BDF leading coefficient left the
+        band of the factorized one (:class:`skporo.solver.newton.Reuse`).
     """
 
     steps: int = 0
@@ -396,6 +405,7 @@ class Stats:
     jacobian_s: float = 0.0
     retries: int = 0
     substeps: int = 0
+    coefficient_refreshes: int = 0
 
     def to_dict(self) -> dict:
         """JSON-ready copy (a checkpoint stores it)."""

@@ -268,7 +268,7 @@ class Solver:
         if policy.resumable:
             opts, resume = autosave.checkpoint_options(self, opts, resume)
         elif resume is not None:
-            raise ValueError("resume: not available with adaptive=True or time_steps")
+            raise ValueError("resume: not available with time_steps")
         linear = self._linear_solver(opts)
         self.nonlinear = Newton(opts, linear, self.stats)
         result = TimeLoop(self, opts, policy, linear).run(callback, resume)

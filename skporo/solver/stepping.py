@@ -15,13 +15,16 @@ run). Checkpoints, callbacks, output times, progress and statistics are the loop
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
 
 from ..errors import NewtonError
+from ..fem.discretization import Layout
 from . import adaptive, bdf
+from .newton import Reuse
 from .options import SolverOptions
 
 
@@ -80,11 +83,19 @@ class StepPolicy(Protocol):
 
     ``history_dt``, ``history_levels``, ``history_depth``: the start history
     (:meth:`Solver.initial_history` and :attr:`History.depth`); ``resumable``: whether
-    runs checkpoint and resume; ``records_steps``: whether ``Result.steps`` lists every
-    step; ``n`` steps done, ``t`` the time reached [s], ``finished``.
+    runs checkpoint and resume; ``kind``: the policy's name in a checkpoint
+    (``"constant"``, ``"adaptive"``); ``records_steps``: whether ``Result.steps`` lists every
+    step; ``forgets_rejected``: whether Newton's residual scales go back to those before a
+    rejected try; ``reuse``: how Newton keeps its factorization across systems of other
+    leading coefficients (:class:`~skporo.solver.newton.Reuse`; ``None``: the policy asks
+    for a fresh one at every change); ``n`` steps done, ``t`` the time reached [s], ``finished``.
 
-    A pass of the loop: :meth:`propose` (``None``: the run is complete); the try is
-    solved; on a Newton failure :meth:`failed`, else :meth:`judge` (before the new state
+    :meth:`start` (``ctx``: the loop, for a policy that needs the problem's scales:
+    ``ctx.constraint_scale(times)``, each block's largest Dirichlet value at ``times``,
+    and ``ctx.start_history(dt, levels)``, the start history at another spacing). A pass of the loop: :meth:`propose`
+    (``None``: the run is complete; before it, :meth:`history_spacing` not ``None``:
+    the start history is built again at that spacing); the try is solved from
+    :meth:`predict`; on a Newton failure :meth:`failed`, else :meth:`judge` (before the new state
     joins the history, which it may read); the loop carries out the :class:`Verdict`.
     :meth:`output_times`: the times [s] of the snapshots after 0 (the last is the end),
     stored when a step reaches them (interpolated if it passes them). A resumable policy
@@ -95,7 +106,10 @@ class StepPolicy(Protocol):
     history_levels: int
     history_depth: int
     resumable: bool
+    kind: str
     records_steps: bool
+    forgets_rejected: bool
+    reuse: Reuse | None
     n: int
 
     @property
@@ -104,9 +118,13 @@ class StepPolicy(Protocol):
     @property
     def finished(self) -> bool: ...
 
-    def start(self, hist: bdf.History) -> None: ...
+    def start(self, hist: bdf.History, ctx=None) -> None: ...
 
     def output_times(self) -> list: ...
+
+    def predict(self, hist: bdf.History, trial: Trial): ...
+
+    def history_spacing(self) -> float | None: ...
 
     def propose(self, hist: bdf.History) -> Trial | None: ...
 
@@ -143,7 +161,10 @@ class ConstantSteps:
     since the last change."""
 
     resumable = True
+    kind = "constant"
     records_steps = False
+    forgets_rejected = False
+    reuse = None
 
     def __init__(self, opts: SolverOptions, nsteps: int):
         self.opts, self.nsteps = opts, nsteps
@@ -162,8 +183,14 @@ class ConstantSteps:
     def finished(self) -> bool:
         return self.n >= self.nsteps
 
-    def start(self, hist):
+    def start(self, hist, ctx=None):
         self.prev = 0 if len(hist) > 1 else None   # a given history at -dt: a step of dt
+
+    def predict(self, hist, trial):
+        return hist.predict(trial.t, trial.degree)
+
+    def history_spacing(self):
+        return None
 
     def state(self) -> dict:
         """The cut-back state (a checkpoint's ``prev``, ``level``, ``successes``)."""
@@ -246,7 +273,10 @@ class _VariableSteps:
     (:meth:`_error`) and the step records."""
 
     resumable = False
+    kind = "given"
     records_steps = True
+    forgets_rejected = False
+    reuse = None
 
     def __init__(self, opts: SolverOptions, ctl: adaptive.StepController, fixed):
         self.opts, self.ctl, self.fixed = opts, ctl, fixed
@@ -264,8 +294,14 @@ class _VariableSteps:
         t, t_end = self._t, self.opts.t_end
         return not (t < t_end and t_end - t > 1e-12 * t_end)
 
-    def start(self, hist):
+    def start(self, hist, ctx=None):
         pass
+
+    def predict(self, hist, trial):
+        return hist.predict(trial.t, trial.degree)
+
+    def history_spacing(self):
+        return None
 
     def output_times(self) -> list:
         """``opts.output_times`` (anywhere in ``(0, t_end]``: interpolated) and the end."""
@@ -328,35 +364,183 @@ class GivenSteps(_VariableSteps):
 class AdaptiveSteps(_VariableSteps):
     """Local error control (:mod:`skporo.solver.adaptive`): a step is accepted when its
     error estimate is at most 1, the next one is the controller's factor times it (at
-    most ``dt_max``, landing on ``t_end``); a rejected step shrinks by that factor (at
-    most 0.9), a Newton failure by 4, down to ``dt_min``. With ``max_order >= 3`` the
-    order is chosen after ``k + 1`` steps at order ``k`` (:meth:`_next`), and lowered
-    after two failures of one step."""
+    most ``dt_max``); a rejected step shrinks by that factor (at most 0.9), a Newton
+    failure by 4, down to ``dt_min``. With ``max_order >= 3`` the order is chosen after
+    ``k + 1`` steps at order ``k`` (:meth:`_next`), and lowered after two failures of
+    one step.
+
+    * **Output times and t_end are stepped onto**: a step that would end within 10 %
+      beyond the next of them is stretched or clipped to end on it, and one that would
+      leave less than 1.2 steps to it is cut to half the way (so the clipped step is at
+      least about half the step size: the ratio limits of BDF2 hold).
+    * **Steps kept**: a step the controller would grow by less than :attr:`KEEP` is
+      kept as it is, so the BDF's leading coefficient, and with it the factorized
+      Jacobian, stays the same.
+    * **The absolute tolerance from rest** (``atol`` not given): relative to each
+      block's magnitude (:meth:`StepController.magnitude`), whose floor is the largest
+      Dirichlet value of the block over the run (:meth:`start`), else the block's
+      largest value after the first step's first try, a step of ``min(dt_max, t_end)``
+      (a *calibration* try; counted as a rejected try).
+    * **First step** (``dt = None``): the first try is that step of ``min(dt_max,
+      t_end)``; a rejected first step shrinks with the exponent measured from its last
+      two tries (:meth:`_first_factor`), so that a smooth start (the local error of
+      backward Euler from the initial velocity ~ ``h^2``) and a ``sqrt(t)`` start
+      (``h^{1/2}``) both reach an acceptable step in one or two more tries. The first
+      step's predictor is the initial state plus ``h`` times the initial solid
+      velocity (:meth:`predict`).
+    """
+
+    resumable = True
+    kind = "adaptive"
+    forgets_rejected = True
+    #: Modified Newton across step changes (:class:`skporo.solver.newton.Reuse`; its
+    #: ``xtol`` is set per run, :data:`NEWTON_FRACTION`).
+    REUSE = Reuse()
+    #: Newton's increment tolerance relative to ``rtol`` (SUNDIALS IDA: 0.33 of the local
+    #: error tolerance), when larger than ``newton_xtol``.
+    NEWTON_FRACTION = 0.33
+    #: A new step between these multiples of the current one keeps the current one (the
+    #: same leading coefficient, and factorization); a smaller one is at least 10 %
+    #: smaller.
+    KEEP = (0.9, 1.2)
+    #: Exponent of the error in the step for the first step's first shrink, by whether
+    #: only displacement blocks are in the error norm (backward Euler from the known
+    #: initial velocity: ``h^2``) or not (a block without one: ``h``).
+    FIRST_EXPONENT = {True: 2.0, False: 1.0}
 
     def __init__(self, opts, ctl, fixed):
         super().__init__(opts, ctl, fixed)
         self.select = opts.max_order > 2                  # order selection
-        self.dt_min = opts.dt * 1e-6 if opts.dt_min is None else opts.dt_min
         self.dt_max = opts.t_end if opts.dt_max is None else opts.dt_max
-        self.h = min(opts.dt, self.dt_max)
-        self.history_dt = opts.dt
-        self.history_levels = max(2, opts.max_order) if self.select else 2
+        self.span = min(self.dt_max, opts.t_end)         # the calibration try's step
+        given = opts.dt is not None
+        self.dt_min = opts.dt_min if opts.dt_min is not None else (
+            opts.dt * 1e-6 if given else self.span * 1e-12)
+        self.h = min(opts.dt, self.dt_max) if given else self.span
+        self.history_dt = opts.dt if given else self.span * 1e-3   # a problem's history
+        self.history_levels = max(3, opts.max_order) if self.select else 3
+        self.exact_history = False
         self.k_next, self.at_order, self.fails = 1, 0, 0  # next order, steps at it
+        self.calibrate: tuple = ()                        # blocks the first try scales
+        self.first_tries: list = []                       # (dt, error) of step 1's tries
+        self.targets = self.output_times()
+        self.p0 = self.FIRST_EXPONENT[all(Layout.parse(b)[0] == "u" for b in ctl.blocks)]
+        self.reuse = replace(self.REUSE, xtol=self.NEWTON_FRACTION * opts.rtol)
+
+    @property
+    def nsteps(self) -> int:
+        """Steps of the run: unknown before it ends (the steps done, once finished)."""
+        return self.n if self.finished else 0
+
+    def start(self, hist, ctx=None):
+        """The magnitude floors of the blocks without a given ``atol`` (the largest of
+        their Dirichlet values over the run, ``ctx.constraint_scale`` at 9 times in ``[0,
+        t_end]``), the initial state in the running maxima; blocks still at zero are
+        calibrated by the first try, which is then a step of ``min(dt_max, t_end)``.
+        Without ``dt``, else, the first step is estimated (:meth:`_first_step`)."""
+        ctl, x0 = self.ctl, hist[0][0]
+        ctl.observe(x0)
+        self.exact_history = len(hist) > 1
+        if self.exact_history:               # BDF2 (error ~ h^3) from the first step
+            self.p0 = 3.0
+        need = [b for b in ctl.blocks if ctl.given_atol(b) is None]
+        if need and ctx is not None:
+            found = ctx.constraint_scale(np.linspace(0.0, self.opts.t_end, 9))
+            for b in need:
+                if found.get(b, 0.0) > 0:
+                    ctl.scale[b] = float(found[b])
+        self.calibrate = tuple(b for b in need if ctl.magnitude(b, x0[ctl.blocks[b]]) == 0)
+        if self.calibrate:
+            self.h = self.span
+        elif self.opts.dt is None:
+            self.h = self._first_step(ctx)
+
+    def _first_step(self, ctx) -> float:
+        """The first step without ``dt``: with the problem's history, the step at which
+        the BDF2 error estimate of a step onto ``t = 0`` from that history at the spacing
+        ``min(dt_max, t_end) / 100`` would be the controller's target (no solve); else
+        ``min(dt_max, t_end) sqrt(rtol)`` (backward Euler on a solution ~ ``t^2`` from
+        rest needs about twice that; its tries correct it)."""
+        span, ctl = self.span, self.ctl
+        if self.exact_history and ctx is not None:
+            d = span * 1e-2
+            h4 = ctx.start_history(d, 4)
+            if len(h4) >= 4:
+                times = list(h4.times[:4])
+                x = h4[0][0]
+                x_pred = bdf.History(h4.states[1:], h4.times[1:]).predict(times[0], 2)
+                x_pred[self.fixed] = x[self.fixed]
+                a = adaptive.bdf_coefficients(2, times)
+                err = ctl.error(x, x_pred, adaptive.lte_factor(times, a, 2))
+                if self.opts.error_per == "unit step":
+                    err *= self.opts.t_end / d
+                return min(span, d * ctl.raw_factor(err, 2, self.opts.error_per))
+        return span * math.sqrt(self.opts.rtol)
+
+    def predict(self, hist, trial):
+        """The history's extrapolation of the trial's degree; for the first step from a
+        single state, that state plus ``h`` times its nodal solid velocity (zero outside
+        the displacement block): the known initial velocity, so that the error estimate
+        of the first step is that of backward Euler, ``~ h^2``."""
+        x = hist.predict(trial.t, trial.degree)
+        if len(hist) == 1 or hist.times[1] is None:
+            x += (trial.t - hist.times[0]) * hist[0][1]
+        return x
+
+    def state(self) -> dict:
+        """What a checkpoint stores of the controller (after an accepted step): time,
+        next step and order, order-selection counters, the magnitude floors and running
+        maxima (JSON-ready)."""
+        return {"t": self._t, "h": self.h, "k_next": self.k_next, "at_order": self.at_order,
+                "fails": self.fails, "scale": dict(self.ctl.scale),
+                "peak": dict(self.ctl.peak), "calibrate": list(self.calibrate)}
+
+    def restore(self, n: int, state: dict):
+        """Continue after step ``n`` with the controller state ``state`` (:meth:`state`)."""
+        self.n, self._t, self.h = n, float(state["t"]), float(state["h"])
+        self.k_next, self.at_order, self.fails = (int(state["k_next"]),
+                                                  int(state["at_order"]), int(state["fails"]))
+        self.ctl.scale = {k: float(v) for k, v in state["scale"].items()}
+        self.ctl.peak = {k: float(v) for k, v in state["peak"].items()}
+        self.calibrate = tuple(state["calibrate"])
+
+    def _target(self) -> float:
+        """The next output time (or ``t_end``) after the time reached."""
+        t = self._t
+        eps = 1e-12 * self.opts.t_end
+        return next(tt for tt in self.targets if tt > t + eps)
+
+    def _size(self):
+        """``(h, t1)``: the next try's step and end time [s] (stepping onto the next
+        output time or ``t_end``)."""
+        t, h = self._t, self.h
+        target = self._target()
+        rest = target - t
+        if rest <= 1.1 * h:                  # land on it (at most 10 % longer)
+            return rest, target
+        if rest <= 2.2 * h:                  # two steps to it: half the way
+            h = 0.5 * rest
+        return h, t + h
+
+    def history_spacing(self):
+        """While the first step is not taken and the problem gives its history: the
+        step of the next try, at which spacing the history is then built (so that BDF2
+        starts from it with equal steps); else ``None``."""
+        if self.n == 0 and self.exact_history and not self.finished:
+            return self._size()[0]
+        return None
 
     def propose(self, hist):
         if self.finished:
             return None
-        t, t_end = self._t, self.opts.t_end
-        if t + 1.1 * self.h >= t_end:
-            self.h = t_end - t                 # land on t_end (at most 10 % longer)
-        t1 = t_end if self.h == t_end - t else t + self.h
+        h, t1 = self._size()
         k = max(1, min(self.k_next if self.select else self.opts.max_order, len(hist) - 1))
-        return self._trial(t1, self.h, k, hist)
+        return self._trial(t1, h, k, hist)
 
     def failed(self, trial, exc):
         self._reject(trial, str(exc))
         self.fails += 1
-        self.h *= 0.25
+        self.h = trial.dt * 0.25
         stop = None
         if self.h < self.dt_min:
             stop = NewtonError(f"adaptive step at t = {self._t:.6g} s failed down to dt_min = "
@@ -364,11 +548,24 @@ class AdaptiveSteps(_VariableSteps):
         return Verdict(False, fresh=True, counts=("rejections",), stop=stop)
 
     def judge(self, trial, x, x_pred, solves, hist):
+        calibration = bool(self.calibrate) and self.n == 0
+        if calibration:                      # the first try sets the missing floors
+            for b in self.calibrate:
+                v = float(np.abs(x[self.ctl.blocks[b]]).max(initial=0.0))
+                if v > 0:
+                    self.ctl.scale[b] = v
+            self.calibrate = ()
         err, k = self._error(trial, x, x_pred), trial.order
+        if calibration and self.opts.dt is not None:
+            self._reject(trial, f"calibration of the tolerance scale (error {err:.3g})")
+            self.h = min(self.opts.dt, self.dt_max)
+            return Verdict(False, counts=("rejections",))
         if not err <= 1.0:
             self._reject(trial, f"error estimate {err:.3g}")
             self.fails += 1
-            self.h *= min(0.9, self.ctl.factor(err, k, self.opts.error_per))
+            f = (self._first_factor(trial.dt, err) if self.n == 0
+                 else min(0.9, self.ctl.factor(err, k, self.opts.error_per)))
+            self.h = trial.dt * f
             if self.h < self.dt_min:
                 return Verdict(False, counts=("rejections",), stop=NewtonError(
                     f"adaptive step at t = {self._t:.6g} s: the error estimate stays above "
@@ -379,16 +576,31 @@ class AdaptiveSteps(_VariableSteps):
         errs = (adaptive.order_errors(self.ctl, x, hist, trial.t, k, self.opts.max_order,
                                       self.fixed) if self.select else None)
         v = self._accept(trial, err)
-        self.fails = 0
+        self.ctl.observe(x)
+        self.fails, self.first_tries = 0, []
         self._next(k, err, errs, trial.dt)
         return v
+
+    def _first_factor(self, h, err) -> float:
+        """The shrink factor of a rejected first step of size ``h`` with error ``err``:
+        ``0.9 err^{-1/p}`` with ``p`` the exponent of the error in the step measured
+        from the last two tries (within ``[0.3, 3]``), or :data:`FIRST_EXPONENT` after
+        the first; within ``[1e-4, 0.9]``."""
+        self.first_tries.append((h, err))
+        p = self.p0
+        if len(self.first_tries) >= 2:
+            (h1, e1), (h2, e2) = self.first_tries[-2:]
+            if e1 > 0 and e2 > 0 and h1 != h2:
+                p = min(3.0, max(0.3, math.log(e1 / e2) / math.log(h1 / h2)))
+        return min(0.9, max(1e-4, self.ctl.safety * err ** (-1.0 / p)))
 
     def _next(self, k, err, errs, h):
         """The order and step after an accepted step of order ``k`` and size ``h`` with
         error estimate ``err``: the same order and ``h`` times the controller's factor,
         or, with order selection (``errs``: the estimates by order,
         :func:`skporo.solver.adaptive.order_errors`) after ``k + 1`` steps at ``k``, the
-        order that allows the largest step."""
+        order that allows the largest step. At the same order, a new step between the
+        current one and :attr:`KEEP` times it keeps the current one."""
         ctl, per = self.ctl, self.opts.error_per
         scale = self.opts.t_end / h if per == "unit step" else 1.0
         self.at_order += 1
@@ -398,4 +610,9 @@ class AdaptiveSteps(_VariableSteps):
             q = ctl.choose_order(scaled, k, per)
             if q != k:
                 e, self.at_order = scaled[q], 0
-        self.k_next, self.h = q, min(h * ctl.factor(e, q, per), self.dt_max)
+        new, (lo, hi) = h * ctl.factor(e, q, per), self.KEEP
+        if q == k and lo * self.h <= new < hi * self.h:
+            new = self.h                           # kept: the same leading coefficient
+        elif new < self.h and lo < 1:
+            new = min(new, 0.9 * self.h)           # a change worth a new coefficient
+        self.k_next, self.h = q, min(new, self.dt_max)

@@ -233,8 +233,6 @@ def run_study(case, levels=(8, 16, 32), dt=1e-3, t_end=0.1, linear_solver="auto"
     differs)."""
     if (time_options or {}).get("adaptive"):
         SolverOptions(dt=dt, t_end=t_end, **time_options).validate()
-        if checkpoint_dir is not None:
-            raise ValueError("checkpoint_dir: not available with adaptive steps")
     else:
         steps_of(dt, t_end)
     levels = list(levels)
@@ -381,7 +379,8 @@ def _cells(res, fmt) -> list[list[str]]:
 
 
 def _caption(res) -> list[str]:
-    return [f"case {res.case}: BDF2, dt = {res.dt:g} s, t = {res.t_end:g} s, diagonals "
+    dt = "adaptive steps" if res.dt is None else f"dt = {res.dt:g} s"
+    return [f"case {res.case}: BDF2, {dt}, t = {res.t_end:g} s, diagonals "
             f"{res.diagonal}",
             "relative errors; rate: observed between consecutive levels; fit: least-squares "
             "slope over all levels"]
@@ -455,8 +454,9 @@ def figure(res: StudyResult, title: bool = False):
               for f, norms in res.levels[0].errors.items()}
     fits = {f: {q: r.get("fit") for q, r in d.items()} for f, d in res.rates.items()}
     return convergence_figure([lv.h for lv in res.levels], errors, fits=fits,
-                              title=(f"{res.case}: t = {res.t_end:g} s, dt = {res.dt:g} s"
-                                     if title else None))
+                              title=(f"{res.case}: t = {res.t_end:g} s, "
+                                     + ("adaptive steps" if res.dt is None
+                                        else f"dt = {res.dt:g} s") if title else None))
 
 
 def plot_study(res: StudyResult, path, title: bool = False) -> None:
