@@ -415,7 +415,7 @@ class AdaptiveSteps(_VariableSteps):
         self.span = min(self.dt_max, opts.t_end)         # the calibration try's step
         given = opts.dt is not None
         self.dt_min = opts.dt_min if opts.dt_min is not None else (
-            opts.dt * 1e-6 if given else self.span * 1e-12)
+            opts.dt * 1e-6 if given else self.span * 1e-14)
         self.h = min(opts.dt, self.dt_max) if given else self.span
         self.history_dt = opts.dt if given else self.span * 1e-3   # a problem's history
         self.history_levels = max(3, opts.max_order) if self.select else 3
@@ -514,6 +514,8 @@ class AdaptiveSteps(_VariableSteps):
         """``(h, t1)``: the next try's step and end time [s] (stepping onto the next
         output time or ``t_end``)."""
         t, h = self._t, self.h
+        if self.calibrate and self.n == 0:   # the calibration try: the whole span
+            return h, t + h
         target = self._target()
         rest = target - t
         if rest <= 1.1 * h:                  # land on it (at most 10 % longer)
@@ -556,9 +558,10 @@ class AdaptiveSteps(_VariableSteps):
                     self.ctl.scale[b] = v
             self.calibrate = ()
         err, k = self._error(trial, x, x_pred), trial.order
-        if calibration and self.opts.dt is not None:
+        if calibration:                      # never a step: it may pass output times
             self._reject(trial, f"calibration of the tolerance scale (error {err:.3g})")
-            self.h = min(self.opts.dt, self.dt_max)
+            self.h = (min(self.opts.dt, self.dt_max) if self.opts.dt is not None
+                      else trial.dt * self._first_factor(trial.dt, err))
             return Verdict(False, counts=("rejections",))
         if not err <= 1.0:
             self._reject(trial, f"error estimate {err:.3g}")
@@ -584,14 +587,18 @@ class AdaptiveSteps(_VariableSteps):
     def _first_factor(self, h, err) -> float:
         """The shrink factor of a rejected first step of size ``h`` with error ``err``:
         ``0.9 err^{-1/p}`` with ``p`` the exponent of the error in the step measured
-        from the last two tries (within ``[0.3, 3]``), or :data:`FIRST_EXPONENT` after
-        the first; within ``[1e-4, 0.9]``."""
+        from the last two tries (at most 3), or :data:`FIRST_EXPONENT` after the first
+        and where the measured one is below 0.3 (the error barely fell: a plateau, e.g.
+        the jump of interpolated initial data onto the discrete equations, says nothing
+        of the exponent); within ``[1e-4, 0.9]``."""
         self.first_tries.append((h, err))
         p = self.p0
         if len(self.first_tries) >= 2:
             (h1, e1), (h2, e2) = self.first_tries[-2:]
             if e1 > 0 and e2 > 0 and h1 != h2:
-                p = min(3.0, max(0.3, math.log(e1 / e2) / math.log(h1 / h2)))
+                measured = math.log(e1 / e2) / math.log(h1 / h2)
+                if measured >= 0.3:          # below: a plateau (the start's inconsistency)
+                    p = min(3.0, measured)
         return min(0.9, max(1e-4, self.ctl.safety * err ** (-1.0 / p)))
 
     def _next(self, k, err, errs, h):
@@ -613,6 +620,6 @@ class AdaptiveSteps(_VariableSteps):
         new, (lo, hi) = h * ctl.factor(e, q, per), self.KEEP
         if q == k and lo * self.h <= new < hi * self.h:
             new = self.h                           # kept: the same leading coefficient
-        elif new < self.h and lo < 1:
+        elif new < self.h and (lo, hi) != (1.0, 1.0):
             new = min(new, 0.9 * self.h)           # a change worth a new coefficient
         self.k_next, self.h = q, min(new, self.dt_max)
