@@ -57,7 +57,7 @@ class Reuse:
     contraction measured so far predicts more than ``max_iter - 2`` iterations, and for
     the next system when a system converged with a contraction above ``max_rate``."""
 
-    band: float = 1.25
+    band: float = 2.0
     power: float = 1.0
     refresh_ratio: float = 0.25
     max_rate: float = 0.25
