@@ -1,34 +1,41 @@
-"""Adaptive versus constant BDF steps at equal accuracy (issue #12).
+"""Adaptive versus constant BDF steps at equal accuracy (issues #12 and #25).
 
     nice python benchmarks/adaptive_study.py [--json benchmarks/results/adaptive.json]
     python benchmarks/adaptive_study.py --quick [--json PATH]          # seconds
 
-1. **mms**: the paper's case at n = 32 to t = 0.1 s. The time error of a run is its
-   difference at t_end to a run with constant steps of 1e-4 s on the same mesh (largest
-   nodal |u| difference relative to the largest |u|, and the RMS ratio); the errors
-   against the exact solution (space and time) are listed too. Constant BDF2 with
-   dt = 1e-3 s (the paper's), then adaptive runs (error per step, atol_u = rtol max|u|,
-   first step 1e-4 s) at three tolerances, and at the tolerance interpolated (log-log)
-   to give the constant run's time error.
-2. **inclusion**: one mu_S (1e3 Pa s/m) on the study's default mesh (h = L/16, L/128 on
-   the circle, the boundary-layer ring), t = 0.1 s. Time error: the change of the jump
-   norms ||[[v_flt.t]]||, ||[[p]]|| and of u against constant steps of 5e-4 s. Constant
-   steps of 1e-2, 5e-3 (the benchmark sweep's) and 1e-3 s (the paper's), adaptive runs
-   at three tolerances (atol_u = rtol u_top(t_end), the study's default).
+Every adaptive run uses the defaults of ``SolverOptions(adaptive=True, rtol=...)``: no
+first step (estimated), no ``atol`` (the magnitude floors of ``docs/time.md``), error per
+step, ``max_order = 2``; the studies' own defaults where a study sets them (the
+inclusion's and the channel's ``atol``). Each part runs constant steps at several ``dt``
+and adaptive steps at several tolerances in the same process, and compares each adaptive
+run with the constant-step run of the same final accuracy: the constant runs' wall time
+and steps interpolated (log-log) at the adaptive run's error (``vs_constant``;
+``extrapolated`` where the error lies outside the constant runs').
+
+1. **mms**: the paper's case at n = 16 and 32 to t = 0.1 s. Time error: the largest
+   nodal |u| difference at t_end to constant steps of 1e-4 s on the same mesh, relative
+   to the largest |u| (and the errors against the exact solution).
+2. **inclusion**: mu_S = 1e3 Pa s/m on the study's default mesh, t = 0.1 s. Time error:
+   u against constant steps of 5e-4 s (and the changes of the jump norms).
 3. **terzaghi**: the column to T_c against the series: largest pressure error at three
    depths (relative to p0) and settlement error (relative to s_inf) over t/T_c = 0.01,
-   0.1, 1; constant T_c/100 and T_c/200 against adaptive rtol = 1e-3 and 1e-4 at
-   max_order 2 and 3.
-4. **orders**: BDF1 ... BDF5 on the paper's case at n = 4: given constant steps of 5e-3,
+   0.1, 1 (the adaptive runs step onto them).
+4. **channel**: the start-up of the channel flow from rest (H = 1, eta = 1, delta = 0.5),
+   to 1e-3 s (100 viscous times rho h^2 / mu); error: the largest nodal |v| difference at
+   1e-6, 1e-5, 1e-4, 1e-3 s relative to the largest |v| there, against adaptive steps at
+   rtol = 1e-9.
+5. **orders**: BDF1 ... BDF5 on the paper's case at n = 4: given constant steps of 5e-3,
    2.5e-3, 1.25e-3 s (time error against constant BDF2 steps of 1e-4 s, in u and in v),
    and adaptive runs at max_order 2 and 3 with rtol 1e-6, 1e-7, 1e-8.
 
-Prints a table per part and writes the JSON after every part (``"complete": false``
-until the end). Wall times are of ``Solver.run`` alone, on a machine shared with other
-jobs.
+Each run records steps, rejected tries, linear solves, factorizations (and per 100
+steps) and wall time. Prints a table per part, writes the JSON after every part
+(``"complete": false`` until the end) and the step-size and order history of the
+adaptive runs (``--plot``, default ``benchmarks/results/adaptive_steps.png``). Wall times
+are of ``Solver.run`` alone, on a machine shared with other jobs.
 
-``--quick``: the same four parts on tiny meshes and short times (seconds); default JSON
-``out/quick/adaptive.json`` (git-ignored, so the committed results stay).
+``--quick``: the same parts on tiny meshes and short times (seconds); default JSON and
+figure under ``out/quick/`` (git-ignored, so the committed results stay).
 """
 
 from __future__ import annotations
@@ -48,26 +55,33 @@ from skporo.io import write_json
 from skporo.post.results import jump_norms
 from skporo.post.steps import step_summary
 from skporo.solver import Solver, SolverOptions
-from skporo.studies import inclusion, terzaghi
+from skporo.studies import channel, inclusion, terzaghi
 from skporo.studies.verification import problem as mms_problem
 
 QUICK_DIR = Path(__file__).parents[1] / "out" / "quick"
 
 #: Full and quick settings of every part.
-FULL = {"mms": {"n": 32, "t_end": 0.1, "dt_ref": 1e-4, "dt": 1e-3,
-                "tols": [1e-5, 1e-6, 1e-7]},
+FULL = {"mms": {"levels": [16, 32], "t_end": 0.1, "dt_ref": 1e-4, "dts": [4e-3, 2e-3, 1e-3],
+                "tols": [1e-6, 1e-7, 1e-8]},
         "inclusion": {"mu_S": 1e3, "mesh": {}, "t_end": 0.1, "dt_ref": 5e-4,
-                      "dts": [1e-2, 5e-3, 1e-3], "tols": [1e-3, 1e-4, 1e-5]},
-        "terzaghi": {"rows": terzaghi.ROWS, "fractions": [100, 200], "tols": [1e-3, 1e-4],
-                     "orders": [2, 3]},
+                      "dts": [1e-2, 5e-3, 2.5e-3, 1e-3], "tols": [1e-3, 1e-4, 1e-5]},
+        "terzaghi": {"rows": terzaghi.ROWS, "fractions": [100, 200, 400],
+                     "tols": [1e-3, 1e-4], "orders": [2, 3]},
+        "channel": {"case": [1.0, 1.0, 0.5, 1000.0], "n": 4, "t_end": 1e-3,
+                    "outputs": [1e-6, 1e-5, 1e-4, 1e-3], "dts": [1e-6, 5e-7, 2.5e-7],
+                    "tols": [1e-3, 1e-4, 1e-5], "rtol_ref": 1e-9},
         "orders": {"n": 4, "t_end": 0.1, "dt_ref": 1e-4, "dts": [5e-3, 2.5e-3, 1.25e-3],
                    "orders": [1, 2, 3, 4, 5], "tols": [1e-6, 1e-7, 1e-8],
                    "max_orders": [2, 3]}}
-QUICK = {"mms": {"n": 2, "t_end": 0.01, "dt_ref": 2e-4, "dt": 1e-3, "tols": [1e-3, 1e-4]},
+QUICK = {"mms": {"levels": [2], "t_end": 0.01, "dt_ref": 2e-4, "dts": [2e-3, 1e-3],
+                 "tols": [1e-4, 1e-5]},
          "inclusion": {"mu_S": 1e3, "mesh": {"h": inclusion.L / 4,
                                              "h_circle": inclusion.L / 16, "layer": None},
                        "t_end": 0.01, "dt_ref": 1e-3, "dts": [5e-3], "tols": [1e-3]},
          "terzaghi": {"rows": 8, "fractions": [50], "tols": [1e-2], "orders": [2]},
+         "channel": {"case": [1.0, 1.0, 0.5, 1000.0], "n": 2, "t_end": 1e-5,
+                     "outputs": [1e-6, 1e-5], "dts": [5e-7], "tols": [1e-3],
+                     "rtol_ref": 1e-6},
          "orders": {"n": 2, "t_end": 0.01, "dt_ref": 2e-4, "dts": [5e-3, 2.5e-3],
                     "orders": [2, 4], "tols": [1e-4], "max_orders": [2, 3]}}
 
@@ -84,9 +98,11 @@ def run_record(solver, res, wall, **extra) -> dict:
     st = res.stats
     rec = {"steps": int(st.steps), "rejected": int(st.rejections),
            "newton": int(sum(st.newton_iterations)), "factorizations": int(st.factorizations),
-           "wall_s": wall, **extra}
+           "factorizations_per_100_steps": 100.0 * st.factorizations / max(st.steps, 1),
+           "residuals": int(st.residuals), "wall_s": wall, **extra}
     if res.steps is not None:
         rec["summary"] = step_summary(res.steps)
+        rec["history"] = [[s["t"], s["dt"], s["order"]] for s in res.steps]
     return rec
 
 
@@ -99,63 +115,90 @@ def block_difference(x, xr, slices) -> dict:
             "rms": float(np.sqrt(np.mean((a - b) ** 2) / np.mean(b**2)))}
 
 
-def interpolated_tolerance(tols, errs, target) -> float:
-    """The tolerance at which the log-log interpolant of ``errs(tols)`` reaches
-    ``target`` (the bracketing pair, or the end pair extrapolated)."""
-    lt, le = np.log(np.asarray(tols, float)), np.log(np.asarray(errs, float))
-    order = np.argsort(lt)
-    lt, le = lt[order], le[order]
-    i = int(np.clip(np.searchsorted(le, math.log(target)), 1, len(lt) - 1))
-    slope = (le[i] - le[i - 1]) / (lt[i] - lt[i - 1])
-    return float(math.exp(lt[i - 1] + (math.log(target) - le[i - 1]) / slope))
+def vs_constant(const, error) -> dict:
+    """The constant-step runs ``const`` (dicts with ``error``, ``wall_s``, ``steps``)
+    interpolated log-log at the final error ``error`` (the bracketing pair, else the end
+    pair extrapolated): their wall time and steps there."""
+    pts = sorted((r["error"], r["wall_s"], r["steps"]) for r in const if r["error"] > 0)
+    if len(pts) == 1:
+        e, w, n = pts[0]
+        return {"wall_s": w, "steps": n, "extrapolated": error != e}
+    le = np.log([p[0] for p in pts])
+    i = int(np.clip(np.searchsorted(le, math.log(error)), 1, len(pts) - 1))
+    (e0, w0, n0), (e1, w1, n1) = pts[i - 1], pts[i]
+    f = (math.log(error) - math.log(e0)) / (math.log(e1) - math.log(e0))
+    return {"wall_s": float(math.exp(math.log(w0) + f * (math.log(w1) - math.log(w0)))),
+            "steps": float(math.exp(math.log(n0) + f * (math.log(n1) - math.log(n0)))),
+            "extrapolated": not (pts[0][0] <= error <= pts[-1][0])}
+
+
+def compare(out, const, adaptive):
+    """Each adaptive run's ``vs_constant``: the interpolated constant run of its error
+    and the ratios (wall: adaptive over constant; steps: constant over adaptive)."""
+    for rec in adaptive:
+        c = vs_constant(const, rec["error"])
+        rec["vs_constant"] = {**c, "wall_ratio": rec["wall_s"] / c["wall_s"],
+                              "steps_ratio": c["steps"] / rec["steps"]}
+    out["comparison"] = [{"rtol": r["rtol"], "error": r["error"], **r["vs_constant"]}
+                         for r in adaptive]
+
+
+def print_run(label, rec, *cols):
+    ratio = rec.get("vs_constant")
+    tail = (f" {ratio['wall_ratio']:6.2f}x {ratio['steps_ratio']:6.1f}x"
+            + ("*" if ratio["extrapolated"] else "") if ratio else "")
+    print(f"  {label:<28s} {rec['steps']:6d} {rec['rejected']:4d} {rec['newton']:7d} "
+          f"{rec['factorizations']:5d} {rec['wall_s']:8.1f} "
+          + " ".join(f"{c:10.3e}" for c in cols) + tail, flush=True)
+
+
+HEADER = (f"  {'run':<28s} {'steps':>6s} {'rej':>4s} {'solves':>7s} {'fact':>5s} "
+          f"{'wall s':>8s}")
+RATIOS = "  (wall: adaptive / constant of equal error; steps: constant / adaptive; *: extrapolated)"
 
 
 # -- part 1 ------------------------------------------------------------------------------
 def part_mms(cfg, case):
-    n, t_end = cfg["n"], cfg["t_end"]
+    out = {"t_end": cfg["t_end"], "levels": []}
+    for n in cfg["levels"]:
+        out["levels"].append(mms_level(cfg, case, n))
+    return out
+
+
+def mms_level(cfg, case, n):
+    t_end = cfg["t_end"]
     new = lambda: Solver(mms_problem(case, n))     # noqa: E731
     ref_solver = new()
     ref, wall = timed_run(ref_solver, dt=cfg["dt_ref"], t_end=t_end)
     xr = ref.states[-1]
     us = ref_solver.layout.slice("u")
-    scale = float(np.abs(xr[us]).max())
     out = {"n": n, "dofs": ref_solver.layout.size, "t_end": t_end,
-           "reference": run_record(ref_solver, ref, wall, dt=cfg["dt_ref"]), "runs": []}
+           "reference": run_record(ref_solver, ref, wall, dt=cfg["dt_ref"]), "constant": [],
+           "adaptive": []}
 
     def measure(label, **opts):
         s = new()
         res, w = timed_run(s, t_end=t_end, **opts)
         exact = res.errors(case)
-        rec = run_record(s, res, w, label=label,
-                         time_error=block_difference(res.states[-1], xr, [us]),
-                         u_s_L2_exact=float(exact["u_s"]["L2"]),
-                         p_A_L2_exact=float(exact["p_A"]["L2"]),
-                         **{k: v for k, v in opts.items() if k in ("dt", "rtol")})
-        out["runs"].append(rec)
-        print(f"  {label:<34s} {rec['steps']:6d} {rec['rejected']:5d} {rec['newton']:7d} "
-              f"{w:8.1f} {rec['time_error']['max']:11.3e} {rec['time_error']['rms']:11.3e} "
-              f"{rec['u_s_L2_exact']:11.3e}", flush=True)
-        return rec
+        te = block_difference(res.states[-1], xr, [us])
+        return run_record(s, res, w, label=label, time_error=te, error=te["max"],
+                          u_s_L2_exact=float(exact["u_s"]["L2"]),
+                          p_A_L2_exact=float(exact["p_A"]["L2"]),
+                          **{k: v for k, v in opts.items() if k in ("dt", "rtol")})
 
     print(f"1. mms, n = {n} ({out['dofs']} dofs), t_end = {t_end:g} s; time error against "
           f"constant dt = {cfg['dt_ref']:g} s ({wall:.0f} s)")
-    print(f"  {'run':<34s} {'steps':>6s} {'rej':>5s} {'solves':>7s} {'wall s':>8s} "
-          f"{'u max':>11s} {'u rms':>11s} {'u_s L2 ex':>11s}")
-    const = measure(f"constant dt = {cfg['dt']:g}", dt=cfg["dt"])
-    adaptive = dict(dt=cfg["dt_ref"], adaptive=True)
-    errs = []
-    for tol in cfg["tols"]:
-        rec = measure(f"adaptive rtol = {tol:g}", rtol=tol, atol={"u": tol * scale},
-                      **adaptive)
-        errs.append(rec["time_error"]["max"])
-    tol = interpolated_tolerance(cfg["tols"], errs, const["time_error"]["max"])
-    rec = measure(f"adaptive rtol = {tol:.3g} (match)", rtol=tol, atol={"u": tol * scale},
-                  **adaptive)
-    out["matched"] = {"rtol": tol, "time_error_ratio": rec["time_error"]["max"]
-                      / const["time_error"]["max"],
-                      "steps_ratio": const["steps"] / rec["steps"],
-                      "newton_ratio": const["newton"] / rec["newton"],
-                      "wall_ratio": const["wall_s"] / rec["wall_s"]}
+    print(HEADER + f" {'u max':>10s} {'u_s L2 ex':>10s}   vs constant")
+    for dt, tol in zip(cfg["dts"], cfg["tols"], strict=True):   # interleaved
+        for kind, opts in (("constant", {"dt": dt}), ("adaptive", {"rtol": tol,
+                                                                   "adaptive": True,
+                                                                   "dt": None})):
+            label = f"constant dt = {dt:g}" if kind == "constant" else f"adaptive rtol = {tol:g}"
+            out[kind].append(measure(label, **opts))
+    compare(out, out["constant"], out["adaptive"])
+    for rec in out["constant"] + out["adaptive"]:
+        print_run(rec["label"], rec, rec["error"], rec["u_s_L2_exact"])
+    print(RATIOS)
     return out
 
 
@@ -175,25 +218,27 @@ def part_inclusion(cfg):
     nr = jump_norms(ref.jumps("S"))
     out = {"mu_S": mu, "dofs": s.layout.size, "t_end": t_end, "mesh": {
         k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg["mesh"].items()},
-        "reference": run_record(s, ref, wall, dt=cfg["dt_ref"], norms=nr), "runs": []}
+        "reference": run_record(s, ref, wall, dt=cfg["dt_ref"], norms=nr), "constant": [],
+        "adaptive": []}
     print(f"2. inclusion, mu_S = {mu:g}, {out['dofs']} dofs, t_end = {t_end:g} s; time "
           f"error against constant dt = {cfg['dt_ref']:g} s ({wall:.0f} s)")
-    print(f"  {'run':<34s} {'steps':>6s} {'rej':>5s} {'solves':>7s} {'wall s':>8s} "
-          f"{'[[vflt.t]]':>11s} {'[[p]]':>11s} {'u max':>11s}")
-    runs = [(f"constant dt = {dt:g}", {"dt": dt}) for dt in cfg["dts"]]
-    runs += [(f"adaptive rtol = {tol:g}", {"dt": 1e-3, "adaptive": True, "rtol": tol})
-             for tol in cfg["tols"]]
-    for label, opts in runs:
+    print(HEADER + f" {'u max':>10s} {'[[vflt.t]]':>10s} {'[[p]]':>10s}   vs constant")
+    runs = [("constant", f"constant dt = {dt:g}", {"dt": dt}) for dt in cfg["dts"]]
+    runs += [("adaptive", f"adaptive rtol = {tol:g}", {"dt": None, "adaptive": True,
+                                                       "rtol": tol}) for tol in cfg["tols"]]
+    for kind, label, opts in runs:
         s, res, w = run(**opts)
         nn = jump_norms(res.jumps("S"))
         rel = {k: float(abs(nn[k] - nr[k]) / abs(nr[k])) for k in ("vflt_t", "p")}
-        rec = run_record(s, res, w, label=label, norms=nn, jump_error=rel,
-                         u_error=block_difference(res.states[-1], xr, [us]),
-                         **{k: v for k, v in opts.items() if k in ("dt", "rtol")})
-        out["runs"].append(rec)
-        print(f"  {label:<34s} {rec['steps']:6d} {rec['rejected']:5d} {rec['newton']:7d} "
-              f"{w:8.1f} {rel['vflt_t']:11.3e} {rel['p']:11.3e} "
-              f"{rec['u_error']['max']:11.3e}", flush=True)
+        ue = block_difference(res.states[-1], xr, [us])
+        out[kind].append(run_record(s, res, w, label=label, norms=nn, jump_error=rel,
+                                    u_error=ue, error=ue["max"],
+                                    **{k: v for k, v in opts.items() if k in ("dt", "rtol")}))
+    compare(out, out["constant"], out["adaptive"])
+    for rec in out["constant"] + out["adaptive"]:
+        print_run(rec["label"], rec, rec["error"], rec["jump_error"]["vflt_t"],
+                  rec["jump_error"]["p"])
+    print(RATIOS)
     return out
 
 
@@ -201,36 +246,82 @@ def part_inclusion(cfg):
 def part_terzaghi(cfg):
     prm = terzaghi.parameters()
     Tc = prm.T_c
-    out = {"rows": cfg["rows"], "T_c": Tc, "runs": []}
+    out = {"rows": cfg["rows"], "T_c": Tc, "constant": [], "adaptive": []}
     print(f"3. Terzaghi, {cfg['rows']} rows, to T_c = {Tc:g} s; errors against the series "
           "(max over t/T_c = 0.01, 0.1, 1)")
-    print(f"  {'run':<34s} {'steps':>6s} {'rej':>5s} {'solves':>7s} {'wall s':>8s} "
-          f"{'p err/p0':>10s} {'s err/s_inf':>12s}")
-    runs = [(f"constant dt = T_c/{k}", {"dt": Tc / k}) for k in cfg["fractions"]]
-    runs += [(f"adaptive rtol = {tol:g}, order <= {mo}",
-              {"dt": 1e-4 * Tc, "adaptive": True, "rtol": tol,
-               "atol": {"u": tol * prm.s_inf}, "max_order": mo})
+    print(HEADER + f" {'p err/p0':>10s} {'s err/s_inf':>10s}   vs constant")
+    runs = [("constant", f"constant dt = T_c/{k}", {"dt": Tc / k}) for k in cfg["fractions"]]
+    runs += [("adaptive", f"adaptive rtol = {tol:g}, order <= {mo}",
+              {"dt": None, "adaptive": True, "rtol": tol, "max_order": mo})
              for tol in cfg["tols"] for mo in cfg["orders"]]
-    for label, opts in runs:
+    outputs = [d * Tc for d in terzaghi.DECADES]
+    for kind, label, opts in runs:
         dt = opts.pop("dt")
-        kw = {"output_times": [d * Tc for d in terzaghi.DECADES]} if opts else {}
-        r = terzaghi.run_terzaghi(dt, Tc, n=cfg["rows"], **kw, **opts)
+        r = terzaghi.run_terzaghi(dt, Tc, n=cfg["rows"], **opts,   # constant: on its grid
+                                  output_times=outputs if kind == "adaptive" else None)
         errs = terzaghi.max_errors(r)
         ep = max(v[0] for v in errs.values())
         es = max(v[1] for v in errs.values())
         rec = {"label": label, "steps": r["steps"], "rejected": r["rejections"],
-               "newton": r["newton_iterations"], "wall_s": r["wall_s"], "p_error": ep,
-               "s_error": es, "errors": {str(k): list(v) for k, v in errs.items()},
-               "dt": dt, **{k: v for k, v in opts.items() if k in ("rtol", "max_order")}}
+               "newton": r["newton_iterations"], "factorizations": r["factorizations"],
+               "factorizations_per_100_steps": 100.0 * r["factorizations"] / r["steps"],
+               "wall_s": r["wall_s"], "p_error": ep, "s_error": es, "error": max(ep, es),
+               "errors": {str(k): list(v) for k, v in errs.items()}, "dt": dt,
+               **{k: v for k, v in opts.items() if k in ("rtol", "max_order")}}
         if r["step_history"] is not None:
             rec["summary"] = step_summary(r["step_history"])
-        out["runs"].append(rec)
-        print(f"  {label:<34s} {rec['steps']:6d} {rec['rejected']:5d} {rec['newton']:7d} "
-              f"{rec['wall_s']:8.1f} {ep:10.2e} {es:12.2e}", flush=True)
+            rec["history"] = [[s["t"], s["dt"], s["order"]] for s in r["step_history"]]
+        out[kind].append(rec)
+    compare(out, out["constant"], out["adaptive"])
+    for rec in out["constant"] + out["adaptive"]:
+        print_run(rec["label"], rec, rec["p_error"], rec["s_error"])
+    print(RATIOS)
     return out
 
 
 # -- part 4 ------------------------------------------------------------------------------
+def part_channel(cfg):
+    H, eta, delta, gamma = cfg["case"]
+    pb, prm = channel.channel_problem(H, eta, delta, gamma, n=cfg["n"])
+    outs = tuple(cfg["outputs"])
+
+    def run(**opts):
+        s = Solver(pb)
+        kw = channel.channel_time_options({"t_end": cfg["t_end"], "output_times": outs,
+                                           **opts}, prm)
+        res, w = timed_run(s, **kw)
+        return s, res, w
+
+    s, ref, wall = run(dt=None, adaptive=True, rtol=cfg["rtol_ref"])
+    L = s.layout
+    vs = [L.slice(b) for b in L.fields if L.parse(b)[0] == "v"]
+    out = {"case": cfg["case"], "n": cfg["n"], "dofs": L.size, "t_end": cfg["t_end"],
+           "outputs": list(outs), "reference": run_record(s, ref, wall,
+                                                          rtol=cfg["rtol_ref"]),
+           "constant": [], "adaptive": []}
+    print(f"4. channel start-up from rest, {L.size} dofs, to {cfg['t_end']:g} s; v error at "
+          f"{', '.join(f'{t:g}' for t in outs)} s against adaptive rtol = "
+          f"{cfg['rtol_ref']:g} ({wall:.0f} s)")
+    print(HEADER + f" {'v max':>10s}   vs constant")
+    runs = [("constant", f"constant dt = {dt:g}", {"dt": dt, "order": 2})
+            for dt in cfg["dts"]]
+    runs += [("adaptive", f"adaptive rtol = {tol:g}", {"dt": None, "adaptive": True,
+                                                       "rtol": tol}) for tol in cfg["tols"]]
+    for kind, label, opts in runs:
+        s, res, w = run(**opts)
+        assert np.allclose(res.times, ref.times, rtol=1e-12), (res.times, ref.times)
+        errs = [block_difference(x, xr, vs)["max"]
+                for x, xr in zip(res.states, ref.states, strict=True)]
+        out[kind].append(run_record(s, res, w, label=label, errors=errs, error=max(errs),
+                                    **{k: v for k, v in opts.items() if k in ("dt", "rtol")}))
+    compare(out, out["constant"], out["adaptive"])
+    for rec in out["constant"] + out["adaptive"]:
+        print_run(rec["label"], rec, rec["error"])
+    print(RATIOS)
+    return out
+
+
+# -- part 5 ------------------------------------------------------------------------------
 def part_orders(cfg, case):
     n, t_end = cfg["n"], cfg["t_end"]
     new = lambda: Solver(mms_problem(case, n))     # noqa: E731
@@ -242,7 +333,7 @@ def part_orders(cfg, case):
     vs = [L.slice(b) for b in L.fields if L.parse(b)[0] == "v"]
     scale = float(np.abs(xr[us[0]]).max())
     out = {"n": n, "t_end": t_end, "dt_ref": cfg["dt_ref"], "given": [], "adaptive": []}
-    print(f"4. orders, paper case n = {n}, t_end = {t_end:g} s; time error against constant "
+    print(f"5. orders, paper case n = {n}, t_end = {t_end:g} s; time error against constant "
           f"BDF2 dt = {cfg['dt_ref']:g} s")
     print(f"  given constant steps: {'order':>5s} {'dt':>9s} {'u max':>11s} {'v max':>11s}")
     for k in cfg["orders"]:
@@ -276,18 +367,58 @@ def part_orders(cfg, case):
     return out
 
 
+def plot_history(out, path):
+    """The step size (log) and order (right axis) of the adaptive runs against time, one
+    panel per part (and mms level)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = []
+    for lv in out.get("mms", {}).get("levels", []):
+        panels.append((f"mms n = {lv['n']}", lv["adaptive"]))
+    for name in ("inclusion", "terzaghi", "channel"):
+        if name in out:
+            panels.append((name, out[name]["adaptive"]))
+    if not panels:
+        return
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False)
+    for ax, (title, runs) in zip(axes[0], panels, strict=True):
+        ax2 = ax.twinx()
+        for i, rec in enumerate(runs):
+            h = np.array(rec["history"], dtype=float)
+            line, = ax.loglog(h[:, 0], h[:, 1], ".-", ms=3, lw=1,
+                              label=rec["label"].replace("adaptive ", ""))
+            ax2.step(h[:, 0], h[:, 2] + 0.04 * i, where="pre", color=line.get_color(),
+                     lw=0.8, alpha=0.5)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("step [s]")
+        ax2.set_ylabel("order")
+        ax2.set_ylim(0.5, 3.7)
+        ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+PARTS = ["mms", "inclusion", "terzaghi", "channel", "orders"]
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--json", default=None, help="default benchmarks/results/adaptive.json "
                    "(--quick: out/quick/adaptive.json)")
-    p.add_argument("--parts", nargs="+", default=["mms", "inclusion", "terzaghi", "orders"],
-                   choices=["mms", "inclusion", "terzaghi", "orders"])
+    p.add_argument("--plot", default=None, help="default benchmarks/results/"
+                   "adaptive_steps.png (--quick: out/quick/adaptive_steps.png)")
+    p.add_argument("--parts", nargs="+", default=PARTS, choices=PARTS)
     p.add_argument("--quick", action="store_true", help="tiny meshes, short times (seconds)")
     a = p.parse_args(argv)
     cfg = QUICK if a.quick else FULL
-    if a.json is None:
-        a.json = str(QUICK_DIR / "adaptive.json") if a.quick else \
-            "benchmarks/results/adaptive.json"
+    base = QUICK_DIR if a.quick else Path("benchmarks/results")
+    a.json = a.json or str(base / "adaptive.json")
+    a.plot = a.plot or str(base / "adaptive_steps.png")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         case = mms.load("cjg-two-squares")
@@ -296,14 +427,16 @@ def main(argv=None):
                        "platform": platform.platform(), "cpus": os.cpu_count()}}
     t0 = time.perf_counter()
     parts = {"mms": lambda c: part_mms(c, case), "inclusion": part_inclusion,
-             "terzaghi": part_terzaghi, "orders": lambda c: part_orders(c, case)}
+             "terzaghi": part_terzaghi, "channel": part_channel,
+             "orders": lambda c: part_orders(c, case)}
     for name in a.parts:
         out[name] = parts[name](cfg[name])
         write_json(a.json, out)
+        plot_history(out, a.plot)
     out["complete"] = True
     out["machine"]["total_wall_s"] = time.perf_counter() - t0
     write_json(a.json, out)
-    print(f"wrote {a.json}")
+    print(f"wrote {a.json} and {a.plot}")
 
 
 if __name__ == "__main__":

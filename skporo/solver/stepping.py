@@ -84,23 +84,25 @@ class StepPolicy(Protocol):
     ``history_dt``, ``history_levels``, ``history_depth``: the start history
     (:meth:`Solver.initial_history` and :attr:`History.depth`); ``resumable``: whether
     runs checkpoint and resume; ``kind``: the policy's name in a checkpoint
-    (``"constant"``, ``"adaptive"``); ``records_steps``: whether ``Result.steps`` lists every
-    step; ``forgets_rejected``: whether Newton's residual scales go back to those before a
-    rejected try; ``reuse``: how Newton keeps its factorization across systems of other
-    leading coefficients (:class:`~skporo.solver.newton.Reuse`; ``None``: the policy asks
-    for a fresh one at every change); ``n`` steps done, ``t`` the time reached [s], ``finished``.
+    (``"constant"``, ``"adaptive"``); ``records_steps``: whether ``Result.steps`` lists
+    every step; ``forgets_rejected``: whether Newton's residual scales go back to those
+    before a rejected try; ``reuse``: how Newton keeps its factorization across systems
+    of other leading coefficients (:class:`~skporo.solver.newton.Reuse`; ``None``: the
+    policy asks for a fresh one at every change); ``n`` steps done, ``t`` the time
+    reached [s], ``finished``.
 
     :meth:`start` (``ctx``: the loop, for a policy that needs the problem's scales:
     ``ctx.constraint_scale(times)``, each block's largest Dirichlet value at ``times``,
-    and ``ctx.start_history(dt, levels)``, the start history at another spacing). A pass of the loop: :meth:`propose`
-    (``None``: the run is complete; before it, :meth:`history_spacing` not ``None``:
-    the start history is built again at that spacing); the try is solved from
-    :meth:`predict`; on a Newton failure :meth:`failed`, else :meth:`judge` (before the new state
-    joins the history, which it may read); the loop carries out the :class:`Verdict`.
-    :meth:`output_times`: the times [s] of the snapshots after 0 (the last is the end),
-    stored when a step reaches them (interpolated if it passes them). A resumable policy
-    also has ``nsteps``, ``state() -> dict`` and ``restore(n, state)``: what a checkpoint
-    stores of it (:class:`skporo.solver.checkpoint.CheckpointState`)."""
+    and ``ctx.start_history(dt, levels)``, the start history at another spacing). A pass
+    of the loop: :meth:`propose` (``None``: the run is complete; before it, when
+    :meth:`history_spacing` is not ``None``, the start history is built again at that
+    spacing); the try is solved from :meth:`predict`; on a Newton failure
+    :meth:`failed`, else :meth:`judge` (before the new state joins the history, which it
+    may read); the loop carries out the :class:`Verdict`. :meth:`output_times`: the
+    times [s] of the snapshots after 0 (the last is the end), stored when a step reaches
+    them (interpolated if it passes them). A resumable policy also has ``nsteps``,
+    ``state() -> dict`` and ``restore(n, state)``: what a checkpoint stores of it
+    (:class:`skporo.solver.checkpoint.CheckpointState`)."""
 
     history_dt: float
     history_levels: int

@@ -384,7 +384,8 @@ def run_terzaghi(dt, t_end, n: int = ROWS, output_times=None, prm: Parameters | 
     t0 = time.perf_counter()
     res = solver.run(opts, callback=callback)
     wall = time.perf_counter() - t0
-    out = {"dt": float(dt), "t_end": float(t_end), "order": order, "n": int(n),
+    out = {"dt": None if dt is None else float(dt), "t_end": float(t_end), "order": order,
+           "n": int(n),
            "columns": int(columns), "h_top": h_top_of(prm, n, h_top), "dofs": solver.layout.size,
            "depths": list(map(float, depths)), "params": prm.to_dict(),
            "times": [], "T": [], "p": [], "p_series": [], "p_err": [], "s": [],
