@@ -34,8 +34,10 @@ steps) and wall time. Prints a table per part, writes the JSON after every part
 adaptive runs (``--plot``, default ``benchmarks/results/adaptive_steps.png``). Wall times
 are of ``Solver.run`` alone, on a machine shared with other jobs.
 
-``--quick``: the same parts on tiny meshes and short times (seconds); default JSON and
-figure under ``out/quick/`` (git-ignored, so the committed results stay).
+``--repeat N``: each compared run N times, its fastest wall time kept; ``--update``:
+replace only the ``--parts`` of an existing JSON. ``--quick``: the same parts on tiny
+meshes and short times (seconds); default JSON and figure under ``out/quick/``
+(git-ignored, so the committed results stay).
 """
 
 from __future__ import annotations
@@ -86,11 +88,26 @@ QUICK = {"mms": {"levels": [2], "t_end": 0.01, "dt_ref": 2e-4, "dts": [2e-3, 1e-
                     "orders": [2, 4], "tols": [1e-4], "max_orders": [2, 3]}}
 
 
+#: Runs of each compared configuration; its wall time is the fastest (``--repeat``: the
+#: machine is shared, and the other jobs only ever slow a run down).
+REPEAT = 1
+
+
 def timed_run(solver, **opts):
     """``(result, wall [s])`` of ``solver.run(SolverOptions(**opts))``."""
     t0 = time.perf_counter()
     res = solver.run(SolverOptions(**opts))
     return res, time.perf_counter() - t0
+
+
+def best_of(new, **opts):
+    """``(solver, result, wall [s])``: :func:`timed_run` on ``REPEAT`` fresh solvers
+    (``new()``), the first run's solver and result and the fastest wall time."""
+    s = new()
+    res, wall = timed_run(s, **opts)
+    for _ in range(REPEAT - 1):
+        wall = min(wall, timed_run(new(), **opts)[1])
+    return s, res, wall
 
 
 def run_record(solver, res, wall, **extra) -> dict:
@@ -177,8 +194,7 @@ def mms_level(cfg, case, n):
            "adaptive": []}
 
     def measure(label, **opts):
-        s = new()
-        res, w = timed_run(s, t_end=t_end, **opts)
+        s, res, w = best_of(new, t_end=t_end, **opts)
         exact = res.errors(case)
         te = block_difference(res.states[-1], xr, [us])
         return run_record(s, res, w, label=label, time_error=te, error=te["max"],
@@ -208,9 +224,8 @@ def part_inclusion(cfg):
     pb = inclusion.inclusion_problem(mu, **cfg["mesh"])
 
     def run(**opts):
-        s = Solver(pb)
-        res, w = timed_run(s, t_end=t_end, **inclusion.inclusion_time_options(opts, t_end))
-        return s, res, w
+        return best_of(lambda: Solver(pb), t_end=t_end,
+                       **inclusion.inclusion_time_options(opts, t_end))
 
     s, ref, wall = run(dt=cfg["dt_ref"])
     xr = ref.states[-1]
@@ -259,6 +274,10 @@ def part_terzaghi(cfg):
         dt = opts.pop("dt")
         r = terzaghi.run_terzaghi(dt, Tc, n=cfg["rows"], **opts,   # constant: on its grid
                                   output_times=outputs if kind == "adaptive" else None)
+        for _ in range(REPEAT - 1):
+            r["wall_s"] = min(r["wall_s"], terzaghi.run_terzaghi(
+                dt, Tc, n=cfg["rows"], **opts,
+                output_times=outputs if kind == "adaptive" else None)["wall_s"])
         errs = terzaghi.max_errors(r)
         ep = max(v[0] for v in errs.values())
         es = max(v[1] for v in errs.values())
@@ -286,11 +305,9 @@ def part_channel(cfg):
     outs = tuple(cfg["outputs"])
 
     def run(**opts):
-        s = Solver(pb)
         kw = channel.channel_time_options({"t_end": cfg["t_end"], "output_times": outs,
                                            **opts}, prm)
-        res, w = timed_run(s, **kw)
-        return s, res, w
+        return best_of(lambda: Solver(pb), **kw)
 
     s, ref, wall = run(dt=None, adaptive=True, rtol=cfg["rtol_ref"])
     L = s.layout
@@ -414,7 +431,13 @@ def main(argv=None):
                    "adaptive_steps.png (--quick: out/quick/adaptive_steps.png)")
     p.add_argument("--parts", nargs="+", default=PARTS, choices=PARTS)
     p.add_argument("--quick", action="store_true", help="tiny meshes, short times (seconds)")
+    p.add_argument("--repeat", type=int, default=1, help="runs of each compared "
+                   "configuration, the fastest wall time kept (default 1)")
+    p.add_argument("--update", action="store_true", help="replace only the --parts in an "
+                   "existing JSON (the others stay)")
     a = p.parse_args(argv)
+    global REPEAT
+    REPEAT = max(1, a.repeat)
     cfg = QUICK if a.quick else FULL
     base = QUICK_DIR if a.quick else Path("benchmarks/results")
     a.json = a.json or str(base / "adaptive.json")
@@ -423,8 +446,16 @@ def main(argv=None):
         warnings.simplefilter("ignore")
         case = mms.load("cjg-two-squares")
     out = {"quick": a.quick, "complete": False, "settings": cfg,
+           "repeat": dict.fromkeys(a.parts, REPEAT),
            "machine": {"python": platform.python_version(), "numpy": np.__version__,
                        "platform": platform.platform(), "cpus": os.cpu_count()}}
+    if a.update and Path(a.json).exists():
+        import json
+
+        old = json.loads(Path(a.json).read_text())
+        kept = [k for k in PARTS if k in old and k not in a.parts]
+        out.update({k: old[k] for k in kept})
+        out["repeat"].update({k: old.get("repeat", {}).get(k, 1) for k in kept})
     t0 = time.perf_counter()
     parts = {"mms": lambda c: part_mms(c, case), "inclusion": part_inclusion,
              "terzaghi": part_terzaghi, "channel": part_channel,

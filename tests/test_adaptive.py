@@ -384,6 +384,9 @@ def test_cli_channel_adaptive(tmp_path):
 @pytest.mark.parametrize("argv,piece", [
     (["channel", "--dt", "1e-6"], "--dt and --t-end"),
     (["inclusion", "--adaptive", "--max-order", "6"], "--max-order"),
+    (["mms", "--adaptive", "--max-order", "0"], "--max-order"),
+    (["mms", "--adaptive", "--atol-u", "0"], "--atol-u"),
+    (["channel", "--adaptive", "--atol-v", "-1"], "--atol-v"),
     (["mms", "--adaptive", "--rtol", "0"], "--rtol"),
 ])
 def test_cli_adaptive_options_are_checked(argv, piece, tmp_path, capsys):

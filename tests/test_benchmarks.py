@@ -137,32 +137,38 @@ def test_inclusion_sweep_quick(tmp_path):
 
 
 def test_adaptive_study_quick(tmp_path):
-    out = tmp_path / "adaptive.json"
-    stdout = run_quick("adaptive_study.py", tmp_path, "--json", str(out))
-    assert f"wrote {out}" in stdout and "(match)" in stdout
+    out, png = tmp_path / "adaptive.json", tmp_path / "steps.png"
+    stdout = run_quick("adaptive_study.py", tmp_path, "--json", str(out), "--plot", str(png))
+    assert f"wrote {out}" in stdout and "vs constant" in stdout
     d = json.loads(out.read_text())
     assert d["quick"] is True and d["complete"] is True
-    m = d["mms"]
+    (m,) = d["mms"]["levels"]
     assert m["n"] == 2 and m["reference"]["steps"] == 50
-    const, *adaptive = m["runs"]
-    assert const["steps"] == 10 and "summary" not in const
-    assert len(adaptive) == 3 and all(r["summary"]["steps"] == r["steps"] for r in adaptive)
-    assert all(0 < r["time_error"]["max"] < 1 and 0 < r["u_s_L2_exact"] < 1
-               for r in m["runs"])
-    assert m["matched"]["rtol"] == pytest.approx(adaptive[-1]["rtol"])
-    assert 0 < m["matched"]["time_error_ratio"] < 10
+    assert [r["steps"] for r in m["constant"]] == [5, 10]
+    assert all("summary" not in r for r in m["constant"])
+    assert [r["rtol"] for r in m["adaptive"]] == [1e-4, 1e-5]
+    for r in m["adaptive"]:
+        assert r["summary"]["steps"] == r["steps"] == len(r["history"])
+        assert r["vs_constant"]["wall_ratio"] > 0 and r["vs_constant"]["steps_ratio"] > 0
+    assert all(0 < r["error"] < 1 and 0 < r["u_s_L2_exact"] < 1
+               for r in m["constant"] + m["adaptive"])
     inc = d["inclusion"]
-    assert [r["label"] for r in inc["runs"]] == ["constant dt = 0.005",
-                                                 "adaptive rtol = 0.001"]
-    assert all(set(r["jump_error"]) == {"vflt_t", "p"} for r in inc["runs"])
-    tz = d["terzaghi"]["runs"]
-    assert [r["steps"] for r in tz][0] == 50 and tz[1]["summary"]["steps"] == tz[1]["steps"]
-    assert all(0 <= r["p_error"] < 0.1 and 0 <= r["s_error"] < 0.1 for r in tz)
+    assert [r["label"] for r in inc["constant"] + inc["adaptive"]] == [
+        "constant dt = 0.005", "adaptive rtol = 0.001"]
+    assert all(set(r["jump_error"]) == {"vflt_t", "p"} for r in inc["adaptive"])
+    tz = d["terzaghi"]
+    assert tz["constant"][0]["steps"] == 50
+    assert tz["adaptive"][0]["summary"]["steps"] == tz["adaptive"][0]["steps"]
+    assert all(0 <= r["p_error"] < 0.1 and 0 <= r["s_error"] < 0.1
+               for r in tz["constant"] + tz["adaptive"])
+    ch = d["channel"]
+    assert ch["constant"][0]["steps"] == 20 and len(ch["adaptive"][0]["errors"]) == 2
     orders = d["orders"]
     assert [(g["order"], g["dt"]) for g in orders["given"]] == [(2, 5e-3), (2, 2.5e-3),
                                                                 (4, 5e-3), (4, 2.5e-3)]
     assert all(g["u"] is not None and g["u"] > 0 for g in orders["given"])
     assert [a["max_order"] for a in orders["adaptive"]] == [2, 3]
+    assert png.stat().st_size > 10_000
     assert_finite(d)
 
 
