@@ -144,29 +144,31 @@ class SolverOptions:
     :meth:`Solver.run` with ``resume=path`` continues from such a file.
 
     Adaptive steps (``adaptive=True``, :mod:`skporo.solver.adaptive`): ``dt`` is the first
-    step, ``t_end`` any time; variable-coefficient BDF of order 1, then up to
-    ``max_order`` (1 to 5; with 1 or 2 the order rises to ``max_order`` as soon as the
-    history holds ``max_order + 1`` levels, with 3 to 5 it is chosen after every ``k + 1``
-    steps at order ``k`` among ``k - 1, k, k + 1``, the one that allows the largest step;
-    see ``docs/time.md`` for what the higher orders measured); the local error of the
-    differential unknowns (``u``, ``v``) in the weighted RMS norm with ``rtol`` [-] and
-    ``atol`` (a number, or a dict by block kind ``"u"`` [m] / ``"v"`` [m/s] or block name;
-    default ``rtol`` times each block's largest value) decides acceptance and the next
-    step, within ``[dt_min, dt_max]`` (defaults ``dt * 1e-6`` and ``t_end``) and at most
-    doubling per step at orders 1 and 2 (BDF2 is zero-stable for ratios below 2.414; 1.5,
-    1.25 and 1.1 at orders 3, 4, 5, :data:`skporo.solver.adaptive.GROWTH_LIMIT`); a
-    Newton failure shrinks the step by 4. Output times need not be on any grid: the state
-    there is the interpolant (of degree ``max(2, order)``) of the accepted steps. The step
-    history is ``Result.steps``. No checkpoints in this mode.
+    step (``None``: estimated), ``t_end`` any time; variable-coefficient BDF of order 1, then
+    up to ``max_order`` (1 to 5; with 1 or 2 the order rises to ``max_order`` as soon as
+    the history holds ``max_order + 1`` levels, with 3 to 5 it is chosen after every
+    ``k + 1`` steps at order ``k`` among ``k - 1, k, k + 1``, the one that allows the
+    largest step; see ``docs/time.md`` for what the higher orders measured); the local
+    error of the differential unknowns (``u``, ``v``) in the weighted RMS norm with
+    ``rtol`` [-] (in ``(0, 1)``) and ``atol`` (a number, or a dict by block kind ``"u"``
+    [m] / ``"v"`` [m/s] or block name; default ``rtol`` times each block's magnitude,
+    which never falls below a floor from the problem's data: docs/time.md) decides
+    acceptance and the next step, within ``[dt_min, dt_max]`` (defaults ``dt * 1e-6``,
+    without ``dt`` ``1e-14 min(dt_max, t_end)``, and ``t_end``) and at most doubling per
+    step at orders 1 and 2 (BDF2 is zero-stable for ratios below 2.414; 1.5, 1.25 and 1.1
+    at orders 3, 4, 5, :data:`skporo.solver.adaptive.GROWTH_LIMIT`); a Newton failure
+    shrinks the step by 4. The steps land on the output times (increasing, anywhere in
+    ``[0, t_end]``). Newton keeps its factorization across step changes
+    (:class:`skporo.solver.newton.Reuse`). The step history is ``Result.steps``.
+    Checkpoints and resume as with constant steps (the controller's state and the step
+    history included).
     ``error_fields``: the block kinds in the error norm, ``("u",)`` by default: the solid
     displacement is the differential unknown; where the fluid's inertia is small (Darcy
     flow) ``v`` is algebraic like ``p``, and interpolated initial data are not
     consistent with the discrete equations, so ``v`` jumps onto them in the first step
     by the spatial error, which no step size reduces (measured on the paper's case:
     with ``("u", "v")`` the first step is rejected down to any ``dt_min``). Add ``"v"``
-    where fluid inertia matters. From rest or after a sudden load the solution is not smooth
-    at the start (``sqrt(t)`` under a step load), and only an absolute tolerance lets the
-    first steps pass: give ``atol`` in the units of the blocks for such problems.
+    where fluid inertia matters.
     ``error_per``: ``"step"`` (the default: the local error of each step, as DAE codes
     do; the error at ``t_end`` falls as ``tol^{2/3}`` with BDF2) or ``"unit step"`` (the
     local error per unit step relative to ``t_end``: the error at ``t_end`` proportional
