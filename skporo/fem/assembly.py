@@ -8,6 +8,13 @@ gradient) is perturbed by ``i h`` (``h = 1e-30``), and ``Im(c) / h`` is the deri
 machine precision (no subtractive cancellation), so the Jacobian is consistent, not
 approximate. The sparsity pattern is fixed (reference mesh), found once, and every
 Jacobian fills the same CSR data array.
+
+The element blocks are contracted from the pointwise derivatives and added into that
+array by an *engine* (:mod:`skporo.fem.blocks`): ``numba`` (compiled, the default when
+numba is installed), ``numpy`` (the same contraction in numpy), or ``reference`` (the
+per-slot projections and batched products this module used before issue #23, kept as
+the reference of the tests and for traces whose local functions are not one component
+each). All three give the same matrix to round-off.
 """
 
 from __future__ import annotations
@@ -17,7 +24,13 @@ import itertools
 import numpy as np
 import scipy.sparse as sps
 
+from . import blocks as _blocks
+
 H = 1e-30
+
+#: The assembly engines (:class:`Assembler`); ``auto``: ``numba`` if it can be imported,
+#: else ``numpy``.
+ENGINES = ("auto", "numba", "numpy", "reference")
 
 
 def _slots(ncomp, dim):
@@ -45,7 +58,9 @@ class Term:
     to both. An optional ``tangent(U, C, level) -> (out, dout)`` gives the integrand and
     its derivatives per input slot directly (a compiled kernel,
     :mod:`skporo.model.kernels`; ``dout[(test role, trial role, slot)] = (dval, dgrad)``,
-    absent keys zero); without it the Jacobian is built by complex steps."""
+    absent keys zero; arrays that are row views of one 2D array, as the compiled
+    kernel's are, are read in place); without it the Jacobian is built by complex
+    steps."""
 
     def __init__(self, domain, integrand, coefficients, inputs, tangent=None):
         self.domain, self.integrand, self.coefficients = domain, integrand, coefficients
@@ -61,12 +76,22 @@ class Assembler:
 
     ``diagonal``: the pattern holds every diagonal entry (a direct solver wants them);
     a distributed run (:mod:`skporo.parallel`) assembles only its part's couplings and
-    adds the diagonal of its own rows itself."""
+    adds the diagonal of its own rows itself. ``engine``: how the element blocks are
+    built and added (:data:`ENGINES`; module docstring)."""
 
-    def __init__(self, terms, size, diagonal: bool = True):
+    def __init__(self, terms, size, diagonal: bool = True, engine: str = "auto"):
         self.terms, self.size = terms, size
         self.diagonal = diagonal
+        if engine not in ENGINES:
+            raise ValueError(f"engine = {engine!r}: use one of {', '.join(ENGINES)}")
+        if engine == "numba" and not _blocks.numba_available():
+            raise ValueError("engine = 'numba': numba is not installed")
+        if engine == "auto":
+            engine = "numba" if _blocks.numba_available() else "numpy"
+        self.engine = engine
         self._pattern_built = False
+        self._tables = {}
+        self._complete = {}
 
     # -- residual -----------------------------------------------------------------------
     def residual(self, x, level):
@@ -153,6 +178,108 @@ class Assembler:
             blocks, base = self._local_blocks(term, Uc, Cc, level, cells)
             yield cells, blocks, base
 
+    # -- the engines' derivatives ------------------------------------------------------
+    def _role_tables(self, ti):
+        """``{role: RoleTable}`` of term ``ti`` (:mod:`skporo.fem.blocks`), or None when
+        it takes the reference path (that engine, or a trace whose local functions are
+        not one component each)."""
+        if ti not in self._tables:
+            tables = None
+            if self.engine != "reference":
+                tables = {r: _blocks.RoleTable.of(tr)
+                          for r, tr in self.terms[ti].domain.traces.items()}
+                if any(t is None for t in tables.values()):
+                    tables = None
+            self._tables[ti] = tables
+        return self._tables[ti]
+
+    def _derivatives(self, term, tables, U, C, level, cells):
+        """``(base, D, pairs)`` on the elements ``cells``: the integrand's (real) output,
+        the derivative rows ``D (rows, nc nq)`` and, per (test role, trial role) with a
+        coupling, its slots ``[(b, beta, val_row, grad_row)]`` (:class:`blocks.Entries`)."""
+        rows, pairs, nrow = [], {}, 0
+
+        def add(trole, role, slot, dval, dgrad):
+            nonlocal nrow
+            nct = tables[trole].ncomp
+            npts = (cells.stop - cells.start) * term.domain.dx.shape[1]
+            vr = gr = -1
+            if dval is not None:
+                rows.append(np.broadcast_to(dval, (nct, npts)) if np.ndim(dval) < 2
+                            else dval.reshape(nct, npts))
+                vr, nrow = nrow, nrow + nct
+            if dgrad is not None:
+                rows.append(dgrad.reshape(-1, npts))
+                gr, nrow = nrow, nrow + rows[-1].shape[0]
+            pairs.setdefault((trole, role), []).append((*_slot_index(slot), vr, gr))
+
+        if term.tangent is not None:
+            base, dout = term.tangent(U, C, level)
+            buf, start = _row_views(dout, {k: tables[k[0]].ncomp for k in dout})
+            for (trole, role, slot), (dval, dgrad) in dout.items():
+                if buf is None:
+                    add(trole, role, slot, dval, dgrad)
+                    continue
+                st, nct = start[(trole, role, slot)], tables[trole].ncomp
+                pairs.setdefault((trole, role), []).append((*_slot_index(slot), st, st + nct))
+            if buf is not None:
+                return base, buf, pairs
+        else:
+            base = term.integrand(U, C, level)
+            for role in term.inputs:
+                val, grad = U[role]
+                for slot in _slots(val.shape[0], grad.shape[1]):
+                    if not tables[role].any_slot(*_slot_index(slot), cells):
+                        continue
+                    Uc = dict(U)
+                    v2, g2 = val.astype(complex), grad.astype(complex)
+                    if slot[0] == "val":
+                        v2[slot[1]] += 1j * H
+                    else:
+                        g2[slot[1], slot[2]] += 1j * H
+                    Uc[role] = (v2, g2)
+                    out = term.integrand(Uc, C, level)
+                    for trole, (cval, cgrad) in out.items():
+                        dval = None if cval is None else np.imag(cval) / H
+                        dgrad = None if cgrad is None else np.imag(cgrad) / H
+                        if not ((dval is not None and np.any(dval)) or
+                                (dgrad is not None and np.any(dgrad))):
+                            continue
+                        add(trole, role, slot, dval, dgrad)
+        npts = (cells.stop - cells.start) * term.domain.dx.shape[1]
+        D = (np.concatenate([np.broadcast_to(r, (r.shape[0], npts)) for r in rows])
+             if rows else np.zeros((0, npts)))
+        return base, np.ascontiguousarray(D, dtype=float), pairs
+
+    def _fast_chunked(self, term, tables, x, level, first=False):
+        """``(cells, base, D, pairs)`` (:meth:`_derivatives`) over chunks of
+        :data:`FAST_CHUNK_POINTS` quadrature points (``first``: the first chunk only)."""
+        U = term.evaluate_inputs(x)
+        C = term.coefficients(level)
+        shape = term.domain.dx.shape
+        points = FAST_CHUNK_POINTS if term.tangent is not None else CHUNK_POINTS
+        chunks = _chunks(*shape, points=points)
+        for cells in chunks[:1] if first else chunks:
+            Uc = {r: (_restrict(v, cells, shape), _restrict(g, cells, shape))
+                  for r, (v, g) in U.items()}
+            Cc = {k: _restrict(c, cells, shape) for k, c in C.items()}
+            yield (cells, *self._derivatives(term, tables, Uc, Cc, level, cells))
+
+    def _probe(self, ti, term, x, level):
+        """The (test role, trial role) couplings of term ``ti`` at the state ``x``: those
+        of its first chunk (the couplings are the integrand's, the same on every
+        element; a coupling outside the pattern would be an error in :meth:`jacobian`)."""
+        tables = self._role_tables(ti)
+        if tables is None:
+            found = set()
+            for _, blocks, _ in itertools.islice(self._chunked(term, x, level), 1):
+                found.update(blocks)
+            return found
+        found = set()
+        for *_, pairs in self._fast_chunked(term, tables, x, level, first=True):
+            found.update(pairs)
+        return found
+
     def _build_pattern(self, x, level):
         """Find the structural couplings with a random probe state and build the CSR:
         ``indices``/``indptr`` (int32) and, per block key, the position in ``data`` of
@@ -162,23 +289,39 @@ class Assembler:
         probe = x * (1 + 1e-3 * r) + 1e-9 * r
         present = set()
         for ti, term in enumerate(self.terms):
-            # the couplings are the integrand's, the same on every element: the first
-            # chunk shows them (a coupling outside the pattern would be an error below)
-            for _, blocks, _ in itertools.islice(self._chunked(term, probe, level), 1):
-                present.update((ti, tr, ro) for tr, ro in blocks)
+            present.update((ti, tr, ro) for tr, ro in self._probe(ti, term, probe, level))
         self._keys = sorted(present)
-        # the pattern: the union of every block's couplings and the diagonal, built block
-        # by block (one coordinate list of all blocks would take gigabytes at n = 128)
+        self._offsets, start = {}, 0
+        for key in self._keys:
+            dt, dr = self._block_dofs(key)
+            self._offsets[key] = (start, dt.shape[0] * dr.shape[0])
+            start += dt.size * dr.shape[0]
+            self._complete[key] = bool((dt >= 0).all() and (dr >= 0).all())
+        if self.engine == "numba":
+            self.indptr, self.indices, self._off = _blocks.pattern_numba(
+                self.size, self.diagonal, [self._block_dofs(k) for k in self._keys])
+            self.nnz = int(self.indptr[-1])
+        else:
+            self._build_pattern_numpy(start)
+        self._pattern_built = True
+
+    def _block_dofs(self, key):
+        """The test and trial dofs ``(nloc, ne)`` of a block key."""
+        traces = self.terms[key[0]].domain.traces
+        return traces[key[1]].dofs, traces[key[2]].dofs
+
+    def _build_pattern_numpy(self, start):
+        """:meth:`_build_pattern` without numba: the pattern as the union of every
+        block's couplings and the diagonal, built block by block (one coordinate list of
+        all blocks would take gigabytes at n = 128), and the offsets by a search among
+        the sorted (row, col) keys of the pattern."""
         n = self.size
         P = (sps.identity(n, format="csr", dtype=np.int32) if self.diagonal
              else sps.csr_matrix((n, n), dtype=np.int32))
-        self._offsets, start = {}, 0
         for key in self._keys:
             r, c, ok = self._block_coordinates(key)
             P = P + sps.csr_matrix((np.ones(np.count_nonzero(ok), dtype=np.int32),
                                     (r[ok], c[ok])), shape=(n, n))
-            self._offsets[key] = (start, r.size // self.terms[key[0]].domain.dx.shape[0])
-            start += r.size
         P.sort_indices()
         self.nnz = P.nnz
         self.indices = P.indices.astype(np.int32)
@@ -186,14 +329,12 @@ class Assembler:
         del P
         # position in ``data`` of every local entry, kept as its offset in its row (the
         # smallest unsigned type that holds the longest row: uint8 here, a quarter of
-        # int32 positions, 182 -> 46 MB at n = 128): a search among the sorted (row,
-        # col) keys of the pattern
+        # int32 positions, 182 -> 46 MB at n = 128)
         keys = (np.repeat(np.arange(n, dtype=np.int64), np.diff(self.indptr)) * n
                 + self.indices)
         longest = int(np.diff(self.indptr).max(initial=0))
         dtype = next(t for t in (np.uint8, np.uint16, np.uint32) if longest <= np.iinfo(t).max)
         self._off = np.zeros(start, dtype=dtype)
-        self._complete = {}
         for key in self._keys:
             r, c, ok = self._block_coordinates(key)
             s0, _ = self._offsets[key]
@@ -201,9 +342,7 @@ class Assembler:
             off = np.zeros(r.size, dtype=np.int64)
             off[ok] = pos - self.indptr[r[ok]]
             self._off[s0:s0 + r.size] = off
-            self._complete[key] = bool(ok.all())
         del keys
-        self._pattern_built = True
 
     def _positions(self, key, cells):
         """Positions in the CSR ``data`` of the local entries of block ``key`` on the
@@ -239,22 +378,112 @@ class Assembler:
         R = np.zeros(self.size)
         data = np.zeros(self.nnz + 1)          # the last slot collects absent dofs
         for ti, term in enumerate(self.terms):
-            bases = []
-            for cells, blocks, base in self._chunked(term, x, level):
-                bases.append((cells, base))
-                for (tr, ro), K in blocks.items():
-                    if (ti, tr, ro) not in self._offsets:
-                        raise RuntimeError(f"Jacobian coupling {(ti, tr, ro)} outside the "
-                                           "probed pattern")
-                    np.add.at(data, self._positions((ti, tr, ro), cells), K.ravel())
+            tables = self._role_tables(ti)
+            if tables is None:
+                bases = self._reference_term(ti, term, x, level, data)
+            else:
+                bases = self._fast_term(ti, term, tables, x, level, data)
             self._scatter_vec(R, term, _joined(term.domain, bases))
         K = sps.csr_matrix((data[:self.nnz], self.indices, self.indptr),
                            shape=(self.size, self.size))
         return R, K
 
+    def _key(self, ti, tr, ro):
+        key = (ti, tr, ro)
+        if key not in self._offsets:
+            raise RuntimeError(f"Jacobian coupling {key} outside the probed pattern")
+        return key
+
+    def _reference_term(self, ti, term, x, level, data):
+        """Add term ``ti``'s element blocks into ``data`` the reference way; its outputs
+        per chunk."""
+        bases = []
+        for cells, blocks, base in self._chunked(term, x, level):
+            bases.append((cells, base))
+            for (tr, ro), K in blocks.items():
+                key = self._key(ti, tr, ro)
+                np.add.at(data, self._positions(key, cells), K.ravel())
+        return bases
+
+    def _fast_term(self, ti, term, tables, x, level, data):
+        """Add term ``ti``'s element blocks into ``data`` by the numba or numpy engine
+        (:mod:`skporo.fem.blocks`); its outputs per chunk."""
+        bases = []
+        dx = self._dx(ti)
+        for cells, base, D, pairs in self._fast_chunked(term, tables, x, level):
+            bases.append((cells, base))
+            nonzero = np.any(D, axis=1)
+            todo = []
+            for (tr, ro), slots in pairs.items():
+                key = self._key(ti, tr, ro)
+                ent = _blocks.Entries.of(slots, tables[tr].ncomp, tables[ro].dim, nonzero)
+                if ent.x.size == 0:
+                    continue
+                if self.engine == "numba":
+                    start, per = self._offsets[key]
+                    todo.append((tr, ro, ent, start + cells.start * per))
+                else:
+                    K = _blocks.pair_numpy(tables[tr], tables[ro], D, ent, dx, cells)
+                    np.add.at(data, self._positions(key, cells), K.ravel())
+            if todo:
+                _blocks.term_numba(self._term_tables(ti, tables), todo, D, dx, cells,
+                                   self.indptr, self._off, data)
+        return bases
+
+    def _term_tables(self, ti, tables):
+        """Term ``ti``'s :class:`blocks.TermTables` (cached)."""
+        key = ("numba", ti)
+        if key not in self._tables:
+            self._tables[key] = _blocks.TermTables(tables)
+        return self._tables[key]
+
+    def _dx(self, ti):
+        """Term ``ti``'s quadrature weights as a C-contiguous float array (cached)."""
+        key = ("dx", ti)
+        if key not in self._tables:
+            self._tables[key] = np.ascontiguousarray(self.terms[ti].domain.dx, dtype=float)
+        return self._tables[key]
+
+
+def _row_views(dout, ncomp):
+    """``(buffer, start)`` if every ``(dval, dgrad)`` of ``dout`` is a block of rows of
+    one C-contiguous float array ``buffer (rows, points)``, ``dval`` its ``ncomp[key]``
+    rows from ``start[key]`` on and ``dgrad`` the rows right after them (the compiled
+    kernel's layout, :func:`skporo.model.kernels.volume_tangent`): the assembler then
+    reads them in place. ``(None, None)`` otherwise."""
+    if not dout:
+        return None, None
+    buf = next(iter(dout.values()))[0].base
+    if (not isinstance(buf, np.ndarray) or buf.ndim != 2 or buf.dtype != np.float64
+            or not buf.flags.c_contiguous):
+        return None, None
+    origin, stride, npts = buf.ctypes.data, buf.strides[0], buf.shape[1]
+    start = {}
+    for key, (dval, dgrad) in dout.items():
+        parts = (dval, dgrad)
+        if any(a is None or a.base is not buf or not a.flags.c_contiguous for a in parts):
+            return None, None
+        row, rem = divmod(dval.ctypes.data - origin, stride)
+        if (rem or dval.size != ncomp[key] * npts or dgrad.size % npts
+                or dgrad.ctypes.data != origin + (row + ncomp[key]) * stride):
+            return None, None
+        start[key] = row
+    return buf, start
+
+
+def _slot_index(slot):
+    """``(b, beta)`` of an input slot: ``("val", b) -> (b, 0)``, ``("grad", b, d) ->
+    (b, 1 + d)``."""
+    return (slot[1], 0) if slot[0] == "val" else (slot[1], 1 + slot[2])
+
 
 #: Quadrature points per chunk of the Jacobian assembly (memory ~ 1 kB per point).
 CHUNK_POINTS = 1 << 16
+
+#: Quadrature points per chunk of a term with a compiled tangent under the numba and
+#: numpy engines: its derivative rows take 8 bytes per row and point (708 rows in 3D:
+#: 5.7 kB per point, 46 MB per chunk).
+FAST_CHUNK_POINTS = 1 << 13
 
 
 def _chunks(ne, nq, points=None):

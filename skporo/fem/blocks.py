@@ -1,0 +1,487 @@
+r"""Element blocks of the Jacobian from the pointwise derivatives, and their scatter into
+the fixed CSR pattern (issue #23, item 4).
+
+The Jacobian of a term couples a test role ``t`` (ncomp ``m``) and a trial role ``r``
+(ncomp ``n``) on every element through
+
+.. math::
+
+    K_{e,ij} = \sum_q dx_{eq} \sum_{\alpha, \beta}
+        S^t_{i\alpha}(e, q)\, D_{(a_i \alpha), (b_j \beta)}(e, q)\, S^r_{j\beta}(e, q),
+
+``S_{i0}`` the value and ``S_{i,1+d}`` the reference gradient ``d`` of local function
+``i``, ``a_i`` (``b_j``) its one nonzero component, and ``D`` the derivative of the test
+coefficient ``(a, alpha)`` (``cval[a]``, ``cgrad[a, alpha - 1]``) with respect to the
+trial input slot ``(b, beta)`` (``("val", b)``, ``("grad", b, beta - 1)``). Contracted
+in two steps per point, trial side first (``E = D S^r``, only over the derivative rows
+that are not zero: an *entry* list ``(x = a A + alpha, b, beta, row)``, ``A = 1 + dim``),
+then the test side (``K += S^t E``), the work per point is ``nnz(D) nloc_r / n +
+nloc_t A nloc_r`` multiply-adds -- no zeros of the other components, no dense
+``(nloc, ncomp, dim)`` tables.
+
+Two engines compute it, with the same inputs and to round-off the same numbers:
+
+* ``numba``: one compiled loop per term over batches of elements of a chunk that
+  contracts every (test role, trial role) pair and adds the element blocks straight
+  into the CSR ``data`` (:func:`term_numba`); the pattern and the position of every local entry in
+  ``data`` are found by a compiled row-by-row merge (:func:`pattern_numba`);
+* ``numpy``: the same contraction with a batched matrix product per test component and
+  ``np.add.at`` into ``data`` (:func:`pair_numpy`), for installations without numba.
+
+The compiled functions are built on first use (``numba.njit(cache=True)``: compiled
+once, then loaded from numba's cache).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@functools.lru_cache(maxsize=1)
+def numba_available() -> bool:
+    """True iff numba can be imported."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@dataclass
+class RoleTable:
+    """The compact basis tables of one trace, as the engines read them: ``val (nloc,
+    1 or ne, nq)`` (``vstride`` 0 if the values are the same on every element), ``grad
+    (nloc, dim, ne, nq)``, the component of every local function ``comp (nloc,)``, the
+    local functions of each component ``funs (ncomp, max)`` (``nfun`` of them), and the
+    global dofs ``dofs (nloc, ne)`` (-1: not a dof)."""
+
+    val: np.ndarray
+    vstride: int
+    grad: np.ndarray
+    comp: np.ndarray
+    funs: np.ndarray
+    nfun: np.ndarray
+    dofs: np.ndarray
+    ncomp: int
+    perm: np.ndarray = None
+    start: np.ndarray = None
+
+    def __post_init__(self):
+        self.perm = np.ascontiguousarray(np.argsort(self.comp, kind="stable"), dtype=np.int64)
+        self.start = np.concatenate([[0], np.cumsum(self.nfun)[:-1]]).astype(np.int64)
+
+    @classmethod
+    def of(cls, trace) -> RoleTable | None:
+        """The table of a :class:`~skporo.fem.discretization.Trace` built with dense
+        values, or None if its local functions are not one component each (the functions
+    of each component in ``funs``, ``perm`` all of them component by component,
+    ``start`` where each component begins in ``perm``)."""
+        d = trace.data
+        if d.basis_grads is None or d.components is None:
+            return None
+        ncomp = d.val_shape[0]
+        val = np.ascontiguousarray(d.basis_values, dtype=float)
+        grad = np.ascontiguousarray(d.basis_grads, dtype=float)
+        comp = np.asarray(d.components, dtype=np.int64)
+        groups = [np.nonzero(comp == c)[0] for c in range(ncomp)]
+        nfun = np.array([g.size for g in groups], dtype=np.int64)
+        funs = np.zeros((ncomp, max(int(nfun.max(initial=0)), 1)), dtype=np.int64)
+        for c, g in enumerate(groups):
+            funs[c, :g.size] = g
+        return cls(val, 0 if val.shape[1] == 1 else 1, grad, comp, funs, nfun,
+                   np.ascontiguousarray(trace.dofs, dtype=np.int64), ncomp)
+
+    @property
+    def nloc(self) -> int:
+        return self.comp.size
+
+    @property
+    def dim(self) -> int:
+        return self.grad.shape[1]
+
+    def stacked(self, cells) -> np.ndarray:
+        """``S (nloc, 1 + dim, nc, nq)`` on the elements ``cells``: values, then
+        gradients."""
+        g = self.grad[:, :, cells]
+        v = self.val if self.vstride == 0 else self.val[:, cells]
+        S = np.empty((g.shape[0], 1 + g.shape[1]) + g.shape[2:])
+        S[:, 0] = v
+        S[:, 1:] = g
+        return S
+
+    def any_slot(self, b, beta, cells) -> bool:
+        """Whether the slot ``(b, beta)`` of this role moves any local function on
+        ``cells`` (a zero trial table has no coupling)."""
+        f = self.funs[b, :self.nfun[b]]
+        if beta == 0:
+            v = self.val if self.vstride == 0 else self.val[:, cells]
+            return bool(np.any(v[f]))
+        return bool(np.any(self.grad[f, beta - 1, cells]))
+
+
+@dataclass
+class Entries:
+    """The nonzero derivative rows of one (test role, trial role) pair: test coefficient
+    ``x = a A + alpha``, trial slot ``(b, beta)`` and row of the derivative array, as
+    int64 arrays; ``active[x]`` marks the test coefficients that occur."""
+
+    x: np.ndarray
+    b: np.ndarray
+    beta: np.ndarray
+    row: np.ndarray
+    active: np.ndarray
+
+    @classmethod
+    def of(cls, slots, ncomp_t, dim, nonzero):
+        """From ``slots = [(b, beta, val_row, grad_row)]`` (``-1``: that part absent) of
+        a test role with ``ncomp_t`` components, keeping the rows where ``nonzero``."""
+        A = 1 + dim
+        out = []
+        for b, beta, vr, gr in slots:
+            for a in range(ncomp_t):
+                if vr >= 0:
+                    out.append((a * A, b, beta, vr + a))
+                if gr >= 0:
+                    out += [(a * A + 1 + d, b, beta, gr + a * dim + d) for d in range(dim)]
+        out = [e for e in out if nonzero[e[3]]]
+        arr = np.array(out, dtype=np.int64).reshape(-1, 4)
+        active = np.zeros(ncomp_t * A, dtype=np.bool_)
+        active[arr[:, 0]] = True
+        return cls(*(np.ascontiguousarray(arr[:, k]) for k in range(4)), active)
+
+
+# -- the numpy engine -----------------------------------------------------------------------
+def pair_numpy(T: RoleTable, R: RoleTable, D, ent: Entries, dx, cells):
+    """The element blocks ``K (nc, nloc_t, nloc_r)`` of one pair on ``cells`` (numpy).
+    ``D (rows, nc nq)``: the derivative rows of the chunk; ``dx (ne, nq)``."""
+    nc = cells.stop - cells.start
+    nq = dx.shape[1]
+    A = 1 + R.dim
+    Sr, St = R.stacked(cells), T.stacked(cells)
+    Dw = D.reshape(D.shape[0], nc, nq)
+    w = dx[cells]
+    E = np.zeros((ent.active.size, R.nloc, nc, nq))
+    for x, b, beta, row in zip(ent.x, ent.b, ent.beta, ent.row, strict=True):
+        J = R.funs[b, :R.nfun[b]]
+        E[x, J] += (Dw[row] * w) * Sr[J, beta]
+    K = np.zeros((nc, T.nloc, R.nloc))
+    for a in range(T.ncomp):
+        fi = T.funs[a, :T.nfun[a]]
+        if not ent.active[a * A:(a + 1) * A].any():
+            continue
+        At = St[fi].transpose(2, 0, 3, 1).reshape(nc, fi.size, nq * A)
+        Bt = E[a * A:(a + 1) * A].transpose(2, 3, 0, 1).reshape(nc, nq * A, R.nloc)
+        K[:, fi, :] = np.matmul(At, Bt)
+    return K
+
+
+# -- the numba engine -----------------------------------------------------------------------
+#: Elements per batch of :func:`_term_kernel` (their tables and derivative rows are
+#: gathered into small contiguous arrays first: streaming reads).
+BATCH = 8
+
+
+def _term_kernel(V, G, DOF, rvs, rnloc, rncomp, rperm, rstart, rnfun, used, pt, pr, pobase,
+                 dmap, xbm, D, dx, e0, nc, indptr, off, data):  # pragma: no cover
+    """The element blocks of every pair of a term on its elements ``e0 .. e0 + nc``,
+    added into ``data`` (compiled by :func:`_compiled`; the arguments as
+    :func:`term_numba` passes them).
+
+    Per batch of :data:`BATCH` elements: gather every role's tables, local functions
+    component by component (``rperm``), as ``S[r, el, j, (beta, q)]`` and transposed
+    ``ST[r, el, (beta, q), j]``, and its dofs; then per pair ``(pt, pr)`` the weighted
+    derivative rows ``Dl[x, b, beta, el, q]`` (``dmap``: the row of ``D`` of test
+    coefficient ``x``, trial slot ``(b, beta)``; ``xbm``: the ``(x, b)`` with one), per
+    test component ``a`` the trial contraction ``E[el, (alpha, q), j]`` and the test one
+    ``K[el, i, :] = S[t, el, i, :] @ E[el]`` (a matrix product per element, BLAS), and
+    add ``K`` into ``data``."""
+    R = rnloc.shape[0]
+    nq = dx.shape[1]
+    A = G[0].shape[1] + 1
+    M = A * nq
+    EB = BATCH
+    L = 1
+    for r in range(R):
+        L = max(L, rnloc[r])
+    S = np.zeros((R, EB, L, M))
+    ST = np.zeros((R, EB, M, L))
+    ROWS = np.full((R, L, EB), -1, dtype=np.int64)
+    W = np.zeros((EB, nq))
+    Dl = np.zeros((dmap.shape[1], dmap.shape[2], A, EB, nq))
+    for blk in range(0, nc, EB):
+        nb = min(EB, nc - blk)
+        eg = e0 + blk
+        for el in range(EB):
+            for q in range(nq):
+                W[el, q] = dx[eg + el, q] if el < nb else 0.0
+        for r in range(R):
+            if not used[r]:
+                continue
+            v = V[r]
+            g = G[r]
+            dof = DOF[r]
+            vs = rvs[r]
+            for jj in range(rnloc[r]):
+                j = rperm[r, jj]
+                for el in range(nb):
+                    ROWS[r, jj, el] = dof[j, eg + el]
+                    for q in range(nq):
+                        S[r, el, jj, q] = v[j, (eg + el) * vs, q]
+                    for d in range(A - 1):
+                        for q in range(nq):
+                            S[r, el, jj, (d + 1) * nq + q] = g[j, d, eg + el, q]
+                for el in range(nb, EB):
+                    ROWS[r, jj, el] = -1
+                for el in range(EB):
+                    for m in range(M):
+                        ST[r, el, m, jj] = S[r, el, jj, m]
+        for p in range(pt.shape[0]):
+            t = pt[p]
+            r = pr[p]
+            nlt = rnloc[t]
+            nlr = rnloc[r]
+            # the pair's weighted derivative rows on the batch (zero where absent)
+            for x in range(rncomp[t] * A):
+                for b in range(rncomp[r]):
+                    if not xbm[p, x, b]:
+                        continue
+                    for beta in range(A):
+                        row = dmap[p, x, b, beta]
+                        for el in range(EB):
+                            for q in range(nq):
+                                Dl[x, b, beta, el, q] = 0.0
+                        if row >= 0:
+                            for el in range(nb):
+                                for q in range(nq):
+                                    Dl[x, b, beta, el, q] = D[row, (blk + el) * nq + q] * W[el, q]
+            E = np.empty((EB, M, nlr))
+            K = np.empty((EB, nlt, nlr))
+            for a in range(rncomp[t]):
+                # trial side: E[el, (alpha, q), j] = sum_beta D[(a, alpha), (b_j, beta)] S_r
+                for el in range(EB):
+                    for alpha in range(A):
+                        x = a * A + alpha
+                        for b in range(rncomp[r]):
+                            j0 = rstart[r, b]
+                            j1 = j0 + rnfun[r, b]
+                            for q in range(nq):
+                                m = alpha * nq + q
+                                if not xbm[p, x, b]:
+                                    for jj in range(j0, j1):
+                                        E[el, m, jj] = 0.0
+                                elif A == 4:
+                                    d0 = Dl[x, b, 0, el, q]
+                                    d1 = Dl[x, b, 1, el, q]
+                                    d2 = Dl[x, b, 2, el, q]
+                                    d3 = Dl[x, b, 3, el, q]
+                                    for jj in range(j0, j1):
+                                        E[el, m, jj] = (d0 * ST[r, el, q, jj]
+                                                        + d1 * ST[r, el, nq + q, jj]
+                                                        + d2 * ST[r, el, 2 * nq + q, jj]
+                                                        + d3 * ST[r, el, 3 * nq + q, jj])
+                                elif A == 3:
+                                    d0 = Dl[x, b, 0, el, q]
+                                    d1 = Dl[x, b, 1, el, q]
+                                    d2 = Dl[x, b, 2, el, q]
+                                    for jj in range(j0, j1):
+                                        E[el, m, jj] = (d0 * ST[r, el, q, jj]
+                                                        + d1 * ST[r, el, nq + q, jj]
+                                                        + d2 * ST[r, el, 2 * nq + q, jj])
+                                else:
+                                    for jj in range(j0, j1):
+                                        E[el, m, jj] = 0.0
+                                    for beta in range(A):
+                                        db = Dl[x, b, beta, el, q]
+                                        for jj in range(j0, j1):
+                                            E[el, m, jj] += db * ST[r, el, beta * nq + q, jj]
+                # test side: one matrix product per element
+                i0 = rstart[t, a]
+                i1 = i0 + rnfun[t, a]
+                for el in range(nb):
+                    np.dot(S[t, el, i0:i1], E[el], K[el, i0:i1])
+            # scatter
+            ob = pobase[p]
+            for el in range(nb):
+                e = blk + el
+                for ii in range(nlt):
+                    row = ROWS[t, ii, el]
+                    if row >= 0:
+                        base = indptr[row]
+                        o = ob + (e * nlt + rperm[t, ii]) * nlr
+                        for jj in range(nlr):
+                            if ROWS[r, jj, el] >= 0:
+                                data[base + off[o + rperm[r, jj]]] += K[el, ii, jj]
+
+
+def _pattern_count(n, diagonal, DR, kne, knj, kdr0, inc_ptr, inc_k, inc_e,
+                   mark, rowlen):  # pragma: no cover
+    """Row lengths of the pattern (compiled; see :func:`pattern_numba`)."""
+    for r in range(n):
+        cnt = 0
+        for t in range(inc_ptr[r], inc_ptr[r + 1]):
+            k = inc_k[t]
+            ne = kne[k]
+            base = kdr0[k] + inc_e[t]
+            for j in range(knj[k]):
+                c = DR[base + j * ne]
+                if c >= 0 and mark[c] != r:
+                    mark[c] = r
+                    cnt += 1
+        if diagonal and mark[r] != r:
+            mark[r] = r
+            cnt += 1
+        rowlen[r] = cnt
+
+
+def _pattern_fill(n, diagonal, DR, kne, kni, knj, kdr0, koff0, inc_ptr, inc_k, inc_i,
+                  inc_e, mark, pos, indptr, indices, off):  # pragma: no cover
+    """Sorted column indices of every row and the offset in its row of every local entry
+    (compiled; see :func:`pattern_numba`)."""
+    for r in range(n):
+        a = indptr[r]
+        cnt = 0
+        for t in range(inc_ptr[r], inc_ptr[r + 1]):
+            k = inc_k[t]
+            ne = kne[k]
+            base = kdr0[k] + inc_e[t]
+            for j in range(knj[k]):
+                c = DR[base + j * ne]
+                if c >= 0 and mark[c] != r:
+                    mark[c] = r
+                    indices[a + cnt] = c
+                    cnt += 1
+        if diagonal and mark[r] != r:
+            mark[r] = r
+            indices[a + cnt] = r
+            cnt += 1
+        indices[a:a + cnt].sort()
+        for m in range(cnt):
+            pos[indices[a + m]] = m
+        for t in range(inc_ptr[r], inc_ptr[r + 1]):
+            k = inc_k[t]
+            ne = kne[k]
+            e = inc_e[t]
+            base = kdr0[k] + e
+            o = koff0[k] + (e * kni[k] + inc_i[t]) * knj[k]
+            for j in range(knj[k]):
+                c = DR[base + j * ne]
+                if c >= 0:
+                    off[o + j] = pos[c]
+
+
+@functools.cache
+def _compiled():
+    """The compiled kernels ``{name: function}`` (numba, cached on disk)."""
+    import numba
+
+    jit = numba.njit(cache=True, fastmath=False, nogil=True)
+    return {"term": jit(_term_kernel), "count": jit(_pattern_count),
+            "fill": jit(_pattern_fill)}
+
+
+class TermTables:
+    """The role tables of one term as the compiled kernel takes them (typed lists of the
+    tables, padded per-role index arrays; built once per term)."""
+
+    def __init__(self, tables: dict):
+        from numba.typed import List
+
+        self.roles = list(tables)
+        self.index = {r: k for k, r in enumerate(self.roles)}
+        ts = [tables[r] for r in self.roles]
+        self.V, self.G, self.DOF = List(), List(), List()
+        for t in ts:
+            self.V.append(t.val)
+            self.G.append(t.grad)
+            self.DOF.append(t.dofs)
+        L = max(t.nloc for t in ts)
+        C = max(t.ncomp for t in ts)
+        self.vstride = np.array([t.vstride for t in ts], dtype=np.int64)
+        self.nloc = np.array([t.nloc for t in ts], dtype=np.int64)
+        self.ncomp = np.array([t.ncomp for t in ts], dtype=np.int64)
+        self.perm = np.zeros((len(ts), L), dtype=np.int64)
+        self.start = np.zeros((len(ts), C), dtype=np.int64)
+        self.nfun = np.zeros((len(ts), C), dtype=np.int64)
+        for k, t in enumerate(ts):
+            self.perm[k, :t.nloc] = t.perm
+            self.start[k, :t.ncomp] = t.start
+            self.nfun[k, :t.ncomp] = t.nfun
+        self.A = 1 + ts[0].dim
+        self.maxcomp = C
+
+
+def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
+    """Add the element blocks of the pairs ``[(test role, trial role, Entries, obase)]`` of
+    one term on ``cells`` into ``data`` (numba): the local entry ``(e, i, j)`` of a
+    pair's block goes to ``data[indptr[row] + off[obase + (e nloc_t + i) nloc_r +
+    j]]`` (entries of absent dofs are left out)."""
+    if not pairs:
+        return
+    A, C, P = TT.A, TT.maxcomp, len(pairs)
+    dmap = np.full((P, C * A, C, A), -1, dtype=np.int64)
+    pt = np.empty(P, dtype=np.int64)
+    pr = np.empty(P, dtype=np.int64)
+    pobase = np.empty(P, dtype=np.int64)
+    for k, (tr, ro, ent, obase) in enumerate(pairs):
+        pt[k], pr[k], pobase[k] = TT.index[tr], TT.index[ro], obase
+        dmap[k, ent.x, ent.b, ent.beta] = ent.row
+    xbm = (dmap >= 0).any(axis=3)
+    used = np.zeros(len(TT.roles), dtype=np.bool_)
+    used[pt] = True
+    used[pr] = True
+    _compiled()["term"](TT.V, TT.G, TT.DOF, TT.vstride, TT.nloc, TT.ncomp, TT.perm,
+                        TT.start, TT.nfun, used, pt, pr, pobase, dmap, xbm, D, dx,
+                        cells.start, cells.stop - cells.start, indptr, off, data)
+
+
+def pattern_numba(n, diagonal, blocks):
+    """The CSR pattern of the couplings of ``blocks`` and the diagonal (if
+    ``diagonal``), and the offset in its row of every local entry.
+
+    ``blocks``: per block, the test and trial dofs ``(dt (ni, ne), dr (nj, ne))`` (-1:
+    not a dof). Returns ``(indptr, indices, off)``: int32 ``indptr``, ``indices``, and
+    ``off`` (the smallest unsigned type that holds the longest row), the blocks' local
+    entries element-major one after the other (``(e, i, j)`` of block ``k`` at
+    ``start_k + (e ni + i) nj + j``; 0 where a dof is absent). A row is merged from the
+    elements that hold it: linear in the local entries, no sort of coordinate lists."""
+    fns = _compiled()
+    kne = np.array([dt.shape[1] for dt, _ in blocks], dtype=np.int64)
+    kni = np.array([dt.shape[0] for dt, _ in blocks], dtype=np.int64)
+    knj = np.array([dr.shape[0] for _, dr in blocks], dtype=np.int64)
+    sizes = kne * knj
+    kdr0 = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    koff0 = np.concatenate([[0], np.cumsum(kne * kni * knj)[:-1]]).astype(np.int64)
+    total = int((kne * kni * knj).sum())
+    DR = (np.concatenate([np.ascontiguousarray(dr, dtype=np.int64).ravel()
+                          for _, dr in blocks]) if blocks else np.zeros(0, dtype=np.int64))
+    # incidence: the (block, i, e) of every valid test dof, grouped by row
+    ks, iis, es, rows = [], [], [], []
+    for k, (dt, _) in enumerate(blocks):
+        i, e = np.nonzero(dt >= 0)
+        ks.append(np.full(i.size, k, dtype=np.int64))
+        iis.append(i.astype(np.int64))
+        es.append(e.astype(np.int64))
+        rows.append(dt[i, e].astype(np.int64))
+    cat = (lambda a: np.concatenate(a) if a else np.zeros(0, dtype=np.int64))  # noqa: E731
+    ks, iis, es, rows = cat(ks), cat(iis), cat(es), cat(rows)
+    order = np.argsort(rows, kind="stable")
+    inc_k, inc_i, inc_e = ks[order], iis[order], es[order]
+    inc_ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=inc_ptr[1:])
+    del ks, iis, es, rows, order
+    rowlen = np.zeros(n, dtype=np.int64)
+    fns["count"](n, diagonal, DR, kne, knj, kdr0, inc_ptr, inc_k, inc_e,
+                 np.full(n, -1, dtype=np.int64), rowlen)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(rowlen, out=indptr[1:])
+    longest = int(rowlen.max(initial=0))
+    dtype = next(t for t in (np.uint8, np.uint16, np.uint32) if longest <= np.iinfo(t).max)
+    indices = np.zeros(int(indptr[-1]), dtype=np.int32)
+    off = np.zeros(total, dtype=dtype)
+    fns["fill"](n, diagonal, DR, kne, kni, knj, kdr0, koff0, inc_ptr, inc_k, inc_i, inc_e,
+                np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                indptr, indices, off)
+    return indptr.astype(np.int32), indices, off
