@@ -28,9 +28,17 @@ from . import blocks as _blocks
 
 H = 1e-30
 
-#: The assembly engines (:class:`Assembler`); ``auto``: ``numba`` if it can be imported,
+#: The assembly engines (:class:`Assembler`); ``auto``: ``numba`` for problems with at
+#: least :data:`NUMBA_MIN_ENTRIES` local Jacobian entries when numba can be imported,
 #: else ``numpy``.
 ENGINES = ("auto", "numba", "numpy", "reference")
+
+#: ``engine="auto"`` takes numba from this many local Jacobian entries on (elements times
+#: the square of their local functions, summed over the terms: :func:`_local_entries`):
+#: loading its compiled kernels takes about 1.5 s per process, which the Jacobians of a
+#: smaller problem do not win back (2D paper case: n = 16 0.87 M, n = 32 3.2 M; 3D
+#: cjg-two-cubes: n = 2 0.86 M, n = 4 5.0 M, n = 8 33 M).
+NUMBA_MIN_ENTRIES = 2_000_000
 
 
 def _slots(ncomp, dim):
@@ -87,7 +95,8 @@ class Assembler:
         if engine == "numba" and not _blocks.numba_available():
             raise ValueError("engine = 'numba': numba is not installed")
         if engine == "auto":
-            engine = "numba" if _blocks.numba_available() else "numpy"
+            big = _local_entries(terms) >= NUMBA_MIN_ENTRIES
+            engine = "numba" if big and _blocks.numba_available() else "numpy"
         self.engine = engine
         self._pattern_built = False
         self._tables = {}
@@ -226,22 +235,16 @@ class Assembler:
                 return base, buf, pairs
         else:
             base = term.integrand(U, C, level)
-            for role in term.inputs:
-                val, grad = U[role]
-                for slot in _slots(val.shape[0], grad.shape[1]):
-                    if not tables[role].any_slot(*_slot_index(slot), cells):
-                        continue
-                    Uc = dict(U)
-                    v2, g2 = val.astype(complex), grad.astype(complex)
-                    if slot[0] == "val":
-                        v2[slot[1]] += 1j * H
-                    else:
-                        g2[slot[1], slot[2]] += 1j * H
-                    Uc[role] = (v2, g2)
-                    out = term.integrand(Uc, C, level)
-                    for trole, (cval, cgrad) in out.items():
-                        dval = None if cval is None else np.imag(cval) / H
-                        dgrad = None if cgrad is None else np.imag(cgrad) / H
+            todo = [(role, slot) for role in term.inputs
+                    for slot in _slots(U[role][0].shape[0], U[role][1].shape[1])
+                    if tables[role].any_slot(*_slot_index(slot), cells)]
+            nc = cells.stop - cells.start
+            per = max(1, CS_BATCH_POINTS // max(nc * term.domain.dx.shape[1], 1))
+            for k in range(0, len(todo), per):
+                group = todo[k:k + per]
+                for (role, slot), out in zip(group, _complex_steps(term, U, C, level, group, nc),
+                                             strict=True):
+                    for trole, (dval, dgrad) in out.items():
                         if not ((dval is not None and np.any(dval)) or
                                 (dgrad is not None and np.any(dgrad))):
                             continue
@@ -445,6 +448,41 @@ class Assembler:
         return self._tables[key]
 
 
+def _complex_steps(term, U, C, level, group, nc):
+    """The complex-step derivatives of the integrand with respect to each input slot
+    ``(role, slot)`` of ``group`` on a chunk of ``nc`` elements: ``[{test role: (dval,
+    dgrad)}]``, from one evaluation with the inputs of every slot side by side along the
+    element axis (the integrands are pointwise: the same numbers as one evaluation per
+    slot, with one call's overhead)."""
+    k = len(group)
+
+    def tile(a):
+        if isinstance(a, np.ndarray) and a.ndim >= 2 and a.shape[-2] == nc and k > 1:
+            return np.concatenate([a] * k, axis=-2)
+        return a
+
+    perturbed = {role for role, _ in group}
+    Ub = {}
+    for role, (val, grad) in U.items():
+        cast = complex if role in perturbed else val.dtype
+        Ub[role] = (tile(val).astype(cast), tile(grad).astype(cast))
+    for s, (role, slot) in enumerate(group):
+        cells = slice(s * nc, (s + 1) * nc)
+        if slot[0] == "val":
+            Ub[role][0][slot[1], cells] += 1j * H
+        else:
+            Ub[role][1][slot[1], slot[2], cells] += 1j * H
+    out = term.integrand(Ub, {key: tile(c) for key, c in C.items()}, level)
+    res = []
+    for s in range(k):
+        cells = slice(s * nc, (s + 1) * nc)
+        res.append({trole: tuple(None if c is None else
+                                 np.imag(c[..., cells, :] if np.ndim(c) >= 2 and k > 1
+                                         else c) / H for c in parts)
+                    for trole, parts in out.items()})
+    return res
+
+
 def _row_views(dout, ncomp):
     """``(buffer, start)`` if every ``(dval, dgrad)`` of ``dout`` is a block of rows of
     one C-contiguous float array ``buffer (rows, points)``, ``dval`` its ``ncomp[key]``
@@ -471,6 +509,16 @@ def _row_views(dout, ncomp):
     return buf, start
 
 
+def _local_entries(terms) -> int:
+    """An upper bound of the local Jacobian entries of ``terms``: per term its elements
+    times the square of its local functions over all roles."""
+    total = 0
+    for term in terms:
+        traces = term.domain.traces.values()
+        total += term.domain.dx.shape[0] * sum(t.dofs.shape[0] for t in traces) ** 2
+    return total
+
+
 def _slot_index(slot):
     """``(b, beta)`` of an input slot: ``("val", b) -> (b, 0)``, ``("grad", b, d) ->
     (b, 1 + d)``."""
@@ -479,6 +527,11 @@ def _slot_index(slot):
 
 #: Quadrature points per chunk of the Jacobian assembly (memory ~ 1 kB per point).
 CHUNK_POINTS = 1 << 16
+
+#: Quadrature points per complex-step evaluation under the numba and numpy engines: the
+#: perturbations of several input slots are evaluated side by side
+#: (:func:`_complex_steps`), up to this many points per call.
+CS_BATCH_POINTS = 1 << 16
 
 #: Quadrature points per chunk of a term with a compiled tangent under the numba and
 #: numpy engines: its derivative rows take 8 bytes per row and point (708 rows in 3D:

@@ -179,44 +179,45 @@ def pair_numpy(T: RoleTable, R: RoleTable, D, ent: Entries, dx, cells):
 
 
 # -- the numba engine -----------------------------------------------------------------------
-#: Elements per batch of :func:`_term_kernel` (their tables and derivative rows are
-#: gathered into small contiguous arrays first: streaming reads).
-BATCH = 8
+#: Elements per batch of :func:`_term_kernel`. The innermost loops run over the elements
+#: of a batch, contiguous in memory; the batch size is passed at run time (with a
+#: compile-time trip count LLVM unrolls the loop into scalar code instead of vectorizing
+#: it). 32 elements: about 2 MB of batch arrays in 3D.
+BATCH = 32
 
 
 def _term_kernel(V, G, DOF, rvs, rnloc, rncomp, rperm, rstart, rnfun, used, pt, pr, pobase,
-                 dmap, xbm, D, dx, e0, nc, indptr, off, data):  # pragma: no cover
+                 dmap, xbm, D, dx, e0, nc, EB, indptr, off, data):  # pragma: no cover
     """The element blocks of every pair of a term on its elements ``e0 .. e0 + nc``,
     added into ``data`` (compiled by :func:`_compiled`; the arguments as
     :func:`term_numba` passes them).
 
-    Per batch of :data:`BATCH` elements: gather every role's tables, local functions
-    component by component (``rperm``), as ``S[r, el, j, (beta, q)]`` and transposed
-    ``ST[r, el, (beta, q), j]``, and its dofs; then per pair ``(pt, pr)`` the weighted
-    derivative rows ``Dl[x, b, beta, el, q]`` (``dmap``: the row of ``D`` of test
+    Per batch of ``EB`` elements (the innermost index ``el`` of every batch array):
+    gather every role's tables, local functions component by component (``rperm``), as
+    ``S[r, beta, j, q, el]`` and its dofs; then per pair ``(pt, pr)`` the weighted
+    derivative rows ``Dl[x, b, beta, q, el]`` (``dmap``: the row of ``D`` of test
     coefficient ``x``, trial slot ``(b, beta)``; ``xbm``: the ``(x, b)`` with one), per
-    test component ``a`` the trial contraction ``E[el, (alpha, q), j]`` and the test one
-    ``K[el, i, :] = S[t, el, i, :] @ E[el]`` (a matrix product per element, BLAS), and
-    add ``K`` into ``data``."""
+    test component ``a`` the trial contraction ``E[alpha, q, j, el] = sum_beta Dl[(a,
+    alpha), (b_j, beta)] S[r, beta, j]`` and the test one ``K[i, j, el] = sum_(alpha, q)
+    S[t, alpha, i] E[alpha, q, j]``, and add ``K`` into ``data``."""
     R = rnloc.shape[0]
     nq = dx.shape[1]
     A = G[0].shape[1] + 1
-    M = A * nq
-    EB = BATCH
     L = 1
     for r in range(R):
         L = max(L, rnloc[r])
-    S = np.zeros((R, EB, L, M))
-    ST = np.zeros((R, EB, M, L))
+    S = np.zeros((R, A, L, nq, EB))
     ROWS = np.full((R, L, EB), -1, dtype=np.int64)
-    W = np.zeros((EB, nq))
-    Dl = np.zeros((dmap.shape[1], dmap.shape[2], A, EB, nq))
+    W = np.zeros((nq, EB))
+    Dl = np.zeros((dmap.shape[1], dmap.shape[2], A, nq, EB))
+    E = np.zeros((A, nq, L, EB))
+    K = np.zeros((L, L, EB))
     for blk in range(0, nc, EB):
         nb = min(EB, nc - blk)
         eg = e0 + blk
-        for el in range(EB):
-            for q in range(nq):
-                W[el, q] = dx[eg + el, q] if el < nb else 0.0
+        for q in range(nq):
+            for el in range(EB):
+                W[q, el] = dx[eg + el, q] if el < nb else 0.0
         for r in range(R):
             if not used[r]:
                 continue
@@ -229,15 +230,13 @@ def _term_kernel(V, G, DOF, rvs, rnloc, rncomp, rperm, rstart, rnfun, used, pt, 
                 for el in range(nb):
                     ROWS[r, jj, el] = dof[j, eg + el]
                     for q in range(nq):
-                        S[r, el, jj, q] = v[j, (eg + el) * vs, q]
-                    for d in range(A - 1):
+                        S[r, 0, jj, q, el] = v[j, (eg + el) * vs, q]
+                for d in range(A - 1):
+                    for el in range(nb):
                         for q in range(nq):
-                            S[r, el, jj, (d + 1) * nq + q] = g[j, d, eg + el, q]
+                            S[r, d + 1, jj, q, el] = g[j, d, eg + el, q]
                 for el in range(nb, EB):
                     ROWS[r, jj, el] = -1
-                for el in range(EB):
-                    for m in range(M):
-                        ST[r, el, m, jj] = S[r, el, jj, m]
         for p in range(pt.shape[0]):
             t = pt[p]
             r = pr[p]
@@ -250,70 +249,72 @@ def _term_kernel(V, G, DOF, rvs, rnloc, rncomp, rperm, rstart, rnfun, used, pt, 
                         continue
                     for beta in range(A):
                         row = dmap[p, x, b, beta]
-                        for el in range(EB):
-                            for q in range(nq):
-                                Dl[x, b, beta, el, q] = 0.0
+                        for q in range(nq):
+                            for el in range(EB):
+                                Dl[x, b, beta, q, el] = 0.0
                         if row >= 0:
                             for el in range(nb):
                                 for q in range(nq):
-                                    Dl[x, b, beta, el, q] = D[row, (blk + el) * nq + q] * W[el, q]
-            E = np.empty((EB, M, nlr))
-            K = np.empty((EB, nlt, nlr))
+                                    Dl[x, b, beta, q, el] = D[row, (blk + el) * nq + q] * W[q, el]
             for a in range(rncomp[t]):
-                # trial side: E[el, (alpha, q), j] = sum_beta D[(a, alpha), (b_j, beta)] S_r
-                for el in range(EB):
-                    for alpha in range(A):
-                        x = a * A + alpha
-                        for b in range(rncomp[r]):
-                            j0 = rstart[r, b]
-                            j1 = j0 + rnfun[r, b]
+                # trial side
+                for alpha in range(A):
+                    x = a * A + alpha
+                    for b in range(rncomp[r]):
+                        j0 = rstart[r, b]
+                        j1 = j0 + rnfun[r, b]
+                        for jj in range(j0, j1):
                             for q in range(nq):
-                                m = alpha * nq + q
                                 if not xbm[p, x, b]:
-                                    for jj in range(j0, j1):
-                                        E[el, m, jj] = 0.0
+                                    for el in range(EB):
+                                        E[alpha, q, jj, el] = 0.0
                                 elif A == 4:
-                                    d0 = Dl[x, b, 0, el, q]
-                                    d1 = Dl[x, b, 1, el, q]
-                                    d2 = Dl[x, b, 2, el, q]
-                                    d3 = Dl[x, b, 3, el, q]
-                                    for jj in range(j0, j1):
-                                        E[el, m, jj] = (d0 * ST[r, el, q, jj]
-                                                        + d1 * ST[r, el, nq + q, jj]
-                                                        + d2 * ST[r, el, 2 * nq + q, jj]
-                                                        + d3 * ST[r, el, 3 * nq + q, jj])
+                                    for el in range(EB):
+                                        E[alpha, q, jj, el] = (
+                                            Dl[x, b, 0, q, el] * S[r, 0, jj, q, el]
+                                            + Dl[x, b, 1, q, el] * S[r, 1, jj, q, el]
+                                            + Dl[x, b, 2, q, el] * S[r, 2, jj, q, el]
+                                            + Dl[x, b, 3, q, el] * S[r, 3, jj, q, el])
                                 elif A == 3:
-                                    d0 = Dl[x, b, 0, el, q]
-                                    d1 = Dl[x, b, 1, el, q]
-                                    d2 = Dl[x, b, 2, el, q]
-                                    for jj in range(j0, j1):
-                                        E[el, m, jj] = (d0 * ST[r, el, q, jj]
-                                                        + d1 * ST[r, el, nq + q, jj]
-                                                        + d2 * ST[r, el, 2 * nq + q, jj])
+                                    for el in range(EB):
+                                        E[alpha, q, jj, el] = (
+                                            Dl[x, b, 0, q, el] * S[r, 0, jj, q, el]
+                                            + Dl[x, b, 1, q, el] * S[r, 1, jj, q, el]
+                                            + Dl[x, b, 2, q, el] * S[r, 2, jj, q, el])
                                 else:
-                                    for jj in range(j0, j1):
-                                        E[el, m, jj] = 0.0
+                                    for el in range(EB):
+                                        E[alpha, q, jj, el] = 0.0
                                     for beta in range(A):
-                                        db = Dl[x, b, beta, el, q]
-                                        for jj in range(j0, j1):
-                                            E[el, m, jj] += db * ST[r, el, beta * nq + q, jj]
-                # test side: one matrix product per element
-                i0 = rstart[t, a]
-                i1 = i0 + rnfun[t, a]
-                for el in range(nb):
-                    np.dot(S[t, el, i0:i1], E[el], K[el, i0:i1])
-            # scatter
+                                        for el in range(EB):
+                                            E[alpha, q, jj, el] += (Dl[x, b, beta, q, el]
+                                                                    * S[r, beta, jj, q, el])
+                # test side
+                for ii in range(rstart[t, a], rstart[t, a] + rnfun[t, a]):
+                    for jj in range(nlr):
+                        for el in range(EB):
+                            K[ii, jj, el] = 0.0
+                    for alpha in range(A):
+                        live = False
+                        for b in range(rncomp[r]):
+                            live = live or xbm[p, a * A + alpha, b]
+                        if not live:
+                            continue
+                        for q in range(nq):
+                            for jj in range(nlr):
+                                for el in range(EB):
+                                    K[ii, jj, el] += S[t, alpha, ii, q, el] * E[alpha, q, jj, el]
+            # scatter (a test function's block row at a time: K[ii] stays in cache)
             ob = pobase[p]
-            for el in range(nb):
-                e = blk + el
-                for ii in range(nlt):
+            for ii in range(nlt):
+                i = rperm[t, ii]
+                for el in range(nb):
                     row = ROWS[t, ii, el]
                     if row >= 0:
                         base = indptr[row]
-                        o = ob + (e * nlt + rperm[t, ii]) * nlr
+                        o = ob + ((blk + el) * nlt + i) * nlr
                         for jj in range(nlr):
                             if ROWS[r, jj, el] >= 0:
-                                data[base + off[o + rperm[r, jj]]] += K[el, ii, jj]
+                                data[base + off[o + rperm[r, jj]]] += K[ii, jj, el]
 
 
 def _pattern_count(n, diagonal, DR, kne, knj, kdr0, inc_ptr, inc_k, inc_e,
@@ -434,7 +435,7 @@ def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
     used[pr] = True
     _compiled()["term"](TT.V, TT.G, TT.DOF, TT.vstride, TT.nloc, TT.ncomp, TT.perm,
                         TT.start, TT.nfun, used, pt, pr, pobase, dmap, xbm, D, dx,
-                        cells.start, cells.stop - cells.start, indptr, off, data)
+                        cells.start, cells.stop - cells.start, BATCH, indptr, off, data)
 
 
 def pattern_numba(n, diagonal, blocks):

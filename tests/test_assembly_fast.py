@@ -1,0 +1,167 @@
+"""The assembly engines (issue #23, item 4): the numba and numpy engines of
+:mod:`skporo.fem.blocks` build the same Jacobian as the reference engine (the per-slot
+projections and batched products of the code before) and as the complex-step path, to
+1e-12 relative to the largest entry of every (test block, trial block) of the layout, on
+small 2D and 3D meshes: planar and curved (isoparametric ``MeshTet2``) interfaces, the
+compiled volume tangent and complex steps, a whole mesh and one part of a partition."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from skporo.fem.assembly import ENGINES, Assembler
+from skporo.solver import Solver
+from skporo.studies.mms_problem import mms_problem
+
+numba = pytest.importorskip("numba")
+
+
+def _state(solver, seed=1):
+    """A time level and a state near the exact solution (not on it)."""
+    dt, t = 1e-3, 0.08
+    hist = [(solver.initial_state(t - dt), solver.initial_solid_velocity(t - dt)),
+            (solver.initial_state(t - 2 * dt), solver.initial_solid_velocity(t - 2 * dt))]
+    level = solver.time_level(t, dt, 2, hist)
+    rng = np.random.default_rng(seed)
+    x = solver.initial_state(t)
+    L = solver.layout
+    for name in L.fields:
+        s = L.slice(name)
+        x[s] *= 1 + 0.05 * rng.standard_normal(x[s].size)
+    return x, level
+
+
+def _block_error(L, K, K0):
+    """``max over (test, trial) blocks of max |K - K0| / max |K0|`` (blocks with entries)."""
+    D = (K - K0).tocsr()
+    worst, blocks = 0.0, 0
+    for a in L.fields:
+        Da, Ka = D[L.slice(a)], K0[L.slice(a)]
+        for b in L.fields:
+            ref = abs(Ka[:, L.slice(b)]).max()
+            if ref == 0:
+                continue
+            blocks += 1
+            worst = max(worst, abs(Da[:, L.slice(b)]).max() / ref)
+    return worst, blocks
+
+
+def _compare(solver, engines=("numba", "numpy"), reference=None, diagonal=True):
+    """Every engine's ``(R, K)`` against the reference one (``reference``: another
+    solver whose terms give the reference Jacobian, e.g. by complex steps)."""
+    x, level = _state(solver)
+    L = solver.layout
+    base = reference if reference is not None else solver
+    A0 = Assembler(base.terms, L.size, diagonal=diagonal, engine="reference")
+    R0, K0 = A0.jacobian(x, level)
+    for engine in engines:
+        A = Assembler(solver.terms, L.size, diagonal=diagonal, engine=engine)
+        assert A.engine == engine
+        R, K = A.jacobian(x, level)
+        if reference is None:          # the same terms: the same pattern and offsets
+            assert np.array_equal(K.indptr, K0.indptr)
+            assert np.array_equal(K.indices, K0.indices)
+            assert np.array_equal(A._off, A0._off)
+        err, blocks = _block_error(L, K, K0)
+        assert blocks >= 10 and err <= 1e-12, (engine, err)
+        assert np.abs(R - R0).max() <= 1e-12 * np.abs(R0).max(), engine
+        R2, K2 = A.jacobian(x, level)                      # a second one: the same data
+        assert np.array_equal(K2.data, K.data) and np.array_equal(R2, R)
+
+
+@pytest.fixture(scope="module")
+def cases(paper_case):
+    import mms
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return {"2d": paper_case, "3d": mms.load("cjg-two-cubes"),
+                "3d-curved": mms.load("cjg-wavy-cubes")}
+
+
+@pytest.mark.parametrize("kind, n", [("2d", 3), ("3d", 2)])
+def test_engines_equal_the_reference_complex_step(cases, kind, n):
+    """Complex-step volume terms (``compiled=False``)."""
+    _compare(Solver(mms_problem(cases[kind], n), compiled=False))
+
+
+@pytest.mark.parametrize("kind, n", [("2d", 4), ("3d", 2)])
+def test_engines_with_the_compiled_tangent_equal_complex_steps(cases, kind, n):
+    """The compiled volume tangent through the fast engines against the complex-step
+    Jacobian assembled the reference way (the matrix of the code before)."""
+    fast = Solver(mms_problem(cases[kind], n), compiled=True)
+    assert any(t.tangent is not None for t in fast.terms)
+    slow = Solver(fast.problem, compiled=False)
+    _compare(fast, reference=slow)
+    _compare(fast)                 # and the compiled tangent the reference way
+
+
+def test_engines_on_curved_tetrahedra(cases):
+    """Isoparametric ``MeshTet2`` (gradient tables not affine per element)."""
+    s = Solver(mms_problem(cases["3d-curved"], 2), compiled=True)
+    assert type(s.problem.mesh).__name__ == "MeshTet2"
+    _compare(s)
+
+
+def test_engines_on_one_part_of_a_partition(cases):
+    """A distributed part (``owned`` elements, no diagonal in the pattern): the fast
+    engines equal the reference one there too."""
+    from skporo.fem.discretization import Discretization
+    from skporo.model.weakform import WeakForm
+    from skporo.parallel.partition import make_partition
+
+    pb = mms_problem(cases["2d"], 4)
+    serial = Solver(pb, backend="serial")
+    part = make_partition(pb.mesh, 3, "bisection")
+    itf = {s: (i.minus, i.plus) for s, i in pb.interfaces.items()}
+    d = Discretization(pb.mesh, itf, owned=part == 1)
+    x, level = _state(serial)
+    terms = WeakForm(pb, d, compiled=True).terms
+    K = {}
+    for engine in ("reference", "numba", "numpy"):
+        A = Assembler(terms, d.layout.size, diagonal=False, engine=engine)
+        K[engine] = A.jacobian(x, level)
+    R0, K0 = K["reference"]
+    assert K0.nnz > 0
+    for engine in ("numba", "numpy"):
+        R, Ke = K[engine]
+        assert np.array_equal(Ke.indptr, K0.indptr) and np.array_equal(Ke.indices, K0.indices)
+        assert abs(Ke - K0).max() <= 1e-12 * abs(K0).max(), engine
+        assert np.abs(R - R0).max() <= 1e-12 * np.abs(R0).max(), engine
+
+
+def test_numba_and_numpy_patterns_agree_with_and_without_the_diagonal(cases):
+    """The compiled pattern builder (row-by-row merge) gives the numpy one's CSR
+    pattern and entry offsets, with and without the diagonal."""
+    s = Solver(mms_problem(cases["3d"], 2), compiled=True)
+    x, level = _state(s)
+    for diagonal in (True, False):
+        a = Assembler(s.terms, s.layout.size, diagonal=diagonal, engine="numba")
+        b = Assembler(s.terms, s.layout.size, diagonal=diagonal, engine="numpy")
+        a._build_pattern(x, level)
+        b._build_pattern(x, level)
+        assert a.nnz == b.nnz and a._off.dtype == b._off.dtype
+        assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+        assert np.array_equal(a._off, b._off)
+        assert a._offsets == b._offsets
+
+
+def test_auto_engine_and_bad_engine(cases):
+    """``auto``: numpy on a small problem, numba from NUMBA_MIN_ENTRIES local entries;
+    an unknown engine is refused, naming it."""
+    from skporo.fem import assembly
+
+    s = Solver(mms_problem(cases["2d"], 2))
+    assert s.assembler.engine == "numpy"
+    assert set(ENGINES) == {"auto", "numba", "numpy", "reference"}
+    old = assembly.NUMBA_MIN_ENTRIES
+    try:
+        assembly.NUMBA_MIN_ENTRIES = 0
+        assert Assembler(s.terms, s.layout.size).engine == "numba"
+    finally:
+        assembly.NUMBA_MIN_ENTRIES = old
+    with pytest.raises(ValueError, match="engine = 'fast'"):
+        Assembler(s.terms, s.layout.size, engine="fast")
