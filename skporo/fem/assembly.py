@@ -256,11 +256,12 @@ class Assembler:
 
     def _fast_chunked(self, term, tables, x, level, first=False):
         """``(cells, base, D, pairs)`` (:meth:`_derivatives`) over chunks of
-        :data:`FAST_CHUNK_POINTS` quadrature points (``first``: the first chunk only)."""
+        :data:`FAST_CHUNK_POINTS` (compiled tangent) or :data:`CS_CHUNK_POINTS` (complex
+        steps) quadrature points (``first``: the first chunk only)."""
         U = term.evaluate_inputs(x)
         C = term.coefficients(level)
         shape = term.domain.dx.shape
-        points = FAST_CHUNK_POINTS if term.tangent is not None else CHUNK_POINTS
+        points = FAST_CHUNK_POINTS if term.tangent is not None else CS_CHUNK_POINTS
         chunks = _chunks(*shape, points=points)
         for cells in chunks[:1] if first else chunks:
             Uc = {r: (_restrict(v, cells, shape), _restrict(g, cells, shape))
@@ -528,10 +529,14 @@ def _slot_index(slot):
 #: Quadrature points per chunk of the Jacobian assembly (memory ~ 1 kB per point).
 CHUNK_POINTS = 1 << 16
 
-#: Quadrature points per complex-step evaluation under the numba and numpy engines: the
-#: perturbations of several input slots are evaluated side by side
-#: (:func:`_complex_steps`), up to this many points per call.
-CS_BATCH_POINTS = 1 << 16
+#: Quadrature points per chunk of a complex-step term under the numba and numpy engines,
+#: and per complex-step evaluation: the perturbations of several input slots are
+#: evaluated side by side (:func:`_complex_steps`) up to that many points per call.
+#: Arrays of that size stay in cache through the integrand's chain of numpy operations
+#: (measured on the 2D paper case, n = 16: 8192 points per call 0.09 s a Jacobian, one
+#: call per slot 0.09 s, 65536 points per call 0.19 s).
+CS_CHUNK_POINTS = 1 << 14
+CS_BATCH_POINTS = 1 << 13
 
 #: Quadrature points per chunk of a term with a compiled tangent under the numba and
 #: numpy engines: its derivative rows take 8 bytes per row and point (708 rows in 3D:

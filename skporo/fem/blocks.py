@@ -186,11 +186,13 @@ def pair_numpy(T: RoleTable, R: RoleTable, D, ent: Entries, dx, cells):
 BATCH = 32
 
 
-def _term_kernel(V, G, DOF, rvs, rnloc, rncomp, rperm, rstart, rnfun, used, pt, pr, pobase,
-                 dmap, xbm, D, dx, e0, nc, EB, indptr, off, data):  # pragma: no cover
-    """The element blocks of every pair of a term on its elements ``e0 .. e0 + nc``,
-    added into ``data`` (compiled by :func:`_compiled`; the arguments as
-    :func:`term_numba` passes them).
+def _term_kernel(VAL, GRAD, DOF, rtab, rdof, rnloc, rncomp, rperm, rstart, rnfun, used, pt,
+                 pr, pobase, dmap, xbm, D, dx, EB, indptr, off, data):  # pragma: no cover
+    """The element blocks of every pair of a term on the elements of a chunk, added into
+    ``data`` (compiled by :func:`_compiled`; the arguments as :func:`term_numba` passes
+    them: the chunk's tables ``VAL (rows, nc, nq)``, ``GRAD (rows, dim, nc, nq)`` and
+    dofs ``DOF (rows, nc)`` of all roles, role ``r`` at the rows from ``rtab[r]``,
+    ``rdof[r]``).
 
     Per batch of ``EB`` elements (the innermost index ``el`` of every batch array):
     gather every role's tables, local functions component by component (``rperm``), as
@@ -201,8 +203,8 @@ def _term_kernel(V, G, DOF, rvs, rnloc, rncomp, rperm, rstart, rnfun, used, pt, 
     alpha), (b_j, beta)] S[r, beta, j]`` and the test one ``K[i, j, el] = sum_(alpha, q)
     S[t, alpha, i] E[alpha, q, j]``, and add ``K`` into ``data``."""
     R = rnloc.shape[0]
-    nq = dx.shape[1]
-    A = G[0].shape[1] + 1
+    nc, nq = dx.shape
+    A = GRAD.shape[1] + 1
     L = 1
     for r in range(R):
         L = max(L, rnloc[r])
@@ -214,27 +216,24 @@ def _term_kernel(V, G, DOF, rvs, rnloc, rncomp, rperm, rstart, rnfun, used, pt, 
     K = np.zeros((L, L, EB))
     for blk in range(0, nc, EB):
         nb = min(EB, nc - blk)
-        eg = e0 + blk
         for q in range(nq):
             for el in range(EB):
-                W[q, el] = dx[eg + el, q] if el < nb else 0.0
+                W[q, el] = dx[blk + el, q] if el < nb else 0.0
         for r in range(R):
             if not used[r]:
                 continue
-            v = V[r]
-            g = G[r]
-            dof = DOF[r]
-            vs = rvs[r]
             for jj in range(rnloc[r]):
                 j = rperm[r, jj]
+                jt = rtab[r] + j
+                jd = rdof[r] + j
                 for el in range(nb):
-                    ROWS[r, jj, el] = dof[j, eg + el]
+                    ROWS[r, jj, el] = DOF[jd, blk + el]
                     for q in range(nq):
-                        S[r, 0, jj, q, el] = v[j, (eg + el) * vs, q]
+                        S[r, 0, jj, q, el] = VAL[jt, blk + el, q]
                 for d in range(A - 1):
                     for el in range(nb):
                         for q in range(nq):
-                            S[r, d + 1, jj, q, el] = g[j, d, eg + el, q]
+                            S[r, d + 1, jj, q, el] = GRAD[jt, d, blk + el, q]
                 for el in range(nb, EB):
                     ROWS[r, jj, el] = -1
         for p in range(pt.shape[0]):
@@ -384,23 +383,26 @@ def _compiled():
 
 
 class TermTables:
-    """The role tables of one term as the compiled kernel takes them (typed lists of the
-    tables, padded per-role index arrays; built once per term)."""
+    """The role tables of one term as the compiled kernel takes them: the distinct bases
+    of its roles (the ``u`` and ``v`` traces of a subdomain share one), the rows of each
+    role in their concatenation (:meth:`chunk`) and padded per-role index arrays."""
 
     def __init__(self, tables: dict):
-        from numba.typed import List
-
         self.roles = list(tables)
         self.index = {r: k for k, r in enumerate(self.roles)}
         ts = [tables[r] for r in self.roles]
-        self.V, self.G, self.DOF = List(), List(), List()
+        self.bases, rtab, start = [], [], {}
         for t in ts:
-            self.V.append(t.val)
-            self.G.append(t.grad)
-            self.DOF.append(t.dofs)
+            key = (id(t.val), id(t.grad))
+            if key not in start:
+                start[key] = sum(b.nloc for b in self.bases)
+                self.bases.append(t)
+            rtab.append(start[key])
+        self.tables = ts
+        self.rtab = np.array(rtab, dtype=np.int64)
+        self.rdof = np.concatenate([[0], np.cumsum([t.nloc for t in ts])[:-1]]).astype(np.int64)
         L = max(t.nloc for t in ts)
         C = max(t.ncomp for t in ts)
-        self.vstride = np.array([t.vstride for t in ts], dtype=np.int64)
         self.nloc = np.array([t.nloc for t in ts], dtype=np.int64)
         self.ncomp = np.array([t.ncomp for t in ts], dtype=np.int64)
         self.perm = np.zeros((len(ts), L), dtype=np.int64)
@@ -413,12 +415,23 @@ class TermTables:
         self.A = 1 + ts[0].dim
         self.maxcomp = C
 
+    def chunk(self, cells):
+        """The tables ``VAL (rows, nc, nq)``, ``GRAD (rows, dim, nc, nq)`` of the distinct
+        bases and the dofs ``DOF (rows, nc)`` of every role on the elements ``cells``
+        (copies: a few MB per chunk)."""
+        nc = cells.stop - cells.start
+        VAL = np.concatenate([np.broadcast_to(b.val, (b.nloc, nc, b.val.shape[2]))
+                              if b.vstride == 0 else b.val[:, cells] for b in self.bases])
+        GRAD = np.concatenate([b.grad[:, :, cells] for b in self.bases])
+        DOF = np.concatenate([t.dofs[:, cells] for t in self.tables])
+        return VAL, GRAD, DOF
+
 
 def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
     """Add the element blocks of the pairs ``[(test role, trial role, Entries, obase)]`` of
     one term on ``cells`` into ``data`` (numba): the local entry ``(e, i, j)`` of a
-    pair's block goes to ``data[indptr[row] + off[obase + (e nloc_t + i) nloc_r +
-    j]]`` (entries of absent dofs are left out)."""
+    pair's block (``e`` counted in the chunk) goes to ``data[indptr[row] + off[obase +
+    (e nloc_t + i) nloc_r + j]]`` (entries of absent dofs are left out)."""
     if not pairs:
         return
     A, C, P = TT.A, TT.maxcomp, len(pairs)
@@ -433,9 +446,10 @@ def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
     used = np.zeros(len(TT.roles), dtype=np.bool_)
     used[pt] = True
     used[pr] = True
-    _compiled()["term"](TT.V, TT.G, TT.DOF, TT.vstride, TT.nloc, TT.ncomp, TT.perm,
-                        TT.start, TT.nfun, used, pt, pr, pobase, dmap, xbm, D, dx,
-                        cells.start, cells.stop - cells.start, BATCH, indptr, off, data)
+    VAL, GRAD, DOF = TT.chunk(cells)
+    _compiled()["term"](VAL, GRAD, DOF, TT.rtab, TT.rdof, TT.nloc, TT.ncomp, TT.perm,
+                        TT.start, TT.nfun, used, pt, pr, pobase, dmap, xbm, D,
+                        np.ascontiguousarray(dx[cells]), BATCH, indptr, off, data)
 
 
 def pattern_numba(n, diagonal, blocks):
