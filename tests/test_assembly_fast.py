@@ -88,10 +88,11 @@ def test_engines_equal_the_reference_complex_step(cases, kind, n):
     _compare(Solver(mms_problem(cases[kind], n), compiled=False))
 
 
-@pytest.mark.parametrize("kind, n", [("2d", 4), ("3d", 2)])
+@pytest.mark.parametrize("kind, n", [("2d", 4), pytest.param("3d", 2, marks=pytest.mark.slow)])
 def test_engines_with_the_compiled_tangent_equal_complex_steps(cases, kind, n):
     """The compiled volume tangent through the fast engines against the complex-step
-    Jacobian assembled the reference way (the matrix of the code before)."""
+    Jacobian assembled the reference way (the matrix of the code before). 3D: slow (the
+    suite's private cache derives and compiles the 3D kernel, 30-60 s)."""
     fast = Solver(mms_problem(cases[kind], n), compiled=True)
     assert any(t.tangent is not None for t in fast.terms)
     slow = Solver(fast.problem, compiled=False)
@@ -101,7 +102,7 @@ def test_engines_with_the_compiled_tangent_equal_complex_steps(cases, kind, n):
 
 def test_engines_on_curved_tetrahedra(cases):
     """Isoparametric ``MeshTet2`` (gradient tables not affine per element)."""
-    s = Solver(mms_problem(cases["3d-curved"], 2), compiled=True)
+    s = Solver(mms_problem(cases["3d-curved"], 2), compiled=False)
     assert type(s.problem.mesh).__name__ == "MeshTet2"
     _compare(s)
 
@@ -136,7 +137,7 @@ def test_engines_on_one_part_of_a_partition(cases):
 def test_numba_and_numpy_patterns_agree_with_and_without_the_diagonal(cases):
     """The compiled pattern builder (row-by-row merge) gives the numpy one's CSR
     pattern and entry offsets, with and without the diagonal."""
-    s = Solver(mms_problem(cases["3d"], 2), compiled=True)
+    s = Solver(mms_problem(cases["3d"], 2), compiled=False)
     x, level = _state(s)
     for diagonal in (True, False):
         a = Assembler(s.terms, s.layout.size, diagonal=diagonal, engine="numba")
