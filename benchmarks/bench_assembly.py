@@ -14,7 +14,7 @@ entry offsets) per unknown. The two matrices are compared block by block (``max 
 residuals likewise.
 
     python benchmarks/bench_assembly.py --reference-path ../ref
-    python benchmarks/bench_assembly.py --quick          # 2D n = 16, 3D n = 4; no reference
+    python benchmarks/bench_assembly.py --quick     # 2D n = 4, 3D n = 2, the default path
 """
 
 from __future__ import annotations
@@ -230,7 +230,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reference-path", help="a checkout of the code to compare with")
     ap.add_argument("--repeat", type=int, default=3, help="steady Jacobians per tree")
-    ap.add_argument("--quick", action="store_true", help="2D n = 16 and 3D n = 4 only")
+    ap.add_argument("--quick", action="store_true",
+                    help="2D n = 4 and 3D n = 2, compiled=auto, 2 repeats (seconds)")
     ap.add_argument("--compiled", nargs="+", default=["true", "auto"],
                     choices=["true", "auto"], help="volume paths to measure")
     ap.add_argument("--cases", nargs="+", metavar="CASE:N",
@@ -240,7 +241,8 @@ def main(argv=None):
     cases = [("cjg-two-squares", 16), ("cjg-two-squares", 32), ("cjg-two-cubes", 4),
              ("cjg-two-cubes", 8)]
     if args.quick:
-        cases = [("cjg-two-squares", 16), ("cjg-two-cubes", 4)]
+        cases = [("cjg-two-squares", 4), ("cjg-two-cubes", 2)]
+        args.compiled, args.repeat = ["auto"], 2
     if args.cases:
         cases = [(c.rpartition(":")[0], int(c.rpartition(":")[2])) for c in args.cases]
     print(f"{'case':<16} {'n':>3} {'comp':>5} {'dofs':>7} {'old [s]':>8} {'new [s]':>8} "

@@ -203,3 +203,19 @@ def test_bench_mpi_quick(tmp_path):
     errs = {r["u_s_L2"] for r in d["results"]}
     assert max(errs) - min(errs) <= 1e-9 * max(errs)     # the same solution
     assert_finite(d)
+
+
+def test_bench_assembly_quick(tmp_path):
+    """The assembly benchmark against a reference tree (here this one: the same matrix,
+    exactly, through the whole comparison)."""
+    out = tmp_path / "assembly.json"
+    stdout = run_quick("bench_assembly.py", tmp_path, "--reference-path", ".", "--json",
+                       str(out))
+    d = json.loads(out.read_text())
+    rs = d["results"]
+    assert [(r["case"], r["n"]) for r in rs] == [("cjg-two-squares", 4), ("cjg-two-cubes", 2)]
+    for r in rs:
+        assert r["same_pattern"] and r["max_rel_block_diff"] == 0.0, r
+        assert r["new"]["jacobian_s"] > 0 and r["new"]["stored_bytes_per_dof"] > 0
+    assert_finite(d)
+    assert "wrote" in stdout

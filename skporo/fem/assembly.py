@@ -99,7 +99,8 @@ class Assembler:
             engine = "numba" if big and _blocks.numba_available() else "numpy"
         self.engine = engine
         self._pattern_built = False
-        self._tables = {}
+        self._tables = {}      # term index -> {role: RoleTable} or None (reference path)
+        self._cache = {}       # per-term arrays of the engines (weights, kernel tables)
         self._complete = {}
 
     # -- residual -----------------------------------------------------------------------
@@ -208,18 +209,19 @@ class Assembler:
         coupling, its slots ``[(b, beta, val_row, grad_row)]`` (:class:`blocks.Entries`)."""
         rows, pairs, nrow = [], {}, 0
 
+        shape = (cells.stop - cells.start, term.domain.dx.shape[1])
+
         def add(trole, role, slot, dval, dgrad):
             nonlocal nrow
-            nct = tables[trole].ncomp
-            npts = (cells.stop - cells.start) * term.domain.dx.shape[1]
+            T = tables[trole]
             vr = gr = -1
-            if dval is not None:
-                rows.append(np.broadcast_to(dval, (nct, npts)) if np.ndim(dval) < 2
-                            else dval.reshape(nct, npts))
-                vr, nrow = nrow, nrow + nct
+            if dval is not None:      # broadcast (coefficients may be constant) to rows
+                rows.append(np.broadcast_to(dval, (T.ncomp,) + shape).reshape(T.ncomp, -1))
+                vr, nrow = nrow, nrow + T.ncomp
             if dgrad is not None:
-                rows.append(dgrad.reshape(-1, npts))
-                gr, nrow = nrow, nrow + rows[-1].shape[0]
+                n = T.ncomp * T.dim
+                rows.append(np.broadcast_to(dgrad, (T.ncomp, T.dim) + shape).reshape(n, -1))
+                gr, nrow = nrow, nrow + n
             pairs.setdefault((trole, role), []).append((*_slot_index(slot), vr, gr))
 
         if term.tangent is not None:
@@ -249,9 +251,7 @@ class Assembler:
                                 (dgrad is not None and np.any(dgrad))):
                             continue
                         add(trole, role, slot, dval, dgrad)
-        npts = (cells.stop - cells.start) * term.domain.dx.shape[1]
-        D = (np.concatenate([np.broadcast_to(r, (r.shape[0], npts)) for r in rows])
-             if rows else np.zeros((0, npts)))
+        D = np.concatenate(rows) if rows else np.zeros((0, shape[0] * shape[1]))
         return base, np.ascontiguousarray(D, dtype=float), pairs
 
     def _fast_chunked(self, term, tables, x, level, first=False):
@@ -425,7 +425,7 @@ class Assembler:
                     continue
                 if self.engine == "numba":
                     start, per = self._offsets[key]
-                    todo.append((tr, ro, ent, start + cells.start * per))
+                    todo.append((tr, ro, ent, start + cells.start * per, self._complete[key]))
                 else:
                     K = _blocks.pair_numpy(tables[tr], tables[ro], D, ent, dx, cells)
                     np.add.at(data, self._positions(key, cells), K.ravel())
@@ -437,16 +437,16 @@ class Assembler:
     def _term_tables(self, ti, tables):
         """Term ``ti``'s :class:`blocks.TermTables` (cached)."""
         key = ("numba", ti)
-        if key not in self._tables:
-            self._tables[key] = _blocks.TermTables(tables)
-        return self._tables[key]
+        if key not in self._cache:
+            self._cache[key] = _blocks.TermTables(tables)
+        return self._cache[key]
 
     def _dx(self, ti):
         """Term ``ti``'s quadrature weights as a C-contiguous float array (cached)."""
         key = ("dx", ti)
-        if key not in self._tables:
-            self._tables[key] = np.ascontiguousarray(self.terms[ti].domain.dx, dtype=float)
-        return self._tables[key]
+        if key not in self._cache:
+            self._cache[key] = np.ascontiguousarray(self.terms[ti].domain.dx, dtype=float)
+        return self._cache[key]
 
 
 def _complex_steps(term, U, C, level, group, nc):

@@ -12,24 +12,31 @@ The Jacobian of a term couples a test role ``t`` (ncomp ``m``) and a trial role 
 ``S_{i0}`` the value and ``S_{i,1+d}`` the reference gradient ``d`` of local function
 ``i``, ``a_i`` (``b_j``) its one nonzero component, and ``D`` the derivative of the test
 coefficient ``(a, alpha)`` (``cval[a]``, ``cgrad[a, alpha - 1]``) with respect to the
-trial input slot ``(b, beta)`` (``("val", b)``, ``("grad", b, beta - 1)``). Contracted
-in two steps per point, trial side first (``E = D S^r``, only over the derivative rows
-that are not zero: an *entry* list ``(x = a A + alpha, b, beta, row)``, ``A = 1 + dim``),
-then the test side (``K += S^t E``), the work per point is ``nnz(D) nloc_r / n +
-nloc_t A nloc_r`` multiply-adds -- no zeros of the other components, no dense
-``(nloc, ncomp, dim)`` tables.
+trial input slot ``(b, beta)`` (``("val", b)``, ``("grad", b, beta - 1)``). It is
+contracted in two steps, trial side first (``E = D S^r`` over the derivative rows that
+are present: the *entries* ``(x = a A + alpha, b, beta, row)``, ``A = 1 + dim``), then
+the test side (``K = sum_(alpha, q) S^t E``), each local function only with its own
+component: per point ``nnz(D) nloc_r / n + nloc_t A nloc_r`` multiply-adds, against the
+dense ``(nloc, ncomp, dim)`` tables and one product per slot of the code before.
 
 Two engines compute it, with the same inputs and to round-off the same numbers:
 
-* ``numba``: one compiled loop per term over batches of elements of a chunk that
-  contracts every (test role, trial role) pair and adds the element blocks straight
-  into the CSR ``data`` (:func:`term_numba`); the pattern and the position of every local entry in
-  ``data`` are found by a compiled row-by-row merge (:func:`pattern_numba`);
-* ``numpy``: the same contraction with a batched matrix product per test component and
-  ``np.add.at`` into ``data`` (:func:`pair_numpy`), for installations without numba.
+* ``numba`` (:func:`term_numba`): one compiled call per chunk of a term. It works on
+  batches of :data:`BATCH` elements, every batch array with the element innermost
+  (contiguous, vectorized): the role tables and dofs of the batch are gathered once for
+  all the term's (test role, trial role) pairs, then per pair the weighted derivative
+  rows, both contractions, and the element blocks are added straight into the CSR
+  ``data`` through the stored entry offsets (no block array, no ``np.add.at``). The
+  pattern and the offset of every local entry are found by a compiled row-by-row merge
+  (:func:`pattern_numba`: linear in the local entries; the numpy way sums block
+  matrices and searches 30 M keys, 25 s at 3D n = 8).
+* ``numpy`` (:func:`pair_numpy`): per pair the trial contraction entry by entry, the
+  test one as a batched matrix product per test component, and ``np.add.at`` into
+  ``data``; for installations without numba and small problems.
 
 The compiled functions are built on first use (``numba.njit(cache=True)``: compiled
-once, then loaded from numba's cache).
+once, 15-30 s per signature on 2 cores, then loaded from numba's cache next to this
+file, about 1 s per process).
 """
 
 from __future__ import annotations
@@ -187,7 +194,7 @@ BATCH = 32
 
 
 def _term_kernel(VAL, GRAD, DOF, rtab, rdof, rnloc, rncomp, rperm, rstart, rnfun, used, pt,
-                 pr, pobase, dmap, xbm, D, dx, EB, indptr, off, data):  # pragma: no cover
+                 pr, pobase, full, dmap, xbm, D, dx, EB, indptr, off, data):  # pragma: no cover
     """The element blocks of every pair of a term on the elements of a chunk, added into
     ``data`` (compiled by :func:`_compiled`; the arguments as :func:`term_numba` passes
     them: the chunk's tables ``VAL (rows, nc, nq)``, ``GRAD (rows, dim, nc, nq)`` and
@@ -201,7 +208,8 @@ def _term_kernel(VAL, GRAD, DOF, rtab, rdof, rnloc, rncomp, rperm, rstart, rnfun
     coefficient ``x``, trial slot ``(b, beta)``; ``xbm``: the ``(x, b)`` with one), per
     test component ``a`` the trial contraction ``E[alpha, q, j, el] = sum_beta Dl[(a,
     alpha), (b_j, beta)] S[r, beta, j]`` and the test one ``K[i, j, el] = sum_(alpha, q)
-    S[t, alpha, i] E[alpha, q, j]``, and add ``K`` into ``data``."""
+    S[t, alpha, i] E[alpha, q, j]``, and add ``K`` into ``data`` (``full[p]``: every
+    trial dof of the pair is one, no check per entry)."""
     R = rnloc.shape[0]
     nc, nq = dx.shape
     A = GRAD.shape[1] + 1
@@ -287,17 +295,28 @@ def _term_kernel(VAL, GRAD, DOF, rtab, rdof, rnloc, rncomp, rperm, rstart, rnfun
                                         for el in range(EB):
                                             E[alpha, q, jj, el] += (Dl[x, b, beta, q, el]
                                                                     * S[r, beta, jj, q, el])
-                # test side
-                for ii in range(rstart[t, a], rstart[t, a] + rnfun[t, a]):
+                # test side, two test functions at a time (each row of E read once for both)
+                i0 = rstart[t, a]
+                i1 = i0 + rnfun[t, a]
+                for ii in range(i0, i1):
                     for jj in range(nlr):
                         for el in range(EB):
                             K[ii, jj, el] = 0.0
-                    for alpha in range(A):
-                        live = False
-                        for b in range(rncomp[r]):
-                            live = live or xbm[p, a * A + alpha, b]
-                        if not live:
-                            continue
+                for alpha in range(A):
+                    live = False
+                    for b in range(rncomp[r]):
+                        live = live or xbm[p, a * A + alpha, b]
+                    if not live:
+                        continue
+                    for ii in range(i0, i1 - 1, 2):
+                        for q in range(nq):
+                            for jj in range(nlr):
+                                for el in range(EB):
+                                    e = E[alpha, q, jj, el]
+                                    K[ii, jj, el] += S[t, alpha, ii, q, el] * e
+                                    K[ii + 1, jj, el] += S[t, alpha, ii + 1, q, el] * e
+                    if (i1 - i0) % 2:
+                        ii = i1 - 1
                         for q in range(nq):
                             for jj in range(nlr):
                                 for el in range(EB):
@@ -311,9 +330,13 @@ def _term_kernel(VAL, GRAD, DOF, rtab, rdof, rnloc, rncomp, rperm, rstart, rnfun
                     if row >= 0:
                         base = indptr[row]
                         o = ob + ((blk + el) * nlt + i) * nlr
-                        for jj in range(nlr):
-                            if ROWS[r, jj, el] >= 0:
+                        if full[p]:                  # every trial dof present
+                            for jj in range(nlr):
                                 data[base + off[o + rperm[r, jj]]] += K[ii, jj, el]
+                        else:
+                            for jj in range(nlr):
+                                if ROWS[r, jj, el] >= 0:
+                                    data[base + off[o + rperm[r, jj]]] += K[ii, jj, el]
 
 
 def _pattern_count(n, diagonal, DR, kne, knj, kdr0, inc_ptr, inc_k, inc_e,
@@ -428,10 +451,11 @@ class TermTables:
 
 
 def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
-    """Add the element blocks of the pairs ``[(test role, trial role, Entries, obase)]`` of
-    one term on ``cells`` into ``data`` (numba): the local entry ``(e, i, j)`` of a
-    pair's block (``e`` counted in the chunk) goes to ``data[indptr[row] + off[obase +
-    (e nloc_t + i) nloc_r + j]]`` (entries of absent dofs are left out)."""
+    """Add the element blocks of the pairs ``[(test role, trial role, Entries, obase,
+    complete)]`` of one term on ``cells`` into ``data`` (numba): the local entry ``(e,
+    i, j)`` of a pair's block (``e`` counted in the chunk) goes to ``data[indptr[row] +
+    off[obase + (e nloc_t + i) nloc_r + j]]``; entries of absent dofs are left out
+    (``complete``: the pair has none)."""
     if not pairs:
         return
     A, C, P = TT.A, TT.maxcomp, len(pairs)
@@ -439,8 +463,9 @@ def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
     pt = np.empty(P, dtype=np.int64)
     pr = np.empty(P, dtype=np.int64)
     pobase = np.empty(P, dtype=np.int64)
-    for k, (tr, ro, ent, obase) in enumerate(pairs):
-        pt[k], pr[k], pobase[k] = TT.index[tr], TT.index[ro], obase
+    full = np.zeros(P, dtype=np.bool_)
+    for k, (tr, ro, ent, obase, complete) in enumerate(pairs):
+        pt[k], pr[k], pobase[k], full[k] = TT.index[tr], TT.index[ro], obase, complete
         dmap[k, ent.x, ent.b, ent.beta] = ent.row
     xbm = (dmap >= 0).any(axis=3)
     used = np.zeros(len(TT.roles), dtype=np.bool_)
@@ -448,7 +473,7 @@ def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
     used[pr] = True
     VAL, GRAD, DOF = TT.chunk(cells)
     _compiled()["term"](VAL, GRAD, DOF, TT.rtab, TT.rdof, TT.nloc, TT.ncomp, TT.perm,
-                        TT.start, TT.nfun, used, pt, pr, pobase, dmap, xbm, D,
+                        TT.start, TT.nfun, used, pt, pr, pobase, full, dmap, xbm, D,
                         np.ascontiguousarray(dx[cells]), BATCH, indptr, off, data)
 
 
