@@ -151,12 +151,13 @@ def test_numba_and_numpy_patterns_agree_with_and_without_the_diagonal(cases):
 
 
 def test_auto_engine_and_bad_engine(cases):
-    """``auto``: numpy on a small problem, numba from NUMBA_MIN_ENTRIES local entries;
-    an unknown engine is refused, naming it."""
+    """``auto``: the reference engine on a small problem (the code before, bit for bit),
+    numba from NUMBA_MIN_ENTRIES local entries; an unknown engine is refused, naming
+    it."""
     from skporo.fem import assembly
 
     s = Solver(mms_problem(cases["2d"], 2))
-    assert s.assembler.engine == "numpy"
+    assert s.assembler.engine == "reference"
     assert set(ENGINES) == {"auto", "numba", "numpy", "reference"}
     old = assembly.NUMBA_MIN_ENTRIES
     try:

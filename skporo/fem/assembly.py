@@ -28,16 +28,18 @@ from . import blocks as _blocks
 
 H = 1e-30
 
-#: The assembly engines (:class:`Assembler`); ``auto``: ``numba`` for problems with at
-#: least :data:`NUMBA_MIN_ENTRIES` local Jacobian entries when numba can be imported,
-#: else ``numpy``.
+#: The assembly engines (:class:`Assembler`). ``auto``: from :data:`NUMBA_MIN_ENTRIES`
+#: local Jacobian entries on ``numba`` (``numpy`` if numba cannot be imported), below
+#: it ``reference``.
 ENGINES = ("auto", "numba", "numpy", "reference")
 
 #: ``engine="auto"`` takes numba from this many local Jacobian entries on (elements times
-#: the square of their local functions, summed over the terms: :func:`_local_entries`):
-#: loading its compiled kernels takes about 1.5 s per process, which the Jacobians of a
-#: smaller problem do not win back (2D paper case: n = 16 0.87 M, n = 32 3.2 M; 3D
-#: cjg-two-cubes: n = 2 0.86 M, n = 4 5.0 M, n = 8 33 M).
+#: the square of their local functions, summed over the terms: :func:`_local_entries`;
+#: 2D paper case: n = 16 0.87 M, n = 32 3.2 M; 3D cjg-two-cubes: n = 2 0.86 M, n = 4
+#: 5.0 M, n = 8 33 M). Below it the Jacobians take a fraction of a second either way and
+#: the reference engine keeps them bit for bit those of the code before (the regression
+#: tests compare whole runs with stored states to 1e-12, which round-off of the order of
+#: the sums alone already reaches), without the 1 s of loading compiled code.
 NUMBA_MIN_ENTRIES = 2_000_000
 
 
@@ -95,8 +97,10 @@ class Assembler:
         if engine == "numba" and not _blocks.numba_available():
             raise ValueError("engine = 'numba': numba is not installed")
         if engine == "auto":
-            big = _local_entries(terms) >= NUMBA_MIN_ENTRIES
-            engine = "numba" if big and _blocks.numba_available() else "numpy"
+            if _local_entries(terms) < NUMBA_MIN_ENTRIES:
+                engine = "reference"
+            else:
+                engine = "numba" if _blocks.numba_available() else "numpy"
         self.engine = engine
         self._pattern_built = False
         self._tables = {}      # term index -> {role: RoleTable} or None (reference path)
@@ -209,7 +213,7 @@ class Assembler:
         coupling, its slots ``[(b, beta, val_row, grad_row)]`` (:class:`blocks.Entries`)."""
         rows, pairs, nrow = [], {}, 0
 
-        shape = (cells.stop - cells.start, term.domain.dx.shape[1])
+        shape = (_count(cells), term.domain.dx.shape[1])
 
         def add(trole, role, slot, dval, dgrad):
             nonlocal nrow
@@ -240,7 +244,7 @@ class Assembler:
             todo = [(role, slot) for role in term.inputs
                     for slot in _slots(U[role][0].shape[0], U[role][1].shape[1])
                     if tables[role].any_slot(*_slot_index(slot), cells)]
-            nc = cells.stop - cells.start
+            nc = shape[0]
             per = max(1, CS_BATCH_POINTS // max(nc * term.domain.dx.shape[1], 1))
             for k in range(0, len(todo), per):
                 group = todo[k:k + per]
@@ -255,19 +259,38 @@ class Assembler:
         return base, np.ascontiguousarray(D, dtype=float), pairs
 
     def _fast_chunked(self, term, tables, x, level, first=False):
-        """``(cells, base, D, pairs)`` (:meth:`_derivatives`) over chunks of
-        :data:`FAST_CHUNK_POINTS` (compiled tangent) or :data:`CS_CHUNK_POINTS` (complex
-        steps) quadrature points (``first``: the first chunk only)."""
+        """``(cells, base, D, pairs)`` (:meth:`_derivatives`) over the chunks of
+        :meth:`_fast_cells` (``first``: the first chunk only)."""
         U = term.evaluate_inputs(x)
         C = term.coefficients(level)
         shape = term.domain.dx.shape
-        points = FAST_CHUNK_POINTS if term.tangent is not None else CS_CHUNK_POINTS
-        chunks = _chunks(*shape, points=points)
+        chunks = self._fast_cells(term)
         for cells in chunks[:1] if first else chunks:
             Uc = {r: (_restrict(v, cells, shape), _restrict(g, cells, shape))
                   for r, (v, g) in U.items()}
             Cc = {k: _restrict(c, cells, shape) for k, c in C.items()}
             yield (cells, *self._derivatives(term, tables, Uc, Cc, level, cells))
+
+    def _fast_cells(self, term):
+        """The chunks of the numba and numpy engines: :data:`FAST_CHUNK_POINTS` (compiled
+        tangent) or :data:`CS_CHUNK_POINTS` (complex steps) quadrature points each. Under
+        numba the elements come in the order of their smallest dof (index arrays): the
+        element blocks of a chunk then land on nearby rows of the matrix (a mesh's own
+        order can be as scattered as a random one: the 3D boxes are numbered by
+        tetrahedron type first), 10 % of a 3D Jacobian."""
+        key = ("cells", id(term))
+        if key not in self._cache:
+            shape = term.domain.dx.shape
+            points = FAST_CHUNK_POINTS if term.tangent is not None else CS_CHUNK_POINTS
+            chunks = _chunks(*shape, points=points)
+            if self.engine == "numba":
+                big = np.iinfo(np.int64).max
+                first = np.min([np.where(t.dofs >= 0, t.dofs, big).min(axis=0)
+                                for t in term.domain.traces.values()], axis=0)
+                order = np.argsort(first, kind="stable")
+                chunks = [order[c] for c in chunks]
+            self._cache[key] = chunks
+        return self._cache[key]
 
     def _probe(self, ti, term, x, level):
         """The (test role, trial role) couplings of term ``ti`` at the state ``x``: those
@@ -414,6 +437,7 @@ class Assembler:
         (:mod:`skporo.fem.blocks`); its outputs per chunk."""
         bases = []
         dx = self._dx(ti)
+        ne = dx.shape[0]
         for cells, base, D, pairs in self._fast_chunked(term, tables, x, level):
             bases.append((cells, base))
             nonzero = np.any(D, axis=1)
@@ -424,13 +448,13 @@ class Assembler:
                 if ent.x.size == 0:
                     continue
                 if self.engine == "numba":
-                    start, per = self._offsets[key]
-                    todo.append((tr, ro, ent, start + cells.start * per, self._complete[key]))
+                    todo.append((tr, ro, ent, self._offsets[key][0], self._complete[key]))
                 else:
                     K = _blocks.pair_numpy(tables[tr], tables[ro], D, ent, dx, cells)
                     np.add.at(data, self._positions(key, cells), K.ravel())
             if todo:
-                _blocks.term_numba(self._term_tables(ti, tables), todo, D, dx, cells,
+                _blocks.term_numba(self._term_tables(ti, tables), todo, D, dx,
+                                   np.arange(ne)[cells] if isinstance(cells, slice) else cells,
                                    self.indptr, self._off, data)
         return bases
 
@@ -520,6 +544,11 @@ def _local_entries(terms) -> int:
     return total
 
 
+def _count(cells) -> int:
+    """The number of elements of ``cells`` (a slice or an index array)."""
+    return cells.stop - cells.start if isinstance(cells, slice) else len(cells)
+
+
 def _slot_index(slot):
     """``(b, beta)`` of an input slot: ``("val", b) -> (b, 0)``, ``("grad", b, d) ->
     (b, 1 + d)``."""
@@ -568,8 +597,9 @@ class _Local:
 
 def _joined(domain, bases):
     """The integrand outputs of the chunks of a domain as one output over all elements
-    (``{role: (cval, cgrad)}``, each broadcast to the trace's full shape)."""
-    if len(bases) == 1:
+    (``{role: (cval, cgrad)}``, each broadcast to the trace's full shape; chunks of
+    slices are joined in order, chunks of index arrays put in place)."""
+    if len(bases) == 1 and isinstance(bases[0][0], slice):
         return bases[0][1]
     out = {}
     for role in bases[0][1]:
@@ -579,8 +609,14 @@ def _joined(domain, bases):
             if bases[0][1][role][i] is None:
                 joined.append(None)
                 continue
-            joined.append(np.concatenate(
-                [np.broadcast_to(b[role][i], shape[:-2] + (c.stop - c.start, shape[-1]))
-                 for c, b in bases], axis=-2))
+            parts = [np.broadcast_to(b[role][i], shape[:-2] + (_count(c), shape[-1]))
+                     for c, b in bases]
+            if isinstance(bases[0][0], slice):
+                joined.append(np.concatenate(parts, axis=-2))
+                continue
+            full = np.empty(shape, dtype=np.result_type(*parts))
+            for (c, _), part in zip(bases, parts, strict=True):
+                full[..., c, :] = part
+            joined.append(full)
         out[role] = tuple(joined)
     return out

@@ -126,7 +126,7 @@ class RoleTable:
         if beta == 0:
             v = self.val if self.vstride == 0 else self.val[:, cells]
             return bool(np.any(v[f]))
-        return bool(np.any(self.grad[f, beta - 1, cells]))
+        return bool(np.any(self.grad[f, beta - 1][:, cells]))
 
 
 @dataclass
@@ -194,12 +194,13 @@ BATCH = 32
 
 
 def _term_kernel(VAL, GRAD, DOF, rtab, rdof, rnloc, rncomp, rperm, rstart, rnfun, used, pt,
-                 pr, pobase, full, dmap, xbm, D, dx, EB, indptr, off, data):  # pragma: no cover
+                 pr, pobase, full, dmap, xbm, D, dx, elems, EB, indptr, off,
+                 data):  # pragma: no cover
     """The element blocks of every pair of a term on the elements of a chunk, added into
     ``data`` (compiled by :func:`_compiled`; the arguments as :func:`term_numba` passes
     them: the chunk's tables ``VAL (rows, nc, nq)``, ``GRAD (rows, dim, nc, nq)`` and
     dofs ``DOF (rows, nc)`` of all roles, role ``r`` at the rows from ``rtab[r]``,
-    ``rdof[r]``).
+    ``rdof[r]``; ``elems``: their indices in the domain).
 
     Per batch of ``EB`` elements (the innermost index ``el`` of every batch array):
     gather every role's tables, local functions component by component (``rperm``), as
@@ -329,7 +330,7 @@ def _term_kernel(VAL, GRAD, DOF, rtab, rdof, rnloc, rncomp, rperm, rstart, rnfun
                     row = ROWS[t, ii, el]
                     if row >= 0:
                         base = indptr[row]
-                        o = ob + ((blk + el) * nlt + i) * nlr
+                        o = ob + (elems[blk + el] * nlt + i) * nlr
                         if full[p]:                  # every trial dof present
                             for jj in range(nlr):
                                 data[base + off[o + rperm[r, jj]]] += K[ii, jj, el]
@@ -440,9 +441,9 @@ class TermTables:
 
     def chunk(self, cells):
         """The tables ``VAL (rows, nc, nq)``, ``GRAD (rows, dim, nc, nq)`` of the distinct
-        bases and the dofs ``DOF (rows, nc)`` of every role on the elements ``cells``
-        (copies: a few MB per chunk)."""
-        nc = cells.stop - cells.start
+        bases and the dofs ``DOF (rows, nc)`` of every role on the elements ``cells`` (an
+        index array; copies, a few MB per chunk)."""
+        nc = len(cells)
         VAL = np.concatenate([np.broadcast_to(b.val, (b.nloc, nc, b.val.shape[2]))
                               if b.vstride == 0 else b.val[:, cells] for b in self.bases])
         GRAD = np.concatenate([b.grad[:, :, cells] for b in self.bases])
@@ -452,10 +453,11 @@ class TermTables:
 
 def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
     """Add the element blocks of the pairs ``[(test role, trial role, Entries, obase,
-    complete)]`` of one term on ``cells`` into ``data`` (numba): the local entry ``(e,
-    i, j)`` of a pair's block (``e`` counted in the chunk) goes to ``data[indptr[row] +
-    off[obase + (e nloc_t + i) nloc_r + j]]``; entries of absent dofs are left out
-    (``complete``: the pair has none)."""
+    complete)]`` of one term on the elements ``cells`` (an index array, the order of the
+    chunk's points in ``D``) into ``data`` (numba): the local entry ``(i, j)`` of element
+    ``e`` of a pair's block goes to ``data[indptr[row] + off[obase + (e nloc_t + i)
+    nloc_r + j]]``; entries of absent dofs are left out (``complete``: the pair has
+    none)."""
     if not pairs:
         return
     A, C, P = TT.A, TT.maxcomp, len(pairs)
@@ -474,7 +476,8 @@ def term_numba(TT: TermTables, pairs, D, dx, cells, indptr, off, data):
     VAL, GRAD, DOF = TT.chunk(cells)
     _compiled()["term"](VAL, GRAD, DOF, TT.rtab, TT.rdof, TT.nloc, TT.ncomp, TT.perm,
                         TT.start, TT.nfun, used, pt, pr, pobase, full, dmap, xbm, D,
-                        np.ascontiguousarray(dx[cells]), BATCH, indptr, off, data)
+                        np.ascontiguousarray(dx[cells]), np.asarray(cells, dtype=np.int64),
+                        BATCH, indptr, off, data)
 
 
 def pattern_numba(n, diagonal, blocks):

@@ -331,14 +331,6 @@ def elements(mesh):
     return P2V, P1
 
 
-def _local_order(mesh, els):
-    """The elements ``els`` sorted by their smallest vertex index (stable): elements that
-    share dofs come together, so the Jacobian's element blocks land on nearby rows of
-    the matrix (a mesh's own order can be as scattered as a random one: the 3D boxes
-    are numbered by tetrahedron type first). Only the order of summation changes."""
-    return els[np.argsort(mesh.t[:, els].min(axis=0), kind="stable")]
-
-
 def _compact(all_dofs, used):
     c = -np.ones(all_dofs, dtype=np.int64)
     used = np.unique(used)
@@ -408,7 +400,7 @@ class Discretization:
         subs = self.mesh.subdomains
         domains = []
         for k in self.subdomains:
-            els = _local_order(self.mesh, np.asarray(subs[k]))
+            els = np.asarray(subs[k])
             if owned is not None:
                 els = els[owned[els]]
             if els.size == 0:
