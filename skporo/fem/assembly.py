@@ -10,11 +10,14 @@ approximate. The sparsity pattern is fixed (reference mesh), found once, and eve
 Jacobian fills the same CSR data array.
 
 The element blocks are contracted from the pointwise derivatives and added into that
-array by an *engine* (:mod:`skporo.fem.blocks`): ``numba`` (compiled, the default when
-numba is installed), ``numpy`` (the same contraction in numpy), or ``reference`` (the
-per-slot projections and batched products this module used before issue #23, kept as
-the reference of the tests and for traces whose local functions are not one component
-each). All three give the same matrix to round-off.
+array by an *engine*: ``numba`` or ``numpy`` (:mod:`skporo.fem.blocks`: each local
+function only with its own component, the slots of a pair in one contraction, the blocks
+added through stored entry offsets; numba from :data:`NUMBA_MIN_ENTRIES` local entries
+on when it is installed), or ``reference`` (the per-slot projections and batched
+products of the code before issue #23, bit for bit; small problems, and traces whose
+local functions are not one component each). All give the same matrix to round-off
+(tested to 1e-12 per block: ``tests/test_assembly_fast.py``); at 3D n = 8 a Jacobian is
+4-6x faster (``benchmarks/bench_assembly.py``).
 """
 
 from __future__ import annotations
