@@ -572,8 +572,9 @@ CS_BATCH_POINTS = 1 << 13
 
 #: Quadrature points per chunk of a term with a compiled tangent under the numba and
 #: numpy engines: its derivative rows take 8 bytes per row and point (708 rows in 3D:
-#: 5.7 kB per point, 46 MB per chunk).
-FAST_CHUNK_POINTS = 1 << 13
+#: 5.7 kB per point, 23 MB per chunk; 4096 points measured 5-10 % faster than 8192 on
+#: the shared machine, the rows stay in cache between the kernel and the blocks).
+FAST_CHUNK_POINTS = 1 << 12
 
 
 def _chunks(ne, nq, points=None):
