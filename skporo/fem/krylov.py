@@ -78,7 +78,7 @@ from ..errors import LinearSolverError
 
 #: Momentum-block solvers and Schur-complement approximations (:class:`KrylovOptions`).
 MOMENTUM = ("amg", "lu")
-SCHUR = ("lumped", "selfp")
+SCHUR = ("harmonic", "lumped", "selfp")
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,7 @@ class KrylovOptions:
     restart: int = 100
     maxiter: int = 1000
     momentum: str = "amg"
-    schur: str = "lumped"
+    schur: str = "harmonic"
 
     def __post_init__(self):
         self.validate()
@@ -275,6 +275,109 @@ class _BlockSolver:
         return x
 
 
+class MassMoments:
+    """What the ``harmonic`` Schur approximation needs to split a momentum block's
+    diagonal into its mass part and the rest (:func:`mass_fraction`): per dof of the
+    block, its vector component and, per region (subdomain) ``k``, the moments of its
+    scalar shape function ``psi_i`` in the reference configuration,
+    ``integral[k, i] = int_k psi_i dX`` [m^d] (the row sum of a unit-density mass matrix)
+    and ``square[k, i] = int_k psi_i^2 dX`` (its diagonal).
+
+    :meth:`of_discretization` builds them for the ``u`` block and every ``v`` block from
+    the volume domains' quadrature (curved elements included)."""
+
+    def __init__(self, comps, integral, square):
+        self.comps = np.asarray(comps, dtype=int)
+        self.integral = np.atleast_2d(np.asarray(integral, dtype=float))
+        self.square = np.atleast_2d(np.asarray(square, dtype=float))
+
+    @staticmethod
+    def of_discretization(disc) -> dict:
+        """Block name -> :class:`MassMoments` for the momentum blocks of ``disc``."""
+        L = disc.layout
+        parts: dict = {}
+        for dom in disc.domains:
+            if dom.kind != "volume":
+                continue
+            for role, name in (("u", L.DISPLACEMENT), ("v", L.velocity(dom.name))):
+                tr = dom.traces[role]
+                d = tr.data
+                w = np.ascontiguousarray(np.broadcast_to(dom.dx, d.val_shape)).ravel()
+                sl = L.slice(name)
+                one, two = np.zeros(sl.stop - sl.start), np.zeros(sl.stop - sl.start)
+                ok = tr.gmap >= 0
+                one[tr.gmap[ok] - sl.start] = (d.value_op.T @ w)[ok]
+                two[tr.gmap[ok] - sl.start] = (d.value_op.multiply(d.value_op).T @ w)[ok]
+                parts.setdefault(name, []).append((one, two))
+        out = {}
+        for name, pp in parts.items():
+            g, _, comps = disc.doflocs(name)
+            order = np.argsort(g)
+            out[name] = MassMoments(comps[order], [a for a, _ in pp], [b for _, b in pp])
+        return out
+
+
+def mass_fraction(A, moments: MassMoments, fixed):
+    """The mass part's fraction ``theta`` of each diagonal entry of the momentum block
+    ``A`` (``fixed``: the block's identity rows), and the mass coefficients found.
+
+    The block is ``A = sum_k alpha_k M_k + K`` with ``M_k`` the unit-density mass matrix
+    of region ``k`` (``alpha_k``: inertia, ``rho c^2`` [kg/(m^3 s^2)] for ``u`` with the
+    BDF coefficient ``c`` [1/s]; inertia plus drag, ``rho_f phi_f c + gamma``, for ``v``)
+    and ``K`` the stiffness and viscosity, which annihilates the translations (every
+    term of ``K`` depends on the field through its gradient). So the row sums of ``A``
+    per component are ``sum_k alpha_k int_k psi_i``: ``alpha_k`` is their median ratio
+    over the rows of the region's interior (support in ``k`` only, no fixed neighbour,
+    ``int psi_i > int psi_i^2``: the P2 edge functions; a vertex function of a P2
+    triangle integrates to 0), and ``theta_i = sum_k alpha_k int_k psi_i^2 / A_ii``.
+    Measured on the paper case against the assembled inertia: equal to 1e-4.
+    A region without such rows takes the median over the rows that meet it; without
+    any, ``alpha_k = 0``.
+
+    Returns ``(theta (n,) in [0, 1], alpha (nregions,))``."""
+    A = sps.csr_matrix(A)
+    n = A.shape[0]
+    comps = moments.comps
+    rows = np.repeat(np.arange(n), np.diff(A.indptr))
+    same = comps[rows] == comps[A.indices]
+    rowsum = np.bincount(rows[same], weights=A.data[same], minlength=n)
+    isfix = np.zeros(n, dtype=bool)
+    isfix[fixed] = True
+    touch = np.zeros(n, dtype=bool)
+    np.logical_or.at(touch, rows, isfix[A.indices])   # the pattern keeps the fixed columns
+    one, two = moments.integral, moments.square
+    total = one.sum(axis=0)
+    tol = 1e-9 * max(float(np.abs(total).max()), 1e-300)
+    edge = ~touch & (total > two.sum(axis=0))
+    alpha = np.zeros(one.shape[0])
+    for k in range(one.shape[0]):
+        inside = edge & (np.abs(one[k] - total) <= tol)
+        if not inside.any():
+            inside = edge & (one[k] > 0)
+        if inside.any():
+            a = float(np.median(rowsum[inside] / total[inside]))
+            alpha[k] = a if math.isfinite(a) and a > 0 else 0.0
+    D = A.diagonal()
+    theta = np.clip((alpha @ two) / np.where(D > 0, D, np.inf), 0.0, 1.0)
+    theta[isfix] = 0.0
+    return theta, alpha
+
+
+#: Smallest and largest mass fraction the ``harmonic`` Schur approximation uses: the
+#: parts ``C (theta D)^{-1} B^T`` and ``C ((1 - theta) D)^{-1} B^T`` stay within 1e8 of
+#: the diagonal's ``C D^{-1} B^T`` (a factorization's backward error of 1e-8 relative).
+THETA_MIN = 1e-8
+
+#: While every fluid block's median mass fraction is at least this (Darcy drag and
+#: inertia dominate the viscosity at the element scale) the fluid part is the plain
+#: ``C_v D_v^{-1} B_v^T``, within ``1 / theta`` (2) of the harmonic form on every mode;
+#: otherwise (a Brinkman or Stokes fluid somewhere) it takes the harmonic form as the
+#: solid's, one part for all fluid blocks (measured on the viscous variant, n = 16: 24
+#: iterations plain, 21 harmonic at dt = 1e-3 s, 38 and 27 at 1e-2 s; one part per
+#: block: 26 and 29).
+FLUID_PLAIN_THETA = 0.5
+
+
 class _Schur:
     """The factorized Schur-complement approximation ``S`` (module docstring; it keeps
     the identity rows of constrained pressures as they are).
@@ -286,16 +389,26 @@ class _Schur:
     Schur complement on that mode by a large factor (measured 45 on the paper's case);
     ``E`` is then replaced by its ``E``-orthogonal projection off the constant,
     ``E - E 1 1^T E / (1^T E 1)`` (a rank-one update, applied by Sherman-Morrison).
+
+    ``"harmonic"``: each part ``C A_bb^{-1} B_b^T`` (solid: ``C = X``, the block
+    triangle's row; fluid: ``C_v``) as ``H = (S_m^{-1} + E_k^{-1})^{-1}`` with
+    ``S_m = C (theta D)^{-1} B^T`` (the mass part of the diagonal ``D``) and ``E_k =
+    diag(C ((1 - theta) D)^{-1} B^T)`` (its stiffness part, lumped), on the rows where
+    ``E_k`` is not zero. ``H`` is not sparse, but ``S = Z - S_rest - P^T H P`` is the
+    Schur complement of the sparse augmented matrix ``[[Z - S_rest - P^T E_k P,
+    P^T E_k], [-E_k P, E_k + S_m]]`` (one more unknown per such row: ``a = (E_k +
+    S_m)^{-1} E_k z``, ``H z = E_k (z - a)``), which is factorized instead. ``H 1 = 0``
+    where ``S_m 1 = 0``: the constant pressure needs no deflation.
     """
 
-    def __init__(self, K, blocks, mom, con, kind, isdec):
+    def __init__(self, K, blocks, mom, con, kind, isdec, theta=None):
         def cat(names):
             return np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop)
                                    for nm in names])
 
-        iu = cat([nm for nm in mom if nm.split(":")[0] == "u"])
-        iv = cat([nm for nm in mom if nm.split(":")[0] == "v"])
-        ic = cat(con)
+        umom = [nm for nm in mom if nm.split(":")[0] == "u"]
+        vmom = [nm for nm in mom if nm.split(":")[0] == "v"]
+        iu, iv, ic = cat(umom), cat(vmom), cat(con)
         D = K.diagonal()
         Du, Dv = sps.diags(1.0 / D[iu]), sps.diags(1.0 / D[iv])
         Kc = _drop_zeros(K[ic])
@@ -304,8 +417,20 @@ class _Schur:
         But, Bvt = Kcol[iu], Kcol[iv]
         Z = Kc[:, ic]
         self.u = None
+        self.m = ic.size
+        self.harmonic_rows = 0
         if kind == "selfp":
             S = Z - Cu @ Du @ But - Cv @ Dv @ Bvt
+        elif kind == "harmonic":
+            X = _drop_zeros(Cu - Cv @ Dv @ _drop_zeros(K[iv][:, iu]))
+            parts = [(X, But, D[iu], np.concatenate([theta[nm] for nm in umom]))]
+            if any(np.median(theta[nm][~isdec[blocks[nm]]]) < FLUID_PLAIN_THETA
+                   for nm in vmom if (~isdec[blocks[nm]]).any()):
+                parts.append((Cv, Bvt, D[iv], np.concatenate([theta[nm] for nm in vmom])))
+                rest = Z
+            else:
+                rest = Z - Cv @ Dv @ Bvt
+            S = self._augmented(rest, parts)
         else:
             Gu = Du @ But
             X = Cu - Cv @ Dv @ _drop_zeros(K[iv][:, iu])
@@ -319,13 +444,40 @@ class _Schur:
             kernel = np.abs(But @ c).sum() <= 1e-12 * (abs(But) @ c).sum()
             if kernel and c.any() and alpha != 0.0 and np.isfinite(alpha):
                 self.u, self.alpha = u, alpha
+        self.size = S.shape[0]
         self.lu = spla.splu(sps.csc_matrix(S), permc_spec="COLAMD")
         if self.u is not None:
             self.s = self.lu.solve(self.u)
             self.den = self.alpha + float(self.u @ self.s)
 
+    def _augmented(self, rest, parts):
+        """The augmented matrix of the ``harmonic`` form (class docstring): ``rest``
+        (``Z`` minus the parts taken whole) and per part ``(C, B^T, D, theta)``."""
+        m = self.m
+        top, cols, lower = [rest], [], []
+        for C, Bt, d, th in parts:
+            th = np.clip(th, THETA_MIN, 1.0 - THETA_MIN)
+            Sm = C @ sps.diags(1.0 / (th * d)) @ Bt
+            Gk = (sps.diags(1.0 / ((1.0 - th) * d)) @ Bt).T.tocsr()
+            E = np.asarray(_drop_zeros(C).multiply(Gk).sum(axis=1)).ravel()
+            J = np.nonzero(E != 0)[0]
+            P = sps.csr_matrix((np.ones(J.size), (np.arange(J.size), J)), shape=(J.size, m))
+            EJ = sps.diags(E[J])
+            top.append(-(P.T @ EJ @ P))
+            cols.append(P.T @ EJ)
+            lower.append((-(EJ @ P), EJ + P @ Sm @ P.T))
+            self.harmonic_rows += J.size
+        k = len(parts)
+        grid = [[sum(top[1:], top[0])] + cols]
+        for i, (left, diag) in enumerate(lower):
+            grid.append([left] + [diag if j == i else None for j in range(k)])
+        return sps.bmat(grid, format="csc")
+
     def solve(self, r):
-        w = self.lu.solve(r)
+        if self.size > self.m:
+            w = self.lu.solve(np.concatenate([r, np.zeros(self.size - self.m)]))[:self.m]
+        else:
+            w = self.lu.solve(r)
         if self.u is not None:
             w -= self.s * (float(self.u @ w) / self.den)
         return w
@@ -344,9 +496,19 @@ class BlockPreconditioner:
         Momentum block name -> ``(modes (n_block, k), dim)``: near-nullspace and nodal
         block size.
     options : KrylovOptions
+    mass : dict, optional
+        Momentum block name -> :class:`MassMoments` (the ``harmonic`` Schur
+        approximation needs them).
+
+    Attributes
+    ----------
+    theta, alpha : dict
+        Per momentum block (``harmonic`` only): the mass fraction of each diagonal entry
+        and the mass coefficients per region found (:func:`mass_fraction`).
     """
 
-    def __init__(self, K, blocks: dict, modes: dict, options: KrylovOptions):
+    def __init__(self, K, blocks: dict, modes: dict, options: KrylovOptions,
+                 mass: dict | None = None):
         K = sps.csr_matrix(K)
         n = K.shape[0]
         diag = K.diagonal()
@@ -382,7 +544,18 @@ class BlockPreconditioner:
             prev = np.concatenate([prev, idx[nm]])
         self.local_dec = {nm: np.nonzero(isdec[blocks[nm]])[0] for nm in mom}
         self.Bt = _drop_zeros(K[im][:, ic]) if ic.size else None
-        self.schur = _Schur(K, blocks, mom, con, options.schur, isdec) if ic.size else None
+        self.theta, self.alpha = {}, {}
+        if options.schur == "harmonic" and ic.size:
+            missing = [nm for nm in mom if mass is None or nm not in mass]
+            if missing:
+                raise ValueError(f"Schur approximation 'harmonic' needs the mass moments of "
+                                 f"the blocks {', '.join(missing)} (Krylov.from_discretization "
+                                 "builds them)")
+            for nm in mom:
+                self.theta[nm], self.alpha[nm] = mass_fraction(
+                    K[blocks[nm], blocks[nm]], mass[nm], self.local_dec[nm])
+        self.schur = (_Schur(K, blocks, mom, con, options.schur, isdec, self.theta)
+                      if ic.size else None)
 
     def apply(self, r):
         """``P^{-1} r`` (unscaled unknowns and rows)."""
@@ -423,6 +596,9 @@ class Krylov:
         Momentum block name -> ``(near-nullspace (n_block, k), dim)``
         (:meth:`from_discretization` builds them).
     options : KrylovOptions, optional
+    mass : dict, optional
+        Momentum block name -> :class:`MassMoments` (needed by ``schur="harmonic"``, the
+        default; :meth:`from_discretization` builds them).
     debug : bool
         Every solve to :attr:`KrylovOptions.rtol` whatever ``rtol`` it is given, and its
         residual checked (``RuntimeError`` above 1e-8 relative, as the direct solvers').
@@ -442,8 +618,9 @@ class Krylov:
     name = "krylov"
 
     def __init__(self, blocks: dict, modes: dict, options: KrylovOptions | None = None,
-                 debug: bool = False):
+                 debug: bool = False, mass: dict | None = None):
         self.blocks, self.modes = dict(blocks), dict(modes)
+        self.mass = None if mass is None else dict(mass)
         self.options = KrylovOptions() if options is None else options
         self.debug = debug
         self.builds = self.solves = self.iterations = self.last_iterations = 0
@@ -478,7 +655,7 @@ class Krylov:
             B = (rigid_body_modes(locs, comps, dim) if kind == "u"
                  else constant_modes(comps, dim))
             modes[nm] = (B, dim if nodal else 1)
-        return cls(blocks, modes, options, debug)
+        return cls(blocks, modes, options, debug, MassMoments.of_discretization(disc))
 
     def factor(self, A, overwrite: bool = False):
         """Build the preconditioner of ``A`` and keep ``A`` for the products (CSR;
@@ -486,7 +663,7 @@ class Krylov:
         t0 = time.perf_counter()
         A = sps.csr_matrix(A) if overwrite else sps.csr_matrix(A, copy=True)
         self.release_factor()
-        self.prec = BlockPreconditioner(A, self.blocks, self.modes, self.options)
+        self.prec = BlockPreconditioner(A, self.blocks, self.modes, self.options, self.mass)
         a = np.abs(A.data)
         rmax = np.maximum.reduceat(a, A.indptr[:-1]) if A.nnz else np.zeros(A.shape[0])
         rmax[np.diff(A.indptr) == 0] = 1.0
