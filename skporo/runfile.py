@@ -37,6 +37,8 @@ Tables (``?`` = optional)::
                                   dt_max?, max_order?, error_fields?, error_per?,
                                   newton_rtol?, newton_xtol?, max_iter?, linear_solver?,
                                   linear_rtol?, retry?
+    [time.krylov]?                schur?, momentum?, restart?, maxiter?, rtol? (with
+                                  linear_solver = "krylov": KrylovOptions)
     [output]?                     directory?, series? = true, fields?, times?, initial? = true
     [[output.points]]?            name, at = [X, Y] or [[X, Y], ...], fields?
     [[output.lines]]?             name, from, to, n? = 101, fields?
@@ -151,7 +153,12 @@ TIME_KEYS = {"dt": "positive", "t_end": "positive", "order": "int", "adaptive": 
              "rtol": "positive", "atol": "atol", "dt_min": "positive", "dt_max": "positive",
              "max_order": "int", "error_fields": "error_fields", "error_per": "error_per",
              "newton_rtol": "positive", "newton_xtol": "nonnegative", "max_iter": "int",
-             "linear_solver": "linear_solver", "linear_rtol": "nonnegative", "retry": "bool"}
+             "linear_solver": "linear_solver", "linear_rtol": "nonnegative", "retry": "bool",
+             "krylov": "krylov"}
+#: ``[time.krylov]`` key -> kind of value: the :class:`~skporo.fem.krylov.KrylovOptions`
+#: of ``linear_solver = "krylov"``.
+KRYLOV_KEYS = {"schur": "string", "momentum": "string", "restart": "int", "maxiter": "int",
+               "rtol": "positive"}
 #: ``[time]`` keys used only with ``adaptive = true`` / only without it (refused otherwise:
 #: a setting is never silently ignored).
 ADAPTIVE_ONLY = ("rtol", "atol", "dt_max", "max_order", "error_fields", "error_per")
@@ -974,8 +981,31 @@ def parse_time(r: _Reader, d) -> dict:
             from .fem.linsolve import SOLVERS
 
             kw[k] = r.string(v, t, k, SOLVERS)
+        elif kind == "krylov":
+            kw[k] = parse_krylov(r, tm)
     check_time_mode(r, tm, kw.get("adaptive", False))
     return kw
+
+
+def parse_krylov(r: _Reader, tm):
+    """``[time.krylov]`` -> :class:`~skporo.fem.krylov.KrylovOptions` (its checks,
+    naming the key)."""
+    from .fem.krylov import MOMENTUM, SCHUR, KrylovOptions
+
+    t = "[time.krylov]"
+    kr = r.table(tm, t, "krylov")
+    r.keys(kr, t, tuple(KRYLOV_KEYS))
+    choices = {"schur": SCHUR, "momentum": MOMENTUM}
+    kw = {}
+    for k, v in kr.items():
+        kind = KRYLOV_KEYS[k]
+        if kind == "string":
+            kw[k] = r.string(v, t, k, choices[k])
+        elif kind == "int":
+            kw[k] = r.integer(v, t, k, lo=1)
+        else:
+            kw[k] = r.number(v, t, k, 0.0, True, 1.0, True)
+    return KrylovOptions(**kw)
 
 
 def check_time_mode(r: _Reader, tm, adaptive) -> None:

@@ -18,15 +18,15 @@ from skporo.fem.linsolve import SOLVERS, make_solver
 ROOT = Path(__file__).parents[1]
 
 
-def _system(case, n):
+def _system(case, n, dt=1e-3):
     """``(solver, K, b)``: the Jacobian (constraints as identity rows) of ``case`` at ``n``
-    divisions at the state after one BDF1 step of 1e-3 s, and Newton's right-hand side
-    there (zero at the fixed dofs, as Newton passes it)."""
+    divisions at the state after one BDF1 step of ``dt`` [s] (default 1e-3), and Newton's
+    right-hand side there (zero at the fixed dofs, as Newton passes it)."""
     from skporo.solver import Solver, SolverOptions
     from skporo.studies.verification import problem
 
     solver = Solver(problem(case, n))
-    res = solver.run(SolverOptions(dt=1e-3, t_end=1e-3, linear_solver="superlu"))
+    res = solver.run(SolverOptions(dt=dt, t_end=dt, linear_solver="superlu"))
     R, K = solver.jacobian(res.states[-1], constrained=True)
     b = -R
     b[solver.fixed] = 0.0
@@ -78,8 +78,8 @@ def test_krylov_reaches_the_direct_solution(which, n, paper_case, two_cubes):
     assert max(_block_errors(L, xl, ref).values()) > 1e-10
 
 
-def _iterations(case, n, rtol=1e-6):
-    solver, K, b = _system(case, n)
+def _iterations(case, n, rtol=1e-6, dt=1e-3):
+    solver, K, b = _system(case, n, dt)
     kr = make_solver("krylov", disc=solver.disc)
     kr.factor(K)
     kr.solve(b, rtol=rtol)
@@ -99,6 +99,20 @@ def test_iterations_bounded_in_h(paper_case, coarse_iterations):
     it16 = _iterations(paper_case, 16)
     assert coarse_iterations <= 60 and it16 <= 1.5 * coarse_iterations, \
         (coarse_iterations, it16)
+
+
+def test_iterations_bounded_in_dt(paper_case):
+    """Paper case, n = 8, FGMRES iterations to 1e-6 on Newton's first right-hand side
+    after one step of dt = 1e-5 s and of 1e-2 s: within 1.5x of each other (tighter
+    than the issue's 2x spread goal, so that the lumped form fails it clearly). At
+    1e-5 s inertia dominates the solid block at the element scale and the solid part of
+    the Schur complement is a pressure Laplacian, at 1e-2 s the stiffness does and it is
+    a pressure mass matrix: the lumped diagonal alone took 51 and 25 iterations, the
+    default ``harmonic`` form, which has both, 20 and 25."""
+    small = _iterations(paper_case, 8, dt=1e-5)
+    large = _iterations(paper_case, 8, dt=1e-2)
+    assert max(small, large) <= 1.5 * min(small, large) and max(small, large) <= 60, \
+        (small, large)
 
 
 @pytest.mark.slow
@@ -228,3 +242,51 @@ def test_bench_krylov_quick(tmp_path):
     lv = d["levels"][0]
     assert lv["iterations"] and all(0 < i < 100 for i in lv["iterations"])
     assert lv["krylov_solve_s"] > 0 and lv["direct_solve_s"] > 0
+
+
+def test_solver_options_pass_krylov_settings(paper_case):
+    """``SolverOptions.krylov`` reaches the solver of a run; it is checked with the other
+    options (a ``KrylovOptions`` or None, valid, and only with ``linear_solver =
+    "krylov"``), each refusal naming the option."""
+    from skporo.solver import Solver, SolverOptions
+    from skporo.studies.verification import problem
+
+    k = KrylovOptions(schur="selfp", restart=30)
+    solver = Solver(problem(paper_case, 4))
+    solver.run(SolverOptions(dt=1e-3, t_end=1e-3, linear_solver="krylov", krylov=k))
+    assert solver.nonlinear.linear.options == k
+    assert SolverOptions().krylov is None
+    with pytest.raises(ValueError, match=r"SolverOptions.krylov: not used by linear_solver "
+                       r"= 'superlu'; set linear_solver = 'krylov' or drop it"):
+        SolverOptions(t_end=1e-3, linear_solver="superlu", krylov=k).validate()
+    with pytest.raises(ValueError, match=r"SolverOptions.krylov = 'selfp': expected a "
+                       "KrylovOptions"):
+        SolverOptions(t_end=1e-3, linear_solver="krylov", krylov="selfp").validate()
+    bad = KrylovOptions()
+    object.__setattr__(bad, "restart", 0)          # past __post_init__'s check
+    with pytest.raises(ValueError, match=r"SolverOptions.krylov: KrylovOptions.restart = 0"):
+        SolverOptions(t_end=1e-3, linear_solver="krylov", krylov=bad).validate()
+
+
+@pytest.mark.parametrize("table, match", [
+    ({"schur": "lumped", "restart": 50}, None),
+    ({"schur": "exact"}, r"\[time.krylov\] schur: 'exact' is not one of"),
+    ({"restart": 0}, r"\[time.krylov\] restart: expected an integer >= 1, got 0"),
+    ({"rtol": 2.0}, r"\[time.krylov\] rtol: expected"),
+    ({"precond": "amg"}, r"\[time.krylov\] precond: unknown key"),
+])
+def test_run_file_krylov_table(tmp_path, table, match):
+    """``[time.krylov]`` in a run file gives ``SolverOptions.krylov``; a bad key or value
+    is a ``RunFileError`` naming ``[time.krylov]`` and the key, and the table without
+    ``linear_solver = "krylov"`` one naming ``[time] krylov``."""
+    from skporo.runfile import RunFileError, load_run
+
+    example = ROOT / "skporo" / "examples" / "own_problem.toml"
+    over = {"mesh.n": 2, "time.linear_solver": "krylov", "time.krylov": table}
+    if match is None:
+        run = load_run(example, output=tmp_path, overrides=over)
+        assert run.options.krylov == KrylovOptions(**table)
+        over["time.linear_solver"] = "superlu"
+        match = r"\[time\] krylov: SolverOptions.krylov: not used by linear_solver"
+    with pytest.raises(RunFileError, match=match):
+        load_run(example, output=tmp_path, overrides=over)

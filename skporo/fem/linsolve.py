@@ -411,19 +411,20 @@ MIXED_MIN_DOFS = 200_000
 
 
 def make_solver(name: str = "auto", debug: bool = False, size: int | None = None,
-                disc=None):
+                disc=None, krylov=None):
     """A linear solver by name: ``auto`` (with MKL: :class:`MixedPardiso` for systems of
     ``size >=`` :data:`MIXED_MIN_DOFS` unknowns, :class:`Pardiso` otherwise; without
     MKL: SuperLU), ``pardiso``, ``pardiso-mixed``, ``superlu`` or ``krylov`` (FGMRES
     with a block preconditioner built on the block layout of ``disc``, a
     :class:`~skporo.fem.discretization.Discretization`: :mod:`skporo.fem.krylov`);
-    ``debug`` checks every solution's residual."""
+    ``debug`` checks every solution's residual; ``krylov``: the
+    :class:`~skporo.fem.krylov.KrylovOptions` of ``krylov`` (None: the defaults)."""
     if name == "krylov":
         from .krylov import Krylov
 
         if disc is None:
             raise ValueError("linear solver 'krylov' needs the discretization (disc=...)")
-        return Krylov.from_discretization(disc, debug=debug)
+        return Krylov.from_discretization(disc, options=krylov, debug=debug)
     if name == "auto":
         try:
             if size is not None and size >= MIXED_MIN_DOFS:

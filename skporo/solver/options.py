@@ -6,6 +6,7 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, field
 
+from ..fem.krylov import KrylovOptions
 from ..fem.linsolve import SOLVERS
 from .bdf import BDF, MAX_ORDER
 
@@ -88,6 +89,12 @@ class SolverOptions:
         ``pardiso`` or the ``petsc`` backend is refused. ``0``: every solve refined to
         double precision (``krylov``: to a relative residual of 1e-10). None (default):
         :data:`LINEAR_RTOL` (:attr:`linear_forcing`).
+    krylov : KrylovOptions or None
+        Settings of ``linear_solver = "krylov"``
+        (:class:`skporo.fem.krylov.KrylovOptions`: Schur-complement approximation
+        ``schur``, ``momentum`` block solver, FGMRES ``restart`` and ``maxiter``, and the
+        tight ``rtol`` of ``linear_rtol = 0``); None: its defaults. Refused with any
+        other solver or the petsc backend (never silently unused).
     backend : str
         ``serial`` (one process), ``petsc`` (the Jacobian and its solve distributed over
         the MPI ranks, :mod:`skporo.parallel`; MUMPS unless ``PETSC_OPTIONS`` says
@@ -193,6 +200,7 @@ class SolverOptions:
     max_iter: int = 12
     linear_solver: str = "auto"
     linear_rtol: float | None = None
+    krylov: KrylovOptions | None = None
     backend: str = "auto"
     progress: bool = False
     output_times: tuple = ()
@@ -287,6 +295,7 @@ class SolverOptions:
         if self.linear_solver not in SOLVERS:
             raise ValueError(f"SolverOptions.linear_solver = {self.linear_solver!r}: use "
                              f"{', '.join(SOLVERS)}")
+        self._validate_krylov()
         if self.linear_rtol is None:
             return
         if resolve_backend(self.backend) == "petsc":
@@ -298,6 +307,29 @@ class SolverOptions:
                              "round-off); only 'pardiso-mixed' (or 'auto', where it picks "
                              "it) and 'krylov' use it: drop linear_rtol or change the "
                              "solver")
+
+    def _validate_krylov(self):
+        """``krylov``: None or a valid :class:`~skporo.fem.krylov.KrylovOptions`, given
+        only where the Krylov solver runs."""
+        from ..parallel.mpi import resolve_backend
+
+        k = self.krylov
+        if k is None:
+            return
+        if not isinstance(k, KrylovOptions):
+            raise ValueError(f"SolverOptions.krylov = {k!r}: expected a KrylovOptions "
+                             "(skporo.fem.krylov) or None")
+        try:
+            k.validate()
+        except ValueError as exc:
+            raise ValueError(f"SolverOptions.krylov: {exc}") from None
+        if self.linear_solver != "krylov":
+            raise ValueError(f"SolverOptions.krylov: not used by linear_solver = "
+                             f"{self.linear_solver!r}; set linear_solver = 'krylov' or drop "
+                             "it")
+        if resolve_backend(self.backend) == "petsc":
+            raise ValueError("SolverOptions.krylov: not used by the petsc backend (its "
+                             "solver comes from PETSC_OPTIONS); drop it")
 
     def _validate_time_steps(self):
         if self.adaptive:

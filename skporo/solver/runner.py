@@ -127,7 +127,7 @@ class Solver:
 
             return PetscSolver(self.dist, debug=opts.check_solves)
         return make_solver(opts.linear_solver, debug=opts.check_solves, size=self.layout.size,
-                           disc=self.disc)
+                           disc=self.disc, krylov=opts.krylov)
 
     # -- the discrete equations ---------------------------------------------------------
     def residual(self, x, level: bdf.TimeLevel | None = None):
