@@ -129,10 +129,16 @@ class KrylovOptions:
                              f"approximation (use {', '.join(SCHUR)})")
 
 
-def fgmres(matvec, prec, b, rtol: float, restart: int, maxiter: int):
+def fgmres(matvec, prec, b, rtol: float, restart: int, maxiter: int,
+           flexible: bool = True):
     """Flexible GMRES (Saad 1993) from ``x = 0``: right-preconditioned by ``prec`` (which
     may change from one iteration to the next), Gram-Schmidt orthogonalization repeated
     once (CGS2), the true residual recomputed at every restart and at the end.
+    ``flexible=False``: ``prec`` is a fixed linear map, and the preconditioned vectors
+    are not kept (half the work arrays: ``(iterations + 1) n`` numbers instead of ``(2
+    iterations + 1) n``); each cycle's update is ``prec`` of the combination of the
+    Krylov vectors, one more application per restart cycle (the same iterates in exact
+    arithmetic).
 
     Returns ``(x, iterations, relative residual |b - A x|_2 / |b|_2)``; stops at
     ``rtol`` or after ``maxiter`` iterations, whichever comes first (the caller checks).
@@ -147,7 +153,7 @@ def fgmres(matvec, prec, b, rtol: float, restart: int, maxiter: int):
     while beta > goal and its < maxiter:
         m = min(restart, maxiter - its)
         V = np.empty((m + 1, n))
-        Z = np.empty((m, n))
+        Z = np.empty((m, n)) if flexible else None
         H = np.zeros((m + 1, m))
         cs, sn = np.zeros(m), np.zeros(m)
         g = np.zeros(m + 1)
@@ -155,8 +161,11 @@ def fgmres(matvec, prec, b, rtol: float, restart: int, maxiter: int):
         V[0] = r / beta
         k = 0
         for j in range(m):
-            Z[j] = prec(V[j])
-            w = matvec(Z[j])
+            zj = prec(V[j])
+            if flexible:
+                Z[j] = zj
+            w = matvec(zj)
+            del zj
             for _ in range(2):
                 h = V[:j + 1] @ w
                 w -= h @ V[:j + 1]
@@ -179,7 +188,8 @@ def fgmres(matvec, prec, b, rtol: float, restart: int, maxiter: int):
         if k == 0:
             break
         y = _back_substitute(H[:k, :k], g[:k])
-        x += y @ Z[:k]
+        x += y @ Z[:k] if flexible else prec(y @ V[:k])
+        V = Z = None
         r = b - matvec(x)
         new = float(np.linalg.norm(r))
         if not new < beta:                           # stagnation (or not finite)
@@ -275,18 +285,48 @@ class _BlockSolver:
         return x
 
 
+def _node_coupling(K, blocks, umom, vmom, nodes):
+    """The coupling ``A_vu`` of the fluid rows to ``u`` (rows: the ``v`` blocks in
+    ``vmom`` order, columns: the ``u`` block), kept at the same node only where ``nodes``
+    (``v`` block name -> the ``u``-block index of each dof, or None) has every block:
+    with ``A_vv`` and ``A_vu`` mass matrices of one basis (Darcy drag, the fluid's
+    inertia), ``A_vv^{-1} A_vu`` is about ``diag(A_vv)^{-1}`` times the same-node
+    entries, and ``X`` keeps the stencil of ``C_u`` (measured on the paper's case,
+    n = 16: the same iteration counts as the whole ``A_vu``, 22 % less fill in the Schur
+    factors)."""
+    (u,) = umom
+    su = blocks[u]
+    if nodes is None or any(nodes.get(nm) is None for nm in vmom):
+        iv = np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop) for nm in vmom])
+        return _drop_zeros(K[iv][:, su])
+    rows, cols, vals, off = [], [], [], 0
+    for nm in vmom:
+        sv, nd = blocks[nm], nodes[nm]
+        Kv = K[sv]
+        vals.append(np.asarray(Kv[np.arange(nd.size), su.start + nd]).ravel())
+        rows.append(off + np.arange(nd.size))
+        cols.append(nd)
+        off += nd.size
+    nu = su.stop - su.start
+    M = sps.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(off, nu))
+    return _drop_zeros(M)
+
+
 class MassMoments:
     """What the ``harmonic`` Schur approximation needs to split a momentum block's
     diagonal into its mass part and the rest (:func:`mass_fraction`): per dof of the
     block, its vector component and, per region (subdomain) ``k``, the moments of its
     scalar shape function ``psi_i`` in the reference configuration,
     ``integral[k, i] = int_k psi_i dX`` [m^d] (the row sum of a unit-density mass matrix)
-    and ``square[k, i] = int_k psi_i^2 dX`` (its diagonal).
+    and ``square[k, i] = int_k psi_i^2 dX`` (its diagonal); for a ``v`` block also
+    ``nodes[i]``, the index in the ``u`` block of the dof at the same node and component.
 
     :meth:`of_discretization` builds them for the ``u`` block and every ``v`` block from
     the volume domains' quadrature (curved elements included)."""
 
-    def __init__(self, comps, integral, square):
+    def __init__(self, comps, integral, square, nodes=None):
+        self.nodes = None if nodes is None else np.asarray(nodes, dtype=int)
         self.comps = np.asarray(comps, dtype=int)
         self.integral = np.atleast_2d(np.asarray(integral, dtype=float))
         self.square = np.atleast_2d(np.asarray(square, dtype=float))
@@ -313,7 +353,14 @@ class MassMoments:
         for name, pp in parts.items():
             g, _, comps = disc.doflocs(name)
             order = np.argsort(g)
-            out[name] = MassMoments(comps[order], [a for a, _ in pp], [b for _, b in pp])
+            f = L.fields[name]
+            nodes = None
+            if name != L.DISPLACEMENT:      # the u dof (full basis index) of each v dof
+                full = np.nonzero(f.compact >= 0)[0]
+                nodes = np.empty(full.size, dtype=int)
+                nodes[f.compact[full]] = full
+            out[name] = MassMoments(comps[order], [a for a, _ in pp], [b for _, b in pp],
+                                    nodes)
         return out
 
 
@@ -398,10 +445,13 @@ class _Schur:
     Schur complement of the sparse augmented matrix ``[[Z - S_rest - P^T E_k P,
     P^T E_k], [-E_k P, E_k + S_m]]`` (one more unknown per such row: ``a = (E_k +
     S_m)^{-1} E_k z``, ``H z = E_k (z - a)``), which is factorized instead. ``H 1 = 0``
-    where ``S_m 1 = 0``: the constant pressure needs no deflation.
+    where ``S_m 1 = 0``: the constant pressure needs no deflation. In ``X = C_u - C_v
+    D_v^{-1} A_vu`` the coupling ``A_vu`` (drag and the fluid's share of the solid
+    velocity, a mass matrix like ``A_vv``'s) is kept at the same node only, where
+    ``nodes`` (the ``u`` dof of each ``v`` dof) gives it (:func:`_node_coupling`).
     """
 
-    def __init__(self, K, blocks, mom, con, kind, isdec, theta=None):
+    def __init__(self, K, blocks, mom, con, kind, isdec, theta=None, nodes=None):
         def cat(names):
             return np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop)
                                    for nm in names])
@@ -422,7 +472,7 @@ class _Schur:
         if kind == "selfp":
             S = Z - Cu @ Du @ But - Cv @ Dv @ Bvt
         elif kind == "harmonic":
-            X = _drop_zeros(Cu - Cv @ Dv @ _drop_zeros(K[iv][:, iu]))
+            X = _drop_zeros(Cu - Cv @ Dv @ _node_coupling(K, blocks, umom, vmom, nodes))
             parts = [(X, But, D[iu], np.concatenate([theta[nm] for nm in umom]))]
             if any(np.median(theta[nm][~isdec[blocks[nm]]]) < FLUID_PLAIN_THETA
                    for nm in vmom if (~isdec[blocks[nm]]).any()):
@@ -445,7 +495,8 @@ class _Schur:
             if kernel and c.any() and alpha != 0.0 and np.isfinite(alpha):
                 self.u, self.alpha = u, alpha
         self.size = S.shape[0]
-        self.lu = spla.splu(sps.csc_matrix(S), permc_spec="COLAMD")
+        self.lu = spla.splu(sps.csc_matrix(S), permc_spec=(
+            "MMD_AT_PLUS_A" if kind == "harmonic" else "COLAMD"))
         if self.u is not None:
             self.s = self.lu.solve(self.u)
             self.den = self.alpha + float(self.u @ self.s)
@@ -516,71 +567,67 @@ class BlockPreconditioner:
         off = (K.data != 0) & (rows != K.indices)     # the pattern has explicit zeros
         self.decoupled = np.nonzero((np.bincount(rows[off], minlength=n) == 0)
                                     & (diag != 0))[0]
+        del rows, off
         self._dinv = 1.0 / diag[self.decoupled]
-        self._Kd = _drop_zeros(K[:, self.decoupled]) if self.decoupled.size else None
         mom = [nm for nm in blocks if nm.split(":")[0] in ("u", "v")]
         con = [nm for nm in blocks if nm.split(":")[0] in ("p", "iota")]
-        self.order = [blocks[nm] for nm in mom]     # u first (the layout's order)
-        idx = {nm: np.arange(blocks[nm].start, blocks[nm].stop) for nm in blocks}
-        im = np.concatenate([idx[nm] for nm in mom])
-        ic = np.concatenate([idx[nm] for nm in con]) if con else np.zeros(0, dtype=int)
-        self.im, self.ic = im, ic
+        self.ic = (np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop) for nm in con])
+                   if con else np.zeros(0, dtype=int))
         isdec = np.zeros(n, dtype=bool)
         isdec[self.decoupled] = True
-        self.mom = mom
-        self.blocks = blocks
+        self.mom, self.con, self.blocks = mom, con, blocks
+        self.local_dec = {nm: np.nonzero(isdec[blocks[nm]])[0] for nm in mom}
+        # the rows of each block: views of K's arrays (no copies), for the products
+        self.rows = {nm: _row_view(K, blocks[nm]) for nm in mom + con}
+        self.theta, self.alpha = {}, {}
+        harmonic = options.schur == "harmonic" and self.ic.size
+        if harmonic and (mass is None or any(nm not in mass for nm in mom)):
+            missing = [nm for nm in mom if mass is None or nm not in mass]
+            raise ValueError(f"Schur approximation 'harmonic' needs the mass moments of "
+                             f"the blocks {', '.join(missing)} (Krylov.from_discretization "
+                             "builds them)")
         self.solvers = {}
         for nm in mom:
             s = blocks[nm]
+            Kb = K[s, s]
+            if harmonic:
+                self.theta[nm], self.alpha[nm] = mass_fraction(Kb, mass[nm],
+                                                               self.local_dec[nm])
             B, dim = modes[nm]
-            self.solvers[nm] = _BlockSolver(_drop_zeros(K[s, s]), B, dim, options.momentum,
-                                            np.nonzero(isdec[s])[0])
-        # the Gauss-Seidel sweep's couplings of each momentum block to the ones before it
-        self.lower, prev = {}, np.zeros(0, dtype=int)
-        for nm in mom:
-            s = blocks[nm]
-            if prev.size:
-                self.lower[nm] = (prev, _drop_zeros(K[s][:, prev]))
-            prev = np.concatenate([prev, idx[nm]])
-        self.local_dec = {nm: np.nonzero(isdec[blocks[nm]])[0] for nm in mom}
-        self.Bt = _drop_zeros(K[im][:, ic]) if ic.size else None
-        self.theta, self.alpha = {}, {}
-        if options.schur == "harmonic" and ic.size:
-            missing = [nm for nm in mom if mass is None or nm not in mass]
-            if missing:
-                raise ValueError(f"Schur approximation 'harmonic' needs the mass moments of "
-                                 f"the blocks {', '.join(missing)} (Krylov.from_discretization "
-                                 "builds them)")
-            for nm in mom:
-                self.theta[nm], self.alpha[nm] = mass_fraction(
-                    K[blocks[nm], blocks[nm]], mass[nm], self.local_dec[nm])
-        self.schur = (_Schur(K, blocks, mom, con, options.schur, isdec, self.theta)
-                      if ic.size else None)
+            self.solvers[nm] = _BlockSolver(_drop_zeros(Kb), B, dim, options.momentum,
+                                            self.local_dec[nm])
+            del Kb
+        nodes = {nm: getattr((mass or {}).get(nm), "nodes", None) for nm in mom}
+        self.schur = (_Schur(K, blocks, mom, con, options.schur, isdec, self.theta, nodes)
+                      if self.ic.size else None)
 
     def apply(self, r):
-        """``P^{-1} r`` (unscaled unknowns and rows)."""
-        r = r.copy()
+        """``P^{-1} r`` (unscaled unknowns and rows): the identity rows exactly, then
+        ``S``, then the momentum blocks in order, each with the parts of ``z`` found so
+        far moved to its right-hand side (products with the block's rows of ``K``, the
+        block's own part of ``z`` still zero)."""
         z = np.zeros_like(r)
         if self.decoupled.size:
-            zd = self._dinv * r[self.decoupled]
-            r -= self._Kd @ zd
-            r[self.decoupled] = 0.0
+            z[self.decoupled] = self._dinv * r[self.decoupled]
         if self.schur is not None:
-            zc = self.schur.solve(r[self.ic])
-            z[self.ic] = zc
-            r[self.im] -= self.Bt @ zc
+            rc = np.concatenate([r[self.blocks[nm]] for nm in self.con])
+            if self.decoupled.size:
+                rc -= np.concatenate([self.rows[nm] @ z for nm in self.con])
+            z[self.ic] = self.schur.solve(rc)
         for nm in self.mom:
             s = self.blocks[nm]
-            rb = r[s]
-            if nm in self.lower:
-                prev, Kl = self.lower[nm]
-                rb = rb - Kl @ z[prev]
-            zb = self.solvers[nm].apply(rb)
-            zb[self.local_dec[nm]] = 0.0             # solved exactly below
+            zb = self.solvers[nm].apply(r[s] - self.rows[nm] @ z)
+            dec = self.local_dec[nm]
+            zb[dec] = z[s][dec]                     # solved exactly above
             z[s] = zb
-        if self.decoupled.size:
-            z[self.decoupled] = zd
         return z
+
+
+def _row_view(K, s):
+    """Rows ``s`` (a slice) of the CSR ``K`` sharing its arrays."""
+    a, b = K.indptr[s.start], K.indptr[s.stop]
+    return sps.csr_matrix((K.data[a:b], K.indices[a:b], K.indptr[s.start:s.stop + 1] - a),
+                          shape=(s.stop - s.start, K.shape[1]), copy=False)
 
 
 class Krylov:
@@ -689,14 +736,15 @@ class Krylov:
         goal = o.rtol if (rtol is None or rtol <= 0 or self.debug) else rtol
         A, r, prec = self.A, self.r, self.prec
         x, its, res = fgmres(lambda z: r * (A @ z), lambda v: prec.apply(v / r),
-                             r * np.asarray(b, dtype=float), goal, o.restart, o.maxiter)
+                             r * np.asarray(b, dtype=float), goal, o.restart, o.maxiter,
+                             flexible=False)
         self.solves += 1
         self.iterations += its
         self.last_iterations = its
         self.history.append(its)
         if not res <= goal:
             raise LinearSolverError(
-                f"linear solver 'krylov' (FGMRES, restart {o.restart}, {o.momentum}/"
+                f"linear solver 'krylov' (GMRES, restart {o.restart}, {o.momentum}/"
                 f"{o.schur} preconditioner) did not converge: relative residual "
                 f"{res:.2e} > {goal:.1e} after {its} iterations")
         if self.debug:   # as linsolve's debug check (not imported: no circle)
