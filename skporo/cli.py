@@ -530,7 +530,7 @@ def build_parser():
     s.add_argument("--solver", default="auto", choices=SOLVERS,
                    help="linear solver: auto (Pardiso; mixed precision from 2e5 unknowns), "
                    "pardiso, pardiso-mixed (single-precision factors), superlu, krylov "
-                   "(FGMRES, block preconditioner)")
+                   "(GMRES, block preconditioner)")
     s.add_argument("--diagonal", default="sw-ne", choices=("sw-ne", "nw-se"),
                    help="cell diagonals along (1, 1) (sw-ne, default) or (1, -1) (nw-se)")
     s.add_argument("--json", help="write levels, errors, rates and timings as JSON (after "

@@ -1,4 +1,4 @@
-"""The iterative linear solver (`skporo.fem.krylov`, ``linear_solver="krylov"``): FGMRES
+"""The iterative linear solver (`skporo.fem.krylov`, ``linear_solver="krylov"``): GMRES
 with the block preconditioner, on the engine's own Jacobians."""
 
 from __future__ import annotations
@@ -93,16 +93,17 @@ def coarse_iterations(paper_case):
 
 def test_iterations_bounded_in_h(paper_case, coarse_iterations):
     """Paper case, Newton's first right-hand side after one step, relative residual 1e-6:
-    FGMRES iterations at n = 16 at most 1.5x those at n = 8 (the issue's bounded-growth
+    GMRES iterations at n = 16 at most 1.5x those at n = 8 (the issue's bounded-growth
     goal; PETSc's ``selfp`` Schur approximation, ``schur="selfp"``, takes 34, 47, 52
-    iterations at n = 8, 16, 32 on these systems, the default lumped one 37, 39, 35)."""
+    iterations at n = 8, 16, 32 on these systems, the lumped one 37, 39, 35, the
+    default harmonic one 31, 32 at n = 8, 16)."""
     it16 = _iterations(paper_case, 16)
     assert coarse_iterations <= 60 and it16 <= 1.5 * coarse_iterations, \
         (coarse_iterations, it16)
 
 
 def test_iterations_bounded_in_dt(paper_case):
-    """Paper case, n = 8, FGMRES iterations to 1e-6 on Newton's first right-hand side
+    """Paper case, n = 8, GMRES iterations to 1e-6 on Newton's first right-hand side
     after one step of dt = 1e-5 s and of 1e-2 s: within 1.5x of each other (tighter
     than the issue's 2x spread goal, so that the lumped form fails it clearly). At
     1e-5 s inertia dominates the solid block at the element scale and the solid part of
@@ -188,7 +189,9 @@ def test_selectable_by_name(tmp_path):
 
 
 def test_fgmres_on_a_nonsymmetric_matrix():
-    """The bare FGMRES: the residual it reports is the true one, within ``rtol``."""
+    """The bare FGMRES: the residual it reports is the true one, within ``rtol``; the
+    non-flexible variant (``flexible=False``, the preconditioned vectors not kept, as
+    :class:`Krylov` runs it) takes the same iterations to the same solution."""
     import scipy.sparse as sps
 
     rng = np.random.default_rng(0)
@@ -199,6 +202,11 @@ def test_fgmres_on_a_nonsymmetric_matrix():
     true = np.linalg.norm(b - A @ x) / np.linalg.norm(b)
     assert res <= 1e-10 and true <= 1e-10 and its > 10     # restarted at least once
     assert fgmres(lambda z: A @ z, lambda v: v, np.zeros(200), 1e-10, 10, 5)[1] == 0
+    xr, itr, rr = fgmres(lambda z: A @ z, lambda v: d * v, b, 1e-10, 10, 300,
+                         flexible=False)
+    assert itr == its and rr <= 1e-10
+    assert np.linalg.norm(b - A @ xr) / np.linalg.norm(b) <= 1e-10
+    assert np.abs(xr - x).max() <= 1e-8 * np.abs(x).max()
 
 
 def test_newton_through_krylov_equals_the_lu_path(paper_case):

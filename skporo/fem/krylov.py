@@ -1,4 +1,4 @@
-"""An iterative linear solver: FGMRES with a block preconditioner built from the
+"""An iterative linear solver: GMRES with a block preconditioner built from the
 Jacobian's blocks (:class:`Krylov`, ``linear_solver="krylov"``).
 
 The unknowns split into *momentum* blocks (``u``, ``v:<subdomain>``) and *constraint*
@@ -19,48 +19,71 @@ with
   for ``u``, the constant vectors for ``v``) or an exact sparse LU (``momentum="lu"``,
   a reference).
 * ``S``: an approximation of the Schur complement ``S = -C A^{-1} B^T`` of the pressures
-  and multipliers, factorized exactly (SuperLU; it has one unknown per P1 pressure node
-  and interface node). ``schur="lumped"`` (the default) builds it from the same block
-  triangle with ``A``'s diagonal ``D``: with ``G_u = D_u^{-1} B_u^T``,
+  and multipliers, factorized exactly (SuperLU; one unknown per P1 pressure node and
+  interface node, and one more per pressure node in the default form). All three forms
+  start from the same block triangle with ``A``'s diagonal ``D``; the solid part's row
+  is ``X = C_u - C_v D_v^{-1} A_vu`` (the fluid dragged along with the solid).
 
-      S ~ diag(C_u G_u - C_v D_v^{-1} A_vu G_u) + C_v D_v^{-1} B_v^T,
+  - ``schur="harmonic"`` (the default) is robust in the step, the mesh and the
+    materials. The solid block is ``A_uu = alpha M + K_s`` (inertia ``alpha = rho c^2``
+    with the BDF coefficient ``c`` ~ ``1/dt``; stiffness and viscosity ``K_s``), and on a
+    pressure mode of wavenumber ``k`` its Schur part is ``1 / (alpha / k^2 + mu)``: a
+    Laplacian where inertia dominates (``alpha >> mu k^2``), a mass matrix where the
+    stiffness does. Its inverse is the sum of the two inverses (Cahouet and Chabard's
+    preconditioner for unsteady Stokes), so the form is the harmonic sum
+    ``H = (S_m^{-1} + E_k^{-1})^{-1}`` of the solid part built with the mass part of the
+    diagonal only, ``S_m = X (theta D_u)^{-1} B_u^T``, and the lumped diagonal of the
+    one with the rest, ``E_k = diag(X ((1 - theta) D_u)^{-1} B_u^T)``. ``theta``, the
+    mass fraction of each diagonal entry, is found from the matrix (:func:`mass_fraction`:
+    the stiffness annihilates translations, the mass does not). ``H`` is not sparse, but
+    ``S`` is the Schur complement of a sparse matrix of twice the size, which is what is
+    factorized (:class:`_Schur`). The fluid (Darcy) part ``C_v D_v^{-1} B_v^T`` is a
+    mixed-Darcy pressure Laplacian; where the fluid's viscosity is not small against its
+    drag and inertia at the element scale it takes the harmonic form too
+    (:data:`FLUID_PLAIN_THETA`).
+  - ``schur="lumped"``: the solid part lumped to its diagonal (``E`` with the whole
+    ``D_u``), spectrally equivalent to the pressure mass matrix weighted by
+    ``1 / (dt mu)`` as in the parameter-robust Biot and Stokes preconditioners, with a
+    rank-one deflation of the constant pressure, and the fluid part whole. Good where
+    the stiffness dominates the solid block at the element scale, weak at small steps.
+  - ``schur="selfp"``: PETSc's ``C D^{-1} B^T``. Good where inertia dominates; where
+    the stiffness does, ``B D^{-1} B^T`` is an ``h^2``-scaled Laplacian that
+    underestimates the mass matrix on smooth modes and the iterations grow with ``1/h``.
 
-  i.e. the solid (incompressibility) part lumped to its diagonal, which is spectrally
-  equivalent to the pressure mass matrix weighted by ``1 / (dt mu)`` as in the
-  parameter-robust Biot and Stokes preconditioners (its off-diagonal part,
-  ``B D^{-1} B^T``, is an ``h^2``-scaled Laplacian that underestimates the mass matrix on
-  smooth modes, so keeping it makes the iteration count grow with ``1/h``), and the fluid
-  (Darcy) part kept whole: a mixed-Darcy pressure Laplacian ``div (phi_f^2 / gamma) grad``
-  with the velocity mass lumped. ``schur="selfp"`` is PETSc's ``C D^{-1} B^T``, kept
-  for comparison. Measured on the paper's case (dt = 1e-3 s) against the exact ``S``:
-  the smallest eigenvalue of ``S^{-1} S~`` is 0.047 and 0.017 at n = 8 and 16 with
-  ``selfp`` (it falls 2.7x per refinement), 0.21 and 0.17 lumped; FGMRES iterations to
-  1e-6 on Newton's first right-hand side after one step are 34, 47, 52 (n = 8, 16, 32)
-  with ``selfp`` and 37, 39, 35 lumped (30, 39, 46 and 35, 36, 31 with exact LU
-  momentum blocks: the AMG V-cycles cost 2 to 6 iterations).
-  Where the lumped form is weak: small steps. The solid block is then dominated by the
-  inertia ``rho / dt^2`` at the element scale (``rho h^2 / dt^2 >> mu``), its Schur
-  part becomes a pressure Laplacian (as the Darcy part is) that a diagonal misses, and
-  ``selfp`` is the better one (n = 16: 81 iterations lumped against 16 ``selfp`` at
-  dt = 1e-5 s, 80 against 26 at 1e-4 s, 36 against 45 at 1e-3 s, 22 against 26 at
-  1e-2 s). A form robust in both regimes (the solid part's inverse as the sum of a mass
-  and a Laplacian inverse, as for Brinkman flow) is not built yet.
+  Measured on the paper's case (Newton's first right-hand side after one BDF1 step,
+  GMRES to 1e-6; ``benchmarks/bench_krylov.py --sweep`` has whole runs), iterations
+  lumped / selfp / harmonic:
+
+  ==========  ============  ============  ============  ============
+  n           dt = 1e-5 s   1e-4 s        1e-3 s        1e-2 s
+  ==========  ============  ============  ============  ============
+  8           54 / 18 / 22  55 / 19 / 24  34 / 34 / 31  23 / 25 / 23
+  16          92 / 19 / 22  89 / 28 / 25  33 / 44 / 30  20 / 25 / 20
+  32          157 / 17 / 20 104 / 50 / 30 29 / 48 / 28  20 / 26 / 21
+  ==========  ============  ============  ============  ============
+
+  and the eigenvalues of ``S~^{-1} S`` (exact ``S`` from the whole momentum block) at
+  n = 16 lie in [0.006, 2.2] lumped at dt = 1e-5 s, [0.81, 72] selfp at 1e-3 s, and in
+  [0.23, 6.7] harmonic at every step from 1e-5 to 1e-2 s.
 
 Dofs whose row has only a diagonal entry (the constraints' identity rows) are solved
 exactly (``z = r / K_ii``) and left out of the blocks' work.
 
-The outer iteration is flexible GMRES (:func:`fgmres`) on the row-equilibrated system: a
-solve with ``rtol`` stops at ``|D_r (b - K x)|_2 <= rtol |D_r b|_2`` (``D_r``: each
-row scaled by its largest entry, as the direct solvers equilibrate, so the unknowns' units
-do not weight the norm), and with ``rtol=None`` at :attr:`KrylovOptions.rtol` (tight:
-a solution as good as a direct solve's for Newton). A solve that does not get there
-raises :class:`~skporo.errors.LinearSolverError` naming the iterations and the residual
-reached: never an inexact increment in silence.
+The outer iteration is GMRES (:func:`fgmres`, right-preconditioned; the preconditioner
+is a fixed linear map, so the preconditioned vectors are not kept) on the
+row-equilibrated system: a solve with ``rtol`` stops at ``|D_r (b - K x)|_2 <= rtol
+|D_r b|_2`` (``D_r``: each row scaled by its largest entry, as the direct solvers
+equilibrate, so the unknowns' units do not weight the norm), and with ``rtol=None`` at
+:attr:`KrylovOptions.rtol` (tight: a solution as good as a direct solve's for Newton). A
+solve that does not get there raises :class:`~skporo.errors.LinearSolverError` naming
+the iterations and the residual reached: never an inexact increment in silence.
 
 Like the direct solvers' factors, the preconditioner is built by :meth:`Krylov.factor`
 and kept until the next one, so Newton's lag policy (:class:`skporo.solver.newton.Newton`)
 decides when the AMG hierarchies and the Schur factorization are rebuilt; between builds
-every solve is with the matrix of the last build, as a lagged factorization's is.
+every solve is with the matrix of the last build, as a lagged factorization's is. The
+preconditioner keeps no copy of the matrix's blocks besides the AMG hierarchies (its
+products use views of the matrix's rows).
 """
 
 from __future__ import annotations
@@ -91,15 +114,16 @@ class KrylovOptions:
         Relative residual [-] of a solve that is not given one (``solve(b)``): tight, so
         that the increment is as good as a direct solve's.
     restart : int
-        FGMRES restart length (Krylov vectors kept).
+        GMRES restart length (Krylov vectors kept).
     maxiter : int
-        Largest number of FGMRES iterations of one solve (over all restarts); a solve
+        Largest number of GMRES iterations of one solve (over all restarts); a solve
         that has not converged by then raises :class:`~skporo.errors.LinearSolverError`.
     momentum : str
         Solver of each momentum block: ``"amg"`` (one V-cycle of smoothed aggregation) or
         ``"lu"`` (exact sparse LU; a reference, for small systems).
     schur : str
-        Schur-complement approximation: ``"lumped"`` or ``"selfp"`` (module docstring).
+        Schur-complement approximation: ``"harmonic"`` (robust in the step, the mesh
+        and the materials), ``"lumped"`` or ``"selfp"`` (module docstring).
     """
 
     rtol: float = 1e-10
@@ -631,7 +655,7 @@ def _row_view(K, s):
 
 
 class Krylov:
-    """FGMRES with the block preconditioner (module docstring), with the interface of
+    """GMRES with the block preconditioner (module docstring), with the interface of
     the direct solvers (:mod:`skporo.fem.linsolve`): :meth:`factor` builds the
     preconditioner and keeps the matrix, :meth:`solve` ``(b, rtol)`` iterates.
 
@@ -655,7 +679,7 @@ class Krylov:
     builds : int
         Preconditioner builds (``factor`` calls).
     solves, iterations : int
-        Solves and FGMRES iterations in all.
+        Solves and GMRES iterations in all.
     last_iterations : int
         Iterations of the last solve.
     setup_s : float
@@ -729,7 +753,7 @@ class Krylov:
     def solve(self, b, rtol: float | None = None):
         """``A^{-1} b`` to the relative residual ``rtol`` (module docstring; ``None`` or
         ``0``: :attr:`KrylovOptions.rtol`); :class:`~skporo.errors.LinearSolverError`
-        if FGMRES does not reach it in :attr:`KrylovOptions.maxiter` iterations."""
+        if GMRES does not reach it in :attr:`KrylovOptions.maxiter` iterations."""
         if self.prec is None:
             raise RuntimeError("Krylov.solve: no preconditioner (call factor first)")
         o = self.options

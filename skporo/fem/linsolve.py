@@ -6,7 +6,7 @@ double-precision solvers are exact to round-off and ignore it). Backends:
 ``"superlu"`` (scipy, always available), ``"pardiso"`` (MKL Pardiso through our own
 ctypes wrapper; the MKL runtime comes with the ``fast`` extra's pypardiso),
 ``"pardiso-mixed"`` (Pardiso with single-precision factors, refined in double as far as
-asked: half the factors' memory, :class:`MixedPardiso`) and ``"krylov"`` (FGMRES with a
+asked: half the factors' memory, :class:`MixedPardiso`) and ``"krylov"`` (GMRES with a
 block preconditioner, :mod:`skporo.fem.krylov`; it honours ``rtol``). ``"auto"`` takes
 Pardiso when MKL is found, in mixed precision for large systems (:data:`MIXED_MIN_DOFS`),
 never ``krylov``. Systems are equilibrated (row then column scaling by the largest entry)
@@ -414,7 +414,7 @@ def make_solver(name: str = "auto", debug: bool = False, size: int | None = None
                 disc=None, krylov=None):
     """A linear solver by name: ``auto`` (with MKL: :class:`MixedPardiso` for systems of
     ``size >=`` :data:`MIXED_MIN_DOFS` unknowns, :class:`Pardiso` otherwise; without
-    MKL: SuperLU), ``pardiso``, ``pardiso-mixed``, ``superlu`` or ``krylov`` (FGMRES
+    MKL: SuperLU), ``pardiso``, ``pardiso-mixed``, ``superlu`` or ``krylov`` (GMRES
     with a block preconditioner built on the block layout of ``disc``, a
     :class:`~skporo.fem.discretization.Discretization`: :mod:`skporo.fem.krylov`);
     ``debug`` checks every solution's residual; ``krylov``: the

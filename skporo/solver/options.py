@@ -76,7 +76,7 @@ class SolverOptions:
         ``auto`` (Pardiso if installed, in mixed precision from 2e5 unknowns; else
         SuperLU), ``superlu``, ``pardiso``, ``pardiso-mixed`` (single-precision
         factors, refined in double as far as ``linear_rtol`` asks: half the factors'
-        memory; :mod:`skporo.fem.linsolve`) or ``krylov`` (FGMRES with a block
+        memory; :mod:`skporo.fem.linsolve`) or ``krylov`` (GMRES with a block
         preconditioner, to ``linear_rtol``: :mod:`skporo.fem.krylov`).
     linear_rtol : float or None
         Relative residual [-] a Newton increment's linear solve may leave,
@@ -84,7 +84,7 @@ class SolverOptions:
         this much to Newton's contraction), at most :data:`MAX_TOL`. Used by
         ``pardiso-mixed`` (and ``auto`` where it picks it), whose single-precision
         solves are checked against it and refined while it fails, and by ``krylov``,
-        whose FGMRES stops there (2-norm of the row-equilibrated residual); the direct
+        whose GMRES stops there (2-norm of the row-equilibrated residual); the direct
         double-precision solvers are exact to round-off, so giving it with ``superlu``,
         ``pardiso`` or the ``petsc`` backend is refused. ``0``: every solve refined to
         double precision (``krylov``: to a relative residual of 1e-10). None (default):
@@ -92,7 +92,7 @@ class SolverOptions:
     krylov : KrylovOptions or None
         Settings of ``linear_solver = "krylov"``
         (:class:`skporo.fem.krylov.KrylovOptions`: Schur-complement approximation
-        ``schur``, ``momentum`` block solver, FGMRES ``restart`` and ``maxiter``, and the
+        ``schur``, ``momentum`` block solver, GMRES ``restart`` and ``maxiter``, and the
         tight ``rtol`` of ``linear_rtol = 0``); None: its defaults. Refused with any
         other solver or the petsc backend (never silently unused).
     backend : str
