@@ -37,7 +37,7 @@ Tables (``?`` = optional)::
                                   dt_max?, max_order?, error_fields?, error_per?,
                                   newton_rtol?, newton_xtol?, max_iter?, linear_solver?,
                                   linear_rtol?, retry?
-    [time.krylov]?                schur?, momentum?, restart?, maxiter?, rtol? (with
+    [time.krylov]?                schur?, momentum?, restart?, maxiter? (with
                                   linear_solver = "krylov": KrylovOptions)
     [output]?                     directory?, series? = true, fields?, times?, initial? = true
     [[output.points]]?            name, at = [X, Y] or [[X, Y], ...], fields?
@@ -157,8 +157,7 @@ TIME_KEYS = {"dt": "positive", "t_end": "positive", "order": "int", "adaptive": 
              "krylov": "krylov"}
 #: ``[time.krylov]`` key -> kind of value: the :class:`~skporo.fem.krylov.KrylovOptions`
 #: of ``linear_solver = "krylov"``.
-KRYLOV_KEYS = {"schur": "string", "momentum": "string", "restart": "int", "maxiter": "int",
-               "rtol": "positive"}
+KRYLOV_KEYS = {"schur": "string", "momentum": "string", "restart": "int", "maxiter": "int"}
 #: ``[time]`` keys used only with ``adaptive = true`` / only without it (refused otherwise:
 #: a setting is never silently ignored).
 ADAPTIVE_ONLY = ("rtol", "atol", "dt_max", "max_order", "error_fields", "error_per")
@@ -1001,10 +1000,8 @@ def parse_krylov(r: _Reader, tm):
         kind = KRYLOV_KEYS[k]
         if kind == "string":
             kw[k] = r.string(v, t, k, choices[k])
-        elif kind == "int":
-            kw[k] = r.integer(v, t, k, lo=1)
         else:
-            kw[k] = r.number(v, t, k, 0.0, True, 1.0, True)
+            kw[k] = r.integer(v, t, k, lo=1)
     return KrylovOptions(**kw)
 
 

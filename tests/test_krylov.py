@@ -280,7 +280,7 @@ def test_solver_options_pass_krylov_settings(paper_case):
     ({"schur": "lumped", "restart": 50}, None),
     ({"schur": "exact"}, r"\[time.krylov\] schur: 'exact' is not one of"),
     ({"restart": 0}, r"\[time.krylov\] restart: expected an integer >= 1, got 0"),
-    ({"rtol": 2.0}, r"\[time.krylov\] rtol: expected"),
+    ({"maxiter": 2.5}, r"\[time.krylov\] maxiter: expected an integer >= 1, got 2.5"),
     ({"precond": "amg"}, r"\[time.krylov\] precond: unknown key"),
 ])
 def test_run_file_krylov_table(tmp_path, table, match):

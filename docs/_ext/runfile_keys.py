@@ -105,6 +105,7 @@ MESHES = {
 }
 TIME_FIXED = "dt = 0.1\nt_end = 0.2"
 TIME_ADAPTIVE = f"dt = 0.1\nt_end = 0.2\nadaptive = true\natol = {{u = 1e-6, {PROBE} = 1}}"
+TIME_KRYLOV = f'dt = 0.1\nt_end = 0.2\nlinear_solver = "krylov"\nkrylov = {{{PROBE} = 1}}'
 
 
 @dataclass(frozen=True)
@@ -137,6 +138,7 @@ TABLES = (
     Table("[initial.<subdomain>], [initial.<interface>]", "`[initial]`", "initial_sub"),
     Table("[time]", "`[time]`", "time"),
     Table("[time] atol = {...}", "`[time]`", "", time=TIME_ADAPTIVE),
+    Table("[time.krylov]", "`[time]`", "", time=TIME_KRYLOV),
     Table("[output]", "`[output]`", "output"),
     Table("[[output.points]]", "`[output]`", "points"),
     Table("[[output.lines]]", "`[output]`", "lines"),
