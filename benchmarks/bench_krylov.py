@@ -73,6 +73,47 @@ for cls in (LS.SuperLU, LS.Pardiso, LS.MixedPardiso, KR.Krylov):
     for meth in ("factor", "solve"):
         if meth in cls.__dict__:
             timed(cls, meth)
+# peak RSS per phase: the kernel's high-water mark reset before each call (clear_refs 5)
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+mem = {"peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "phases": {}}
+def phased(cls, meth, phase):
+    orig = cls.__dict__[meth]
+    def wrapper(self, *a, **k):
+        before = status("VmRSS")
+        mem["peak"] = max(mem["peak"], status("VmHWM"))
+        try:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+        except OSError:
+            pass
+        try:
+            return orig(self, *a, **k)
+        finally:
+            hwm = status("VmHWM")
+            mem["peak"] = max(mem["peak"], hwm)
+            ph = mem["phases"].setdefault(phase, {"peak_mb": 0.0, "rise_mb": 0.0})
+            ph["peak_mb"] = max(ph["peak_mb"], hwm)
+            ph["rise_mb"] = max(ph["rise_mb"], hwm - before)
+    setattr(cls, meth, wrapper)
+import skporo.solver.runner as RN
+phased(RN.Solver, "jacobian", "jacobian")
+for cls in (LS.SuperLU, LS.Pardiso, LS.MixedPardiso, KR.Krylov):
+    for meth in ("factor", "solve"):
+        if meth in cls.__dict__:
+            phased(cls, meth, meth)
+stored = {}
+orig_factor = KR.Krylov.factor
+def factor_and_measure(self, *a, **k):
+    orig_factor(self, *a, **k)
+    for key, v in self.prec.stored_bytes().items():
+        stored[key] = max(stored.get(key, 0), v)
+    stored["matrix"] = max(stored.get("matrix", 0), sum(getattr(self.A, x).nbytes for x in
+                                                          ("data", "indices", "indptr")))
+KR.Krylov.factor = factor_and_measure
 pb = problem(mms.load(spec["case"]), spec["n"])
 for k, f in (spec.get("kappa") or {}).items():
     m = pb.materials[k]
@@ -104,7 +145,9 @@ print("RESULT " + json.dumps({
     "solves": int(sum(st.newton_iterations)), "assembly_s": st.assembly_s,
     "jacobian_s": st.jacobian_s, "jacobians": st.jacobians,
     "iterations": list(map(int, getattr(lin, "history", []))),
-    "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    "peak_rss_mb": max(mem["peak"], status("VmHWM")), "phases": mem["phases"],
+    "stored_mb": {k: v / 2**20 for k, v in stored.items()},
+    "gmres_mb": 8 * int(s.layout.size) * (max(getattr(lin, "history", [0]) or [0]) + 2) / 2**20,
     "blocks": {nm: [sl.start, sl.stop] for nm, sl in
                ((nm, s.layout.slice(nm)) for nm in s.layout.fields)}}))
 '''
@@ -152,7 +195,11 @@ def krylov_record(k):
             "krylov_run_s": k["run_s"], "krylov_setup_s": k["setup_s"],
             "krylov_jacobian_s": k["jacobian_s"] / max(k["jacobians"], 1),
             "krylov_peak_rss_mb": k["peak_rss_mb"],
-            "krylov_kb_per_dof": k["peak_rss_mb"] * 1024 / k["dofs"]}
+            "krylov_kb_per_dof": k["peak_rss_mb"] * 1024 / k["dofs"],
+            "krylov_phases": k["phases"], "krylov_stored_mb": k["stored_mb"],
+            "krylov_gmres_mb": k["gmres_mb"],
+            "krylov_solver_kb_per_dof": (sum(k["stored_mb"].values()) + k["gmres_mb"])
+            * 1024 / k["dofs"]}
 
 
 def direct_record(d, xk, xd, blocks):
@@ -166,6 +213,7 @@ def direct_record(d, xk, xd, blocks):
             "direct_solve_cpu_s": d["solve_cpu_s"] / max(d["solves"], 1),
             "direct_run_cpu_s": d["run_cpu_s"], "direct_newton": d["newton"],
             "direct_run_s": d["run_s"], "direct_peak_rss_mb": d["peak_rss_mb"],
+            "direct_phases": d["phases"],
             "direct_kb_per_dof": d["peak_rss_mb"] * 1024 / d["dofs"], "max_rel_diff": diff}
 
 

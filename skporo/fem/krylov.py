@@ -625,6 +625,25 @@ class BlockPreconditioner:
         self.schur = (_Schur(K, blocks, mom, con, options.schur, isdec, self.theta, nodes)
                       if self.ic.size else None)
 
+    def stored_bytes(self) -> dict:
+        """Memory [B] the preconditioner holds, by part: ``"amg"`` (every level's matrix
+        and transfer operators), ``"schur"`` (the factors, counted as 12 B per nonzero,
+        and their permutations) and ``"lu"`` (exact momentum factors, if any); the
+        matrix's rows are views of the Jacobian's (not counted)."""
+        def nb(M):
+            return 0 if M is None else sum(getattr(M, a).nbytes for a in
+                                           ("data", "indices", "indptr"))
+        out = {"amg": 0, "schur": 0, "lu": 0}
+        for sv in self.solvers.values():
+            if hasattr(sv, "_ml"):
+                for lv in sv._ml.levels:
+                    out["amg"] += nb(lv.A) + nb(getattr(lv, "P", None)) + nb(getattr(lv, "R", None))
+            else:
+                out["lu"] += 12 * sv._lu.nnz
+        if self.schur is not None:
+            out["schur"] = 12 * self.schur.lu.nnz + 16 * self.schur.size
+        return out
+
     def apply(self, r):
         """``P^{-1} r`` (unscaled unknowns and rows): the identity rows exactly, then
         ``S``, then the momentum blocks in order, each with the parts of ``z`` found so
