@@ -95,8 +95,8 @@ def test_iterations_bounded_in_h(paper_case, coarse_iterations):
     """Paper case, Newton's first right-hand side after one step, relative residual 1e-6:
     GMRES iterations at n = 16 at most 1.5x those at n = 8 (the issue's bounded-growth
     goal; PETSc's ``selfp`` Schur approximation, ``schur="selfp"``, takes 34, 47, 52
-    iterations at n = 8, 16, 32 on these systems, the lumped one 37, 39, 35, the
-    default harmonic one 31, 32 at n = 8, 16)."""
+    iterations at n = 8, 16, 32 on these systems, the lumped one 37, 39, 35, with the
+    AMG of commit 3101874; the default harmonic one 26, 26 at n = 8, 16)."""
     it16 = _iterations(paper_case, 16)
     assert coarse_iterations <= 60 and it16 <= 1.5 * coarse_iterations, \
         (coarse_iterations, it16)
@@ -108,8 +108,9 @@ def test_iterations_bounded_in_dt(paper_case):
     than the issue's 2x spread goal, so that the lumped form fails it clearly). At
     1e-5 s inertia dominates the solid block at the element scale and the solid part of
     the Schur complement is a pressure Laplacian, at 1e-2 s the stiffness does and it is
-    a pressure mass matrix: the lumped diagonal alone took 51 and 25 iterations, the
-    default ``harmonic`` form, which has both, 20 and 25."""
+    a pressure mass matrix: the lumped diagonal alone took 51 and 18 iterations (51 and
+    25 with the AMG of commit 3101874), the default ``harmonic`` form, which has both,
+    20 and 19."""
     small = _iterations(paper_case, 8, dt=1e-5)
     large = _iterations(paper_case, 8, dt=1e-2)
     assert max(small, large) <= 1.5 * min(small, large) and max(small, large) <= 60, \

@@ -57,14 +57,14 @@ with
   ==========  ============  ============  ============  ============
   n           dt = 1e-5 s   1e-4 s        1e-3 s        1e-2 s
   ==========  ============  ============  ============  ============
-  8           54 / 18 / 22  55 / 19 / 24  34 / 34 / 31  23 / 25 / 23
-  16          92 / 19 / 22  89 / 28 / 25  33 / 44 / 30  20 / 25 / 20
-  32          157 / 17 / 20 104 / 50 / 30 29 / 48 / 28  20 / 26 / 21
+  8           54 / 18 / 22  54 / 18 / 21  29 / 32 / 25  18 / 22 / 18
+  16          91 / 19 / 22  83 / 28 / 23  29 / 39 / 25  17 / 23 / 17
+  32          158 / 18 / 20 91 / 43 / 26  25 / 43 / 22  16 / 23 / 17
   ==========  ============  ============  ============  ============
 
   and the eigenvalues of ``S~^{-1} S`` (exact ``S`` from the whole momentum block) at
-  n = 16 lie in [0.006, 2.2] lumped at dt = 1e-5 s, [0.81, 72] selfp at 1e-3 s, and in
-  [0.23, 6.7] harmonic at every step from 1e-5 to 1e-2 s.
+  n = 16 have moduli in [0.006, 2.2] lumped at dt = 1e-5 s, [0.81, 72] selfp at
+  1e-3 s, and in [0.29, 7.3] harmonic at every step from 1e-5 to 1e-2 s.
 
 Dofs whose row has only a diagonal entry (the constraints' identity rows) are solved
 exactly (``z = r / K_ii``) and left out of the blocks' work.
@@ -259,15 +259,29 @@ def _drop_zeros(M):
     return M
 
 
+#: Strength-of-connection threshold of the momentum blocks' aggregation (pyamg's
+#: ``symmetric`` measure). pyamg's default 0 makes every P2 neighbour strong: aggregates
+#: of 20 to 60 dofs, two or three levels, and a V-cycle whose quality falls with ``h``
+#: where a block is a vector Laplacian (the viscous variant: 21, 21, 28 GMRES
+#: iterations at n = 16, 32, 64 against 14, 15, 19 with exact blocks). 0.05 coarsens by
+#: about 5 per level (operator complexity 1.2 to 1.5 against 1.03 to 1.08): 17, 18, 21
+#: there, 30 -> 25 on the paper's case at n = 16, 27 -> 21 at n = 64, 34 -> 30 on the
+#: two cubes at n = 8, at the same time per solve. 0.15 already fails on some blocks
+#: (51 iterations at n = 32, dt = 1e-3 s), 0.25 on most.
+AMG_THETA = 0.05
+
+
 class _BlockSolver:
     """Approximate inverse of one square momentum block: one V-cycle of smoothed
     aggregation AMG with near-nullspace ``modes`` (nodal blocks of ``dim`` dofs when the
-    dofs come in such blocks), on the block scaled symmetrically to unit diagonal, one
-    forward nodal-block Gauss-Seidel sweep before the coarse correction and one backward
-    after (pyamg's default, a symmetric sweep on each side, took 1.6x the time per
-    iteration for 2 iterations less in 35 at n = 32); or an exact sparse LU."""
+    dofs come in such blocks), on the block scaled symmetrically to unit diagonal,
+    strength threshold :data:`AMG_THETA`, one forward nodal-block Gauss-Seidel sweep
+    before the coarse correction and one backward after (pyamg's default, a symmetric
+    sweep on each side, took 1.6x the time per iteration for 2 iterations less in 35 at
+    n = 32); or an exact sparse LU."""
 
     def __init__(self, A, modes, dim, kind: str, decoupled):
+        """``A``: the block (CSR, this solver's own copy: it is scaled in place)."""
         A = sps.csr_matrix(A)
         if kind == "lu":
             self._lu = spla.splu(A.tocsc(), permc_spec="COLAMD")
@@ -275,21 +289,22 @@ class _BlockSolver:
             return
         import pyamg
 
+        n = A.shape[0]
         d = np.abs(A.diagonal())
         d[d == 0] = 1.0
         self._s = 1.0 / np.sqrt(d)
-        As = sps.diags(self._s) @ A @ sps.diags(self._s)
+        A.data *= np.repeat(self._s, np.diff(A.indptr)) * self._s[A.indices]
         B = modes / self._s[:, None]                 # the modes in the scaled unknowns
         B[decoupled] = 0.0                           # identity rows: no coarse part
-        As = sps.csr_matrix(As)
-        As.sort_indices()
-        if dim > 1 and A.shape[0] % dim == 0:
-            As = As.tobsr(blocksize=(dim, dim))
+        A.sort_indices()
+        As = A.tobsr(blocksize=(dim, dim)) if dim > 1 and n % dim == 0 else A
+        del A
         self._ml = pyamg.smoothed_aggregation_solver(
-            As, B=np.ascontiguousarray(B), max_coarse=300, coarse_solver="splu",
+            As, B=np.ascontiguousarray(B), strength=("symmetric", {"theta": AMG_THETA}),
+            max_coarse=300, coarse_solver="splu",
             presmoother=("block_gauss_seidel", {"sweep": "forward"}),
             postsmoother=("block_gauss_seidel", {"sweep": "backward"}))
-        self._ml.solve(np.zeros(A.shape[0]), maxiter=1, tol=1e-300)   # the coarse LU now
+        self._ml.solve(np.zeros(n), maxiter=1, tol=1e-300)   # the coarse LU now
         self.apply = self._vcycle
 
     def _vcycle(self, r):
@@ -618,7 +633,8 @@ class BlockPreconditioner:
                 self.theta[nm], self.alpha[nm] = mass_fraction(Kb, mass[nm],
                                                                self.local_dec[nm])
             B, dim = modes[nm]
-            self.solvers[nm] = _BlockSolver(_drop_zeros(Kb), B, dim, options.momentum,
+            Kb.eliminate_zeros()                     # Kb is a copy: the solver's own
+            self.solvers[nm] = _BlockSolver(Kb, B, dim, options.momentum,
                                             self.local_dec[nm])
             del Kb
         nodes = {nm: getattr((mass or {}).get(nm), "nodes", None) for nm in mom}
