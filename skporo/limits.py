@@ -35,6 +35,10 @@ dim   solver      N [unknowns]: peak      k [kB], p
                   190 188: 9.0 GB         (fill ~ N^(4/3), the README's scaling model)
 3     mixed       (not measured)          34.6: Pardiso's times the 2D ratio 0.745
 3     SuperLU     26 592: 948 MiB         31.7 at 26 592; p = 1/3 as Pardiso's
+2     krylov      141 385: 901 MiB,       4.25 at 561 289; p = 0 (no factors of the
+                  561 289: 2 419 MiB      whole system; bench_krylov.py --sweep levels)
+3     krylov      59 628: 1 669 MiB,      20.8 at 190 188; p = 0 (the Jacobian's
+                  190 188: 3 907 MiB      assembly's peak; --sweep 3d)
 ====  ==========  ======================  ===========================================
 
 Below the larger reference sizes the model falls under the measured peaks (2D Pardiso at
@@ -80,7 +84,8 @@ UNKNOWNS_PER_ELEMENT = {2: 8.5, 3: 8.2}
 
 #: ``(dim, factorization) -> (N_ref, k [B per unknown at N_ref], p)`` of the memory
 #: model (module docstring); factorizations: ``"double"`` (Pardiso), ``"mixed"``
-#: (Pardiso with single-precision factors), ``"superlu"``.
+#: (Pardiso with single-precision factors), ``"superlu"``, ``"krylov"`` (the iterative
+#: solver, whose peak is not a factorization's).
 MEMORY_MODEL = {
     (2, "double"): (561_289, 9.18e3, 0.05),
     (2, "mixed"): (561_289, 6.84e3, 0.05),
@@ -88,10 +93,13 @@ MEMORY_MODEL = {
     (3, "double"): (190_188, 46.5e3, 1 / 3),
     (3, "mixed"): (190_188, 34.6e3, 1 / 3),
     (3, "superlu"): (26_592, 31.7e3, 1 / 3),
+    (2, "krylov"): (561_289, 4.25e3, 0.0),
+    (3, "krylov"): (190_188, 20.8e3, 0.0),
 }
 
 #: Factorization of each ``--solver`` / ``[time] linear_solver`` name (``auto``: by size).
-FACTORIZATION = {"pardiso": "double", "pardiso-mixed": "mixed", "superlu": "superlu"}
+FACTORIZATION = {"pardiso": "double", "pardiso-mixed": "mixed", "superlu": "superlu",
+                 "krylov": "krylov"}
 
 
 class LimitError(ValueError):
@@ -106,7 +114,8 @@ def unknowns(elements: float, dim: int) -> float:
 
 def factorization(solver: str, n_unknowns: float) -> str:
     """The factorization ``solver`` (a name of :data:`skporo.fem.linsolve.SOLVERS`) uses
-    for ``n_unknowns``: ``"double"``, ``"mixed"`` or ``"superlu"``."""
+    for ``n_unknowns``: ``"double"``, ``"mixed"``, ``"superlu"`` or ``"krylov"`` (no
+    factorization of the whole system)."""
     if solver in FACTORIZATION:
         return FACTORIZATION[solver]
     from .fem.linsolve import MIXED_MIN_DOFS
@@ -160,7 +169,8 @@ def check_memory(elements: float, dim: int, solver: str, what: str, override: st
     have = machine_memory()
     if need > have and not allow_large:
         size = size or f"{short(elements)} elements"
-        kind = "LU" if factorization(solver, n) != "mixed" else "LU, mixed precision"
+        kind = {"mixed": "LU, mixed precision", "krylov": "Krylov"}.get(
+            factorization(solver, n), "LU")
         raise LimitError(f"{what}: estimated {short(need / 1e9)} GB for {size} ({short(n)} "
                          f"unknowns, {dim}D, {kind}); this machine has {short(have / 1e9)} GB;"
                          f" {override} overrides")

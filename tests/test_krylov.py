@@ -299,3 +299,18 @@ def test_run_file_krylov_table(tmp_path, table, match):
         match = r"\[time\] krylov: SolverOptions.krylov: not used by linear_solver"
     with pytest.raises(RunFileError, match=match):
         load_run(example, output=tmp_path, overrides=over)
+
+
+def test_memory_limit_models_the_krylov_solver():
+    """The size limit estimates ``krylov`` with its own measured peak per unknown (no
+    factors of the whole system), not as Pardiso's LU: a 3D mesh of 1.6e6 unknowns
+    (``cjg-two-cubes`` at n = 24) is estimated at about a fifth of the LU's, and a
+    refusal names the Krylov solver."""
+    from skporo.limits import LimitError, check_memory, factorization, memory_bytes
+
+    n = 1.6e6
+    assert factorization("krylov", n) == "krylov"
+    assert memory_bytes(n, 3, "krylov") < 0.25 * memory_bytes(n, 3, "pardiso")
+    assert memory_bytes(n, 2, "krylov") < 0.6 * memory_bytes(n, 2, "pardiso-mixed")
+    with pytest.raises(LimitError, match=r"3D, Krylov\)"):
+        check_memory(1e8, 3, "krylov", "--levels 400", "--allow-large")
