@@ -49,6 +49,15 @@ def _block_error(L, K, K0):
     return worst, blocks
 
 
+def _same_positions(a, b):
+    """Two patterns put every local entry of every block at the same position in the
+    CSR data (stored offsets or found by a search)."""
+    assert a.keys == b.keys
+    for key in a.keys:
+        cells = slice(0, a.blocks[key][0].shape[1])
+        assert np.array_equal(a.positions(key, cells), b.positions(key, cells)), key
+
+
 def _compare(solver, engines=("numba", "numpy"), reference=None, diagonal=True):
     """Every engine's ``(R, K)`` against the reference one (``reference``: another
     solver whose terms give the reference Jacobian, e.g. by complex steps)."""
@@ -61,10 +70,10 @@ def _compare(solver, engines=("numba", "numpy"), reference=None, diagonal=True):
         A = Assembler(solver.terms, L.size, diagonal=diagonal, engine=engine)
         assert A.engine == engine
         R, K = A.jacobian(x, level)
-        if reference is None:          # the same terms: the same pattern and offsets
+        if reference is None:          # the same terms: the same pattern and positions
             assert np.array_equal(K.indptr, K0.indptr)
             assert np.array_equal(K.indices, K0.indices)
-            assert np.array_equal(A._off, A0._off)
+            _same_positions(A.pattern, A0.pattern)
         err, blocks = _block_error(L, K, K0)
         assert blocks >= 10 and err <= 1e-12, (engine, err)
         assert np.abs(R - R0).max() <= 1e-12 * np.abs(R0).max(), engine
@@ -136,7 +145,7 @@ def test_engines_on_one_part_of_a_partition(cases):
 
 def test_numba_and_numpy_patterns_agree_with_and_without_the_diagonal(cases):
     """The compiled pattern builder (row-by-row merge) gives the numpy one's CSR
-    pattern and entry offsets, with and without the diagonal."""
+    pattern and entry positions, with and without the diagonal."""
     s = Solver(mms_problem(cases["3d"], 2), compiled=False)
     x, level = _state(s)
     for diagonal in (True, False):
@@ -144,10 +153,49 @@ def test_numba_and_numpy_patterns_agree_with_and_without_the_diagonal(cases):
         b = Assembler(s.terms, s.layout.size, diagonal=diagonal, engine="numpy")
         a._build_pattern(x, level)
         b._build_pattern(x, level)
-        assert a.nnz == b.nnz and a._off.dtype == b._off.dtype
+        assert a.nnz == b.nnz
         assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
-        assert np.array_equal(a._off, b._off)
-        assert a._offsets == b._offsets
+        assert np.array_equal(a.pattern.starts, b.pattern.starts)
+        _same_positions(a.pattern, b.pattern)
+        cells = slice(1, 3)                     # a chunk that does not start at 0
+        for key in a.pattern.keys:
+            assert np.array_equal(a.pattern.positions(key, cells),
+                                  b.pattern.positions(key, cells))
+
+
+def _held_bytes(pattern):
+    """Bytes of every array the pattern holds itself (its attributes, dicts of arrays
+    included; not the blocks' dofs, which are the traces')."""
+    total = 0
+    for name, value in vars(pattern).items():
+        items = value.values() if isinstance(value, dict) and name != "blocks" else [value]
+        total += sum(v.nbytes for v in items if isinstance(v, np.ndarray))
+    return total
+
+
+def test_numba_pattern_stores_nothing_per_local_entry(cases):
+    """The numba engine's pattern holds the CSR ``indices`` and ``indptr`` and the
+    segments' starts, nothing per local entry of the element blocks (the code before
+    kept an offset per entry, 496 bytes per unknown of the 3D two cubes: more than the
+    local entries / nnz ratio allows here), and its Jacobian still equals the reference
+    engine's; ``stored_bytes`` counts what each engine's pattern holds."""
+    s = Solver(mms_problem(cases["3d"], 2), compiled=False)
+    x, level = _state(s)
+    A = Assembler(s.terms, s.layout.size, engine="numba")
+    _, K = A.jacobian(x, level)
+    P = A.pattern
+    local = sum(dt.size * dr.shape[0] for dt, dr in P.blocks.values())
+    assert local > 2 * P.nnz               # an offset per entry would be seen below
+    index_bytes = 4 * (P.nnz + (P.starts.shape[0] + 1) * (P.size + 1))
+    assert _held_bytes(P) <= index_bytes + 1024          # and a few small arrays
+    assert P.stored_bytes() == _held_bytes(P)
+    B = Assembler(s.terms, s.layout.size, engine="numpy")
+    B.jacobian(x, level)
+    assert B.pattern.stored_bytes() == _held_bytes(B.pattern) >= index_bytes + local
+    A0 = Assembler(s.terms, s.layout.size, engine="reference")
+    _, K0 = A0.jacobian(x, level)
+    err, blocks = _block_error(s.layout, K, K0)
+    assert blocks >= 10 and err <= 1e-12
 
 
 def test_auto_engine_and_bad_engine(cases):

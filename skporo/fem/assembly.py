@@ -183,15 +183,14 @@ class Assembler:
         for cells, base, D, pairs in self._fast_chunked(term, tables, x, level):
             bases.append((cells, base))
             nonzero = np.any(D, axis=1)
-            todo: list[tuple[str, str, _blocks.Entries, int, bool, int]] = []
+            todo: list[tuple[str, str, _blocks.Entries, int]] = []
             for (tr, ro), slots in pairs.items():
                 key = P.key(ti, tr, ro)
                 ent = self._entries(ti, tr, ro, slots, tables, nonzero)
                 if ent.x.size == 0:
                     continue
                 if self.engine == "numba":
-                    todo.append((tr, ro, ent, P.offsets[key][0], P.complete[key],
-                                 P.segment[key]))
+                    todo.append((tr, ro, ent, P.segment[key]))
                 else:
                     cs = cast(slice, cells)     # slices: only numba reorders the elements
                     K = _blocks.pair_numpy(tables[tr], tables[ro], D, ent, dx, cs)
@@ -199,7 +198,7 @@ class Assembler:
             if todo:
                 _blocks.term_numba(self._term_tables(ti, tables), todo, D, dx,
                                    np.arange(ne)[cells] if isinstance(cells, slice) else cells,
-                                   P.starts, P.off, data)
+                                   P.indptr, P.indices, P.starts, data)
         return bases
 
     def _fast_chunked(self, term: Term, tables: Tables, x: Array, level: Level,
@@ -268,7 +267,7 @@ class Assembler:
         return self.pattern.indptr
 
     @property
-    def _off(self) -> IntArray:
+    def _off(self) -> IntArray | None:
         return self.pattern.off
 
     @property

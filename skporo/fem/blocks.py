@@ -26,8 +26,10 @@ Two engines compute it, with the same inputs and to round-off the same numbers:
   (contiguous, vectorized): the role tables and dofs of the batch are gathered once for
   all the term's (test role, trial role) pairs, then per pair the weighted derivative
   rows, both contractions, and the element blocks are added straight into the CSR
-  ``data`` through the stored entry offsets (no block array, no ``np.add.at``). The
-  pattern and the offset of every local entry are found by a compiled row-by-row merge
+  ``data`` (no block array, no ``np.add.at``), each entry's position found in its row
+  as it is added (an element's trial functions in the order of their dofs, each column
+  searched from the previous one's position on: nothing stored per local entry). The
+  pattern is found by a compiled row-by-row merge
   (:func:`~skporo.fem.pattern_merge.pattern_numba`: linear in the local entries; the
   numpy way sums block matrices and searches 30 M keys, 25 s at 3D n = 8).
 * ``numpy`` (:func:`pair_numpy`): per pair the trial contraction entry by entry, the
@@ -217,14 +219,14 @@ BATCH = 32
 def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: IntArray,
                  rnloc: IntArray, rncomp: IntArray, rperm: IntArray, rstart: IntArray,
                  rnfun: IntArray, used: BoolArray, pt: IntArray, pr: IntArray,
-                 pobase: IntArray, full: BoolArray, dmap: IntArray, xbm: BoolArray, D: Array,
-                 dx: Array, elems: IntArray, EB: int, starts: IntArray, pseg: IntArray,
-                 off: IntArray, data: Array) -> None:  # pragma: no cover
+                 dmap: IntArray, xbm: BoolArray, D: Array, dx: Array, EB: int,
+                 indptr: IntArray, indices: IntArray, starts: IntArray, pseg: IntArray,
+                 data: Array) -> None:  # pragma: no cover
     """The element blocks of every pair of a term on the elements of a chunk, added into
     ``data`` (compiled by :func:`_compiled`; the arguments as :func:`term_numba` passes
     them: the chunk's tables ``VAL (rows, nc, nq)``, ``GRAD (rows, dim, nc, nq)`` and
     dofs ``DOF (rows, nc)`` of all roles, role ``r`` at the rows from ``rtab[r]``,
-    ``rdof[r]``; ``elems``: their indices in the domain).
+    ``rdof[r]``; the CSR pattern ``indptr``, ``indices`` and the segments' ``starts``).
 
     Per batch of ``EB`` elements (the innermost index ``el`` of every batch array):
     gather every role's tables, local functions component by component (``rperm``), as
@@ -233,8 +235,10 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
     coefficient ``x``, trial slot ``(b, beta)``; ``xbm``: the ``(x, b)`` with one), per
     test component ``a`` the trial contraction ``E[alpha, q, j, el] = sum_beta Dl[(a,
     alpha), (b_j, beta)] S[r, beta, j]`` and the test one ``K[i, j, el] = sum_(alpha, q)
-    S[t, alpha, i] E[alpha, q, j]``, and add ``K`` into ``data`` (``full[p]``: every
-    trial dof of the pair is one, no check per entry)."""
+    S[t, alpha, i] E[alpha, q, j]``, and add ``K`` into ``data``: per row, the trial
+    functions in the order of their columns (``ORD``, sorted per element and role), each
+    column found in the row's segment ``pseg[p]`` from the previous one's position on
+    (the next entry, else a binary search; absent dofs, -1, are left out)."""
     R = rnloc.shape[0]
     nc, nq = dx.shape
     A = GRAD.shape[1] + 1
@@ -243,6 +247,8 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
         L = max(L, rnloc[r])
     S = np.zeros((R, A, L, nq, EB))
     ROWS = np.full((R, L, EB), -1, dtype=np.int64)
+    ORD = np.zeros((R, L, EB), dtype=np.int64)
+    nseg = starts.shape[0]
     W = np.zeros((nq, EB))
     Dl = np.zeros((dmap.shape[1], dmap.shape[2], A, nq, EB))
     E = np.zeros((A, nq, L, EB))
@@ -269,6 +275,17 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
                             S[r, d + 1, jj, q, el] = GRAD[jt, d, blk + el, q]
                 for el in range(nb, EB):
                     ROWS[r, jj, el] = -1
+            # the local functions of every element in the order of their dofs (stable)
+            nl = rnloc[r]
+            for el in range(nb):
+                for k in range(nl):
+                    v = k
+                    cv = ROWS[r, k, el]
+                    m = k - 1
+                    while m >= 0 and ROWS[r, ORD[r, m, el], el] > cv:
+                        ORD[r, m + 1, el] = ORD[r, m, el]
+                        m -= 1
+                    ORD[r, m + 1, el] = v
         for p in range(pt.shape[0]):
             t = pt[p]
             r = pr[p]
@@ -368,21 +385,33 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
                                 for el in range(EB):
                                     K[ii, jj, el] += S[t, alpha, ii, q, el] * E[alpha, q, jj, el]
             # scatter (a test function's block row at a time: K[ii] stays in cache)
-            ob = pobase[p]
+            seg = pseg[p]
             for ii in range(nlt):
-                i = rperm[t, ii]
                 for el in range(nb):
                     row = ROWS[t, ii, el]
-                    if row >= 0:
-                        base = starts[pseg[p], row]
-                        o = ob + (elems[blk + el] * nlt + i) * nlr
-                        if full[p]:                  # every trial dof present
-                            for jj in range(nlr):
-                                data[base + off[o + rperm[r, jj]]] += K[ii, jj, el]
-                        else:
-                            for jj in range(nlr):
-                                if ROWS[r, jj, el] >= 0:
-                                    data[base + off[o + rperm[r, jj]]] += K[ii, jj, el]
+                    if row < 0:
+                        continue
+                    lo = starts[seg, row]
+                    hi = indptr[row + 1] if seg + 1 == nseg else starts[seg + 1, row]
+                    for k in range(nlr):
+                        jj = ORD[r, k, el]
+                        c = ROWS[r, jj, el]
+                        if c < 0:
+                            continue
+                        if indices[lo] != c:        # not the last one's column again
+                            if lo + 1 < hi and indices[lo + 1] == c:
+                                lo += 1
+                            else:
+                                a0 = lo + 1
+                                a1 = hi
+                                while a0 < a1:
+                                    m = (a0 + a1) >> 1
+                                    if indices[m] < c:
+                                        a0 = m + 1
+                                    else:
+                                        a1 = m
+                                lo = a0
+                        data[lo] += K[ii, jj, el]
 
 
 @functools.cache
@@ -441,27 +470,25 @@ class TermTables:
         return VAL, GRAD, DOF
 
 
-def term_numba(TT: TermTables, pairs: Sequence[tuple[str, str, Entries, int, bool, int]],
-               D: Array, dx: Array, cells: IntArray, starts: IntArray, off: IntArray,
-               data: Array) -> None:
-    """Add the element blocks of the pairs ``[(test role, trial role, Entries, obase,
-    complete, segment)]`` of one term on the elements ``cells`` (an index array, the order
-    of the chunk's points in ``D``) into ``data`` (numba): the local entry ``(i, j)`` of
-    element ``e`` of a pair's block goes to ``data[starts[segment, row] + off[obase + (e
-    nloc_t + i) nloc_r + j]]`` (:class:`~skporo.fem.pattern.Pattern`); entries of absent
-    dofs are left out (``complete``: the pair has none)."""
+def term_numba(TT: TermTables, pairs: Sequence[tuple[str, str, Entries, int]], D: Array,
+               dx: Array, cells: IntArray, indptr: IntArray, indices: IntArray,
+               starts: IntArray, data: Array) -> None:
+    """Add the element blocks of the pairs ``[(test role, trial role, Entries,
+    segment)]`` of one term on the elements ``cells`` (an index array, the order of the
+    chunk's points in ``D``) into ``data`` (numba): the local entry ``(i, j)`` of a
+    pair's block goes to the position of its column among the columns of its row's
+    ``segment``, ``indices[starts[segment, row]:end]`` of the CSR pattern (``indptr``,
+    ``indices``; :class:`~skporo.fem.pattern.Pattern`), found there (nothing stored per
+    local entry); entries of absent dofs are left out."""
     if not pairs:
         return
     A, C, P = TT.A, TT.maxcomp, len(pairs)
     dmap = np.full((P, C * A, C, A), -1, dtype=np.int64)
     pt = np.empty(P, dtype=np.int64)
     pr = np.empty(P, dtype=np.int64)
-    pobase = np.empty(P, dtype=np.int64)
-    full = np.zeros(P, dtype=np.bool_)
     pseg = np.empty(P, dtype=np.int64)
-    for k, (tr, ro, ent, obase, complete, seg) in enumerate(pairs):
-        pt[k], pr[k], pobase[k], full[k] = TT.index[tr], TT.index[ro], obase, complete
-        pseg[k] = seg
+    for k, (tr, ro, ent, seg) in enumerate(pairs):
+        pt[k], pr[k], pseg[k] = TT.index[tr], TT.index[ro], seg
         dmap[k, ent.x, ent.b, ent.beta] = ent.row
     xbm = (dmap >= 0).any(axis=3)
     used = np.zeros(len(TT.roles), dtype=np.bool_)
@@ -469,6 +496,6 @@ def term_numba(TT: TermTables, pairs: Sequence[tuple[str, str, Entries, int, boo
     used[pr] = True
     VAL, GRAD, DOF = TT.chunk(cells)
     _compiled()["term"](VAL, GRAD, DOF, TT.rtab, TT.rdof, TT.nloc, TT.ncomp, TT.perm,
-                        TT.start, TT.nfun, used, pt, pr, pobase, full, dmap, xbm, D,
-                        np.ascontiguousarray(dx[cells]), np.asarray(cells, dtype=np.int64),
-                        BATCH, starts, pseg, off, data)
+                        TT.start, TT.nfun, used, pt, pr, dmap, xbm, D,
+                        np.ascontiguousarray(dx[cells]), BATCH, indptr, indices, starts,
+                        pseg, data)

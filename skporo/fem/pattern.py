@@ -1,7 +1,7 @@
 """The fixed sparsity pattern of the Jacobian (:class:`Pattern`): the CSR ``indices`` and
-``indptr`` of the union of every element block's couplings (and the diagonal), and the
-position in the CSR ``data`` of every local entry of every block, so that each Jacobian
-adds its element blocks into one data array (:mod:`skporo.fem.assembly`).
+``indptr`` of the union of every element block's couplings (and the diagonal), and where
+the positions in the CSR ``data`` of every block's local entries are found, so that each
+Jacobian adds its element blocks into one data array (:mod:`skporo.fem.assembly`).
 """
 
 from __future__ import annotations
@@ -23,24 +23,27 @@ if TYPE_CHECKING:
 
 
 class Pattern:
-    """The CSR pattern of a Jacobian of global ``size`` and the entry offsets of its
-    blocks.
+    """The CSR pattern of a Jacobian of global ``size`` and the positions of its blocks'
+    local entries in it.
 
     ``blocks`` maps every block key ``(term index, test role, trial role)`` to its test
     and trial dofs ``(nloc, ne)`` (``-1``: not a dof); ``diagonal``: the pattern holds
     every diagonal entry; ``engine``: ``"numba"`` builds it by a compiled row-by-row
     merge (:func:`skporo.fem.pattern_merge.pattern_numba`), any other by sparse sums and a
-    search (the same pattern and offsets). Per block key, :attr:`offsets` holds
-    ``(start, ni nj)`` (where its entries begin in :attr:`off` and how many an element
-    has), :attr:`complete` whether all its dofs are present and :attr:`segment` the
-    segment of the rows its columns are in.
+    search (the same pattern). Per block key, :attr:`complete` holds whether all its dofs
+    are present and :attr:`segment` the segment of the rows its columns are in.
 
     A segment of a row is its columns in one range of trial dofs (:func:`segments`: a
     field's, in a layout); :attr:`starts` ``(nseg, size)`` where each begins in the CSR
-    ``data``, and :attr:`off` the offset in its segment of every local entry (the
-    smallest unsigned type that holds the longest segment: a row of the 3D Jacobian
-    holds up to ~470 entries, a segment ~210, so uint8 instead of uint16, 986 -> 493 bytes
-    per unknown of the two cubes)."""
+    ``data`` (it ends where the next begins, the last at the row's end). The numba
+    engine stores nothing per local entry: its kernel finds each entry's column in its
+    row's segment as it adds it (:func:`skporo.fem.blocks.term_numba`), and
+    :meth:`positions` by a compiled search (the offsets of the code before, one uint8
+    per local entry, were 496 bytes per unknown of the 3D two cubes, kept for the whole
+    run). The other engines (small problems) keep :attr:`off`, the offset of every local
+    entry in its row's segment (the smallest unsigned type that holds the longest
+    segment), from :attr:`offsets` ``(start, ni nj)`` of each block (where its entries
+    begin in :attr:`off` and how many an element has); ``off`` is None for numba."""
 
     def __init__(self, size: int, diagonal: bool,
                  blocks: Mapping[BlockKey, tuple[IntArray, IntArray]], engine: str) -> None:
@@ -57,12 +60,20 @@ class Pattern:
             self.complete[key] = bool((dt >= 0).all() and (dr >= 0).all())
         kseg, self.seglo, self.seghi = segments([blocks[k][1] for k in self.keys])
         self.segment = dict(zip(self.keys, kseg.tolist(), strict=True))
+        self.off: IntArray | None = None
         if engine == "numba":
-            self.indptr, self.indices, self.off, self.starts = _merge.pattern_numba(
-                size, diagonal, [blocks[k] for k in self.keys], kseg, self.seglo, self.seghi)
+            self.indptr, self.indices, self.starts = _merge.pattern_numba(
+                size, diagonal, [blocks[k] for k in self.keys], self.seglo)
             self.nnz = int(self.indptr[-1])
         else:
             self._build_numpy(start)
+
+    def stored_bytes(self) -> int:
+        """Bytes of the arrays the pattern holds for the run (CSR ``indices`` and
+        ``indptr``, the segments' ``starts`` and bounds, the entry offsets :attr:`off` if
+        kept; the blocks' dofs are the traces')."""
+        arrays = (self.indices, self.indptr, self.starts, self.seglo, self.seghi, self.off)
+        return int(sum(a.nbytes for a in arrays if a is not None))
 
     def _build_numpy(self, start: int) -> None:
         """The pattern without numba: the union of every block's couplings and the
@@ -121,8 +132,13 @@ class Pattern:
     def positions(self, key: BlockKey, cells: slice) -> IntArray:
         """Positions in the CSR ``data`` of the local entries of block ``key`` on the
         elements ``cells`` (element-major, as the block ``(nc, ni, nj)``): the row's
-        start plus the stored offset; entries of absent dofs go to the dummy slot
-        ``nnz``."""
+        start plus the stored offset, or without :attr:`off` a compiled search of the
+        column in the row's segment (:func:`~skporo.fem.pattern_merge.positions_numba`);
+        entries of absent dofs go to the dummy slot ``nnz``."""
+        if self.off is None:
+            dt, dr = self.blocks[key]
+            return _merge.positions_numba(self.indptr, self.indices, self.starts,
+                                          self.segment[key], dt[:, cells], dr[:, cells])
         start, per = self.offsets[key]
         off = self.off[start + cells.start * per:start + cells.stop * per]
         dt = self.blocks[key][0][:, cells]                   # (ni, nc)
