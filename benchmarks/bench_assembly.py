@@ -91,8 +91,10 @@ for line in sys.stdin:
         out["cpu_s"] = time.process_time() - c0
         out["peak_increase_bytes"] = status("VmHWM") - before if ok else None
         if cmd[0] == "first":
-            out["stored_bytes"] = int(sum(getattr(A, k).nbytes for k in
-                                          ("indices", "indptr", "_off")))
+            P = getattr(A, "pattern", None)
+            out["stored_bytes"] = (int(P.stored_bytes()) if hasattr(P, "stored_bytes")
+                                   else int(sum(getattr(A, k).nbytes for k in
+                                                ("indices", "indptr", "_off"))))
             out["nnz"] = int(K.nnz)
     elif cmd[0] == "mem":
         import tracemalloc

@@ -198,7 +198,7 @@ class Assembler:
             if todo:
                 _blocks.term_numba(self._term_tables(ti, tables), todo, D, dx,
                                    np.arange(ne)[cells] if isinstance(cells, slice) else cells,
-                                   P.indptr, P.indices, P.starts, data)
+                                   P.indices, P.starts, data)
         return bases
 
     def _fast_chunked(self, term: Term, tables: Tables, x: Array, level: Level,

@@ -28,7 +28,7 @@ Two engines compute it, with the same inputs and to round-off the same numbers:
   rows, both contractions, and the element blocks are added straight into the CSR
   ``data`` (no block array, no ``np.add.at``), each entry's position found in its row
   as it is added (an element's trial functions in the order of their dofs, each column
-  searched from the previous one's position on: nothing stored per local entry). The
+  found by walking the row on from the previous one's: nothing stored per local entry). The
   pattern is found by a compiled row-by-row merge
   (:func:`~skporo.fem.pattern_merge.pattern_numba`: linear in the local entries; the
   numpy way sums block matrices and searches 30 M keys, 25 s at 3D n = 8).
@@ -220,13 +220,14 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
                  rnloc: IntArray, rncomp: IntArray, rperm: IntArray, rstart: IntArray,
                  rnfun: IntArray, used: BoolArray, pt: IntArray, pr: IntArray,
                  dmap: IntArray, xbm: BoolArray, D: Array, dx: Array, EB: int,
-                 indptr: IntArray, indices: IntArray, starts: IntArray, pseg: IntArray,
+                 indices: IntArray, starts: IntArray, pseg: IntArray,
                  data: Array) -> None:  # pragma: no cover
     """The element blocks of every pair of a term on the elements of a chunk, added into
     ``data`` (compiled by :func:`_compiled`; the arguments as :func:`term_numba` passes
     them: the chunk's tables ``VAL (rows, nc, nq)``, ``GRAD (rows, dim, nc, nq)`` and
     dofs ``DOF (rows, nc)`` of all roles, role ``r`` at the rows from ``rtab[r]``,
-    ``rdof[r]``; the CSR pattern ``indptr``, ``indices`` and the segments' ``starts``).
+    ``rdof[r]``; the CSR ``indices`` of the pattern and where the segments of its rows
+    begin, ``starts``).
 
     Per batch of ``EB`` elements (the innermost index ``el`` of every batch array):
     gather every role's tables, local functions component by component (``rperm``), as
@@ -236,9 +237,11 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
     test component ``a`` the trial contraction ``E[alpha, q, j, el] = sum_beta Dl[(a,
     alpha), (b_j, beta)] S[r, beta, j]`` and the test one ``K[i, j, el] = sum_(alpha, q)
     S[t, alpha, i] E[alpha, q, j]``, and add ``K`` into ``data``: per row, the trial
-    functions in the order of their columns (``ORD``, sorted per element and role), each
-    column found in the row's segment ``pseg[p]`` from the previous one's position on
-    (the next entry, else a binary search; absent dofs, -1, are left out)."""
+    functions in the order of their dofs (``ORD``, sorted per element and role), each
+    column found by walking the row's segment ``pseg[p]`` on from the previous one's
+    position (a row's columns ascend; absent dofs, -1, are left out). The additions into
+    every entry are those of stored positions, in the same order (an entry gets one per
+    row of an element, the trial order does not matter)."""
     R = rnloc.shape[0]
     nc, nq = dx.shape
     A = GRAD.shape[1] + 1
@@ -248,7 +251,6 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
     S = np.zeros((R, A, L, nq, EB))
     ROWS = np.full((R, L, EB), -1, dtype=np.int64)
     ORD = np.zeros((R, L, EB), dtype=np.int64)
-    nseg = starts.shape[0]
     W = np.zeros((nq, EB))
     Dl = np.zeros((dmap.shape[1], dmap.shape[2], A, nq, EB))
     E = np.zeros((A, nq, L, EB))
@@ -392,25 +394,13 @@ def _term_kernel(VAL: Array, GRAD: Array, DOF: IntArray, rtab: IntArray, rdof: I
                     if row < 0:
                         continue
                     lo = starts[seg, row]
-                    hi = indptr[row + 1] if seg + 1 == nseg else starts[seg + 1, row]
                     for k in range(nlr):
                         jj = ORD[r, k, el]
                         c = ROWS[r, jj, el]
                         if c < 0:
                             continue
-                        if indices[lo] != c:        # not the last one's column again
-                            if lo + 1 < hi and indices[lo + 1] == c:
-                                lo += 1
-                            else:
-                                a0 = lo + 1
-                                a1 = hi
-                                while a0 < a1:
-                                    m = (a0 + a1) >> 1
-                                    if indices[m] < c:
-                                        a0 = m + 1
-                                    else:
-                                        a1 = m
-                                lo = a0
+                        while indices[lo] < c:      # the columns ascend: walk on
+                            lo += 1
                         data[lo] += K[ii, jj, el]
 
 
@@ -471,14 +461,14 @@ class TermTables:
 
 
 def term_numba(TT: TermTables, pairs: Sequence[tuple[str, str, Entries, int]], D: Array,
-               dx: Array, cells: IntArray, indptr: IntArray, indices: IntArray,
-               starts: IntArray, data: Array) -> None:
+               dx: Array, cells: IntArray, indices: IntArray, starts: IntArray,
+               data: Array) -> None:
     """Add the element blocks of the pairs ``[(test role, trial role, Entries,
     segment)]`` of one term on the elements ``cells`` (an index array, the order of the
     chunk's points in ``D``) into ``data`` (numba): the local entry ``(i, j)`` of a
     pair's block goes to the position of its column among the columns of its row's
-    ``segment``, ``indices[starts[segment, row]:end]`` of the CSR pattern (``indptr``,
-    ``indices``; :class:`~skporo.fem.pattern.Pattern`), found there (nothing stored per
+    ``segment``, from ``indices[starts[segment, row]]`` on in the CSR pattern's column
+    indices (:class:`~skporo.fem.pattern.Pattern`), found there (nothing stored per
     local entry); entries of absent dofs are left out."""
     if not pairs:
         return
@@ -497,5 +487,5 @@ def term_numba(TT: TermTables, pairs: Sequence[tuple[str, str, Entries, int]], D
     VAL, GRAD, DOF = TT.chunk(cells)
     _compiled()["term"](VAL, GRAD, DOF, TT.rtab, TT.rdof, TT.nloc, TT.ncomp, TT.perm,
                         TT.start, TT.nfun, used, pt, pr, dmap, xbm, D,
-                        np.ascontiguousarray(dx[cells]), BATCH, indptr, indices, starts,
-                        pseg, data)
+                        np.ascontiguousarray(dx[cells]), BATCH, indices, starts, pseg,
+                        data)
