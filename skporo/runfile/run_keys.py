@@ -73,7 +73,7 @@ def time_tables() -> tuple[Table, ...]:
 
 
 def _krylov_table() -> Table:
-    from ..fem.krylov import MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
+    from ..fem.krylov import MATRIX, MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
 
     def k(name, kind, doc, **kw):
         return Key(name, kind, doc, maps_to=f"skporo.fem.krylov.KrylovOptions.{name}",
@@ -89,7 +89,11 @@ def _krylov_table() -> Table:
                        "V-cycle, or exact LU (small systems)", choices=MOMENTUM),
                      k("restart", "integer", "GMRES restart length", range=AT_LEAST_ONE),
                      k("maxiter", "integer", "GMRES iterations per solve before it fails",
-                       range=AT_LEAST_ONE)))
+                       range=AT_LEAST_ONE),
+                     k("matrix", "string", "precision of the Jacobian kept for the products: "
+                       "double, or single (float32 values, half their memory; the "
+                       "preconditioner built from the double matrix, products summed in "
+                       "double)", choices=MATRIX)))
 
 
 def output_tables() -> tuple[Table, ...]:

@@ -104,7 +104,7 @@ from .amg import AMG_THETA
 from .block import BlockPreconditioner
 from .gmres import fgmres
 from .modes import MassMoments, constant_modes, mass_fraction, momentum_modes, rigid_body_modes
-from .options import MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
+from .options import MATRIX, MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
 from .schur import (
     FLUID_PLAIN_THETA,
     SCHUR_AMG_COARSE,
@@ -114,10 +114,10 @@ from .schur import (
     schur_method,
 )
 from .solver import Krylov
-from .sparse import row_view
+from .sparse import matvec, row_view, to_single
 
-__all__ = ["AMG_THETA", "FLUID_PLAIN_THETA", "MOMENTUM", "SCHUR", "SCHUR_AMG_COARSE",
+__all__ = ["AMG_THETA", "FLUID_PLAIN_THETA", "MATRIX", "MOMENTUM", "SCHUR", "SCHUR_AMG_COARSE",
            "SCHUR_AMG_MIN", "SCHUR_AMG_THETA", "SCHUR_SOLVERS", "THETA_MIN",
            "BlockPreconditioner", "Krylov", "KrylovOptions", "MassMoments", "constant_modes",
-           "fgmres", "mass_fraction", "momentum_modes", "rigid_body_modes", "row_view",
-           "schur_method"]
+           "fgmres", "mass_fraction", "matvec", "momentum_modes", "rigid_body_modes",
+           "row_view", "schur_method", "to_single"]

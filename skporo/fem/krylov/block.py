@@ -11,7 +11,7 @@ from .amg import _BlockSolver
 from .modes import MassMoments, mass_fraction
 from .options import KrylovOptions
 from .schur import _Schur
-from .sparse import decoupled_rows, row_view
+from .sparse import decoupled_rows, matvec, row_view
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -91,6 +91,19 @@ class BlockPreconditioner:
         self.schur = (_Schur(K, blocks, mom, con, options.schur, isdec, self.theta, nodes,
                              options.schur_solver, dim) if self.ic.size else None)
 
+    def use_matrix(self, K: sps.csr_matrix) -> None:
+        """Take the products with the Jacobian's block rows (:attr:`rows`) from ``K``
+        from now on: the matrix the preconditioner was built from with other values'
+        precision (``KrylovOptions.matrix = "single"``; the same CSR pattern), so that
+        no view of the old values is kept. A block solver with a ``use_rows(rows)``
+        method gets the new view of its block's rows."""
+        K = sps.csr_matrix(K)
+        self.rows = {nm: row_view(K, self.blocks[nm]) for nm in self.rows}
+        for nm, sv in self.solvers.items():
+            use = getattr(sv, "use_rows", None)
+            if use is not None:
+                use(self.rows[nm])
+
     def stored_bytes(self) -> dict[str, int]:
         """Memory [B] the preconditioner holds, by part: ``"amg"`` (every level's matrix
         and transfer operators), ``"schur"`` (the factors, counted as 12 B per nonzero,
@@ -121,11 +134,11 @@ class BlockPreconditioner:
         if self.schur is not None:
             rc = np.concatenate([r[self.blocks[nm]] for nm in self.con])
             if self.decoupled.size:
-                rc -= np.concatenate([self.rows[nm] @ z for nm in self.con])
+                rc -= np.concatenate([matvec(self.rows[nm], z) for nm in self.con])
             z[self.ic] = self.schur.solve(rc)
         for nm in self.mom:
             s = self.blocks[nm]
-            zb = self.solvers[nm].apply(r[s] - self.rows[nm] @ z)
+            zb = self.solvers[nm].apply(r[s] - matvec(self.rows[nm], z))
             dec = self.local_dec[nm]
             zb[dec] = z[s][dec]                     # solved exactly above
             z[s] = zb

@@ -17,6 +17,8 @@ MOMENTUM = ("amg", "lu")
 SCHUR = ("harmonic", "lumped", "selfp")
 #: Solvers of the Schur-complement approximation (:class:`KrylovOptions`).
 SCHUR_SOLVERS = ("auto", "lu", "amg")
+#: Precisions of the Jacobian kept for GMRES's products (:class:`KrylovOptions`).
+MATRIX = ("double", "single")
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,13 @@ class KrylovOptions:
         How the approximation is solved: ``"lu"`` (exact sparse LU), ``"amg"`` (one
         V-cycle of smoothed aggregation) or ``"auto"`` (AMG from :data:`SCHUR_AMG_MIN`
         unknowns of the approximation, LU below).
+    matrix : str
+        Precision of the Jacobian's values kept for the products with it (GMRES's and the
+        preconditioner's block rows): ``"double"`` (float64, as assembled) or ``"single"``
+        (rounded to float32 once the preconditioner is built from the double matrix:
+        half the values' memory; every product accumulates in float64 with float64
+        vectors). Newton's residual is not rounded, so a converged run is right to the
+        Newton tolerance either way; only the linear solves see the rounded matrix.
     """
 
     rtol: float = 1e-10
@@ -51,6 +60,7 @@ class KrylovOptions:
     momentum: str = "amg"
     schur: str = "harmonic"
     schur_solver: str = "auto"
+    matrix: str = "double"
 
     def __post_init__(self) -> None:
         self.validate()
@@ -74,4 +84,7 @@ class KrylovOptions:
         if self.schur_solver not in SCHUR_SOLVERS:
             raise ValueError(f"KrylovOptions.schur_solver = {self.schur_solver!r}: unknown "
                              f"Schur solver (use {', '.join(SCHUR_SOLVERS)})")
+        if self.matrix not in MATRIX:
+            raise ValueError(f"KrylovOptions.matrix = {self.matrix!r}: unknown matrix "
+                             f"precision (use {', '.join(MATRIX)})")
 

@@ -14,6 +14,7 @@ from .block import BlockPreconditioner
 from .gmres import fgmres
 from .modes import MassMoments, momentum_modes
 from .options import KrylovOptions
+from .sparse import _csr_bytes, matvec, to_single
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -89,9 +90,15 @@ class Krylov:
 
     def factor(self, A: sps.spmatrix, overwrite: bool = False) -> None:
         """Build the preconditioner of ``A`` and keep ``A`` for the products (CSR;
-        ``overwrite``: ``A`` may be kept as it is, not copied)."""
+        ``overwrite``: ``A`` may be kept as it is, not copied; with
+        :attr:`KrylovOptions.matrix` ``"single"`` a CSR ``A`` is then rounded in place,
+        its float64 values replaced, so that the caller's reference does not keep them
+        alive)."""
         t0 = time.perf_counter()
-        A = sps.csr_matrix(A) if overwrite else sps.csr_matrix(A, copy=True)
+        if not overwrite:
+            A = sps.csr_matrix(A, copy=True)
+        elif not sps.isspmatrix_csr(A):
+            A = sps.csr_matrix(A)
         self.release_factor()
         self.prec = BlockPreconditioner(A, self.blocks, self.modes, self.options, self.mass)
         self.schur_method = None if self.prec.schur is None else self.prec.schur.method
@@ -100,9 +107,23 @@ class Krylov:
                 else np.zeros(A.shape[0]))
         rmax[np.diff(A.indptr) == 0] = 1.0
         self.r = 1.0 / np.where(rmax > 0, rmax, 1.0)
+        del a, ip, rmax
+        if self.options.matrix == "single":     # after the build: it saw the double values
+            to_single(A)
+            self.prec.use_matrix(A)
         self.A = A
         self.builds += 1
         self.setup_s += time.perf_counter() - t0
+
+    def stored_bytes(self) -> dict[str, int]:
+        """Memory [B] the solver holds: ``"matrix"`` (the Jacobian kept for the
+        products: values, column indices and row pointers; the values 4 B each with
+        ``matrix="single"``, 8 B with ``"double"``) and the preconditioner's parts
+        (:meth:`BlockPreconditioner.stored_bytes`); zeros before :meth:`factor`."""
+        out = {"matrix": _csr_bytes(self.A), "amg": 0, "schur": 0, "lu": 0}
+        if self.prec is not None:
+            out.update(self.prec.stored_bytes())
+        return out
 
     def release_factor(self) -> None:
         """Drop the preconditioner and the matrix (Newton calls it before assembling the
@@ -120,7 +141,7 @@ class Krylov:
         o = self.options
         goal = o.rtol if (rtol is None or rtol <= 0 or self.debug) else rtol
         A, r, prec = cast("sps.csr_matrix", self.A), self.r, self.prec    # set with prec
-        x, its, res = fgmres(lambda z: r * (A @ z), lambda v: prec.apply(v / r),
+        x, its, res = fgmres(lambda z: r * matvec(A, z), lambda v: prec.apply(v / r),
                              r * np.asarray(b, dtype=float), goal, o.restart, o.maxiter,
                              flexible=False)
         self.solves += 1
@@ -134,7 +155,7 @@ class Krylov:
                 f"{res:.2e} > {goal:.1e} after {its} iterations")
         if self.debug:   # as linsolve's debug check (not imported: no circle)
             rb = r * b
-            res = np.abs(sps.diags(r) @ A @ x - rb).max() / max(np.abs(rb).max(), 1e-300)
+            res = np.abs(r * matvec(A, x) - rb).max() / max(np.abs(rb).max(), 1e-300)
             if not res < 1e-8:
                 raise RuntimeError(f"Krylov solution residual {res:.2e} (relative) > 1e-8")
         return x

@@ -1,15 +1,22 @@
 """Sparse-matrix helpers of the preconditioner: row views sharing a CSR matrix's
-arrays, copies without explicit zeros, stored sizes."""
+arrays, products with a single-precision CSR matrix accumulated in double
+(:func:`matvec`, :func:`to_single`), copies without explicit zeros, stored sizes.
+
+The product kernel of :func:`matvec` is compiled on first use (``numba.njit(cache=True)``,
+as :mod:`skporo.fem.blocks`' kernels: a few seconds once per signature, then loaded from
+numba's cache); without numba the product upcasts one chunk of rows at a time.
+"""
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sps
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
+    from collections.abc import Callable, Iterator
 
     from ...typing import Array, IntArray
 
@@ -64,6 +71,66 @@ def row_view(K: sps.csr_matrix, s: slice) -> sps.csr_matrix:
     return M
 
 
+def matvec(M: sps.csr_matrix, x: Array) -> Array:
+    """``M x`` (float64) for the CSR ``M`` and the float64 vector ``x``. A float64 ``M``:
+    scipy's product (the same numbers as ``M @ x``); a float32 one (:func:`to_single`):
+    each entry widened to float64 as it is read and the row sums accumulated in float64,
+    without a float64 copy of ``M.data`` (scipy's ``M @ x`` makes one)."""
+    if M.dtype != np.float32:
+        return np.asarray(M @ x)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.empty(M.shape[0])
+    if _numba_available():
+        _compiled()["csr_matvec"](M.indptr, M.indices, M.data, x, y)
+        return y
+    for s in row_chunks(M.shape[0]):       # without numba: a chunk of rows upcast at a time
+        C = row_view(M, s)
+        y[s] = sps.csr_matrix((C.data.astype(np.float64), C.indices, C.indptr),
+                              shape=C.shape) @ x
+    return y
+
+
+def to_single(M: sps.csr_matrix) -> sps.csr_matrix:
+    """The CSR ``M`` with its values rounded to float32, in place (``M.data`` replaced;
+    the index arrays kept): converted :data:`CHUNK_ROWS` rows at a time, so that the
+    only float64 values alive besides the float32 ones are ``M``'s own (freed here
+    unless another array holds them). Returns ``M``."""
+    if M.dtype == np.float32:
+        return M
+    d = M.data
+    out = np.empty(d.size, dtype=np.float32)
+    for s in row_chunks(M.shape[0]):
+        a, b = M.indptr[s.start], M.indptr[s.stop]
+        out[a:b] = d[a:b]
+    M.data = out
+    del d
+    return M
+
+
+def _csr_matvec(indptr: IntArray, indices: IntArray, data: Array, x: Array,
+                y: Array) -> None:  # pragma: no cover  (compiled)
+    """``y = A x``, ``A`` the CSR ``(indptr, indices, data)``, row sums in float64."""
+    for i in range(y.size):
+        acc = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            acc += np.float64(data[k]) * x[indices[k]]
+        y[i] = acc
+
+
+@functools.lru_cache(maxsize=1)
+def _numba_available() -> bool:
+    from ..blocks import numba_available
+
+    return numba_available()
+
+
+@functools.cache
+def _compiled() -> dict[str, Callable[..., Any]]:
+    """The compiled kernels ``{name: function}`` (numba, cached on disk)."""
+    import numba
+
+    jit = numba.njit(cache=True, fastmath=False, nogil=True)
+    return {"csr_matvec": jit(_csr_matvec)}
 
 
 def _drop_zeros(M: Any) -> sps.csr_matrix:
