@@ -219,6 +219,8 @@ def test_failed_solve_fails_the_run(paper_case, monkeypatch):
     ({"schur_solver": "ilu"}, "KrylovOptions.schur_solver = 'ilu': unknown Schur solver "
      r"\(use auto, lu, amg\)"),
     ({"schur_solver": None}, "KrylovOptions.schur_solver = None"),
+    ({"matrix": "float"}, "KrylovOptions.matrix = 'float': unknown matrix precision "
+     r"\(use double, single\)"),
 ])
 def test_bad_options(kw, match):
     with pytest.raises(ValueError, match=match):
@@ -362,6 +364,8 @@ def test_solver_options_pass_krylov_settings(paper_case):
 @pytest.mark.parametrize("table, match", [
     ({"schur": "lumped", "restart": 50}, None),
     ({"schur_solver": "amg"}, None),
+    ({"matrix": "single"}, None),
+    ({"matrix": "half"}, r"\[time.krylov\] matrix: 'half' is not one of"),
     ({"schur_solver": "exact"}, r"\[time.krylov\] schur_solver: 'exact' is not one of"),
     ({"schur": "exact"}, r"\[time.krylov\] schur: 'exact' is not one of"),
     ({"restart": 0}, r"\[time.krylov\] restart: expected an integer >= 1, got 0"),

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import scipy.sparse as sps
 
+from .. import blocks as _blocks
+
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
 
@@ -80,7 +82,7 @@ def matvec(M: sps.csr_matrix, x: Array) -> Array:
         return np.asarray(M @ x)
     x = np.ascontiguousarray(x, dtype=np.float64)
     y = np.empty(M.shape[0])
-    if _numba_available():
+    if _blocks.numba_available():
         _compiled()["csr_matvec"](M.indptr, M.indices, M.data, x, y)
         return y
     for s in row_chunks(M.shape[0]):       # without numba: a chunk of rows upcast at a time
@@ -109,19 +111,14 @@ def to_single(M: sps.csr_matrix) -> sps.csr_matrix:
 
 def _csr_matvec(indptr: IntArray, indices: IntArray, data: Array, x: Array,
                 y: Array) -> None:  # pragma: no cover  (compiled)
-    """``y = A x``, ``A`` the CSR ``(indptr, indices, data)``, row sums in float64."""
+    """``y = A x``, ``A`` the CSR ``(indptr, indices, data)``, row sums in float64 in the
+    order of the entries (scipy's). The column index is read as unsigned: no test for a
+    negative index per entry (20 % of the product's time)."""
     for i in range(y.size):
         acc = 0.0
-        for k in range(indptr[i], indptr[i + 1]):
-            acc += np.float64(data[k]) * x[indices[k]]
+        for k in range(np.int64(indptr[i]), np.int64(indptr[i + 1])):
+            acc += np.float64(data[k]) * x[np.uint64(indices[k])]
         y[i] = acc
-
-
-@functools.lru_cache(maxsize=1)
-def _numba_available() -> bool:
-    from ..blocks import numba_available
-
-    return numba_available()
 
 
 @functools.cache
