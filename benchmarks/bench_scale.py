@@ -18,6 +18,7 @@ A table is printed after every level and the JSON (``benchmarks/results/scale.js
     python benchmarks/bench_scale.py --levels 12 16 --steps 3
     python benchmarks/bench_scale.py --levels 24 --steps 1 --max-gb 9
     python benchmarks/bench_scale.py --quick
+    python benchmarks/bench_scale.py --levels 12 --steps 1 --matrix single   # float32 matrix
 
 ``--profile`` runs each level once more with the kernel's high-water mark reset at every
 stage boundary (setup, its domains and each basis' data, Jacobian assembly, condensation,
@@ -46,6 +47,7 @@ CHILD = r'''
 import json, sys, time, warnings
 warnings.simplefilter("ignore")
 import mms
+from skporo.fem.krylov import KrylovOptions
 from skporo.solver import Solver, SolverOptions
 from skporo.studies.verification import problem
 spec = json.loads(sys.argv[1])
@@ -59,7 +61,8 @@ t0 = time.perf_counter()
 s = Solver(problem(case, spec["n"]))
 t1 = time.perf_counter()
 opts = SolverOptions(dt=spec["dt"], t_end=spec["steps"] * spec["dt"], linear_solver="krylov",
-                     linear_rtol=spec["rtol"], progress=spec["progress"])
+                     linear_rtol=spec["rtol"], progress=spec["progress"],
+                     krylov=KrylovOptions(matrix=spec["matrix"]))
 r = s.run(opts)
 t2 = time.perf_counter()
 st, lin = r.stats, s.nonlinear.linear
@@ -71,7 +74,7 @@ print("RESULT " + json.dumps({
     "krylov_setup_s": lin.setup_s, "solve_s": st.solve_s, "factor_s": st.factor_s,
     "jacobian_s": st.jacobian_s, "jacobians": st.jacobians, "assembly_s": st.assembly_s,
     "peak_rss_mb": hwm(), "errors": errs,
-    "schur": lin.schur_method}))
+    "schur": lin.schur_method, "matrix": spec["matrix"]}))
 '''
 
 PROFILE = r'''
@@ -86,6 +89,7 @@ import skporo.post.results as RESULTS
 import skporo.fem.discretization as DISC
 import skporo.fem.trace as TRACE
 import skporo.solver.newton as NEWTON
+from skporo.fem.krylov import KrylovOptions
 from skporo.solver import Solver, SolverOptions
 from skporo.studies.verification import problem
 spec = json.loads(sys.argv[1])
@@ -135,6 +139,7 @@ wrap(SCHUR._Schur, "__init__", "schur build")
 wrap(SCHUR._SchurAMG, "__init__", "schur amg setup")
 wrap(KSOLVER.Krylov, "factor", "preconditioner build (Krylov.factor)")
 wrap(KSOLVER, "fgmres", "gmres solve")
+wrap(KSOLVER, "to_single", "matrix to float32 (to_single)")
 wrap(RESULTS.Result, "errors", "errors")
 wrap(DISC.Discretization, "_domains", "domains (bases, traces)")
 wrap(TRACE.BasisData, "of", "basis data")
@@ -147,7 +152,8 @@ wrap(type(s.assembler), "jacobian", "jacobian assembly")
 wrap(type(s.constraints), "condense", "condense")
 wrap(type(s.assembler), "residual", "residual")
 opts = SolverOptions(dt=spec["dt"], t_end=spec["steps"] * spec["dt"], linear_solver="krylov",
-                     linear_rtol=spec["rtol"], progress=False)
+                     linear_rtol=spec["rtol"], progress=False,
+                     krylov=KrylovOptions(matrix=spec["matrix"]))
 enter("run")
 r = s.run(opts)
 leave()
@@ -169,7 +175,7 @@ def profile(args):
     out = []
     for n in args.levels:
         spec = {"case": args.case, "n": n, "dt": args.dt, "steps": args.steps,
-                "rtol": args.rtol}
+                "rtol": args.rtol, "matrix": args.matrix}
         env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
         proc = subprocess.run([sys.executable, "-c", PROFILE, json.dumps(spec)], cwd=ROOT,
                               capture_output=True, text=True, env=env)
@@ -197,7 +203,7 @@ def profile(args):
                   f"{st['peak'] * 1024 / res['dofs']:>7.2f} {st['s']:>7.1f}", flush=True)
     if args.json:
         args.json.write_text(json.dumps({"case": args.case, "steps": args.steps,
-                                         "levels": out}, indent=1))
+                                         "matrix": args.matrix, "levels": out}, indent=1))
 
 
 def estimate_gb(case: str, n: int) -> float:
@@ -280,6 +286,8 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--rtol", type=float, default=1e-3, help="Newton's forcing (linear_rtol)")
+    ap.add_argument("--matrix", choices=("double", "single"), default="double",
+                    help="KrylovOptions.matrix: the precision of the kept Jacobian")
     ap.add_argument("--max-gb", type=float, default=9.0,
                     help="skip a level the memory model estimates above this [GB]")
     ap.add_argument("--blas-threads", type=int, default=1)
@@ -297,6 +305,7 @@ def main(argv=None):
     args.json = args.json or ROOT / "benchmarks" / "results" / "scale.json"
     args.json.parent.mkdir(parents=True, exist_ok=True)
     out = {"case": args.case, "dt": args.dt, "steps": args.steps, "rtol": args.rtol,
+           "matrix": args.matrix,
            "quick": args.quick, "machine": {"cpus": os.cpu_count(),
                                             "python": platform.python_version()},
            "levels": []}
@@ -308,7 +317,7 @@ def main(argv=None):
                   f"--max-gb {args.max_gb:g}"}
         else:
             spec = {"case": args.case, "n": n, "dt": args.dt, "steps": args.steps,
-                    "rtol": args.rtol, "progress": args.progress}
+                    "rtol": args.rtol, "progress": args.progress, "matrix": args.matrix}
             lv = {**record(child(spec, args.blas_threads)), "estimate_gb": est,
                   "load_average": load}
         out["levels"].append(lv)

@@ -112,12 +112,16 @@ def to_single(M: sps.csr_matrix) -> sps.csr_matrix:
 def _csr_matvec(indptr: IntArray, indices: IntArray, data: Array, x: Array,
                 y: Array) -> None:  # pragma: no cover  (compiled)
     """``y = A x``, ``A`` the CSR ``(indptr, indices, data)``, row sums in float64 in the
-    order of the entries (scipy's). The column index is read as unsigned: no test for a
-    negative index per entry (20 % of the product's time)."""
+    order of the entries (scipy's). Each row's entries are read through slices indexed
+    from 0 and the column index as unsigned: no test for a negative index per entry
+    (with them the product took 1.3x scipy's float64 one; without, 0.85x)."""
     for i in range(y.size):
+        a = np.int64(indptr[i])
+        m = np.int64(indptr[i + 1]) - a
+        d, c = data[a:a + m], indices[a:a + m]
         acc = 0.0
-        for k in range(np.int64(indptr[i]), np.int64(indptr[i + 1])):
-            acc += np.float64(data[k]) * x[np.uint64(indices[k])]
+        for j in range(m):
+            acc += np.float64(d[j]) * x[np.uint64(c[j])]
         y[i] = acc
 
 
