@@ -5,6 +5,8 @@ tolerance."""
 
 from __future__ import annotations
 
+import os
+import sys
 import tracemalloc
 import warnings
 
@@ -79,6 +81,38 @@ def test_single_products_sum_in_double_without_a_copy(compiled, monkeypatch):
     assert peak < (4 if compiled else 6) * M.nnz, (peak, 8 * M.nnz)
 
 
+def _resident_mib():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="madvise: Linux")
+def test_to_single_releases_the_double_values_in_place():
+    """``to_single(M, release=True)`` on a matrix whose values nothing else holds (a view
+    of the start of a larger array, as the assembler's): the float32 values are written
+    over the float64 array's first half (the same address, no second array) and its
+    second half's pages are given back (the resident set falls by half the float64
+    bytes, 16 of 32 MB); with another holder of the values, a new array, and the
+    holder's values untouched."""
+    n, per = 40_000, 100
+    buf = np.random.default_rng(2).standard_normal(n * per + 1)
+    M = sps.csr_matrix((n, n))
+    M.data, M.indptr = buf[:n * per], np.arange(0, n * per + 1, per, dtype=np.int32)
+    M.indices = np.tile(np.arange(per, dtype=np.int32), n)
+    want = buf[:n * per].astype(np.float32)
+    del buf
+    addr, before = M.data.ctypes.data, _resident_mib()
+    to_single(M, release=True)
+    assert M.data.ctypes.data == addr and np.array_equal(M.data, want)
+    assert before - _resident_mib() > 12, (before, _resident_mib())
+    H = M.astype(np.float64)
+    held = H.data
+    to_single(H, release=True)
+    assert H.data.ctypes.data != held.ctypes.data and held.dtype == np.float64
+    assert np.array_equal(held, want.astype(np.float64))
+    assert np.array_equal(H.data, want)
+
+
 def test_single_matrix_halves_the_kept_values(cubes_system):
     """Two cubes, n = 2: with ``matrix="single"`` the matrix the solver keeps
     (``Krylov.stored_bytes()["matrix"]``) holds 4 B less per nonzero than with the
@@ -102,6 +136,11 @@ def test_single_matrix_halves_the_kept_values(cubes_system):
     for nm, rows in ks.prec.rows.items():
         assert rows.dtype == np.float32, nm
         assert not np.shares_memory(rows.data, old), nm
+    k2 = Krylov.from_discretization(solver.disc, KrylovOptions(matrix="single"))
+    A2 = K.copy()
+    addr = A2.data.ctypes.data
+    k2.factor(A2, overwrite=True)          # nothing else holds its values: rounded in place
+    assert A2.data.ctypes.data == addr and np.array_equal(A2.data, A.data)
     xd = kd.solve(b, rtol=1e-12)
     xs = ks.solve(b, rtol=1e-12)
     res = np.linalg.norm(kd.r * (b - K @ xs)) / np.linalg.norm(kd.r * b)

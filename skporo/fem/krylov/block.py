@@ -98,7 +98,7 @@ class BlockPreconditioner:
         no view of the old values is kept. A block solver with a ``use_rows(rows)``
         method gets the new view of its block's rows."""
         K = sps.csr_matrix(K)
-        self.rows = {nm: row_view(K, self.blocks[nm]) for nm in self.rows}
+        self.rows = {nm: row_view(K, self.blocks[nm]) for nm in self.mom + self.con}
         for nm, sv in self.solvers.items():
             use = getattr(sv, "use_rows", None)
             if use is not None:

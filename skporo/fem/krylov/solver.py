@@ -109,7 +109,8 @@ class Krylov:
         self.r = 1.0 / np.where(rmax > 0, rmax, 1.0)
         del a, ip, rmax
         if self.options.matrix == "single":     # after the build: it saw the double values
-            to_single(A)
+            self.prec.rows.clear()              # (views of them: none kept)
+            to_single(A, release=True)          # A: the caller's to overwrite, or our copy
             self.prec.use_matrix(A)
         self.A = A
         self.builds += 1

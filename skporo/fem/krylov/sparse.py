@@ -9,7 +9,10 @@ numba's cache); without numba the product upcasts one chunk of rows at a time.
 
 from __future__ import annotations
 
+import ctypes
 import functools
+import mmap
+import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -92,21 +95,81 @@ def matvec(M: sps.csr_matrix, x: Array) -> Array:
     return y
 
 
-def to_single(M: sps.csr_matrix) -> sps.csr_matrix:
+def to_single(M: sps.csr_matrix, release: bool = False) -> sps.csr_matrix:
     """The CSR ``M`` with its values rounded to float32, in place (``M.data`` replaced;
-    the index arrays kept): converted :data:`CHUNK_ROWS` rows at a time, so that the
-    only float64 values alive besides the float32 ones are ``M``'s own (freed here
-    unless another array holds them). Returns ``M``."""
+    the index arrays kept), :data:`CHUNK_ROWS` rows at a time. Returns ``M``.
+
+    ``release``: the float64 values may be overwritten. When nothing but ``M`` holds
+    them (no other view of their array, :func:`_sole_holder`) and the platform can
+    release pages (Linux ``madvise``), the float32 values are written over the first
+    half of the float64 array and the pages of its second half are given back to the
+    system: no second array at any time (a new float32 array would add half the values'
+    memory on top of the float64 ones at the moment of the conversion, the run's peak
+    on the 3D Krylov path). Otherwise a new float32 array is filled and the float64
+    values are freed with the last reference to them."""
     if M.dtype == np.float32:
         return M
+    sole = release and _sole_holder(M)           # (before ``d``: a reference too)
     d = M.data
-    out = np.empty(d.size, dtype=np.float32)
-    for s in row_chunks(M.shape[0]):
-        a, b = M.indptr[s.start], M.indptr[s.stop]
-        out[a:b] = d[a:b]
+    if sole and d.dtype == np.float64 and d.flags.c_contiguous and d.flags.writeable \
+            and _release_pages(None, 0):
+        half = d.view(np.float32)            # the same bytes: float32 i at byte 4 i
+        for s in row_chunks(M.shape[0]):
+            a, b = M.indptr[s.start], M.indptr[s.stop]
+            half[a:b] = d[a:b].astype(np.float32)   # read (a copy) before written over
+        out = half[:d.size]
+        _release_pages(d, 4 * d.size)
+    else:
+        out = np.empty(d.size, dtype=np.float32)
+        for s in row_chunks(M.shape[0]):
+            a, b = M.indptr[s.start], M.indptr[s.stop]
+            out[a:b] = d[a:b]
     M.data = out
     del d
     return M
+
+
+def _sole_holder(M: sps.csr_matrix) -> bool:
+    """Whether ``M.data``'s array is referenced by ``M`` only (and, if it is a view, its
+    base by that view only): no other array or name can see the values change."""
+    d = M.data
+    base = d.base
+    if base is None:
+        return sys.getrefcount(d) <= 3           # M's attribute, ``d``, the argument
+    if not isinstance(base, np.ndarray) or base.base is not None:
+        return False
+    return sys.getrefcount(d) <= 3 and sys.getrefcount(base) <= 3   # d, ``base``, arg
+
+
+def _release_pages(a: Array | None, start: int) -> bool:
+    """Give the whole pages of the bytes ``[start, a.nbytes)`` of the array ``a`` back to
+    the system (``madvise(MADV_DONTNEED)``: they read as zeros after); ``a=None``: only
+    whether this platform can. True on success."""
+    libc = _libc()
+    if libc is None:
+        return False
+    if a is None:
+        return True
+    page = mmap.PAGESIZE
+    lo = -(-(a.ctypes.data + start) // page) * page
+    hi = (a.ctypes.data + a.nbytes) // page * page
+    if hi > lo:
+        return libc.madvise(ctypes.c_void_p(lo), ctypes.c_size_t(hi - lo), 4) == 0
+    return True
+
+
+@functools.lru_cache(maxsize=1)
+def _libc() -> Any:
+    """The C library with ``madvise`` (Linux), or None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+        libc.madvise.restype = ctypes.c_int
+    except (OSError, AttributeError):
+        return None
+    return libc
 
 
 def _csr_matvec(indptr: IntArray, indices: IntArray, data: Array, x: Array,
