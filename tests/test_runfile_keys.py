@@ -219,6 +219,7 @@ schur_solver = "amg"
 momentum = "lu"
 restart = 50
 maxiter = 200
+matrix = "single"
 """,
 }
 
