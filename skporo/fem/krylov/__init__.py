@@ -86,7 +86,10 @@ and kept until the next one, so Newton's lag policy (:class:`skporo.solver.newto
 decides when the AMG hierarchies and the Schur factorization are rebuilt; between builds
 every solve is with the matrix of the last build, as a lagged factorization's is. The
 preconditioner keeps no copy of the matrix's blocks besides the AMG hierarchies (its
-products use views of the matrix's rows).
+products use views of the matrix's rows). With ``KrylovOptions(matrix="single")`` the
+matrix kept for the products is rounded to float32 once the preconditioner is built
+from the double one (:func:`to_single`), and every product sums in float64
+(:func:`matvec`): half the values' memory, Newton's residual still exact.
 
 The modules, one job each (every public name is importable from this package):
 :mod:`~skporo.fem.krylov.options` (:class:`KrylovOptions`), :mod:`~skporo.fem.krylov.gmres`
