@@ -119,7 +119,8 @@ class Krylov:
     def stored_bytes(self) -> dict[str, int]:
         """Memory [B] the solver holds: ``"matrix"`` (the Jacobian kept for the
         products: values, column indices and row pointers; the values 4 B each with
-        ``matrix="single"``, 8 B with ``"double"``) and the preconditioner's parts
+        ``matrix="single"``, 8 B with ``"double"``; the indices of an assembled
+        Jacobian are the assembler's pattern's, shared) and the preconditioner's parts
         (:meth:`BlockPreconditioner.stored_bytes`); zeros before :meth:`factor`."""
         out = {"matrix": _csr_bytes(self.A), "amg": 0, "schur": 0, "lu": 0}
         if self.prec is not None:
