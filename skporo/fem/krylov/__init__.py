@@ -86,7 +86,10 @@ and kept until the next one, so Newton's lag policy (:class:`skporo.solver.newto
 decides when the AMG hierarchies and the Schur factorization are rebuilt; between builds
 every solve is with the matrix of the last build, as a lagged factorization's is. The
 preconditioner keeps no copy of the matrix's blocks besides the AMG hierarchies (its
-products use views of the matrix's rows).
+products use views of the matrix's rows). With ``KrylovOptions(matrix="single")`` the
+matrix kept for the products is rounded to float32 once the preconditioner is built
+from the double one (:func:`to_single`), and every product sums in float64
+(:func:`matvec`): half the values' memory, Newton's residual still exact.
 
 The modules, one job each (every public name is importable from this package):
 :mod:`~skporo.fem.krylov.options` (:class:`KrylovOptions`), :mod:`~skporo.fem.krylov.gmres`
@@ -104,7 +107,7 @@ from .amg import AMG_THETA
 from .block import BlockPreconditioner
 from .gmres import fgmres
 from .modes import MassMoments, constant_modes, mass_fraction, momentum_modes, rigid_body_modes
-from .options import MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
+from .options import MATRIX, MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
 from .schur import (
     FLUID_PLAIN_THETA,
     SCHUR_AMG_COARSE,
@@ -114,10 +117,10 @@ from .schur import (
     schur_method,
 )
 from .solver import Krylov
-from .sparse import row_view
+from .sparse import matvec, row_view, to_single
 
-__all__ = ["AMG_THETA", "FLUID_PLAIN_THETA", "MOMENTUM", "SCHUR", "SCHUR_AMG_COARSE",
+__all__ = ["AMG_THETA", "FLUID_PLAIN_THETA", "MATRIX", "MOMENTUM", "SCHUR", "SCHUR_AMG_COARSE",
            "SCHUR_AMG_MIN", "SCHUR_AMG_THETA", "SCHUR_SOLVERS", "THETA_MIN",
            "BlockPreconditioner", "Krylov", "KrylovOptions", "MassMoments", "constant_modes",
-           "fgmres", "mass_fraction", "momentum_modes", "rigid_body_modes", "row_view",
-           "schur_method"]
+           "fgmres", "mass_fraction", "matvec", "momentum_modes", "rigid_body_modes",
+           "row_view", "schur_method", "to_single"]
