@@ -141,7 +141,7 @@ def test_unknown_keys_and_places():
     with pytest.raises(KeyError, match="not defined on 'A'"):
         case.source("interface_mass", 0.0, 0.0, 0.0, "A")
     assert mms.cases() == ["cjg-circular-arc", "cjg-kedem-katchalsky", "cjg-membrane",
-                           "cjg-two-cubes", "cjg-two-squares",
+                           "cjg-two-cubes", "cjg-two-cubes-viscous", "cjg-two-squares",
                            "cjg-two-squares-small", "cjg-two-squares-viscous",
                            "cjg-wavy-cubes", "skel-compressible-neo-hookean",
                            "skel-holmes-mow"]
