@@ -328,12 +328,18 @@ def _extruded_text() -> str:
 TOL = 1e-8
 
 #: time range, relative spatial step (of L), time step [s] (as in the 2D check)
-STEPS = {"cubes": ((0.05, 0.25), 1e-3, 1e-3), "balanced": ((0.2, 0.8), 2e-3, 2e-3)}
+STEPS = {"cubes": ((0.05, 0.25), 1e-3, 1e-3), "balanced": ((0.2, 0.8), 2e-3, 2e-3),
+         "cubes_viscous": ((0.05, 0.25), 1e-3, 1e-3)}
 
 
 @pytest.fixture(scope="module")
 def cubes():
     return mms.load("cjg-two-cubes")
+
+
+@pytest.fixture(scope="module")
+def cubes_viscous():
+    return mms.load("cjg-two-cubes-viscous")
 
 
 @pytest.fixture(scope="module")
@@ -367,7 +373,7 @@ def _interface_points(case, name, rng, n, t_range):
 # the independent check
 
 
-@pytest.mark.parametrize("which", ["cubes", "balanced"])
+@pytest.mark.parametrize("which", ["cubes", "balanced", "cubes_viscous"])
 @pytest.mark.parametrize("where", ["A", "B"])
 def test_volume_sources(which, where, request):
     case = request.getfixturevalue(which)
@@ -389,7 +395,7 @@ def test_volume_sources(which, where, request):
                                    atol=1e-12 * scale)
 
 
-@pytest.mark.parametrize("which", ["cubes", "balanced"])
+@pytest.mark.parametrize("which", ["cubes", "balanced", "cubes_viscous"])
 def test_interface_sources(which, request):
     case = request.getfixturevalue(which)
     t_range, hX, ht = STEPS[which]
@@ -410,7 +416,7 @@ def test_interface_sources(which, request):
                                    rtol=1e-12, atol=1e-12 * np.abs(grouped[key]).max())
 
 
-@pytest.mark.parametrize("which", ["cubes", "balanced"])
+@pytest.mark.parametrize("which", ["cubes", "balanced", "cubes_viscous"])
 @pytest.mark.parametrize("where", ["A", "B"])
 def test_exact_fields_against_kinematics(which, where, request):
     """T_f, T_s, J and the reference gradients against this module's own 3D kinematics and
@@ -432,6 +438,22 @@ def test_exact_fields_against_kinematics(which, where, request):
         kappa = sub.darcy_kappa if sub.darcy_kappa is not None else mat_.kappa_s
         v = q["v_s"] - kappa / (mat_.mu_D * q["phi_f"]) * q["grad_x_p"]
         assert np.abs(q["v"] - v).max() <= 1e-8 * np.abs(v).max()
+
+
+def test_cubes_viscous_keeps_the_fields_of_cjg_two_cubes(cubes, cubes_viscous):
+    """``cjg-two-cubes-viscous``: the exact fields of ``cjg-two-cubes`` (v_f built with the
+    paper's permeabilities, ``darcy_kappa``) and kappa_s = 1e-2 m^2 in both cubes, so the
+    fluid sources differ (the drag no longer balances the pressure gradient)."""
+    rng = np.random.default_rng(26)
+    for where in ("A", "B"):
+        assert cubes_viscous.materials[where].kappa_s == 1e-2
+        pts = _volume_points(cubes, where, rng, 20, (0.05, 0.25))
+        for key in VOLUME_FIELDS:
+            np.testing.assert_array_equal(cubes_viscous.exact(key, *pts, where),
+                                          cubes.exact(key, *pts, where), err_msg=key)
+        a = cubes.source("fluid_momentum", *pts, where)
+        b = cubes_viscous.source("fluid_momentum", *pts, where)
+        assert np.abs(a - b).max() > 0.5 * np.abs(a).max(), where
 
 
 def test_finite_differences_converge(cubes):
