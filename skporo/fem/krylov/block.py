@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import scipy.sparse as sps
@@ -82,7 +82,7 @@ class BlockPreconditioner:
             B, nodal = modes[nm]                     # (not `dim`: the space's, below)
             Kb.eliminate_zeros()                     # Kb is a copy: the solver's own
             self.solvers[nm] = _BlockSolver(Kb, B, nodal, options.momentum,
-                                            self.local_dec[nm])
+                                            self.local_dec[nm], self.rows[nm], s.start)
             del Kb
         nodes = {nm: getattr((mass or {}).get(nm), "nodes", None) for nm in mom}
         if dim is None:     # from the rigid-body modes: 3 in 2D, 6 in 3D
@@ -93,17 +93,15 @@ class BlockPreconditioner:
 
     def stored_bytes(self) -> dict[str, int]:
         """Memory [B] the preconditioner holds, by part: ``"amg"`` (every level's matrix
-        and transfer operators), ``"schur"`` (the factors, counted as 12 B per nonzero,
+        and transfer operators; level 0's matrix is the Jacobian's rows where the V-cycle
+        works on them, :data:`~skporo.fem.krylov.amg.ROW_LEVEL`, and only their
+        positions are counted), ``"schur"`` (the factors, counted as 12 B per nonzero,
         and their permutations) and ``"lu"`` (exact momentum factors, if any); the
         matrix's rows are views of the Jacobian's (not counted)."""
-        def nb(M: Any) -> int:
-            return 0 if M is None else sum(getattr(M, a).nbytes for a in
-                                           ("data", "indices", "indptr"))
         out = {"amg": 0, "schur": 0, "lu": 0}
         for sv in self.solvers.values():
             if hasattr(sv, "_ml"):
-                for lv in sv._ml.levels:
-                    out["amg"] += nb(lv.A) + nb(getattr(lv, "P", None)) + nb(getattr(lv, "R", None))
+                out["amg"] += sv.stored_bytes()
             else:
                 out["lu"] += 12 * sv._lu.nnz
         if self.schur is not None:
