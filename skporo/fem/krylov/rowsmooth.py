@@ -74,10 +74,13 @@ def _forward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: int
              s: Array, dinv: Array, b: Array, w: Array,
              res: Array) -> None:  # pragma: no cover
     """One forward nodal-block Gauss-Seidel sweep from zero on ``S A S x = b`` (``w = S
-    x`` out) and its residual ``res = b - S A w`` (compiled; module docstring)."""
+    x`` out) and its residual ``res = b - S A w`` (compiled; module docstring): a node's
+    rows up to its own columns in the sweep, the rest of every row after it (each
+    entry read once, the rows front to back)."""
     dim = dinv.shape[1]
     acc = np.empty(dim)
     pos = np.empty(dim, dtype=np.int64)
+    mid = np.empty(s.size, dtype=np.int64)
     for node in range(s.size // dim):
         r0 = node * dim
         cn0 = c0 + r0
@@ -87,8 +90,11 @@ def _forward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: int
             t = 0.0
             p = lo[r]
             e = hi[r]
-            while p < e and indices[p] < cn0:
-                t += data[p] * w[indices[p] - c0]
+            while p < e:
+                c = indices[p]
+                if c >= cn0:
+                    break
+                t += data[p] * w[np.uintp(c - c0)]
                 p += 1
             pos[k] = p
             acc[k] = b[r] - s[r] * t
@@ -102,27 +108,26 @@ def _forward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: int
             t = 0.0
             p = pos[k]
             e = hi[r]
-            while p < e and indices[p] < cn1:
-                t += data[p] * w[indices[p] - c0]
+            while p < e:
+                c = indices[p]
+                if c >= cn1:
+                    break
+                t += data[p] * w[np.uintp(c - c0)]
                 p += 1
+            mid[r] = p
             res[r] = acc[k] - s[r] * t
-    for node in range(s.size // dim):
-        cn1 = c0 + (node + 1) * dim
-        for k in range(dim):
-            r = node * dim + k
-            t = 0.0
-            p = hi[r] - 1
-            a = lo[r]
-            while p >= a and indices[p] >= cn1:
-                t += data[p] * w[indices[p] - c0]
-                p -= 1
-            res[r] -= s[r] * t
+    for r in range(s.size):
+        t = 0.0
+        for p in range(mid[r], hi[r]):
+            t += data[p] * w[np.uintp(indices[p] - c0)]
+        res[r] -= s[r] * t
 
 
 def _backward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: int,
               s: Array, dinv: Array, b: Array, w: Array) -> None:  # pragma: no cover
     """One backward nodal-block Gauss-Seidel sweep on ``S A S x = b``, ``w = S x`` in
-    place (compiled; module docstring)."""
+    place (compiled; module docstring; each row read front to back, its node's own
+    columns skipped)."""
     dim = dinv.shape[1]
     acc = np.empty(dim)
     for node in range(s.size // dim - 1, -1, -1):
@@ -134,14 +139,16 @@ def _backward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: in
             t = 0.0
             p = lo[r]
             e = hi[r]
-            while p < e and indices[p] < cn0:
-                t += data[p] * w[indices[p] - c0]
+            while p < e:
+                c = indices[p]
+                if c >= cn0:
+                    break
+                t += data[p] * w[np.uintp(c - c0)]
                 p += 1
-            p = e - 1
-            a = lo[r]
-            while p >= a and indices[p] >= cn1:
-                t += data[p] * w[indices[p] - c0]
-                p -= 1
+            while p < e and indices[p] < cn1:
+                p += 1
+            for q in range(p, e):
+                t += data[q] * w[np.uintp(indices[q] - c0)]
             acc[k] = b[r] - s[r] * t
         for k in range(dim):
             t = 0.0
