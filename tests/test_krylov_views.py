@@ -128,8 +128,13 @@ def test_momentum_vcycle_on_the_jacobian_rows(paper_case, two_cubes, monkeypatch
     arrays, less two int32 row positions per unknown)."""
     pytest.importorskip("numba")
     import skporo.fem.krylov.amg as AM
-    from skporo.fem.krylov import BlockPreconditioner, Krylov, KrylovOptions, MassMoments
-    from skporo.fem.krylov import momentum_modes
+    from skporo.fem.krylov import (
+        BlockPreconditioner,
+        Krylov,
+        KrylovOptions,
+        MassMoments,
+        momentum_modes,
+    )
     from skporo.solver import Solver, SolverOptions
     from skporo.studies.verification import problem
 

@@ -81,10 +81,18 @@ def _forward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: int
     acc = np.empty(dim)
     pos = np.empty(dim, dtype=np.int64)
     mid = np.empty(s.size, dtype=np.int64)
-    for node in range(s.size // dim):
+    nn = s.size // dim
+    for node in range(nn):
         r0 = node * dim
         cn0 = c0 + r0
         cn1 = cn0 + dim
+        if node + 1 < nn:
+            for k in range(dim):
+                r = r0 + dim + k
+                for q in range(lo[r], hi[r], 8):
+                    _prefetch(data, q)
+                for q in range(lo[r], hi[r], 16):
+                    _prefetch(indices, q)
         for k in range(dim):
             r = r0 + k
             t = 0.0
@@ -117,6 +125,11 @@ def _forward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: int
             mid[r] = p
             res[r] = acc[k] - s[r] * t
     for r in range(s.size):
+        if r + AHEAD < s.size:
+            for q in range(mid[r + AHEAD], hi[r + AHEAD], 8):
+                _prefetch(data, q)
+            for q in range(mid[r + AHEAD], hi[r + AHEAD], 16):
+                _prefetch(indices, q)
         t = 0.0
         for p in range(mid[r], hi[r]):
             t += data[p] * w[np.uintp(indices[p] - c0)]
@@ -134,6 +147,13 @@ def _backward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: in
         r0 = node * dim
         cn0 = c0 + r0
         cn1 = cn0 + dim
+        if node > 0:
+            for k in range(dim):
+                r = r0 - dim + k
+                for q in range(lo[r], hi[r], 8):
+                    _prefetch(data, q)
+                for q in range(lo[r], hi[r], 16):
+                    _prefetch(indices, q)
         for k in range(dim):
             r = r0 + k
             t = 0.0
@@ -157,11 +177,50 @@ def _backward(indices: IntArray, data: Array, lo: IntArray, hi: IntArray, c0: in
             w[r0 + k] = s[r0 + k] * t
 
 
+#: Rows ahead whose entries the kernels prefetch (the rows' block segments are
+#: separated by their other columns, which defeats the hardware's stream prefetch: a
+#: product over the 3D ``u`` rows took 7.4 ms without, 4.2 ms with, at n = 8).
+AHEAD = 4
+
+#: The prefetch intrinsic (:func:`_prefetch_intrinsic`, set by :func:`_compiled`).
+_prefetch: Any = None
+
+
+def _prefetch_intrinsic() -> Any:
+    """``prefetch(array, index)``: LLVM's read prefetch of the element's cache line
+    (locality 3, data), a numba intrinsic."""
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def prefetch(typingctx: Any, arr: Any, idx: Any) -> Any:
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            aryty = signature.args[0]
+            ary = context.make_array(aryty)(context, builder, args[0])
+            ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]],
+                                           wraparound=False)
+            i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
+            i32 = ir.IntType(32)
+            fn = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32]),
+                "llvm.prefetch.p0i8")
+            builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3),
+                              ir.Constant(i32, 1)])
+            return context.get_dummy_value()
+        return types.void(arr, idx), codegen
+
+    return prefetch
+
+
 @functools.cache
 def _compiled() -> dict[str, Callable[..., Any]]:
     """The compiled kernels ``{name: function}`` (numba, cached on disk)."""
     import numba
 
+    global _prefetch
+    _prefetch = _prefetch_intrinsic()
     jit = numba.njit(cache=True, fastmath=False, nogil=True)
     return {"positions": jit(_positions), "forward": jit(_forward),
             "backward": jit(_backward)}
