@@ -86,12 +86,16 @@ and kept until the next one, so Newton's lag policy (:class:`skporo.solver.newto
 decides when the AMG hierarchies and the Schur factorization are rebuilt; between builds
 every solve is with the matrix of the last build, as a lagged factorization's is. The
 preconditioner keeps no copy of the matrix's blocks besides the AMG hierarchies (its
-products use views of the matrix's rows).
+products use views of the matrix's rows), and with numba the hierarchies' finest levels
+work on those views too (:class:`RowLevel`: a block's smoother and residual on its rows
+of the matrix, scaled on the fly; pyamg's level-0 copy of the block is released once the
+coarser levels are built).
 
 The modules, one job each (every public name is importable from this package):
 :mod:`~skporo.fem.krylov.options` (:class:`KrylovOptions`), :mod:`~skporo.fem.krylov.gmres`
 (:func:`fgmres`), :mod:`~skporo.fem.krylov.modes` (near-nullspaces and mass moments),
 :mod:`~skporo.fem.krylov.amg` (the momentum blocks' V-cycles),
+:mod:`~skporo.fem.krylov.rowsmooth` (their finest level on the Jacobian's own rows),
 :mod:`~skporo.fem.krylov.schur` (the Schur approximations and their solvers),
 :mod:`~skporo.fem.krylov.block` (:class:`BlockPreconditioner`),
 :mod:`~skporo.fem.krylov.solver` (:class:`Krylov`) and :mod:`~skporo.fem.krylov.sparse`
@@ -100,11 +104,12 @@ The modules, one job each (every public name is importable from this package):
 
 from __future__ import annotations
 
-from .amg import AMG_THETA
+from .amg import AMG_MAX_COARSE, AMG_THETA, ROW_LEVEL
 from .block import BlockPreconditioner
 from .gmres import fgmres
 from .modes import MassMoments, constant_modes, mass_fraction, momentum_modes, rigid_body_modes
 from .options import MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
+from .rowsmooth import RowLevel
 from .schur import (
     FLUID_PLAIN_THETA,
     SCHUR_AMG_COARSE,
@@ -116,8 +121,9 @@ from .schur import (
 from .solver import Krylov
 from .sparse import row_view
 
-__all__ = ["AMG_THETA", "FLUID_PLAIN_THETA", "MOMENTUM", "SCHUR", "SCHUR_AMG_COARSE",
-           "SCHUR_AMG_MIN", "SCHUR_AMG_THETA", "SCHUR_SOLVERS", "THETA_MIN",
-           "BlockPreconditioner", "Krylov", "KrylovOptions", "MassMoments", "constant_modes",
+__all__ = ["AMG_MAX_COARSE", "AMG_THETA", "FLUID_PLAIN_THETA", "MOMENTUM", "ROW_LEVEL",
+           "SCHUR", "SCHUR_AMG_COARSE", "SCHUR_AMG_MIN", "SCHUR_AMG_THETA", "SCHUR_SOLVERS",
+           "THETA_MIN", "BlockPreconditioner", "Krylov", "KrylovOptions", "MassMoments",
+           "RowLevel", "constant_modes",
            "fgmres", "mass_fraction", "momentum_modes", "rigid_body_modes", "row_view",
            "schur_method"]

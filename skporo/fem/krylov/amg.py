@@ -44,7 +44,11 @@ class _BlockSolver:
     strength threshold :data:`AMG_THETA`, one forward nodal-block Gauss-Seidel sweep
     before the coarse correction and one backward after (pyamg's default, a symmetric
     sweep on each side, took 1.6x the time per iteration for 2 iterations less in 35 at
-    n = 32); or an exact sparse LU."""
+    n = 32); or an exact sparse LU. With numba and nodal blocks the finest level's
+    smoother and residual work on the block's rows of the whole matrix
+    (:class:`~skporo.fem.krylov.rowsmooth.RowLevel`, :data:`ROW_LEVEL`): the same
+    V-cycle to round-off, without pyamg's BSR copy of the block (461 B per unknown of
+    the 3D two cubes)."""
 
     def __init__(self, A: sps.spmatrix, modes: Array, dim: int, kind: str,
                  decoupled: IntArray, rows: sps.csr_matrix | None = None,
