@@ -24,9 +24,10 @@ row). The block's segment of a row lies between the row's other columns, which d
 the hardware's stream prefetch: the kernels prefetch the rows ahead (:data:`AHEAD`). At
 3D n = 8 (two cubes) a V-cycle of the ``u`` block then takes the time pyamg's takes
 on its BSR copy (10 to 14 ms each; 2.5x pyamg's without the prefetch). The values may
-be float32 or float64 (numba compiles a kernel per type); vectors and sums are float64. The kernels are compiled with numba on first use
-(``numba.njit(cache=True)``, as :mod:`skporo.fem.blocks`'s); without numba,
-:func:`available` is False and the V-cycle stays pyamg's own.
+be float32 or float64 (numba compiles a kernel per type); vectors and sums are float64.
+The kernels are compiled with numba on first use (``numba.njit(cache=True)``, as
+:mod:`skporo.fem.blocks`'s); without numba, :func:`available` is False and the V-cycle
+stays pyamg's own.
 """
 
 from __future__ import annotations
