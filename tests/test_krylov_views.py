@@ -125,7 +125,8 @@ def test_momentum_vcycle_on_the_jacobian_rows(paper_case, two_cubes, monkeypatch
     ``BlockPreconditioner.apply``, 2D (n = 4) and 3D (n = 2), hierarchies of two or more
     levels (coarsest level cut to 20 unknowns); GMRES takes the same iterations; and the
     ``"amg"`` part of ``stored_bytes`` drops by the level-0 copies (the blocks' BSR
-    arrays, less two int32 row positions per unknown)."""
+    arrays, less two int32 row positions per unknown). Without numba the V-cycle is
+    pyamg's own."""
     pytest.importorskip("numba")
     import skporo.fem.krylov.amg as AM
     from skporo.fem.krylov import (
@@ -173,3 +174,11 @@ def test_momentum_vcycle_on_the_jacobian_rows(paper_case, two_cubes, monkeypatch
             copies += bsr.data.nbytes + bsr.indices.nbytes + bsr.indptr.nbytes
             copies -= 8 * Kb.shape[0]
         assert amg[False] - amg[True] == copies, (amg, copies)
+        # without numba the V-cycle stays pyamg's own, its level-0 copy kept
+        monkeypatch.setattr("skporo.fem.blocks.numba_available", lambda: False)
+        np.random.seed(0)
+        P = BlockPreconditioner(K, blocks, modes, KrylovOptions(), mass)
+        assert P.stored_bytes()["amg"] == amg[False]
+        assert np.array_equal(P.apply(r), z[False])
+        monkeypatch.undo()
+        monkeypatch.setattr(AM, "AMG_MAX_COARSE", 20, raising=False)
