@@ -182,3 +182,35 @@ def test_momentum_vcycle_on_the_jacobian_rows(paper_case, two_cubes, monkeypatch
         assert np.array_equal(P.apply(r), z[False])
         monkeypatch.undo()
         monkeypatch.setattr(AM, "AMG_MAX_COARSE", 20, raising=False)
+
+
+def test_row_level_follows_the_single_matrix(two_cubes, monkeypatch):
+    """``KrylovOptions(matrix="single")`` with the momentum V-cycles' finest level on the
+    Jacobian's rows (3D, n = 2, hierarchies of two or more levels): the rows it reads
+    are dropped while the matrix is rounded, so the matrix is rounded in place (no other
+    view held its double values), then taken again from the float32 matrix (sharing
+    its values); the solve converges as with the double matrix (within 2 iterations)."""
+    pytest.importorskip("numba")
+    import skporo.fem.krylov.amg as AM
+    from skporo.fem.krylov import Krylov, KrylovOptions
+    from skporo.solver import Solver, SolverOptions
+    from skporo.studies.verification import problem
+
+    monkeypatch.setattr(AM, "AMG_MAX_COARSE", 20, raising=False)
+    solver = Solver(problem(two_cubes, 2))
+    res = solver.run(SolverOptions(dt=1e-3, t_end=1e-3, linear_solver="superlu"))
+    R, K = solver.jacobian(res.states[-1], constrained=True)
+    R[solver.fixed] = 0.0
+    kd = Krylov.from_discretization(solver.disc)
+    kd.factor(K.copy())
+    ks = Krylov.from_discretization(solver.disc, KrylovOptions(matrix="single"))
+    A = K.copy()
+    addr = A.data.ctypes.data
+    ks.factor(A, overwrite=True)
+    assert A.dtype == np.float32 and A.data.ctypes.data == addr
+    for nm, sv in ks.prec.solvers.items():
+        assert sv._row is not None, nm
+        assert sv._row.rows.dtype == np.float32 and np.shares_memory(sv._row.rows.data, A.data)
+    kd.solve(-R, rtol=1e-10)
+    ks.solve(-R, rtol=1e-10)
+    assert abs(ks.last_iterations - kd.last_iterations) <= 2

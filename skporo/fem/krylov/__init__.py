@@ -89,7 +89,10 @@ preconditioner keeps no copy of the matrix's blocks besides the AMG hierarchies 
 products use views of the matrix's rows), and with numba the hierarchies' finest levels
 work on those views too (:class:`RowLevel`: a block's smoother and residual on its rows
 of the matrix, scaled on the fly; pyamg's level-0 copy of the block is released once the
-coarser levels are built).
+coarser levels are built). With ``KrylovOptions(matrix="single")`` the
+matrix kept for the products is rounded to float32 once the preconditioner is built
+from the double one (:func:`to_single`), and every product sums in float64
+(:func:`matvec`): half the values' memory, Newton's residual still exact.
 
 The modules, one job each (every public name is importable from this package):
 :mod:`~skporo.fem.krylov.options` (:class:`KrylovOptions`), :mod:`~skporo.fem.krylov.gmres`
@@ -108,7 +111,7 @@ from .amg import AMG_MAX_COARSE, AMG_THETA, ROW_LEVEL
 from .block import BlockPreconditioner
 from .gmres import fgmres
 from .modes import MassMoments, constant_modes, mass_fraction, momentum_modes, rigid_body_modes
-from .options import MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
+from .options import MATRIX, MOMENTUM, SCHUR, SCHUR_SOLVERS, KrylovOptions
 from .rowsmooth import RowLevel
 from .schur import (
     FLUID_PLAIN_THETA,
@@ -119,11 +122,10 @@ from .schur import (
     schur_method,
 )
 from .solver import Krylov
-from .sparse import row_view
+from .sparse import matvec, row_view, to_single
 
-__all__ = ["AMG_MAX_COARSE", "AMG_THETA", "FLUID_PLAIN_THETA", "MOMENTUM", "ROW_LEVEL",
-           "SCHUR", "SCHUR_AMG_COARSE", "SCHUR_AMG_MIN", "SCHUR_AMG_THETA", "SCHUR_SOLVERS",
-           "THETA_MIN", "BlockPreconditioner", "Krylov", "KrylovOptions", "MassMoments",
-           "RowLevel", "constant_modes",
-           "fgmres", "mass_fraction", "momentum_modes", "rigid_body_modes", "row_view",
-           "schur_method"]
+__all__ = ["AMG_MAX_COARSE", "AMG_THETA", "FLUID_PLAIN_THETA", "MATRIX", "MOMENTUM",
+           "ROW_LEVEL", "SCHUR", "SCHUR_AMG_COARSE", "SCHUR_AMG_MIN", "SCHUR_AMG_THETA",
+           "SCHUR_SOLVERS", "THETA_MIN", "BlockPreconditioner", "Krylov", "KrylovOptions",
+           "MassMoments", "RowLevel", "constant_modes", "fgmres", "mass_fraction", "matvec",
+           "momentum_modes", "rigid_body_modes", "row_view", "schur_method", "to_single"]

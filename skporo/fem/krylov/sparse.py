@@ -1,15 +1,27 @@
 """Sparse-matrix helpers of the preconditioner: row views sharing a CSR matrix's
-arrays, copies without explicit zeros, stored sizes."""
+arrays, products with a single-precision CSR matrix accumulated in double
+(:func:`matvec`, :func:`to_single`), copies without explicit zeros, stored sizes.
+
+The product kernel of :func:`matvec` is compiled on first use (``numba.njit(cache=True)``,
+as :mod:`skporo.fem.blocks`' kernels: a few seconds once per signature, then loaded from
+numba's cache); without numba the product upcasts one chunk of rows at a time.
+"""
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import mmap
+import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sps
 
+from .. import blocks as _blocks
+
 if TYPE_CHECKING:
-    from collections.abc import Iterator
+    from collections.abc import Callable, Iterator
 
     from ...typing import Array, IntArray
 
@@ -64,6 +76,125 @@ def row_view(K: sps.csr_matrix, s: slice) -> sps.csr_matrix:
     return M
 
 
+def matvec(M: sps.csr_matrix, x: Array) -> Array:
+    """``M x`` (float64) for the CSR ``M`` and the float64 vector ``x``. A float64 ``M``:
+    scipy's product (the same numbers as ``M @ x``); a float32 one (:func:`to_single`):
+    each entry widened to float64 as it is read and the row sums accumulated in float64,
+    without a float64 copy of ``M.data`` (scipy's ``M @ x`` makes one)."""
+    if M.dtype != np.float32:
+        return np.asarray(M @ x)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.empty(M.shape[0])
+    if _blocks.numba_available():
+        _compiled()["csr_matvec"](M.indptr, M.indices, M.data, x, y)
+        return y
+    for s in row_chunks(M.shape[0]):       # without numba: a chunk of rows upcast at a time
+        C = row_view(M, s)
+        y[s] = sps.csr_matrix((C.data.astype(np.float64), C.indices, C.indptr),
+                              shape=C.shape) @ x
+    return y
+
+
+def to_single(M: sps.csr_matrix, release: bool = False) -> sps.csr_matrix:
+    """The CSR ``M`` with its values rounded to float32, in place (``M.data`` replaced;
+    the index arrays kept), :data:`CHUNK_ROWS` rows at a time. Returns ``M``.
+
+    ``release``: the float64 values may be overwritten. When nothing but ``M`` holds
+    them (no other view of their array, :func:`_sole_holder`) and the platform can
+    release pages (Linux ``madvise``), the float32 values are written over the first
+    half of the float64 array and the pages of its second half are given back to the
+    system: no second array at any time (a new float32 array would add half the values'
+    memory on top of the float64 ones at the moment of the conversion, the run's peak
+    on the 3D Krylov path). Otherwise a new float32 array is filled and the float64
+    values are freed with the last reference to them."""
+    if M.dtype == np.float32:
+        return M
+    sole = release and _sole_holder(M)           # (before ``d``: a reference too)
+    d = M.data
+    if sole and d.dtype == np.float64 and d.flags.c_contiguous and d.flags.writeable \
+            and _release_pages(None, 0):
+        half = d.view(np.float32)            # the same bytes: float32 i at byte 4 i
+        for s in row_chunks(M.shape[0]):
+            a, b = M.indptr[s.start], M.indptr[s.stop]
+            half[a:b] = d[a:b].astype(np.float32)   # read (a copy) before written over
+        out = half[:d.size]
+        _release_pages(d, 4 * d.size)
+    else:
+        out = np.empty(d.size, dtype=np.float32)
+        for s in row_chunks(M.shape[0]):
+            a, b = M.indptr[s.start], M.indptr[s.stop]
+            out[a:b] = d[a:b]
+    M.data = out
+    del d
+    return M
+
+
+def _sole_holder(M: sps.csr_matrix) -> bool:
+    """Whether ``M.data``'s array is referenced by ``M`` only (and, if it is a view, its
+    base by that view only): no other array or name can see the values change."""
+    d = M.data
+    base = d.base
+    if base is None:
+        return sys.getrefcount(d) <= 3           # M's attribute, ``d``, the argument
+    if not isinstance(base, np.ndarray) or base.base is not None:
+        return False
+    return sys.getrefcount(d) <= 3 and sys.getrefcount(base) <= 3   # d, ``base``, arg
+
+
+def _release_pages(a: Array | None, start: int) -> bool:
+    """Give the whole pages of the bytes ``[start, a.nbytes)`` of the array ``a`` back to
+    the system (``madvise(MADV_DONTNEED)``: they read as zeros after); ``a=None``: only
+    whether this platform can. True on success."""
+    libc = _libc()
+    if libc is None:
+        return False
+    if a is None:
+        return True
+    page = mmap.PAGESIZE
+    lo = -(-(a.ctypes.data + start) // page) * page
+    hi = (a.ctypes.data + a.nbytes) // page * page
+    if hi > lo:
+        return libc.madvise(ctypes.c_void_p(lo), ctypes.c_size_t(hi - lo), 4) == 0
+    return True
+
+
+@functools.lru_cache(maxsize=1)
+def _libc() -> Any:
+    """The C library with ``madvise`` (Linux), or None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+        libc.madvise.restype = ctypes.c_int
+    except (OSError, AttributeError):
+        return None
+    return libc
+
+
+def _csr_matvec(indptr: IntArray, indices: IntArray, data: Array, x: Array,
+                y: Array) -> None:  # pragma: no cover  (compiled)
+    """``y = A x``, ``A`` the CSR ``(indptr, indices, data)``, row sums in float64 in the
+    order of the entries (scipy's). Each row's entries are read through slices indexed
+    from 0 and the column index as unsigned: no test for a negative index per entry
+    (with them the product took 1.3x scipy's float64 one; without, 0.85x)."""
+    for i in range(y.size):
+        a = np.int64(indptr[i])
+        m = np.int64(indptr[i + 1]) - a
+        d, c = data[a:a + m], indices[a:a + m]
+        acc = 0.0
+        for j in range(m):
+            acc += np.float64(d[j]) * x[np.uint64(c[j])]
+        y[i] = acc
+
+
+@functools.cache
+def _compiled() -> dict[str, Callable[..., Any]]:
+    """The compiled kernels ``{name: function}`` (numba, cached on disk)."""
+    import numba
+
+    jit = numba.njit(cache=True, fastmath=False, nogil=True)
+    return {"csr_matvec": jit(_csr_matvec)}
 
 
 def _drop_zeros(M: Any) -> sps.csr_matrix:
