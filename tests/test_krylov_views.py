@@ -189,7 +189,8 @@ def test_row_level_follows_the_single_matrix(two_cubes, monkeypatch):
     Jacobian's rows (3D, n = 2, hierarchies of two or more levels): the rows it reads
     are dropped while the matrix is rounded, so the matrix is rounded in place (no other
     view held its double values), then taken again from the float32 matrix (sharing
-    its values); the solve converges as with the double matrix (within 2 iterations)."""
+    its values); the solve converges as with the double matrix (within 2 iterations). With
+    exact momentum blocks (``momentum="lu"``) the single matrix works too."""
     pytest.importorskip("numba")
     import skporo.fem.krylov.amg as AM
     from skporo.fem.krylov import Krylov, KrylovOptions
@@ -214,3 +215,6 @@ def test_row_level_follows_the_single_matrix(two_cubes, monkeypatch):
     kd.solve(-R, rtol=1e-10)
     ks.solve(-R, rtol=1e-10)
     assert abs(ks.last_iterations - kd.last_iterations) <= 2
+    kl = Krylov.from_discretization(solver.disc, KrylovOptions(momentum="lu", matrix="single"))
+    kl.factor(K.copy())                     # exact momentum blocks: no rows to follow
+    kl.solve(-R, rtol=1e-10)

@@ -59,6 +59,7 @@ class _BlockSolver:
         coarser levels). ``rows``: the block's rows of the whole matrix (a view, columns
         from ``c0`` on the block's): with them the finest level works on them once the
         hierarchy is built (:data:`ROW_LEVEL`)."""
+        self._row: RowLevel | None = None
         given, A = A, sps.csr_matrix(A)
         if kind == "lu":
             self._lu = spla.splu(A.tocsc(), permc_spec="COLAMD")
@@ -86,7 +87,6 @@ class _BlockSolver:
             postsmoother=("block_gauss_seidel", {"sweep": "backward"}))
         self._ml.solve(np.zeros(n), maxiter=1, tol=1e-300)   # the coarse LU now
         self.apply = self._vcycle
-        self._row: RowLevel | None = None
         if rows is not None and nodal:
             self._release_level0(rows, c0, dim)
 
