@@ -94,6 +94,7 @@ def test_to_single_releases_the_double_values_in_place():
     second half's pages are given back (the resident set falls by half the float64
     bytes, 16 of 32 MB); with another holder of the values, a new array, and the
     holder's values untouched."""
+    to_single(_csr(300, 5), release=True)    # the first call's one-time costs (libc)
     n, per = 40_000, 100
     buf = np.random.default_rng(2).standard_normal(n * per + 1)
     M = sps.csr_matrix((n, n))

@@ -30,6 +30,10 @@ if TYPE_CHECKING:
 #: values at the 3D Jacobian's 173 entries per row).
 CHUNK_ROWS = 1 << 14
 
+#: Values per chunk of :func:`to_single` (its float32 temporary, 1 MiB: small enough that
+#: glibc's heap, which keeps a freed temporary of a few MB, holds no more than that).
+CHUNK_ENTRIES = 1 << 18
+
 
 def row_chunks(n: int, step: int | None = None) -> Iterator[slice]:
     """Consecutive slices of ``step`` (default :data:`CHUNK_ROWS`) rows covering
@@ -97,7 +101,7 @@ def matvec(M: sps.csr_matrix, x: Array) -> Array:
 
 def to_single(M: sps.csr_matrix, release: bool = False) -> sps.csr_matrix:
     """The CSR ``M`` with its values rounded to float32, in place (``M.data`` replaced;
-    the index arrays kept), :data:`CHUNK_ROWS` rows at a time. Returns ``M``.
+    the index arrays kept), :data:`CHUNK_ENTRIES` values at a time. Returns ``M``.
 
     ``release``: the float64 values may be overwritten. When nothing but ``M`` holds
     them (no other view of their array, :func:`_sole_holder`) and the platform can
@@ -114,16 +118,15 @@ def to_single(M: sps.csr_matrix, release: bool = False) -> sps.csr_matrix:
     if sole and d.dtype == np.float64 and d.flags.c_contiguous and d.flags.writeable \
             and _release_pages(None, 0):
         half = d.view(np.float32)            # the same bytes: float32 i at byte 4 i
-        for s in row_chunks(M.shape[0]):
-            a, b = M.indptr[s.start], M.indptr[s.stop]
+        for a in range(0, d.size, CHUNK_ENTRIES):
+            b = min(a + CHUNK_ENTRIES, d.size)
             half[a:b] = d[a:b].astype(np.float32)   # read (a copy) before written over
         out = half[:d.size]
         _release_pages(d, 4 * d.size)
     else:
         out = np.empty(d.size, dtype=np.float32)
-        for s in row_chunks(M.shape[0]):
-            a, b = M.indptr[s.start], M.indptr[s.stop]
-            out[a:b] = d[a:b]
+        for a in range(0, d.size, CHUNK_ENTRIES):
+            out[a:a + CHUNK_ENTRIES] = d[a:a + CHUNK_ENTRIES]
     M.data = out
     del d
     return M
