@@ -9,6 +9,13 @@ the setup and before each factorization, so that a run's resident set between th
 phases is its live data. It does not lower the peak, which is inside Pardiso's
 factorization: Pardiso reuses the free heap (n = 128, 8 steps: 4 121 MB with the trims,
 4 126 MB without).
+
+The trims lower the resident set between phases, not the peak of a phase that reuses the
+freed heap only in part: the holes between live arrays stay resident. :func:`fix_mmap_threshold`
+(called by :class:`~skporo.solver.Solver`) fixes glibc's mmap threshold at
+:data:`MMAP_THRESHOLD`, so every array above it is mapped on its own and given back when
+it is freed. Measured on the two cubes through the Krylov solver (peak RSS, default
+dynamic threshold against fixed): see :data:`MMAP_THRESHOLD`.
 """
 
 from __future__ import annotations
@@ -16,16 +23,33 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+import os
+
+#: glibc's ``M_MMAP_THRESHOLD`` [B] set by :func:`fix_mmap_threshold`: 4 MiB. By default
+#: glibc raises its threshold to the size of every mapped array freed (up to 32 MiB), so
+#: after the first large temporaries the arrays of a few MB come from the heap, and the
+#: holes they leave between live arrays stay in the resident set. Measured (3D two cubes,
+#: Krylov, peak RSS): n = 8 659 -> 584 MiB, n = 12 1 447 -> 1 346 MiB (2 steps; 1 MiB:
+#: 1 306, with 0.7-1.5 s more system time at n = 8 for the extra page faults).
+MMAP_THRESHOLD: int | None = 4 * 2**20
+
+#: ``mallopt``'s parameter number of the mmap threshold (glibc ``malloc.h``).
+_M_MMAP_THRESHOLD = -3
 
 
 @functools.lru_cache(maxsize=1)
-def _malloc_trim():
-    """glibc's ``malloc_trim``, or None (another C library or platform)."""
+def _libc():
+    """The C library (ctypes), or None."""
     name = ctypes.util.find_library("c")
     try:
-        return ctypes.CDLL(name).malloc_trim if name else None
-    except (OSError, AttributeError):
+        return ctypes.CDLL(name) if name else None
+    except OSError:
         return None
+
+
+def _malloc_trim():
+    """glibc's ``malloc_trim``, or None (another C library or platform)."""
+    return getattr(_libc(), "malloc_trim", None)
 
 
 def trim_heap() -> bool:
@@ -37,3 +61,22 @@ def trim_heap() -> bool:
         return False
     trim(0)
     return True
+
+
+def fix_mmap_threshold(threshold: int | None = None) -> bool:
+    """Fix glibc's mmap threshold at ``threshold`` bytes (default :data:`MMAP_THRESHOLD`),
+    so that arrays above it are mapped on their own and returned to the operating system
+    when freed (module docstring). A process-wide setting of the C library: not made when
+    the environment sets ``MALLOC_MMAP_THRESHOLD_`` (the user's own choice, which glibc has
+    applied) or when :data:`MMAP_THRESHOLD` is None (the library's switch), nor on another C
+    library. Returns whether it was made."""
+    threshold = MMAP_THRESHOLD if threshold is None else threshold
+    if threshold is not None and threshold <= 0:
+        raise ValueError(f"mmap threshold = {threshold}: a positive number of bytes")
+    if threshold is None or "MALLOC_MMAP_THRESHOLD_" in os.environ:
+        return False
+    libc = _libc()
+    mallopt = getattr(libc, "mallopt", None) if libc is not None else None
+    if mallopt is None:
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, int(threshold)))

@@ -24,7 +24,7 @@ from ..fem.assembly import Assembler
 from ..fem.discretization import MMS_KEYS, Discretization, Layout
 from ..fem.linsolve import make_solver
 from ..fem.tensors import det
-from ..memory import trim_heap
+from ..memory import fix_mmap_threshold, trim_heap
 from ..model import callbacks
 from ..model.kinematics import deformation_gradient
 from ..model.weakform import WeakForm
@@ -180,6 +180,7 @@ class Solver(_StateAndChecks):
         self.stats = Stats()
         self.level: bdf.TimeLevel | None = None
         self.nonlinear: Newton | None = None
+        fix_mmap_threshold()  # freed arrays go back to the system (skporo.memory)
         self._setup(resolve_backend(backend))
         trim_heap()           # the setup's freed temporaries (skporo.memory)
 
