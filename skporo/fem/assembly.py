@@ -45,7 +45,7 @@ from .derivatives import (
 )
 from .pattern import Pattern
 from .reference import chunked
-from .term import CHUNK_POINTS, H, Term, chunks, joined, restrict_all
+from .term import CHUNK_POINTS, H, Sums, Term, chunks, restrict_coefficients
 from .term import slots as _slots  # noqa: F401  (read here by skporo.model.kernels)
 
 if TYPE_CHECKING:
@@ -115,30 +115,22 @@ class Assembler:
 
     # -- residual -----------------------------------------------------------------------
     def residual(self, x: Array, level: Level) -> Array:
-        """``R(x)`` at the time level ``level``: each term's integrand on chunks of
-        :data:`RESIDUAL_CHUNK_POINTS` quadrature points (pointwise: the same numbers as on
-        the whole domain at once, without the whole domain's temporaries), its outputs
-        projected at once."""
+        """``R(x)`` at the time level ``level``: each term's inputs, integrand and
+        projection on chunks of :data:`RESIDUAL_CHUNK_POINTS` quadrature points, summed
+        into ``R`` (pointwise inputs and integrand: the same numbers as on the whole
+        domain at once; the projection's sums in chunk order; no input or output of
+        every element alive)."""
         R = np.zeros(self.size)
         for term in self.terms:
-            U = term.evaluate_inputs(x)
+            inputs = term.inputs_on(x)
             C = term.coefficients(level)
             shape = term.domain.dx.shape
-            parts = chunks(shape[0], shape[1], RESIDUAL_CHUNK_POINTS)
-            out: Output
-            if len(parts) <= 1:
-                out = term.integrand(U, C, level)
-            else:
-                out = _filled(term, ((c, term.integrand(*restrict_all(U, C, c, shape), level))
-                                     for c in parts))
-            del U
-            self._scatter_vec(R, term, out)
+            sums = Sums(term.domain)
+            for cells in chunks(shape[0], shape[1], RESIDUAL_CHUNK_POINTS):
+                sums.add(term.integrand(inputs(cells), restrict_coefficients(C, cells, shape),
+                                        level), cells)
+            sums.into(R)
         return R
-
-    def _scatter_vec(self, R: Array, term: Term, out: Output) -> None:
-        dx = term.domain.dx
-        for role, (cval, cgrad) in out.items():
-            R += term.domain.traces[role].project(cval, cgrad, dx)
 
     # -- Jacobian -----------------------------------------------------------------------
     def jacobian(self, x: Array, level: Level) -> tuple[Array, sps.csr_matrix]:
@@ -151,37 +143,35 @@ class Assembler:
         data = np.zeros(P.nnz + 1)          # the last slot collects absent dofs
         for ti, term in enumerate(self.terms):
             tables = self._role_tables(ti)
+            sums = Sums(term.domain)
             if tables is None:
-                bases = self._reference_term(ti, term, x, level, data)
+                self._reference_term(ti, term, x, level, data, sums)
             else:
-                bases = self._fast_term(ti, term, tables, x, level, data)
-            self._scatter_vec(R, term, joined(term.domain, bases))
+                self._fast_term(ti, term, tables, x, level, data, sums)
+            sums.into(R)
         K = sps.csr_matrix((data[:P.nnz], P.indices, P.indptr), shape=(self.size, self.size))
         return R, K
 
     def _reference_term(self, ti: int, term: Term, x: Array, level: Level,
-                        data: Array) -> list[tuple[Cells, Output]]:
+                        data: Array, sums: Sums) -> None:
         """Add term ``ti``'s element blocks into ``data`` the reference way
-        (:mod:`skporo.fem.reference`); its outputs per chunk."""
+        (:mod:`skporo.fem.reference`), its outputs chunk by chunk into ``sums``."""
         P = self.pattern
-        bases: list[tuple[Cells, Output]] = []
         for cells, blocks, base in chunked(term, x, level):
-            bases.append((cells, base))
+            sums.add(base, cells)
             for (tr, ro), K in blocks.items():
                 key = P.key(ti, tr, ro)
                 np.add.at(data, P.positions(key, cells), K.ravel())
-        return bases
 
     def _fast_term(self, ti: int, term: Term, tables: Tables, x: Array, level: Level,
-                   data: Array) -> list[tuple[Cells, Output]]:
+                   data: Array, sums: Sums) -> None:
         """Add term ``ti``'s element blocks into ``data`` by the numba or numpy engine
-        (:mod:`skporo.fem.blocks`); its outputs per chunk."""
+        (:mod:`skporo.fem.blocks`), its outputs chunk by chunk into ``sums``."""
         P = self.pattern
-        bases: list[tuple[Cells, Output]] = []
         dx = self._dx(ti)
         ne = dx.shape[0]
         for cells, base, D, pairs in self._fast_chunked(term, tables, x, level):
-            bases.append((cells, base))
+            sums.add(base, cells)
             nonzero = np.any(D, axis=1)
             todo: list[tuple[str, str, _blocks.Entries, int, bool, int]] = []
             for (tr, ro), slots in pairs.items():
@@ -200,19 +190,19 @@ class Assembler:
                 _blocks.term_numba(self._term_tables(ti, tables), todo, D, dx,
                                    np.arange(ne)[cells] if isinstance(cells, slice) else cells,
                                    P.starts, P.off, data)
-        return bases
 
     def _fast_chunked(self, term: Term, tables: Tables, x: Array, level: Level,
                       first: bool = False) -> Iterator[tuple[Cells, Output, Array, Pairs]]:
         """``(cells, base, D, pairs)`` (:func:`skporo.fem.derivatives.derivatives`) over
-        the chunks of :meth:`_fast_cells` (``first``: the first chunk only)."""
-        U = term.evaluate_inputs(x)
+        the chunks of :meth:`_fast_cells` (``first``: the first chunk only), the inputs
+        evaluated chunk by chunk."""
+        inputs = term.inputs_on(x)
         C = term.coefficients(level)
         shape = term.domain.dx.shape
         chunks = self._fast_cells(term)
         for cells in chunks[:1] if first else chunks:
-            Uc, Cc = restrict_all(U, C, cells, shape)
-            yield (cells, *derivatives(term, tables, Uc, Cc, level, cells))
+            Cc = restrict_coefficients(C, cells, shape)
+            yield (cells, *derivatives(term, tables, inputs(cells), Cc, level, cells))
 
     # -- the pattern --------------------------------------------------------------------
     def _build_pattern(self, x: Array, level: Level) -> None:
@@ -323,26 +313,6 @@ class Assembler:
         if key not in self._cache:
             self._cache[key] = np.ascontiguousarray(self.terms[ti].domain.dx, dtype=float)
         return self._cache[key]
-
-
-def _filled(term: Term, parts: Iterable[tuple[slice, Output]]) -> Output:
-    """The outputs of a term's integrand on consecutive chunks of its elements as one
-    output over all of them (:func:`~skporo.fem.term.joined`, filled chunk by chunk
-    into arrays of the traces' full shapes: one chunk's output alive at a time)."""
-    out: dict[str, list[Any]] = {}
-    for cells, part in parts:
-        for role, pair in part.items():
-            tr = term.domain.traces[role]
-            full = out.setdefault(role, [None, None])
-            for i, shape in ((0, tr.val_shape), (1, tr.grad_shape)):
-                if pair[i] is None:
-                    continue
-                piece = np.asarray(pair[i])
-                if full[i] is None:
-                    full[i] = np.empty(shape, dtype=piece.dtype)
-                full[i][..., cells, :] = np.broadcast_to(
-                    piece, shape[:-2] + (cells.stop - cells.start, shape[-1]))
-    return {role: (v, g) for role, (v, g) in out.items()}
 
 
 def _local_entries(terms: Iterable[Term]) -> int:

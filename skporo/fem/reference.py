@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .term import H, chunks, restrict_all, slots
+from .term import H, chunks, restrict_coefficients, slots
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Mapping
@@ -107,10 +107,11 @@ def element_blocks(parts: Mapping[tuple[str, str], list[tuple[Values, Array]]]) 
 def chunked(term: Term, x: Array, level: Level) -> Iterator[tuple[slice, Blocks, Output]]:
     """``(cells, blocks, base)`` over chunks of :data:`skporo.fem.term.CHUNK_POINTS`
     quadrature points of the term's domain: the element blocks of a whole subdomain at
-    n = 128 would take gigabytes at once."""
-    U = term.evaluate_inputs(x)
+    n = 128 would take gigabytes at once; the inputs are evaluated chunk by chunk too)."""
+    inputs = term.inputs_on(x)
     C = term.coefficients(level)
     shape = term.domain.dx.shape
     for cells in chunks(*shape):
-        blocks, base = local_blocks(term, *restrict_all(U, C, cells, shape), level, cells)
+        blocks, base = local_blocks(term, inputs(cells), restrict_coefficients(C, cells, shape),
+                                    level, cells)
         yield cells, blocks, base

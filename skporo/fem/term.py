@@ -1,6 +1,6 @@
 """What the assembler integrates: a :class:`Term` (a domain, its integrand and the trace
 roles it reads), the scalar input slots of a trace, and the chunks of elements a term is
-assembled in (inputs restricted to them, outputs joined back).
+assembled in (inputs evaluated on them, outputs projected chunk by chunk: :class:`Sums`).
 
 The complex-step derivative of an integrand with respect to an input slot perturbs that
 slot by ``i H`` and reads ``Im(c) / H`` (:mod:`skporo.fem.assembly`).
@@ -12,10 +12,20 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from collections.abc import Callable, Iterable, Mapping, Sequence
+from .trace import Projection
 
-    from ..typing import Coefficients, Inputs, IntArray, Level, TestCoefficients, Values
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable, Mapping
+
+    from ..typing import (
+        Array,
+        Coefficients,
+        Inputs,
+        IntArray,
+        Level,
+        TestCoefficients,
+        Values,
+    )
     from .discretization import Domain
 
     #: An input slot: ``("val", c)`` or ``("grad", c, d)``.
@@ -55,8 +65,22 @@ class Term:
         self.inputs = list(inputs)
         self.tangent = tangent
 
-    def evaluate_inputs(self, x: Values) -> dict[str, tuple[Values, Values]]:
-        return {r: self.domain.traces[r].evaluate(x) for r in self.inputs}
+    def evaluate_inputs(self, x: Values, cells: Cells | None = None
+                        ) -> dict[str, tuple[Values, Values]]:
+        """The inputs ``{role: (value, gradient)}`` of the global vector ``x`` on every
+        element, or on the elements ``cells`` only."""
+        return {r: self.domain.traces[r].evaluate(x, cells) for r in self.inputs}
+
+    def inputs_on(self, x: Values) -> Callable[[Cells], Inputs]:
+        """``inputs(cells)``: the inputs of ``x`` on the elements ``cells``
+        (:meth:`evaluate_inputs`, the same numbers), ``x`` gathered at each trace's dofs
+        once: a term's inputs evaluated chunk by chunk, none on every element."""
+        traces = {r: self.domain.traces[r] for r in self.inputs}
+        xb = {r: tr.gather(x) for r, tr in traces.items()}
+
+        def inputs(cells: Cells) -> Inputs:
+            return {r: tr.at(xb[r], cells) for r, tr in traces.items()}
+        return inputs
 
 
 def slots(ncomp: int, dim: int) -> list[Slot]:
@@ -91,38 +115,32 @@ def restrict(a: Any, cells: Cells, shape: tuple[int, ...]) -> Any:
     return a
 
 
-def restrict_all(U: Inputs, C: Coefficients, cells: Cells,
-                 shape: tuple[int, ...]) -> tuple[Inputs, Coefficients]:
-    """The inputs ``U`` and coefficients ``C`` of a term on the elements ``cells``
-    (:func:`restrict`)."""
-    Uc = {r: (restrict(v, cells, shape), restrict(g, cells, shape)) for r, (v, g) in U.items()}
-    Cc = {k: restrict(c, cells, shape) for k, c in C.items()}
-    return Uc, Cc
+def restrict_coefficients(C: Coefficients, cells: Cells, shape: tuple[int, ...]
+                          ) -> Coefficients:
+    """The coefficients ``C`` of a term on the elements ``cells`` (:func:`restrict`)."""
+    return {k: restrict(c, cells, shape) for k, c in C.items()}
 
 
-def joined(domain: Domain,
-           bases: Sequence[tuple[Cells, Mapping[str, tuple[Any, Any]]]]) -> Output:
-    """The integrand outputs of the chunks of a domain as one output over all elements
-    (``{role: (cval, cgrad)}``, each broadcast to the trace's full shape; chunks of
-    slices are joined in order, chunks of index arrays put in place)."""
-    if len(bases) == 1 and isinstance(bases[0][0], slice):
-        return bases[0][1]
-    out: dict[str, tuple[Values | None, Values | None]] = {}
-    for role in bases[0][1]:
-        tr = domain.traces[role]
-        parts: list[Any] = []
-        for i, shape in ((0, tr.val_shape), (1, tr.grad_shape)):
-            if bases[0][1][role][i] is None:
-                parts.append(None)
-                continue
-            pieces = [np.broadcast_to(b[role][i], shape[:-2] + (count(c), shape[-1]))
-                      for c, b in bases]
-            if isinstance(bases[0][0], slice):
-                parts.append(np.concatenate(pieces, axis=-2))
-                continue
-            full = np.empty(shape, dtype=np.result_type(*pieces))
-            for (c, _), piece in zip(bases, pieces, strict=True):
-                full[..., c, :] = piece
-            parts.append(full)
-        out[role] = (parts[0], parts[1])
-    return out
+class Sums:
+    """A term's residual summed chunk by chunk of elements: :meth:`add` projects one
+    chunk's integrand output onto the test functions
+    (:class:`~skporo.fem.trace.Projection` per test role), :meth:`into` adds the sums to
+    the global residual. No output of every element is kept; on one chunk of every
+    element the numbers are those of projecting the whole output at once."""
+
+    def __init__(self, domain: Domain) -> None:
+        self.domain = domain
+        self.parts: dict[str, Projection] = {}
+
+    def add(self, out: Mapping[str, tuple[Any, Any]], cells: Cells) -> None:
+        """Project the output ``{test role: (cval, cgrad)}`` on the elements ``cells``."""
+        dx = self.domain.dx[cells]
+        for role, (cval, cgrad) in out.items():
+            if role not in self.parts:
+                self.parts[role] = Projection(self.domain.traces[role])
+            self.parts[role].add(cval, cgrad, dx, cells)
+
+    def into(self, R: Array) -> None:
+        """Add the sums to the global residual ``R`` (test roles in the outputs' order)."""
+        for p in self.parts.values():
+            p.into(R)

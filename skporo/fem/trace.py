@@ -19,6 +19,9 @@ if TYPE_CHECKING:
     from ..typing import Array, IntArray, Values
     from .layout import Field, Layout
 
+    #: Elements: a slice or an index array.
+    Cells = slice | IntArray
+
 
 @dataclass
 class BasisData:
@@ -100,49 +103,66 @@ class BasisData:
         v = v * v if squared else v
         return np.broadcast_to(v[:, None], (v.shape[0], 1) + self.val_shape[-2:])
 
-    def value_of(self, xb: Values) -> Values:
+    def value_of(self, xb: Values, cells: Cells | None = None) -> Values:
         """``value_op @ xb`` (the values at the quadrature points of the values ``xb`` at
-        the basis dofs in use), shaped :attr:`val_shape`."""
+        the basis dofs in use), shaped :attr:`val_shape`; on the elements ``cells`` only
+        if given (a slice or an index array; each entry the same number as on all)."""
+        shape = on_cells(self.val_shape, cells)
         if self.value_op is not None:
-            return (self.value_op @ xb).reshape(self.val_shape)
-        out = np.zeros((self.val_shape[0], 1) + self.val_shape[1:],
-                       dtype=np.result_type(xb.dtype, np.float64))
+            return (_rows(self.value_op, self.val_shape, cells) @ xb).reshape(shape)
+        out = np.zeros((shape[0], 1) + shape[1:], dtype=np.result_type(xb.dtype, np.float64))
         _grad_kernels()[0](self._values4(), self._ident(), self.local,  # type: ignore[index]
-                           self.order, self.cstart, np.ascontiguousarray(xb), out)
-        return out.reshape(self.val_shape)
+                           self.order, self.cstart, self._cells(cells),
+                           np.ascontiguousarray(xb), out)
+        return out.reshape(shape)
 
-    def value_project(self, w: Array, squared: bool = False) -> Array:
+    def value_project(self, w: Array, squared: bool = False, cells: Cells | None = None,
+                      out: Array | None = None) -> Array:
         """``value_op.T @ w`` (``w`` real, :attr:`val_shape` or flat); ``squared``: with
-        the squares of the operator's entries (``value_op.multiply(value_op).T @ w``)."""
+        the squares of the operator's entries (``value_op.multiply(value_op).T @ w``).
+        ``cells``: ``w`` is on those elements only; ``out``: added to it (and
+        returned; the compiled loop continues each entry's sum in place)."""
         if self.value_op is not None:
             op = self.value_op.multiply(self.value_op) if squared else self.value_op
-            return op.T @ np.ascontiguousarray(w).ravel()
-        out = np.zeros(self.used.size)
-        w4 = np.ascontiguousarray(w, dtype=np.float64).reshape(
-            (self.val_shape[0], 1) + self.val_shape[1:])
+            part = _rows(op, self.val_shape, cells).T @ np.ascontiguousarray(w).ravel()
+            return part if out is None else _added(out, part)
+        out = np.zeros(self.used.size) if out is None else out
+        shape = on_cells(self.val_shape, cells)
+        w4 = np.ascontiguousarray(w, dtype=np.float64).reshape((shape[0], 1) + shape[1:])
         _grad_kernels()[1](self._values4(squared), self._ident(),  # type: ignore[index]
-                           self.local, self.order, self.cstart, w4, out)
+                           self.local, self.order, self.cstart, self._cells(cells), w4, out)
         return out
 
-    def grad_of(self, xb: Values) -> Values:
+    def grad_of(self, xb: Values, cells: Cells | None = None) -> Values:
         """``grad_op @ xb`` (the reference gradients at the quadrature points of the
-        values ``xb`` at the basis dofs in use), shaped :attr:`grad_shape`."""
+        values ``xb`` at the basis dofs in use), shaped :attr:`grad_shape`; on the
+        elements ``cells`` only if given (:meth:`value_of`)."""
+        shape = on_cells(self.grad_shape, cells)
         if self.grad_op is not None:
-            return (self.grad_op @ xb).reshape(self.grad_shape)
-        out = np.zeros(self.grad_shape, dtype=np.result_type(xb.dtype, np.float64))
+            return (_rows(self.grad_op, self.grad_shape, cells) @ xb).reshape(shape)
+        out = np.zeros(shape, dtype=np.result_type(xb.dtype, np.float64))
         _grad_kernels()[0](self.basis_grads, self._rows(), self.local,  # type: ignore[index]
-                           self.order, self.cstart, np.ascontiguousarray(xb), out)
+                           self.order, self.cstart, self._cells(cells),
+                           np.ascontiguousarray(xb), out)
         return out
 
-    def grad_project(self, w: Array) -> Array:
-        """``grad_op.T @ w`` (``w`` real, of :attr:`grad_shape`)."""
+    def grad_project(self, w: Array, cells: Cells | None = None,
+                     out: Array | None = None) -> Array:
+        """``grad_op.T @ w`` (``w`` real, of :attr:`grad_shape`; ``cells`` and ``out``:
+        :meth:`value_project`)."""
         if self.grad_op is not None:
-            return self.grad_op.T @ np.ascontiguousarray(w).ravel()
-        out = np.zeros(self.used.size)
+            part = _rows(self.grad_op, self.grad_shape, cells).T @ np.ascontiguousarray(w).ravel()
+            return part if out is None else _added(out, part)
+        out = np.zeros(self.used.size) if out is None else out
         _grad_kernels()[1](self.basis_grads, self._rows(), self.local,  # type: ignore[index]
-                           self.order, self.cstart, np.ascontiguousarray(w, dtype=np.float64),
-                           out)
+                           self.order, self.cstart, self._cells(cells),
+                           np.ascontiguousarray(w, dtype=np.float64), out)
         return out
+
+    def _cells(self, cells: Cells | None) -> IntArray:
+        """The element indices of ``cells`` (all if None) for the compiled loops."""
+        every = np.arange(self.val_shape[-2], dtype=np.int64)
+        return every if cells is None else np.ascontiguousarray(every[cells])
 
     def _keep_dense(self, val: Array, grad: Array) -> None:
         """Keep the local basis values compactly: each local function of a vector field
@@ -304,32 +324,99 @@ class Trace:
         """Dense reference gradients ``(nloc, ncomp, dim, ne, nq)`` on every element."""
         return self.local()[1]
 
-    def evaluate(self, x: Values) -> tuple[Values, Values]:
-        """Value ``(ncomp, ne, nq)`` and reference gradient ``(ncomp, dim, ne, nq)`` of
-        the global vector ``x`` (real or complex)."""
+    def gather(self, x: Values) -> Values:
+        """The global vector ``x`` at the basis dofs in use (zero where they are not
+        dofs of the field): what :meth:`at` evaluates."""
         xb = x[self._take]
         if self._valid is not None:
             xb = np.where(self._valid, xb, 0)
-        d = self.data
-        return d.value_of(xb), d.grad_of(xb)
+        return xb
+
+    def at(self, xb: Values, cells: Cells | None = None) -> tuple[Values, Values]:
+        """Value ``(ncomp, nc, nq)`` and reference gradient ``(ncomp, dim, nc, nq)`` on the
+        elements ``cells`` (all if None) of the values ``xb`` at the basis dofs
+        (:meth:`gather`)."""
+        return self.data.value_of(xb, cells), self.data.grad_of(xb, cells)
+
+    def evaluate(self, x: Values, cells: Cells | None = None) -> tuple[Values, Values]:
+        """Value ``(ncomp, ne, nq)`` and reference gradient ``(ncomp, dim, ne, nq)`` of
+        the global vector ``x`` (real or complex); on the elements ``cells`` only if
+        given (:meth:`at`)."""
+        return self.at(self.gather(x), cells)
 
     def project(self, cval: Values | None, cgrad: Values | None, dx: Array) -> Array:
         """``sum_q dx (cval . phi_i + cgrad : Grad phi_i)`` for every global dof ``i``
         (the real part; a vector of the global size)."""
-        d = self.data
-        out: Any = 0.0
-        if cval is not None:
-            w = np.broadcast_to((cval * dx).real, d.val_shape)
-            out = d.value_project(w)
-        if cgrad is not None:
-            w = np.broadcast_to((cgrad * dx).real, d.grad_shape)
-            out = out + d.grad_project(w)
+        p = Projection(self)
+        p.add(cval, cgrad, dx)
         full = np.zeros(self.size)
-        if self._put is None:
-            full[self.gmap] = out
-        else:
-            full[self._put[1]] = out[self._put[0]]  # a term has cval or cgrad
+        p.into(full)
         return full
+
+
+class Projection:
+    """:meth:`Trace.project` summed over chunks of elements (:meth:`add`), then added into
+    a global vector (:meth:`into`): the value and the gradient parts each one sum at the
+    basis dofs in use, continued chunk by chunk, added together at the end (as
+    :meth:`Trace.project` adds them). On one chunk of every element the same numbers as
+    :meth:`Trace.project`; on several the same sums in another order."""
+
+    def __init__(self, trace: Trace) -> None:
+        self.trace = trace
+        self.val: Array | None = None
+        self.grad: Array | None = None
+
+    def add(self, cval: Values | None, cgrad: Values | None, dx: Array,
+            cells: Cells | None = None) -> None:
+        """Add ``sum_q dx (cval . phi_i + cgrad : Grad phi_i)`` over the elements
+        ``cells`` (all if None; ``cval``, ``cgrad`` and ``dx`` on them)."""
+        d = self.trace.data
+        if cval is not None:
+            w = np.broadcast_to((cval * dx).real, on_cells(d.val_shape, cells))
+            self.val = d.value_project(w, cells=cells, out=self.val)
+        if cgrad is not None:
+            w = np.broadcast_to((cgrad * dx).real, on_cells(d.grad_shape, cells))
+            self.grad = d.grad_project(w, cells=cells, out=self.grad)
+
+    def into(self, R: Array) -> None:
+        """Add the sums to the global vector ``R`` at the trace's dofs."""
+        out: Any = 0.0
+        if self.val is not None:
+            out = self.val
+        if self.grad is not None:
+            out = out + self.grad
+        tr = self.trace
+        if tr._put is None:
+            R[tr.gmap] += out
+        else:
+            R[tr._put[1]] += out[tr._put[0]]   # a term has cval or cgrad
+
+
+def on_cells(shape: tuple[int, ...], cells: Cells | None) -> tuple[int, ...]:
+    """An array shape ``(..., ne, nq)`` on the elements ``cells`` (all if None)."""
+    if cells is None:
+        return shape
+    nc = len(range(shape[-2])[cells]) if isinstance(cells, slice) else len(cells)
+    return shape[:-2] + (nc, shape[-1])
+
+
+def _rows(op: sps.csr_matrix, shape: tuple[int, ...], cells: Cells | None) -> sps.csr_matrix:
+    """The rows of an operator with rows ``shape = (..., ne, nq)`` on the elements
+    ``cells`` (the operator itself if None or every element)."""
+    ne, nq = shape[-2:]
+    if cells is None or (isinstance(cells, slice) and range(ne)[cells] == range(ne)):
+        return op
+    mid = int(np.prod(shape[:-2], dtype=int))
+    e = np.arange(ne)[cells]
+    rows = ((np.arange(mid)[:, None, None] * ne + e[None, :, None]) * nq
+            + np.arange(nq)[None, None, :])
+    return op[rows.ravel()]
+
+
+def _added(out: Array, part: Array) -> Array:
+    """``out += part``, returned."""
+    out += part
+    return out
 
 
 def _operator(phi: Array, dofs: IntArray, size: int) -> sps.csr_matrix:
@@ -346,15 +433,16 @@ def _operator(phi: Array, dofs: IntArray, size: int) -> sps.csr_matrix:
 
 
 def _grad_eval(G: Array, rows: IntArray, local: IntArray, order: IntArray, cstart: IntArray,
-               x: Values, out: Values) -> None:  # pragma: no cover
-    """``out[c, d, e, q] += G[rows[j], d, e, q] x[local[j, e]]`` over the functions ``j`` of
-    component ``c`` in the order of their dofs, zeros left out: every entry of ``out``
-    (zeros on entry) gets the CSR product's own sum, term by term (compiled by
-    :func:`_grad_kernels`; the quadrature points innermost, contiguous)."""
-    dim, ne, nq = G.shape[1:]
+               cells: IntArray, x: Values, out: Values) -> None:  # pragma: no cover
+    """``out[c, d, i, q] += G[rows[j], d, e, q] x[local[j, e]]``, ``e = cells[i]``, over the
+    functions ``j`` of component ``c`` in the order of their dofs, zeros left out: every
+    entry of ``out`` (zeros on entry) gets the CSR product's own sum, term by term
+    (compiled by :func:`_grad_kernels`; the quadrature points innermost, contiguous)."""
+    dim, nq = G.shape[1], G.shape[3]
     for c in range(cstart.size - 1):
         for d in range(dim):
-            for e in range(ne):
+            for i in range(cells.size):
+                e = cells[i]
                 for k in range(cstart[c], cstart[c + 1]):
                     j = order[k, e]
                     xv = x[local[j, e]]
@@ -362,18 +450,20 @@ def _grad_eval(G: Array, rows: IntArray, local: IntArray, order: IntArray, cstar
                     for q in range(nq):
                         g = G[r, d, e, q]
                         if g != 0.0:
-                            out[c, d, e, q] += g * xv
+                            out[c, d, i, q] += g * xv
 
 
 def _grad_project(G: Array, rows: IntArray, local: IntArray, order: IntArray,
-                  cstart: IntArray, w: Array, out: Array) -> None:  # pragma: no cover
-    """``out[local[j, e]] += G[rows[j], d, e, q] w[c, d, e, q]``, every entry of ``out`` in
-    the order of the rows ``(c, d, e, q)``: the transposed CSR product's own (compiled
-    by :func:`_grad_kernels`)."""
-    dim, ne, nq = G.shape[1:]
+                  cstart: IntArray, cells: IntArray, w: Array,
+                  out: Array) -> None:  # pragma: no cover
+    """``out[local[j, e]] += G[rows[j], d, e, q] w[c, d, i, q]``, ``e = cells[i]``, every
+    entry of ``out`` in the order of the rows ``(c, d, i, q)``: the transposed CSR
+    product's own on all the elements in order (compiled by :func:`_grad_kernels`)."""
+    dim, nq = G.shape[1], G.shape[3]
     for c in range(cstart.size - 1):
         for d in range(dim):
-            for e in range(ne):
+            for i in range(cells.size):
+                e = cells[i]
                 for k in range(cstart[c], cstart[c + 1]):
                     j = order[k, e]
                     col = local[j, e]
@@ -382,7 +472,7 @@ def _grad_project(G: Array, rows: IntArray, local: IntArray, order: IntArray,
                     for q in range(nq):
                         g = G[r, d, e, q]
                         if g != 0.0:
-                            acc += g * w[c, d, e, q]
+                            acc += g * w[c, d, i, q]
                     out[col] = acc
 
 
