@@ -1,8 +1,9 @@
 """The 3D Krylov run's memory peak, cut without changing a number (issue #23, item 3):
 the setup's P2 vector bases evaluated one local function at a time, Newton's round-off
 level ``|K| |x|`` and the preconditioner's row scans by chunks of rows, the residual's
-integrand by chunks of elements. Each is checked bit for bit against the whole-array
-computation it replaces, and the setup's peak against the arrays it keeps."""
+integrand, its inputs and its projection by chunks of elements. Each is checked against
+the whole-array computation it replaces (bit for bit; the residual's projection summed
+chunk by chunk to round-off), and the setup's peak against the arrays it keeps."""
 
 from __future__ import annotations
 
@@ -83,18 +84,45 @@ def _state(solver):
     return x, level
 
 
-def test_residual_by_chunks_of_elements_is_bit_for_bit_the_whole(two_cubes, monkeypatch):
-    """The integrand on chunks of a few elements and projected at once gives the
-    residual of the integrand on every element at once, to the last bit."""
+def whole_domain_residual(solver, x, level):
+    """The residual as it was assembled before issue #23's chunked projection: every
+    term's inputs on every element at once, its integrand on them, its outputs
+    projected at once (:meth:`skporo.fem.trace.Trace.project`)."""
+    R = np.zeros(x.size)
+    for term in solver.terms:
+        out = term.integrand(term.evaluate_inputs(x), term.coefficients(level), level)
+        for role, (cval, cgrad) in out.items():
+            R += term.domain.traces[role].project(cval, cgrad, term.domain.dx)
+    return R
+
+
+def block_error(layout, R, R0):
+    """``max over fields of max |R - R0| / max |R0|`` (fields with a nonzero R0)."""
+    return max(np.abs(R - R0)[layout.slice(f)].max() / np.abs(R0[layout.slice(f)]).max()
+               for f in layout.fields if np.abs(R0[layout.slice(f)]).max() > 0)
+
+
+@pytest.mark.parametrize("kind", ["2d", "3d"])
+def test_residual_by_chunks_of_elements_is_the_whole_domain_residual(two_cubes, paper_case,
+                                                                     kind, monkeypatch):
+    """The residual with each term's inputs, integrand and projection on chunks of a few
+    elements, summed into ``R`` (no input or output of every element alive), is the
+    residual of the whole domain at once: bit for bit on one chunk, to 1e-14 relative to
+    each field's largest entry on several (pointwise inputs and integrand, the same
+    numbers; the projection's sums in chunk order: measured 8e-16)."""
     from skporo.fem import assembly
 
-    s = _solver(two_cubes, 3)
+    s = _solver(two_cubes, 3) if kind == "3d" else _solver(paper_case, 8)
     x, level = _state(s)
+    whole = whole_domain_residual(s, x, level)
     monkeypatch.setattr(assembly, "RESIDUAL_CHUNK_POINTS", 10**9)
-    whole = s.assembler.residual(x, level)
-    for points in (1, 97, 1000):
+    assert s.assembler.residual(x, level).tobytes() == whole.tobytes()
+    shape = max(t.domain.dx.shape for t in s.terms)
+    for points in (1, 17, 97):
         monkeypatch.setattr(assembly, "RESIDUAL_CHUNK_POINTS", points)
-        assert s.assembler.residual(x, level).tobytes() == whole.tobytes(), points
+        assert shape[0] * shape[1] > 2 * points            # several chunks
+        err = block_error(s.layout, s.assembler.residual(x, level), whole)
+        assert err <= 1e-14, (points, err)
 
 
 def test_mass_fraction_by_chunks_of_rows_is_bit_for_bit(two_cubes, monkeypatch):
