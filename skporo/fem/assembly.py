@@ -75,9 +75,10 @@ ENGINES = ("auto", "numba", "numpy", "reference")
 #: the sums alone already reaches), without the 1 s of loading compiled code.
 NUMBA_MIN_ENTRIES = 2_000_000
 
-#: Quadrature points per chunk of :meth:`Assembler.residual` (the integrand's
-#: temporaries over a whole 3D subdomain took 0.55 KB per unknown of the two cubes, on
-#: top of the preconditioner at the run's peak).
+#: Quadrature points per chunk of :meth:`Assembler.residual`: each chunk's inputs,
+#: integrand and projection, summed into ``R`` (the integrand's temporaries over a whole
+#: 3D subdomain took 0.55 KB per unknown of the two cubes on top of the preconditioner at
+#: the run's peak; then its inputs and outputs at every point 0.4 KB at n = 24).
 RESIDUAL_CHUNK_POINTS = CHUNK_POINTS
 
 #: At most this many entries in an assembler's cache (:meth:`Assembler._entries`).

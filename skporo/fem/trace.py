@@ -161,8 +161,11 @@ class BasisData:
 
     def _cells(self, cells: Cells | None) -> IntArray:
         """The element indices of ``cells`` (all if None) for the compiled loops."""
-        every = np.arange(self.val_shape[-2], dtype=np.int64)
-        return every if cells is None else np.ascontiguousarray(every[cells])
+        if cells is None or isinstance(cells, slice):
+            ne = self.val_shape[-2]
+            return np.arange(*(slice(None) if cells is None else cells).indices(ne),
+                             dtype=np.int64)
+        return np.ascontiguousarray(cells, dtype=np.int64)
 
     def _keep_dense(self, val: Array, grad: Array) -> None:
         """Keep the local basis values compactly: each local function of a vector field
