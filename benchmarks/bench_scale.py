@@ -57,6 +57,9 @@ def hwm():
             return int(line.split()[1]) / 1024
     return 0.0
 case = mms.load(spec["case"])
+if spec["heap"] == "dynamic":
+    import skporo.memory
+    skporo.memory.MMAP_THRESHOLD = None      # glibc's own dynamic threshold
 t0 = time.perf_counter()
 s = Solver(problem(case, spec["n"]))
 t1 = time.perf_counter()
@@ -74,7 +77,7 @@ print("RESULT " + json.dumps({
     "krylov_setup_s": lin.setup_s, "solve_s": st.solve_s, "factor_s": st.factor_s,
     "jacobian_s": st.jacobian_s, "jacobians": st.jacobians, "assembly_s": st.assembly_s,
     "peak_rss_mb": hwm(), "errors": errs,
-    "schur": lin.schur_method, "matrix": spec["matrix"]}))
+    "schur": lin.schur_method, "matrix": spec["matrix"], "heap": spec["heap"]}))
 '''
 
 PROFILE = r'''
@@ -145,6 +148,9 @@ wrap(DISC.Discretization, "_domains", "domains (bases, traces)")
 wrap(TRACE.BasisData, "of", "basis data")
 wrap(NEWTON.Newton, "_roundoff", "round-off level (|K| |x|)")
 case = mms.load(spec["case"])
+if spec["heap"] == "dynamic":
+    import skporo.memory
+    skporo.memory.MMAP_THRESHOLD = None
 enter("setup (Solver)")
 s = Solver(problem(case, spec["n"]))
 leave()
@@ -175,7 +181,7 @@ def profile(args):
     out = []
     for n in args.levels:
         spec = {"case": args.case, "n": n, "dt": args.dt, "steps": args.steps,
-                "rtol": args.rtol, "matrix": args.matrix}
+                "rtol": args.rtol, "matrix": args.matrix, "heap": args.heap}
         env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
         proc = subprocess.run([sys.executable, "-c", PROFILE, json.dumps(spec)], cwd=ROOT,
                               capture_output=True, text=True, env=env)
@@ -288,6 +294,9 @@ def main(argv=None):
     ap.add_argument("--rtol", type=float, default=1e-3, help="Newton's forcing (linear_rtol)")
     ap.add_argument("--matrix", choices=("double", "single"), default="double",
                     help="KrylovOptions.matrix: the precision of the kept Jacobian")
+    ap.add_argument("--heap", choices=("fixed", "dynamic"), default="fixed",
+                    help="glibc's mmap threshold: fixed by the Solver (skporo.memory."
+                         "fix_mmap_threshold, the default) or glibc's dynamic one")
     ap.add_argument("--max-gb", type=float, default=9.0,
                     help="skip a level the memory model estimates above this [GB]")
     ap.add_argument("--blas-threads", type=int, default=1)
@@ -317,7 +326,8 @@ def main(argv=None):
                   f"--max-gb {args.max_gb:g}"}
         else:
             spec = {"case": args.case, "n": n, "dt": args.dt, "steps": args.steps,
-                    "rtol": args.rtol, "progress": args.progress, "matrix": args.matrix}
+                    "rtol": args.rtol, "progress": args.progress, "matrix": args.matrix,
+                    "heap": args.heap}
             lv = {**record(child(spec, args.blas_threads)), "estimate_gb": est,
                   "load_average": load}
         out["levels"].append(lv)
