@@ -15,6 +15,7 @@ import pytest
 import scipy.sparse as sps
 
 from skporo.fem.krylov import sparse as SP
+from skporo.solver import constraints
 
 
 @pytest.fixture(scope="module")
@@ -200,16 +201,40 @@ def test_the_setup_peak_is_the_arrays_it_keeps(two_cubes):
     assert peak <= 2.0 * kept, (peak, kept)
 
 
-def test_the_condensation_mask_is_kept_a_bit_per_entry(two_cubes):
+def test_the_condensation_mask_is_kept_a_bit_per_entry(two_cubes, monkeypatch):
     """The constraints keep their mask of the Jacobian's entries packed (a bit per
-    entry, not a byte) and condense as before: identity rows and columns."""
+    entry, not a byte, in chunks of rows) and condense as before: identity rows and
+    columns, the same matrix on one chunk as on several."""
     s = _solver(two_cubes, 2)
     x, level = _state(s)
+    monkeypatch.setattr(constraints, "CONDENSE_CHUNK_ROWS", 100)   # several chunks
     _, K = s.jacobian(x, level, constrained=True)
-    mask = s.constraints._mask
-    assert mask.nbytes <= K.nnz // 8 + 1
+    chunks = -(-K.shape[0] // 100)
+    diag = 8 * np.asarray(s.constraints.fixed).size
+    assert s.constraints.stored_bytes() <= K.nnz // 8 + chunks + diag
     fixed = np.asarray(s.constraints.fixed)
     Kd = K.toarray()
     assert np.array_equal(Kd[fixed][:, fixed], np.eye(fixed.size))
     free = np.setdiff1d(np.arange(K.shape[0]), fixed)
     assert not Kd[np.ix_(fixed, free)].any() and not Kd[np.ix_(free, fixed)].any()
+    monkeypatch.setattr(constraints, "CONDENSE_CHUNK_ROWS", 1 << 14)    # one chunk
+    one = _solver(two_cubes, 2)
+    _, K1 = one.jacobian(x, level, constrained=True)
+    assert np.array_equal(K.data, K1.data)
+
+
+def test_the_first_condensation_holds_no_byte_per_entry(two_cubes, monkeypatch):
+    """The first condense builds its mask a chunk of rows at a time: what it allocates
+    beyond the packed mask it keeps is below a quarter byte per entry of the matrix (a
+    byte per entry, and a second for the rows' repeat, over the whole matrix before)."""
+    monkeypatch.setattr(constraints, "CONDENSE_CHUNK_ROWS", 16)
+    s = _solver(two_cubes, 3)
+    x, level = _state(s)
+    _, K = s.jacobian(x, level)
+    tracemalloc.start()
+    try:
+        s.constraints.condense(K)
+        kept, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak - kept < 0.25 * K.nnz, (peak - kept, K.nnz)

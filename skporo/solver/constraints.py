@@ -14,6 +14,9 @@ from ..errors import DataError, check_finite
 from ..model import callbacks
 from ..model.problem import Dirichlet
 
+#: Rows per chunk of the condensation's mask (:meth:`Constraints.condense`).
+CONDENSE_CHUNK_ROWS = 1 << 14
+
 
 class Constraints:
     """The constraints of ``problem`` on ``disc``.
@@ -181,30 +184,45 @@ class Constraints:
         """Identity rows and columns at the fixed dofs of ``K`` (in place; the pattern is
         the assembler's fixed one, so the mask is built once). ``diagonal``: the value
         put on their diagonal (0 for one part of a distributed matrix, whose owner of the
-        row puts the 1, :mod:`skporo.parallel`)."""
-        if self._mask is None:      # kept packed, a bit per entry (0.15 KB per unknown less)
-            mask, self._diag_fixed = self._condense_mask(K)
-            self._mask = np.packbits(mask)
-            del mask
-        K.data *= np.unpackbits(self._mask, count=K.nnz).view(bool)
+        row puts the 1, :mod:`skporo.parallel`). The mask is kept packed (a bit per entry)
+        in chunks of :data:`CONDENSE_CHUNK_ROWS` rows and unpacked one chunk at a time (a
+        byte per entry of the whole matrix was 0.17 KB per unknown of the 3D Jacobian on
+        top of it, and its first build twice that)."""
+        if self._mask is None:
+            self._mask, self._diag_fixed = self._condense_mask(K)
+        for lo, hi, packed in self._mask:
+            K.data[lo:hi] *= np.unpackbits(packed, count=hi - lo).view(bool)
         K.data[self._diag_fixed] = diagonal
         return K
 
+    def stored_bytes(self) -> int:
+        """Memory [B] of the condensation's mask and diagonal positions (0 before the
+        first :meth:`condense`)."""
+        if self._mask is None:
+            return 0
+        return sum(p.nbytes for *_, p in self._mask) + self._diag_fixed.nbytes
+
     def _condense_mask(self, K):
-        """The mask of the entries of ``K`` kept (``False`` in a fixed row or column) and
-        the positions of the fixed rows' diagonal entries, built row-wise: no row index
-        per stored entry (int64, 1.4 KB per unknown at the 3D Jacobian's 173 entries per
-        row), only one byte per entry and index ranges over the fixed rows."""
+        """The packed mask of the entries of ``K`` kept (``False`` in a fixed row or
+        column) per chunk of rows, ``[(first entry, end, bits)]``, and the positions of the
+        fixed rows' diagonal entries, built a chunk of rows at a time (a row index and two
+        bytes per entry of one chunk; the fixed rows' int64 entry positions over the whole
+        matrix were the first condensation's peak, the fixed rows being a fifth of the 3D
+        two cubes' at n = 16)."""
         n = K.shape[0]
         isfix = np.zeros(n, dtype=bool)
         isfix[self.fixed] = True
-        mask = isfix[K.indices]
-        mask |= np.repeat(isfix, np.diff(K.indptr))
-        np.logical_not(mask, out=mask)
-        rows = np.flatnonzero(isfix)
-        start, stop = K.indptr[rows], K.indptr[rows + 1]
-        lens = (stop - start).astype(np.int64)
-        seg = np.repeat(np.arange(rows.size), lens)
-        pos = (np.repeat(start.astype(np.int64) - np.cumsum(lens) + lens, lens)
-               + np.arange(int(lens.sum()), dtype=np.int64))
-        return mask, pos[K.indices[pos] == rows[seg]]
+        chunks, diag = [], []
+        for r0 in range(0, n, CONDENSE_CHUNK_ROWS):
+            r1 = min(r0 + CONDENSE_CHUNK_ROWS, n)
+            lo, hi = int(K.indptr[r0]), int(K.indptr[r1])
+            rows = np.repeat(np.arange(r0, r1, dtype=np.int32), np.diff(K.indptr[r0:r1 + 1]))
+            cols = K.indices[lo:hi]
+            fixrow = isfix[rows]
+            mask = fixrow | isfix[cols]
+            np.logical_not(mask, out=mask)
+            chunks.append((lo, hi, np.packbits(mask)))
+            fixrow &= cols == rows                   # the fixed rows' diagonal entries
+            diag.append(lo + np.flatnonzero(fixrow))
+            del rows, cols, fixrow, mask
+        return chunks, np.concatenate(diag) if diag else np.zeros(0, dtype=np.int64)
