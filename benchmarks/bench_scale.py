@@ -41,6 +41,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from skporo.io import write_json
+
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r'''
@@ -169,7 +171,7 @@ r.errors(case)
 leave()
 print("RESULT " + json.dumps({"n": spec["n"], "dofs": int(s.layout.size),
                               "iterations": list(map(int, lin.history)),
-                              "hwm_total": status("VmHWM"), "stages": stages}))
+                              "stages": stages}))
 '''
 
 
@@ -197,9 +199,10 @@ def profile(args):
             if st["peak"] > m["peak"]:
                 m.update(rss_in=st["rss_in"], peak=st["peak"], rss_out=st["rss_out"])
         res["stages"] = list(merged.values())
+        res["peak_rss_mb"] = max(st["peak"] for st in res["stages"])   # (VmHWM is reset)
         out.append(res)
-        print(f"n = {n}: {res['dofs']} unknowns, peak {res['hwm_total']:.0f} MiB "
-              f"({res['hwm_total'] * 1024 / res['dofs']:.2f} KiB/unknown), GMRES "
+        print(f"n = {n}: {res['dofs']} unknowns, peak {res['peak_rss_mb']:.0f} MiB "
+              f"({res['peak_rss_mb'] * 1024 / res['dofs']:.2f} KiB/unknown), GMRES "
               f"{res['iterations']}")
         print(f"  {'stage':<40} {'calls':>5} {'in':>7} {'peak':>7} {'out':>7} "
               f"{'KiB/unk':>7} {'s':>7}")
@@ -208,8 +211,8 @@ def profile(args):
                   f"{st['rss_in']:>7.0f} {st['peak']:>7.0f} {st['rss_out']:>7.0f} "
                   f"{st['peak'] * 1024 / res['dofs']:>7.2f} {st['s']:>7.1f}", flush=True)
     if args.json:
-        args.json.write_text(json.dumps({"case": args.case, "steps": args.steps,
-                                         "matrix": args.matrix, "levels": out}, indent=1))
+        write_json(args.json, {"case": args.case, "steps": args.steps, "matrix": args.matrix,
+                               "heap": args.heap, "levels": out})
 
 
 def estimate_gb(case: str, n: int) -> float:
@@ -332,9 +335,7 @@ def main(argv=None):
                   "load_average": load}
         out["levels"].append(lv)
         add_rates([v for v in out["levels"] if not v.get("skipped")])
-        part = args.json.with_suffix(".tmp")
-        part.write_text(json.dumps(out, indent=1))
-        os.replace(part, args.json)
+        write_json(args.json, out)
         print(table(out["levels"]), flush=True)
     print(f"wrote {args.json}")
 

@@ -120,8 +120,9 @@ def test_single_matrix_halves_the_kept_values(cubes_system):
     default, its values and every block row the preconditioner multiplies with are
     float32 and none shares memory with the double values; given ``overwrite=True`` the
     caller's matrix itself is rounded (so Newton's reference keeps no float64 values).
-    The preconditioner is the same (built from the double matrix), and a tight solve's
-    residual in the double matrix is at float32's level."""
+    The preconditioner is built in double from the rounded values (the same sizes as
+    from the double matrix), and a tight solve's residual in the double matrix is at
+    float32's level."""
     solver, K, b = cubes_system
     kd = Krylov.from_discretization(solver.disc)
     kd.factor(K.copy())

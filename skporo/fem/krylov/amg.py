@@ -109,12 +109,6 @@ class _BlockSolver:
         lv.A = lv.B = lv.presmoother = lv.postsmoother = None
         self.apply = self._vcycle_rows
 
-    def use_rows(self, rows: sps.csr_matrix | None) -> None:
-        """Take level 0's rows from the view ``rows`` of the matrix from now on (the same
-        pattern, e.g. its values rounded to float32; None: no view kept until then)."""
-        if self._row is not None:
-            self._row.use(rows)
-
     def _vcycle(self, r: Array) -> Array:
         return self._s * _vcycle(self._ml, 0, self._s * r)
 

@@ -11,7 +11,7 @@ from .amg import _BlockSolver
 from .modes import MassMoments, mass_fraction
 from .options import KrylovOptions
 from .schur import _Schur
-from .sparse import decoupled_rows, matvec, row_view
+from .sparse import decoupled_rows, double, matvec, row_view
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -53,7 +53,7 @@ class BlockPreconditioner:
         K = sps.csr_matrix(K)
         n = K.shape[0]
         self.decoupled = decoupled_rows(K)     # identity rows (chunked: no row indices)
-        self._dinv = 1.0 / K.diagonal()[self.decoupled]
+        self._dinv = 1.0 / double(K.diagonal()[self.decoupled])
         mom = [nm for nm in blocks if nm.split(":")[0] in ("u", "v")]
         con = [nm for nm in blocks if nm.split(":")[0] in ("p", "iota")]
         self.ic = (np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop) for nm in con])
@@ -75,7 +75,7 @@ class BlockPreconditioner:
         self.solvers: dict[str, _BlockSolver] = {}
         for nm in mom:
             s = blocks[nm]
-            Kb = K[s, s]
+            Kb = double(K[s, s])                     # (the values of K may be float32)
             if harmonic:
                 mm = cast("Mapping[str, MassMoments]", mass)[nm]    # checked above
                 self.theta[nm], self.alpha[nm] = mass_fraction(Kb, mm, self.local_dec[nm])
@@ -90,29 +90,6 @@ class BlockPreconditioner:
                            for nm in mom) else 2
         self.schur = (_Schur(K, blocks, mom, con, options.schur, isdec, self.theta, nodes,
                              options.schur_solver, dim) if self.ic.size else None)
-
-    def use_matrix(self, K: sps.csr_matrix) -> None:
-        """Take the products with the Jacobian's block rows (:attr:`rows`) from ``K``
-        from now on: the matrix the preconditioner was built from with other values'
-        precision (``KrylovOptions.matrix = "single"``; the same CSR pattern), so that
-        no view of the old values is kept. A block solver with a ``use_rows(rows)``
-        method gets the new view of its block's rows."""
-        K = sps.csr_matrix(K)
-        self.rows = {nm: row_view(K, self.blocks[nm]) for nm in self.mom + self.con}
-        for nm, sv in self.solvers.items():
-            use = getattr(sv, "use_rows", None)
-            if use is not None:
-                use(self.rows[nm])
-
-    def drop_rows(self) -> None:
-        """Drop every view of the matrix's values (:attr:`rows` and the block solvers'
-        views, ``use_rows(None)``) until :meth:`use_matrix`: so that nothing but the
-        matrix holds its values while they are rounded in place (:func:`to_single`)."""
-        self.rows.clear()
-        for sv in self.solvers.values():
-            use = getattr(sv, "use_rows", None)
-            if use is not None:
-                use(None)
 
     def stored_bytes(self) -> dict[str, int]:
         """Memory [B] the preconditioner holds, by part: ``"amg"`` (every level's matrix

@@ -48,10 +48,12 @@ class KrylovOptions:
     matrix : str
         Precision of the Jacobian's values kept for the products with it (GMRES's and the
         preconditioner's block rows): ``"double"`` (float64, as assembled) or ``"single"``
-        (rounded to float32 once the preconditioner is built from the double matrix:
-        half the values' memory; every product accumulates in float64 with float64
-        vectors). Newton's residual is not rounded, so a converged run is right to the
-        Newton tolerance either way; only the linear solves see the rounded matrix.
+        (rounded to float32 before the preconditioner is built: half the values'
+        memory, and no float64 copy of them during the build, whose blocks are copied
+        to float64 from the rounded values; every product accumulates in float64 with
+        float64 vectors). Newton's residual is not rounded, so a converged run is right
+        to the Newton tolerance either way; only the linear solves see the rounded
+        matrix.
     """
 
     rtol: float = 1e-10

@@ -261,8 +261,7 @@ class RowLevel:
         if not _compiled()["positions"](rows.indptr, rows.indices, c0, c0 + n, self.lo,
                                         self.hi):
             raise ValueError("RowLevel: the rows' column indices are not sorted")
-        self.rows: sps.csr_matrix | None = rows
-        self.rows_shape, self.nnz = rows.shape, rows.nnz
+        self.rows = rows
         self.c0, self.s, self.dinv = int(c0), s, dinv
 
     @classmethod
@@ -273,33 +272,19 @@ class RowLevel:
         except ValueError:
             return None
 
-    def use(self, rows: sps.csr_matrix | None) -> None:
-        """Read the rows from ``rows`` from now on: a view of the same rows with the same
-        pattern (their values, e.g., rounded to float32), or None (no view kept; the
-        sweeps need one again)."""
-        if rows is not None and (rows.shape != self.rows_shape or rows.nnz != self.nnz):
-            raise ValueError(f"RowLevel.use: rows of shape {rows.shape} and {rows.nnz} "
-                             f"entries, not {self.rows_shape} and {self.nnz}")
-        self.rows = rows
-
-    def _rows(self) -> sps.csr_matrix:
-        if self.rows is None:
-            raise RuntimeError("RowLevel: no rows (use() them first)")
-        return self.rows
-
     def forward(self, b: Array) -> tuple[Array, Array]:
         """``(w, res)``: the forward sweep from zero on ``S A S x = b`` (``b`` scaled),
         ``w = S x``, and its residual ``res = b - S A w``."""
         w = np.empty_like(b)
         res = np.empty_like(b)
-        M = self._rows()
+        M = self.rows
         _compiled()["forward"](M.indices, M.data, self.lo, self.hi, self.c0, self.s,
                                self.dinv, b, w, res)
         return w, res
 
     def backward(self, w: Array, b: Array) -> None:
         """The backward sweep on ``S A S x = b``, ``w = S x`` in place."""
-        M = self._rows()
+        M = self.rows
         _compiled()["backward"](M.indices, M.data, self.lo, self.hi, self.c0, self.s,
                                 self.dinv, b, w)
 

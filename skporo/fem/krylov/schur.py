@@ -11,7 +11,7 @@ import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 
 from .amg import _vcycle
-from .sparse import _csr_bytes, _drop_zeros, row_view
+from .sparse import _csr_bytes, _drop_zeros, double, row_view
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -135,7 +135,7 @@ def _node_coupling(K: sps.csr_matrix, blocks: Mapping[str, slice], umom: Sequenc
     su = blocks[u]
     if nodes is None or any(nodes.get(nm) is None for nm in vmom):
         iv = np.concatenate([np.arange(blocks[nm].start, blocks[nm].stop) for nm in vmom])
-        return _drop_zeros(K[iv][:, su])
+        return double(_drop_zeros(K[iv][:, su]))
     rows: list[IntArray] = []
     cols: list[IntArray] = []
     vals: list[Array] = []
@@ -148,8 +148,8 @@ def _node_coupling(K: sps.csr_matrix, blocks: Mapping[str, slice], umom: Sequenc
         cols.append(nd)
         off += nd.size
     nu = su.stop - su.start
-    M = sps.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(off, nu))
+    M = sps.csr_matrix((double(np.concatenate(vals)),
+                        (np.concatenate(rows), np.concatenate(cols))), shape=(off, nu))
     return _drop_zeros(M)
 
 
@@ -192,11 +192,11 @@ class _Schur:
         umom = [nm for nm in mom if nm.split(":")[0] == "u"]
         vmom = [nm for nm in mom if nm.split(":")[0] == "v"]
         iu, iv, ic = cat(umom), cat(vmom), cat(con)
-        D = K.diagonal()
+        D = double(K.diagonal())                # (the values of K may be float32)
         Du, Dv = sps.diags(1.0 / D[iu]), sps.diags(1.0 / D[iv])
-        Kc = _drop_zeros(K[ic])
+        Kc = double(_drop_zeros(K[ic]))
         Cu, Cv = Kc[:, iu], Kc[:, iv]
-        Kcol = _drop_zeros(K[:, ic])
+        Kcol = double(_drop_zeros(K[:, ic]))
         But, Bvt = Kcol[iu], Kcol[iv]
         Z = Kc[:, ic]
         del Kc, Kcol        # (their parts are copies: not held through the AMG setup)
@@ -218,7 +218,7 @@ class _Schur:
             S = self._augmented(rest, parts)
         else:
             Gu = Du @ But
-            X = Cu - Cv @ Dv @ _drop_zeros(K[iv][:, iu])
+            X = Cu - Cv @ Dv @ double(_drop_zeros(K[iv][:, iu]))
             solid = np.asarray(X.multiply(Gu.T.tocsr()).sum(axis=1)).ravel()
             S = Z - sps.diags(solid) - Cv @ Dv @ Bvt
             kinds = np.concatenate([np.full(blocks[nm].stop - blocks[nm].start,

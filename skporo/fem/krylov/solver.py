@@ -91,7 +91,7 @@ class Krylov:
     def factor(self, A: sps.spmatrix, overwrite: bool = False) -> None:
         """Build the preconditioner of ``A`` and keep ``A`` for the products (CSR;
         ``overwrite``: ``A`` may be kept as it is, not copied; with
-        :attr:`KrylovOptions.matrix` ``"single"`` a CSR ``A`` is then rounded in place,
+        :attr:`KrylovOptions.matrix` ``"single"`` a CSR ``A`` is rounded in place first,
         its float64 values replaced, so that the caller's reference does not keep them
         alive)."""
         t0 = time.perf_counter()
@@ -100,18 +100,16 @@ class Krylov:
         elif not sps.isspmatrix_csr(A):
             A = sps.csr_matrix(A)
         self.release_factor()
+        if self.options.matrix == "single":     # before the build: no double values kept
+            to_single(A, release=True)          # A: the caller's to overwrite, or our copy
         self.prec = BlockPreconditioner(A, self.blocks, self.modes, self.options, self.mass)
         self.schur_method = None if self.prec.schur is None else self.prec.schur.method
         a, ip = A.data, A.indptr[:-1]                # max |a| per row, without |A.data|
         rmax = (np.maximum(np.maximum.reduceat(a, ip), -np.minimum.reduceat(a, ip)) if A.nnz
                 else np.zeros(A.shape[0]))
         rmax[np.diff(A.indptr) == 0] = 1.0
-        self.r = 1.0 / np.where(rmax > 0, rmax, 1.0)
+        self.r = 1.0 / np.where(rmax > 0, rmax, 1.0).astype(np.float64)
         del a, ip, rmax
-        if self.options.matrix == "single":     # after the build: it saw the double values
-            self.prec.drop_rows()               # (views of them: none kept)
-            to_single(A, release=True)          # A: the caller's to overwrite, or our copy
-            self.prec.use_matrix(A)
         self.A = A
         self.builds += 1
         self.setup_s += time.perf_counter() - t0

@@ -71,6 +71,13 @@ def decoupled_rows(K: sps.csr_matrix) -> IntArray:
     return np.nonzero(~anyoff & (diag != 0))[0]
 
 
+def double(M: Any) -> Any:
+    """``M`` (a sparse matrix or an array) with float64 values: ``M`` itself if it has
+    them, else a float64 copy (the preconditioner is built in double from a matrix kept
+    in single precision, :attr:`KrylovOptions.matrix`)."""
+    return M if M.dtype == np.float64 else M.astype(np.float64)
+
+
 def row_view(K: sps.csr_matrix, s: slice) -> sps.csr_matrix:
     """Rows ``s`` (a slice) of the CSR ``K`` sharing its arrays."""
     a, b = K.indptr[s.start], K.indptr[s.stop]
