@@ -37,14 +37,15 @@ dim   solver      N [unknowns]: peak      k [kB], p
 3     SuperLU     26 592: 948 MiB         31.7 at 26 592; p = 1/3 as Pardiso's
 2     krylov      141 385: 901 MiB,       4.25 at 561 289; p = 0 (no factors of the
                   561 289: 2 419 MiB      whole system; bench_krylov.py --sweep levels)
-3     krylov      190 188: 1 497 MiB,     6.59 at 438 092; p = 0 (bench_scale.py
-                  438 092: 2 896 MiB      --profile, scale_memory_cuts.json: the first
-                                          GMRES solve's basis on the solve phase's
-                                          plateau, discretization + Jacobian + AMG;
-                                          3 267 MiB before the setup's and round-off's
-                                          transients were cut, 4 254 MiB before the lean
-                                          operators and pattern; n = 24, 1 436 460:
-                                          8 351 MiB, the model 10 % above)
+3     krylov      190 188: 1 136 MiB,     4.87 at 438 092; p = 0 (bench_scale.py
+                  438 092: 2 179 MiB      --steps 1, the default double matrix and the
+                                          Solver's fixed mmap threshold: the AMG setup
+                                          of the u block; 2 896 MiB before the pattern's
+                                          offsets, the AMG's finest-level copy, the
+                                          chunked residual and condensation; 4 254 MiB
+                                          before the lean operators and pattern; n = 24,
+                                          1 436 460, matrix = "single": see
+                                          docs/solvers.md)
 ====  ==========  ======================  ===========================================
 
 Below the larger reference sizes the model falls under the measured peaks (2D Pardiso at
@@ -102,7 +103,7 @@ MEMORY_MODEL = {
     (3, "mixed"): (190_188, 34.6e3, 1 / 3),
     (3, "superlu"): (26_592, 31.7e3, 1 / 3),
     (2, "krylov"): (561_289, 4.25e3, 0.0),
-    (3, "krylov"): (438_092, 6.59e3, 0.0),
+    (3, "krylov"): (438_092, 4.87e3, 0.0),
 }
 
 #: Factorization of each ``--solver`` / ``[time] linear_solver`` name (``auto``: by size).

@@ -320,12 +320,12 @@ def test_memory_model_against_measured_peaks(dim, n_unknowns, solver, peak):
 
 
 def test_krylov_3d_model_at_the_measured_peaks():
-    """The 3D Krylov model: within 2 % of the n = 16 peak it is calibrated on (2 896 MiB,
-    438 092 unknowns, bench_scale.py --profile, scale_memory_cuts.json) and below the
-    n = 12 one (1 497 MiB, 190 188 unknowns)."""
+    """The 3D Krylov model: within 2 % of the n = 16 peak it is calibrated on (2 179 MiB,
+    438 092 unknowns, bench_scale.py --steps 1, scale_memory_final.json) and below the
+    n = 12 one (1 136 MiB, 190 188 unknowns)."""
     from skporo import limits
 
-    peak16, peak12 = 2896 * 2**20, 1497 * 2**20
+    peak16, peak12 = 2179 * 2**20, 1136 * 2**20
     assert abs(limits.memory_bytes(438_092, 3, "krylov") / peak16 - 1) < 0.02
     assert limits.memory_bytes(190_188, 3, "krylov") <= peak12
 
