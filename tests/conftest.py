@@ -22,6 +22,14 @@ def paper_case():
 
 
 @pytest.fixture(scope="session")
+def two_cubes():
+    import mms
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return mms.load("cjg-two-cubes")
+
+
+@pytest.fixture(scope="session")
 def paper_n8_superlu(paper_case):
     """``(layout, result)`` of the paper case at n = 8, ten steps of 1 ms with SuperLU:
     the engine's reference run, solved once for the tests that compare with it

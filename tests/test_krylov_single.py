@@ -8,22 +8,12 @@ from __future__ import annotations
 import os
 import sys
 import tracemalloc
-import warnings
 
 import numpy as np
 import pytest
 import scipy.sparse as sps
 
 from skporo.fem.krylov import Krylov, KrylovOptions, matvec, to_single
-
-
-@pytest.fixture(scope="module")
-def two_cubes():
-    import mms
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return mms.load("cjg-two-cubes")
 
 
 @pytest.fixture(scope="module")

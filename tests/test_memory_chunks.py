@@ -10,19 +10,10 @@ from __future__ import annotations
 
 import gc
 import tracemalloc
-import warnings
 
 import numpy as np
 import pytest
-
-
-@pytest.fixture(scope="module")
-def two_cubes():
-    import mms
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return mms.load("cjg-two-cubes")
+from residuals import block_error, whole_domain_residual
 
 
 @pytest.fixture(scope="module")
@@ -41,23 +32,6 @@ def _state(solver):
     x = solver.initial_state(t)
     x *= 1 + 0.05 * np.random.default_rng(2).standard_normal(x.size)
     return x, level
-
-
-def _whole_residual(solver, x, level):
-    """Every term's inputs, integrand and projection on every element at once (the
-    residual's algorithm before the chunked projection)."""
-    R = np.zeros(x.size)
-    for term in solver.terms:
-        out = term.integrand(term.evaluate_inputs(x), term.coefficients(level), level)
-        for role, (cval, cgrad) in out.items():
-            R += term.domain.traces[role].project(cval, cgrad, term.domain.dx)
-    return R
-
-
-def _field_error(layout, R, R0):
-    """``max over fields of max |R - R0| / max |R0|``."""
-    return max(np.abs(R - R0)[layout.slice(f)].max() / np.abs(R0[layout.slice(f)]).max()
-               for f in layout.fields if np.abs(R0[layout.slice(f)]).max() > 0)
 
 
 def _peak(fun):
@@ -185,7 +159,7 @@ def test_the_jacobian_keeps_no_array_over_every_element(solvers, monkeypatch):
                             got.append(A.jacobian(x, level))) - 8 * (A.nnz + 1))
         sizes.append(x.size)
         R, K = got[-1]
-        assert _field_error(s.layout, R, _whole_residual(s, x, level)) <= 1e-14
+        assert block_error(s.layout, R, whole_domain_residual(s, x, level)) <= 1e-14
         K0 = default[n]
         assert np.array_equal(K.indices, K0.indices)
         assert np.abs(K.data - K0.data).max() <= 1e-12 * np.abs(K0.data).max()

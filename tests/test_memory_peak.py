@@ -8,23 +8,14 @@ chunk by chunk to round-off), and the setup's peak against the arrays it keeps."
 from __future__ import annotations
 
 import tracemalloc
-import warnings
 
 import numpy as np
 import pytest
 import scipy.sparse as sps
+from residuals import block_error, whole_domain_residual
 
 from skporo.fem.krylov import sparse as SP
 from skporo.solver import constraints
-
-
-@pytest.fixture(scope="module")
-def two_cubes():
-    import mms
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return mms.load("cjg-two-cubes")
 
 
 def _matrix(n=300, seed=3):
@@ -83,24 +74,6 @@ def _state(solver):
     x = solver.initial_state(t)
     x *= 1 + 0.05 * np.random.default_rng(2).standard_normal(x.size)
     return x, level
-
-
-def whole_domain_residual(solver, x, level):
-    """The residual as it was assembled before issue #23's chunked projection: every
-    term's inputs on every element at once, its integrand on them, its outputs
-    projected at once (:meth:`skporo.fem.trace.Trace.project`)."""
-    R = np.zeros(x.size)
-    for term in solver.terms:
-        out = term.integrand(term.evaluate_inputs(x), term.coefficients(level), level)
-        for role, (cval, cgrad) in out.items():
-            R += term.domain.traces[role].project(cval, cgrad, term.domain.dx)
-    return R
-
-
-def block_error(layout, R, R0):
-    """``max over fields of max |R - R0| / max |R0|`` (fields with a nonzero R0)."""
-    return max(np.abs(R - R0)[layout.slice(f)].max() / np.abs(R0[layout.slice(f)]).max()
-               for f in layout.fields if np.abs(R0[layout.slice(f)]).max() > 0)
 
 
 @pytest.mark.parametrize("kind", ["2d", "3d"])

@@ -1,0 +1,24 @@
+"""Residual references shared by the memory tests (tests/test_memory_peak.py,
+tests/test_memory_chunks.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def whole_domain_residual(solver, x, level):
+    """The residual as it was assembled before issue #23's chunked projection: every
+    term's inputs on every element at once, its integrand on them, its outputs
+    projected at once (:meth:`skporo.fem.trace.Trace.project`)."""
+    R = np.zeros(x.size)
+    for term in solver.terms:
+        out = term.integrand(term.evaluate_inputs(x), term.coefficients(level), level)
+        for role, (cval, cgrad) in out.items():
+            R += term.domain.traces[role].project(cval, cgrad, term.domain.dx)
+    return R
+
+
+def block_error(layout, R, R0):
+    """``max over fields of max |R - R0| / max |R0|`` (fields with a nonzero R0)."""
+    return max(np.abs(R - R0)[layout.slice(f)].max() / np.abs(R0[layout.slice(f)]).max()
+               for f in layout.fields if np.abs(R0[layout.slice(f)]).max() > 0)
