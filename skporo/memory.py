@@ -30,7 +30,8 @@ import os
 #: after the first large temporaries the arrays of a few MB come from the heap, and the
 #: holes they leave between live arrays stay in the resident set. Measured (3D two cubes,
 #: Krylov, peak RSS): n = 8 659 -> 584 MiB, n = 12 1 447 -> 1 346 MiB (2 steps; 1 MiB:
-#: 1 306, with 0.7-1.5 s more system time at n = 8 for the extra page faults).
+#: 1 306), n = 24 7 117 -> 6 746 MiB (``matrix="single"``), for 3-5 s more system time
+#: per minute of CPU (the page faults of fresh mappings).
 MMAP_THRESHOLD: int | None = 4 * 2**20
 
 #: ``mallopt``'s parameter number of the mmap threshold (glibc ``malloc.h``).
