@@ -1,4 +1,5 @@
-"""Returning freed memory to the operating system.
+"""Returning freed memory to the operating system (the C heap's free pages, freed
+arrays above a threshold, the unused pages of an array: :func:`release_pages`).
 
 numpy's large temporaries come from the C heap: after the first large array is freed,
 glibc raises its mmap threshold (up to 32 MB), so later arrays of that size are carved
@@ -23,7 +24,13 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+import mmap
 import os
+import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .typing import Array
 
 #: glibc's ``M_MMAP_THRESHOLD`` [B] set by :func:`fix_mmap_threshold`: 4 MiB. By default
 #: glibc raises its threshold to the size of every mapped array freed (up to 32 MiB), so
@@ -81,3 +88,25 @@ def fix_mmap_threshold(threshold: int | None = None) -> bool:
     if mallopt is None:
         return False
     return bool(mallopt(_M_MMAP_THRESHOLD, int(threshold)))
+
+
+def release_pages(a: Array | None, start: int) -> bool:
+    """Give the whole pages of the bytes ``[start, a.nbytes)`` of the array ``a`` back to
+    the operating system (``madvise(MADV_DONTNEED)``, Linux: they read as zeros after;
+    :func:`skporo.fem.krylov.sparse.to_single` writes float32 values over a float64
+    array's first half and gives its second half back). ``a=None``: only whether this
+    platform can. True on success."""
+    libc = _libc()
+    madvise = getattr(libc, "madvise", None) if sys.platform.startswith("linux") else None
+    if madvise is None:
+        return False
+    if a is None:
+        return True
+    madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+    madvise.restype = ctypes.c_int
+    page = mmap.PAGESIZE
+    lo = -(-(a.ctypes.data + start) // page) * page
+    hi = (a.ctypes.data + a.nbytes) // page * page
+    if hi > lo:
+        return madvise(ctypes.c_void_p(lo), ctypes.c_size_t(hi - lo), 4) == 0
+    return True

@@ -13,7 +13,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
-from residuals import block_error, whole_domain_residual
+from residuals import block_error, perturbed_state, whole_domain_residual
 
 
 @pytest.fixture(scope="module")
@@ -22,16 +22,6 @@ def solvers(two_cubes):
     from skporo.studies.verification import problem
 
     return {n: Solver(problem(two_cubes, n)) for n in (2, 3)}
-
-
-def _state(solver):
-    dt, t = 1e-3, 0.08
-    hist = [(solver.initial_state(t - dt), solver.initial_solid_velocity(t - dt)),
-            (solver.initial_state(t - 2 * dt), solver.initial_solid_velocity(t - 2 * dt))]
-    level = solver.time_level(t, dt, 2, hist)
-    x = solver.initial_state(t)
-    x *= 1 + 0.05 * np.random.default_rng(2).standard_normal(x.size)
-    return x, level
 
 
 def _peak(fun):
@@ -84,7 +74,7 @@ def test_traces_evaluate_and_project_on_chunks_of_elements(solvers):
 
     s = solvers[2]
     d = s.disc
-    x, _ = _state(s)
+    x, _ = perturbed_state(s)
     vol = next(t for t in s.terms if t.domain.kind == "volume")
     tr = vol.domain.traces["u"]
     assert tr.data.value_op is None                    # the compiled loops
@@ -127,7 +117,7 @@ def test_the_residual_keeps_no_array_over_every_element(solvers, monkeypatch):
     peaks, sizes = [], []
     for n in (2, 3):
         s = solvers[n]
-        x, level = _state(s)
+        x, level = perturbed_state(s)
         peaks.append(_peak(lambda s=s, x=x, level=level: s.assembler.residual(x, level)))
         sizes.append(x.size)
     growth = (peaks[1] - peaks[0]) / (sizes[1] - sizes[0])
@@ -145,14 +135,14 @@ def test_the_jacobian_keeps_no_array_over_every_element(solvers, monkeypatch):
     from skporo.fem.assembly import Assembler
 
     default = {n: Assembler(solvers[n].terms, solvers[n].layout.size, engine="numba")
-               .jacobian(*_state(solvers[n]))[1] for n in (2, 3)}
+               .jacobian(*perturbed_state(solvers[n]))[1] for n in (2, 3)}
     for name in ("FAST_CHUNK_POINTS", "CS_CHUNK_POINTS"):
         monkeypatch.setattr(derivatives, name, 256)
     monkeypatch.setattr(term, "CHUNK_POINTS", 256)
     excess, sizes = [], []
     for n in (2, 3):
         s = solvers[n]
-        x, level = _state(s)
+        x, level = perturbed_state(s)
         A = Assembler(s.terms, x.size, engine="numba")
         got: list = []
         excess.append(_peak(lambda A=A, x=x, level=level, got=got:

@@ -12,7 +12,7 @@ import tracemalloc
 import numpy as np
 import pytest
 import scipy.sparse as sps
-from residuals import block_error, whole_domain_residual
+from residuals import block_error, perturbed_state, whole_domain_residual
 
 from skporo.fem.krylov import sparse as SP
 from skporo.solver import constraints
@@ -66,16 +66,6 @@ def _solver(case, n):
     return Solver(problem(case, n))
 
 
-def _state(solver):
-    dt, t = 1e-3, 0.08
-    hist = [(solver.initial_state(t - dt), solver.initial_solid_velocity(t - dt)),
-            (solver.initial_state(t - 2 * dt), solver.initial_solid_velocity(t - 2 * dt))]
-    level = solver.time_level(t, dt, 2, hist)
-    x = solver.initial_state(t)
-    x *= 1 + 0.05 * np.random.default_rng(2).standard_normal(x.size)
-    return x, level
-
-
 @pytest.mark.parametrize("kind", ["2d", "3d"])
 def test_residual_by_chunks_of_elements_is_the_whole_domain_residual(two_cubes, paper_case,
                                                                      kind, monkeypatch):
@@ -87,7 +77,7 @@ def test_residual_by_chunks_of_elements_is_the_whole_domain_residual(two_cubes, 
     from skporo.fem import assembly
 
     s = _solver(two_cubes, 3) if kind == "3d" else _solver(paper_case, 8)
-    x, level = _state(s)
+    x, level = perturbed_state(s)
     whole = whole_domain_residual(s, x, level)
     monkeypatch.setattr(assembly, "RESIDUAL_CHUNK_POINTS", 10**9)
     assert s.assembler.residual(x, level).tobytes() == whole.tobytes()
@@ -103,7 +93,7 @@ def test_mass_fraction_by_chunks_of_rows_is_bit_for_bit(two_cubes, monkeypatch):
     from skporo.fem.krylov import MassMoments, mass_fraction
 
     s = _solver(two_cubes, 3)
-    x, level = _state(s)
+    x, level = perturbed_state(s)
     _, K = s.jacobian(x, level, constrained=True)
     L = s.disc.layout
     mass = MassMoments.of_discretization(s.disc)
@@ -179,7 +169,7 @@ def test_the_condensation_mask_is_kept_a_bit_per_entry(two_cubes, monkeypatch):
     entry, not a byte, in chunks of rows) and condense as before: identity rows and
     columns, the same matrix on one chunk as on several."""
     s = _solver(two_cubes, 2)
-    x, level = _state(s)
+    x, level = perturbed_state(s)
     monkeypatch.setattr(constraints, "CONDENSE_CHUNK_ROWS", 100)   # several chunks
     _, K = s.jacobian(x, level, constrained=True)
     chunks = -(-K.shape[0] // 100)
@@ -202,7 +192,7 @@ def test_the_first_condensation_holds_no_byte_per_entry(two_cubes, monkeypatch):
     byte per entry, and a second for the rows' repeat, over the whole matrix before)."""
     monkeypatch.setattr(constraints, "CONDENSE_CHUNK_ROWS", 16)
     s = _solver(two_cubes, 3)
-    x, level = _state(s)
+    x, level = perturbed_state(s)
     _, K = s.jacobian(x, level)
     tracemalloc.start()
     try:

@@ -9,15 +9,14 @@ numba's cache); without numba the product upcasts one chunk of rows at a time.
 
 from __future__ import annotations
 
-import ctypes
 import functools
-import mmap
 import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sps
 
+from ...memory import release_pages
 from .. import blocks as _blocks
 
 if TYPE_CHECKING:
@@ -123,13 +122,13 @@ def to_single(M: sps.csr_matrix, release: bool = False) -> sps.csr_matrix:
     sole = release and _sole_holder(M)           # (before ``d``: a reference too)
     d = M.data
     if sole and d.dtype == np.float64 and d.flags.c_contiguous and d.flags.writeable \
-            and _release_pages(None, 0):
+            and release_pages(None, 0):
         half = d.view(np.float32)            # the same bytes: float32 i at byte 4 i
         for a in range(0, d.size, CHUNK_ENTRIES):
             b = min(a + CHUNK_ENTRIES, d.size)
             half[a:b] = d[a:b].astype(np.float32)   # read (a copy) before written over
         out = half[:d.size]
-        _release_pages(d, 4 * d.size)
+        release_pages(d, 4 * d.size)
     else:
         out = np.empty(d.size, dtype=np.float32)
         for a in range(0, d.size, CHUNK_ENTRIES):
@@ -149,37 +148,6 @@ def _sole_holder(M: sps.csr_matrix) -> bool:
     if not isinstance(base, np.ndarray) or base.base is not None:
         return False
     return sys.getrefcount(d) <= 3 and sys.getrefcount(base) <= 3   # d, ``base``, arg
-
-
-def _release_pages(a: Array | None, start: int) -> bool:
-    """Give the whole pages of the bytes ``[start, a.nbytes)`` of the array ``a`` back to
-    the system (``madvise(MADV_DONTNEED)``: they read as zeros after); ``a=None``: only
-    whether this platform can. True on success."""
-    libc = _libc()
-    if libc is None:
-        return False
-    if a is None:
-        return True
-    page = mmap.PAGESIZE
-    lo = -(-(a.ctypes.data + start) // page) * page
-    hi = (a.ctypes.data + a.nbytes) // page * page
-    if hi > lo:
-        return libc.madvise(ctypes.c_void_p(lo), ctypes.c_size_t(hi - lo), 4) == 0
-    return True
-
-
-@functools.lru_cache(maxsize=1)
-def _libc() -> Any:
-    """The C library with ``madvise`` (Linux), or None."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
-        libc.madvise.restype = ctypes.c_int
-    except (OSError, AttributeError):
-        return None
-    return libc
 
 
 def _csr_matvec(indptr: IntArray, indices: IntArray, data: Array, x: Array,
